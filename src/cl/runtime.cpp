@@ -1,0 +1,235 @@
+#include "cl/runtime.hpp"
+
+#include <algorithm>
+#include <cctype>
+#include <chrono>
+#include <sstream>
+
+#include "cl/kernel_sources.hpp"
+#include "psmnet/error.hpp"
+
+namespace psmnet::ocl {
+
+const char* error_name(cl_int err) {
+  switch (err) {
+#define PSMNET_CL_ERR(e) \
+  case e:                \
+    return #e;
+    PSMNET_CL_ERR(CL_SUCCESS)
+    PSMNET_CL_ERR(CL_DEVICE_NOT_FOUND)
+    PSMNET_CL_ERR(CL_DEVICE_NOT_AVAILABLE)
+    PSMNET_CL_ERR(CL_COMPILER_NOT_AVAILABLE)
+    PSMNET_CL_ERR(CL_MEM_OBJECT_ALLOCATION_FAILURE)
+    PSMNET_CL_ERR(CL_OUT_OF_RESOURCES)
+    PSMNET_CL_ERR(CL_OUT_OF_HOST_MEMORY)
+    PSMNET_CL_ERR(CL_PROFILING_INFO_NOT_AVAILABLE)
+    PSMNET_CL_ERR(CL_BUILD_PROGRAM_FAILURE)
+    PSMNET_CL_ERR(CL_MISALIGNED_SUB_BUFFER_OFFSET)
+    PSMNET_CL_ERR(CL_INVALID_VALUE)
+    PSMNET_CL_ERR(CL_INVALID_DEVICE)
+    PSMNET_CL_ERR(CL_INVALID_CONTEXT)
+    PSMNET_CL_ERR(CL_INVALID_COMMAND_QUEUE)
+    PSMNET_CL_ERR(CL_INVALID_MEM_OBJECT)
+    PSMNET_CL_ERR(CL_INVALID_BUILD_OPTIONS)
+    PSMNET_CL_ERR(CL_INVALID_PROGRAM)
+    PSMNET_CL_ERR(CL_INVALID_PROGRAM_EXECUTABLE)
+    PSMNET_CL_ERR(CL_INVALID_KERNEL_NAME)
+    PSMNET_CL_ERR(CL_INVALID_KERNEL)
+    PSMNET_CL_ERR(CL_INVALID_ARG_INDEX)
+    PSMNET_CL_ERR(CL_INVALID_ARG_VALUE)
+    PSMNET_CL_ERR(CL_INVALID_ARG_SIZE)
+    PSMNET_CL_ERR(CL_INVALID_KERNEL_ARGS)
+    PSMNET_CL_ERR(CL_INVALID_WORK_DIMENSION)
+    PSMNET_CL_ERR(CL_INVALID_WORK_GROUP_SIZE)
+    PSMNET_CL_ERR(CL_INVALID_WORK_ITEM_SIZE)
+    PSMNET_CL_ERR(CL_INVALID_GLOBAL_OFFSET)
+    PSMNET_CL_ERR(CL_INVALID_EVENT)
+    PSMNET_CL_ERR(CL_INVALID_OPERATION)
+    PSMNET_CL_ERR(CL_INVALID_BUFFER_SIZE)
+    PSMNET_CL_ERR(CL_INVALID_GLOBAL_WORK_SIZE)
+    PSMNET_CL_ERR(CL_PLATFORM_NOT_FOUND_KHR)
+#undef PSMNET_CL_ERR
+    default:
+      return "unknown OpenCL error";
+  }
+}
+
+void check(cl_int err, const std::string& call) {
+  if (err == CL_SUCCESS) return;
+  std::ostringstream msg;
+  msg << call << " failed: " << error_name(err) << " (" << err << ")";
+  throw Error(ErrorCode::OpenCL, msg.str());
+}
+
+namespace {
+
+std::string lower(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
+  return s;
+}
+
+std::string trim(std::string s) {
+  while (!s.empty() && (s.back() == '\0' || std::isspace(static_cast<unsigned char>(s.back())))) s.pop_back();
+  std::size_t b = 0;
+  while (b < s.size() && std::isspace(static_cast<unsigned char>(s[b]))) ++b;
+  return s.substr(b);
+}
+
+std::string type_name(cl_device_type t) {
+  if (t & CL_DEVICE_TYPE_CPU) return "CPU";
+  if (t & CL_DEVICE_TYPE_GPU) return "GPU";
+  if (t & CL_DEVICE_TYPE_ACCELERATOR) return "ACCELERATOR";
+  return "OTHER";
+}
+
+struct Found {
+  DeviceInfo info;
+  cl::Device device;
+};
+
+std::vector<Found> all_devices() {
+  std::vector<cl::Platform> platforms;
+  cl_int err = cl::Platform::get(&platforms);
+  // The ICD loader reports "no platform" as an error code; that means an empty list, not a failure.
+  if (err == CL_PLATFORM_NOT_FOUND_KHR || platforms.empty()) return {};
+  check(err, "clGetPlatformIDs");
+  std::vector<Found> found;
+  for (auto& p : platforms) {
+    std::vector<cl::Device> devices;
+    err = p.getDevices(CL_DEVICE_TYPE_ALL, &devices);
+    if (err == CL_DEVICE_NOT_FOUND) continue;
+    check(err, "clGetDeviceIDs");
+    for (auto& d : devices) {
+      Found f;
+      f.device = d;
+      DeviceInfo& i = f.info;
+      i.index = static_cast<int>(found.size());
+      i.platform = trim(p.getInfo<CL_PLATFORM_NAME>());
+      i.name = trim(d.getInfo<CL_DEVICE_NAME>());
+      i.vendor = trim(d.getInfo<CL_DEVICE_VENDOR>());
+      i.version = trim(d.getInfo<CL_DEVICE_VERSION>());
+      cl_device_type t = d.getInfo<CL_DEVICE_TYPE>();
+      i.type = type_name(t);
+      i.is_cpu = (t & CL_DEVICE_TYPE_CPU) != 0;
+      i.global_mem_bytes = d.getInfo<CL_DEVICE_GLOBAL_MEM_SIZE>();
+      i.max_alloc_bytes = d.getInfo<CL_DEVICE_MAX_MEM_ALLOC_SIZE>();
+      i.base_addr_align_bytes = d.getInfo<CL_DEVICE_MEM_BASE_ADDR_ALIGN>() / 8;
+      i.max_work_group_size = d.getInfo<CL_DEVICE_MAX_WORK_GROUP_SIZE>();
+      i.compute_units = d.getInfo<CL_DEVICE_MAX_COMPUTE_UNITS>();
+      found.push_back(std::move(f));
+    }
+  }
+  return found;
+}
+
+Found select_device(const std::string& selector) {
+  std::vector<Found> found = all_devices();
+  if (found.empty()) throw Error(ErrorCode::Device, "no OpenCL device found (is an ICD such as pocl-opencl-icd installed?)");
+  if (selector.empty()) {
+    for (auto& f : found)
+      if (f.info.is_cpu) return f;
+    return found.front();
+  }
+  bool numeric = std::all_of(selector.begin(), selector.end(), [](unsigned char c) { return std::isdigit(c); });
+  if (numeric) {
+    std::size_t idx = selector.size() > 6 ? found.size() : std::stoul(selector);
+    if (idx < found.size()) return found[idx];
+    throw Error(ErrorCode::Device, "unknown --device '" + selector + "': there are " + std::to_string(found.size()) +
+                                       " device(s), see 'psmnet-cl devices'");
+  }
+  std::string want = lower(selector);
+  for (auto& f : found)
+    if (lower(f.info.platform + " " + f.info.name).find(want) != std::string::npos) return f;
+  throw Error(ErrorCode::Device, "unknown --device '" + selector + "': no device name contains it, see 'psmnet-cl devices'");
+}
+
+}  // namespace
+
+std::vector<DeviceInfo> list_devices() {
+  std::vector<DeviceInfo> out;
+  for (auto& f : all_devices()) out.push_back(f.info);
+  return out;
+}
+
+Runtime::Runtime(const std::string& selector, bool profiling) : profiling_(profiling) {
+  Found f = select_device(selector);
+  info_ = f.info;
+  device_ = f.device;
+  cl_int err = CL_SUCCESS;
+  context_ = cl::Context(device_, nullptr, nullptr, nullptr, &err);
+  check(err, "clCreateContext");
+  queue_ = cl::CommandQueue(context_, device_, profiling ? CL_QUEUE_PROFILING_ENABLE : 0, &err);
+  check(err, "clCreateCommandQueue");
+}
+
+cl::Kernel Runtime::kernel(const std::string& program, const std::string& kernel_name, const std::string& options) {
+  auto key = std::make_pair(program, options);
+  auto it = programs_.find(key);
+  if (it == programs_.end()) {
+    auto t0 = std::chrono::steady_clock::now();
+    cl_int err = CL_SUCCESS;
+    cl::Program prog(context_, kernel_source(program), false, &err);
+    check(err, "clCreateProgramWithSource(" + program + ")");
+    std::string opts = "-cl-std=CL1.2 " + options;
+    err = prog.build(std::vector<cl::Device>{device_}, opts.c_str());
+    if (err != CL_SUCCESS) {
+      std::string log = prog.getBuildInfo<CL_PROGRAM_BUILD_LOG>(device_);
+      throw Error(ErrorCode::OpenCL, "clBuildProgram(" + program + ".cl, '" + opts + "') failed: " + error_name(err) +
+                                         " (" + std::to_string(err) + ")\nbuild log:\n" + log);
+    }
+    build_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    it = programs_.emplace(key, prog).first;
+  }
+  cl_int err = CL_SUCCESS;
+  cl::Kernel k(it->second, kernel_name.c_str(), &err);
+  check(err, "clCreateKernel(" + kernel_name + ")");
+  return k;
+}
+
+cl::Buffer Runtime::alloc(std::size_t bytes, cl_mem_flags flags) const {
+  if (bytes == 0) bytes = 4;  // OpenCL forbids empty buffers
+  if (bytes > info_.max_alloc_bytes)
+    throw Error(ErrorCode::Device, "a buffer of " + std::to_string(bytes) + " bytes exceeds the device's " +
+                                       "CL_DEVICE_MAX_MEM_ALLOC_SIZE of " + std::to_string(info_.max_alloc_bytes) + " bytes");
+  cl_int err = CL_SUCCESS;
+  cl::Buffer buf(context_, flags, bytes, nullptr, &err);
+  check(err, "clCreateBuffer(" + std::to_string(bytes) + " bytes)");
+  return buf;
+}
+
+cl::Buffer Runtime::upload(const void* data, std::size_t bytes, cl_mem_flags flags) const {
+  cl::Buffer buf = alloc(bytes, flags);
+  if (bytes > 0) write(buf, 0, bytes, data);
+  return buf;
+}
+
+void Runtime::write(const cl::Buffer& buf, std::size_t offset_bytes, std::size_t bytes, const void* src) const {
+  check(queue_.enqueueWriteBuffer(buf, CL_TRUE, offset_bytes, bytes, src), "clEnqueueWriteBuffer");
+}
+
+void Runtime::read(const cl::Buffer& buf, std::size_t offset_bytes, std::size_t bytes, void* dst) const {
+  check(queue_.enqueueReadBuffer(buf, CL_TRUE, offset_bytes, bytes, dst), "clEnqueueReadBuffer");
+}
+
+void Runtime::fill_zero(const cl::Buffer& buf, std::size_t offset_bytes, std::size_t bytes) const {
+  cl_float zero = 0.0f;
+  check(queue_.enqueueFillBuffer(buf, zero, offset_bytes, bytes), "clEnqueueFillBuffer");
+}
+
+void Runtime::enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local,
+                      const std::string& label) {
+  cl::Event ev;
+  cl_int err = queue_.enqueueNDRangeKernel(kernel, cl::NullRange, global, local, nullptr, profiling_ ? &ev : nullptr);
+  check(err, "clEnqueueNDRangeKernel(" + label + ")");
+  if (profiling_) profile_.push_back({label, ev});
+}
+
+void Runtime::finish() const { check(queue_.finish(), "clFinish"); }
+
+std::vector<ProfiledKernel> Runtime::take_profile() {
+  std::vector<ProfiledKernel> out;
+  out.swap(profile_);
+  return out;
+}
+
+}  // namespace psmnet::ocl

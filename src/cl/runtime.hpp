@@ -1,0 +1,94 @@
+// OpenCL runtime: device discovery and selection, one context + in-order queue, program builds from the
+// kernels embedded in the library (cached per source and options), buffers, and optional profiling.
+// Every failed call throws psmnet::Error(ErrorCode::OpenCL) naming the call; build errors carry the log.
+#pragma once
+#include <cstddef>
+#include <map>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "cl/opencl.hpp"
+
+namespace psmnet::ocl {
+
+// Throws psmnet::Error naming `call` and the OpenCL error code when err != CL_SUCCESS.
+void check(cl_int err, const std::string& call);
+const char* error_name(cl_int err);
+
+struct DeviceInfo {
+  int index = 0;            // position in the flattened list of all devices of all platforms
+  std::string platform;
+  std::string name;
+  std::string vendor;
+  std::string type;         // "CPU", "GPU", "ACCELERATOR", "OTHER"
+  std::string version;
+  std::size_t global_mem_bytes = 0;
+  std::size_t max_alloc_bytes = 0;
+  std::size_t base_addr_align_bytes = 0;
+  std::size_t max_work_group_size = 0;
+  unsigned compute_units = 0;
+  bool is_cpu = false;
+};
+
+// Every device of every platform, in a stable order; empty when no OpenCL platform is installed.
+std::vector<DeviceInfo> list_devices();
+
+// One kernel enqueue recorded while profiling is on.
+struct ProfiledKernel {
+  std::string label;
+  cl::Event event;
+};
+
+class Runtime {
+ public:
+  // selector: "" = the first CPU device (else the first device); a number = that index of list_devices();
+  // otherwise a case-insensitive substring of "platform device" names. Unknown selectors throw Device.
+  explicit Runtime(const std::string& selector = "", bool profiling = false);
+
+  const DeviceInfo& info() const { return info_; }
+  const cl::Context& context() const { return context_; }
+  const cl::CommandQueue& queue() const { return queue_; }
+  bool profiling() const { return profiling_; }
+
+  // A kernel from kernels/<program>.cl built with `options` (e.g. "-DTILE_CO=8"). Builds are cached.
+  cl::Kernel kernel(const std::string& program, const std::string& kernel_name,
+                    const std::string& options = "");
+
+  cl::Buffer alloc(std::size_t bytes, cl_mem_flags flags = CL_MEM_READ_WRITE) const;
+  cl::Buffer upload(const void* data, std::size_t bytes, cl_mem_flags flags = CL_MEM_READ_ONLY) const;
+  template <typename T>
+  cl::Buffer upload(const std::vector<T>& v, cl_mem_flags flags = CL_MEM_READ_ONLY) const {
+    return upload(v.data(), v.size() * sizeof(T), flags);
+  }
+  void write(const cl::Buffer& buf, std::size_t offset_bytes, std::size_t bytes, const void* src) const;
+  void read(const cl::Buffer& buf, std::size_t offset_bytes, std::size_t bytes, void* dst) const;
+  void fill_zero(const cl::Buffer& buf, std::size_t offset_bytes, std::size_t bytes) const;
+
+  // Enqueue an NDRange; `label` names the op in errors and in the profile. local may be cl::NullRange.
+  void enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local,
+               const std::string& label);
+  void finish() const;
+
+  // Profiling: the kernels enqueued since the last take, with their events (empty unless profiling).
+  std::vector<ProfiledKernel> take_profile();
+
+  // Seconds spent building programs so far (cold or warm, depending on the PoCL cache).
+  double build_seconds() const { return build_seconds_; }
+
+ private:
+  DeviceInfo info_;
+  cl::Device device_;
+  cl::Context context_;
+  cl::CommandQueue queue_;
+  bool profiling_ = false;
+  std::map<std::pair<std::string, std::string>, cl::Program> programs_;
+  std::vector<ProfiledKernel> profile_;
+  double build_seconds_ = 0.0;
+};
+
+// Round n up to a multiple of m (m > 0).
+inline std::size_t round_up(std::size_t n, std::size_t m) { return (n + m - 1) / m * m; }
+
+}  // namespace psmnet::ocl

@@ -1,0 +1,69 @@
+// The network as a static list of ops in execution order, for one input size. Tensors are float32
+// C x D x H x W; a tensor may be a channel slice of another (concatenation by writing producers into
+// slices). The planner gives every root tensor an offset in one device arena.
+#pragma once
+#include <cstddef>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace psmnet::graph {
+
+enum class OpType {
+  Preprocess,         // 8-bit BGR image -> normalised, padded 3 x Hp x Wp (input: the image, not a tensor)
+  Conv2d,             // 3x3 or 1x1, fused bias (+ residual) (+ ReLU)
+  AvgPool,            // k = stride = param
+  Upsample,           // bilinear to the output's size
+  CostVolumeConv3d,   // first 3D conv reading left/right features as the cost volume, implicitly
+  Conv3d,             // 3x3x3 pad 1, stride 1 or 2
+  Deconv3d,           // ConvTranspose3d 3x3x3, stride 2, pad 1, output_padding 1
+  Regression,         // trilinear upsample + softmax + soft argmin + crop, fused
+};
+const char* op_name(OpType t);
+
+// A layer with weights, as the checkpoint names it.
+struct LayerSpec {
+  OpType type = OpType::Conv2d;
+  std::string weight_key;  // e.g. "feature_extraction.layer1.0.conv1.0.0.weight"
+  std::string bn_prefix;   // e.g. "feature_extraction.layer1.0.conv1.0.1" ("" when the conv has no BatchNorm)
+  int cin = 0, cout = 0, kernel = 3, stride = 1, dilation = 1, pad = 1;
+  bool relu = false;
+  std::vector<long long> weight_shape() const;  // the PyTorch shape of weight_key
+};
+
+struct TensorInfo {
+  std::string name;
+  int c = 1, d = 1, h = 1, w = 1;
+  int parent = -1;         // >= 0: this tensor is channels [channel_offset, channel_offset + c) of parent
+  int channel_offset = 0;
+  bool is_output = false;  // read back by the host after the last op (lives to the end)
+  std::size_t elements() const { return std::size_t(c) * d * h * w; }
+  std::size_t bytes() const { return elements() * sizeof(float); }
+};
+
+struct Node {
+  OpType type = OpType::Conv2d;
+  std::string label;        // unique, human readable: "left.layer2.3.conv1"
+  std::string layer;        // key into Graph::layers for ops with weights, else ""
+  std::vector<int> inputs;  // tensor ids read (Conv: [in] or [in, residual]; CostVolumeConv3d: [left, right])
+  int output = -1;          // tensor id written
+  int param = 0;            // AvgPool: kernel; Preprocess: 0 left / 1 right; Regression: maxdisp
+  double flops = 0;         // direct-convolution FLOPs (multiply-add = 2)
+  std::size_t bytes = 0;    // bytes read + written, weights included, assuming no cache reuse across ops
+};
+
+struct Graph {
+  std::string architecture;  // "stackhourglass" or "basic"
+  int height = 0, width = 0;                   // the user's image size
+  int padded_height = 0, padded_width = 0, top_pad = 0, right_pad = 0;
+  int max_disparity = 0;
+  bool align_corners = false;
+  std::map<std::string, LayerSpec> layers;
+  std::vector<TensorInfo> tensors;
+  std::vector<Node> nodes;
+  int disparity = -1;  // output tensor id: 1 x 1 x height x width
+
+  double total_flops() const;
+};
+
+}  // namespace psmnet::graph

@@ -1,0 +1,26 @@
+// Float32 array files: NumPy .npy (version 1.0, '<f4', C order) and PFM (the disparity format of
+// Middlebury/Scene Flow: bottom row first, negative scale = little endian). Writers go through a
+// temporary file that is renamed at the end, so a failure never leaves a truncated output.
+#pragma once
+#include <string>
+#include <vector>
+
+namespace psmnet::io {
+
+struct FloatArray {
+  std::vector<int> shape;   // e.g. {H, W} or {C, H, W}
+  std::vector<float> data;  // C order
+};
+
+// Throws psmnet::Error(Io) when the file cannot be read; (InvalidArgument) when it is not a float32 .npy.
+FloatArray read_npy(const std::string& path);
+void write_npy(const std::string& path, const FloatArray& array);
+
+// Single-channel ("Pf") PFM of an H x W map, rows stored top first in memory.
+FloatArray read_pfm(const std::string& path);
+void write_pfm(const std::string& path, int height, int width, const float* data);
+
+// Writes `bytes` to path atomically: path.tmp-XXXX then rename. Throws psmnet::Error(Io).
+void write_file_atomic(const std::string& path, const std::string& bytes);
+
+}  // namespace psmnet::io

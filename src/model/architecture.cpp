@@ -1,0 +1,272 @@
+#include "model/architecture.hpp"
+
+#include <stdexcept>
+
+#include "psmnet/error.hpp"
+
+namespace psmnet::model {
+
+using graph::Graph;
+using graph::LayerSpec;
+using graph::Node;
+using graph::OpType;
+using graph::TensorInfo;
+
+const char* arch_name(Arch a) { return a == Arch::StackHourglass ? "stackhourglass" : "basic"; }
+
+PaddedSize padded_size(int height, int width) {
+  PaddedSize p;
+  p.height = (height + 15) / 16 * 16;
+  p.width = (width + 15) / 16 * 16;
+  p.top_pad = p.height - height;
+  p.right_pad = p.width - width;
+  return p;
+}
+
+void validate_size(Arch a, const GraphOptions& o) {
+  auto fail = [](const std::string& m) { throw Error(ErrorCode::InvalidArgument, m); };
+  if (o.height <= 0 || o.width <= 0) fail("image size must be positive, got " + std::to_string(o.width) + "x" + std::to_string(o.height));
+  if (o.height > 32768 || o.width > 32768) fail("image size " + std::to_string(o.width) + "x" + std::to_string(o.height) + " is larger than 32768 on a side");
+  PaddedSize p = padded_size(o.height, o.width);
+  if (p.height < 256 || p.width < 256)
+    fail("padded size " + std::to_string(p.width) + "x" + std::to_string(p.height) +
+         " is below 256x256 (the spatial pyramid's 64x64 pool needs at least one cell at 1/4 resolution)");
+  if (o.max_disparity <= 0 || o.max_disparity % 4 != 0)
+    fail("max disparity must be a positive multiple of 4, got " + std::to_string(o.max_disparity));
+  // The hourglass halves D/4 twice and doubles it back, so D/4 must be divisible by 4.
+  if (a == Arch::StackHourglass && o.max_disparity % 16 != 0)
+    fail("max disparity must be a multiple of 16 for the stackhourglass model, got " + std::to_string(o.max_disparity));
+  if (o.max_disparity > 1024) fail("max disparity " + std::to_string(o.max_disparity) + " is above the supported 1024");
+}
+
+namespace {
+
+class Builder {
+ public:
+  explicit Builder(Graph& g) : g_(g) {}
+
+  int tensor(const std::string& name, int c, int d, int h, int w) {
+    TensorInfo t;
+    t.name = name;
+    t.c = c, t.d = d, t.h = h, t.w = w;
+    g_.tensors.push_back(t);
+    return int(g_.tensors.size()) - 1;
+  }
+  int slice(const std::string& name, int parent, int channel_offset, int c) {
+    const TensorInfo& p = g_.tensors[parent];
+    int t = tensor(name, c, p.d, p.h, p.w);
+    g_.tensors[t].parent = parent;
+    g_.tensors[t].channel_offset = channel_offset;
+    return t;
+  }
+  const TensorInfo& info(int t) const { return g_.tensors[t]; }
+
+  // Registers a layer (once per key; the feature net is shared by both images).
+  void layer(const std::string& path, OpType type, bool batchnorm, int cin, int cout, int kernel, int stride,
+             int dilation, int pad, bool relu) {
+    LayerSpec s;
+    s.type = type;
+    s.weight_key = batchnorm ? path + ".0.weight" : path + ".weight";
+    s.bn_prefix = batchnorm ? path + ".1" : "";
+    s.cin = cin, s.cout = cout, s.kernel = kernel, s.stride = stride, s.dilation = dilation, s.pad = pad;
+    s.relu = relu;
+    g_.layers.emplace(path, s);
+  }
+
+  int add(OpType type, const std::string& label, const std::string& layer, std::vector<int> inputs, int output,
+          double flops, int param = 0) {
+    Node n;
+    n.type = type, n.label = label, n.layer = layer, n.inputs = std::move(inputs), n.output = output;
+    n.flops = flops, n.param = param;
+    for (int t : n.inputs) n.bytes += g_.tensors[t].bytes();
+    n.bytes += g_.tensors[output].bytes();
+    if (!layer.empty()) {
+      const LayerSpec& s = g_.layers.at(layer);
+      std::size_t w = 1;
+      for (long long d : s.weight_shape()) w *= std::size_t(d);
+      n.bytes += (w + s.cout) * sizeof(float);
+    }
+    g_.nodes.push_back(std::move(n));
+    return output;
+  }
+
+  // conv2d with BatchNorm at module path `path` (Sequential(Conv2d, BatchNorm2d)), or a plain conv.
+  int conv2d(const std::string& side, const std::string& path, bool bn, int in, int cout, int kernel, int stride,
+             int dilation, bool relu, int residual = -1, int out = -1) {
+    const TensorInfo x = info(in);
+    int pad = kernel == 1 ? 0 : dilation;
+    layer(path, OpType::Conv2d, bn, x.c, cout, kernel, stride, dilation, pad, relu);
+    int oh = (x.h + 2 * pad - dilation * (kernel - 1) - 1) / stride + 1;
+    int ow = (x.w + 2 * pad - dilation * (kernel - 1) - 1) / stride + 1;
+    if (out < 0) out = tensor(side + path, cout, 1, oh, ow);
+    std::vector<int> ins{in};
+    if (residual >= 0) ins.push_back(residual);
+    double flops = 2.0 * x.c * kernel * kernel * cout * oh * ow;
+    return add(OpType::Conv2d, side + path, path, ins, out, flops);
+  }
+
+  int conv3d(const std::string& path, bool bn, int in, int cout, int stride, bool relu, int residual = -1) {
+    const TensorInfo x = info(in);
+    layer(path, OpType::Conv3d, bn, x.c, cout, 3, stride, 1, 1, relu);
+    int od = (x.d - 1) / stride + 1, oh = (x.h - 1) / stride + 1, ow = (x.w - 1) / stride + 1;
+    int out = tensor(path, cout, od, oh, ow);
+    std::vector<int> ins{in};
+    if (residual >= 0) ins.push_back(residual);
+    return add(OpType::Conv3d, path, path, ins, out, 2.0 * x.c * 27 * cout * od * oh * ow);
+  }
+
+  int deconv3d(const std::string& path, int in, int cout, bool relu, int residual) {
+    const TensorInfo x = info(in);
+    layer(path, OpType::Deconv3d, true, x.c, cout, 3, 2, 1, 1, relu);
+    int out = tensor(path, cout, 2 * x.d, 2 * x.h, 2 * x.w);
+    double flops = 2.0 * x.c * cout * 27 * x.d * x.h * x.w;
+    return add(OpType::Deconv3d, path, path, {in, residual}, out, flops);
+  }
+
+ private:
+  Graph& g_;
+};
+
+// BasicBlock: relu(bn(conv1(x))) -> bn(conv2(.)) + shortcut, no ReLU after the sum.
+int basic_block(Builder& b, const std::string& side, const std::string& path, int x, int planes, int stride,
+                int dilation, bool downsample, int out = -1) {
+  int y = b.conv2d(side, path + ".conv1.0", true, x, planes, 3, stride, dilation, true);
+  int shortcut = x;
+  if (downsample) shortcut = b.conv2d(side, path + ".downsample", true, x, planes, 1, stride, 1, false);
+  return b.conv2d(side, path + ".conv2", true, y, planes, 3, 1, dilation, false, shortcut, out);
+}
+
+int layer_of_blocks(Builder& b, const std::string& side, const std::string& name, int x, int planes, int blocks,
+                    int stride, int dilation, int out = -1) {
+  const std::string p = "feature_extraction." + name;
+  bool downsample = stride != 1 || b.info(x).c != planes;
+  for (int i = 0; i < blocks; ++i) {
+    int target = i == blocks - 1 ? out : -1;
+    x = basic_block(b, side, p + "." + std::to_string(i), x, planes, i == 0 ? stride : 1, dilation,
+                    i == 0 && downsample, target);
+  }
+  return x;
+}
+
+// feature_extraction: 32 x Hp/4 x Wp/4 features of one preprocessed image.
+int features(Builder& b, const std::string& side, int image) {
+  const std::string f = "feature_extraction.";
+  int x = b.conv2d(side, f + "firstconv.0", true, image, 32, 3, 2, 1, true);
+  x = b.conv2d(side, f + "firstconv.2", true, x, 32, 3, 1, 1, true);
+  x = b.conv2d(side, f + "firstconv.4", true, x, 32, 3, 1, 1, true);
+  x = layer_of_blocks(b, side, "layer1", x, 32, 3, 1, 1);
+  const int h4 = b.info(x).h / 2, w4 = b.info(x).w / 2;
+  // Concatenation without copies: layer2, layer4 and the four SPP branches write into slices.
+  int concat = b.tensor(side + f + "concat", 320, 1, h4, w4);
+  int raw = b.slice(side + f + "layer2.out", concat, 0, 64);
+  int skip = b.slice(side + f + "layer4.out", concat, 64, 128);
+  x = layer_of_blocks(b, side, "layer2", x, 64, 16, 2, 1, raw);
+  x = layer_of_blocks(b, side, "layer3", raw, 128, 3, 1, 1);
+  layer_of_blocks(b, side, "layer4", x, 128, 3, 1, 2, skip);
+  // Concat order after layer4: branch4 (8x8 pool), branch3 (16), branch2 (32), branch1 (64).
+  const int pools[4] = {64, 32, 16, 8};
+  for (int i = 0; i < 4; ++i) {
+    const std::string br = f + "branch" + std::to_string(i + 1);
+    int k = pools[i];
+    int pooled = b.tensor(side + br + ".pool", 128, 1, h4 / k, w4 / k);
+    b.add(OpType::AvgPool, side + br + ".pool", "", {skip}, pooled, double(128) * h4 * w4, k);
+    int conv = b.conv2d(side, br + ".1", true, pooled, 32, 1, 1, 1, true);
+    int up = b.slice(side + br + ".up", concat, 192 + 32 * (3 - i), 32);
+    b.add(OpType::Upsample, side + br + ".up", "", {conv}, up, 0.0);
+  }
+  x = b.conv2d(side, f + "lastconv.0", true, concat, 128, 3, 1, 1, true);
+  int feat = b.conv2d(side, f + "lastconv.2", false, x, 32, 1, 1, 1, false);
+  return feat;
+}
+
+// hourglass(x, presqu, postsqu) -> (out, pre, post); `out` already has `skip` (cost0) added.
+struct HourglassOut {
+  int out, pre, post;
+};
+HourglassOut hourglass(Builder& b, const std::string& p, int x, int presqu, int postsqu, int skip) {
+  int out = b.conv3d(p + ".conv1.0", true, x, 64, 2, true);
+  int pre = b.conv3d(p + ".conv2", true, out, 64, 1, true, postsqu);  // relu(bn(conv) [+ postsqu])
+  out = b.conv3d(p + ".conv3.0", true, pre, 64, 2, true);
+  out = b.conv3d(p + ".conv4.0", true, out, 64, 1, true);
+  int post = b.deconv3d(p + ".conv5", out, 64, true, presqu >= 0 ? presqu : pre);
+  out = b.deconv3d(p + ".conv6", post, 32, false, skip);
+  return {out, pre, post};
+}
+
+int classifier(Builder& b, const std::string& p, int x, int residual) {
+  int y = b.conv3d(p + ".0", true, x, 32, 1, true);
+  return b.conv3d(p + ".2", false, y, 1, 1, false, residual);
+}
+
+}  // namespace
+
+graph::Graph build_graph(Arch a, const GraphOptions& o) {
+  validate_size(a, o);
+  Graph g;
+  g.architecture = arch_name(a);
+  g.height = o.height, g.width = o.width;
+  PaddedSize p = padded_size(o.height, o.width);
+  g.padded_height = p.height, g.padded_width = p.width, g.top_pad = p.top_pad, g.right_pad = p.right_pad;
+  g.max_disparity = o.max_disparity;
+  g.align_corners = o.align_corners;
+  Builder b(g);
+
+  int feats[2];
+  for (int side = 0; side < 2; ++side) {
+    const std::string s = side == 0 ? "left." : "right.";
+    int image = b.tensor(s + "image", 3, 1, p.height, p.width);
+    b.add(OpType::Preprocess, s + "preprocess", "", {}, image, 0.0, side);
+    feats[side] = features(b, s, image);
+  }
+  // The cost volume (64 x D/4 x H/4 x W/4) is never built: dres0's first conv reads the features.
+  const auto& fl = b.info(feats[0]);
+  const int d4 = o.max_disparity / 4;
+  b.layer("dres0.0", OpType::CostVolumeConv3d, true, 64, 32, 3, 1, 1, 1, true);
+  int x = b.tensor("dres0.0", 32, d4, fl.h, fl.w);
+  b.add(OpType::CostVolumeConv3d, "dres0.0", "dres0.0", {feats[0], feats[1]}, x,
+        2.0 * 64 * 27 * 32 * d4 * fl.h * fl.w, d4);
+  int c = b.conv3d("dres0.2", true, x, 32, 1, true);
+  x = b.conv3d("dres1.0", true, c, 32, 1, true);
+  int cost0 = b.conv3d("dres1.2", true, x, 32, 1, false, c);
+
+  int cost3;
+  if (a == Arch::StackHourglass) {
+    // Each classifier runs as soon as its hourglass output exists, so that output dies early.
+    HourglassOut h1 = hourglass(b, "dres2", cost0, -1, -1, cost0);
+    int cost1 = classifier(b, "classif1", h1.out, -1);
+    HourglassOut h2 = hourglass(b, "dres3", h1.out, h1.pre, h1.post, cost0);
+    int cost2 = classifier(b, "classif2", h2.out, cost1);
+    HourglassOut h3 = hourglass(b, "dres4", h2.out, h1.pre, h2.post, cost0);
+    cost3 = classifier(b, "classif3", h3.out, cost2);
+  } else {
+    for (int k = 2; k <= 4; ++k) {
+      const std::string p3 = "dres" + std::to_string(k);
+      int y = b.conv3d(p3 + ".0", true, cost0, 32, 1, true);
+      cost0 = b.conv3d(p3 + ".2", true, y, 32, 1, false, cost0);
+    }
+    cost3 = classifier(b, "classify", cost0, -1);
+  }
+  g.disparity = b.tensor("disparity", 1, 1, o.height, o.width);
+  g.tensors[g.disparity].is_output = true;
+  b.add(OpType::Regression, "regression", "", {cost3}, g.disparity,
+        4.0 * o.max_disparity * o.height * o.width, o.max_disparity);
+  if (o.keep_intermediates)
+    for (int t : {feats[0], feats[1], cost3}) g.tensors[t].is_output = true;
+  return g;
+}
+
+std::vector<std::pair<std::string, std::vector<long long>>> expected_tensors(Arch a) {
+  GraphOptions o;
+  o.height = 256, o.width = 256, o.max_disparity = 64;
+  Graph g = build_graph(a, o);
+  std::vector<std::pair<std::string, std::vector<long long>>> out;
+  for (const auto& [path, s] : g.layers) {
+    out.push_back({s.weight_key, s.weight_shape()});
+    if (!s.bn_prefix.empty())
+      for (const char* p : {".weight", ".bias", ".running_mean", ".running_var"})
+        out.push_back({s.bn_prefix + p, {s.cout}});
+  }
+  return out;
+}
+
+}  // namespace psmnet::model

@@ -1,0 +1,35 @@
+// PSMNet's two architectures (stackhourglass, basic) as graphs for one input size, and the checkpoint
+// keys and shapes they expect. Mirrors the upstream PyTorch modules layer by layer (see DESIGN.md).
+#pragma once
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "graph/graph.hpp"
+
+namespace psmnet::model {
+
+enum class Arch { StackHourglass, Basic };
+const char* arch_name(Arch a);
+
+struct PaddedSize {
+  int height = 0, width = 0, top_pad = 0, right_pad = 0;
+};
+// The reference pads top and right to the next multiple of 16.
+PaddedSize padded_size(int height, int width);
+
+struct GraphOptions {
+  int height = 0, width = 0;  // the user's image size
+  int max_disparity = 192;
+  bool align_corners = false;
+  bool keep_intermediates = false;  // keep features and the final cost alive to be read back (tests)
+};
+
+// Throws psmnet::Error(InvalidArgument) with a one-line reason for sizes the network cannot run.
+void validate_size(Arch a, const GraphOptions& o);
+graph::Graph build_graph(Arch a, const GraphOptions& o);
+
+// Every tensor the checkpoint must hold for this architecture: (key without 'module.', shape).
+std::vector<std::pair<std::string, std::vector<long long>>> expected_tensors(Arch a);
+
+}  // namespace psmnet::model

@@ -1,0 +1,140 @@
+// The memory planner against an independent check: no two tensors alive at the same step may overlap in
+// the arena, offsets are aligned, and the arena stays within 5% of the live-bytes lower bound.
+#include <catch2/catch.hpp>
+
+#include "graph/planner.hpp"
+#include "model/architecture.hpp"
+
+using namespace psmnet;
+using namespace psmnet::graph;
+
+namespace {
+
+int root_of(const Graph& g, int t) {
+  while (g.tensors[t].parent >= 0) t = g.tensors[t].parent;
+  return t;
+}
+
+// Independent lifetime computation: a tensor is alive from the first node touching it (or a slice of
+// it) to the last; outputs to the end.
+void check_no_overlap(const Graph& g, const MemoryPlan& plan, std::size_t align) {
+  const int n = int(g.tensors.size());
+  std::vector<int> first(n, 1 << 30), last(n, -1);
+  for (int i = 0; i < int(g.nodes.size()); ++i) {
+    std::vector<int> touched = g.nodes[i].inputs;
+    touched.push_back(g.nodes[i].output);
+    for (int t : touched) {
+      int r = root_of(g, t);
+      first[r] = std::min(first[r], i);
+      last[r] = std::max(last[r], i);
+    }
+  }
+  for (int t = 0; t < n; ++t)
+    if (g.tensors[t].is_output) last[root_of(g, t)] = int(g.nodes.size());
+  for (int a = 0; a < n; ++a) {
+    if (g.tensors[a].parent >= 0 || last[a] < 0) continue;
+    REQUIRE(plan.offsets[a] % align == 0);
+    REQUIRE(plan.offsets[a] + g.tensors[a].bytes() <= plan.arena_bytes);
+    for (int b = a + 1; b < n; ++b) {
+      if (g.tensors[b].parent >= 0 || last[b] < 0) continue;
+      bool live_together = first[a] <= last[b] && first[b] <= last[a];
+      bool overlap = plan.offsets[a] < plan.offsets[b] + g.tensors[b].bytes() &&
+                     plan.offsets[b] < plan.offsets[a] + g.tensors[a].bytes();
+      if (live_together && overlap) FAIL(g.tensors[a].name << " overlaps " << g.tensors[b].name);
+    }
+  }
+  // Slices lie inside their parent at their channel offset.
+  for (int t = 0; t < n; ++t) {
+    const TensorInfo& s = g.tensors[t];
+    if (s.parent < 0) continue;
+    const TensorInfo& p = g.tensors[s.parent];
+    REQUIRE(plan.offsets[t] == plan.offsets[s.parent] + std::size_t(s.channel_offset) * p.d * p.h * p.w * 4);
+  }
+}
+
+}  // namespace
+
+TEST_CASE("planner shares memory between tensors whose lifetimes do not overlap", "[planner]") {
+  // a -> b -> c -> d, each 1024 floats: at most two are alive at once.
+  Graph g;
+  for (const char* name : {"a", "b", "c", "d"}) {
+    TensorInfo t;
+    t.name = name;
+    t.c = 1024;
+    g.tensors.push_back(t);
+  }
+  g.tensors[3].is_output = true;
+  for (int i = 0; i < 3; ++i) {
+    Node n;
+    n.inputs = {i};
+    n.output = i + 1;
+    g.nodes.push_back(n);
+  }
+  MemoryPlan plan = plan_memory(g, 64);
+  CHECK(plan.unshared_bytes == 16384);
+  CHECK(plan.lower_bound_bytes == 8192);
+  CHECK(plan.arena_bytes == 8192);
+  check_no_overlap(g, plan, 64);
+  CHECK_THROWS(plan_memory(g, 48));
+}
+
+TEST_CASE("planner keeps the PSMNet arena within 5% of the lower bound", "[planner]") {
+  struct Case {
+    model::Arch arch;
+    int h, w, d;
+  };
+  for (Case c : {Case{model::Arch::StackHourglass, 384, 1248, 192}, Case{model::Arch::StackHourglass, 250, 300, 64},
+                 Case{model::Arch::Basic, 500, 741, 192}, Case{model::Arch::StackHourglass, 500, 741, 192}}) {
+    model::GraphOptions o;
+    o.height = c.h, o.width = c.w, o.max_disparity = c.d;
+    Graph g = model::build_graph(c.arch, o);
+    MemoryPlan plan = plan_memory(g, 128);
+    INFO(model::arch_name(c.arch) << " " << c.h << "x" << c.w << " D=" << c.d << ": arena " << plan.arena_bytes
+                                  << " lower bound " << plan.lower_bound_bytes);
+    check_no_overlap(g, plan, 128);
+    CHECK(plan.arena_bytes >= plan.lower_bound_bytes);
+    CHECK(double(plan.arena_bytes) <= 1.05 * double(plan.lower_bound_bytes));
+    CHECK(plan.unshared_bytes > plan.arena_bytes);
+  }
+}
+
+TEST_CASE("graph has the reference's FLOP count", "[planner]") {
+  // DESIGN.md: 1350 GFLOP at 384x1248, D = 192, and 369 GFLOP at 256x512 (both images).
+  model::GraphOptions o;
+  o.height = 384, o.width = 1248, o.max_disparity = 192;
+  CHECK(model::build_graph(model::Arch::StackHourglass, o).total_flops() / 1e9 == Approx(1350).epsilon(0.01));
+  o.height = 256, o.width = 512;
+  CHECK(model::build_graph(model::Arch::StackHourglass, o).total_flops() / 1e9 == Approx(369).epsilon(0.01));
+}
+
+TEST_CASE("graph rejects sizes the network cannot run", "[planner]") {
+  model::GraphOptions o;
+  o.height = 200, o.width = 300, o.max_disparity = 192;
+  CHECK_THROWS_WITH(model::build_graph(model::Arch::StackHourglass, o), Catch::Contains("below 256x256"));
+  o.height = 256, o.max_disparity = 190;
+  CHECK_THROWS_WITH(model::build_graph(model::Arch::StackHourglass, o), Catch::Contains("positive multiple of 4"));
+  o.max_disparity = 0;
+  CHECK_THROWS_WITH(model::build_graph(model::Arch::Basic, o), Catch::Contains("positive multiple of 4"));
+  o.max_disparity = 36;
+  CHECK_THROWS_WITH(model::build_graph(model::Arch::StackHourglass, o), Catch::Contains("multiple of 16"));
+  CHECK_NOTHROW(model::build_graph(model::Arch::Basic, o));
+}
+
+TEST_CASE("expected checkpoint tensors match the published parameter counts", "[planner]") {
+  // 514 / 428 tensors in the checkpoints include one num_batches_tracked per BatchNorm.
+  for (auto [arch, tensors, params] : {std::tuple{model::Arch::StackHourglass, 514, 5224768LL},
+                                       std::tuple{model::Arch::Basic, 428, 3672896LL}}) {
+    auto expected = model::expected_tensors(arch);
+    int bn = 0;
+    long long count = 0;
+    for (auto& [key, shape] : expected) {
+      if (key.find("running_mean") != std::string::npos) ++bn;
+      if (key.find("running_") != std::string::npos) continue;
+      long long n = 1;
+      for (auto d : shape) n *= d;
+      count += n;
+    }
+    CHECK(int(expected.size()) + bn == tensors);
+    CHECK(count == params);
+  }
+}

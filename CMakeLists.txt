@@ -44,6 +44,7 @@ add_executable(psmnet-cl ${PSMNET_CLI_SOURCES})
 target_include_directories(psmnet-cl PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
 target_link_libraries(psmnet-cl PRIVATE psmnet OpenCL::OpenCL CLI11::CLI11 nlohmann_json::nlohmann_json)
 target_compile_options(psmnet-cl PRIVATE -Wall -Wextra)
+target_compile_definitions(psmnet-cl PRIVATE PSMNET_VERSION="${PROJECT_VERSION}")
 
 if(PSMNET_BUILD_TESTS)
   enable_testing()

@@ -11,6 +11,11 @@ target_compile_definitions(psmnet_tests PRIVATE
   PSMNET_CLI_PATH="$<TARGET_FILE:psmnet-cl>")
 add_dependencies(psmnet_tests psmnet-cl)
 
-# Everything except [long] runs by default; [long] tests (whole Middlebury pair) carry the label "long".
 catch_discover_tests(psmnet_tests TEST_SPEC "~[long]" PROPERTIES TIMEOUT 900)
-catch_discover_tests(psmnet_tests TEST_SPEC "[long]" TEST_PREFIX "long: " PROPERTIES LABELS long TIMEOUT 1800)
+
+# [long] tests (the whole Middlebury pair) read ../shared/fixtures: label "long", skipped (not passed)
+# when that folder is absent.
+set(PSMNET_FIXTURES_DIR "${PROJECT_SOURCE_DIR}/../shared/fixtures")
+add_test(NAME "long: sh_full golden (500x741, D=192)"
+         COMMAND sh -c "test -f '${PSMNET_FIXTURES_DIR}/sh_full_disp.npy' || { echo 'SKIPPED: ${PSMNET_FIXTURES_DIR} not found'; exit 77; }; exec \"$1\" '[long]'" sh $<TARGET_FILE:psmnet_tests>)
+set_tests_properties("long: sh_full golden (500x741, D=192)" PROPERTIES LABELS long TIMEOUT 1800 SKIP_RETURN_CODE 77)

@@ -1,0 +1,82 @@
+// psmnet-cl public API: load a PyTorch PSMNet checkpoint once, infer disparity for many stereo pairs on
+// an OpenCL device. Plans (memory layout) and compiled kernels are cached per input size.
+//
+// Thread safety: one Model must not be used from two threads at once; separate Model objects (each with
+// its own OpenCL context and queue) may run concurrently.
+#pragma once
+#include <cstddef>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "psmnet/error.hpp"
+
+namespace psmnet {
+
+enum class Architecture { Auto, StackHourglass, Basic };
+
+struct ModelOptions {
+  std::string device;                        // "" = first CPU device; an index or a name substring
+  Architecture architecture = Architecture::Auto;  // Auto: read from the checkpoint's keys
+  bool profiling = false;                    // record per-kernel OpenCL profiling events
+};
+
+struct InferOptions {
+  int max_disparity = 192;  // D, a multiple of 4 (of 16 for stackhourglass)
+  // Interpolation semantics of the SPP and disparity upsampling: true for checkpoints trained under
+  // PyTorch 0.4.0 (the original KITTI / Scene Flow releases), false for later ones. Not in the file.
+  bool align_corners = false;
+};
+
+struct MemoryReport {
+  std::size_t arena_bytes = 0;        // the one device buffer holding every intermediate tensor
+  std::size_t lower_bound_bytes = 0;  // max over steps of the bytes alive at that step
+  std::size_t unshared_bytes = 0;     // what the intermediates would need without any sharing
+  std::size_t weights_bytes = 0;      // device bytes of the folded weights and biases
+};
+
+struct DeviceDescription {
+  int index = 0;
+  std::string platform, name, type;
+  std::size_t global_mem_bytes = 0, max_alloc_bytes = 0;
+};
+std::vector<DeviceDescription> list_devices();
+
+// Plan only (no checkpoint, no weights): the memory an inference of this size needs.
+MemoryReport plan_memory(Architecture architecture, int height, int width, int max_disparity,
+                         const std::string& device = "");
+
+const char* architecture_name(Architecture a);
+
+class Model {
+ public:
+  // Reads and checks the checkpoint (both torch.save formats), folds BatchNorm, uploads the weights.
+  explicit Model(const std::string& checkpoint_path, const ModelOptions& options = {});
+  ~Model();
+  Model(Model&&) noexcept;
+  Model& operator=(Model&&) noexcept;
+
+  Architecture architecture() const;
+  DeviceDescription device() const;
+  MemoryReport memory(int height, int width, const InferOptions& options = {});
+
+  // left/right: 8-bit BGR (as cv::imread gives) of the same size. Returns CV_32F disparity, same size.
+  cv::Mat infer(const cv::Mat& left, const cv::Mat& right, const InferOptions& options = {});
+
+  // Like infer, and also returns the named intermediates ("feat_left", "feat_right", "cost_final")
+  // as float vectors, for checking against the reference.
+  cv::Mat infer_with_intermediates(const cv::Mat& left, const cv::Mat& right, const InferOptions& options,
+                                   std::map<std::string, std::vector<float>>& intermediates);
+
+  // Seconds spent compiling OpenCL programs so far.
+  double kernel_build_seconds() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace psmnet

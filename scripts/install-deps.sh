@@ -1,0 +1,11 @@
+#!/usr/bin/env bash
+# Installs everything psmnet-cl needs to build and test, from Debian 12's archive.
+set -euo pipefail
+SUDO=""
+if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
+export DEBIAN_FRONTEND=noninteractive
+$SUDO apt-get update -q
+$SUDO apt-get install -y -q --no-install-recommends \
+  ca-certificates g++ make cmake pkg-config \
+  opencl-headers opencl-clhpp-headers ocl-icd-opencl-dev pocl-opencl-icd clinfo \
+  libopencv-dev catch2 nlohmann-json3-dev libzip-dev libcli11-dev

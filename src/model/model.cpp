@@ -1,0 +1,280 @@
+// psmnet::Model: the checkpoint turned into op objects (weights on the device), a plan per input size
+// (graph + arena offsets + arena buffer), and the executor that walks the graph's ops in order.
+#include <chrono>
+#include <map>
+#include <memory>
+#include <tuple>
+
+#include "cl/runtime.hpp"
+#include "checkpoint/checkpoint.hpp"
+#include "graph/planner.hpp"
+#include "model/architecture.hpp"
+#include "model/weights.hpp"
+#include "ops/avg_pool.hpp"
+#include "ops/conv2d.hpp"
+#include "ops/conv3d.hpp"
+#include "ops/deconv3d.hpp"
+#include "ops/disparity_regression.hpp"
+#include "ops/preprocess.hpp"
+#include "ops/upsample_bilinear.hpp"
+#include "psmnet/psmnet.hpp"
+
+namespace psmnet {
+
+using graph::OpType;
+
+namespace {
+
+model::Arch to_arch(Architecture a) {
+  return a == Architecture::Basic ? model::Arch::Basic : model::Arch::StackHourglass;
+}
+Architecture from_arch(model::Arch a) {
+  return a == model::Arch::Basic ? Architecture::Basic : Architecture::StackHourglass;
+}
+
+DeviceDescription describe(const ocl::DeviceInfo& i) {
+  DeviceDescription d;
+  d.index = i.index, d.platform = i.platform, d.name = i.name, d.type = i.type;
+  d.global_mem_bytes = i.global_mem_bytes, d.max_alloc_bytes = i.max_alloc_bytes;
+  return d;
+}
+
+std::size_t plan_alignment(const ocl::DeviceInfo& info) { return std::max<std::size_t>(info.base_addr_align_bytes, 128); }
+
+// One input size: the graph, its memory plan, the arena and the views of every tensor in it.
+struct Plan {
+  graph::Graph graph;
+  graph::MemoryPlan memory;
+  cl::Buffer arena;
+  cl::Buffer images[2];  // raw 8-bit BGR input images
+  std::vector<TensorView> views;
+};
+
+}  // namespace
+
+const char* architecture_name(Architecture a) {
+  switch (a) {
+    case Architecture::Auto: return "auto";
+    case Architecture::StackHourglass: return "stackhourglass";
+    case Architecture::Basic: return "basic";
+  }
+  return "?";
+}
+
+std::vector<DeviceDescription> list_devices() {
+  std::vector<DeviceDescription> out;
+  for (auto& d : ocl::list_devices()) out.push_back(describe(d));
+  return out;
+}
+
+MemoryReport plan_memory(Architecture architecture, int height, int width, int max_disparity, const std::string& device) {
+  if (architecture == Architecture::Auto) architecture = Architecture::StackHourglass;
+  model::GraphOptions o;
+  o.height = height, o.width = width, o.max_disparity = max_disparity;
+  graph::Graph g = model::build_graph(to_arch(architecture), o);
+  std::size_t align = 128;
+  if (!device.empty() || !ocl::list_devices().empty()) {
+    ocl::Runtime rt(device);
+    align = plan_alignment(rt.info());
+  }
+  graph::MemoryPlan p = graph::plan_memory(g, align);
+  MemoryReport r;
+  r.arena_bytes = p.arena_bytes, r.lower_bound_bytes = p.lower_bound_bytes, r.unshared_bytes = p.unshared_bytes;
+  for (const auto& [key, spec] : g.layers) {
+    std::size_t n = 1;
+    for (long long d : spec.weight_shape()) n *= std::size_t(d);
+    r.weights_bytes += (n + std::size_t(spec.cout)) * sizeof(float);
+  }
+  return r;
+}
+
+struct Model::Impl {
+  ocl::Runtime rt;
+  model::Arch arch;
+  std::map<std::string, std::unique_ptr<ops::Conv2d>> conv2d;
+  std::map<std::string, std::unique_ptr<ops::Conv3d>> conv3d;
+  std::map<std::string, std::unique_ptr<ops::Deconv3d>> deconv3d;
+  std::map<int, std::unique_ptr<ops::AvgPool2d>> pools;
+  std::unique_ptr<ops::Preprocess> preprocess;
+  std::unique_ptr<ops::UpsampleBilinear> upsample[2];          // [align_corners]
+  std::unique_ptr<ops::DisparityRegression> regression[2];     // [align_corners]
+  std::size_t weights_bytes = 0;
+  std::map<std::tuple<int, int, int, bool, bool>, std::unique_ptr<Plan>> plans;
+
+  Impl(const std::string& path, const ModelOptions& o) : rt(o.device, o.profiling) {
+    Checkpoint ckpt = load_checkpoint(path);
+    model::Arch requested = to_arch(o.architecture);
+    arch = model::check_checkpoint(ckpt, path, o.architecture == Architecture::Auto ? nullptr : &requested);
+    model::GraphOptions go;
+    go.height = go.width = 256, go.max_disparity = 64;
+    for (const auto& [key, spec] : model::build_graph(arch, go).layers) {
+      model::FoldedLayer f = model::fold_batchnorm(ckpt, spec);
+      switch (spec.type) {
+        case OpType::Conv2d: {
+          ops::Conv2dSpec s;
+          s.cin = spec.cin, s.cout = spec.cout, s.kernel = spec.kernel, s.stride = spec.stride;
+          s.dilation = spec.dilation, s.pad = spec.pad, s.relu = spec.relu;
+          auto op = std::make_unique<ops::Conv2d>(rt, s, f.weights, f.bias);
+          weights_bytes += op->weight_bytes();
+          conv2d[key] = std::move(op);
+          break;
+        }
+        case OpType::Conv3d:
+        case OpType::CostVolumeConv3d: {
+          ops::Conv3dSpec s;
+          s.cin = spec.cin, s.cout = spec.cout, s.stride = spec.stride, s.relu = spec.relu;
+          auto op = std::make_unique<ops::Conv3d>(rt, s, f.weights, f.bias);
+          weights_bytes += op->weight_bytes();
+          conv3d[key] = std::move(op);
+          break;
+        }
+        case OpType::Deconv3d: {
+          ops::Deconv3dSpec s;
+          s.cin = spec.cin, s.cout = spec.cout, s.relu = spec.relu;
+          auto op = std::make_unique<ops::Deconv3d>(rt, s, f.weights, f.bias);
+          weights_bytes += op->weight_bytes();
+          deconv3d[key] = std::move(op);
+          break;
+        }
+        default:
+          break;
+      }
+    }
+    preprocess = std::make_unique<ops::Preprocess>(rt);
+    for (int ac = 0; ac < 2; ++ac) {
+      upsample[ac] = std::make_unique<ops::UpsampleBilinear>(rt, ac == 1);
+      regression[ac] = std::make_unique<ops::DisparityRegression>(rt, ac == 1);
+    }
+    for (int k : {8, 16, 32, 64}) pools[k] = std::make_unique<ops::AvgPool2d>(rt, k);
+  }
+
+  Plan& plan(int h, int w, const InferOptions& o, bool keep) {
+    auto key = std::make_tuple(h, w, o.max_disparity, o.align_corners, keep);
+    auto it = plans.find(key);
+    if (it != plans.end()) return *it->second;
+    auto p = std::make_unique<Plan>();
+    model::GraphOptions go;
+    go.height = h, go.width = w, go.max_disparity = o.max_disparity, go.align_corners = o.align_corners;
+    go.keep_intermediates = keep;
+    p->graph = model::build_graph(arch, go);
+    p->memory = graph::plan_memory(p->graph, plan_alignment(rt.info()));
+    if (p->memory.arena_bytes / sizeof(float) > std::size_t(INT32_MAX))
+      throw Error(ErrorCode::Device, "a " + std::to_string(w) + "x" + std::to_string(h) + " input needs an arena of " +
+                                         std::to_string(p->memory.arena_bytes >> 20) + " MiB, above the 8 GiB the kernels can index");
+    p->arena = rt.alloc(p->memory.arena_bytes);
+    for (auto& img : p->images) img = rt.alloc(std::size_t(h) * w * 3, CL_MEM_READ_ONLY);
+    for (std::size_t t = 0; t < p->graph.tensors.size(); ++t) {
+      const auto& ti = p->graph.tensors[t];
+      p->views.push_back(TensorView{&p->arena, int(p->memory.offsets[t] / sizeof(float)), ti.c, ti.d, ti.h, ti.w});
+    }
+    return *plans.emplace(key, std::move(p)).first->second;
+  }
+
+  void run(Plan& p, const cv::Mat& left, const cv::Mat& right) {
+    const graph::Graph& g = p.graph;
+    rt.write(p.images[0], 0, std::size_t(g.height) * g.width * 3, left.data);
+    rt.write(p.images[1], 0, std::size_t(g.height) * g.width * 3, right.data);
+    const bool ac = g.align_corners;
+    for (const graph::Node& n : g.nodes) {
+      const TensorView& out = p.views[n.output];
+      auto in = [&](std::size_t i) -> const TensorView& { return p.views[n.inputs.at(i)]; };
+      const TensorView* residual = n.inputs.size() > 1 ? &p.views[n.inputs[1]] : nullptr;
+      switch (n.type) {
+        case OpType::Preprocess:
+          preprocess->run(rt, p.images[n.param], g.height, g.width, out, n.label);
+          break;
+        case OpType::Conv2d:
+          conv2d.at(n.layer)->run(rt, in(0), out, residual, n.label);
+          break;
+        case OpType::AvgPool:
+          pools.at(n.param)->run(rt, in(0), out, n.label);
+          break;
+        case OpType::Upsample:
+          upsample[ac]->run(rt, in(0), out, n.label);
+          break;
+        case OpType::CostVolumeConv3d:
+          conv3d.at(n.layer)->run_cost_volume(rt, in(0), in(1), n.param, out, n.label);
+          break;
+        case OpType::Conv3d:
+          conv3d.at(n.layer)->run(rt, in(0), out, residual, n.label);
+          break;
+        case OpType::Deconv3d:
+          deconv3d.at(n.layer)->run(rt, in(0), out, residual, n.label);
+          break;
+        case OpType::Regression:
+          regression[ac]->run(rt, in(0), n.param, g.top_pad, out, nullptr, n.label);
+          break;
+      }
+    }
+    rt.finish();
+  }
+
+  static void check_pair(const cv::Mat& left, const cv::Mat& right) {
+    for (const cv::Mat* m : {&left, &right})
+      if (m->empty() || m->type() != CV_8UC3)
+        throw Error(ErrorCode::InvalidArgument, "images must be 8-bit 3-channel BGR (as cv::imread gives)");
+    if (left.size() != right.size())
+      throw Error(ErrorCode::InvalidArgument, "left and right images differ in size: " + std::to_string(left.cols) + "x" +
+                                                  std::to_string(left.rows) + " vs " + std::to_string(right.cols) + "x" +
+                                                  std::to_string(right.rows));
+  }
+
+  std::vector<float> read(const TensorView& v) {
+    std::vector<float> out(v.elements());
+    rt.read(*v.buffer, std::size_t(v.offset) * sizeof(float), v.bytes(), out.data());
+    return out;
+  }
+
+  cv::Mat infer(const cv::Mat& left_in, const cv::Mat& right_in, const InferOptions& o,
+                std::map<std::string, std::vector<float>>* intermediates) {
+    check_pair(left_in, right_in);
+    model::GraphOptions go;
+    go.height = left_in.rows, go.width = left_in.cols, go.max_disparity = o.max_disparity;
+    model::validate_size(arch, go);
+    cv::Mat left = left_in.isContinuous() ? left_in : left_in.clone();
+    cv::Mat right = right_in.isContinuous() ? right_in : right_in.clone();
+    Plan& p = plan(left.rows, left.cols, o, intermediates != nullptr);
+    run(p, left, right);
+    cv::Mat disp(left.rows, left.cols, CV_32F);
+    rt.read(p.arena, p.memory.offsets[p.graph.disparity], disp.total() * sizeof(float), disp.data);
+    if (intermediates) {
+      for (std::size_t t = 0; t < p.graph.tensors.size(); ++t) {
+        const auto& ti = p.graph.tensors[t];
+        if (!ti.is_output || int(t) == p.graph.disparity) continue;
+        std::string name = ti.name == "left.feature_extraction.lastconv.2" ? "feat_left"
+                           : ti.name == "right.feature_extraction.lastconv.2" ? "feat_right" : "cost_final";
+        (*intermediates)[name] = read(p.views[t]);
+      }
+    }
+    return disp;
+  }
+};
+
+Model::Model(const std::string& checkpoint_path, const ModelOptions& options)
+    : impl_(std::make_unique<Impl>(checkpoint_path, options)) {}
+Model::~Model() = default;
+Model::Model(Model&&) noexcept = default;
+Model& Model::operator=(Model&&) noexcept = default;
+
+Architecture Model::architecture() const { return from_arch(impl_->arch); }
+DeviceDescription Model::device() const { return describe(impl_->rt.info()); }
+double Model::kernel_build_seconds() const { return impl_->rt.build_seconds(); }
+
+MemoryReport Model::memory(int height, int width, const InferOptions& options) {
+  Plan& p = impl_->plan(height, width, options, false);
+  MemoryReport r;
+  r.arena_bytes = p.memory.arena_bytes, r.lower_bound_bytes = p.memory.lower_bound_bytes;
+  r.unshared_bytes = p.memory.unshared_bytes, r.weights_bytes = impl_->weights_bytes;
+  return r;
+}
+
+cv::Mat Model::infer(const cv::Mat& left, const cv::Mat& right, const InferOptions& options) {
+  return impl_->infer(left, right, options, nullptr);
+}
+
+cv::Mat Model::infer_with_intermediates(const cv::Mat& left, const cv::Mat& right, const InferOptions& options,
+                                        std::map<std::string, std::vector<float>>& intermediates) {
+  return impl_->infer(left, right, options, &intermediates);
+}
+
+}  // namespace psmnet

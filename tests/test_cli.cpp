@@ -1,0 +1,199 @@
+// The psmnet-cl command as a user runs it: outputs in every format, and bad input. Every bad input must
+// give a one-line message naming the problem, a non-zero exit and no output file.
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <catch2/catch.hpp>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+
+#include "io/array_io.hpp"
+#include "test_util.hpp"
+
+namespace fs = std::filesystem;
+using namespace psmnet;
+
+namespace {
+
+const std::string kData = PSMNET_TEST_DATA;
+const std::string kSh = kData + "/psmnet_stackhourglass_seed1.tar";
+const std::string kBasic = kData + "/psmnet_basic_seed1.tar";
+const std::string kLeft = kData + "/crop_left.png";
+const std::string kRight = kData + "/crop_right.png";
+
+struct Result {
+  int code = -1;
+  std::string out, err;
+};
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// A scratch folder per test case, removed at the end.
+struct TempDir {
+  fs::path path;
+  TempDir() {
+    static int counter = 0;
+    path = fs::temp_directory_path() / ("psmnet_cli_" + std::to_string(getpid()) + "_" + std::to_string(counter++));
+    fs::create_directories(path);
+  }
+  ~TempDir() {
+    std::error_code ec;
+    fs::remove_all(path, ec);
+  }
+  std::string operator/(const std::string& name) const { return (path / name).string(); }
+};
+
+Result run(const std::string& args) {
+  TempDir t;
+  std::string cmd = std::string("'") + PSMNET_CLI_PATH + "' " + args + " >'" + (t / "out") + "' 2>'" + (t / "err") + "'";
+  int status = std::system(cmd.c_str());
+  Result r;
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  r.out = slurp(t / "out");
+  r.err = slurp(t / "err");
+  return r;
+}
+
+int lines(const std::string& s) {
+  int n = 0;
+  for (char c : s) n += c == '\n';
+  return n;
+}
+
+// A failing run: non-zero exit (not a crash), exactly one line on stderr containing `phrase`, no output file.
+void expect_error(const std::string& args, const std::string& phrase, const std::string& out_file = "") {
+  Result r = run(args);
+  INFO("psmnet-cl " << args << "\nstderr: " << r.err);
+  CHECK(r.code > 0);
+  CHECK(r.code < 128);
+  CHECK(lines(r.err) == 1);
+  CHECK(r.err.find(phrase) != std::string::npos);
+  if (!out_file.empty()) {
+    CHECK_FALSE(fs::exists(out_file));
+    // nor a temporary left beside it
+    for (auto& e : fs::directory_iterator(fs::path(out_file).parent_path()))
+      CHECK(e.path().filename().string().rfind(fs::path(out_file).filename().string(), 0) != 0);
+  }
+}
+
+std::string infer_args(const std::string& weights, const std::string& left, const std::string& right,
+                       const std::string& out, const std::string& extra = "") {
+  return "infer --weights '" + weights + "' --left '" + left + "' --right '" + right + "' --out '" + out + "' " + extra;
+}
+
+}  // namespace
+
+TEST_CASE("cli: infer writes pfm, png and npy equal to the reference", "[cli]") {
+  TempDir t;
+  Result r = run(infer_args(kSh, kLeft, kRight, t / "d.pfm", "--max-disparity 64"));
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  io::FloatArray want = io::read_npy(kData + "/sh_small_disp.npy");
+  io::FloatArray pfm = io::read_pfm(t / "d.pfm");
+  REQUIRE(pfm.shape == want.shape);
+  test::Diff d = test::compare(pfm.data, want.data);
+  CHECK(d.mean_abs <= 1e-3);
+  CHECK(d.max_abs <= 2e-2);
+
+  REQUIRE(run(infer_args(kSh, kLeft, kRight, t / "d.npy", "--max-disparity 64")).code == 0);
+  CHECK(io::read_npy(t / "d.npy").data == pfm.data);
+
+  REQUIRE(run(infer_args(kSh, kLeft, kRight, t / "d.png", "--max-disparity 64")).code == 0);
+  cv::Mat png = cv::imread(t / "d.png", cv::IMREAD_UNCHANGED);
+  REQUIRE(png.type() == CV_16UC1);
+  REQUIRE(png.rows == 250);
+  REQUIRE(png.cols == 300);
+  for (int y = 0; y < png.rows; y += 37)
+    for (int x = 0; x < png.cols; x += 41)
+      CHECK(png.at<uint16_t>(y, x) == uint16_t(std::lround(pfm.data[y * 300 + x] * 256.0f)));
+}
+
+TEST_CASE("cli: plan prints the memory plan as JSON", "[cli]") {
+  Result r = run("plan --height 384 --width 1248 --max-disparity 192 --json");
+  REQUIRE(r.code == 0);
+  auto j = nlohmann::json::parse(r.out);
+  CHECK(j.size() == 4);
+  for (const char* k : {"arena_bytes", "lower_bound_bytes", "unshared_bytes", "weights_bytes"}) CHECK(j.contains(k));
+  double arena = j["arena_bytes"], lower = j["lower_bound_bytes"], weights = j["weights_bytes"];
+  CHECK(arena <= 1.05 * lower);
+  CHECK(arena + weights <= 1.2e9);
+  // weights: 5,224,768 parameters + BatchNorm statistics folded away = float32 weights and biases
+  CHECK(weights > 5224768.0 * 4 * 0.99);
+  CHECK(weights < 5224768.0 * 4 * 1.01);
+}
+
+TEST_CASE("cli: every subcommand has --help with an example", "[cli]") {
+  for (const char* sub : {"devices", "plan", "infer"}) {
+    Result r = run(std::string(sub) + " --help");
+    INFO(sub);
+    CHECK(r.code == 0);
+    CHECK(r.out.find("Example: psmnet-cl " + std::string(sub)) != std::string::npos);
+  }
+  Result r = run("devices");
+  CHECK(r.code == 0);
+  CHECK(r.out.find("0: ") == 0);
+}
+
+TEST_CASE("cli: bad input gets one line, a non-zero exit and no output file", "[cli]") {
+  TempDir t;
+  const std::string out = t / "disp.pfm";
+
+  // left/right of different sizes
+  cv::Mat right = cv::imread(kRight);
+  cv::Mat smaller;
+  cv::resize(right, smaller, cv::Size(280, 250));
+  cv::imwrite(t / "right_280.png", smaller);
+  expect_error(infer_args(kSh, kLeft, t / "right_280.png", out), "differ in size", out);
+
+  // padded size below 256x256
+  cv::Mat tiny;
+  cv::resize(right, tiny, cv::Size(300, 200));
+  cv::imwrite(t / "l200.png", tiny);
+  cv::imwrite(t / "r200.png", tiny);
+  expect_error(infer_args(kSh, t / "l200.png", t / "r200.png", out), "below 256x256", out);
+
+  // max disparity not a positive multiple of 4 (and of 16 for stackhourglass)
+  expect_error(infer_args(kSh, kLeft, kRight, out, "--max-disparity 30"), "positive multiple of 4", out);
+  expect_error(infer_args(kSh, kLeft, kRight, out, "--max-disparity 0"), "positive multiple of 4", out);
+  expect_error(infer_args(kSh, kLeft, kRight, out, "--max-disparity -8"), "positive multiple of 4", out);
+  expect_error(infer_args(kSh, kLeft, kRight, out, "--max-disparity 36"), "multiple of 16", out);
+  expect_error(infer_args(kSh, kLeft, kRight, out, "--max-disparity abc"), "--max-disparity", out);
+
+  // a file that is not an image; a missing image
+  { std::ofstream(t / "text.png") << "this is not an image\n"; }
+  expect_error(infer_args(kSh, t / "text.png", kRight, out), "is not a readable image", out);
+  expect_error(infer_args(kSh, t / "missing.png", kRight, out), "cannot open image", out);
+
+  // weights: missing, truncated, not a checkpoint, another network, a pickle naming os.system
+  expect_error(infer_args(t / "missing.tar", kLeft, kRight, out), "missing.tar", out);
+  {
+    std::string full = slurp(kBasic);
+    std::ofstream(t / "truncated.tar", std::ios::binary) << full.substr(0, full.size() / 2);
+  }
+  expect_error(infer_args(t / "truncated.tar", kLeft, kRight, out), "truncated.tar", out);
+  expect_error(infer_args(kLeft, kLeft, kRight, out), "not a PyTorch checkpoint", out);
+  expect_error(infer_args(kData + "/cli/other_network.tar", kLeft, kRight, out), "not a PSMNet checkpoint", out);
+  fs::remove("/tmp/psmnet_cli_pwned");
+  expect_error(infer_args(kData + "/cli/os_system.tar", kLeft, kRight, out), "os.system", out);
+  CHECK_FALSE(fs::exists("/tmp/psmnet_cli_pwned"));
+  expect_error(infer_args(kBasic, kLeft, kRight, out, "--model stackhourglass --max-disparity 64"),
+               "not the requested stackhourglass", out);
+
+  // unknown device; unknown output format; missing output folder
+  expect_error(infer_args(kSh, kLeft, kRight, out, "--device no-such-gpu"), "unknown --device 'no-such-gpu'", out);
+  expect_error(infer_args(kSh, kLeft, kRight, out, "--device 7"), "unknown --device '7'", out);
+  expect_error(infer_args(kSh, kLeft, kRight, t / "disp.jpg"), "must end in .pfm, .png or .npy", t / "disp.jpg");
+  expect_error(infer_args(kSh, kLeft, kRight, t / "no/such/dir/d.pfm"), "does not exist");
+  expect_error("infer --left x.png", "--weights");
+  expect_error("plan --height 100 --width 300", "below 256x256");
+}

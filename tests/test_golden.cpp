@@ -1,0 +1,88 @@
+// End to end against the PyTorch reference (../shared/fixtures, copied to tests/data for the small
+// cases): disparity, the 1/4-resolution features of both images, and the final cost before upsampling.
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <opencv2/imgcodecs.hpp>
+
+#include "io/array_io.hpp"
+#include "psmnet/psmnet.hpp"
+#include "test_util.hpp"
+
+using namespace psmnet;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Case {
+  const char* name;
+  const char* checkpoint;
+  const char* left;
+  const char* right;
+  int max_disparity;
+  bool align_corners;
+};
+
+// Disparity tolerance from the fixtures' README: float32 equality means mean |d| <= 1e-3 px and
+// max |d| <= 2e-2 px. Features and cost are O(1..10) values after ~60 layers; the reference's own
+// float32-vs-float64 disparity error is up to 2.7e-3 px. We ask the intermediates for
+// max |d| <= 1e-3 * (1 + max |ref|) and mean |d| <= 1e-5 * (1 + max |ref|): a wrong layer gives O(1).
+void check_intermediate(const std::string& what, const std::vector<float>& got, const io::FloatArray& want) {
+  REQUIRE(got.size() == want.data.size());
+  test::Diff d = test::compare(got, want.data);
+  INFO(what << ": max |d| " << d.max_abs << ", mean |d| " << d.mean_abs << ", max |ref| " << d.max_ref);
+  CHECK(d.max_abs <= 1e-3 * (1 + d.max_ref));
+  CHECK(d.mean_abs <= 1e-5 * (1 + d.max_ref));
+}
+
+void run_case(const std::string& dir, const std::string& ckpt_dir, const Case& c) {
+  ModelOptions mo;
+  Model model(ckpt_dir + "/" + c.checkpoint, mo);
+  cv::Mat left = cv::imread(dir + "/" + c.left, cv::IMREAD_COLOR);
+  cv::Mat right = cv::imread(dir + "/" + c.right, cv::IMREAD_COLOR);
+  REQUIRE(!left.empty());
+  InferOptions io;
+  io.max_disparity = c.max_disparity;
+  io.align_corners = c.align_corners;
+  std::map<std::string, std::vector<float>> inter;
+  cv::Mat disp = model.infer_with_intermediates(left, right, io, inter);
+
+  const std::string base = dir + "/" + c.name;
+  io::FloatArray want = io::read_npy(base + "_disp.npy");
+  REQUIRE(want.shape == std::vector<int>{disp.rows, disp.cols});
+  std::vector<float> got(disp.ptr<float>(), disp.ptr<float>() + disp.total());
+  test::Diff d = test::compare(got, want.data);
+  INFO(c.name << " (" << c.checkpoint << "): disparity max |d| " << d.max_abs << " px, mean |d| " << d.mean_abs << " px");
+  CHECK(d.mean_abs <= 1e-3);
+  CHECK(d.max_abs <= 2e-2);
+  check_intermediate("feat_left", inter.at("feat_left"), io::read_npy(base + "_feat_left.npy"));
+  check_intermediate("feat_right", inter.at("feat_right"), io::read_npy(base + "_feat_right.npy"));
+  check_intermediate("cost_final", inter.at("cost_final"), io::read_npy(base + "_cost_final.npy"));
+  std::printf("%s (%s): disparity max |d| %.3g px, mean |d| %.3g px\n", c.name, c.checkpoint, d.max_abs, d.mean_abs);
+}
+
+}  // namespace
+
+TEST_CASE("sh_small: stackhourglass equals the reference (zip checkpoint)", "[golden]") {
+  run_case(PSMNET_TEST_DATA, PSMNET_TEST_DATA,
+           {"sh_small", "psmnet_stackhourglass_seed1.tar", "crop_left.png", "crop_right.png", 64, false});
+}
+
+TEST_CASE("sh_small_ac: stackhourglass with align_corners equals the reference", "[golden]") {
+  run_case(PSMNET_TEST_DATA, PSMNET_TEST_DATA,
+           {"sh_small_ac", "psmnet_stackhourglass_seed1.tar", "crop_left.png", "crop_right.png", 64, true});
+}
+
+TEST_CASE("basic_small: basic model equals the reference (zip and legacy checkpoints)", "[golden]") {
+  for (const char* ckpt : {"psmnet_basic_seed1.tar", "psmnet_basic_seed1_legacy.tar"})
+    run_case(PSMNET_TEST_DATA, PSMNET_TEST_DATA,
+             {"basic_small", ckpt, "crop_left.png", "crop_right.png", 64, false});
+}
+
+// The whole 500x741 Middlebury pair at D = 192 reads ../shared/fixtures; CTest skips it when absent.
+TEST_CASE("sh_full: the whole Middlebury pair equals the reference", "[long]") {
+  const std::string dir = PSMNET_SHARED_FIXTURES;
+  REQUIRE(fs::exists(dir + "/sh_full_disp.npy"));
+  run_case(dir, dir, {"sh_full", "psmnet_stackhourglass_seed1.tar", "motorcycle_left.png", "motorcycle_right.png", 192, false});
+}

@@ -308,6 +308,7 @@ TEST_CASE("tensors that do not fit their storage are refused", "[checkpoint]") {
   expect_refused(hostile("legacy_missing_storage.tar"), "storage '0' is referenced but missing from the file");
   expect_refused(hostile("legacy_bad_count.tar"), "holds 5 elements but 1 were declared");
   expect_refused(hostile("zip_bad_crc.tar"), "CRC error");
+  expect_refused(hostile("zip_deflated.tar"), "is compressed (method 8)");
 }
 
 TEST_CASE("malformed pickles are refused with a named problem", "[checkpoint]") {

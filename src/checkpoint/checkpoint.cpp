@@ -367,16 +367,13 @@ class ZipReader {
     if (zip_stat_index(zip_.get(), zip_uint64_t(index), ZIP_FL_ENC_RAW, &st) != 0 || !(st.valid & ZIP_STAT_SIZE) ||
         !(st.valid & ZIP_STAT_COMP_SIZE) || !(st.valid & ZIP_STAT_COMP_METHOD))
       bad(prefix_, "cannot stat zip entry " + quote(name));
-    // Bound what an entry may claim by what the file can hold, before anything is allocated for it.
-    bool plausible = st.comp_size <= file_size_;
-    if (st.comp_method == ZIP_CM_STORE) {
-      plausible = plausible && st.size == st.comp_size;
-    } else if (st.comp_method == ZIP_CM_DEFLATE) {
-      plausible = plausible && st.size / 1032 <= st.comp_size;  // deflate cannot compress better than ~1032:1
-    } else {
-      bad(prefix_, "zip entry " + quote(name) + " uses unsupported compression method " + std::to_string(st.comp_method));
-    }
-    if (!plausible) bad(prefix_, "zip entry " + quote(name) + " declares an impossible size " + std::to_string(st.size));
+    // torch.save stores every record uncompressed. Refusing compression keeps what an entry may claim
+    // bounded by the file itself (a deflated record could expand ~1000x) before anything is allocated.
+    if (st.comp_method != ZIP_CM_STORE)
+      bad(prefix_, "zip entry " + quote(name) + " is compressed (method " + std::to_string(st.comp_method) +
+                       "); PyTorch checkpoints store their records uncompressed");
+    if (st.size != st.comp_size || st.size > file_size_)
+      bad(prefix_, "zip entry " + quote(name) + " declares an impossible size " + std::to_string(st.size));
     return st.size;
   }
 

@@ -142,12 +142,14 @@ def dump_main(obj, protocol=2, legacy=False):
     return buf.getvalue(), p.storages
 
 
-def write_zip(path, archive, pkl, storages, entry_bytes=None):
+def write_zip(path, archive, pkl, storages, entry_bytes=None, compression=zipfile.ZIP_STORED):
     """storages: key -> Storage; entry_bytes optionally overrides an entry's bytes."""
     entry_bytes = entry_bytes or {}
-    with zipfile.ZipFile(path, "w", zipfile.ZIP_STORED) as z:
+    with zipfile.ZipFile(path, "w", compression) as z:
         def put(name, data):
-            z.writestr(zipfile.ZipInfo(name, date_time=ZIP_DATE), data)
+            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
+            info.compress_type = compression
+            z.writestr(info, data)
 
         put(archive + "/data.pkl", pkl)
         for key, s in storages.items():
@@ -396,6 +398,11 @@ def make_hostile():
     # A list that contains itself, used as the state_dict: must be refused, not looped over.
     write(h("cycle.pkl"), legacy_header() + PROTO2 + b"}" + binunicode("state_dict") + b"]q\x01h\x01as." + PROTO2 + b"].")
     write(h("ordered_dict_work.pkl"), ordered_dict_work_pickle())
+
+    # Compressed records (torch.save never compresses; a deflated record could claim ~1000x its size).
+    s = Storage("FloatStorage", "0", [0.0] * 4096)
+    pkl, storages = dump_main({"state_dict": {"w": Tensor(s, 0, (4096,), (1,))}})
+    write_zip(h("zip_deflated.tar"), "hostile", pkl, storages, compression=zipfile.ZIP_DEFLATED)
 
     # A zip whose storage bytes fail their CRC (one flipped byte in data/0).
     s = Storage("FloatStorage", "0", [float(i) for i in range(16)])

@@ -46,11 +46,15 @@ void write_bytes(const std::string& path, const std::uint8_t* data, std::size_t 
   REQUIRE(f.good());
 }
 
-// A scratch directory removed at the end of the test case.
+// A scratch directory removed at the end of the test case; in memory (/dev/shm) where there is one, as
+// the truncation and corruption tests write thousands of small files.
 struct TempDir {
   fs::path path;
   TempDir() {
-    path = fs::temp_directory_path() / ("psmnet_ckpt_test_" + std::to_string(::getpid()));
+    std::error_code ec;
+    const fs::path base = fs::is_directory("/dev/shm", ec) && ::access("/dev/shm", W_OK) == 0 ? fs::path("/dev/shm")
+                                                                                               : fs::temp_directory_path();
+    path = base / ("psmnet_ckpt_test_" + std::to_string(::getpid()));
     fs::create_directories(path);
   }
   ~TempDir() {
@@ -322,6 +326,25 @@ TEST_CASE("malformed pickles are refused with a named problem", "[checkpoint]") 
   expect_refused(hostile("cycle.pkl"), "'state_dict' is a list, not a dict");
   expect_refused(hostile("ordered_dict_work.pkl"), "too much work");
   expect_refused(hostile("no_magic.pkl"), "torch.save magic number");
+}
+
+TEST_CASE("pickles that would exhaust memory are refused by the resource caps", "[checkpoint]") {
+  // Generated here rather than committed: megabytes of repeated opcodes.
+  TempDir tmp;
+  auto refused = [&](const std::string& name, const std::string& head, const std::string& unit, std::size_t repeat,
+                     const std::string& phrase) {
+    std::string bytes = "\x80\x02" + head;
+    bytes.reserve(bytes.size() + unit.size() * repeat + 2);
+    for (std::size_t k = 0; k < repeat; ++k) bytes += unit;
+    bytes += "N.";
+    const std::string path = tmp.file(name);
+    write_bytes(path, reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size());
+    expect_refused(path, phrase);
+  };
+  refused("dicts.pkl", "", "}0", 1100000, "pickle builds more than 1048576 objects");            // EMPTY_DICT POP
+  refused("list.pkl", "]", "Na", 4200000, "pickle containers hold more than 4194304 values");    // NONE APPEND
+  refused("memo.pkl", "N", "\x94", 1100000, "pickle memo exceeds 1048576 entries");              // MEMOIZE
+  refused("stack.pkl", "", "N", 100001, "pickle stack exceeds 100000 values");                  // NONE
 }
 
 TEST_CASE("files that are not checkpoints are refused", "[checkpoint]") {

@@ -277,13 +277,30 @@ std::size_t Unpickler::pop_mark() {
   return m;
 }
 
+void Unpickler::count_object() {
+  if (++objects_ > kMaxObjects) fail("pickle builds more than " + std::to_string(kMaxObjects) + " objects");
+}
+
+void Unpickler::count_elements(std::size_t n) {
+  elements_ += n;
+  if (elements_ > kMaxElements)
+    fail("pickle containers hold more than " + std::to_string(kMaxElements) + " values in all");
+}
+
+void Unpickler::memo_put(std::uint32_t index, const Value& v) {
+  if (memo_.size() >= kMaxMemo && memo_.find(index) == memo_.end())
+    fail("pickle memo exceeds " + std::to_string(kMaxMemo) + " entries");
+  memo_[index] = v;
+}
+
 Value Unpickler::make_string(Kind k, const std::uint8_t* p, std::size_t n) {
+  count_object();
   strings_.emplace_back(reinterpret_cast<const char*>(p), n);
-  return Value{k, std::int64_t(strings_.size() - 1), 0};
+  return Value{k, std::int64_t(strings_.size() - 1)};
 }
 
 Value Unpickler::make_int_from_le(const std::uint8_t* p, std::size_t n) {
-  if (n == 0) return Value{Kind::Int, 0, 0};
+  if (n == 0) return Value{Kind::Int, 0};
   const bool negative = (p[n - 1] & 0x80) != 0;
   // Drop redundant sign-extension bytes so that only genuinely large values become BigInt.
   std::size_t len = n;
@@ -297,19 +314,22 @@ Value Unpickler::make_int_from_le(const std::uint8_t* p, std::size_t n) {
     }
     std::int64_t v;
     std::memcpy(&v, &u, sizeof v);
-    return Value{Kind::Int, v, 0};
+    return Value{Kind::Int, v};
   }
   return make_string(Kind::BigInt, p, len);
 }
 
 Value Unpickler::make_seq(Kind k, std::vector<Value> items) {
+  count_object();
+  count_elements(items.size());
   seqs_.push_back(std::move(items));
-  return Value{k, std::int64_t(seqs_.size() - 1), 0};
+  return Value{k, std::int64_t(seqs_.size() - 1)};
 }
 
 Value Unpickler::make_dict() {
+  count_object();
   dicts_.emplace_back();
-  return Value{Kind::Dict, std::int64_t(dicts_.size() - 1), 0};
+  return Value{Kind::Dict, std::int64_t(dicts_.size() - 1)};
 }
 
 void Unpickler::dict_set(const Value& d, const Value& key, const Value& value) {
@@ -317,13 +337,15 @@ void Unpickler::dict_set(const Value& d, const Value& key, const Value& value) {
   Dict& dict = dicts_[std::size_t(d.i)];
   if (key.kind == Kind::String && strings_[std::size_t(key.i)].size() <= kMaxIndexedKey) {
     const std::string& k = strings_[std::size_t(key.i)];
-    auto it = dict.string_index.find(k);
-    if (it != dict.string_index.end()) {
+    if (!dict.string_index) dict.string_index = std::make_unique<std::unordered_map<std::string, std::size_t>>();
+    auto it = dict.string_index->find(k);
+    if (it != dict.string_index->end()) {
       dict.items[it->second].second = value;
       return;
     }
-    dict.string_index.emplace(k, dict.items.size());
+    dict.string_index->emplace(k, dict.items.size());
   }
+  count_elements(2);
   dict.items.emplace_back(key, value);
 }
 
@@ -336,8 +358,9 @@ const TensorRef& Unpickler::tensor(const Value& v) const { return tensors_[std::
 const Value* Unpickler::dict_get(const Value& d, std::string_view key) const {
   if (d.kind != Kind::Dict) return nullptr;
   const Dict& dict = dicts_[std::size_t(d.i)];
-  auto it = dict.string_index.find(std::string(key));
-  return it == dict.string_index.end() ? nullptr : &dict.items[it->second].second;
+  if (!dict.string_index) return nullptr;
+  auto it = dict.string_index->find(std::string(key));
+  return it == dict.string_index->end() ? nullptr : &dict.items[it->second].second;
 }
 
 bool Unpickler::int_equals(const Value& v, const std::vector<std::uint8_t>& le) const {
@@ -354,13 +377,14 @@ bool Unpickler::int_equals(const Value& v, const std::vector<std::uint8_t>& le) 
 }
 
 Value Unpickler::add_storage(StorageRef s) {
+  count_object();
   storages_.push_back(std::move(s));
-  return Value{Kind::Storage, std::int64_t(storages_.size() - 1), 0};
+  return Value{Kind::Storage, std::int64_t(storages_.size() - 1)};
 }
 
 Value Unpickler::resolve_global(const std::string& module, const std::string& name) {
   for (const GlobalEntry& g : kAllowedGlobals) {
-    if (module == g.module && name == g.name) return Value{Kind::Global, std::int64_t(g.id), 0};
+    if (module == g.module && name == g.name) return Value{Kind::Global, std::int64_t(g.id)};
   }
   std::string full = module.size() <= kMaxGlobalName && name.size() <= kMaxGlobalName
                          ? module + "." + name
@@ -401,8 +425,9 @@ Value Unpickler::rebuild_tensor(const std::vector<Value>& args, bool v2) {
   if (t.shape.size() != t.stride.size())
     fail(std::string(fn) + " size has " + std::to_string(t.shape.size()) + " dimensions but stride has " +
          std::to_string(t.stride.size()));
+  count_object();
   tensors_.push_back(std::move(t));
-  return Value{Kind::Tensor, std::int64_t(tensors_.size() - 1), 0};
+  return Value{Kind::Tensor, std::int64_t(tensors_.size() - 1)};
 }
 
 Value Unpickler::call(const Value& callable, const Value& args_v, const char* opname) {
@@ -479,18 +504,18 @@ Value Unpickler::load() {
         break;
       }
       case '2': push(top()); break;  // DUP
-      case 'N': push(Value{Kind::None, 0, 0}); break;
-      case 0x88: push(Value{Kind::Bool, 1, 0}); break;
-      case 0x89: push(Value{Kind::Bool, 0, 0}); break;
+      case 'N': push(Value{Kind::None, 0}); break;
+      case 0x88: push(Value{Kind::Bool, 1}); break;
+      case 0x89: push(Value{Kind::Bool, 0}); break;
       case 'J': {
         const std::uint32_t u = u32();
         std::int32_t v;
         std::memcpy(&v, &u, sizeof v);
-        push(Value{Kind::Int, v, 0});
+        push(Value{Kind::Int, v});
         break;
       }
-      case 'K': push(Value{Kind::Int, u8(), 0}); break;
-      case 'M': push(Value{Kind::Int, u16(), 0}); break;
+      case 'K': push(Value{Kind::Int, u8()}); break;
+      case 'M': push(Value{Kind::Int, u16()}); break;
       case 0x8a: {  // LONG1
         const std::size_t n = u8();
         const std::uint8_t* p = read(n);
@@ -508,9 +533,7 @@ Value Unpickler::load() {
         const std::uint8_t* p = read(8);
         std::uint64_t u = 0;
         for (int k = 0; k < 8; ++k) u = (u << 8) | p[k];
-        double d;
-        std::memcpy(&d, &u, sizeof d);
-        push(Value{Kind::Float, 0, d});
+        push(Value{Kind::Float, std::int64_t(u)});  // the double's bits; see Value::as_float
         break;
       }
       case 'X': {  // BINUNICODE
@@ -585,17 +608,17 @@ Value Unpickler::load() {
       }
       case 'q': {  // BINPUT
         const std::uint32_t idx = u8();
-        memo_[idx] = top();
+        memo_put(idx, top());
         break;
       }
       case 'r': {  // LONG_BINPUT
         const std::uint32_t idx = u32();
-        memo_[idx] = top();
+        memo_put(idx, top());
         break;
       }
       case 0x94: {  // MEMOIZE
         const Value v = top();
-        memo_[std::uint32_t(memo_.size())] = v;
+        memo_put(std::uint32_t(memo_.size()), v);
         break;
       }
       case 'h':
@@ -627,6 +650,7 @@ Value Unpickler::load() {
         const Value v = pop();
         const Value& l = top();
         if (l.kind != Kind::List) fail(std::string("APPEND to a ") + kind_name(l.kind) + ", not a list");
+        count_elements(1);
         seqs_[std::size_t(l.i)].push_back(v);
         break;
       }
@@ -636,6 +660,7 @@ Value Unpickler::load() {
           fail("pickle stack underflow (APPENDS without a list)");
         const Value l = stack_[m - 1];
         if (l.kind != Kind::List) fail(std::string("APPENDS to a ") + kind_name(l.kind) + ", not a list");
+        count_elements(stack_.size() - m);
         std::vector<Value>& dst = seqs_[std::size_t(l.i)];
         dst.insert(dst.end(), stack_.begin() + std::ptrdiff_t(m), stack_.end());
         stack_.resize(m);

@@ -11,6 +11,8 @@
 #pragma once
 #include <cstddef>
 #include <cstdint>
+#include <cstring>
+#include <memory>
 #include <functional>
 #include <string>
 #include <string_view>
@@ -61,8 +63,13 @@ std::size_t element_size(GlobalId storage_type);  // bytes per element of a stor
 
 struct Value {
   Kind kind = Kind::None;
-  std::int64_t i = 0;  // Bool (0/1), Int, Global (GlobalId), or the arena index of an object
-  double f = 0;        // Float
+  std::int64_t i = 0;  // Bool (0/1), Int, Global (GlobalId), the bits of a Float, or an object's arena index
+
+  double as_float() const {
+    double d;
+    std::memcpy(&d, &i, sizeof d);
+    return d;
+  }
 };
 
 // A storage referenced by a persistent id. `key` names the storage record; legacy files may reference a
@@ -85,8 +92,9 @@ struct TensorRef {
 };
 
 struct Dict {
-  std::vector<std::pair<Value, Value>> items;                 // insertion order
-  std::unordered_map<std::string, std::size_t> string_index;  // string key -> position in items
+  std::vector<std::pair<Value, Value>> items;  // insertion order
+  // String key -> position in items; allocated on the first string key so that empty dicts stay small.
+  std::unique_ptr<std::unordered_map<std::string, std::size_t>> string_index;
 };
 
 class Unpickler {
@@ -95,8 +103,13 @@ class Unpickler {
   // add_storage). Without a handler, persistent ids are refused.
   using PersistentLoad = std::function<Value(Unpickler&, const Value& pid)>;
 
-  static constexpr std::size_t kMaxStack = 100000;  // values on the stack at once
-  static constexpr std::size_t kMaxMarks = 1000;    // open MARKs (container nesting while building)
+  // Resource caps. Each is far above what a real checkpoint needs (the stackhourglass data.pkl builds
+  // ~4k objects) and keeps the memory a hostile pickle can make us allocate to a few hundred MB at most.
+  static constexpr std::size_t kMaxStack = 100000;       // values on the stack at once
+  static constexpr std::size_t kMaxMarks = 1000;         // open MARKs (container nesting while building)
+  static constexpr std::size_t kMaxObjects = 1u << 20;   // strings, containers, storages, tensors in all
+  static constexpr std::size_t kMaxElements = 1u << 22;  // values held by lists, tuples and dicts in all
+  static constexpr std::size_t kMaxMemo = 1u << 20;      // memo entries of one pickle
 
   // `data` must outlive the Unpickler. `error_prefix` starts every message ("checkpoint <path>: ");
   // `section` names the byte stream in messages ("data.pkl"), may be empty.
@@ -169,6 +182,10 @@ class Unpickler {
   std::vector<std::size_t> marks_;
   std::unordered_map<std::uint32_t, Value> memo_;
   std::size_t work_ = 0;
+  std::size_t objects_ = 0, elements_ = 0;
+  void count_object();
+  void count_elements(std::size_t n);
+  void memo_put(std::uint32_t index, const Value& v);
 
   std::vector<std::string> strings_;
   std::vector<std::vector<Value>> seqs_;

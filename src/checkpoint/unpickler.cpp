@@ -212,7 +212,6 @@ void Unpickler::fail(const std::string& msg) const {
               prefix_ + (section_.empty() ? "pickle" : section_) + " at byte " + std::to_string(op_pos_) + ": " + msg);
 }
 
-void Unpickler::fail_plain(const std::string& msg) const { throw Error(ErrorCode::BadCheckpoint, prefix_ + msg); }
 
 const std::uint8_t* Unpickler::read(std::uint64_t n) {
   if (n > size_ - pos_) {

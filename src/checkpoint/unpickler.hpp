@@ -104,7 +104,7 @@ class Unpickler {
   using PersistentLoad = std::function<Value(Unpickler&, const Value& pid)>;
 
   // Resource caps. Each is far above what a real checkpoint needs (the stackhourglass data.pkl builds
-  // ~4k objects) and keeps the memory a hostile pickle can make us allocate to a few hundred MB at most.
+  // ~4k objects) and keeps what a hostile pickle can make us allocate to roughly 100 MB.
   static constexpr std::size_t kMaxStack = 100000;       // values on the stack at once
   static constexpr std::size_t kMaxMarks = 1000;         // open MARKs (container nesting while building)
   static constexpr std::size_t kMaxObjects = 1u << 20;   // strings, containers, storages, tensors in all
@@ -130,20 +130,18 @@ class Unpickler {
   const StorageRef& storage(const Value& v) const;
   const StorageRef& storage_at(std::int64_t index) const { return storages_[std::size_t(index)]; }
   const TensorRef& tensor(const Value& v) const;
-  std::size_t storage_count() const { return storages_.size(); }
 
   // Dict lookup by string key; nullptr if absent.
   const Value* dict_get(const Value& d, std::string_view key) const;
 
-  // True if v is an integer equal to the (arbitrarily large) little-endian two's complement `bytes`.
+  // True if v is an integer equal to the (arbitrarily large) little-endian two's complement `le_bytes`,
+  // given in its shortest form (no redundant sign bytes).
   bool int_equals(const Value& v, const std::vector<std::uint8_t>& le_bytes) const;
 
   Value add_storage(StorageRef s);
 
   // Throws BadCheckpoint: "<prefix><section> at byte N: <msg>".
   [[noreturn]] void fail(const std::string& msg) const;
-  // Throws BadCheckpoint without a byte position: "<prefix><msg>".
-  [[noreturn]] void fail_plain(const std::string& msg) const;
 
  private:
   const std::uint8_t* read(std::uint64_t n);  // checked: throws "truncated" if fewer than n bytes remain

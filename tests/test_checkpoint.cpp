@@ -430,3 +430,14 @@ TEST_CASE("corrupted small checkpoints never crash", "[checkpoint]") {
   CHECK(loaded + refused == 2100);
   CHECK(refused > 0);
 }
+
+TEST_CASE("checkpoints saved from a GPU (torch.cuda storages at cuda:0) load", "[checkpoint]") {
+  for (const std::string name : {"tiny_cuda_legacy.tar", "tiny_cuda_zip.tar"}) {
+    INFO(name);
+    psmnet::Checkpoint ck = psmnet::load_checkpoint(std::string(PSMNET_TEST_DATA) + "/tiny/" + name);
+    REQUIRE(ck.tensors.size() == 1);  // num_batches_tracked dropped
+    const auto& w = ck.tensors.at("conv.weight");
+    CHECK(w.shape == std::vector<int64_t>{2, 2});
+    CHECK(w.data == std::vector<float>{0.5f, -1.5f, 2.0f, 4.0f});
+  }
+}

@@ -114,6 +114,17 @@ constexpr GlobalEntry kAllowedGlobals[] = {
     {"torch", "CharStorage", GlobalId::CharStorage},
     {"torch", "ByteStorage", GlobalId::ByteStorage},
     {"torch", "BoolStorage", GlobalId::BoolStorage},
+    // Checkpoints saved from a GPU (the published PSMNet releases) name the CUDA storage types; the
+    // bytes are the same, and the location ('cuda:0') is ignored.
+    {"torch.cuda", "FloatStorage", GlobalId::FloatStorage},
+    {"torch.cuda", "DoubleStorage", GlobalId::DoubleStorage},
+    {"torch.cuda", "HalfStorage", GlobalId::HalfStorage},
+    {"torch.cuda", "LongStorage", GlobalId::LongStorage},
+    {"torch.cuda", "IntStorage", GlobalId::IntStorage},
+    {"torch.cuda", "ShortStorage", GlobalId::ShortStorage},
+    {"torch.cuda", "CharStorage", GlobalId::CharStorage},
+    {"torch.cuda", "ByteStorage", GlobalId::ByteStorage},
+    {"torch.cuda", "BoolStorage", GlobalId::BoolStorage},
 };
 
 std::string hex_byte(std::uint8_t b) {

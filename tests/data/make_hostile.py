@@ -76,10 +76,17 @@ STORAGE_FORMATS = {
 for name in STORAGE_FORMATS:
     setattr(torch, name, type(name, (), {"__module__": "torch"}))
 
+# GPU-trained checkpoints (the published PSMNet releases) name torch.cuda.*Storage, location 'cuda:0'.
+torch_cuda = types.ModuleType("torch.cuda")
+torch.cuda = torch_cuda
+sys.modules["torch.cuda"] = torch_cuda
+for name in STORAGE_FORMATS:
+    setattr(torch_cuda, name, type(name, (), {"__module__": "torch.cuda"}))
+
 
 class Storage:
-    def __init__(self, kind, key, values, declared_numel=None):
-        self.kind, self.key, self.values = kind, key, list(values)
+    def __init__(self, kind, key, values, declared_numel=None, cuda=False):
+        self.kind, self.key, self.values, self.cuda = kind, key, list(values), cuda
         self.numel = len(self.values) if declared_numel is None else declared_numel
 
     def raw(self):
@@ -130,7 +137,8 @@ class TorchPickler(pickle.Pickler):
                     (obj.view_key, obj.offset, obj.size))
         if isinstance(obj, Storage):
             self.storages.setdefault(obj.key, obj)
-            pid = ("storage", getattr(torch, obj.kind), obj.key, "cpu", obj.numel)
+            module, location = (torch_cuda, "cuda:0") if obj.cuda else (torch, "cpu")
+            pid = ("storage", getattr(module, obj.kind), obj.key, location, obj.numel)
             return pid + (None,) if self.legacy else pid
         return None
 
@@ -235,6 +243,14 @@ def make_tiny():
     pkl4, storages4 = dump_main(tiny_checkpoint(), protocol=4)
     write_zip(os.path.join(TINY, "tiny_proto4.tar"), "archive", pkl4, storages4)
     write_legacy(os.path.join(TINY, "tiny_legacy.tar"), tiny_checkpoint(with_view=True))
+    # Saved from a GPU: every storage is torch.cuda.*, at 'cuda:0' (like pretrained_model_KITTI2015.tar).
+    cuda_sd = collections.OrderedDict()
+    cuda_sd["module.conv.weight"] = Tensor(Storage("FloatStorage", "0", [0.5, -1.5, 2.0, 4.0], cuda=True), 0, (2, 2), (2, 1))
+    cuda_sd["module.bn.num_batches_tracked"] = Tensor(Storage("LongStorage", "1", [9], cuda=True), 0, (), ())
+    write_legacy(os.path.join(TINY, "tiny_cuda_legacy.tar"),
+                 {"state_dict": cuda_sd, "train_loss": Tensor(Storage("FloatStorage", "2", [0.75], cuda=True), 0, (), ())})
+    pkl, storages = dump_main({"state_dict": cuda_sd}, protocol=2)
+    write_zip(os.path.join(TINY, "tiny_cuda_zip.tar"), "cuda", pkl, storages)
     # No 'state_dict' key: the top-level object is the state_dict itself (torch.save(model.state_dict())).
     plain = tiny_state_dict(False)
     pkl, storages = dump_main(plain, protocol=2)

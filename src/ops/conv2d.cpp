@@ -1,0 +1,163 @@
+#include "ops/conv2d.hpp"
+
+#include <algorithm>
+#include <climits>
+#include <sstream>
+
+#include "psmnet/error.hpp"
+
+namespace psmnet::ops {
+
+namespace {
+
+[[noreturn]] void invalid(const std::string& msg) { throw Error(ErrorCode::InvalidArgument, msg); }
+
+int pow2_ceil(int n) {
+  int p = 1;
+  while (p < n) p *= 2;
+  return p;
+}
+
+std::string spec_string(const Conv2dSpec& s) {
+  std::ostringstream o;
+  o << "conv2d(cin=" << s.cin << ", cout=" << s.cout << ", kernel=" << s.kernel << ", stride=" << s.stride
+    << ", dilation=" << s.dilation << ", pad=" << s.pad << ")";
+  return o.str();
+}
+
+}  // namespace
+
+Conv2dTiles Conv2d::default_tiles(const ocl::DeviceInfo& device, const Conv2dSpec& spec) {
+  Conv2dTiles t;
+  if (device.is_cpu) {
+    // float16 = one AVX-512 register of output channels; 8 pixels = 8 accumulators, leaving registers
+    // for the weight vector and addresses.
+    t.co = std::min(16, pow2_ceil(spec.cout));
+    t.px = 8;
+  } else {
+    // GPUs: smaller per-work-item tile so more work-items are in flight (not tuned on hardware).
+    t.co = std::min(8, pow2_ceil(spec.cout));
+    t.px = 4;
+  }
+  return t;
+}
+
+Conv2d::Conv2d(ocl::Runtime& rt, const Conv2dSpec& spec, const std::vector<float>& weights,
+               const std::vector<float>& bias, const Conv2dTiles& tiles)
+    : spec_(spec) {
+  const Conv2dSpec& s = spec_;
+  if (s.cin < 1 || s.cout < 1 || (s.kernel != 1 && s.kernel != 3) || s.stride < 1 || s.dilation < 1 || s.pad < 0)
+    invalid(spec_string(s) + ": needs cin, cout >= 1, kernel 1 or 3, stride, dilation >= 1, pad >= 0");
+  const std::size_t kk = std::size_t(s.kernel) * s.kernel;
+  const std::size_t want_w = std::size_t(s.cout) * s.cin * kk;
+  if (weights.size() != want_w)
+    invalid(spec_string(s) + ": expected " + std::to_string(want_w) + " weights ([cout][cin][k][k]), got " +
+            std::to_string(weights.size()));
+  if (bias.size() != std::size_t(s.cout))
+    invalid(spec_string(s) + ": expected " + std::to_string(s.cout) + " biases, got " + std::to_string(bias.size()));
+
+  Conv2dTiles def = default_tiles(rt.info(), s);
+  tiles_.co = tiles.co > 0 ? tiles.co : def.co;
+  tiles_.px = tiles.px > 0 ? tiles.px : def.px;
+  const int co = tiles_.co;
+  if (co != 1 && co != 2 && co != 4 && co != 8 && co != 16)
+    invalid(spec_string(s) + ": output-channel tile must be 1, 2, 4, 8 or 16, got " + std::to_string(co));
+  if (tiles_.px < 1 || tiles_.px > 32)
+    invalid(spec_string(s) + ": pixel tile must be 1..32, got " + std::to_string(tiles_.px));
+
+  co_blocks_ = (s.cout + co - 1) / co;
+  const std::size_t padded_w = std::size_t(co_blocks_) * co * s.cin * kk;
+  if (padded_w > std::size_t(INT_MAX)) invalid(spec_string(s) + ": too many weights for int indexing");
+
+  // [cout][cin][ky][kx] -> [co_block][cin][ky][kx][co_tile], zero-padded past cout.
+  std::vector<float> wt(padded_w, 0.0f);
+  for (int o = 0; o < s.cout; ++o) {
+    const int blk = o / co, lane = o % co;
+    for (int i = 0; i < s.cin; ++i)
+      for (std::size_t t = 0; t < kk; ++t)
+        wt[((std::size_t(blk) * s.cin + i) * kk + t) * co + lane] = weights[(std::size_t(o) * s.cin + i) * kk + t];
+  }
+  std::vector<float> b(std::size_t(co_blocks_) * co, 0.0f);
+  for (int o = 0; o < s.cout; ++o) b[o] = bias[o];
+  weights_ = rt.upload(wt);
+  bias_ = rt.upload(b);
+  weight_bytes_ = (wt.size() + b.size()) * sizeof(float);
+
+  std::ostringstream opts;
+  opts << "-DCO_TILE=" << co << " -DPX_TILE=" << tiles_.px << " -DKSIZE=" << s.kernel << " -DSTRIDE=" << s.stride
+       << " -DDIL=" << s.dilation;
+  kernel_ = rt.kernel("conv2d", "conv2d", opts.str());
+}
+
+int Conv2d::out_size(int in) const {
+  const Conv2dSpec& s = spec_;
+  const int span = in + 2 * s.pad - s.dilation * (s.kernel - 1) - 1;
+  // PyTorch floors; C++ division truncates toward zero, so treat a negative span separately.
+  if (span < 0) return 0;
+  return span / s.stride + 1;
+}
+
+double Conv2d::flops(int out_h, int out_w) const {
+  const Conv2dSpec& s = spec_;
+  return 2.0 * s.cin * s.kernel * s.kernel * s.cout * double(out_h) * out_w;
+}
+
+std::size_t Conv2d::weight_bytes() const { return weight_bytes_; }
+
+void Conv2d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
+                 const std::string& label) {
+  const Conv2dSpec& s = spec_;
+  auto fail = [&](const std::string& why) {
+    invalid("conv2d '" + label + "' " + spec_string(s) + ": input " + in.shape_string() + ", output " +
+            out.shape_string() + (residual ? ", residual " + residual->shape_string() : std::string()) + ": " + why);
+  };
+  if (!in.buffer || !out.buffer || (residual && !residual->buffer)) fail("a tensor has no buffer");
+  if (in.c != s.cin || in.d != 1 || in.h < 1 || in.w < 1)
+    fail("input must be " + std::to_string(s.cin) + "x1xHxW with H, W >= 1");
+  const int ho = out_size(in.h), wo = out_size(in.w);
+  if (ho < 1 || wo < 1) fail("input is smaller than the dilated kernel");
+  if (out.c != s.cout || out.d != 1 || out.h != ho || out.w != wo)
+    fail("output must be " + std::to_string(s.cout) + "x1x" + std::to_string(ho) + "x" + std::to_string(wo));
+  if (residual && (residual->c != out.c || residual->d != out.d || residual->h != out.h || residual->w != out.w))
+    fail("residual must have the output's shape");
+
+  auto check_fits = [&](const TensorView& v, const char* what) {
+    const std::size_t cap = v.buffer->getInfo<CL_MEM_SIZE>() / sizeof(float);
+    if (v.offset < 0 || std::size_t(v.offset) + v.elements() > cap)
+      fail(std::string(what) + " (offset " + std::to_string(v.offset) + ") runs past its buffer of " +
+           std::to_string(cap) + " floats");
+    if (std::size_t(v.offset) + v.elements() > std::size_t(INT_MAX)) fail(std::string(what) + " is too large for int indexing");
+  };
+  check_fits(in, "input");
+  check_fits(out, "output");
+  if (residual) check_fits(*residual, "residual");
+  if ((*in.buffer)() == (*out.buffer)() && in.offset < out.offset + int(out.elements()) &&
+      out.offset < in.offset + int(in.elements()))
+    fail("output overlaps the input");
+
+  const TensorView& res = residual ? *residual : out;  // unused (has_res = 0) without a residual
+  int a = 0;
+  auto arg = [&](const auto& v) { ocl::check(kernel_.setArg(a++, v), "clSetKernelArg(conv2d " + label + ")"); };
+  arg(*in.buffer);
+  arg(cl_int(in.offset));
+  arg(weights_);
+  arg(bias_);
+  arg(*out.buffer);
+  arg(cl_int(out.offset));
+  arg(*res.buffer);
+  arg(cl_int(res.offset));
+  arg(cl_int(residual ? 1 : 0));
+  arg(cl_int(s.cin));
+  arg(cl_int(s.cout));
+  arg(cl_int(in.h));
+  arg(cl_int(in.w));
+  arg(cl_int(ho));
+  arg(cl_int(wo));
+  arg(cl_int(s.pad));
+  arg(cl_int(s.relu ? 1 : 0));
+
+  const int tiles_w = (wo + tiles_.px - 1) / tiles_.px;
+  rt.enqueue(kernel_, cl::NDRange(tiles_w, ho, co_blocks_), cl::NullRange, label);
+}
+
+}  // namespace psmnet::ops

@@ -1,0 +1,60 @@
+// 2D convolution (NCHW, N = 1) with folded BatchNorm bias, optional residual add and ReLU, on one
+// register-tiled OpenCL kernel (kernels/conv2d.cl). Used by PSMNet's feature extractor and SPP.
+#pragma once
+#include <cstddef>
+#include <string>
+#include <vector>
+
+#include "cl/runtime.hpp"
+#include "ops/tensor.hpp"
+
+namespace psmnet::ops {
+
+struct Conv2dSpec {
+  int cin = 0, cout = 0, kernel = 3;  // kernel 3 or 1
+  int stride = 1, dilation = 1, pad = 1;
+  bool relu = false;
+};
+
+// Register tile of one work-item: co output channels (one OpenCL vector: 1, 2, 4, 8 or 16) x px output
+// pixels along W. 0 = let the host pick (see Conv2d::default_tiles). Passed as -DCO_TILE / -DPX_TILE.
+struct Conv2dTiles {
+  int co = 0, px = 0;
+};
+
+class Conv2d {
+ public:
+  // weights: [cout][cin][kernel][kernel] (PyTorch order, BatchNorm already folded in); bias: [cout].
+  // Re-lays the weights out for the kernel and uploads them. Throws psmnet::Error(InvalidArgument) on bad
+  // sizes. `tiles` overrides the register tile (tests and tuning); the default lets the host pick.
+  Conv2d(ocl::Runtime& rt, const Conv2dSpec& spec, const std::vector<float>& weights,
+         const std::vector<float>& bias, const Conv2dTiles& tiles = {});
+
+  const Conv2dSpec& spec() const { return spec_; }
+  const Conv2dTiles& tiles() const { return tiles_; }  // the tile actually used
+  // PyTorch: (in + 2*pad - dilation*(kernel-1) - 1)/stride + 1 (may be <= 0 for too small inputs).
+  int out_size(int in) const;
+
+  // out = act(conv(in) + bias [+ residual]); act = ReLU if spec.relu (applied AFTER the residual add).
+  // in: cin x 1 x H x W; out: cout x 1 x out_size(H) x out_size(W); residual (may be nullptr): same shape
+  // as out. out may be a channel slice of a larger tensor (its offset points into it). Validates shapes
+  // (InvalidArgument naming label and both shapes). Enqueues only (no finish).
+  void run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
+           const std::string& label);
+
+  double flops(int out_h, int out_w) const;  // 2*cin*k*k*cout*out_h*out_w (direct-conv FLOPs)
+  std::size_t weight_bytes() const;          // device bytes of weights+bias (padded layout)
+
+  // The tile the host picks for this spec on this device.
+  static Conv2dTiles default_tiles(const ocl::DeviceInfo& device, const Conv2dSpec& spec);
+
+ private:
+  Conv2dSpec spec_;
+  Conv2dTiles tiles_;
+  int co_blocks_ = 0;
+  cl::Buffer weights_, bias_;
+  std::size_t weight_bytes_ = 0;
+  cl::Kernel kernel_;
+};
+
+}  // namespace psmnet::ops

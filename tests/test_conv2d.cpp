@@ -1,0 +1,270 @@
+// Conv2d against a naive C++ reference (double accumulation) on random data: every convolution shape
+// PSMNet's feature extractor and SPP use, plus awkward sizes (cout and W not multiples of the tile, odd
+// and tiny maps), every register tile the kernel accepts, residual/ReLU, output into a channel slice of
+// a bigger buffer, and shape errors.
+#include <catch2/catch.hpp>
+
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include "ops/conv2d.hpp"
+#include "psmnet/error.hpp"
+#include "test_util.hpp"
+
+using namespace psmnet;
+using ops::Conv2d;
+using ops::Conv2dSpec;
+using ops::Conv2dTiles;
+
+namespace {
+
+// out = act(conv(in) + bias [+ res]), PyTorch semantics, accumulated in double.
+std::vector<float> reference(const Conv2dSpec& s, const std::vector<float>& in, int H, int W,
+                             const std::vector<float>& w, const std::vector<float>& b, const std::vector<float>* res,
+                             int Ho, int Wo) {
+  const int k = s.kernel;
+  std::vector<float> out(std::size_t(s.cout) * Ho * Wo);
+  for (int co = 0; co < s.cout; ++co)
+    for (int oy = 0; oy < Ho; ++oy)
+      for (int ox = 0; ox < Wo; ++ox) {
+        double acc = b[co];
+        for (int ci = 0; ci < s.cin; ++ci)
+          for (int ky = 0; ky < k; ++ky) {
+            const int iy = oy * s.stride - s.pad + ky * s.dilation;
+            if (iy < 0 || iy >= H) continue;
+            for (int kx = 0; kx < k; ++kx) {
+              const int ix = ox * s.stride - s.pad + kx * s.dilation;
+              if (ix < 0 || ix >= W) continue;
+              acc += double(in[(std::size_t(ci) * H + iy) * W + ix]) * w[((std::size_t(co) * s.cin + ci) * k + ky) * k + kx];
+            }
+          }
+        const std::size_t idx = (std::size_t(co) * Ho + oy) * Wo + ox;
+        if (res) acc += (*res)[idx];
+        if (s.relu && acc < 0) acc = 0;
+        out[idx] = float(acc);
+      }
+  return out;
+}
+
+// Tolerance. The kernel sums n = cin*k*k products (+ bias, + residual) in float32, in an order that
+// differs from the reference's (double). Each of the n roundings contributes at most u = 2^-24 times a
+// partial sum; for random data the errors add like a random walk, so the expected error is about
+// u * sqrt(n) * |typical partial sum| ~ 6e-8 * 34 * 11 ~ 2e-5 for the largest n here (320*9 = 2880),
+// and much less for the small layers. 2e-5 * (1 + max|ref|) is ~10x above what we measure (errors are
+// printed on failure) yet ~1000x below the size of one missing or misplaced product (|x*w| ~ 0.25 on
+// average for uniform [-1, 1] data), so any indexing bug fails it. Tighter than the 1e-4 budget.
+constexpr double kRelTol = 2e-5;
+
+struct Case {
+  Conv2dSpec spec;
+  int h = 1, w = 1;
+  bool residual = false;
+  Conv2dTiles tiles{};
+};
+
+std::string describe(const Case& c) {
+  const auto& s = c.spec;
+  return std::to_string(s.cin) + "->" + std::to_string(s.cout) + " k" + std::to_string(s.kernel) + " s" +
+         std::to_string(s.stride) + " d" + std::to_string(s.dilation) + " p" + std::to_string(s.pad) +
+         (s.relu ? " relu" : "") + (c.residual ? " +res" : "") + " at " + std::to_string(c.h) + "x" +
+         std::to_string(c.w) + " tile co" + std::to_string(c.tiles.co) + " px" + std::to_string(c.tiles.px);
+}
+
+// Runs one case on the device and compares with the reference.
+void check_case(const Case& c, std::uint32_t seed) {
+  auto& rt = test::runtime();
+  const Conv2dSpec& s = c.spec;
+  const std::size_t kk = std::size_t(s.kernel) * s.kernel;
+  auto w = test::random_vector(std::size_t(s.cout) * s.cin * kk, seed);
+  auto b = test::random_vector(s.cout, seed + 1, -0.5f, 0.5f);  // nonzero bias
+  auto x = test::random_vector(std::size_t(s.cin) * c.h * c.w, seed + 2);
+  Conv2d conv(rt, s, w, b, c.tiles);
+  const int ho = conv.out_size(c.h), wo = conv.out_size(c.w);
+  std::vector<float> r;
+  if (c.residual) r = test::random_vector(std::size_t(s.cout) * ho * wo, seed + 3);
+  auto in = test::to_device(x, s.cin, 1, c.h, c.w);
+  auto out = test::to_device(std::vector<float>(std::size_t(s.cout) * ho * wo, std::nanf("")), s.cout, 1, ho, wo);
+  test::DeviceTensor res;
+  if (c.residual) {
+    res = test::to_device(r, s.cout, 1, ho, wo);
+    res.view.buffer = &res.buffer;  // DeviceTensor's view points into the object itself: re-aim it after the copy
+  }
+  conv.run(rt, in.view, out.view, c.residual ? &res.view : nullptr, "test");
+  auto got = test::from_device(out.view);
+  auto want = reference(s, x, c.h, c.w, w, b, c.residual ? &r : nullptr, ho, wo);
+  auto d = test::compare(got, want);
+  INFO(describe(c) << " (tile used co" << conv.tiles().co << " px" << conv.tiles().px << "): max err " << d.max_abs
+                   << ", mean err " << d.mean_abs << ", max |ref| " << d.max_ref);
+  CHECK(d.max_abs <= kRelTol * (1.0 + d.max_ref));
+}
+
+Conv2dSpec spec(int cin, int cout, int k, int stride, int dil, int pad, bool relu) {
+  Conv2dSpec s;
+  s.cin = cin;
+  s.cout = cout;
+  s.kernel = k;
+  s.stride = stride;
+  s.dilation = dil;
+  s.pad = pad;
+  s.relu = relu;
+  return s;
+}
+
+}  // namespace
+
+TEST_CASE("conv2d output size and FLOPs follow PyTorch", "[conv2d]") {
+  auto& rt = test::runtime();
+  Conv2d c3(rt, spec(3, 32, 3, 2, 1, 1, true), std::vector<float>(32 * 3 * 9), std::vector<float>(32));
+  CHECK(c3.out_size(256) == 128);
+  CHECK(c3.out_size(255) == 128);
+  CHECK(c3.out_size(1) == 1);
+  CHECK(c3.flops(128, 256) == 2.0 * 3 * 9 * 32 * 128 * 256);
+  CHECK(c3.spec().cout == 32);
+  // Padded layout: 32 output channels fill 2 float16 blocks exactly on CPU.
+  CHECK(c3.weight_bytes() >= (32 * 3 * 9 + 32) * sizeof(float));
+  Conv2d d2(rt, spec(8, 8, 3, 1, 2, 2, false), std::vector<float>(8 * 8 * 9), std::vector<float>(8));
+  CHECK(d2.out_size(7) == 7);
+  Conv2d p0(rt, spec(4, 4, 3, 1, 2, 0, false), std::vector<float>(4 * 4 * 9), std::vector<float>(4));
+  CHECK(p0.out_size(5) == 1);
+  CHECK(p0.out_size(4) == 0);  // smaller than the dilated kernel: run() rejects it
+  Conv2d k1(rt, spec(32, 64, 1, 2, 1, 0, false), std::vector<float>(64 * 32), std::vector<float>(64));
+  CHECK(k1.out_size(17) == 9);
+  CHECK(k1.flops(9, 9) == 2.0 * 32 * 64 * 81);
+}
+
+TEST_CASE("conv2d matches the reference on every PSMNet shape", "[conv2d][kernel]") {
+  // (spec, spatial size): the spatial sizes are shrunk from the real ones (odd, not tile multiples)
+  // to keep the run short; the channel counts, kernels, strides and dilations are PSMNet's.
+  const Case cases[] = {
+      {spec(3, 32, 3, 2, 1, 1, true), 33, 61},            // firstconv 1: 3->32 3x3 s2
+      {spec(32, 32, 3, 1, 1, 1, true), 17, 31},           // firstconv 2/3, layer1 conv1
+      {spec(32, 32, 3, 1, 1, 1, true), 17, 31, true},     // layer1 conv2 + identity residual
+      {spec(32, 64, 3, 2, 1, 1, true), 17, 31},           // layer2 first conv 3x3 s2
+      {spec(32, 64, 1, 2, 1, 0, false), 17, 31},          // layer2 downsample 1x1 s2
+      {spec(64, 64, 3, 1, 1, 1, false), 9, 16, true},     // layer2 conv2 + downsample residual
+      {spec(64, 128, 3, 1, 1, 1, true), 9, 16},           // layer3 first conv
+      {spec(64, 128, 1, 1, 1, 0, false), 9, 16},          // layer3 downsample 1x1 s1
+      {spec(128, 128, 3, 1, 1, 1, false), 9, 16, true},   // layer3 conv2 + residual
+      {spec(128, 128, 3, 1, 2, 2, true), 9, 17},          // layer4 dilation 2
+      {spec(128, 128, 3, 1, 2, 2, false), 9, 17, true},   // layer4 conv2 + residual
+      {spec(128, 32, 1, 1, 1, 0, true), 1, 4},            // SPP branch on a 1x4 map
+      {spec(128, 32, 1, 1, 1, 0, true), 2, 8},            // SPP branch 2x8
+      {spec(128, 32, 1, 1, 1, 0, true), 4, 16},           // SPP branch 4x16
+      {spec(320, 128, 3, 1, 1, 1, true), 6, 11},          // lastconv 3x3 on the concatenation
+      {spec(128, 32, 1, 1, 1, 0, false), 6, 11},          // lastconv 1x1
+  };
+  std::uint32_t seed = 100;
+  for (const auto& c : cases) check_case(c, seed += 10);
+}
+
+TEST_CASE("conv2d matches the reference on awkward sizes", "[conv2d][kernel]") {
+  const int k = GENERATE(3, 1);
+  const int stride = GENERATE(1, 2);
+  const int dil = k == 3 ? GENERATE(1, 2) : 1;
+  const int pad = k == 3 ? dil : 0;
+  const auto cio = GENERATE(std::make_pair(3, 13), std::make_pair(5, 33), std::make_pair(32, 1), std::make_pair(32, 16));
+  const auto hw = GENERATE(std::make_pair(7, 11), std::make_pair(1, 4), std::make_pair(17, 29), std::make_pair(1, 1));
+  const bool residual = GENERATE(false, true);
+  const bool relu = !residual;  // both orders of the two flags are covered by the PSMNet table too
+  Case c{spec(cio.first, cio.second, k, stride, dil, pad, relu), hw.first, hw.second, residual};
+  check_case(c, 7u + std::uint32_t(cio.second * 131 + hw.second));
+  // relu with residual too, on one map size (relu must come after the add)
+  if (residual && hw.first == 7) {
+    c.spec.relu = true;
+    check_case(c, 99u);
+  }
+}
+
+TEST_CASE("conv2d is correct for every register tile", "[conv2d][kernel]") {
+  const int co = GENERATE(1, 2, 4, 8, 16);
+  const int px = GENERATE(1, 3, 8, 16);
+  Conv2dTiles t{co, px};
+  check_case({spec(5, 13, 3, 1, 1, 1, true), 7, 19, true, t}, 11);
+  check_case({spec(6, 33, 3, 2, 2, 2, false), 9, 23, false, t}, 12);
+  check_case({spec(7, 9, 1, 1, 1, 0, true), 3, 21, false, t}, 13);
+}
+
+TEST_CASE("conv2d writes into a channel slice of a bigger tensor and nowhere else", "[conv2d][kernel]") {
+  auto& rt = test::runtime();
+  const Conv2dSpec s = spec(32, 13, 3, 1, 1, 1, true);
+  const int H = 7, W = 11, total_c = 40, c0 = 17;  // write channels 17..29 of a 40-channel tensor
+  auto w = test::random_vector(std::size_t(13) * 32 * 9, 1);
+  auto b = test::random_vector(13, 2);
+  auto x = test::random_vector(std::size_t(32) * H * W, 3);
+  auto r = test::random_vector(std::size_t(13) * H * W, 4);
+  Conv2d conv(rt, s, w, b);
+
+  // The input and residual also sit at offsets inside bigger buffers.
+  std::vector<float> in_buf(37 + x.size(), 0.f);
+  std::copy(x.begin(), x.end(), in_buf.begin() + 37);
+  auto in = test::to_device(in_buf, 1, 1, 1, int(in_buf.size()));
+  TensorView in_view{&in.buffer, 37, 32, 1, H, W};
+  std::vector<float> res_buf(5 + r.size(), 0.f);
+  std::copy(r.begin(), r.end(), res_buf.begin() + 5);
+  auto res = test::to_device(res_buf, 1, 1, 1, int(res_buf.size()));
+  TensorView res_view{&res.buffer, 5, 13, 1, H, W};
+
+  const float sentinel = -12345.5f;
+  std::vector<float> big(std::size_t(total_c) * H * W, sentinel);
+  auto out = test::to_device(big, total_c, 1, H, W);
+  TensorView slice{&out.buffer, c0 * H * W, 13, 1, H, W};
+  conv.run(rt, in_view, slice, &res_view, "slice");
+  auto got = test::from_device(out.view);
+
+  auto want = reference(s, x, H, W, w, b, &r, H, W);
+  std::vector<float> got_slice(got.begin() + c0 * H * W, got.begin() + (c0 + 13) * H * W);
+  auto d = test::compare(got_slice, want);
+  INFO("max err " << d.max_abs << ", max |ref| " << d.max_ref);
+  CHECK(d.max_abs <= kRelTol * (1.0 + d.max_ref));
+  std::size_t touched = 0;
+  for (std::size_t i = 0; i < got.size(); ++i)
+    if ((i < std::size_t(c0) * H * W || i >= std::size_t(c0 + 13) * H * W) && got[i] != sentinel) ++touched;
+  CHECK(touched == 0);
+}
+
+TEST_CASE("conv2d rejects bad sizes and shapes with InvalidArgument", "[conv2d]") {
+  auto& rt = test::runtime();
+  auto is_invalid = [](const Error& e) { return e.code() == ErrorCode::InvalidArgument; };
+  using Catch::Predicate;
+  const Conv2dSpec s = spec(4, 6, 3, 1, 1, 1, false);
+  std::vector<float> w(6 * 4 * 9), b(6);
+
+  // Constructor: weight/bias counts, kernel size, strides, tiles.
+  CHECK_THROWS_MATCHES(Conv2d(rt, s, std::vector<float>(10), b), Error, Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(Conv2d(rt, s, w, std::vector<float>(5)), Error, Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(Conv2d(rt, spec(4, 6, 5, 1, 1, 2, false), std::vector<float>(6 * 4 * 25), b), Error,
+                       Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(Conv2d(rt, spec(4, 6, 3, 0, 1, 1, false), w, b), Error, Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(Conv2d(rt, spec(0, 6, 3, 1, 1, 1, false), std::vector<float>(), b), Error,
+                       Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(Conv2d(rt, s, w, b, Conv2dTiles{3, 4}), Error, Predicate<Error>(is_invalid));
+
+  Conv2d conv(rt, s, w, b);
+  auto in = test::device_zeros(4, 1, 5, 7);
+  auto out = test::device_zeros(6, 1, 5, 7);
+  auto wrong_cin = test::device_zeros(3, 1, 5, 7);
+  auto wrong_hw = test::device_zeros(6, 1, 5, 6);
+  auto small = test::device_zeros(6, 1, 4, 7);
+  CHECK_NOTHROW(conv.run(rt, in.view, out.view, nullptr, "ok"));
+  CHECK_THROWS_MATCHES(conv.run(rt, wrong_cin.view, out.view, nullptr, "layer_x"), Error, Predicate<Error>(is_invalid));
+  CHECK_THROWS_WITH(conv.run(rt, wrong_cin.view, out.view, nullptr, "layer_x"),
+                    Catch::Contains("layer_x") && Catch::Contains("3x1x5x7") && Catch::Contains("6x1x5x7"));
+  CHECK_THROWS_WITH(conv.run(rt, in.view, wrong_hw.view, nullptr, "layer_y"),
+                    Catch::Contains("layer_y") && Catch::Contains("4x1x5x7") && Catch::Contains("6x1x5x6"));
+  CHECK_THROWS_MATCHES(conv.run(rt, in.view, out.view, &wrong_hw.view, "res"), Error, Predicate<Error>(is_invalid));
+  // A view that runs past its buffer, and an output overlapping the input.
+  TensorView past = out.view;
+  past.offset = 1;
+  CHECK_THROWS_MATCHES(conv.run(rt, in.view, past, nullptr, "past"), Error, Predicate<Error>(is_invalid));
+  auto both = test::device_zeros(10, 1, 5, 7);
+  TensorView in_part{&both.buffer, 0, 4, 1, 5, 7}, out_part{&both.buffer, 2 * 35, 6, 1, 5, 7};
+  CHECK_THROWS_MATCHES(conv.run(rt, in_part, out_part, nullptr, "overlap"), Error, Predicate<Error>(is_invalid));
+  TensorView out_after{&both.buffer, 4 * 35, 6, 1, 5, 7};
+  CHECK_NOTHROW(conv.run(rt, in_part, out_after, nullptr, "disjoint"));
+  // Input smaller than the dilated kernel (no output pixel).
+  Conv2d p0(rt, spec(4, 6, 3, 1, 2, 0, false), w, b);
+  auto tiny_in = test::device_zeros(4, 1, 4, 7);
+  CHECK_THROWS_MATCHES(p0.run(rt, tiny_in.view, small.view, nullptr, "tiny"), Error, Predicate<Error>(is_invalid));
+  test::runtime().finish();
+}

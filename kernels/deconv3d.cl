@@ -1,0 +1,140 @@
+// ConvTranspose3d, kernel 3, stride 2, padding 1, output_padding 1 (out = 2 * in per axis), as a GATHER
+// with a fused epilogue out = act(deconv(in) + bias [+ residual]):
+//   out[co][z][y][x] = sum over ci, (kz, ky, kx) with iz = (z + 1 - kz) / 2 integral and in range
+//                      (same for y, x) of in[ci][iz][iy][ix] * W[ci][co][kz][ky][kx]
+// Per axis the output parity decides the taps: even o = 2m takes tap 1 from i = m; odd o = 2m + 1 takes
+// tap 0 from i = m + 1 and tap 2 from i = m. So no zero is ever multiplied.
+//
+// Tiling: one work-item computes TCO output channels (one vector, lane = output channel) x TX outputs of
+// ONE x-parity class px, x = 2 * (ix0 + t) + px for t < TX, where ix0 = xb * TX. All TX outputs share
+// the same taps, so the inner loop is the same broadcast-FMA as conv3d.cl. The y and z parities come
+// from the output row/plane the work-item owns.
+// Weights are re-laid out by the host as [cout/TCO][cin][27][TCO] (zero-padded), tap = kz*9 + ky*3 + kx.
+//
+// NDRange: global = (2 * ceil(IW / TX), OH, OD * ceil(cout / TCO)); gid0 = px * nxb + xb,
+// gid2 = cog * OD + oz. Global sizes may be padded: items beyond the tensor exit.
+//
+// Options (-D): TCO in {1, 2, 4, 8, 16}, TX >= 1, RELU, RESIDUAL (0/1).
+
+#ifndef TCO
+#define TCO 16
+#endif
+#ifndef TX
+#define TX 8
+#endif
+#ifndef RELU
+#define RELU 0
+#endif
+#ifndef RESIDUAL
+#define RESIDUAL 0
+#endif
+
+#define CAT_(a, b) a##b
+#define CAT(a, b) CAT_(a, b)
+#if TCO == 1
+typedef float vec_t;
+#define VLOAD(i, p) ((p)[i])
+#else
+typedef CAT(float, TCO) vec_t;
+#define VLOAD(i, p) CAT(vload, TCO)(i, p)
+#endif
+
+__kernel void deconv3d(__global const float* restrict in, int in_off,
+                       __global const float* restrict wt, __global const float* restrict bias,
+                       __global const float* res, int res_off,
+                       __global float* out, int out_off,
+                       int cin, int cout, int ID, int IH, int IW) {
+  const int OD = 2 * ID, OH = 2 * IH, OW = 2 * IW;
+  const int nxb = (IW + TX - 1) / TX;
+  const int g0 = (int)get_global_id(0);
+  const int px = g0 >= nxb ? 1 : 0;
+  const int ix0 = (g0 - px * nxb) * TX;
+  const int oy = (int)get_global_id(1);
+  const int g2 = (int)get_global_id(2);
+  const int cog = g2 / OD;
+  const int oz = g2 - cog * OD;
+  if (g0 >= 2 * nxb || oy >= OH || cog * TCO >= cout) return;
+
+  const vec_t b = VLOAD(cog, bias);
+  vec_t acc[TX];
+#pragma unroll
+  for (int t = 0; t < TX; ++t) acc[t] = b;
+
+  // Taps per axis: parity 0 -> (k = 1, i = m); parity 1 -> (k = 0, i = m + 1), (k = 2, i = m).
+  const int pz = oz & 1, mz = oz >> 1;
+  const int py = oy & 1, my = oy >> 1;
+  const int nz = 1 + pz, ny = 1 + py;
+  const int plane = IH * IW;
+  const int vol = ID * plane;
+  in += in_off;
+  // TX + 1 inputs ix0 ... ix0 + TX cover both parities (odd x also reads ix + 1).
+  const bool interior = ix0 + TX + 1 <= IW;
+
+  for (int ci = 0; ci < cin; ++ci) {
+    __global const float* wci = wt + (cog * cin + ci) * (27 * TCO);
+    __global const float* ici = in + ci * vol;
+    for (int a = 0; a < nz; ++a) {
+      const int kz = pz ? 2 * a : 1;
+      const int iz = pz ? mz + 1 - a : mz;
+      if (iz >= ID) continue;
+      for (int c = 0; c < ny; ++c) {
+        const int ky = py ? 2 * c : 1;
+        const int iy = py ? my + 1 - c : my;
+        if (iy >= IH) continue;
+        __global const float* src = ici + iz * plane + iy * IW + ix0;
+        float row[TX + 1];
+        if (interior) {
+#pragma unroll
+          for (int j = 0; j <= TX; ++j) row[j] = src[j];
+        } else {
+#pragma unroll
+          for (int j = 0; j <= TX; ++j) row[j] = ix0 + j < IW ? src[j] : 0.0f;
+        }
+        __global const float* wk = wci + (kz * 9 + ky * 3) * TCO;
+        if (px == 0) {
+          const vec_t w1 = VLOAD(1, wk);
+#pragma unroll
+          for (int t = 0; t < TX; ++t) acc[t] = fma(w1, (vec_t)(row[t]), acc[t]);
+        } else {
+          const vec_t w0 = VLOAD(0, wk);
+          const vec_t w2 = VLOAD(2, wk);
+#pragma unroll
+          for (int t = 0; t < TX; ++t) {
+            acc[t] = fma(w0, (vec_t)(row[t + 1]), acc[t]);
+            acc[t] = fma(w2, (vec_t)(row[t]), acc[t]);
+          }
+        }
+      }
+    }
+  }
+
+  const int ovol = OD * OH * OW;
+  const int obase = (cog * TCO) * ovol + (oz * OH + oy) * OW + 2 * ix0 + px;
+  const int nco = min(TCO, cout - cog * TCO);
+  const int nt = min(TX, IW - ix0);
+#pragma unroll
+  for (int t = 0; t < TX; ++t) {
+    if (t < nt) {
+      float v[TCO];
+#if TCO == 1
+      v[0] = acc[t];
+#else
+      CAT(vstore, TCO)(acc[t], 0, v);
+#endif
+#pragma unroll
+      for (int l = 0; l < TCO; ++l) {
+        if (l < nco) {
+          const int o = obase + l * ovol + 2 * t;
+          float r = v[l];
+#if RESIDUAL
+          r += res[res_off + o];
+#endif
+#if RELU
+          r = fmax(r, 0.0f);
+#endif
+          out[out_off + o] = r;
+        }
+      }
+    }
+  }
+}

@@ -1,0 +1,76 @@
+#include "ops/deconv3d.hpp"
+
+#include "ops/conv3d.hpp"
+#include "psmnet/error.hpp"
+
+namespace psmnet::ops {
+
+Deconv3d::Deconv3d(ocl::Runtime& rt, const Deconv3dSpec& spec, const std::vector<float>& weights,
+                   const std::vector<float>& bias)
+    : spec_(spec), weights_(weights), bias_(bias) {
+  if (spec.cin <= 0 || spec.cout <= 0)
+    throw Error(ErrorCode::InvalidArgument, "Deconv3d: bad spec cin " + std::to_string(spec.cin) + ", cout " +
+                                                std::to_string(spec.cout) + " (need cin, cout > 0)");
+  const std::size_t nw = std::size_t(spec.cin) * spec.cout * 27;
+  if (weights.size() != nw || bias.size() != std::size_t(spec.cout))
+    throw Error(ErrorCode::InvalidArgument, "Deconv3d " + std::to_string(spec.cin) + "->" +
+                                                std::to_string(spec.cout) + ": got " + std::to_string(weights.size()) +
+                                                " weights and " + std::to_string(bias.size()) + " biases, expected " +
+                                                std::to_string(nw) + " and " + std::to_string(spec.cout));
+  // Same register tile as Conv3d: a float16 of output channels x 8 outputs of one x parity.
+  set_tiles(rt, detail::default_tile_co(spec.cout), 8);
+}
+
+void Deconv3d::set_tiles(ocl::Runtime& rt, int tile_co, int tile_x) {
+  if ((tile_co != 1 && tile_co != 2 && tile_co != 4 && tile_co != 8 && tile_co != 16) || tile_x < 1 || tile_x > 16)
+    throw Error(ErrorCode::InvalidArgument, "Deconv3d: bad tiles " + std::to_string(tile_co) + " x " +
+                                                std::to_string(tile_x) + " (tile_co 1/2/4/8/16, tile_x 1..16)");
+  tco_ = tile_co;
+  tx_ = tile_x;
+  // PyTorch order is [cin][cout][27]: output channel co is 27 floats apart, input channel ci cout * 27.
+  wt_buf_ = rt.upload(detail::relayout_weights(weights_, spec_.cin, spec_.cout, tco_, 27, std::size_t(spec_.cout) * 27));
+  bias_buf_ = rt.upload(detail::pad_bias(bias_, spec_.cout, tco_));
+  kernels_.clear();
+}
+
+std::size_t Deconv3d::weight_bytes() const {
+  const std::size_t padded = std::size_t((spec_.cout + tco_ - 1) / tco_) * tco_;
+  return (padded * spec_.cin * 27 + padded) * sizeof(float);
+}
+
+cl::Kernel& Deconv3d::kernel(ocl::Runtime& rt, bool residual) {
+  const std::string opts = "-DTCO=" + std::to_string(tco_) + " -DTX=" + std::to_string(tx_) +
+                           " -DRELU=" + (spec_.relu ? "1" : "0") + " -DRESIDUAL=" + (residual ? "1" : "0");
+  auto it = kernels_.find(opts);
+  if (it == kernels_.end()) it = kernels_.emplace(opts, rt.kernel("deconv3d", "deconv3d", opts)).first;
+  return it->second;
+}
+
+void Deconv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
+                   const std::string& label) {
+  if (in.d < 1 || in.h < 1 || in.w < 1)
+    throw Error(ErrorCode::InvalidArgument, label + ": input is " + in.shape_string() + ", expected non-empty");
+  detail::check_view(label, "input", in, spec_.cin, in.d, in.h, in.w);
+  detail::check_view(label, "output", out, spec_.cout, 2 * in.d, 2 * in.h, 2 * in.w);
+  if (residual) detail::check_view(label, "residual", *residual, spec_.cout, 2 * in.d, 2 * in.h, 2 * in.w);
+  detail::check_disjoint(label, "input", in, "output", out);
+  cl::Kernel& k = kernel(rt, residual != nullptr);
+  k.setArg(0, *in.buffer);
+  k.setArg(1, in.offset);
+  k.setArg(2, wt_buf_);
+  k.setArg(3, bias_buf_);
+  k.setArg(4, residual ? *residual->buffer : *out.buffer);
+  k.setArg(5, residual ? residual->offset : 0);
+  k.setArg(6, *out.buffer);
+  k.setArg(7, out.offset);
+  k.setArg(8, spec_.cin);
+  k.setArg(9, spec_.cout);
+  k.setArg(10, in.d);
+  k.setArg(11, in.h);
+  k.setArg(12, in.w);
+  const int groups = (spec_.cout + tco_ - 1) / tco_;
+  const int nxb = (in.w + tx_ - 1) / tx_;
+  rt.enqueue(k, cl::NDRange(2 * nxb, out.h, std::size_t(out.d) * groups), cl::NullRange, label);
+}
+
+}  // namespace psmnet::ops

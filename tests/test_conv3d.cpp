@@ -1,0 +1,317 @@
+// Conv3d (kernels/conv3d.cl) against a naive double-precision C++ reference, on random data.
+//
+// Tolerance: the kernel accumulates n = cin * 27 float32 products with fma; the reference sums in double.
+// Weights are scaled by 1 / sqrt(cin * 27) (as a trained, BN-folded layer roughly is) so outputs are O(1),
+// and the float32 rounding error of such a sum grows like sqrt(n) * 2^-24 * |partial sums|: for n = 864
+// about 2e-6 here; measured at most 3e-6 with max |ref| ~ 2. kTol = 1e-5 x (1 + max |ref|) leaves a ~10x
+// margin, 10x tighter than 1e-4, and is far below any indexing mistake (a wrong tap or channel moves
+// outputs by ~0.1).
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "ops/conv3d.hpp"
+#include "psmnet/error.hpp"
+#include "bench_util.hpp"
+#include "test_util.hpp"
+
+using namespace psmnet;
+
+namespace {
+
+constexpr double kTol = 1e-5;
+
+struct Vol {
+  int c, d, h, w;
+  std::size_t size() const { return std::size_t(c) * d * h * w; }
+};
+
+std::vector<float> random_weights(int cout, int cin, std::uint32_t seed) {
+  const float s = 1.f / std::sqrt(float(cin * 27));
+  return test::random_vector(std::size_t(cout) * cin * 27, seed, -s, s);
+}
+
+// out = act(conv3x3x3(in, pad 1, stride) + bias [+ res]); weights [cout][cin][3][3][3].
+std::vector<float> naive_conv3d(const std::vector<float>& in, const Vol& iv, const std::vector<float>& w,
+                                const std::vector<float>& b, int cout, int stride, const std::vector<float>* res,
+                                bool relu, Vol* out_vol = nullptr) {
+  const int od = (iv.d - 1) / stride + 1, oh = (iv.h - 1) / stride + 1, ow = (iv.w - 1) / stride + 1;
+  std::vector<float> out(std::size_t(cout) * od * oh * ow);
+  for (int co = 0; co < cout; ++co)
+    for (int z = 0; z < od; ++z)
+      for (int y = 0; y < oh; ++y)
+        for (int x = 0; x < ow; ++x) {
+          double s = b[co];
+          for (int ci = 0; ci < iv.c; ++ci)
+            for (int kz = 0; kz < 3; ++kz)
+              for (int ky = 0; ky < 3; ++ky)
+                for (int kx = 0; kx < 3; ++kx) {
+                  const int iz = z * stride - 1 + kz, iy = y * stride - 1 + ky, ix = x * stride - 1 + kx;
+                  if (iz < 0 || iz >= iv.d || iy < 0 || iy >= iv.h || ix < 0 || ix >= iv.w) continue;
+                  s += double(in[((std::size_t(ci) * iv.d + iz) * iv.h + iy) * iv.w + ix]) *
+                       w[((std::size_t(co) * iv.c + ci) * 27) + kz * 9 + ky * 3 + kx];
+                }
+          const std::size_t o = ((std::size_t(co) * od + z) * oh + y) * ow + x;
+          if (res) s += (*res)[o];
+          if (relu) s = std::max(s, 0.0);
+          out[o] = float(s);
+        }
+  if (out_vol) *out_vol = {cout, od, oh, ow};
+  return out;
+}
+
+// PSMNet's cost volume: 2C x disparities x H x W from C x H x W features.
+std::vector<float> naive_cost_volume(const std::vector<float>& left, const std::vector<float>& right, int c,
+                                     int disp, int h, int w) {
+  std::vector<float> cost(std::size_t(2 * c) * disp * h * w, 0.f);
+  for (int ci = 0; ci < c; ++ci)
+    for (int d = 0; d < disp; ++d)
+      for (int y = 0; y < h; ++y)
+        for (int x = d; x < w; ++x) {
+          const std::size_t f = (std::size_t(ci) * h + y) * w;
+          cost[((std::size_t(ci) * disp + d) * h + y) * w + x] = left[f + x];
+          cost[((std::size_t(ci + c) * disp + d) * h + y) * w + x] = right[f + x - d];
+        }
+  return cost;
+}
+
+struct Case {
+  int cin, cout, d, h, w, stride;
+  bool residual, relu;
+  int tco = 0, tw = 0;  // 0: the host's defaults
+};
+
+std::string describe(const Case& k) {
+  char buf[160];
+  std::snprintf(buf, sizeof buf, "cin %d cout %d in %dx%dx%d stride %d residual %d relu %d tiles %d x %d", k.cin,
+                k.cout, k.d, k.h, k.w, k.stride, k.residual, k.relu, k.tco, k.tw);
+  return buf;
+}
+
+}  // namespace
+
+TEST_CASE("conv3d matches a naive reference", "[conv3d][kernel]") {
+  auto& rt = test::runtime();
+  const Case cases[] = {
+      {3, 13, 5, 7, 9, 1, false, true},
+      {32, 32, 5, 7, 9, 1, true, true},
+      {32, 1, 5, 7, 9, 1, false, false},
+      {3, 1, 3, 5, 6, 2, false, false},
+      {32, 13, 3, 5, 6, 2, true, false},
+      {32, 32, 5, 7, 9, 2, true, true},
+      {3, 32, 1, 1, 1, 1, true, true},
+      {3, 13, 1, 1, 1, 2, false, true},
+      {5, 20, 4, 6, 37, 1, true, false},        // interior rows take the unchecked load path
+      {5, 20, 3, 4, 37, 2, false, true},
+      {3, 13, 5, 7, 9, 1, true, true, 4, 3},    // non-default tiles: remainders in channels and W
+      {32, 13, 3, 5, 6, 2, false, true, 8, 5},
+      {3, 32, 3, 5, 6, 1, false, false, 1, 1},
+      {3, 7, 3, 5, 9, 1, false, false, 16, 16},
+      {3, 2, 3, 5, 9, 2, true, false, 2, 4},
+  };
+  for (const Case& k : cases) {
+    INFO(describe(k));
+    ops::Conv3dSpec spec{k.cin, k.cout, k.stride, k.relu};
+    auto w = random_weights(k.cout, k.cin, 11 + k.cin);
+    auto b = test::random_vector(k.cout, 12 + k.cout);
+    ops::Conv3d conv(rt, spec, w, b);
+    if (k.tco) conv.set_tiles(rt, k.tco, k.tw);
+    const Vol iv{k.cin, k.d, k.h, k.w};
+    auto in = test::random_vector(iv.size(), 13 + k.d);
+    const int od = conv.out_size(k.d), oh = conv.out_size(k.h), ow = conv.out_size(k.w);
+    auto res = test::random_vector(std::size_t(k.cout) * od * oh * ow, 14);
+    Vol ov{};
+    auto want = naive_conv3d(in, iv, w, b, k.cout, k.stride, k.residual ? &res : nullptr, k.relu, &ov);
+    REQUIRE((ov.d == od && ov.h == oh && ov.w == ow));
+
+    auto din = test::to_device(in, k.cin, k.d, k.h, k.w);
+    auto dres = test::to_device(res, k.cout, od, oh, ow);
+    auto dout = test::device_zeros(k.cout, od, oh, ow);
+    conv.run(rt, din.view, dout.view, k.residual ? &dres.view : nullptr, "conv3d test");
+    auto diff = test::compare(test::from_device(dout.view), want);
+    INFO("max abs " << diff.max_abs << " max |ref| " << diff.max_ref);
+    CHECK(diff.max_abs <= kTol * (1 + diff.max_ref));
+  }
+}
+
+TEST_CASE("conv3d reads and writes channel slices of bigger buffers and leaves the rest alone", "[conv3d][kernel]") {
+  auto& rt = test::runtime();
+  const int cin = 3, cout = 13, d = 3, h = 5, w = 6;
+  ops::Conv3d conv(rt, {cin, cout, 1, true}, random_weights(cout, cin, 21), test::random_vector(cout, 22));
+  const int vol = d * h * w;
+  // Input is channels 2..4 of an 8-channel tensor; residual and output are channels 3..15 of a 20-channel one.
+  auto big_in = test::random_vector(std::size_t(8) * vol, 23);
+  auto big_out = std::vector<float>(std::size_t(20) * vol, 1234.5f);
+  auto big_res = test::random_vector(std::size_t(20) * vol, 24);
+  std::vector<float> in(big_in.begin() + 2 * vol, big_in.begin() + 5 * vol);
+  std::vector<float> res(big_res.begin() + 3 * vol, big_res.begin() + 16 * vol);
+  auto w_ = random_weights(cout, cin, 21);
+  auto want = naive_conv3d(in, {cin, d, h, w}, w_, test::random_vector(cout, 22), cout, 1, &res, true);
+
+  auto din = test::to_device(big_in, 8, d, h, w);
+  auto dout = test::to_device(big_out, 20, d, h, w);
+  auto dres = test::to_device(big_res, 20, d, h, w);
+  TensorView in_v{&din.buffer, 2 * vol, cin, d, h, w};
+  TensorView out_v{&dout.buffer, 3 * vol, cout, d, h, w};
+  TensorView res_v{&dres.buffer, 3 * vol, cout, d, h, w};
+  conv.run(rt, in_v, out_v, &res_v, "conv3d slice");
+  auto got = test::from_device(dout.view);
+  std::vector<float> slice(got.begin() + 3 * vol, got.begin() + 16 * vol);
+  auto diff = test::compare(slice, want);
+  CHECK(diff.max_abs <= kTol * (1 + diff.max_ref));
+  bool untouched = true;
+  for (int i = 0; i < 20 * vol; ++i)
+    if ((i < 3 * vol || i >= 16 * vol) && got[i] != 1234.5f) untouched = false;
+  CHECK(untouched);
+
+  // The residual may be the output itself (an in-place "+= conv(x)").
+  auto dacc = test::to_device(res, cout, d, h, w);
+  conv.run(rt, in_v, dacc.view, &dacc.view, "conv3d in-place residual");
+  diff = test::compare(test::from_device(dacc.view), want);
+  CHECK(diff.max_abs <= kTol * (1 + diff.max_ref));
+}
+
+TEST_CASE("conv3d on the implicit cost volume matches cost volume construction + conv", "[conv3d][kernel]") {
+  auto& rt = test::runtime();
+  struct CvCase {
+    int c, cout, disp, h, w;
+    int tco = 0, tw = 0;
+  };
+  const CvCase cases[] = {
+      {5, 13, 3, 4, 6},
+      {5, 13, 7, 4, 6},          // x < d for most x at the larger disparities
+      {32, 32, 7, 3, 10},
+      {5, 1, 7, 5, 26},          // interior rows (unchecked loads) next to x < d ones
+      {5, 32, 3, 4, 11, 4, 3},   // non-default tiles
+  };
+  for (const CvCase& k : cases) {
+    INFO("C " << k.c << " cout " << k.cout << " disparities " << k.disp << " H " << k.h << " W " << k.w << " tiles "
+              << k.tco << " x " << k.tw);
+    const int cin = 2 * k.c;
+    auto w = random_weights(k.cout, cin, 31 + k.c);
+    auto b = test::random_vector(k.cout, 32);
+    ops::Conv3d conv(rt, {cin, k.cout, 1, true}, w, b);
+    if (k.tco) conv.set_tiles(rt, k.tco, k.tw);
+    // Left and right features live in one buffer (as a feature net writing both would leave them).
+    const int fs = k.c * k.h * k.w;
+    auto feats = test::random_vector(std::size_t(2 * fs), 33 + k.disp);
+    std::vector<float> left(feats.begin(), feats.begin() + fs), right(feats.begin() + fs, feats.end());
+    auto cost = naive_cost_volume(left, right, k.c, k.disp, k.h, k.w);
+    auto want = naive_conv3d(cost, {cin, k.disp, k.h, k.w}, w, b, k.cout, 1, nullptr, true);
+
+    auto dfeat = test::to_device(feats, 2 * k.c, 1, k.h, k.w);
+    TensorView lv{&dfeat.buffer, 0, k.c, 1, k.h, k.w}, rv{&dfeat.buffer, fs, k.c, 1, k.h, k.w};
+    auto dout = test::device_zeros(k.cout, k.disp, k.h, k.w);
+    conv.run_cost_volume(rt, lv, rv, k.disp, dout.view, "cost volume conv");
+    auto diff = test::compare(test::from_device(dout.view), want);
+    INFO("max abs " << diff.max_abs << " max |ref| " << diff.max_ref);
+    CHECK(diff.max_abs <= kTol * (1 + diff.max_ref));
+  }
+}
+
+TEST_CASE("conv3d rejects bad shapes, weights and tiles with InvalidArgument", "[conv3d]") {
+  auto& rt = test::runtime();
+  auto is_invalid = [](const Error& e) { return e.code() == ErrorCode::InvalidArgument; };
+  const int cin = 4, cout = 3;
+  auto w = random_weights(cout, cin, 41);
+  auto b = test::random_vector(cout, 42);
+  CHECK_THROWS_MATCHES(ops::Conv3d(rt, {cin, cout, 3, false}, w, b), Error, Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(ops::Conv3d(rt, {0, cout, 1, false}, w, b), Error, Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(ops::Conv3d(rt, {cin, cout, 1, false}, std::vector<float>(w.size() - 1), b), Error,
+                       Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(ops::Conv3d(rt, {cin, cout, 1, false}, w, std::vector<float>(2)), Error,
+                       Catch::Predicate<Error>(is_invalid));
+
+  ops::Conv3d conv(rt, {cin, cout, 2, false}, w, b);
+  CHECK_THROWS_MATCHES(conv.set_tiles(rt, 3, 8), Error, Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(conv.set_tiles(rt, 8, 0), Error, Catch::Predicate<Error>(is_invalid));
+  CHECK(conv.out_size(5) == 3);
+  CHECK(conv.out_size(6) == 3);
+  CHECK(conv.flops(3, 4, 5) == 2.0 * cin * 27 * cout * 60);
+
+  auto in = test::device_zeros(cin, 5, 6, 7);
+  auto out = test::device_zeros(cout, 3, 3, 4);
+  auto wrong_c = test::device_zeros(cin + 1, 5, 6, 7);
+  auto wrong_out = test::device_zeros(cout, 3, 3, 3);
+  CHECK_NOTHROW(conv.run(rt, in.view, out.view, nullptr, "ok"));
+  CHECK_THROWS_WITH(conv.run(rt, wrong_c.view, out.view, nullptr, "dres0.conv1"),
+                    Catch::Contains("dres0.conv1") && Catch::Contains("5x5x6x7"));
+  CHECK_THROWS_MATCHES(conv.run(rt, in.view, wrong_out.view, nullptr, "l"), Error, Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_WITH(conv.run(rt, in.view, out.view, &wrong_out.view, "res"),
+                    Catch::Contains("residual") && Catch::Contains("3x3x3x3") && Catch::Contains("3x3x3x4"));
+  TensorView past_end = out.view;
+  past_end.offset = 1;  // one float past the end of its buffer
+  CHECK_THROWS_MATCHES(conv.run(rt, in.view, past_end, nullptr, "l"), Error, Catch::Predicate<Error>(is_invalid));
+  TensorView no_buffer = out.view;
+  no_buffer.buffer = nullptr;
+  CHECK_THROWS_MATCHES(conv.run(rt, in.view, no_buffer, nullptr, "l"), Error, Catch::Predicate<Error>(is_invalid));
+  // Output overlapping the input: the conv is not in-place.
+  ops::Conv3d same(rt, {cin, cin, 1, false}, random_weights(cin, cin, 43), test::random_vector(cin, 44));
+  CHECK_THROWS_WITH(same.run(rt, in.view, in.view, nullptr, "inplace"), Catch::Contains("overlap"));
+
+  // Cost-volume entry point: stride 2 and odd cin are refused, and so are mismatched features/output.
+  auto feat = test::device_zeros(2, 1, 6, 7);
+  auto cvout = test::device_zeros(cout, 5, 6, 7);
+  CHECK_THROWS_MATCHES(conv.run_cost_volume(rt, feat.view, feat.view, 5, cvout.view, "cv"), Error,
+                       Catch::Predicate<Error>(is_invalid));
+  ops::Conv3d cv(rt, {cin, cout, 1, false}, w, b);
+  CHECK_NOTHROW(cv.run_cost_volume(rt, feat.view, feat.view, 5, cvout.view, "cv"));
+  auto feat3 = test::device_zeros(3, 1, 6, 7);
+  auto feat_w = test::device_zeros(2, 1, 6, 8);
+  CHECK_THROWS_MATCHES(cv.run_cost_volume(rt, feat3.view, feat3.view, 5, cvout.view, "cv"), Error,
+                       Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_WITH(cv.run_cost_volume(rt, feat.view, feat_w.view, 5, cvout.view, "cv"),
+                    Catch::Contains("right features"));
+  CHECK_THROWS_MATCHES(cv.run_cost_volume(rt, feat.view, feat.view, 4, cvout.view, "cv"), Error,
+                       Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(cv.run_cost_volume(rt, feat.view, feat.view, 0, cvout.view, "cv"), Error,
+                       Catch::Predicate<Error>(is_invalid));
+  rt.finish();
+}
+
+// ---- Benchmark (hidden: run with psmnet_tests "[bench]") -------------------------------------------------
+
+TEST_CASE("conv3d throughput at PSMNet shapes (256x512, D=192)", "[.bench][.conv3d_bench]") {
+  ocl::Runtime rt("", true);
+  const int reps = 3;
+  struct Shape {
+    const char* name;
+    int cin, cout, stride, d, h, w;  // input dims
+  };
+  const Shape shapes[] = {
+      {"32->32 48x64x128", 32, 32, 1, 48, 64, 128},   {"64->64 24x32x64", 64, 64, 1, 24, 32, 64},
+      {"32->64 s2 ->24x32x64", 32, 64, 2, 48, 64, 128}, {"64->64 s2 ->12x16x32", 64, 64, 2, 24, 32, 64},
+      {"64->64 12x16x32", 64, 64, 1, 12, 16, 32},     {"32->1 48x64x128", 32, 1, 1, 48, 64, 128},
+  };
+  for (const Shape& s : shapes) {
+    ops::Conv3d conv(rt, {s.cin, s.cout, s.stride, true}, random_weights(s.cout, s.cin, 1), test::random_vector(s.cout, 2));
+    const int od = conv.out_size(s.d), oh = conv.out_size(s.h), ow = conv.out_size(s.w);
+    cl::Buffer in = rt.upload(test::random_vector(std::size_t(s.cin) * s.d * s.h * s.w, 3));
+    cl::Buffer out = rt.alloc(std::size_t(s.cout) * od * oh * ow * sizeof(float));
+    TensorView iv{&in, 0, s.cin, s.d, s.h, s.w}, ov{&out, 0, s.cout, od, oh, ow};
+    const double ms = test::median_device_ms(rt, reps, [&] { conv.run(rt, iv, ov, nullptr, s.name); });
+    std::printf("conv3d %-22s tiles %2d x %2d  %8.2f ms  %7.1f GFLOP/s\n", s.name, conv.tile_co(), conv.tile_w(), ms,
+                conv.flops(od, oh, ow) / ms * 1e-6);
+  }
+
+  // Cost-volume conv 64 -> 32 over 48 disparities at 64x128: implicit vs explicit volume + plain conv.
+  const int c = 32, disp = 48, h = 64, w = 128;
+  ops::Conv3d conv(rt, {2 * c, 32, 1, true}, random_weights(32, 2 * c, 4), test::random_vector(32, 5));
+  auto left = test::random_vector(std::size_t(c) * h * w, 6), right = test::random_vector(std::size_t(c) * h * w, 7);
+  cl::Buffer lb = rt.upload(left), rb = rt.upload(right);
+  cl::Buffer cb = rt.upload(naive_cost_volume(left, right, c, disp, h, w));
+  cl::Buffer ob = rt.alloc(std::size_t(32) * disp * h * w * sizeof(float));
+  TensorView lv{&lb, 0, c, 1, h, w}, rv{&rb, 0, c, 1, h, w}, cv{&cb, 0, 2 * c, disp, h, w}, ov{&ob, 0, 32, disp, h, w};
+  const double flops = conv.flops(disp, h, w);
+  const double implicit_ms = test::median_device_ms(rt, reps, [&] { conv.run_cost_volume(rt, lv, rv, disp, ov, "cv implicit"); });
+  const double explicit_ms = test::median_device_ms(rt, reps, [&] { conv.run(rt, cv, ov, nullptr, "cv explicit"); });
+  std::printf("conv3d cost volume 64->32 48x64x128 implicit %8.2f ms  %7.1f GFLOP/s\n", implicit_ms,
+              flops / implicit_ms * 1e-6);
+  std::printf("conv3d cost volume 64->32 48x64x128 explicit %8.2f ms  %7.1f GFLOP/s (volume built on the host, "
+              "%.0f MB)\n",
+              explicit_ms, flops / explicit_ms * 1e-6, 2.0 * c * disp * h * w * 4 / 1e6);
+}

@@ -1,0 +1,180 @@
+// Deconv3d (kernels/deconv3d.cl, a gather by output parity) against a naive double-precision SCATTER
+// implementation of ConvTranspose3d(k 3, s 2, pad 1, output_padding 1), on random data.
+//
+// Tolerance: each output sums at most cin * 8 float32 products (fma), the reference sums in double.
+// Weights are scaled by 1 / sqrt(cin * 27) so outputs are O(1); the float32 rounding error is then ~1e-7.
+// kTol = 1e-5 x (1 + max |ref|) leaves a wide margin and is far below any tap or parity mistake (~0.1).
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <vector>
+
+#include "ops/deconv3d.hpp"
+#include "psmnet/error.hpp"
+#include "bench_util.hpp"
+#include "test_util.hpp"
+
+using namespace psmnet;
+
+namespace {
+
+constexpr double kTol = 1e-5;
+
+std::vector<float> random_weights(int cin, int cout, std::uint32_t seed) {
+  const float s = 1.f / std::sqrt(float(cin * 27));
+  return test::random_vector(std::size_t(cin) * cout * 27, seed, -s, s);
+}
+
+// Scatter form: every input voxel adds in * W[ci][co][k] to out[o = 2 * i - 1 + k] (per axis), the output
+// being 2x the input (output_padding 1 supplies the last row). weights [cin][cout][3][3][3].
+std::vector<float> naive_deconv3d(const std::vector<float>& in, int cin, int d, int h, int w,
+                                  const std::vector<float>& wt, const std::vector<float>& b, int cout,
+                                  const std::vector<float>* res, bool relu) {
+  const int od = 2 * d, oh = 2 * h, ow = 2 * w;
+  std::vector<double> acc(std::size_t(cout) * od * oh * ow, 0.0);
+  for (int ci = 0; ci < cin; ++ci)
+    for (int iz = 0; iz < d; ++iz)
+      for (int iy = 0; iy < h; ++iy)
+        for (int ix = 0; ix < w; ++ix) {
+          const double v = in[((std::size_t(ci) * d + iz) * h + iy) * w + ix];
+          for (int co = 0; co < cout; ++co)
+            for (int kz = 0; kz < 3; ++kz)
+              for (int ky = 0; ky < 3; ++ky)
+                for (int kx = 0; kx < 3; ++kx) {
+                  const int z = 2 * iz - 1 + kz, y = 2 * iy - 1 + ky, x = 2 * ix - 1 + kx;
+                  if (z < 0 || z >= od || y < 0 || y >= oh || x < 0 || x >= ow) continue;
+                  acc[((std::size_t(co) * od + z) * oh + y) * ow + x] +=
+                      v * wt[(std::size_t(ci) * cout + co) * 27 + kz * 9 + ky * 3 + kx];
+                }
+        }
+  std::vector<float> out(acc.size());
+  const std::size_t per_c = std::size_t(od) * oh * ow;
+  for (std::size_t o = 0; o < acc.size(); ++o) {
+    double s = acc[o] + b[o / per_c];
+    if (res) s += (*res)[o];
+    if (relu) s = std::max(s, 0.0);
+    out[o] = float(s);
+  }
+  return out;
+}
+
+}  // namespace
+
+TEST_CASE("deconv3d matches a naive scatter ConvTranspose3d", "[deconv3d][kernel]") {
+  auto& rt = test::runtime();
+  struct Case {
+    int cin, cout, d, h, w;
+    bool residual, relu;
+    int tco = 0, tx = 0;
+  };
+  const Case cases[] = {
+      {3, 13, 3, 5, 7, false, true},
+      {32, 32, 3, 5, 7, true, true},
+      {5, 1, 3, 5, 7, true, false},
+      {3, 32, 1, 1, 1, false, false},
+      {32, 1, 1, 1, 1, true, true},
+      {5, 20, 2, 3, 19, true, false},         // interior rows take the unchecked load path
+      {3, 13, 3, 5, 7, true, true, 4, 3},     // non-default tiles: remainders in channels and W
+      {5, 7, 2, 3, 11, false, false, 16, 16},
+      {3, 32, 2, 3, 5, false, true, 1, 1},
+  };
+  for (const Case& k : cases) {
+    INFO("cin " << k.cin << " cout " << k.cout << " in " << k.d << "x" << k.h << "x" << k.w << " residual "
+                << k.residual << " relu " << k.relu << " tiles " << k.tco << " x " << k.tx);
+    auto w = random_weights(k.cin, k.cout, 51 + k.cin);
+    auto b = test::random_vector(k.cout, 52 + k.cout);
+    ops::Deconv3d deconv(rt, {k.cin, k.cout, k.relu}, w, b);
+    if (k.tco) deconv.set_tiles(rt, k.tco, k.tx);
+    auto in = test::random_vector(std::size_t(k.cin) * k.d * k.h * k.w, 53 + k.w);
+    const int od = 2 * k.d, oh = 2 * k.h, ow = 2 * k.w;
+    auto res = test::random_vector(std::size_t(k.cout) * od * oh * ow, 54);
+    auto want = naive_deconv3d(in, k.cin, k.d, k.h, k.w, w, b, k.cout, k.residual ? &res : nullptr, k.relu);
+
+    auto din = test::to_device(in, k.cin, k.d, k.h, k.w);
+    auto dres = test::to_device(res, k.cout, od, oh, ow);
+    auto dout = test::device_zeros(k.cout, od, oh, ow);
+    deconv.run(rt, din.view, dout.view, k.residual ? &dres.view : nullptr, "deconv3d test");
+    auto diff = test::compare(test::from_device(dout.view), want);
+    INFO("max abs " << diff.max_abs << " max |ref| " << diff.max_ref);
+    CHECK(diff.max_abs <= kTol * (1 + diff.max_ref));
+  }
+}
+
+TEST_CASE("deconv3d writes a channel slice of a bigger buffer and leaves the rest alone", "[deconv3d][kernel]") {
+  auto& rt = test::runtime();
+  const int cin = 4, cout = 5, d = 2, h = 3, w = 4;
+  auto wt = random_weights(cin, cout, 61);
+  auto b = test::random_vector(cout, 62);
+  ops::Deconv3d deconv(rt, {cin, cout, true}, wt, b);
+  const int ovol = 8 * d * h * w;
+  auto in = test::random_vector(std::size_t(cin) * d * h * w, 63);
+  auto res = test::random_vector(std::size_t(cout) * ovol, 64);
+  auto want = naive_deconv3d(in, cin, d, h, w, wt, b, cout, &res, true);
+
+  auto din = test::to_device(in, cin, d, h, w);
+  auto dout = test::to_device(std::vector<float>(std::size_t(9) * ovol, -7.25f), 9, 2 * d, 2 * h, 2 * w);
+  TensorView out_v{&dout.buffer, 2 * ovol, cout, 2 * d, 2 * h, 2 * w};
+  rt.write(dout.buffer, out_v.offset * sizeof(float), res.size() * sizeof(float), res.data());
+  deconv.run(rt, din.view, out_v, &out_v, "deconv3d slice, in-place residual");
+  auto got = test::from_device(dout.view);
+  std::vector<float> slice(got.begin() + 2 * ovol, got.begin() + 7 * ovol);
+  auto diff = test::compare(slice, want);
+  CHECK(diff.max_abs <= kTol * (1 + diff.max_ref));
+  bool untouched = true;
+  for (int i = 0; i < 9 * ovol; ++i)
+    if ((i < 2 * ovol || i >= 7 * ovol) && got[i] != -7.25f) untouched = false;
+  CHECK(untouched);
+}
+
+TEST_CASE("deconv3d rejects bad shapes, weights and tiles with InvalidArgument", "[deconv3d]") {
+  auto& rt = test::runtime();
+  auto is_invalid = [](const Error& e) { return e.code() == ErrorCode::InvalidArgument; };
+  const int cin = 4, cout = 3;
+  auto w = random_weights(cin, cout, 71);
+  auto b = test::random_vector(cout, 72);
+  CHECK_THROWS_MATCHES(ops::Deconv3d(rt, {cin, 0, false}, w, b), Error, Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(ops::Deconv3d(rt, {cin, cout, false}, std::vector<float>(w.size() + 1), b), Error,
+                       Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(ops::Deconv3d(rt, {cin, cout, false}, w, std::vector<float>(cout + 1)), Error,
+                       Catch::Predicate<Error>(is_invalid));
+  ops::Deconv3d deconv(rt, {cin, cout, false}, w, b);
+  CHECK_THROWS_MATCHES(deconv.set_tiles(rt, 32, 8), Error, Catch::Predicate<Error>(is_invalid));
+  CHECK(deconv.flops(2, 3, 4) == 2.0 * cin * cout * 27 * 24);
+
+  auto in = test::device_zeros(cin, 2, 3, 4);
+  auto out = test::device_zeros(cout, 4, 6, 8);
+  CHECK_NOTHROW(deconv.run(rt, in.view, out.view, nullptr, "ok"));
+  auto wrong_c = test::device_zeros(cin - 1, 2, 3, 4);
+  CHECK_THROWS_WITH(deconv.run(rt, wrong_c.view, out.view, nullptr, "hg2.deconv1"),
+                    Catch::Contains("hg2.deconv1") && Catch::Contains("3x2x3x4"));
+  auto odd_out = test::device_zeros(cout, 4, 6, 7);  // output_padding 1 means exactly 2x
+  CHECK_THROWS_WITH(deconv.run(rt, in.view, odd_out.view, nullptr, "d"),
+                    Catch::Contains("3x4x6x7") && Catch::Contains("3x4x6x8"));
+  CHECK_THROWS_MATCHES(deconv.run(rt, in.view, out.view, &odd_out.view, "d"), Error,
+                       Catch::Predicate<Error>(is_invalid));
+  TensorView small = out.view;
+  small.offset = -1;
+  CHECK_THROWS_MATCHES(deconv.run(rt, in.view, small, nullptr, "d"), Error, Catch::Predicate<Error>(is_invalid));
+  rt.finish();
+}
+
+TEST_CASE("deconv3d throughput at PSMNet shapes (256x512, D=192)", "[.bench][.deconv3d_bench]") {
+  ocl::Runtime rt("", true);
+  struct Shape {
+    const char* name;
+    int cin, cout, d, h, w;  // input dims
+  };
+  const Shape shapes[] = {{"64->64 12x16x32->24x32x64", 64, 64, 12, 16, 32},
+                          {"64->32 24x32x64->48x64x128", 64, 32, 24, 32, 64}};
+  for (const Shape& s : shapes) {
+    ops::Deconv3d deconv(rt, {s.cin, s.cout, true}, random_weights(s.cin, s.cout, 1), test::random_vector(s.cout, 2));
+    cl::Buffer in = rt.upload(test::random_vector(std::size_t(s.cin) * s.d * s.h * s.w, 3));
+    cl::Buffer out = rt.alloc(std::size_t(s.cout) * 8 * s.d * s.h * s.w * sizeof(float));
+    TensorView iv{&in, 0, s.cin, s.d, s.h, s.w}, ov{&out, 0, s.cout, 2 * s.d, 2 * s.h, 2 * s.w};
+    const double ms = test::median_device_ms(rt, 3, [&] { deconv.run(rt, iv, ov, nullptr, s.name); });
+    std::printf("deconv3d %-28s tiles %2d x %2d  %8.2f ms  %7.1f GFLOP/s\n", s.name, deconv.tile_co(), deconv.tile_x(),
+                ms, deconv.flops(s.d, s.h, s.w) / ms * 1e-6);
+  }
+}

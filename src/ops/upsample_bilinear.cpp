@@ -1,0 +1,67 @@
+#include "ops/upsample_bilinear.hpp"
+
+#include <climits>
+
+#include "psmnet/error.hpp"
+
+namespace psmnet::ops {
+
+namespace {
+
+[[noreturn]] void invalid(const std::string& msg) { throw Error(ErrorCode::InvalidArgument, msg); }
+
+// A view must name a buffer, have positive dims and lie inside its buffer with int-addressable elements.
+void check_view(const TensorView& v, const std::string& what, const std::string& label) {
+  if (v.buffer == nullptr || (*v.buffer)() == nullptr) invalid(label + ": " + what + " has no buffer");
+  if (v.c < 1 || v.d < 1 || v.h < 1 || v.w < 1 || v.offset < 0)
+    invalid(label + ": " + what + " " + v.shape_string() + " (offset " + std::to_string(v.offset) +
+            ") needs positive dims and a non-negative offset");
+  const std::size_t end = std::size_t(v.offset) + v.elements();
+  const std::size_t cap = v.buffer->getInfo<CL_MEM_SIZE>() / sizeof(float);
+  if (end > cap || end > std::size_t(INT_MAX))
+    invalid(label + ": " + what + " " + v.shape_string() + " at offset " + std::to_string(v.offset) +
+            " does not fit its buffer of " + std::to_string(cap) + " floats");
+}
+
+bool overlap(const TensorView& a, const TensorView& b) {
+  return (*a.buffer)() == (*b.buffer)() && a.offset < b.offset + int(b.elements()) &&
+         b.offset < a.offset + int(a.elements());
+}
+
+}  // namespace
+
+float linear_scale(int in, int out, bool align_corners) {
+  if (align_corners) return out > 1 ? float(in - 1) / float(out - 1) : 0.0f;
+  return float(in) / float(out);
+}
+
+UpsampleBilinear::UpsampleBilinear(ocl::Runtime& rt, bool align_corners) : align_corners_(align_corners) {
+  kernel_ = rt.kernel("upsample", "upsample_bilinear");
+}
+
+void UpsampleBilinear::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const std::string& label) {
+  check_view(in, "input", label);
+  check_view(out, "output", label);
+  const std::string shapes = " (input " + in.shape_string() + ", output " + out.shape_string() + ")";
+  if (in.d != 1 || out.d != 1) invalid(label + ": bilinear upsample needs 2D tensors (d == 1)" + shapes);
+  if (out.c != in.c) invalid(label + ": input and output channel counts differ" + shapes);
+  if (overlap(in, out)) invalid(label + ": output overlaps the input" + shapes);
+  int a = 0;
+  auto arg = [&](const auto& v) {
+    ocl::check(kernel_.setArg(a++, v), "clSetKernelArg(upsample_bilinear " + label + ")");
+  };
+  arg(*in.buffer);
+  arg(cl_int(in.offset));
+  arg(cl_int(in.h));
+  arg(cl_int(in.w));
+  arg(*out.buffer);
+  arg(cl_int(out.offset));
+  arg(cl_int(out.h));
+  arg(cl_int(out.w));
+  arg(cl_float(linear_scale(in.h, out.h, align_corners_)));
+  arg(cl_float(linear_scale(in.w, out.w, align_corners_)));
+  arg(cl_int(align_corners_ ? 1 : 0));
+  rt.enqueue(kernel_, cl::NDRange(out.w, out.h, out.c), cl::NullRange, label);
+}
+
+}  // namespace psmnet::ops

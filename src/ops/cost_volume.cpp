@@ -1,0 +1,73 @@
+#include "ops/cost_volume.hpp"
+
+#include <algorithm>
+#include <climits>
+
+#include "psmnet/error.hpp"
+
+namespace psmnet::ops {
+
+namespace {
+
+[[noreturn]] void invalid(const std::string& msg) { throw Error(ErrorCode::InvalidArgument, msg); }
+
+// A view must name a buffer, have positive dims and lie inside its buffer with int-addressable elements.
+void check_view(const TensorView& v, const std::string& what, const std::string& label) {
+  if (v.buffer == nullptr || (*v.buffer)() == nullptr) invalid(label + ": " + what + " has no buffer");
+  if (v.c < 1 || v.d < 1 || v.h < 1 || v.w < 1 || v.offset < 0)
+    invalid(label + ": " + what + " " + v.shape_string() + " (offset " + std::to_string(v.offset) +
+            ") needs positive dims and a non-negative offset");
+  const std::size_t end = std::size_t(v.offset) + v.elements();
+  const std::size_t cap = v.buffer->getInfo<CL_MEM_SIZE>() / sizeof(float);
+  if (end > cap || end > std::size_t(INT_MAX))
+    invalid(label + ": " + what + " " + v.shape_string() + " at offset " + std::to_string(v.offset) +
+            " does not fit its buffer of " + std::to_string(cap) + " floats");
+}
+
+bool overlap(const TensorView& a, const TensorView& b) {
+  return (*a.buffer)() == (*b.buffer)() && a.offset < b.offset + int(b.elements()) &&
+         b.offset < a.offset + int(a.elements());
+}
+
+}  // namespace
+
+CostVolume::CostVolume(ocl::Runtime& rt, int chunks) : chunks_(chunks) {
+  if (chunks < 0) invalid("CostVolume: chunks per work-item must be >= 0, got " + std::to_string(chunks));
+  kernel_ = rt.kernel("cost_volume", "cost_volume");
+}
+
+void CostVolume::run(ocl::Runtime& rt, const TensorView& left, const TensorView& right, const TensorView& out,
+                     const std::string& label) {
+  check_view(left, "left features", label);
+  check_view(right, "right features", label);
+  check_view(out, "cost volume", label);
+  const std::string shapes = " (left " + left.shape_string() + ", right " + right.shape_string() + ", output " +
+                             out.shape_string() + ")";
+  if (left.d != 1 || right.d != 1) invalid(label + ": features must be C x 1 x H x W" + shapes);
+  if (right.c != left.c || right.h != left.h || right.w != left.w)
+    invalid(label + ": left and right features differ in shape" + shapes);
+  if (out.c != 2 * left.c || out.h != left.h || out.w != left.w)
+    invalid(label + ": cost volume must be " + std::to_string(2 * left.c) + "xDx" + std::to_string(left.h) + "x" +
+            std::to_string(left.w) + shapes);
+  if (overlap(out, left) || overlap(out, right)) invalid(label + ": cost volume overlaps the features" + shapes);
+  int a = 0;
+  auto arg = [&](const auto& v) { ocl::check(kernel_.setArg(a++, v), "clSetKernelArg(cost_volume " + label + ")"); };
+  arg(*left.buffer);
+  arg(cl_int(left.offset));
+  arg(*right.buffer);
+  arg(cl_int(right.offset));
+  arg(*out.buffer);
+  arg(cl_int(out.offset));
+  arg(cl_int(left.c));
+  arg(cl_int(out.d));
+  arg(cl_int(out.h));
+  arg(cl_int(out.w));
+  // Chunks of 16 x per work-item: a whole row on CPUs, one chunk on GPUs (see kernels/cost_volume.cl).
+  const int row_chunks = (out.w + 15) / 16;
+  const int chunks = std::min(row_chunks, chunks_ > 0 ? chunks_ : rt.info().is_cpu ? row_chunks : 1);
+  arg(cl_int(chunks));
+  rt.enqueue(kernel_, cl::NDRange((row_chunks + chunks - 1) / chunks, out.h, std::size_t(out.c) * out.d),
+             cl::NullRange, label);
+}
+
+}  // namespace psmnet::ops

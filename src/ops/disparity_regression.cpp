@@ -1,0 +1,101 @@
+#include "ops/disparity_regression.hpp"
+
+#include <climits>
+
+#include "ops/upsample_bilinear.hpp"  // linear_scale
+#include "psmnet/error.hpp"
+
+namespace psmnet::ops {
+
+namespace {
+
+[[noreturn]] void invalid(const std::string& msg) { throw Error(ErrorCode::InvalidArgument, msg); }
+
+// A view must name a buffer, have positive dims and lie inside its buffer with int-addressable elements.
+void check_view(const TensorView& v, const std::string& what, const std::string& label) {
+  if (v.buffer == nullptr || (*v.buffer)() == nullptr) invalid(label + ": " + what + " has no buffer");
+  if (v.c < 1 || v.d < 1 || v.h < 1 || v.w < 1 || v.offset < 0)
+    invalid(label + ": " + what + " " + v.shape_string() + " (offset " + std::to_string(v.offset) +
+            ") needs positive dims and a non-negative offset");
+  const std::size_t end = std::size_t(v.offset) + v.elements();
+  const std::size_t cap = v.buffer->getInfo<CL_MEM_SIZE>() / sizeof(float);
+  if (end > cap || end > std::size_t(INT_MAX))
+    invalid(label + ": " + what + " " + v.shape_string() + " at offset " + std::to_string(v.offset) +
+            " does not fit its buffer of " + std::to_string(cap) + " floats");
+}
+
+bool overlap(const TensorView& a, const TensorView& b) {
+  return (*a.buffer)() == (*b.buffer)() && a.offset < b.offset + int(b.elements()) &&
+         b.offset < a.offset + int(a.elements());
+}
+
+}  // namespace
+
+DisparityRegression::DisparityRegression(ocl::Runtime& rt, bool align_corners, int vec)
+    : align_corners_(align_corners), vec_(vec > 0 ? vec : rt.info().is_cpu ? 16 : 1) {
+  if (vec < 0 || (vec_ != 1 && vec_ != 4 && vec_ != 8 && vec_ != 16))
+    invalid("DisparityRegression: pixels per work-item must be 0 (default), 1, 4, 8 or 16, got " +
+            std::to_string(vec));
+  const std::string opts = "-DMAX_D4=" + std::to_string(kMaxCoarseLevels) + " -DVEC=" + std::to_string(vec_);
+  kernel_ = rt.kernel("regression", "disparity_regression", opts);
+  kernel_conf_ = rt.kernel("regression", "disparity_regression_conf", opts);
+}
+
+void DisparityRegression::run(ocl::Runtime& rt, const TensorView& cost, int maxdisp, int top_pad,
+                              const TensorView& disparity, const TensorView* confidence, const std::string& label) {
+  check_view(cost, "cost", label);
+  check_view(disparity, "disparity", label);
+  if (confidence) check_view(*confidence, "confidence", label);
+  const std::string shapes = " (cost " + cost.shape_string() + ", maxdisp " + std::to_string(maxdisp) +
+                             ", top_pad " + std::to_string(top_pad) + ", disparity " + disparity.shape_string() +
+                             (confidence ? ", confidence " + confidence->shape_string() : std::string()) + ")";
+  if (cost.c != 1) invalid(label + ": cost must be 1 x D4 x H4 x W4" + shapes);
+  if (cost.d > kMaxCoarseLevels)
+    invalid(label + ": at most " + std::to_string(kMaxCoarseLevels) + " coarse disparity levels are supported" +
+            shapes);
+  if (maxdisp != 4 * cost.d) invalid(label + ": maxdisp must be 4 x the cost's depth" + shapes);
+  if (disparity.c != 1 || disparity.d != 1) invalid(label + ": disparity must be 1 x 1 x out_h x out_w" + shapes);
+  if (top_pad < 0 || disparity.h + top_pad > 4 * cost.h || disparity.w > 4 * cost.w)
+    invalid(label + ": the crop must fit the full-resolution map of " + std::to_string(4 * cost.h) + "x" +
+            std::to_string(4 * cost.w) + " (out_h + top_pad <= H, out_w <= W)" + shapes);
+  if (confidence && (confidence->c != 1 || confidence->d != 1 || confidence->h != disparity.h ||
+                     confidence->w != disparity.w))
+    invalid(label + ": confidence must have the disparity's shape" + shapes);
+  if (overlap(cost, disparity) || (confidence && (overlap(cost, *confidence) || overlap(disparity, *confidence))))
+    invalid(label + ": outputs overlap the cost or each other" + shapes);
+  if (std::size_t(4) * cost.h * 4 * cost.w > std::size_t(INT_MAX))
+    invalid(label + ": full-resolution map too large for int indexing" + shapes);
+
+  cl::Kernel& k = confidence ? kernel_conf_ : kernel_;
+  int a = 0;
+  auto arg = [&](const auto& v) {
+    ocl::check(k.setArg(a++, v), "clSetKernelArg(disparity_regression " + label + ")");
+  };
+  arg(*cost.buffer);
+  arg(cl_int(cost.offset));
+  arg(cl_int(cost.d));
+  arg(cl_int(cost.h));
+  arg(cl_int(cost.w));
+  arg(cl_int(disparity.h));
+  arg(cl_int(disparity.w));
+  arg(cl_int(top_pad));
+  arg(cl_float(linear_scale(cost.d, 4 * cost.d, align_corners_)));
+  arg(cl_float(linear_scale(cost.h, 4 * cost.h, align_corners_)));
+  arg(cl_float(linear_scale(cost.w, 4 * cost.w, align_corners_)));
+  arg(cl_int(align_corners_ ? 1 : 0));
+  arg(*disparity.buffer);
+  arg(cl_int(disparity.offset));
+  if (confidence) {
+    arg(*confidence->buffer);
+    arg(cl_int(confidence->offset));
+  }
+  // Explicit work-groups (the kernel shares the d taps per group, so the global size is rounded up). Small
+  // groups on PoCL: with cl::NullRange it picked groups of thousands of work-items for the full-size map, and
+  // their private arrays (4 KB each at VEC = 16) overflowed its worker stacks (segfault at 96x312).
+  // 64 work-items of one row on GPUs.
+  const std::size_t lx = rt.info().is_cpu ? 8 : 64, ly = 1;
+  const std::size_t gx = ocl::round_up((disparity.w + vec_ - 1) / vec_, lx), gy = ocl::round_up(disparity.h, ly);
+  rt.enqueue(k, cl::NDRange(gx, gy), cl::NDRange(lx, ly), label);
+}
+
+}  // namespace psmnet::ops

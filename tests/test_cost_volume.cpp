@@ -105,7 +105,7 @@ TEST_CASE("cost volume rejects bad shapes", "[misc][cost_volume]") {
 }
 
 // Not part of [misc]: times the full-size PSMNet volume (C = 32, D = 48, 96 x 312) on the test device.
-TEST_CASE("cost volume timing at PSMNet's full size", "[.][perf][cost_volume]") {
+TEST_CASE("cost volume timing at PSMNet's full size", "[.][perf]") {
   auto& rt = test::runtime();
   ops::CostVolume cv(rt);
   const int c = 32, d = 48, h = 96, w = 312;

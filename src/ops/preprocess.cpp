@@ -1,0 +1,83 @@
+#include "ops/preprocess.hpp"
+
+#include <climits>
+#include <vector>
+
+#include "psmnet/error.hpp"
+
+namespace psmnet::ops {
+
+namespace {
+
+[[noreturn]] void invalid(const std::string& msg) { throw Error(ErrorCode::InvalidArgument, msg); }
+
+// A view must name a buffer, have positive dims and lie inside its buffer with int-addressable elements.
+void check_view(const TensorView& v, const std::string& what, const std::string& label) {
+  if (v.buffer == nullptr || (*v.buffer)() == nullptr) invalid(label + ": " + what + " has no buffer");
+  if (v.c < 1 || v.d < 1 || v.h < 1 || v.w < 1 || v.offset < 0)
+    invalid(label + ": " + what + " " + v.shape_string() + " (offset " + std::to_string(v.offset) +
+            ") needs positive dims and a non-negative offset");
+  const std::size_t end = std::size_t(v.offset) + v.elements();
+  const std::size_t cap = v.buffer->getInfo<CL_MEM_SIZE>() / sizeof(float);
+  if (end > cap || end > std::size_t(INT_MAX))
+    invalid(label + ": " + what + " " + v.shape_string() + " at offset " + std::to_string(v.offset) +
+            " does not fit its buffer of " + std::to_string(cap) + " floats");
+}
+
+}  // namespace
+
+Preprocess::Preprocess(ocl::Runtime& rt) {
+  // PyTorch: ToTensor gives float(v).div(255) and Normalize sub_(mean).div_(std) with float32 mean/std.
+  std::vector<float> lut(3 * 256);
+  for (int c = 0; c < 3; ++c)
+    for (int v = 0; v < 256; ++v) {
+      const float x = float(v) / 255.0f;
+      lut[c * 256 + v] = (x - kMean[c]) / kStd[c];
+    }
+  lut_ = rt.upload(lut);
+  kernel_ = rt.kernel("preprocess", "preprocess");
+}
+
+PaddedSize Preprocess::padded_size(int h, int w) {
+  if (h < 1 || w < 1 || h > INT_MAX - 15 || w > INT_MAX - 15)
+    invalid("preprocess: image size " + std::to_string(h) + "x" + std::to_string(w) + " must be positive");
+  PaddedSize p;
+  p.hp = (h + 15) / 16 * 16;
+  p.wp = (w + 15) / 16 * 16;
+  p.top_pad = p.hp - h;
+  p.right_pad = p.wp - w;
+  return p;
+}
+
+void Preprocess::run(ocl::Runtime& rt, const cl::Buffer& bgr8, int h, int w, const TensorView& out,
+                     const std::string& label) {
+  const std::string img = std::to_string(h) + "x" + std::to_string(w) + "x3";
+  if (h < 1 || w < 1) invalid(label + ": image size " + img + " must be positive");
+  const PaddedSize p = padded_size(h, w);
+  check_view(out, "output", label);
+  const std::string shapes = " (image " + img + ", output " + out.shape_string() + ")";
+  if (bgr8() == nullptr) invalid(label + ": the image has no buffer" + shapes);
+  const std::size_t need = std::size_t(h) * w * 3;
+  const std::size_t have = bgr8.getInfo<CL_MEM_SIZE>();
+  if (have < need || need > std::size_t(INT_MAX))
+    invalid(label + ": the image buffer holds " + std::to_string(have) + " bytes, " + img + " needs " +
+            std::to_string(need) + shapes);
+  if (out.c != 3 || out.d != 1 || out.h != p.hp || out.w != p.wp)
+    invalid(label + ": output must be 3x1x" + std::to_string(p.hp) + "x" + std::to_string(p.wp) +
+            " (padded to multiples of 16)" + shapes);
+  if (bgr8() == (*out.buffer)()) invalid(label + ": output overlaps the image" + shapes);
+  int a = 0;
+  auto arg = [&](const auto& v) { ocl::check(kernel_.setArg(a++, v), "clSetKernelArg(preprocess " + label + ")"); };
+  arg(bgr8);
+  arg(cl_int(h));
+  arg(cl_int(w));
+  arg(lut_);
+  arg(*out.buffer);
+  arg(cl_int(out.offset));
+  arg(cl_int(p.hp));
+  arg(cl_int(p.wp));
+  arg(cl_int(p.top_pad));
+  rt.enqueue(kernel_, cl::NDRange(p.wp, p.hp), cl::NullRange, label);
+}
+
+}  // namespace psmnet::ops

@@ -94,10 +94,12 @@ TEST_CASE("disparity regression matches the materialised trilinear + softmax ref
   struct Case {
     int d4, h4, w4, top_pad, out_h, out_w;
   };
-  // D4 = 3, 16, 48 (maxdisp 12, 64, 192); crops with top_pad > 0 and out_w < W, and an uncropped map.
-  // W4 < 8 and >= 8 (the two coarse-row load paths at 16 px per work-item), out_w not a multiple of 16.
+  // D4 = 3, 16, 48 (maxdisp 12, 64, 192) and the degenerate 1; crops with top_pad > 0 and out_w < W, and
+  // uncropped maps. W4 < 8 and >= 8 (the two coarse-row load paths at 16 px per work-item), out_w not a
+  // multiple of 16.
   const Case cases[] = {{3, 4, 5, 3, 12, 17}, {16, 5, 7, 5, 15, 25}, {48, 4, 6, 0, 16, 24},
-                        {48, 6, 5, 9, 14, 19}, {16, 3, 13, 2, 9, 50}, {48, 2, 20, 1, 7, 80}};
+                        {48, 6, 5, 9, 14, 19}, {16, 3, 13, 2, 9, 50}, {48, 2, 20, 1, 7, 80},
+                        {1, 3, 4, 0, 12, 16}};
   // Cost value scales: near-flat softmax (largest summation error), peaked, very peaked (most rescales of
   // the online softmax), and a large offset that overflows exp() without max subtraction.
   const struct {
@@ -123,7 +125,8 @@ TEST_CASE("disparity regression matches the materialised trilinear + softmax ref
         auto dd = test::compare(got, want.disparity);
         auto dc = test::compare(test::from_device(conf.view), want.confidence);
         // 1e-4 px: disparities up to 191 have a float ulp of 1.5e-5, so this is ~7 ulp of the result of a
-        // 192-term softmax-weighted mean (measured worst: see the WARN below).
+        // 192-term softmax-weighted mean computed in float (exp is ~1 ulp per term); the reference's float
+        // volume is bit-for-bit the kernel's sampling, so the error is the kernel's softmax/sum rounding.
         CHECK(dd.max_abs <= 1e-4);
         CHECK(dc.max_abs <= 1e-6);  // probabilities <= 1: ~8 ulp at 1
         CHECK(test::from_device(disp_only.view) == got);  // the two kernels share the code
@@ -131,7 +134,9 @@ TEST_CASE("disparity regression matches the materialised trilinear + softmax ref
         worst_conf = std::max(worst_conf, dc.max_abs);
       }
   }
-  WARN("regression worst error vs reference: disparity " << worst_disp << " px, confidence " << worst_conf);
+  // Measured on PoCL (AVX-512): worst 4.6e-5 px and 1.8e-7 here; 4.6e-5 px at the full 384 x 1248, maxdisp 192.
+  CAPTURE(worst_disp, worst_conf);
+  CHECK(worst_disp <= 1e-4);
 }
 
 TEST_CASE("disparity regression honours view offsets", "[misc][kernel][regression]") {

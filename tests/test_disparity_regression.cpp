@@ -125,8 +125,8 @@ TEST_CASE("disparity regression matches the materialised trilinear + softmax ref
         auto dd = test::compare(got, want.disparity);
         auto dc = test::compare(test::from_device(conf.view), want.confidence);
         // 1e-4 px: disparities up to 191 have a float ulp of 1.5e-5, so this is ~7 ulp of the result of a
-        // 192-term softmax-weighted mean computed in float (exp is ~1 ulp per term); the reference's float
-        // volume is bit-for-bit the kernel's sampling, so the error is the kernel's softmax/sum rounding.
+        // 192-term softmax-weighted mean computed in float (exp is ~1 ulp per term); the reference samples
+        // the volume with the kernel's float formulas op for op, so what is left is softmax/sum rounding.
         CHECK(dd.max_abs <= 1e-4);
         CHECK(dc.max_abs <= 1e-6);  // probabilities <= 1: ~8 ulp at 1
         CHECK(test::from_device(disp_only.view) == got);  // the two kernels share the code

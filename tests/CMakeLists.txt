@@ -16,6 +16,6 @@ catch_discover_tests(psmnet_tests TEST_SPEC "~[long]" PROPERTIES TIMEOUT 900)
 # [long] tests (the whole Middlebury pair) read ../shared/fixtures: label "long", skipped (not passed)
 # when that folder is absent.
 set(PSMNET_FIXTURES_DIR "${PROJECT_SOURCE_DIR}/../shared/fixtures")
-add_test(NAME "long: sh_full golden (500x741, D=192)"
+add_test(NAME long.golden_sh_full
          COMMAND sh -c "test -f '${PSMNET_FIXTURES_DIR}/sh_full_disp.npy' || { echo 'SKIPPED: ${PSMNET_FIXTURES_DIR} not found'; exit 77; }; exec \"$1\" '[long]'" sh $<TARGET_FILE:psmnet_tests>)
-set_tests_properties("long: sh_full golden (500x741, D=192)" PROPERTIES LABELS long TIMEOUT 1800 SKIP_RETURN_CODE 77)
+set_tests_properties(long.golden_sh_full PROPERTIES LABELS long TIMEOUT 1800 SKIP_RETURN_CODE 77)

@@ -34,6 +34,7 @@ void check_intermediate(const std::string& what, const std::vector<float>& got, 
   INFO(what << ": max |d| " << d.max_abs << ", mean |d| " << d.mean_abs << ", max |ref| " << d.max_ref);
   CHECK(d.max_abs <= 1e-3 * (1 + d.max_ref));
   CHECK(d.mean_abs <= 1e-5 * (1 + d.max_ref));
+  std::printf("  %s: max |d| %.3g, mean |d| %.3g (max |ref| %.3g)\n", what.c_str(), d.max_abs, d.mean_abs, d.max_ref);
 }
 
 void run_case(const std::string& dir, const std::string& ckpt_dir, const Case& c) {

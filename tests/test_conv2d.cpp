@@ -1,6 +1,6 @@
 // Conv2d against a naive C++ reference (double accumulation) on random data: every convolution shape
 // PSMNet's feature extractor and SPP use, plus awkward sizes (cout and W not multiples of the tile, odd
-// and tiny maps), every register tile the kernel accepts, residual/ReLU, output into a channel slice of
+// and tiny maps), every channel tile the kernel accepts, residual/ReLU, output into a channel slice of
 // a bigger buffer, and shape errors.
 #include <catch2/catch.hpp>
 
@@ -158,31 +158,44 @@ TEST_CASE("conv2d matches the reference on every PSMNet shape", "[conv2d][kernel
   for (const auto& c : cases) check_case(c, seed += 10);
 }
 
+// Each distinct (tile, kernel, stride, dilation) is one kernel build (~0.6 s cold in PoCL), so the
+// cases below reuse a small set of builds and vary everything that is a run-time argument freely.
+struct KSD {
+  int k, s, d;
+};
+
 TEST_CASE("conv2d matches the reference on awkward sizes", "[conv2d][kernel]") {
-  const int k = GENERATE(3, 1);
-  const int stride = GENERATE(1, 2);
-  const int dil = k == 3 ? GENERATE(1, 2) : 1;
-  const int pad = k == 3 ? dil : 0;
-  const auto cio = GENERATE(std::make_pair(3, 13), std::make_pair(5, 33), std::make_pair(32, 1), std::make_pair(32, 16));
-  const auto hw = GENERATE(std::make_pair(7, 11), std::make_pair(1, 4), std::make_pair(17, 29), std::make_pair(1, 1));
+  const KSD ksd = GENERATE(values<KSD>({{3, 1, 1}, {3, 1, 2}, {3, 2, 1}, {3, 2, 2}, {1, 1, 1}, {1, 2, 1}}));
+  // cout 13 and 33: not multiples of the default tiles (16 and 32 channels on CPU).
+  const auto cio = GENERATE(std::make_pair(3, 13), std::make_pair(5, 33), std::make_pair(32, 13));
+  // Odd maps, maps narrower than the pixel tile, a single pixel.
+  const auto hw = GENERATE(std::make_pair(7, 11), std::make_pair(1, 4), std::make_pair(17, 29), std::make_pair(1, 1),
+                           std::make_pair(2, 3));
   const bool residual = GENERATE(false, true);
-  const bool relu = !residual;  // both orders of the two flags are covered by the PSMNet table too
-  Case c{spec(cio.first, cio.second, k, stride, dil, pad, relu), hw.first, hw.second, residual};
-  check_case(c, 7u + std::uint32_t(cio.second * 131 + hw.second));
-  // relu with residual too, on one map size (relu must come after the add)
+  const int pad = ksd.k == 3 ? ksd.d : 0;
+  Case c{spec(cio.first, cio.second, ksd.k, ksd.s, ksd.d, pad, !residual), hw.first, hw.second, residual};
+  check_case(c, 7u + std::uint32_t(cio.second * 131 + hw.second * 7 + hw.first));
+  // ReLU together with the residual (ReLU must come after the add) on one map size.
   if (residual && hw.first == 7) {
     c.spec.relu = true;
     check_case(c, 99u);
   }
 }
 
+TEST_CASE("conv2d with a single output channel", "[conv2d][kernel]") {
+  const KSD ksd = GENERATE(values<KSD>({{3, 1, 1}, {1, 1, 1}}));
+  const auto hw = GENERATE(std::make_pair(7, 11), std::make_pair(1, 4), std::make_pair(17, 29));
+  const bool residual = GENERATE(false, true);
+  check_case({spec(32, 1, ksd.k, ksd.s, ksd.d, ksd.k == 3 ? 1 : 0, true), hw.first, hw.second, residual}, 5);
+}
+
 TEST_CASE("conv2d is correct for every register tile", "[conv2d][kernel]") {
-  const int co = GENERATE(1, 2, 4, 8, 16);
-  const int px = GENERATE(1, 3, 8, 16);
-  Conv2dTiles t{co, px};
-  check_case({spec(5, 13, 3, 1, 1, 1, true), 7, 19, true, t}, 11);
-  check_case({spec(6, 33, 3, 2, 2, 2, false), 9, 23, false, t}, 12);
-  check_case({spec(7, 9, 1, 1, 1, 0, true), 3, 21, false, t}, 13);
+  // Every channel-vector width the kernel accepts, with pixel tiles of 1, 2, 3, 5 and 16 (vector and
+  // scalar epilogues, tiles wider than the map).
+  const Conv2dTiles t = GENERATE(values<Conv2dTiles>({{1, 3}, {2, 1}, {4, 16}, {8, 5}, {16, 2}, {32, 3}}));
+  check_case({spec(5, 33, 3, 1, 1, 1, true), 7, 19, true, t}, 11);
+  check_case({spec(6, 13, 3, 2, 2, 2, false), 9, 23, false, t}, 12);
+  if (t.co == 4 || t.co == 32) check_case({spec(7, 9, 1, 1, 1, 0, true), 3, 21, false, t}, 13);
 }
 
 TEST_CASE("conv2d writes into a channel slice of a bigger tensor and nowhere else", "[conv2d][kernel]") {

@@ -30,13 +30,14 @@ std::string spec_string(const Conv2dSpec& s) {
 Conv2dTiles Conv2d::default_tiles(const ocl::DeviceInfo& device, const Conv2dSpec& spec) {
   Conv2dTiles t;
   if (device.is_cpu) {
-    // float16 = one AVX-512 register of output channels; 8 pixels = 8 accumulators, leaving registers
-    // for the weight vector and addresses.
-    t.co = std::min(16, pow2_ceil(spec.cout));
+    // 32 channels (two float16 = two AVX-512 registers) x 8 pixels = 16 accumulators: each broadcast
+    // input value feeds two FMAs and each weight vector eight, and nothing spills (of 32 registers).
+    // Fastest of co 16/32/64 x px 4..16 on PSMNet's shapes, measured on the 2-core Zen 5 under PoCL.
+    t.co = std::min(32, pow2_ceil(spec.cout));
     t.px = 8;
   } else {
     // GPUs: smaller per-work-item tile so more work-items are in flight (not tuned on hardware).
-    t.co = std::min(8, pow2_ceil(spec.cout));
+    t.co = std::min(16, pow2_ceil(spec.cout));
     t.px = 4;
   }
   return t;
@@ -60,8 +61,8 @@ Conv2d::Conv2d(ocl::Runtime& rt, const Conv2dSpec& spec, const std::vector<float
   tiles_.co = tiles.co > 0 ? tiles.co : def.co;
   tiles_.px = tiles.px > 0 ? tiles.px : def.px;
   const int co = tiles_.co;
-  if (co != 1 && co != 2 && co != 4 && co != 8 && co != 16)
-    invalid(spec_string(s) + ": output-channel tile must be 1, 2, 4, 8 or 16, got " + std::to_string(co));
+  if (co != 1 && co != 2 && co != 4 && co != 8 && co != 16 && co != 32)
+    invalid(spec_string(s) + ": output-channel tile must be 1, 2, 4, 8, 16 or 32, got " + std::to_string(co));
   if (tiles_.px < 1 || tiles_.px > 32)
     invalid(spec_string(s) + ": pixel tile must be 1..32, got " + std::to_string(tiles_.px));
 
@@ -87,6 +88,10 @@ Conv2d::Conv2d(ocl::Runtime& rt, const Conv2dSpec& spec, const std::vector<float
   opts << "-DCO_TILE=" << co << " -DPX_TILE=" << tiles_.px << " -DKSIZE=" << s.kernel << " -DSTRIDE=" << s.stride
        << " -DDIL=" << s.dilation;
   kernel_ = rt.kernel("conv2d", "conv2d", opts.str());
+  // A fixed work-group size (global sizes rounded up; the extra work-items exit at once): PoCL compiles
+  // one work-group function per local size, so NullRange would recompile for every new map size, and
+  // its own choice for sizes like 39 tiles is poor.
+  local_ = rt.info().is_cpu ? cl::NDRange(8, 1, 1) : cl::NDRange(16, 4, 1);
 }
 
 int Conv2d::out_size(int in) const {
@@ -156,8 +161,9 @@ void Conv2d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, 
   arg(cl_int(s.pad));
   arg(cl_int(s.relu ? 1 : 0));
 
-  const int tiles_w = (wo + tiles_.px - 1) / tiles_.px;
-  rt.enqueue(kernel_, cl::NDRange(tiles_w, ho, co_blocks_), cl::NullRange, label);
+  const std::size_t tiles_w = std::size_t((wo + tiles_.px - 1) / tiles_.px);
+  rt.enqueue(kernel_, cl::NDRange(ocl::round_up(tiles_w, local_[0]), ocl::round_up(ho, local_[1]), co_blocks_), local_,
+             label);
 }
 
 }  // namespace psmnet::ops

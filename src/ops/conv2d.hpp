@@ -16,7 +16,7 @@ struct Conv2dSpec {
   bool relu = false;
 };
 
-// Register tile of one work-item: co output channels (one OpenCL vector: 1, 2, 4, 8 or 16) x px output
+// Register tile of one work-item: co output channels (1, 2, 4, 8, 16: one OpenCL vector; 32: two) x px output
 // pixels along W. 0 = let the host pick (see Conv2d::default_tiles). Passed as -DCO_TILE / -DPX_TILE.
 struct Conv2dTiles {
   int co = 0, px = 0;
@@ -55,6 +55,7 @@ class Conv2d {
   cl::Buffer weights_, bias_;
   std::size_t weight_bytes_ = 0;
   cl::Kernel kernel_;
+  cl::NDRange local_;
 };
 
 }  // namespace psmnet::ops

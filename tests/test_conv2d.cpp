@@ -4,6 +4,8 @@
 // a bigger buffer, and shape errors.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <string>
@@ -280,4 +282,50 @@ TEST_CASE("conv2d rejects bad sizes and shapes with InvalidArgument", "[conv2d]"
   auto tiny_in = test::device_zeros(4, 1, 4, 7);
   CHECK_THROWS_MATCHES(p0.run(rt, tiny_in.view, small.view, nullptr, "tiny"), Error, Predicate<Error>(is_invalid));
   test::runtime().finish();
+}
+
+// Not run by default (hidden tag): GFLOP/s of the default tiles at PSMNet shapes, from profiling events.
+// ./build/tests/psmnet_tests "[conv2d_bench]"
+TEST_CASE("conv2d throughput at PSMNet shapes", "[.][conv2d_bench]") {
+  ocl::Runtime rt("", true);
+  struct Shape {
+    Conv2dSpec spec;
+    int h, w;
+    const char* name;
+  };
+  const Shape shapes[] = {
+      {spec(64, 64, 3, 1, 1, 1, true), 64, 128, "64->64 3x3 at 64x128 (1/4 of 256x512)"},
+      {spec(128, 128, 3, 1, 2, 2, true), 96, 312, "128->128 3x3 dil 2 at 96x312 (1/4 of 384x1248)"},
+      {spec(3, 32, 3, 2, 1, 1, true), 256, 512, "3->32 3x3 s2, 256x512 input"},
+      {spec(32, 32, 3, 1, 1, 1, true), 128, 256, "32->32 3x3 at 128x256"},
+      {spec(32, 64, 3, 2, 1, 1, true), 128, 256, "32->64 3x3 s2, 128x256 input"},
+      {spec(320, 128, 3, 1, 1, 1, true), 64, 128, "320->128 3x3 at 64x128"},
+      {spec(128, 32, 1, 1, 1, 0, false), 64, 128, "128->32 1x1 at 64x128"},
+  };
+  for (const auto& sh : shapes) {
+    const auto& s = sh.spec;
+    Conv2d conv(rt, s, test::random_vector(std::size_t(s.cout) * s.cin * s.kernel * s.kernel, 1),
+                test::random_vector(s.cout, 2));
+    const int ho = conv.out_size(sh.h), wo = conv.out_size(sh.w);
+    cl::Buffer in = rt.upload(test::random_vector(std::size_t(s.cin) * sh.h * sh.w, 3));
+    cl::Buffer out = rt.alloc(std::size_t(s.cout) * ho * wo * sizeof(float));
+    TensorView iv{&in, 0, s.cin, 1, sh.h, sh.w}, ov{&out, 0, s.cout, 1, ho, wo};
+    conv.run(rt, iv, ov, nullptr, "warmup");
+    rt.finish();
+    rt.take_profile();
+    const auto t0 = std::chrono::steady_clock::now();
+    for (int i = 0; i < 20; ++i) conv.run(rt, iv, ov, nullptr, "bench");
+    rt.finish();
+    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / 20;
+    std::vector<double> t;
+    for (auto& p : rt.take_profile())
+      t.push_back(1e-9 * double(p.event.getProfilingInfo<CL_PROFILING_COMMAND_END>() -
+                                p.event.getProfilingInfo<CL_PROFILING_COMMAND_START>()));
+    std::sort(t.begin(), t.end());
+    const double f = conv.flops(ho, wo);
+    WARN(sh.name << " [co" << conv.tiles().co << " px" << conv.tiles().px << "]: median " << t[t.size() / 2] * 1e3
+                 << " ms = " << f / t[t.size() / 2] * 1e-9 << " GFLOP/s, best " << t[0] * 1e3 << " ms = "
+                 << f / t[0] * 1e-9 << " GFLOP/s; wall clock " << wall * 1e3 << " ms = " << f / wall * 1e-9
+                 << " GFLOP/s");
+  }
 }

@@ -137,23 +137,25 @@ TEST_CASE("conv2d output size and FLOPs follow PyTorch", "[conv2d]") {
 
 TEST_CASE("conv2d matches the reference on every PSMNet shape", "[conv2d][kernel]") {
   // (spec, spatial size): the spatial sizes are shrunk from the real ones (odd, not tile multiples)
-  // to keep the run short; the channel counts, kernels, strides and dilations are PSMNet's.
+  // to keep the run short; the channel counts, kernels, strides and dilations are PSMNet's. Widths are
+  // at least 27 so that, with 8-pixel tiles, some tiles take the interior (unchecked) path and others
+  // the border path.
   const Case cases[] = {
       {spec(3, 32, 3, 2, 1, 1, true), 33, 61},            // firstconv 1: 3->32 3x3 s2
       {spec(32, 32, 3, 1, 1, 1, true), 17, 31},           // firstconv 2/3, layer1 conv1
       {spec(32, 32, 3, 1, 1, 1, true), 17, 31, true},     // layer1 conv2 + identity residual
       {spec(32, 64, 3, 2, 1, 1, true), 17, 31},           // layer2 first conv 3x3 s2
       {spec(32, 64, 1, 2, 1, 0, false), 17, 31},          // layer2 downsample 1x1 s2
-      {spec(64, 64, 3, 1, 1, 1, false), 9, 16, true},     // layer2 conv2 + downsample residual
-      {spec(64, 128, 3, 1, 1, 1, true), 9, 16},           // layer3 first conv
-      {spec(64, 128, 1, 1, 1, 0, false), 9, 16},          // layer3 downsample 1x1 s1
-      {spec(128, 128, 3, 1, 1, 1, false), 9, 16, true},   // layer3 conv2 + residual
-      {spec(128, 128, 3, 1, 2, 2, true), 9, 17},          // layer4 dilation 2
-      {spec(128, 128, 3, 1, 2, 2, false), 9, 17, true},   // layer4 conv2 + residual
+      {spec(64, 64, 3, 1, 1, 1, false), 9, 29, true},     // layer2 conv2 + downsample residual
+      {spec(64, 128, 3, 1, 1, 1, true), 9, 29},           // layer3 first conv
+      {spec(64, 128, 1, 1, 1, 0, false), 9, 29},          // layer3 downsample 1x1 s1
+      {spec(128, 128, 3, 1, 1, 1, false), 9, 29, true},   // layer3 conv2 + residual
+      {spec(128, 128, 3, 1, 2, 2, true), 9, 37},          // layer4 dilation 2
+      {spec(128, 128, 3, 1, 2, 2, false), 9, 37, true},   // layer4 conv2 + residual
       {spec(128, 32, 1, 1, 1, 0, true), 1, 4},            // SPP branch on a 1x4 map
       {spec(128, 32, 1, 1, 1, 0, true), 2, 8},            // SPP branch 2x8
       {spec(128, 32, 1, 1, 1, 0, true), 4, 16},           // SPP branch 4x16
-      {spec(320, 128, 3, 1, 1, 1, true), 6, 11},          // lastconv 3x3 on the concatenation
+      {spec(320, 128, 3, 1, 1, 1, true), 6, 27},          // lastconv 3x3 on the concatenation
       {spec(128, 32, 1, 1, 1, 0, false), 6, 11},          // lastconv 1x1
   };
   std::uint32_t seed = 100;

@@ -49,13 +49,13 @@ std::vector<float> reference(const Conv2dSpec& s, const std::vector<float>& in, 
   return out;
 }
 
-// Tolerance. The kernel sums n = cin*k*k products (+ bias, + residual) in float32, in an order that
-// differs from the reference's (double). Each of the n roundings contributes at most u = 2^-24 times a
-// partial sum; for random data the errors add like a random walk, so the expected error is about
-// u * sqrt(n) * |typical partial sum| ~ 6e-8 * 34 * 11 ~ 2e-5 for the largest n here (320*9 = 2880),
-// and much less for the small layers. 2e-5 * (1 + max|ref|) is ~10x above what we measure (errors are
-// printed on failure) yet ~1000x below the size of one missing or misplaced product (|x*w| ~ 0.25 on
-// average for uniform [-1, 1] data), so any indexing bug fails it. Tighter than the 1e-4 budget.
+// Tolerance. The kernel sums n = cin*k*k products (+ bias, + residual) in float32 with FMAs, in an
+// order that differs from the reference's (double). Each rounding contributes at most u = 2^-24 times a
+// partial sum, and for random data the errors add like a random walk: about u * sqrt(n) * |partial sum|,
+// i.e. ~1e-5 for n = 1152 (128*9) and a few 1e-5 for n = 2880 (320*9), where |out| reaches ~70.
+// The bound 2e-5 * (1 + max|ref|) is 5x tighter than the 1e-4 budget; the worst case measured here uses
+// 7% of it (1e-4 error at max|ref| 70), while one missing or misplaced product (|x*w| ~ 0.25 on average
+// for uniform [-1, 1] data, and many outputs affected) exceeds it by orders of magnitude.
 constexpr double kRelTol = 2e-5;
 
 struct Case {

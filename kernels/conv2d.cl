@@ -70,8 +70,8 @@ typedef CAT(float, VW) vec_t;
 __kernel void conv2d(__global const float* restrict in, int in_off,
                      __global const vec_t* restrict wt,    // [co_blocks][cin][KSIZE][KSIZE][NVEC] vectors
                      __global const vec_t* restrict bias,  // [co_blocks][NVEC] vectors
-                     __global float* restrict out, int out_off,
-                     __global const float* restrict res, int res_off, int has_res,
+                     __global float* out, int out_off,               // may be res (in-place add)
+                     __global const float* res, int res_off, int has_res,
                      int cin, int cout, int H, int W, int Ho, int Wo, int pad, int relu) {
   const int tx = get_global_id(0);
   const int oy = get_global_id(1);

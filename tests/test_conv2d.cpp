@@ -240,6 +240,23 @@ TEST_CASE("conv2d writes into a channel slice of a bigger tensor and nowhere els
   CHECK(touched == 0);
 }
 
+TEST_CASE("conv2d adds the residual in place when it is the output itself", "[conv2d][kernel]") {
+  auto& rt = test::runtime();
+  const Conv2dSpec s = spec(8, 33, 3, 1, 1, 1, true);
+  const int H = 7, W = 19;
+  auto w = test::random_vector(std::size_t(33) * 8 * 9, 21);
+  auto b = test::random_vector(33, 22);
+  auto x = test::random_vector(std::size_t(8) * H * W, 23);
+  auto r = test::random_vector(std::size_t(33) * H * W, 24);
+  Conv2d conv(rt, s, w, b);
+  auto in = test::to_device(x, 8, 1, H, W);
+  auto out = test::to_device(r, 33, 1, H, W);
+  conv.run(rt, in.view, out.view, &out.view, "in-place");
+  auto d = test::compare(test::from_device(out.view), reference(s, x, H, W, w, b, &r, H, W));
+  INFO("max err " << d.max_abs << ", max |ref| " << d.max_ref);
+  CHECK(d.max_abs <= kRelTol * (1.0 + d.max_ref));
+}
+
 TEST_CASE("conv2d rejects bad sizes and shapes with InvalidArgument", "[conv2d]") {
   auto& rt = test::runtime();
   auto is_invalid = [](const Error& e) { return e.code() == ErrorCode::InvalidArgument; };
@@ -279,6 +296,11 @@ TEST_CASE("conv2d rejects bad sizes and shapes with InvalidArgument", "[conv2d]"
   CHECK_THROWS_MATCHES(conv.run(rt, in_part, out_part, nullptr, "overlap"), Error, Predicate<Error>(is_invalid));
   TensorView out_after{&both.buffer, 4 * 35, 6, 1, 5, 7};
   CHECK_NOTHROW(conv.run(rt, in_part, out_after, nullptr, "disjoint"));
+  // The residual may be the output itself, but not a shifted view of it.
+  auto big = test::device_zeros(7, 1, 5, 7);
+  TensorView out_a{&big.buffer, 0, 6, 1, 5, 7}, out_b{&big.buffer, 35, 6, 1, 5, 7};
+  CHECK_NOTHROW(conv.run(rt, in.view, out_a, &out_a, "in-place"));
+  CHECK_THROWS_MATCHES(conv.run(rt, in.view, out_a, &out_b, "shifted"), Error, Predicate<Error>(is_invalid));
   // Input smaller than the dilated kernel (no output pixel).
   Conv2d p0(rt, spec(4, 6, 3, 1, 2, 0, false), w, b);
   auto tiny_in = test::device_zeros(4, 1, 4, 7);

@@ -31,7 +31,7 @@ Conv2dTiles Conv2d::default_tiles(const ocl::DeviceInfo& device, const Conv2dSpe
   Conv2dTiles t;
   if (device.is_cpu) {
     // 32 channels (two float16 = two AVX-512 registers) x 8 pixels = 16 accumulators: each broadcast
-    // input value feeds two FMAs and each weight vector eight, and nothing spills (of 32 registers).
+    // input value feeds two FMAs and each weight vector eight, and the interior loop does not spill.
     // Fastest of co 16/32/64 x px 4..16 on PSMNet's shapes, measured on the 2-core Zen 5 under PoCL.
     t.co = std::min(32, pow2_ceil(spec.cout));
     t.px = 8;
@@ -136,9 +136,14 @@ void Conv2d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, 
   check_fits(in, "input");
   check_fits(out, "output");
   if (residual) check_fits(*residual, "residual");
-  if ((*in.buffer)() == (*out.buffer)() && in.offset < out.offset + int(out.elements()) &&
-      out.offset < in.offset + int(in.elements()))
-    fail("output overlaps the input");
+  auto overlap = [](const TensorView& a, const TensorView& b) {
+    return (*a.buffer)() == (*b.buffer)() && a.offset < b.offset + int(b.elements()) &&
+           b.offset < a.offset + int(a.elements());
+  };
+  if (overlap(in, out)) fail("output overlaps the input");
+  // The residual may be the output itself (in-place add: each element is read before it is written by
+  // the same work-item), but not a shifted view of it.
+  if (residual && overlap(*residual, out) && residual->offset != out.offset) fail("residual partly overlaps the output");
 
   const TensorView& res = residual ? *residual : out;  // unused (has_res = 0) without a residual
   int a = 0;

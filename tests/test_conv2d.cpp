@@ -1,9 +1,11 @@
 // Conv2d against a naive C++ reference (double accumulation) on random data: every convolution shape
 // PSMNet's feature extractor and SPP use, plus awkward sizes (cout and W not multiples of the tile, odd
-// and tiny maps), every register tile the kernel accepts, residual/ReLU, output into a channel slice of
+// and tiny maps), every channel tile the kernel accepts, residual/ReLU, output into a channel slice of
 // a bigger buffer, and shape errors.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <string>
@@ -47,13 +49,13 @@ std::vector<float> reference(const Conv2dSpec& s, const std::vector<float>& in, 
   return out;
 }
 
-// Tolerance. The kernel sums n = cin*k*k products (+ bias, + residual) in float32, in an order that
-// differs from the reference's (double). Each of the n roundings contributes at most u = 2^-24 times a
-// partial sum; for random data the errors add like a random walk, so the expected error is about
-// u * sqrt(n) * |typical partial sum| ~ 6e-8 * 34 * 11 ~ 2e-5 for the largest n here (320*9 = 2880),
-// and much less for the small layers. 2e-5 * (1 + max|ref|) is ~10x above what we measure (errors are
-// printed on failure) yet ~1000x below the size of one missing or misplaced product (|x*w| ~ 0.25 on
-// average for uniform [-1, 1] data), so any indexing bug fails it. Tighter than the 1e-4 budget.
+// Tolerance. The kernel sums n = cin*k*k products (+ bias, + residual) in float32 with FMAs, in an
+// order that differs from the reference's (double). Each rounding contributes at most u = 2^-24 times a
+// partial sum, and for random data the errors add like a random walk: about u * sqrt(n) * |partial sum|,
+// i.e. ~1e-5 for n = 1152 (128*9) and a few 1e-5 for n = 2880 (320*9), where |out| reaches ~70.
+// The bound 2e-5 * (1 + max|ref|) is 5x tighter than the 1e-4 budget; the worst case measured here uses
+// 7% of it (1e-4 error at max|ref| 70), while one missing or misplaced product (|x*w| ~ 0.25 on average
+// for uniform [-1, 1] data, and many outputs affected) exceeds it by orders of magnitude.
 constexpr double kRelTol = 2e-5;
 
 struct Case {
@@ -135,54 +137,69 @@ TEST_CASE("conv2d output size and FLOPs follow PyTorch", "[conv2d]") {
 
 TEST_CASE("conv2d matches the reference on every PSMNet shape", "[conv2d][kernel]") {
   // (spec, spatial size): the spatial sizes are shrunk from the real ones (odd, not tile multiples)
-  // to keep the run short; the channel counts, kernels, strides and dilations are PSMNet's.
+  // to keep the run short; the channel counts, kernels, strides and dilations are PSMNet's. Widths are
+  // at least 27 so that, with 8-pixel tiles, some tiles take the interior (unchecked) path and others
+  // the border path.
   const Case cases[] = {
       {spec(3, 32, 3, 2, 1, 1, true), 33, 61},            // firstconv 1: 3->32 3x3 s2
       {spec(32, 32, 3, 1, 1, 1, true), 17, 31},           // firstconv 2/3, layer1 conv1
       {spec(32, 32, 3, 1, 1, 1, true), 17, 31, true},     // layer1 conv2 + identity residual
       {spec(32, 64, 3, 2, 1, 1, true), 17, 31},           // layer2 first conv 3x3 s2
       {spec(32, 64, 1, 2, 1, 0, false), 17, 31},          // layer2 downsample 1x1 s2
-      {spec(64, 64, 3, 1, 1, 1, false), 9, 16, true},     // layer2 conv2 + downsample residual
-      {spec(64, 128, 3, 1, 1, 1, true), 9, 16},           // layer3 first conv
-      {spec(64, 128, 1, 1, 1, 0, false), 9, 16},          // layer3 downsample 1x1 s1
-      {spec(128, 128, 3, 1, 1, 1, false), 9, 16, true},   // layer3 conv2 + residual
-      {spec(128, 128, 3, 1, 2, 2, true), 9, 17},          // layer4 dilation 2
-      {spec(128, 128, 3, 1, 2, 2, false), 9, 17, true},   // layer4 conv2 + residual
+      {spec(64, 64, 3, 1, 1, 1, false), 9, 29, true},     // layer2 conv2 + downsample residual
+      {spec(64, 128, 3, 1, 1, 1, true), 9, 29},           // layer3 first conv
+      {spec(64, 128, 1, 1, 1, 0, false), 9, 29},          // layer3 downsample 1x1 s1
+      {spec(128, 128, 3, 1, 1, 1, false), 9, 29, true},   // layer3 conv2 + residual
+      {spec(128, 128, 3, 1, 2, 2, true), 9, 37},          // layer4 dilation 2
+      {spec(128, 128, 3, 1, 2, 2, false), 9, 37, true},   // layer4 conv2 + residual
       {spec(128, 32, 1, 1, 1, 0, true), 1, 4},            // SPP branch on a 1x4 map
       {spec(128, 32, 1, 1, 1, 0, true), 2, 8},            // SPP branch 2x8
       {spec(128, 32, 1, 1, 1, 0, true), 4, 16},           // SPP branch 4x16
-      {spec(320, 128, 3, 1, 1, 1, true), 6, 11},          // lastconv 3x3 on the concatenation
+      {spec(320, 128, 3, 1, 1, 1, true), 6, 27},          // lastconv 3x3 on the concatenation
       {spec(128, 32, 1, 1, 1, 0, false), 6, 11},          // lastconv 1x1
   };
   std::uint32_t seed = 100;
   for (const auto& c : cases) check_case(c, seed += 10);
 }
 
+// Each distinct (tile, kernel, stride, dilation) is one kernel build (~0.6 s cold in PoCL), so the
+// cases below reuse a small set of builds and vary everything that is a run-time argument freely.
+struct KSD {
+  int k, s, d;
+};
+
 TEST_CASE("conv2d matches the reference on awkward sizes", "[conv2d][kernel]") {
-  const int k = GENERATE(3, 1);
-  const int stride = GENERATE(1, 2);
-  const int dil = k == 3 ? GENERATE(1, 2) : 1;
-  const int pad = k == 3 ? dil : 0;
-  const auto cio = GENERATE(std::make_pair(3, 13), std::make_pair(5, 33), std::make_pair(32, 1), std::make_pair(32, 16));
-  const auto hw = GENERATE(std::make_pair(7, 11), std::make_pair(1, 4), std::make_pair(17, 29), std::make_pair(1, 1));
+  const KSD ksd = GENERATE(values<KSD>({{3, 1, 1}, {3, 1, 2}, {3, 2, 1}, {3, 2, 2}, {1, 1, 1}, {1, 2, 1}}));
+  // cout 13 and 33: not multiples of the default tiles (16 and 32 channels on CPU).
+  const auto cio = GENERATE(std::make_pair(3, 13), std::make_pair(5, 33), std::make_pair(32, 13));
+  // Odd maps, maps narrower than the pixel tile, a single pixel.
+  const auto hw = GENERATE(std::make_pair(7, 11), std::make_pair(1, 4), std::make_pair(17, 29), std::make_pair(1, 1),
+                           std::make_pair(2, 3));
   const bool residual = GENERATE(false, true);
-  const bool relu = !residual;  // both orders of the two flags are covered by the PSMNet table too
-  Case c{spec(cio.first, cio.second, k, stride, dil, pad, relu), hw.first, hw.second, residual};
-  check_case(c, 7u + std::uint32_t(cio.second * 131 + hw.second));
-  // relu with residual too, on one map size (relu must come after the add)
+  const int pad = ksd.k == 3 ? ksd.d : 0;
+  Case c{spec(cio.first, cio.second, ksd.k, ksd.s, ksd.d, pad, !residual), hw.first, hw.second, residual};
+  check_case(c, 7u + std::uint32_t(cio.second * 131 + hw.second * 7 + hw.first));
+  // ReLU together with the residual (ReLU must come after the add) on one map size.
   if (residual && hw.first == 7) {
     c.spec.relu = true;
     check_case(c, 99u);
   }
 }
 
+TEST_CASE("conv2d with a single output channel", "[conv2d][kernel]") {
+  const KSD ksd = GENERATE(values<KSD>({{3, 1, 1}, {1, 1, 1}}));
+  const auto hw = GENERATE(std::make_pair(7, 11), std::make_pair(1, 4), std::make_pair(17, 29));
+  const bool residual = GENERATE(false, true);
+  check_case({spec(32, 1, ksd.k, ksd.s, ksd.d, ksd.k == 3 ? 1 : 0, true), hw.first, hw.second, residual}, 5);
+}
+
 TEST_CASE("conv2d is correct for every register tile", "[conv2d][kernel]") {
-  const int co = GENERATE(1, 2, 4, 8, 16);
-  const int px = GENERATE(1, 3, 8, 16);
-  Conv2dTiles t{co, px};
-  check_case({spec(5, 13, 3, 1, 1, 1, true), 7, 19, true, t}, 11);
-  check_case({spec(6, 33, 3, 2, 2, 2, false), 9, 23, false, t}, 12);
-  check_case({spec(7, 9, 1, 1, 1, 0, true), 3, 21, false, t}, 13);
+  // Every channel-vector width the kernel accepts, with pixel tiles of 1, 2, 3, 5 and 16 (vector and
+  // scalar epilogues, tiles wider than the map).
+  const Conv2dTiles t = GENERATE(values<Conv2dTiles>({{1, 3}, {2, 1}, {4, 16}, {8, 5}, {16, 2}, {32, 3}}));
+  check_case({spec(5, 33, 3, 1, 1, 1, true), 7, 19, true, t}, 11);
+  check_case({spec(6, 13, 3, 2, 2, 2, false), 9, 23, false, t}, 12);
+  if (t.co == 4 || t.co == 32) check_case({spec(7, 9, 1, 1, 1, 0, true), 3, 21, false, t}, 13);
 }
 
 TEST_CASE("conv2d writes into a channel slice of a bigger tensor and nowhere else", "[conv2d][kernel]") {
@@ -221,6 +238,23 @@ TEST_CASE("conv2d writes into a channel slice of a bigger tensor and nowhere els
   for (std::size_t i = 0; i < got.size(); ++i)
     if ((i < std::size_t(c0) * H * W || i >= std::size_t(c0 + 13) * H * W) && got[i] != sentinel) ++touched;
   CHECK(touched == 0);
+}
+
+TEST_CASE("conv2d adds the residual in place when it is the output itself", "[conv2d][kernel]") {
+  auto& rt = test::runtime();
+  const Conv2dSpec s = spec(8, 33, 3, 1, 1, 1, true);
+  const int H = 7, W = 19;
+  auto w = test::random_vector(std::size_t(33) * 8 * 9, 21);
+  auto b = test::random_vector(33, 22);
+  auto x = test::random_vector(std::size_t(8) * H * W, 23);
+  auto r = test::random_vector(std::size_t(33) * H * W, 24);
+  Conv2d conv(rt, s, w, b);
+  auto in = test::to_device(x, 8, 1, H, W);
+  auto out = test::to_device(r, 33, 1, H, W);
+  conv.run(rt, in.view, out.view, &out.view, "in-place");
+  auto d = test::compare(test::from_device(out.view), reference(s, x, H, W, w, b, &r, H, W));
+  INFO("max err " << d.max_abs << ", max |ref| " << d.max_ref);
+  CHECK(d.max_abs <= kRelTol * (1.0 + d.max_ref));
 }
 
 TEST_CASE("conv2d rejects bad sizes and shapes with InvalidArgument", "[conv2d]") {
@@ -262,9 +296,60 @@ TEST_CASE("conv2d rejects bad sizes and shapes with InvalidArgument", "[conv2d]"
   CHECK_THROWS_MATCHES(conv.run(rt, in_part, out_part, nullptr, "overlap"), Error, Predicate<Error>(is_invalid));
   TensorView out_after{&both.buffer, 4 * 35, 6, 1, 5, 7};
   CHECK_NOTHROW(conv.run(rt, in_part, out_after, nullptr, "disjoint"));
+  // The residual may be the output itself, but not a shifted view of it.
+  auto big = test::device_zeros(7, 1, 5, 7);
+  TensorView out_a{&big.buffer, 0, 6, 1, 5, 7}, out_b{&big.buffer, 35, 6, 1, 5, 7};
+  CHECK_NOTHROW(conv.run(rt, in.view, out_a, &out_a, "in-place"));
+  CHECK_THROWS_MATCHES(conv.run(rt, in.view, out_a, &out_b, "shifted"), Error, Predicate<Error>(is_invalid));
   // Input smaller than the dilated kernel (no output pixel).
   Conv2d p0(rt, spec(4, 6, 3, 1, 2, 0, false), w, b);
   auto tiny_in = test::device_zeros(4, 1, 4, 7);
   CHECK_THROWS_MATCHES(p0.run(rt, tiny_in.view, small.view, nullptr, "tiny"), Error, Predicate<Error>(is_invalid));
   test::runtime().finish();
+}
+
+// Not run by default (hidden tag): GFLOP/s of the default tiles at PSMNet shapes, from profiling events.
+// ./build/tests/psmnet_tests "[conv2d_bench]"
+TEST_CASE("conv2d throughput at PSMNet shapes", "[.][conv2d_bench]") {
+  ocl::Runtime rt("", true);
+  struct Shape {
+    Conv2dSpec spec;
+    int h, w;
+    const char* name;
+  };
+  const Shape shapes[] = {
+      {spec(64, 64, 3, 1, 1, 1, true), 64, 128, "64->64 3x3 at 64x128 (1/4 of 256x512)"},
+      {spec(128, 128, 3, 1, 2, 2, true), 96, 312, "128->128 3x3 dil 2 at 96x312 (1/4 of 384x1248)"},
+      {spec(3, 32, 3, 2, 1, 1, true), 256, 512, "3->32 3x3 s2, 256x512 input"},
+      {spec(32, 32, 3, 1, 1, 1, true), 128, 256, "32->32 3x3 at 128x256"},
+      {spec(32, 64, 3, 2, 1, 1, true), 128, 256, "32->64 3x3 s2, 128x256 input"},
+      {spec(320, 128, 3, 1, 1, 1, true), 64, 128, "320->128 3x3 at 64x128"},
+      {spec(128, 32, 1, 1, 1, 0, false), 64, 128, "128->32 1x1 at 64x128"},
+  };
+  for (const auto& sh : shapes) {
+    const auto& s = sh.spec;
+    Conv2d conv(rt, s, test::random_vector(std::size_t(s.cout) * s.cin * s.kernel * s.kernel, 1),
+                test::random_vector(s.cout, 2));
+    const int ho = conv.out_size(sh.h), wo = conv.out_size(sh.w);
+    cl::Buffer in = rt.upload(test::random_vector(std::size_t(s.cin) * sh.h * sh.w, 3));
+    cl::Buffer out = rt.alloc(std::size_t(s.cout) * ho * wo * sizeof(float));
+    TensorView iv{&in, 0, s.cin, 1, sh.h, sh.w}, ov{&out, 0, s.cout, 1, ho, wo};
+    conv.run(rt, iv, ov, nullptr, "warmup");
+    rt.finish();
+    rt.take_profile();
+    const auto t0 = std::chrono::steady_clock::now();
+    for (int i = 0; i < 20; ++i) conv.run(rt, iv, ov, nullptr, "bench");
+    rt.finish();
+    const double wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() / 20;
+    std::vector<double> t;
+    for (auto& p : rt.take_profile())
+      t.push_back(1e-9 * double(p.event.getProfilingInfo<CL_PROFILING_COMMAND_END>() -
+                                p.event.getProfilingInfo<CL_PROFILING_COMMAND_START>()));
+    std::sort(t.begin(), t.end());
+    const double f = conv.flops(ho, wo);
+    WARN(sh.name << " [co" << conv.tiles().co << " px" << conv.tiles().px << "]: median " << t[t.size() / 2] * 1e3
+                 << " ms = " << f / t[t.size() / 2] * 1e-9 << " GFLOP/s, best " << t[0] * 1e3 << " ms = "
+                 << f / t[0] * 1e-9 << " GFLOP/s; wall clock " << wall * 1e3 << " ms = " << f / wall * 1e-9
+                 << " GFLOP/s");
+  }
 }

@@ -90,7 +90,6 @@ void check_case(const Case& c, std::uint32_t seed) {
   test::DeviceTensor res;
   if (c.residual) {
     res = test::to_device(r, s.cout, 1, ho, wo);
-    res.view.buffer = &res.buffer;  // DeviceTensor's view points into the object itself: re-aim it after the copy
   }
   conv.run(rt, in.view, out.view, c.residual ? &res.view : nullptr, "test");
   auto got = test::from_device(out.view);

@@ -26,10 +26,22 @@ inline std::vector<float> random_vector(std::size_t n, std::uint32_t seed, float
   return v;
 }
 
-// A device buffer holding `data` and a view of it with the given dims.
+// A device buffer holding `data` and a view of it with the given dims. The view points at this object's
+// own buffer, so moves re-point it and copies are forbidden.
 struct DeviceTensor {
   cl::Buffer buffer;
   TensorView view;
+
+  DeviceTensor() = default;
+  DeviceTensor(const DeviceTensor&) = delete;
+  DeviceTensor& operator=(const DeviceTensor&) = delete;
+  DeviceTensor(DeviceTensor&& o) noexcept : buffer(std::move(o.buffer)), view(o.view) { view.buffer = &buffer; }
+  DeviceTensor& operator=(DeviceTensor&& o) noexcept {
+    buffer = std::move(o.buffer);
+    view = o.view;
+    view.buffer = &buffer;
+    return *this;
+  }
 };
 
 inline DeviceTensor to_device(const std::vector<float>& data, int c, int d, int h, int w) {

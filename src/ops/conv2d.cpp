@@ -4,13 +4,12 @@
 #include <climits>
 #include <sstream>
 
+#include "ops/validate.hpp"
 #include "psmnet/error.hpp"
 
 namespace psmnet::ops {
 
 namespace {
-
-[[noreturn]] void invalid(const std::string& msg) { throw Error(ErrorCode::InvalidArgument, msg); }
 
 int pow2_ceil(int n) {
   int p = 1;

@@ -3,28 +3,10 @@
 #include <climits>
 #include <vector>
 
+#include "ops/validate.hpp"
 #include "psmnet/error.hpp"
 
 namespace psmnet::ops {
-
-namespace {
-
-[[noreturn]] void invalid(const std::string& msg) { throw Error(ErrorCode::InvalidArgument, msg); }
-
-// A view must name a buffer, have positive dims and lie inside its buffer with int-addressable elements.
-void check_view(const TensorView& v, const std::string& what, const std::string& label) {
-  if (v.buffer == nullptr || (*v.buffer)() == nullptr) invalid(label + ": " + what + " has no buffer");
-  if (v.c < 1 || v.d < 1 || v.h < 1 || v.w < 1 || v.offset < 0)
-    invalid(label + ": " + what + " " + v.shape_string() + " (offset " + std::to_string(v.offset) +
-            ") needs positive dims and a non-negative offset");
-  const std::size_t end = std::size_t(v.offset) + v.elements();
-  const std::size_t cap = v.buffer->getInfo<CL_MEM_SIZE>() / sizeof(float);
-  if (end > cap || end > std::size_t(INT_MAX))
-    invalid(label + ": " + what + " " + v.shape_string() + " at offset " + std::to_string(v.offset) +
-            " does not fit its buffer of " + std::to_string(cap) + " floats");
-}
-
-}  // namespace
 
 Preprocess::Preprocess(ocl::Runtime& rt) {
   // PyTorch: ToTensor gives float(v).div(255) and Normalize sub_(mean).div_(std) with float32 mean/std.

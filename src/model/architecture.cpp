@@ -14,22 +14,13 @@ using graph::TensorInfo;
 
 const char* arch_name(Arch a) { return a == Arch::StackHourglass ? "stackhourglass" : "basic"; }
 
-PaddedSize padded_size(int height, int width) {
-  PaddedSize p;
-  p.height = (height + 15) / 16 * 16;
-  p.width = (width + 15) / 16 * 16;
-  p.top_pad = p.height - height;
-  p.right_pad = p.width - width;
-  return p;
-}
-
 void validate_size(Arch a, const GraphOptions& o) {
   auto fail = [](const std::string& m) { throw Error(ErrorCode::InvalidArgument, m); };
   if (o.height <= 0 || o.width <= 0) fail("image size must be positive, got " + std::to_string(o.width) + "x" + std::to_string(o.height));
   if (o.height > 32768 || o.width > 32768) fail("image size " + std::to_string(o.width) + "x" + std::to_string(o.height) + " is larger than 32768 on a side");
-  PaddedSize p = padded_size(o.height, o.width);
-  if (p.height < 256 || p.width < 256)
-    fail("padded size " + std::to_string(p.width) + "x" + std::to_string(p.height) +
+  ops::PaddedSize p = ops::Preprocess::padded_size(o.height, o.width);
+  if (p.hp < 256 || p.wp < 256)
+    fail("padded size " + std::to_string(p.wp) + "x" + std::to_string(p.hp) +
          " is below 256x256 (the spatial pyramid's 64x64 pool needs at least one cell at 1/4 resolution)");
   if (o.max_disparity <= 0 || o.max_disparity % 4 != 0)
     fail("max disparity must be a positive multiple of 4, got " + std::to_string(o.max_disparity));
@@ -205,8 +196,8 @@ graph::Graph build_graph(Arch a, const GraphOptions& o) {
   Graph g;
   g.architecture = arch_name(a);
   g.height = o.height, g.width = o.width;
-  PaddedSize p = padded_size(o.height, o.width);
-  g.padded_height = p.height, g.padded_width = p.width, g.top_pad = p.top_pad, g.right_pad = p.right_pad;
+  ops::PaddedSize p = ops::Preprocess::padded_size(o.height, o.width);
+  g.padded_height = p.hp, g.padded_width = p.wp, g.top_pad = p.top_pad, g.right_pad = p.right_pad;
   g.max_disparity = o.max_disparity;
   g.align_corners = o.align_corners;
   Builder b(g);
@@ -214,7 +205,7 @@ graph::Graph build_graph(Arch a, const GraphOptions& o) {
   int feats[2];
   for (int side = 0; side < 2; ++side) {
     const std::string s = side == 0 ? "left." : "right.";
-    int image = b.tensor(s + "image", 3, 1, p.height, p.width);
+    int image = b.tensor(s + "image", 3, 1, p.hp, p.wp);
     b.add(OpType::Preprocess, s + "preprocess", "", {}, image, 0.0, side);
     feats[side] = features(b, s, image);
   }

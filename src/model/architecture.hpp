@@ -6,17 +6,12 @@
 #include <vector>
 
 #include "graph/graph.hpp"
+#include "ops/preprocess.hpp"
 
 namespace psmnet::model {
 
 enum class Arch { StackHourglass, Basic };
 const char* arch_name(Arch a);
-
-struct PaddedSize {
-  int height = 0, width = 0, top_pad = 0, right_pad = 0;
-};
-// The reference pads top and right to the next multiple of 16.
-PaddedSize padded_size(int height, int width);
 
 struct GraphOptions {
   int height = 0, width = 0;  // the user's image size

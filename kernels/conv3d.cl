@@ -2,23 +2,29 @@
 //   out = act(conv(in) + bias [+ residual])   (ReLU after the residual add)
 // Tensors are dense C x D x H x W float32; every pointer comes with an element offset.
 //
-// Tiling: one work-item computes TCO output channels (one vector, lane = output channel) x TW output
-// voxels along W. Weights are re-laid out by the host as [cout/TCO][cin][27][TCO] (zero-padded to a
-// multiple of TCO), so one vector load gives the tile's weights for one (ci, tap); the input value is
-// broadcast. On PoCL's CPU device the vector lanes are the SIMD lanes; no local memory, no barriers.
+// Tiling: one work-item computes NV vectors of TCO output channels (lane = output channel; GCO = NV * TCO
+// channels in all) x TW output voxels along W. Weights are re-laid out by the host as
+//   [cout / GCO][kz][ky][cin][kx][GCO]   (zero-padded to a multiple of GCO)
+// so one vector load gives TCO output channels' weights for one (ci, tap) and the hot loop, over input
+// channels for one (kz, ky) row of taps, walks them contiguously. The input value is broadcast. On PoCL's
+// CPU device the vector lanes are the SIMD lanes; no local memory, no barriers. The z/y padding is
+// handled by clipping the tap ranges, the x padding by a checked row load only at the row ends.
 //
-// NDRange: global = (ceil(OW / TW), OH, OD * ceil(cout / TCO)); gid2 = cog * OD + oz, so work-items
-// that share a weight block are neighbours. Global sizes may be padded: items beyond the tensor exit.
+// NDRange: global = (ceil(OW / TW), OH, OD * ceil(cout / GCO)) or that rounded up to the local size;
+// gid2 = cog * OD + oz. Work-items beyond the tensor exit.
 //
 // COST_VOLUME: the input is PSMNet's cost volume, never materialised. With C = cin / 2:
 //   cost[ci][d][y][x] = x >= d ? left[ci][y][x] : 0            for ci <  C
 //   cost[ci][d][y][x] = x >= d ? right[ci - C][y][x - d] : 0   for ci >= C
 // where `in` holds left (C x H x W), `in2` holds right, and ID is the number of disparities.
 //
-// Options (-D): TCO in {1, 2, 4, 8, 16}, TW >= 1, STRIDE in {1, 2}, RELU, RESIDUAL, COST_VOLUME (0/1).
+// Options (-D): TCO in {1, 2, 4, 8, 16}, NV >= 1, TW >= 1, STRIDE in {1, 2}, RELU, RESIDUAL, COST_VOLUME.
 
 #ifndef TCO
 #define TCO 16
+#endif
+#ifndef NV
+#define NV 1
 #endif
 #ifndef TW
 #define TW 8
@@ -35,6 +41,7 @@
 #ifndef COST_VOLUME
 #define COST_VOLUME 0
 #endif
+#define GCO (NV * TCO)
 
 #define CAT_(a, b) a##b
 #define CAT(a, b) CAT_(a, b)
@@ -49,6 +56,38 @@ typedef CAT(float, TCO) vec_t;
 // Input values along x needed by TW outputs: x = ox0 * STRIDE - 1 ... (ox0 + TW - 1) * STRIDE + 1.
 #define NIN ((TW - 1) * STRIDE + 3)
 
+// For input channels ci = 0 .. n-1 with rows at src + ci * cstride (x = ix0 + j at src[ix0 + j]) and
+// weights at w + ci * 3 * GCO: acc += the row's three kx taps. CHECKED loads zero outside [lo, IW).
+#define ROW_LOOP(CHECKED)                                                                \
+  for (int ci = 0; ci < n; ++ci) {                                                       \
+    __global const float* s = src + ci * cstride + ix0;                                  \
+    float row[NIN];                                                                      \
+    _Pragma("unroll") for (int j = 0; j < NIN; ++j) row[j] =                             \
+        (!(CHECKED) || (ix0 + j >= lo && ix0 + j < IW)) ? s[j] : 0.0f;                   \
+    _Pragma("unroll") for (int kx = 0; kx < 3; ++kx) {                                   \
+      _Pragma("unroll") for (int v = 0; v < NV; ++v) {                                   \
+        const vec_t wv = VLOAD(kx * NV + v, w);                                          \
+        _Pragma("unroll") for (int t = 0; t < TW; ++t) acc[v][t] =                       \
+            fma(wv, (vec_t)(row[t * STRIDE + kx]), acc[v][t]);                           \
+      }                                                                                  \
+    }                                                                                    \
+    w += 3 * GCO;                                                                        \
+  }
+
+// All input channels of one source for one (kz, ky): the unchecked loop when the whole row segment is
+// inside [lo, IW), else the checked one.
+#define ROWS(SRC, CSTRIDE, N, W, LO)                         \
+  {                                                          \
+    __global const float* src = (SRC);                       \
+    const int cstride = (CSTRIDE), n = (N), lo = (LO);       \
+    __global const float* w = (W);                           \
+    if (ix0 >= lo && ix0 + NIN <= IW) {                      \
+      ROW_LOOP(0)                                            \
+    } else {                                                 \
+      ROW_LOOP(1)                                            \
+    }                                                        \
+  }
+
 __kernel void conv3d(__global const float* restrict in, int in_off,
                      __global const float* restrict in2, int in2_off,
                      __global const float* restrict wt, __global const float* restrict bias,
@@ -60,87 +99,59 @@ __kernel void conv3d(__global const float* restrict in, int in_off,
   const int g2 = (int)get_global_id(2);
   const int cog = g2 / OD;
   const int oz = g2 - cog * OD;
-  if (ox0 >= OW || oy >= OH || cog * TCO >= cout) return;
+  if (ox0 >= OW || oy >= OH || cog * GCO >= cout) return;
 
-  const vec_t b = VLOAD(cog, bias);
-  vec_t acc[TW];
+  vec_t acc[NV][TW];
 #pragma unroll
-  for (int t = 0; t < TW; ++t) acc[t] = b;
+  for (int v = 0; v < NV; ++v) {
+    const vec_t b = VLOAD(cog * NV + v, bias);
+#pragma unroll
+    for (int t = 0; t < TW; ++t) acc[v][t] = b;
+  }
 
   const int iz0 = oz * STRIDE - 1;
   const int iy0 = oy * STRIDE - 1;
   const int ix0 = ox0 * STRIDE - 1;
+  // Taps whose input plane/row lies inside the volume.
+  const int kz0 = max(0, -iz0), kz1 = min(3, ID - iz0);
+  const int ky0 = max(0, -iy0), ky1 = min(3, IH - iy0);
   const int plane = IH * IW;
-#if COST_VOLUME
-  const int C = cin / 2;
-  in += in_off;
-  in2 += in2_off;
-#else
-  in += in_off;
-  const int vol = ID * plane;
-#endif
-  __global const float* wp = wt + cog * cin * (27 * TCO);
 
-  for (int ci = 0; ci < cin; ++ci) {
-    for (int kz = 0; kz < 3; ++kz) {
-      const int iz = iz0 + kz;
-      if (iz < 0 || iz >= ID) {
-        wp += 9 * TCO;
-        continue;
-      }
-      for (int ky = 0; ky < 3; ++ky) {
-        const int iy = iy0 + ky;
-        if (iy < 0 || iy >= IH) {
-          wp += 3 * TCO;
-          continue;
-        }
-        // One input row segment, zero outside [lo, IW).
-        float row[NIN];
+  for (int kz = kz0; kz < kz1; ++kz) {
+    const int iz = iz0 + kz;
+    for (int ky = ky0; ky < ky1; ++ky) {
+      const int iy = iy0 + ky;
+      __global const float* wk = wt + (cog * 9 + kz * 3 + ky) * cin * (3 * GCO);
 #if COST_VOLUME
-        // Disparity iz: left is visible at x >= iz; right is read shifted by iz.
-        const int lo = max(iz, 0);
-        __global const float* src = ci < C ? in + ci * plane + iy * IW : in2 + (ci - C) * plane + iy * IW - iz;
+      // Disparity iz: left is visible at x >= iz, right is read shifted by iz.
+      const int C = cin / 2;
+      ROWS(in + in_off + iy * IW, plane, C, wk, iz)
+      ROWS(in2 + in2_off + iy * IW - iz, plane, C, wk + C * (3 * GCO), iz)
 #else
-        const int lo = 0;
-        __global const float* src = in + ci * vol + iz * plane + iy * IW;
+      ROWS(in + in_off + iz * IW * IH + iy * IW, ID * plane, cin, wk, 0)
 #endif
-        if (ix0 >= lo && ix0 + NIN <= IW) {
-#pragma unroll
-          for (int j = 0; j < NIN; ++j) row[j] = src[ix0 + j];
-        } else {
-#pragma unroll
-          for (int j = 0; j < NIN; ++j) {
-            const int x = ix0 + j;
-            row[j] = (x >= lo && x < IW) ? src[x] : 0.0f;
-          }
-        }
-#pragma unroll
-        for (int kx = 0; kx < 3; ++kx) {
-          const vec_t w = VLOAD(kx, wp);
-#pragma unroll
-          for (int t = 0; t < TW; ++t) acc[t] = fma(w, (vec_t)(row[t * STRIDE + kx]), acc[t]);
-        }
-        wp += 3 * TCO;
-      }
     }
   }
 
-  // Epilogue: lanes are output channels co = cog * TCO + l, voxels ox0 + t.
+  // Epilogue: lane l of vector u is output channel co = cog * GCO + u * TCO + l, voxel ox0 + t.
   const int ovol = OD * OH * OW;
-  const int obase = (cog * TCO) * ovol + (oz * OH + oy) * OW + ox0;
-  const int nco = min(TCO, cout - cog * TCO);
+  const int obase = (cog * GCO) * ovol + (oz * OH + oy) * OW + ox0;
+  const int nco = min(GCO, cout - cog * GCO);
   const int nt = min(TW, OW - ox0);
 #pragma unroll
   for (int t = 0; t < TW; ++t) {
     if (t < nt) {
-      float v[TCO];
-#if TCO == 1
-      v[0] = acc[t];
-#else
-      CAT(vstore, TCO)(acc[t], 0, v);
-#endif
+      float v[GCO];
 #pragma unroll
-      for (int l = 0; l < TCO; ++l) {
+      for (int u = 0; u < NV; ++u) {
+#if TCO == 1
+        v[u] = acc[u][t];
+#else
+        CAT(vstore, TCO)(acc[u][t], u, v);
+#endif
+      }
+#pragma unroll
+      for (int l = 0; l < GCO; ++l) {
         if (l < nco) {
           const int o = obase + l * ovol + t;
           float r = v[l];

@@ -5,19 +5,22 @@
 // Per axis the output parity decides the taps: even o = 2m takes tap 1 from i = m; odd o = 2m + 1 takes
 // tap 0 from i = m + 1 and tap 2 from i = m. So no zero is ever multiplied.
 //
-// Tiling: one work-item computes TCO output channels (one vector, lane = output channel) x TX outputs of
-// ONE x-parity class px, x = 2 * (ix0 + t) + px for t < TX, where ix0 = xb * TX. All TX outputs share
-// the same taps, so the inner loop is the same broadcast-FMA as conv3d.cl. The y and z parities come
-// from the output row/plane the work-item owns.
-// Weights are re-laid out by the host as [cout/TCO][cin][27][TCO] (zero-padded), tap = kz*9 + ky*3 + kx.
+// Tiling: one work-item computes NV vectors of TCO output channels (lane = output channel, GCO = NV * TCO)
+// x TX outputs of ONE x-parity class px, x = 2 * (ix0 + t) + px for t < TX, where ix0 = xb * TX. All TX
+// outputs share the same taps, so the hot loop is the same broadcast-FMA over input channels as in
+// conv3d.cl. The y and z parities come from the output row/plane the work-item owns.
+// Weights are re-laid out by the host as [cout / GCO][kz][ky][cin][kx][GCO] (zero-padded), as conv3d.cl.
 //
-// NDRange: global = (2 * ceil(IW / TX), OH, OD * ceil(cout / TCO)); gid0 = px * nxb + xb,
-// gid2 = cog * OD + oz. Global sizes may be padded: items beyond the tensor exit.
+// NDRange: global = (2 * ceil(IW / TX), OH, OD * ceil(cout / GCO)) or that rounded up to the local size;
+// gid0 = px * nxb + xb, gid2 = cog * OD + oz. Work-items beyond the tensor exit.
 //
-// Options (-D): TCO in {1, 2, 4, 8, 16}, TX >= 1, RELU, RESIDUAL (0/1).
+// Options (-D): TCO in {1, 2, 4, 8, 16}, NV >= 1, TX >= 1, RELU, RESIDUAL (0/1).
 
 #ifndef TCO
 #define TCO 16
+#endif
+#ifndef NV
+#define NV 1
 #endif
 #ifndef TX
 #define TX 8
@@ -28,6 +31,7 @@
 #ifndef RESIDUAL
 #define RESIDUAL 0
 #endif
+#define GCO (NV * TCO)
 
 #define CAT_(a, b) a##b
 #define CAT(a, b) CAT_(a, b)
@@ -38,6 +42,29 @@ typedef float vec_t;
 typedef CAT(float, TCO) vec_t;
 #define VLOAD(i, p) CAT(vload, TCO)(i, p)
 #endif
+
+// Over input channels ci < cin with rows at src + ci * vol (TX + 1 inputs ix0 ... ix0 + TX) and weights
+// at w + ci * 3 * GCO: acc[t] += W[kx = 1] * in[ix0 + t] (even x) or W[0] * in[ix0 + t + 1] + W[2] *
+// in[ix0 + t] (odd x). CHECKED loads zero at x >= IW.
+#define ROW_LOOP(CHECKED, ODD)                                                                    \
+  for (int ci = 0; ci < cin; ++ci) {                                                              \
+    __global const float* s = src + ci * vol;                                                     \
+    float row[TX + 1];                                                                            \
+    _Pragma("unroll") for (int j = 0; j <= TX; ++j) row[j] = (!(CHECKED) || ix0 + j < IW) ? s[j] : 0.0f; \
+    _Pragma("unroll") for (int v = 0; v < NV; ++v) {                                              \
+      if (ODD) {                                                                                  \
+        const vec_t w0 = VLOAD(v, w), w2 = VLOAD(2 * NV + v, w);                                  \
+        _Pragma("unroll") for (int t = 0; t < TX; ++t) {                                          \
+          acc[v][t] = fma(w0, (vec_t)(row[t + 1]), acc[v][t]);                                    \
+          acc[v][t] = fma(w2, (vec_t)(row[t]), acc[v][t]);                                        \
+        }                                                                                         \
+      } else {                                                                                    \
+        const vec_t w1 = VLOAD(NV + v, w);                                                        \
+        _Pragma("unroll") for (int t = 0; t < TX; ++t) acc[v][t] = fma(w1, (vec_t)(row[t]), acc[v][t]); \
+      }                                                                                           \
+    }                                                                                             \
+    w += 3 * GCO;                                                                                 \
+  }
 
 __kernel void deconv3d(__global const float* restrict in, int in_off,
                        __global const float* restrict wt, __global const float* restrict bias,
@@ -53,76 +80,68 @@ __kernel void deconv3d(__global const float* restrict in, int in_off,
   const int g2 = (int)get_global_id(2);
   const int cog = g2 / OD;
   const int oz = g2 - cog * OD;
-  if (g0 >= 2 * nxb || oy >= OH || cog * TCO >= cout) return;
+  if (g0 >= 2 * nxb || oy >= OH || cog * GCO >= cout) return;
 
-  const vec_t b = VLOAD(cog, bias);
-  vec_t acc[TX];
+  vec_t acc[NV][TX];
 #pragma unroll
-  for (int t = 0; t < TX; ++t) acc[t] = b;
+  for (int v = 0; v < NV; ++v) {
+    const vec_t b = VLOAD(cog * NV + v, bias);
+#pragma unroll
+    for (int t = 0; t < TX; ++t) acc[v][t] = b;
+  }
 
   // Taps per axis: parity 0 -> (k = 1, i = m); parity 1 -> (k = 0, i = m + 1), (k = 2, i = m).
   const int pz = oz & 1, mz = oz >> 1;
   const int py = oy & 1, my = oy >> 1;
-  const int nz = 1 + pz, ny = 1 + py;
-  const int plane = IH * IW;
-  const int vol = ID * plane;
-  in += in_off;
+  const int vol = ID * IH * IW;
   // TX + 1 inputs ix0 ... ix0 + TX cover both parities (odd x also reads ix + 1).
   const bool interior = ix0 + TX + 1 <= IW;
 
-  for (int ci = 0; ci < cin; ++ci) {
-    __global const float* wci = wt + (cog * cin + ci) * (27 * TCO);
-    __global const float* ici = in + ci * vol;
-    for (int a = 0; a < nz; ++a) {
-      const int kz = pz ? 2 * a : 1;
-      const int iz = pz ? mz + 1 - a : mz;
-      if (iz >= ID) continue;
-      for (int c = 0; c < ny; ++c) {
-        const int ky = py ? 2 * c : 1;
-        const int iy = py ? my + 1 - c : my;
-        if (iy >= IH) continue;
-        __global const float* src = ici + iz * plane + iy * IW + ix0;
-        float row[TX + 1];
+  for (int a = 0; a <= pz; ++a) {
+    const int kz = pz ? 2 * a : 1;
+    const int iz = pz ? mz + 1 - a : mz;
+    if (iz >= ID) continue;
+    for (int c = 0; c <= py; ++c) {
+      const int ky = py ? 2 * c : 1;
+      const int iy = py ? my + 1 - c : my;
+      if (iy >= IH) continue;
+      __global const float* src = in + in_off + (iz * IH + iy) * IW + ix0;
+      __global const float* w = wt + (cog * 9 + kz * 3 + ky) * cin * (3 * GCO);
+      if (px) {
         if (interior) {
-#pragma unroll
-          for (int j = 0; j <= TX; ++j) row[j] = src[j];
+          ROW_LOOP(0, 1)
         } else {
-#pragma unroll
-          for (int j = 0; j <= TX; ++j) row[j] = ix0 + j < IW ? src[j] : 0.0f;
+          ROW_LOOP(1, 1)
         }
-        __global const float* wk = wci + (kz * 9 + ky * 3) * TCO;
-        if (px == 0) {
-          const vec_t w1 = VLOAD(1, wk);
-#pragma unroll
-          for (int t = 0; t < TX; ++t) acc[t] = fma(w1, (vec_t)(row[t]), acc[t]);
+      } else {
+        if (interior) {
+          ROW_LOOP(0, 0)
         } else {
-          const vec_t w0 = VLOAD(0, wk);
-          const vec_t w2 = VLOAD(2, wk);
-#pragma unroll
-          for (int t = 0; t < TX; ++t) {
-            acc[t] = fma(w0, (vec_t)(row[t + 1]), acc[t]);
-            acc[t] = fma(w2, (vec_t)(row[t]), acc[t]);
-          }
+          ROW_LOOP(1, 0)
         }
       }
     }
   }
 
+  // Epilogue: lane l of vector u is output channel co = cog * GCO + u * TCO + l, x = 2 * (ix0 + t) + px.
   const int ovol = OD * OH * OW;
-  const int obase = (cog * TCO) * ovol + (oz * OH + oy) * OW + 2 * ix0 + px;
-  const int nco = min(TCO, cout - cog * TCO);
+  const int obase = (cog * GCO) * ovol + (oz * OH + oy) * OW + 2 * ix0 + px;
+  const int nco = min(GCO, cout - cog * GCO);
   const int nt = min(TX, IW - ix0);
 #pragma unroll
   for (int t = 0; t < TX; ++t) {
     if (t < nt) {
-      float v[TCO];
-#if TCO == 1
-      v[0] = acc[t];
-#else
-      CAT(vstore, TCO)(acc[t], 0, v);
-#endif
+      float v[GCO];
 #pragma unroll
-      for (int l = 0; l < TCO; ++l) {
+      for (int u = 0; u < NV; ++u) {
+#if TCO == 1
+        v[u] = acc[u][t];
+#else
+        CAT(vstore, TCO)(acc[u][t], u, v);
+#endif
+      }
+#pragma unroll
+      for (int l = 0; l < GCO; ++l) {
         if (l < nco) {
           const int o = obase + l * ovol + 2 * t;
           float r = v[l];

@@ -82,13 +82,13 @@ std::vector<float> naive_cost_volume(const std::vector<float>& left, const std::
 struct Case {
   int cin, cout, d, h, w, stride;
   bool residual, relu;
-  int tco = 0, tw = 0;  // 0: the host's defaults
+  int tco = 0, tw = 0, nv = 1;  // tco 0: the host's defaults
 };
 
 std::string describe(const Case& k) {
   char buf[160];
-  std::snprintf(buf, sizeof buf, "cin %d cout %d in %dx%dx%d stride %d residual %d relu %d tiles %d x %d", k.cin,
-                k.cout, k.d, k.h, k.w, k.stride, k.residual, k.relu, k.tco, k.tw);
+  std::snprintf(buf, sizeof buf, "cin %d cout %d in %dx%dx%d stride %d residual %d relu %d tiles %d x %d x %d",
+                k.cin, k.cout, k.d, k.h, k.w, k.stride, k.residual, k.relu, k.tco, k.tw, k.nv);
   return buf;
 }
 
@@ -112,6 +112,8 @@ TEST_CASE("conv3d matches a naive reference", "[conv3d][kernel]") {
       {3, 32, 3, 5, 6, 1, false, false, 1, 1},
       {3, 7, 3, 5, 9, 1, false, false, 16, 16},
       {3, 2, 3, 5, 9, 2, true, false, 2, 4},
+      {3, 13, 3, 5, 9, 1, true, true, 4, 5, 3},  // several vectors per tile, last one partly padding
+      {5, 20, 3, 4, 37, 2, false, true, 8, 8, 2},
   };
   for (const Case& k : cases) {
     INFO(describe(k));
@@ -119,7 +121,7 @@ TEST_CASE("conv3d matches a naive reference", "[conv3d][kernel]") {
     auto w = random_weights(k.cout, k.cin, 11 + k.cin);
     auto b = test::random_vector(k.cout, 12 + k.cout);
     ops::Conv3d conv(rt, spec, w, b);
-    if (k.tco) conv.set_tiles(rt, k.tco, k.tw);
+    if (k.tco) conv.set_tiles(rt, k.tco, k.tw, k.nv);
     const Vol iv{k.cin, k.d, k.h, k.w};
     auto in = test::random_vector(iv.size(), 13 + k.d);
     const int od = conv.out_size(k.d), oh = conv.out_size(k.h), ow = conv.out_size(k.w);
@@ -229,6 +231,7 @@ TEST_CASE("conv3d rejects bad shapes, weights and tiles with InvalidArgument", "
   ops::Conv3d conv(rt, {cin, cout, 2, false}, w, b);
   CHECK_THROWS_MATCHES(conv.set_tiles(rt, 3, 8), Error, Catch::Predicate<Error>(is_invalid));
   CHECK_THROWS_MATCHES(conv.set_tiles(rt, 8, 0), Error, Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(conv.set_tiles(rt, 8, 8, 5), Error, Catch::Predicate<Error>(is_invalid));
   CHECK(conv.out_size(5) == 3);
   CHECK(conv.out_size(6) == 3);
   CHECK(conv.flops(3, 4, 5) == 2.0 * cin * 27 * cout * 60);
@@ -277,7 +280,7 @@ TEST_CASE("conv3d rejects bad shapes, weights and tiles with InvalidArgument", "
 
 TEST_CASE("conv3d throughput at PSMNet shapes (256x512, D=192)", "[.bench][.conv3d_bench]") {
   ocl::Runtime rt("", true);
-  const int reps = 3;
+  const int reps = 5;
   struct Shape {
     const char* name;
     int cin, cout, stride, d, h, w;  // input dims
@@ -293,9 +296,9 @@ TEST_CASE("conv3d throughput at PSMNet shapes (256x512, D=192)", "[.bench][.conv
     cl::Buffer in = rt.upload(test::random_vector(std::size_t(s.cin) * s.d * s.h * s.w, 3));
     cl::Buffer out = rt.alloc(std::size_t(s.cout) * od * oh * ow * sizeof(float));
     TensorView iv{&in, 0, s.cin, s.d, s.h, s.w}, ov{&out, 0, s.cout, od, oh, ow};
-    const double ms = test::median_device_ms(rt, reps, [&] { conv.run(rt, iv, ov, nullptr, s.name); });
-    std::printf("conv3d %-22s tiles %2d x %2d  %8.2f ms  %7.1f GFLOP/s\n", s.name, conv.tile_co(), conv.tile_w(), ms,
-                conv.flops(od, oh, ow) / ms * 1e-6);
+    const auto t = test::best_device_ms(rt, reps, [&] { conv.run(rt, iv, ov, nullptr, s.name); });
+    std::printf("conv3d %-22s tiles %2d x %2d x %d  %8.2f ms  %7.1f GFLOP/s  (others busy %2.0f%%)\n", s.name,
+                conv.tile_co(), conv.tile_w(), conv.tile_vectors(), t.ms, conv.flops(od, oh, ow) / t.ms * 1e-6, 100 * t.others_busy);
   }
 
   // Cost-volume conv 64 -> 32 over 48 disparities at 64x128: implicit vs explicit volume + plain conv.
@@ -307,11 +310,37 @@ TEST_CASE("conv3d throughput at PSMNet shapes (256x512, D=192)", "[.bench][.conv
   cl::Buffer ob = rt.alloc(std::size_t(32) * disp * h * w * sizeof(float));
   TensorView lv{&lb, 0, c, 1, h, w}, rv{&rb, 0, c, 1, h, w}, cv{&cb, 0, 2 * c, disp, h, w}, ov{&ob, 0, 32, disp, h, w};
   const double flops = conv.flops(disp, h, w);
-  const double implicit_ms = test::median_device_ms(rt, reps, [&] { conv.run_cost_volume(rt, lv, rv, disp, ov, "cv implicit"); });
-  const double explicit_ms = test::median_device_ms(rt, reps, [&] { conv.run(rt, cv, ov, nullptr, "cv explicit"); });
-  std::printf("conv3d cost volume 64->32 48x64x128 implicit %8.2f ms  %7.1f GFLOP/s\n", implicit_ms,
-              flops / implicit_ms * 1e-6);
-  std::printf("conv3d cost volume 64->32 48x64x128 explicit %8.2f ms  %7.1f GFLOP/s (volume built on the host, "
-              "%.0f MB)\n",
-              explicit_ms, flops / explicit_ms * 1e-6, 2.0 * c * disp * h * w * 4 / 1e6);
+  const auto imp = test::best_device_ms(rt, reps, [&] { conv.run_cost_volume(rt, lv, rv, disp, ov, "cv implicit"); });
+  const auto exp = test::best_device_ms(rt, reps, [&] { conv.run(rt, cv, ov, nullptr, "cv explicit"); });
+  std::printf("conv3d cost volume 64->32 48x64x128 implicit %8.2f ms  %7.1f GFLOP/s  (others busy %2.0f%%)\n", imp.ms,
+              flops / imp.ms * 1e-6, 100 * imp.others_busy);
+  std::printf("conv3d cost volume 64->32 48x64x128 explicit %8.2f ms  %7.1f GFLOP/s  (others busy %2.0f%%; the "
+              "%.0f MB volume is built on the host, not timed)\n",
+              exp.ms, flops / exp.ms * 1e-6, 100 * exp.others_busy, 2.0 * c * disp * h * w * 4 / 1e6);
+}
+
+TEST_CASE("conv3d tile sweep (tuning aid)", "[.tune]") {
+  ocl::Runtime rt("", true);
+  struct Shape {
+    const char* name;
+    int cin, cout, stride, d, h, w;
+  };
+  const Shape shapes[] = {{"32->32 48x64x128", 32, 32, 1, 48, 64, 128}, {"64->64 24x32x64", 64, 64, 1, 24, 32, 64},
+                          };
+  const int tiles[][3] = {{16, 8, 2}, {16, 8, 1}};
+  for (const Shape& s : shapes) {
+    ops::Conv3d conv(rt, {s.cin, s.cout, s.stride, true}, random_weights(s.cout, s.cin, 1), test::random_vector(s.cout, 2));
+    const int od = conv.out_size(s.d), oh = conv.out_size(s.h), ow = conv.out_size(s.w);
+    cl::Buffer in = rt.upload(test::random_vector(std::size_t(s.cin) * s.d * s.h * s.w, 3));
+    cl::Buffer out = rt.alloc(std::size_t(s.cout) * od * oh * ow * sizeof(float));
+    TensorView iv{&in, 0, s.cin, s.d, s.h, s.w}, ov{&out, 0, s.cout, od, oh, ow};
+    for (auto& t : tiles) {
+      if (s.cout == 1 && t[0] > 1) continue;
+      if (s.cout > 1 && t[0] == 1) continue;
+      conv.set_tiles(rt, t[0], t[1], t[2]);
+      const auto tm = test::best_device_ms(rt, 3, [&] { conv.run(rt, iv, ov, nullptr, s.name); });
+      std::printf("conv3d %-22s tiles %2d x %2d x %d  %8.2f ms  %7.1f GFLOP/s  (others busy %2.0f%%)\n", s.name, t[0],
+                  t[1], t[2], tm.ms, conv.flops(od, oh, ow) / tm.ms * 1e-6, 100 * tm.others_busy);
+    }
+  }
 }

@@ -173,8 +173,30 @@ TEST_CASE("deconv3d throughput at PSMNet shapes (256x512, D=192)", "[.bench][.de
     cl::Buffer in = rt.upload(test::random_vector(std::size_t(s.cin) * s.d * s.h * s.w, 3));
     cl::Buffer out = rt.alloc(std::size_t(s.cout) * 8 * s.d * s.h * s.w * sizeof(float));
     TensorView iv{&in, 0, s.cin, s.d, s.h, s.w}, ov{&out, 0, s.cout, 2 * s.d, 2 * s.h, 2 * s.w};
-    const double ms = test::median_device_ms(rt, 3, [&] { deconv.run(rt, iv, ov, nullptr, s.name); });
-    std::printf("deconv3d %-28s tiles %2d x %2d  %8.2f ms  %7.1f GFLOP/s\n", s.name, deconv.tile_co(), deconv.tile_x(),
-                ms, deconv.flops(s.d, s.h, s.w) / ms * 1e-6);
+    const auto t = test::best_device_ms(rt, 5, [&] { deconv.run(rt, iv, ov, nullptr, s.name); });
+    std::printf("deconv3d %-28s tiles %2d x %2d  %8.2f ms  %7.1f GFLOP/s  (others busy %2.0f%%)\n", s.name,
+                deconv.tile_co(), deconv.tile_x(), t.ms, deconv.flops(s.d, s.h, s.w) / t.ms * 1e-6, 100 * t.others_busy);
+  }
+}
+
+TEST_CASE("deconv3d tile sweep (tuning aid)", "[.tune_deconv]") {
+  ocl::Runtime rt("", true);
+  struct Shape {
+    const char* name;
+    int cin, cout, d, h, w;
+  };
+  const Shape shapes[] = {{"64->64 12x16x32", 64, 64, 12, 16, 32}, {"64->32 24x32x64", 64, 32, 24, 32, 64}};
+  const int tiles[][3] = {{16, 8, 1}, {16, 8, 2}, {16, 4, 2}, {16, 6, 2}, {16, 4, 4}, {16, 16, 1}};
+  for (const Shape& s : shapes) {
+    ops::Deconv3d deconv(rt, {s.cin, s.cout, true}, random_weights(s.cin, s.cout, 1), test::random_vector(s.cout, 2));
+    cl::Buffer in = rt.upload(test::random_vector(std::size_t(s.cin) * s.d * s.h * s.w, 3));
+    cl::Buffer out = rt.alloc(std::size_t(s.cout) * 8 * s.d * s.h * s.w * sizeof(float));
+    TensorView iv{&in, 0, s.cin, s.d, s.h, s.w}, ov{&out, 0, s.cout, 2 * s.d, 2 * s.h, 2 * s.w};
+    for (auto& t : tiles) {
+      deconv.set_tiles(rt, t[0], t[1], t[2]);
+      const auto tm = test::best_device_ms(rt, 3, [&] { deconv.run(rt, iv, ov, nullptr, s.name); });
+      std::printf("deconv3d %-18s tiles %2d x %2d x %d  %8.2f ms  %7.1f GFLOP/s  (others busy %2.0f%%)\n", s.name, t[0],
+                  t[1], t[2], tm.ms, deconv.flops(s.d, s.h, s.w) / tm.ms * 1e-6, 100 * tm.others_busy);
+    }
   }
 }

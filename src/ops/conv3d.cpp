@@ -21,8 +21,9 @@ std::vector<float> relayout_weights(const std::vector<float>& w, int cin, int co
   for (int co = 0; co < cout; ++co) {
     const int g = co / tco, l = co % tco;
     for (int ci = 0; ci < cin; ++ci)
-      for (int k = 0; k < 27; ++k)
-        out[((std::size_t(g) * cin + ci) * 27 + k) * tco + l] = w[co * co_stride + ci * ci_stride + k];
+      for (int kzy = 0; kzy < 9; ++kzy)
+        for (int kx = 0; kx < 3; ++kx)
+          out[(((std::size_t(g) * 9 + kzy) * cin + ci) * 3 + kx) * tco + l] = w[co * co_stride + ci * ci_stride + kzy * 3 + kx];
   }
   return out;
 }
@@ -85,29 +86,36 @@ Conv3d::Conv3d(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float
                                                 ": got " + std::to_string(weights.size()) + " weights and " +
                                                 std::to_string(bias.size()) + " biases, expected " +
                                                 std::to_string(nw) + " and " + std::to_string(spec.cout));
-  // Defaults, measured on PoCL's AVX-512 CPU device: one float16 of output channels x 8 voxels along W
-  // (8 accumulator registers, each weight vector load feeds 8 FMAs). Smaller cout use a narrower vector.
-  set_tiles(rt, detail::default_tile_co(spec.cout), 8);
+  // Defaults, measured on PoCL's AVX-512 CPU device (tests "[tune]"): 2 float16 of output channels x 8
+  // voxels along W = 16 accumulator registers; each broadcast input feeds 6 FMAs, each weight vector 8.
+  // Wider tiles (20+ accumulators) spill and halve the speed. cout <= 16 uses one vector of the
+  // narrowest width that covers it.
+  const int tco = detail::default_tile_co(spec.cout);
+  set_tiles(rt, tco, 8, spec.cout > 16 ? 2 : 1);
 }
 
-void Conv3d::set_tiles(ocl::Runtime& rt, int tile_co, int tile_w) {
-  if ((tile_co != 1 && tile_co != 2 && tile_co != 4 && tile_co != 8 && tile_co != 16) || tile_w < 1 || tile_w > 16)
+void Conv3d::set_tiles(ocl::Runtime& rt, int tile_co, int tile_w, int vectors) {
+  if ((tile_co != 1 && tile_co != 2 && tile_co != 4 && tile_co != 8 && tile_co != 16) || tile_w < 1 || tile_w > 16 ||
+      vectors < 1 || vectors > 4)
     throw Error(ErrorCode::InvalidArgument, "Conv3d: bad tiles " + std::to_string(tile_co) + " x " +
-                                                std::to_string(tile_w) + " (tile_co 1/2/4/8/16, tile_w 1..16)");
+                                                std::to_string(tile_w) + " x " + std::to_string(vectors) +
+                                                " (tile_co 1/2/4/8/16, tile_w 1..16, vectors 1..4)");
   tco_ = tile_co;
   tw_ = tile_w;
-  wt_buf_ = rt.upload(detail::relayout_weights(weights_, spec_.cin, spec_.cout, tco_, std::size_t(spec_.cin) * 27, 27));
-  bias_buf_ = rt.upload(detail::pad_bias(bias_, spec_.cout, tco_));
+  nv_ = vectors;
+  wt_buf_ = rt.upload(detail::relayout_weights(weights_, spec_.cin, spec_.cout, tco_ * nv_, std::size_t(spec_.cin) * 27, 27));
+  bias_buf_ = rt.upload(detail::pad_bias(bias_, spec_.cout, tco_ * nv_));
   kernels_.clear();
 }
 
 std::size_t Conv3d::weight_bytes() const {
-  const std::size_t padded = std::size_t((spec_.cout + tco_ - 1) / tco_) * tco_;
+  const std::size_t g = std::size_t(tco_) * nv_;
+  const std::size_t padded = (spec_.cout + g - 1) / g * g;
   return (padded * spec_.cin * 27 + padded) * sizeof(float);
 }
 
 cl::Kernel& Conv3d::kernel(ocl::Runtime& rt, bool residual, bool cost_volume) {
-  const std::string opts = "-DTCO=" + std::to_string(tco_) + " -DTW=" + std::to_string(tw_) +
+  const std::string opts = "-DTCO=" + std::to_string(tco_) + " -DTW=" + std::to_string(tw_) + " -DNV=" + std::to_string(nv_) +
                            " -DSTRIDE=" + std::to_string(spec_.stride) + " -DRELU=" + (spec_.relu ? "1" : "0") +
                            " -DRESIDUAL=" + (residual ? "1" : "0") + " -DCOST_VOLUME=" + (cost_volume ? "1" : "0");
   auto it = kernels_.find(opts);
@@ -130,6 +138,7 @@ void enqueue_conv(ocl::Runtime& rt, cl::Kernel& k, const cl::Buffer& wt, const c
   const int args[] = {cin, cout, id, ih, iw, out.d, out.h, out.w};
   for (int i = 0; i < 8; ++i) k.setArg(10 + i, args[i]);
   const int groups = (cout + tco - 1) / tco;
+  // NullRange: PoCL picks large work-groups; explicit row-shaped ones measured no faster (within 3%).
   rt.enqueue(k, cl::NDRange((out.w + tw - 1) / tw, out.h, std::size_t(out.d) * groups), cl::NullRange, label);
 }
 
@@ -149,7 +158,7 @@ void Conv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, 
   k.setArg(1, in.offset);
   k.setArg(2, *in.buffer);
   k.setArg(3, in.offset);
-  enqueue_conv(rt, k, wt_buf_, bias_buf_, residual, out, spec_.cin, spec_.cout, in.d, in.h, in.w, tco_, tw_, label);
+  enqueue_conv(rt, k, wt_buf_, bias_buf_, residual, out, spec_.cin, spec_.cout, in.d, in.h, in.w, tco_ * nv_, tw_, label);
 }
 
 void Conv3d::run_cost_volume(ocl::Runtime& rt, const TensorView& left, const TensorView& right, int disparities,
@@ -172,7 +181,7 @@ void Conv3d::run_cost_volume(ocl::Runtime& rt, const TensorView& left, const Ten
   k.setArg(1, left.offset);
   k.setArg(2, *right.buffer);
   k.setArg(3, right.offset);
-  enqueue_conv(rt, k, wt_buf_, bias_buf_, nullptr, out, spec_.cin, spec_.cout, disparities, left.h, left.w, tco_, tw_,
+  enqueue_conv(rt, k, wt_buf_, bias_buf_, nullptr, out, spec_.cin, spec_.cout, disparities, left.h, left.w, tco_ * nv_, tw_,
                label);
 }
 

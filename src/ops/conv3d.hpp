@@ -44,12 +44,13 @@ class Conv3d {
   // Device bytes of the re-laid (zero-padded to the channel tile) weights and bias.
   std::size_t weight_bytes() const;
 
-  // Register tile: tile_co output channels (1, 2, 4, 8 or 16) x tile_w voxels along W (1..16).
-  // The constructor picks defaults (see choose in conv3d.cpp); set_tiles overrides them (tests, tuning)
-  // and re-lays the weights out.
-  void set_tiles(ocl::Runtime& rt, int tile_co, int tile_w);
+  // Register tile: `vectors` (1..4) vectors of tile_co output channels (1, 2, 4, 8 or 16) x tile_w voxels
+  // along W (1..16). The constructor picks defaults (see conv3d.cpp); set_tiles overrides them (tests,
+  // tuning) and re-lays the weights out.
+  void set_tiles(ocl::Runtime& rt, int tile_co, int tile_w, int vectors = 1);
   int tile_co() const { return tco_; }
   int tile_w() const { return tw_; }
+  int tile_vectors() const { return nv_; }
 
  private:
   cl::Kernel& kernel(ocl::Runtime& rt, bool residual, bool cost_volume);
@@ -57,7 +58,7 @@ class Conv3d {
   Conv3dSpec spec_;
   std::vector<float> weights_;  // PyTorch order, kept so set_tiles can re-lay them out
   std::vector<float> bias_;
-  int tco_ = 16, tw_ = 8;
+  int tco_ = 16, tw_ = 8, nv_ = 1;
   cl::Buffer wt_buf_, bias_buf_;
   std::map<std::string, cl::Kernel> kernels_;  // by build options
 };
@@ -67,8 +68,8 @@ namespace detail {
 // The vector width for cout output channels: the smallest of 1, 2, 4, 8, 16 that covers cout (16 above).
 int default_tile_co(int cout);
 
-// [cout][cin][27] weights (cout-major, `co_stride`/`ci_stride` floats apart) re-laid out as
-// [ceil(cout / tco)][cin][27][tco], zero-padded; bias padded the same way.
+// [cout][cin][27] weights (`co_stride`/`ci_stride` floats apart) re-laid out as
+// [ceil(cout / tco)][kz][ky][cin][kx][tco], zero-padded; bias padded the same way.
 std::vector<float> relayout_weights(const std::vector<float>& w, int cin, int cout, int tco, std::size_t co_stride,
                                     std::size_t ci_stride);
 std::vector<float> pad_bias(const std::vector<float>& b, int cout, int tco);

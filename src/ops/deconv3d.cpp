@@ -21,25 +21,27 @@ Deconv3d::Deconv3d(ocl::Runtime& rt, const Deconv3dSpec& spec, const std::vector
   set_tiles(rt, detail::default_tile_co(spec.cout), 8);
 }
 
-void Deconv3d::set_tiles(ocl::Runtime& rt, int tile_co, int tile_x) {
+void Deconv3d::set_tiles(ocl::Runtime& rt, int tile_co, int tile_x, int vectors) {
   if ((tile_co != 1 && tile_co != 2 && tile_co != 4 && tile_co != 8 && tile_co != 16) || tile_x < 1 || tile_x > 16)
     throw Error(ErrorCode::InvalidArgument, "Deconv3d: bad tiles " + std::to_string(tile_co) + " x " +
                                                 std::to_string(tile_x) + " (tile_co 1/2/4/8/16, tile_x 1..16)");
   tco_ = tile_co;
   tx_ = tile_x;
+  nv_ = vectors;
   // PyTorch order is [cin][cout][27]: output channel co is 27 floats apart, input channel ci cout * 27.
-  wt_buf_ = rt.upload(detail::relayout_weights(weights_, spec_.cin, spec_.cout, tco_, 27, std::size_t(spec_.cout) * 27));
-  bias_buf_ = rt.upload(detail::pad_bias(bias_, spec_.cout, tco_));
+  wt_buf_ = rt.upload(detail::relayout_weights(weights_, spec_.cin, spec_.cout, tco_ * nv_, 27, std::size_t(spec_.cout) * 27));
+  bias_buf_ = rt.upload(detail::pad_bias(bias_, spec_.cout, tco_ * nv_));
   kernels_.clear();
 }
 
 std::size_t Deconv3d::weight_bytes() const {
-  const std::size_t padded = std::size_t((spec_.cout + tco_ - 1) / tco_) * tco_;
+  const std::size_t g = std::size_t(tco_) * nv_;
+  const std::size_t padded = (spec_.cout + g - 1) / g * g;
   return (padded * spec_.cin * 27 + padded) * sizeof(float);
 }
 
 cl::Kernel& Deconv3d::kernel(ocl::Runtime& rt, bool residual) {
-  const std::string opts = "-DTCO=" + std::to_string(tco_) + " -DTX=" + std::to_string(tx_) +
+  const std::string opts = "-DTCO=" + std::to_string(tco_) + " -DTX=" + std::to_string(tx_) + " -DNV=" + std::to_string(nv_) +
                            " -DRELU=" + (spec_.relu ? "1" : "0") + " -DRESIDUAL=" + (residual ? "1" : "0");
   auto it = kernels_.find(opts);
   if (it == kernels_.end()) it = kernels_.emplace(opts, rt.kernel("deconv3d", "deconv3d", opts)).first;
@@ -68,7 +70,7 @@ void Deconv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out
   k.setArg(10, in.d);
   k.setArg(11, in.h);
   k.setArg(12, in.w);
-  const int groups = (spec_.cout + tco_ - 1) / tco_;
+  const int groups = (spec_.cout + tco_ * nv_ - 1) / (tco_ * nv_);
   const int nxb = (in.w + tx_ - 1) / tx_;
   rt.enqueue(k, cl::NDRange(2 * nxb, out.h, std::size_t(out.d) * groups), cl::NullRange, label);
 }

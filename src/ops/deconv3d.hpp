@@ -38,7 +38,7 @@ class Deconv3d {
   std::size_t weight_bytes() const;
 
   // Register tile: tile_co output channels (1, 2, 4, 8 or 16) x tile_x outputs of one x parity (1..16).
-  void set_tiles(ocl::Runtime& rt, int tile_co, int tile_x);
+  void set_tiles(ocl::Runtime& rt, int tile_co, int tile_x, int vectors = 1);
   int tile_co() const { return tco_; }
   int tile_x() const { return tx_; }
 
@@ -48,7 +48,7 @@ class Deconv3d {
   Deconv3dSpec spec_;
   std::vector<float> weights_;  // PyTorch order, kept so set_tiles can re-lay them out
   std::vector<float> bias_;
-  int tco_ = 16, tx_ = 8;
+  int tco_ = 16, tx_ = 8, nv_ = 1;
   cl::Buffer wt_buf_, bias_buf_;
   std::map<std::string, cl::Kernel> kernels_;  // by build options
 };

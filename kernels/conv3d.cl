@@ -167,3 +167,147 @@ __kernel void conv3d(__global const float* restrict in, int in_off,
     }
   }
 }
+
+// ---------------------------------------------------------------------------------------------------
+// conv3d_xvec: the same convolution for stride 1 and few output channels (PSMNet's 32 -> 1 heads), where
+// a vector over output channels would be mostly padding. Here the vector runs along W instead: one
+// work-item computes 16 consecutive x (one float16) x TH output rows x TCO output channels (TCO separate
+// accumulators, weights broadcast). Each input row segment is loaded once as three float16 shifted by
+// -1, 0, +1 and feeds up to 3 of the TH output rows.
+// NDRange: global = (ceil(OW / 16), ceil(OH / TH), OD * ceil(cout / TCO)). Same weight layout with GCO = TCO.
+// Options: TCO (any >= 1), TH >= 1, RELU, RESIDUAL.
+#ifndef TH
+#define TH 4
+#endif
+
+// Loads the three shifted vectors xl[i] = x[ox0 + i - 1], xc[i] = x[ox0 + i], xr[i] = x[ox0 + i + 1] of
+// row s (zero outside [0, IW)). MODE 0: interior; 1: ox0 == 0 (left edge); 2: ox0 + 16 == IW (right
+// edge); 3: anything else (checked scalar loads).
+#define XROW(MODE)                                                                              \
+  float16 xl, xc, xr;                                                                           \
+  if ((MODE) == 0) {                                                                            \
+    xl = vload16(0, s + ox0 - 1);                                                               \
+    xc = vload16(0, s + ox0);                                                                   \
+    xr = vload16(0, s + ox0 + 1);                                                               \
+  } else if ((MODE) == 1) {                                                                     \
+    xc = vload16(0, s);                                                                         \
+    xr = vload16(0, s + 1);                                                                     \
+    xl = (float16)(0.0f, xc.s0, xc.s1, xc.s2, xc.s3, xc.s4, xc.s5, xc.s6, xc.s7, xc.s8, xc.s9,  \
+                   xc.sa, xc.sb, xc.sc, xc.sd, xc.se);                                          \
+  } else if ((MODE) == 2) {                                                                     \
+    xl = vload16(0, s + ox0 - 1);                                                               \
+    xc = vload16(0, s + ox0);                                                                   \
+    xr = (float16)(xc.s1, xc.s2, xc.s3, xc.s4, xc.s5, xc.s6, xc.s7, xc.s8, xc.s9, xc.sa, xc.sb, \
+                   xc.sc, xc.sd, xc.se, xc.sf, 0.0f);                                           \
+  } else {                                                                                      \
+    float e[18];                                                                                \
+    _Pragma("unroll") for (int j = 0; j < 18; ++j) {                                            \
+      const int x = ox0 - 1 + j;                                                                \
+      e[j] = (x >= 0 && x < IW) ? s[x] : 0.0f;                                                  \
+    }                                                                                           \
+    xl = vload16(0, e);                                                                         \
+    xc = vload16(0, e + 1);                                                                     \
+    xr = vload16(0, e + 2);                                                                     \
+  }
+
+// Over input channels for input row r_in (iy = oy0 - 1 + r_in) of plane kz: every output row r with
+// ky = r_in - r in [0, 3) gets the row's three taps.
+#define XROW_LOOP(MODE)                                                                         \
+  for (int ci = 0; ci < cin; ++ci) {                                                            \
+    __global const float* s = src + ci * vol;                                                   \
+    XROW(MODE)                                                                                  \
+    _Pragma("unroll") for (int r = 0; r < TH; ++r) {                                            \
+      const int ky = r_in - r;                                                                  \
+      if (ky >= 0 && ky < 3) {                                                                  \
+        __global const float* w = wk + (ky * cin + ci) * (3 * TCO);                             \
+        _Pragma("unroll") for (int g = 0; g < TCO; ++g) {                                       \
+          acc[g][r] = fma(xl, (float16)(w[g]), acc[g][r]);                                      \
+          acc[g][r] = fma(xc, (float16)(w[TCO + g]), acc[g][r]);                                \
+          acc[g][r] = fma(xr, (float16)(w[2 * TCO + g]), acc[g][r]);                            \
+        }                                                                                       \
+      }                                                                                         \
+    }                                                                                           \
+  }
+
+// Same arguments as conv3d (in2 is unused, the output dims equal the input dims).
+__kernel void conv3d_xvec(__global const float* restrict in, int in_off,
+                          __global const float* restrict in2, int in2_off,
+                          __global const float* restrict wt, __global const float* restrict bias,
+                          __global const float* res, int res_off,
+                          __global float* out, int out_off,
+                          int cin, int cout, int D, int H, int W, int OD, int OH, int OW) {
+  const int IW = W;
+  const int ox0 = (int)get_global_id(0) * 16;
+  const int oy0 = (int)get_global_id(1) * TH;
+  const int g2 = (int)get_global_id(2);
+  const int cog = g2 / D;
+  const int oz = g2 - cog * D;
+  if (ox0 >= W || oy0 >= H || cog * TCO >= cout) return;
+
+  float16 acc[TCO][TH];
+#pragma unroll
+  for (int g = 0; g < TCO; ++g) {
+    const float b = bias[cog * TCO + g];
+#pragma unroll
+    for (int r = 0; r < TH; ++r) acc[g][r] = (float16)(b);
+  }
+
+  const int mode = ox0 + 17 <= W ? (ox0 > 0 ? 0 : 1) : (ox0 + 16 == W && ox0 > 0 ? 2 : 3);
+  const int plane = H * W, vol = D * plane;
+  const int kz0 = max(0, 1 - oz), kz1 = min(3, D + 1 - oz);
+  for (int kz = kz0; kz < kz1; ++kz) {
+    const int iz = oz - 1 + kz;
+    __global const float* wk = wt + (cog * 9 + kz * 3) * cin * (3 * TCO);
+#pragma unroll
+    for (int r_in = 0; r_in < TH + 2; ++r_in) {
+      const int iy = oy0 - 1 + r_in;
+      if (iy >= 0 && iy < H) {
+        __global const float* src = in + in_off + iz * plane + iy * W;
+        if (mode == 0) {
+          XROW_LOOP(0)
+        } else if (mode == 1) {
+          XROW_LOOP(1)
+        } else if (mode == 2) {
+          XROW_LOOP(2)
+        } else {
+          XROW_LOOP(3)
+        }
+      }
+    }
+  }
+
+  const int nco = min(TCO, cout - cog * TCO);
+  const int nx = min(16, W - ox0);
+#pragma unroll
+  for (int g = 0; g < TCO; ++g) {
+#pragma unroll
+    for (int r = 0; r < TH; ++r) {
+      if (g < nco && oy0 + r < H) {
+        const int o = ((cog * TCO + g) * D + oz) * plane + (oy0 + r) * W + ox0;
+        float16 v = acc[g][r];
+        if (nx == 16) {
+#if RESIDUAL
+          v += vload16(0, res + res_off + o);
+#endif
+#if RELU
+          v = fmax(v, (float16)(0.0f));
+#endif
+          vstore16(v, 0, out + out_off + o);
+        } else {
+          float e[16];
+          vstore16(v, 0, e);
+          for (int j = 0; j < nx; ++j) {
+            float x = e[j];
+#if RESIDUAL
+            x += res[res_off + o + j];
+#endif
+#if RELU
+            x = fmax(x, 0.0f);
+#endif
+            out[out_off + o + j] = x;
+          }
+        }
+      }
+    }
+  }
+}

@@ -82,13 +82,16 @@ std::vector<float> naive_cost_volume(const std::vector<float>& left, const std::
 struct Case {
   int cin, cout, d, h, w, stride;
   bool residual, relu;
-  int tco = 0, tw = 0, nv = 1;  // tco 0: the host's defaults
+  int tco = 0, tw = 0, nv = 1;  // channel-vector tiles; tco 0: the host's defaults
+  int xrows = 0;                // > 0: W-vector tiles with tco channels x xrows rows
 };
 
-std::string describe(const Case& k) {
-  char buf[160];
-  std::snprintf(buf, sizeof buf, "cin %d cout %d in %dx%dx%d stride %d residual %d relu %d tiles %d x %d x %d",
-                k.cin, k.cout, k.d, k.h, k.w, k.stride, k.residual, k.relu, k.tco, k.tw, k.nv);
+std::string describe(const ops::Conv3dSpec& s, int d, int h, int w, bool residual, const ops::Conv3dTiles& t) {
+  char buf[200];
+  std::snprintf(buf, sizeof buf,
+                "cin %d cout %d in %dx%dx%d stride %d residual %d relu %d tiles: along_w %d co %d vectors %d w %d "
+                "rows %d",
+                s.cin, s.cout, d, h, w, s.stride, residual, s.relu, t.along_w, t.co, t.vectors, t.w, t.rows);
   return buf;
 }
 
@@ -114,14 +117,30 @@ TEST_CASE("conv3d matches a naive reference", "[conv3d][kernel]") {
       {3, 2, 3, 5, 9, 2, true, false, 2, 4},
       {3, 13, 3, 5, 9, 1, true, true, 4, 5, 3},  // several vectors per tile, last one partly padding
       {5, 20, 3, 4, 37, 2, false, true, 8, 8, 2},
+      // The W-vector kernel (default for cout <= 4 at stride 1): row blocks of 16 at the left edge, inside,
+      // exactly at the right edge, partial, and both edges at once; rows not a multiple of the row tile.
+      {32, 1, 3, 5, 48, 1, true, true},         // blocks: left edge, interior, right edge
+      {3, 4, 2, 7, 40, 1, false, true},         // left edge, interior, partial
+      {3, 2, 2, 3, 32, 1, true, false},         // left edge, right edge
+      {3, 3, 2, 5, 16, 1, false, false, 2, 0, 1, 3},  // one block touching both edges; channel remainder
+      {3, 1, 3, 4, 17, 1, true, true, 1, 0, 1, 1},
+      {5, 3, 3, 9, 5, 1, false, true, 4, 0, 1, 8},
   };
   for (const Case& k : cases) {
-    INFO(describe(k));
     ops::Conv3dSpec spec{k.cin, k.cout, k.stride, k.relu};
     auto w = random_weights(k.cout, k.cin, 11 + k.cin);
     auto b = test::random_vector(k.cout, 12 + k.cout);
     ops::Conv3d conv(rt, spec, w, b);
-    if (k.tco) conv.set_tiles(rt, k.tco, k.tw, k.nv);
+    if (k.xrows) {
+      ops::Conv3dTiles t;
+      t.along_w = true;
+      t.co = k.tco;
+      t.rows = k.xrows;
+      conv.set_tiles(rt, t);
+    } else if (k.tco) {
+      conv.set_tiles(rt, {false, k.tco, k.nv, k.tw});
+    }
+    INFO(describe(spec, k.d, k.h, k.w, k.residual, conv.tiles()));
     const Vol iv{k.cin, k.d, k.h, k.w};
     auto in = test::random_vector(iv.size(), 13 + k.d);
     const int od = conv.out_size(k.d), oh = conv.out_size(k.h), ow = conv.out_size(k.w);
@@ -187,7 +206,9 @@ TEST_CASE("conv3d on the implicit cost volume matches cost volume construction +
       {5, 13, 3, 4, 6},
       {5, 13, 7, 4, 6},          // x < d for most x at the larger disparities
       {32, 32, 7, 3, 10},
-      {5, 1, 7, 5, 26},          // interior rows (unchecked loads) next to x < d ones
+      {5, 1, 7, 5, 26},          // interior rows (unchecked loads) next to x < d ones; cout 1 keeps a
+                                 // channel-vector copy of the weights for this entry point
+      {5, 3, 3, 4, 6},
       {5, 32, 3, 4, 11, 4, 3},   // non-default tiles
   };
   for (const CvCase& k : cases) {
@@ -197,7 +218,7 @@ TEST_CASE("conv3d on the implicit cost volume matches cost volume construction +
     auto w = random_weights(k.cout, cin, 31 + k.c);
     auto b = test::random_vector(k.cout, 32);
     ops::Conv3d conv(rt, {cin, k.cout, 1, true}, w, b);
-    if (k.tco) conv.set_tiles(rt, k.tco, k.tw);
+    if (k.tco) conv.set_tiles(rt, {false, k.tco, 1, k.tw});
     // Left and right features live in one buffer (as a feature net writing both would leave them).
     const int fs = k.c * k.h * k.w;
     auto feats = test::random_vector(std::size_t(2 * fs), 33 + k.disp);
@@ -229,9 +250,11 @@ TEST_CASE("conv3d rejects bad shapes, weights and tiles with InvalidArgument", "
                        Catch::Predicate<Error>(is_invalid));
 
   ops::Conv3d conv(rt, {cin, cout, 2, false}, w, b);
-  CHECK_THROWS_MATCHES(conv.set_tiles(rt, 3, 8), Error, Catch::Predicate<Error>(is_invalid));
-  CHECK_THROWS_MATCHES(conv.set_tiles(rt, 8, 0), Error, Catch::Predicate<Error>(is_invalid));
-  CHECK_THROWS_MATCHES(conv.set_tiles(rt, 8, 8, 5), Error, Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(conv.set_tiles(rt, {false, 3, 1, 8}), Error, Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(conv.set_tiles(rt, {false, 8, 1, 0}), Error, Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(conv.set_tiles(rt, {false, 8, 5, 8}), Error, Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(conv.set_tiles(rt, {true, 1, 1, 16, 4}), Error,
+                       Catch::Predicate<Error>(is_invalid));  // along W needs stride 1
   CHECK(conv.out_size(5) == 3);
   CHECK(conv.out_size(6) == 3);
   CHECK(conv.flops(3, 4, 5) == 2.0 * cin * 27 * cout * 60);
@@ -297,8 +320,9 @@ TEST_CASE("conv3d throughput at PSMNet shapes (256x512, D=192)", "[.bench][.conv
     cl::Buffer out = rt.alloc(std::size_t(s.cout) * od * oh * ow * sizeof(float));
     TensorView iv{&in, 0, s.cin, s.d, s.h, s.w}, ov{&out, 0, s.cout, od, oh, ow};
     const auto t = test::best_device_ms(rt, reps, [&] { conv.run(rt, iv, ov, nullptr, s.name); });
-    std::printf("conv3d %-22s tiles %2d x %2d x %d  %8.2f ms  %7.1f GFLOP/s  (others busy %2.0f%%)\n", s.name,
-                conv.tile_co(), conv.tile_w(), conv.tile_vectors(), t.ms, conv.flops(od, oh, ow) / t.ms * 1e-6, 100 * t.others_busy);
+    const auto& tl = conv.tiles();
+    std::printf("conv3d %-22s tiles %s %2d x %2d x %d  %8.2f ms  %7.1f GFLOP/s  (others busy %2.0f%%)\n", s.name,
+                tl.along_w ? "W-vec" : "C-vec", tl.co, tl.along_w ? tl.rows : tl.w, tl.vectors, t.ms, conv.flops(od, oh, ow) / t.ms * 1e-6, 100 * t.others_busy);
   }
 
   // Cost-volume conv 64 -> 32 over 48 disparities at 64x128: implicit vs explicit volume + plain conv.
@@ -325,9 +349,9 @@ TEST_CASE("conv3d tile sweep (tuning aid)", "[.tune]") {
     const char* name;
     int cin, cout, stride, d, h, w;
   };
-  const Shape shapes[] = {{"32->32 48x64x128", 32, 32, 1, 48, 64, 128}, {"64->64 24x32x64", 64, 64, 1, 24, 32, 64},
-                          };
-  const int tiles[][3] = {{16, 8, 2}, {16, 8, 1}};
+  const Shape shapes[] = {{"32->1 48x64x128", 32, 1, 1, 48, 64, 128}};
+  const ops::Conv3dTiles tiles[] = {{false, 1, 1, 8}, {true, 1, 1, 16, 2}, {true, 1, 1, 16, 4}, {true, 1, 1, 16, 6},
+                                    {true, 1, 1, 16, 8}};
   for (const Shape& s : shapes) {
     ops::Conv3d conv(rt, {s.cin, s.cout, s.stride, true}, random_weights(s.cout, s.cin, 1), test::random_vector(s.cout, 2));
     const int od = conv.out_size(s.d), oh = conv.out_size(s.h), ow = conv.out_size(s.w);
@@ -335,12 +359,11 @@ TEST_CASE("conv3d tile sweep (tuning aid)", "[.tune]") {
     cl::Buffer out = rt.alloc(std::size_t(s.cout) * od * oh * ow * sizeof(float));
     TensorView iv{&in, 0, s.cin, s.d, s.h, s.w}, ov{&out, 0, s.cout, od, oh, ow};
     for (auto& t : tiles) {
-      if (s.cout == 1 && t[0] > 1) continue;
-      if (s.cout > 1 && t[0] == 1) continue;
-      conv.set_tiles(rt, t[0], t[1], t[2]);
+      conv.set_tiles(rt, t);
       const auto tm = test::best_device_ms(rt, 3, [&] { conv.run(rt, iv, ov, nullptr, s.name); });
-      std::printf("conv3d %-22s tiles %2d x %2d x %d  %8.2f ms  %7.1f GFLOP/s  (others busy %2.0f%%)\n", s.name, t[0],
-                  t[1], t[2], tm.ms, conv.flops(od, oh, ow) / tm.ms * 1e-6, 100 * tm.others_busy);
+      std::printf("conv3d %-22s tiles %s %2d x %2d x %d  %8.2f ms  %7.1f GFLOP/s  (others busy %2.0f%%)\n", s.name,
+                  t.along_w ? "W-vec" : "C-vec", t.co, t.along_w ? t.rows : t.w, t.vectors, tm.ms,
+                  conv.flops(od, oh, ow) / tm.ms * 1e-6, 100 * tm.others_busy);
     }
   }
 }

@@ -86,79 +86,102 @@ Conv3d::Conv3d(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float
                                                 ": got " + std::to_string(weights.size()) + " weights and " +
                                                 std::to_string(bias.size()) + " biases, expected " +
                                                 std::to_string(nw) + " and " + std::to_string(spec.cout));
-  // Defaults, measured on PoCL's AVX-512 CPU device (tests "[tune]"): 2 float16 of output channels x 8
-  // voxels along W = 16 accumulator registers; each broadcast input feeds 6 FMAs, each weight vector 8.
-  // Wider tiles (20+ accumulators) spill and halve the speed. cout <= 16 uses one vector of the
-  // narrowest width that covers it.
-  const int tco = detail::default_tile_co(spec.cout);
-  set_tiles(rt, tco, 8, spec.cout > 16 ? 2 : 1);
+  set_tiles(rt, default_tiles(spec));
 }
 
-void Conv3d::set_tiles(ocl::Runtime& rt, int tile_co, int tile_w, int vectors) {
-  if ((tile_co != 1 && tile_co != 2 && tile_co != 4 && tile_co != 8 && tile_co != 16) || tile_w < 1 || tile_w > 16 ||
-      vectors < 1 || vectors > 4)
-    throw Error(ErrorCode::InvalidArgument, "Conv3d: bad tiles " + std::to_string(tile_co) + " x " +
-                                                std::to_string(tile_w) + " x " + std::to_string(vectors) +
-                                                " (tile_co 1/2/4/8/16, tile_w 1..16, vectors 1..4)");
-  tco_ = tile_co;
-  tw_ = tile_w;
-  nv_ = vectors;
-  wt_buf_ = rt.upload(detail::relayout_weights(weights_, spec_.cin, spec_.cout, tco_ * nv_, std::size_t(spec_.cin) * 27, 27));
-  bias_buf_ = rt.upload(detail::pad_bias(bias_, spec_.cout, tco_ * nv_));
+Conv3dTiles Conv3d::default_tiles(const Conv3dSpec& spec) {
+  // Measured on PoCL's AVX-512 CPU device (test "[tune]"), see the report in the commit log:
+  // - stride 1: 2 float16 of output channels x 8 voxels along W = 16 accumulator registers; each broadcast
+  //   input feeds 6 FMAs, each weight vector 8. 20+ accumulators spill and halve the speed.
+  // - stride 2, cout > 32: 4 float16 x 4 voxels (stride 2 reuses each input along W less, so reuse it
+  //   across more channels instead): ~220 vs ~180 GFLOP/s for 32->64 and 64->64.
+  // - cout <= 4 at stride 1 (the 32->1 heads): the W-vector kernel, ~4x the scalar channel tile.
+  // - otherwise one vector of the narrowest width covering cout.
+  Conv3dTiles t;
+  if (spec.cout <= 4 && spec.stride == 1) {
+    t.along_w = true;
+    t.co = spec.cout;
+    t.rows = 4;
+    return t;
+  }
+  t.co = detail::default_tile_co(spec.cout);
+  t.vectors = spec.cout <= 16 ? 1 : (spec.stride == 2 && spec.cout > 32 ? 4 : 2);
+  t.w = t.vectors == 4 ? 4 : 8;
+  return t;
+}
+
+void Conv3d::set_tiles(ocl::Runtime& rt, const Conv3dTiles& t) {
+  const bool ok = t.along_w ? (t.co >= 1 && t.co <= 4 && t.rows >= 1 && t.rows <= 8)
+                            : ((t.co == 1 || t.co == 2 || t.co == 4 || t.co == 8 || t.co == 16) && t.w >= 1 &&
+                               t.w <= 16 && t.vectors >= 1 && t.vectors <= 4);
+  if (!ok || (t.along_w && spec_.stride != 1))
+    throw Error(ErrorCode::InvalidArgument,
+                "Conv3d: bad tiles " + std::string(t.along_w ? "along W, " : "") + "co " + std::to_string(t.co) +
+                    " vectors " + std::to_string(t.vectors) + " w " + std::to_string(t.w) + " rows " +
+                    std::to_string(t.rows) +
+                    " (channel vectors: co 1/2/4/8/16, vectors 1..4, w 1..16; along W: stride 1, co 1..4, rows 1..8)");
+  tiles_ = t;
+  const int g = t.along_w ? t.co : t.co * t.vectors;
+  wt_buf_ = rt.upload(detail::relayout_weights(weights_, spec_.cin, spec_.cout, g, std::size_t(spec_.cin) * 27, 27));
+  bias_buf_ = rt.upload(detail::pad_bias(bias_, spec_.cout, g));
+  cv_wt_buf_ = cv_bias_buf_ = cl::Buffer();
   kernels_.clear();
 }
 
 std::size_t Conv3d::weight_bytes() const {
-  const std::size_t g = std::size_t(tco_) * nv_;
+  const std::size_t g = tiles_.along_w ? tiles_.co : tiles_.co * tiles_.vectors;
   const std::size_t padded = (spec_.cout + g - 1) / g * g;
   return (padded * spec_.cin * 27 + padded) * sizeof(float);
 }
 
-cl::Kernel& Conv3d::kernel(ocl::Runtime& rt, bool residual, bool cost_volume) {
-  const std::string opts = "-DTCO=" + std::to_string(tco_) + " -DTW=" + std::to_string(tw_) + " -DNV=" + std::to_string(nv_) +
-                           " -DSTRIDE=" + std::to_string(spec_.stride) + " -DRELU=" + (spec_.relu ? "1" : "0") +
-                           " -DRESIDUAL=" + (residual ? "1" : "0") + " -DCOST_VOLUME=" + (cost_volume ? "1" : "0");
-  auto it = kernels_.find(opts);
-  if (it == kernels_.end()) it = kernels_.emplace(opts, rt.kernel("conv3d", "conv3d", opts)).first;
-  return it->second;
-}
+void Conv3d::enqueue(ocl::Runtime& rt, const Conv3dTiles& t, const cl::Buffer& wt, const cl::Buffer& bias,
+                     bool cost_volume, const TensorView& in, const TensorView& in2, int id, int ih, int iw,
+                     const TensorView* residual, const TensorView& out, const std::string& label) {
+  const char* name = t.along_w ? "conv3d_xvec" : "conv3d";
+  std::string opts = "-DTCO=" + std::to_string(t.co) + " -DRELU=" + (spec_.relu ? "1" : "0") +
+                     " -DRESIDUAL=" + (residual ? "1" : "0");
+  if (t.along_w)
+    opts += " -DTH=" + std::to_string(t.rows);
+  else
+    opts += " -DNV=" + std::to_string(t.vectors) + " -DTW=" + std::to_string(t.w) +
+            " -DSTRIDE=" + std::to_string(spec_.stride) + " -DCOST_VOLUME=" + (cost_volume ? "1" : "0");
+  const std::string key = std::string(name) + " " + opts;
+  auto it = kernels_.find(key);
+  if (it == kernels_.end()) it = kernels_.emplace(key, rt.kernel("conv3d", name, opts)).first;
+  cl::Kernel& k = it->second;
 
-namespace {
-
-// Arguments after (in, in_off, in2, in2_off) are shared by both entry points.
-void enqueue_conv(ocl::Runtime& rt, cl::Kernel& k, const cl::Buffer& wt, const cl::Buffer& bias,
-                  const TensorView* residual, const TensorView& out, int cin, int cout, int id, int ih, int iw,
-                  int tco, int tw, const std::string& label) {
+  k.setArg(0, *in.buffer);
+  k.setArg(1, in.offset);
+  k.setArg(2, *in2.buffer);
+  k.setArg(3, in2.offset);
   k.setArg(4, wt);
   k.setArg(5, bias);
   k.setArg(6, residual ? *residual->buffer : *out.buffer);
   k.setArg(7, residual ? residual->offset : 0);
   k.setArg(8, *out.buffer);
   k.setArg(9, out.offset);
-  const int args[] = {cin, cout, id, ih, iw, out.d, out.h, out.w};
+  const int args[] = {spec_.cin, spec_.cout, id, ih, iw, out.d, out.h, out.w};
   for (int i = 0; i < 8; ++i) k.setArg(10 + i, args[i]);
-  const int groups = (cout + tco - 1) / tco;
   // NullRange: PoCL picks large work-groups; explicit row-shaped ones measured no faster (within 3%).
-  rt.enqueue(k, cl::NDRange((out.w + tw - 1) / tw, out.h, std::size_t(out.d) * groups), cl::NullRange, label);
+  if (t.along_w) {
+    const std::size_t groups = (spec_.cout + t.co - 1) / t.co;
+    rt.enqueue(k, cl::NDRange((out.w + 15) / 16, (out.h + t.rows - 1) / t.rows, out.d * groups), cl::NullRange, label);
+  } else {
+    const std::size_t g = t.co * t.vectors, groups = (spec_.cout + g - 1) / g;
+    rt.enqueue(k, cl::NDRange((out.w + t.w - 1) / t.w, out.h, out.d * groups), cl::NullRange, label);
+  }
 }
-
-}  // namespace
 
 void Conv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
                  const std::string& label) {
-  const int od = out_size(in.d), oh = out_size(in.h), ow = out_size(in.w);
   if (in.d < 1 || in.h < 1 || in.w < 1)
     throw Error(ErrorCode::InvalidArgument, label + ": input is " + in.shape_string() + ", expected non-empty");
+  const int od = out_size(in.d), oh = out_size(in.h), ow = out_size(in.w);
   check_view(label, "input", in, spec_.cin, in.d, in.h, in.w);
   check_view(label, "output", out, spec_.cout, od, oh, ow);
   if (residual) check_view(label, "residual", *residual, spec_.cout, od, oh, ow);
   detail::check_disjoint(label, "input", in, "output", out);
-  cl::Kernel& k = kernel(rt, residual != nullptr, false);
-  k.setArg(0, *in.buffer);
-  k.setArg(1, in.offset);
-  k.setArg(2, *in.buffer);
-  k.setArg(3, in.offset);
-  enqueue_conv(rt, k, wt_buf_, bias_buf_, residual, out, spec_.cin, spec_.cout, in.d, in.h, in.w, tco_ * nv_, tw_, label);
+  enqueue(rt, tiles_, wt_buf_, bias_buf_, false, in, in, in.d, in.h, in.w, residual, out, label);
 }
 
 void Conv3d::run_cost_volume(ocl::Runtime& rt, const TensorView& left, const TensorView& right, int disparities,
@@ -176,13 +199,18 @@ void Conv3d::run_cost_volume(ocl::Runtime& rt, const TensorView& left, const Ten
   detail::check_int_range(label, double(spec_.cin) * disparities * left.h * left.w);
   detail::check_disjoint(label, "left features", left, "output", out);
   detail::check_disjoint(label, "right features", right, "output", out);
-  cl::Kernel& k = kernel(rt, false, true);
-  k.setArg(0, *left.buffer);
-  k.setArg(1, left.offset);
-  k.setArg(2, *right.buffer);
-  k.setArg(3, right.offset);
-  enqueue_conv(rt, k, wt_buf_, bias_buf_, nullptr, out, spec_.cin, spec_.cout, disparities, left.h, left.w, tco_ * nv_, tw_,
-               label);
+  if (!tiles_.along_w) {
+    enqueue(rt, tiles_, wt_buf_, bias_buf_, true, left, right, disparities, left.h, left.w, nullptr, out, label);
+    return;
+  }
+  // The W-vector kernel has no cost-volume variant: use the channel-vector one with its own weight layout.
+  if (!cv_wt_buf_()) {
+    cv_tiles_ = default_tiles({spec_.cin, spec_.cout, 2, spec_.relu});  // stride 2 never picks along_w
+    const int g = cv_tiles_.co * cv_tiles_.vectors;
+    cv_wt_buf_ = rt.upload(detail::relayout_weights(weights_, spec_.cin, spec_.cout, g, std::size_t(spec_.cin) * 27, 27));
+    cv_bias_buf_ = rt.upload(detail::pad_bias(bias_, spec_.cout, g));
+  }
+  enqueue(rt, cv_tiles_, cv_wt_buf_, cv_bias_buf_, true, left, right, disparities, left.h, left.w, nullptr, out, label);
 }
 
 }  // namespace psmnet::ops

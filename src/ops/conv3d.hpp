@@ -18,6 +18,19 @@ struct Conv3dSpec {
   bool relu = false;
 };
 
+// A work-item's register tile (the kernels' -D options).
+struct Conv3dTiles {
+  // false: kernel conv3d, vectors over output channels: `vectors` (1..4) vectors of `co` (1, 2, 4, 8, 16)
+  //        output channels x `w` (1..16) voxels along W.
+  // true:  kernel conv3d_xvec (stride 1, no cost volume), a float16 along W x `rows` (1..8) output rows x
+  //        `co` (1..4) output channels; for cout <= 4, where channel vectors would be mostly padding.
+  bool along_w = false;
+  int co = 16;
+  int vectors = 1;
+  int w = 8;
+  int rows = 4;
+};
+
 class Conv3d {
  public:
   // weights [cout][cin][3][3][3] (PyTorch order, BatchNorm folded), bias [cout].
@@ -44,23 +57,27 @@ class Conv3d {
   // Device bytes of the re-laid (zero-padded to the channel tile) weights and bias.
   std::size_t weight_bytes() const;
 
-  // Register tile: `vectors` (1..4) vectors of tile_co output channels (1, 2, 4, 8 or 16) x tile_w voxels
-  // along W (1..16). The constructor picks defaults (see conv3d.cpp); set_tiles overrides them (tests,
-  // tuning) and re-lays the weights out.
-  void set_tiles(ocl::Runtime& rt, int tile_co, int tile_w, int vectors = 1);
-  int tile_co() const { return tco_; }
-  int tile_w() const { return tw_; }
-  int tile_vectors() const { return nv_; }
+  // The constructor picks tiles for the spec (default_tiles); set_tiles overrides them (tests, tuning)
+  // and re-lays the weights out. Throws InvalidArgument for values outside the ranges above. The
+  // cost-volume entry point always uses the channel-vector kernel: with along_w tiles it keeps a second
+  // copy of the weights for it (made on first use).
+  static Conv3dTiles default_tiles(const Conv3dSpec& spec);
+  void set_tiles(ocl::Runtime& rt, const Conv3dTiles& tiles);
+  const Conv3dTiles& tiles() const { return tiles_; }
 
  private:
-  cl::Kernel& kernel(ocl::Runtime& rt, bool residual, bool cost_volume);
+  void enqueue(ocl::Runtime& rt, const Conv3dTiles& t, const cl::Buffer& wt, const cl::Buffer& bias, bool cost_volume,
+               const TensorView& in, const TensorView& in2, int id, int ih, int iw, const TensorView* residual,
+               const TensorView& out, const std::string& label);
 
   Conv3dSpec spec_;
   std::vector<float> weights_;  // PyTorch order, kept so set_tiles can re-lay them out
   std::vector<float> bias_;
-  int tco_ = 16, tw_ = 8, nv_ = 1;
+  Conv3dTiles tiles_;
   cl::Buffer wt_buf_, bias_buf_;
-  std::map<std::string, cl::Kernel> kernels_;  // by build options
+  Conv3dTiles cv_tiles_;               // run_cost_volume's tiles and weights when tiles_.along_w
+  cl::Buffer cv_wt_buf_, cv_bias_buf_;
+  std::map<std::string, cl::Kernel> kernels_;  // by kernel name + build options
 };
 
 namespace detail {
@@ -69,10 +86,10 @@ namespace detail {
 int default_tile_co(int cout);
 
 // [cout][cin][27] weights (`co_stride`/`ci_stride` floats apart) re-laid out as
-// [ceil(cout / tco)][kz][ky][cin][kx][tco], zero-padded; bias padded the same way.
-std::vector<float> relayout_weights(const std::vector<float>& w, int cin, int cout, int tco, std::size_t co_stride,
+// [ceil(cout / g)][kz][ky][cin][kx][g], zero-padded; bias padded the same way.
+std::vector<float> relayout_weights(const std::vector<float>& w, int cin, int cout, int g, std::size_t co_stride,
                                     std::size_t ci_stride);
-std::vector<float> pad_bias(const std::vector<float>& b, int cout, int tco);
+std::vector<float> pad_bias(const std::vector<float>& b, int cout, int g);
 
 // Throws InvalidArgument "<label>: <what> is <shape>, expected <want>" unless v is c x d x h x w, and
 // when the view has no buffer, a negative offset, or does not fit in its buffer.

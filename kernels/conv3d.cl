@@ -48,9 +48,11 @@
 #if TCO == 1
 typedef float vec_t;
 #define VLOAD(i, p) ((p)[i])
+#define VSTORE(v, i, p) ((p)[i] = (v))
 #else
 typedef CAT(float, TCO) vec_t;
 #define VLOAD(i, p) CAT(vload, TCO)(i, p)
+#define VSTORE(v, i, p) CAT(vstore, TCO)(v, i, p)
 #endif
 
 // Input values along x needed by TW outputs: x = ox0 * STRIDE - 1 ... (ox0 + TW - 1) * STRIDE + 1.
@@ -86,6 +88,18 @@ typedef CAT(float, TCO) vec_t;
     } else {                                                 \
       ROW_LOOP(1)                                            \
     }                                                        \
+  }
+
+// Stores channel l's first N tile voxels at out[obase + l * ovol + t] (+ residual, ReLU).
+#define STORE_CHANNEL(N)                                   \
+  {                                                        \
+    const int o = obase + l * ovol;                        \
+    _Pragma("unroll") for (int t = 0; t < (N); ++t) {      \
+      float r = tile[t][l];                                \
+      if (RESIDUAL) r += res[res_off + o + t];             \
+      if (RELU) r = fmax(r, 0.0f);                         \
+      out[out_off + o + t] = r;                            \
+    }                                                      \
   }
 
 __kernel void conv3d(__global const float* restrict in, int in_off,
@@ -134,37 +148,21 @@ __kernel void conv3d(__global const float* restrict in, int in_off,
   }
 
   // Epilogue: lane l of vector u is output channel co = cog * GCO + u * TCO + l, voxel ox0 + t.
+  // The tile goes through private memory so that each channel's voxels are stored consecutively:
+  // storing lane by lane (channels interleaved) measured 20% slower here, 1.7x slower in deconv3d.cl.
   const int ovol = OD * OH * OW;
   const int obase = (cog * GCO) * ovol + (oz * OH + oy) * OW + ox0;
   const int nco = min(GCO, cout - cog * GCO);
   const int nt = min(TW, OW - ox0);
+  float tile[TW][GCO];
 #pragma unroll
-  for (int t = 0; t < TW; ++t) {
-    if (t < nt) {
-      float v[GCO];
+  for (int t = 0; t < TW; ++t)
 #pragma unroll
-      for (int u = 0; u < NV; ++u) {
-#if TCO == 1
-        v[u] = acc[u][t];
-#else
-        CAT(vstore, TCO)(acc[u][t], u, v);
-#endif
-      }
-#pragma unroll
-      for (int l = 0; l < GCO; ++l) {
-        if (l < nco) {
-          const int o = obase + l * ovol + t;
-          float r = v[l];
-#if RESIDUAL
-          r += res[res_off + o];
-#endif
-#if RELU
-          r = fmax(r, 0.0f);
-#endif
-          out[out_off + o] = r;
-        }
-      }
-    }
+    for (int u = 0; u < NV; ++u) VSTORE(acc[u][t], u, tile[t]);
+  if (nt == TW) {
+    for (int l = 0; l < nco; ++l) STORE_CHANNEL(TW)
+  } else {
+    for (int l = 0; l < nco; ++l) STORE_CHANNEL(nt)
   }
 }
 

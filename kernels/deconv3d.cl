@@ -6,13 +6,15 @@
 // tap 0 from i = m + 1 and tap 2 from i = m. So no zero is ever multiplied.
 //
 // Tiling: one work-item computes NV vectors of TCO output channels (lane = output channel, GCO = NV * TCO)
-// x TX outputs of ONE x-parity class px, x = 2 * (ix0 + t) + px for t < TX, where ix0 = xb * TX. All TX
-// outputs share the same taps, so the hot loop is the same broadcast-FMA over input channels as in
-// conv3d.cl. The y and z parities come from the output row/plane the work-item owns.
+// x the 2 * TX outputs x = 2 * ix0 ... 2 * (ix0 + TX) - 1 of one output row (oz, oy), from the TX + 1
+// inputs ix0 ... ix0 + TX of each contributing input row: even x use tap 1, odd x taps 0 and 2, so each
+// broadcast input feeds 3 FMAs per vector. The row's z/y parity picks 1 or 2 taps per axis, so a
+// work-item visits 1, 2 or 4 input rows (per input channel), never a zero-inserted one. The hot loop
+// runs over input channels with the same broadcast-FMA as conv3d.cl.
 // Weights are re-laid out by the host as [cout / GCO][kz][ky][cin][kx][GCO] (zero-padded), as conv3d.cl.
 //
-// NDRange: global = (2 * ceil(IW / TX), OH, OD * ceil(cout / GCO)) or that rounded up to the local size;
-// gid0 = px * nxb + xb, gid2 = cog * OD + oz. Work-items beyond the tensor exit.
+// NDRange: global = (ceil(IW / TX), OH, OD * ceil(cout / GCO)); gid2 = cog * OD + oz. Work-items beyond
+// the tensor exit.
 //
 // Options (-D): TCO in {1, 2, 4, 8, 16}, NV >= 1, TX >= 1, RELU, RESIDUAL (0/1).
 
@@ -38,32 +40,43 @@
 #if TCO == 1
 typedef float vec_t;
 #define VLOAD(i, p) ((p)[i])
+#define VSTORE(v, i, p) ((p)[i] = (v))
 #else
 typedef CAT(float, TCO) vec_t;
 #define VLOAD(i, p) CAT(vload, TCO)(i, p)
+#define VSTORE(v, i, p) CAT(vstore, TCO)(v, i, p)
 #endif
 
 // Over input channels ci < cin with rows at src + ci * vol (TX + 1 inputs ix0 ... ix0 + TX) and weights
-// at w + ci * 3 * GCO: acc[t] += W[kx = 1] * in[ix0 + t] (even x) or W[0] * in[ix0 + t + 1] + W[2] *
-// in[ix0 + t] (odd x). CHECKED loads zero at x >= IW.
-#define ROW_LOOP(CHECKED, ODD)                                                                    \
+// at w + ci * 3 * GCO: even x = 2 * (ix0 + t) gets W[kx = 1] * in[ix0 + t], odd x = 2 * (ix0 + t) + 1 gets
+// W[0] * in[ix0 + t + 1] + W[2] * in[ix0 + t]. CHECKED loads zero at x >= IW.
+#define ROW_LOOP(CHECKED)                                                                         \
   for (int ci = 0; ci < cin; ++ci) {                                                              \
     __global const float* s = src + ci * vol;                                                     \
     float row[TX + 1];                                                                            \
     _Pragma("unroll") for (int j = 0; j <= TX; ++j) row[j] = (!(CHECKED) || ix0 + j < IW) ? s[j] : 0.0f; \
     _Pragma("unroll") for (int v = 0; v < NV; ++v) {                                              \
-      if (ODD) {                                                                                  \
-        const vec_t w0 = VLOAD(v, w), w2 = VLOAD(2 * NV + v, w);                                  \
-        _Pragma("unroll") for (int t = 0; t < TX; ++t) {                                          \
-          acc[v][t] = fma(w0, (vec_t)(row[t + 1]), acc[v][t]);                                    \
-          acc[v][t] = fma(w2, (vec_t)(row[t]), acc[v][t]);                                        \
-        }                                                                                         \
-      } else {                                                                                    \
-        const vec_t w1 = VLOAD(NV + v, w);                                                        \
-        _Pragma("unroll") for (int t = 0; t < TX; ++t) acc[v][t] = fma(w1, (vec_t)(row[t]), acc[v][t]); \
+      const vec_t w0 = VLOAD(v, w), w1 = VLOAD(NV + v, w), w2 = VLOAD(2 * NV + v, w);             \
+      _Pragma("unroll") for (int t = 0; t < TX; ++t) {                                            \
+        const vec_t x0 = (vec_t)(row[t]);                                                         \
+        acc[v][2 * t] = fma(w1, x0, acc[v][2 * t]);                                               \
+        acc[v][2 * t + 1] = fma(w2, x0, acc[v][2 * t + 1]);                                       \
+        acc[v][2 * t + 1] = fma(w0, (vec_t)(row[t + 1]), acc[v][2 * t + 1]);                      \
       }                                                                                           \
     }                                                                                             \
     w += 3 * GCO;                                                                                 \
+  }
+
+// Stores channel l's first N tile voxels at out[obase + l * ovol + t] (+ residual, ReLU).
+#define STORE_CHANNEL(N)                                   \
+  {                                                        \
+    const int o = obase + l * ovol;                        \
+    _Pragma("unroll") for (int t = 0; t < (N); ++t) {      \
+      float r = tile[t][l];                                \
+      if (RESIDUAL) r += res[res_off + o + t];             \
+      if (RELU) r = fmax(r, 0.0f);                         \
+      out[out_off + o + t] = r;                            \
+    }                                                      \
   }
 
 __kernel void deconv3d(__global const float* restrict in, int in_off,
@@ -72,29 +85,26 @@ __kernel void deconv3d(__global const float* restrict in, int in_off,
                        __global float* out, int out_off,
                        int cin, int cout, int ID, int IH, int IW) {
   const int OD = 2 * ID, OH = 2 * IH, OW = 2 * IW;
-  const int nxb = (IW + TX - 1) / TX;
-  const int g0 = (int)get_global_id(0);
-  const int px = g0 >= nxb ? 1 : 0;
-  const int ix0 = (g0 - px * nxb) * TX;
+  const int ix0 = (int)get_global_id(0) * TX;
   const int oy = (int)get_global_id(1);
   const int g2 = (int)get_global_id(2);
   const int cog = g2 / OD;
   const int oz = g2 - cog * OD;
-  if (g0 >= 2 * nxb || oy >= OH || cog * GCO >= cout) return;
+  if (ix0 >= IW || oy >= OH || cog * GCO >= cout) return;
 
-  vec_t acc[NV][TX];
+  vec_t acc[NV][2 * TX];
 #pragma unroll
   for (int v = 0; v < NV; ++v) {
     const vec_t b = VLOAD(cog * NV + v, bias);
 #pragma unroll
-    for (int t = 0; t < TX; ++t) acc[v][t] = b;
+    for (int t = 0; t < 2 * TX; ++t) acc[v][t] = b;
   }
 
   // Taps per axis: parity 0 -> (k = 1, i = m); parity 1 -> (k = 0, i = m + 1), (k = 2, i = m).
   const int pz = oz & 1, mz = oz >> 1;
   const int py = oy & 1, my = oy >> 1;
   const int vol = ID * IH * IW;
-  // TX + 1 inputs ix0 ... ix0 + TX cover both parities (odd x also reads ix + 1).
+  // TX + 1 inputs ix0 ... ix0 + TX (odd x also reads ix + 1).
   const bool interior = ix0 + TX + 1 <= IW;
 
   for (int a = 0; a <= pz; ++a) {
@@ -107,53 +117,29 @@ __kernel void deconv3d(__global const float* restrict in, int in_off,
       if (iy >= IH) continue;
       __global const float* src = in + in_off + (iz * IH + iy) * IW + ix0;
       __global const float* w = wt + (cog * 9 + kz * 3 + ky) * cin * (3 * GCO);
-      if (px) {
-        if (interior) {
-          ROW_LOOP(0, 1)
-        } else {
-          ROW_LOOP(1, 1)
-        }
+      if (interior) {
+        ROW_LOOP(0)
       } else {
-        if (interior) {
-          ROW_LOOP(0, 0)
-        } else {
-          ROW_LOOP(1, 0)
-        }
+        ROW_LOOP(1)
       }
     }
   }
 
-  // Epilogue: lane l of vector u is output channel co = cog * GCO + u * TCO + l, x = 2 * (ix0 + t) + px.
+  // Epilogue: lane l of vector u is output channel co = cog * GCO + u * TCO + l, x = 2 * ix0 + t.
+  // The tile goes through private memory so that each channel's voxels are stored consecutively:
+  // storing lane by lane (channels interleaved) measured 1.7x slower here.
   const int ovol = OD * OH * OW;
-  const int obase = (cog * GCO) * ovol + (oz * OH + oy) * OW + 2 * ix0 + px;
+  const int obase = (cog * GCO) * ovol + (oz * OH + oy) * OW + 2 * ix0;
   const int nco = min(GCO, cout - cog * GCO);
-  const int nt = min(TX, IW - ix0);
+  const int nt = min(2 * TX, OW - 2 * ix0);
+  float tile[2 * TX][GCO];
 #pragma unroll
-  for (int t = 0; t < TX; ++t) {
-    if (t < nt) {
-      float v[GCO];
+  for (int t = 0; t < 2 * TX; ++t)
 #pragma unroll
-      for (int u = 0; u < NV; ++u) {
-#if TCO == 1
-        v[u] = acc[u][t];
-#else
-        CAT(vstore, TCO)(acc[u][t], u, v);
-#endif
-      }
-#pragma unroll
-      for (int l = 0; l < GCO; ++l) {
-        if (l < nco) {
-          const int o = obase + l * ovol + 2 * t;
-          float r = v[l];
-#if RESIDUAL
-          r += res[res_off + o];
-#endif
-#if RELU
-          r = fmax(r, 0.0f);
-#endif
-          out[out_off + o] = r;
-        }
-      }
-    }
+    for (int u = 0; u < NV; ++u) VSTORE(acc[u][t], u, tile[t]);
+  if (nt == 2 * TX) {
+    for (int l = 0; l < nco; ++l) STORE_CHANNEL(2 * TX)
+  } else {
+    for (int l = 0; l < nco; ++l) STORE_CHANNEL(nt)
   }
 }

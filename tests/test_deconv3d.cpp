@@ -67,7 +67,7 @@ TEST_CASE("deconv3d matches a naive scatter ConvTranspose3d", "[deconv3d][kernel
   struct Case {
     int cin, cout, d, h, w;
     bool residual, relu;
-    int tco = 0, tx = 0;
+    int tco = 0, tx = 0, nv = 1;  // tco 0: the host's defaults
   };
   const Case cases[] = {
       {3, 13, 3, 5, 7, false, true},
@@ -79,14 +79,15 @@ TEST_CASE("deconv3d matches a naive scatter ConvTranspose3d", "[deconv3d][kernel
       {3, 13, 3, 5, 7, true, true, 4, 3},     // non-default tiles: remainders in channels and W
       {5, 7, 2, 3, 11, false, false, 16, 16},
       {3, 32, 2, 3, 5, false, true, 1, 1},
+      {5, 20, 2, 3, 19, true, true, 8, 4, 3},  // several vectors per tile, the last one partly padding
   };
   for (const Case& k : cases) {
     INFO("cin " << k.cin << " cout " << k.cout << " in " << k.d << "x" << k.h << "x" << k.w << " residual "
-                << k.residual << " relu " << k.relu << " tiles " << k.tco << " x " << k.tx);
+                << k.residual << " relu " << k.relu << " tiles " << k.tco << " x " << k.tx << " x " << k.nv);
     auto w = random_weights(k.cin, k.cout, 51 + k.cin);
     auto b = test::random_vector(k.cout, 52 + k.cout);
     ops::Deconv3d deconv(rt, {k.cin, k.cout, k.relu}, w, b);
-    if (k.tco) deconv.set_tiles(rt, k.tco, k.tx);
+    if (k.tco) deconv.set_tiles(rt, {k.tco, k.nv, k.tx});
     auto in = test::random_vector(std::size_t(k.cin) * k.d * k.h * k.w, 53 + k.w);
     const int od = 2 * k.d, oh = 2 * k.h, ow = 2 * k.w;
     auto res = test::random_vector(std::size_t(k.cout) * od * oh * ow, 54);
@@ -140,7 +141,9 @@ TEST_CASE("deconv3d rejects bad shapes, weights and tiles with InvalidArgument",
   CHECK_THROWS_MATCHES(ops::Deconv3d(rt, {cin, cout, false}, w, std::vector<float>(cout + 1)), Error,
                        Catch::Predicate<Error>(is_invalid));
   ops::Deconv3d deconv(rt, {cin, cout, false}, w, b);
-  CHECK_THROWS_MATCHES(deconv.set_tiles(rt, 32, 8), Error, Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(deconv.set_tiles(rt, {32, 1, 8}), Error, Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(deconv.set_tiles(rt, {16, 1, 17}), Error, Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(deconv.set_tiles(rt, {16, 0, 8}), Error, Catch::Predicate<Error>(is_invalid));
   CHECK(deconv.flops(2, 3, 4) == 2.0 * cin * cout * 27 * 24);
 
   auto in = test::device_zeros(cin, 2, 3, 4);
@@ -175,7 +178,7 @@ TEST_CASE("deconv3d throughput at PSMNet shapes (256x512, D=192)", "[.bench][.de
     TensorView iv{&in, 0, s.cin, s.d, s.h, s.w}, ov{&out, 0, s.cout, 2 * s.d, 2 * s.h, 2 * s.w};
     const auto t = test::best_device_ms(rt, 5, [&] { deconv.run(rt, iv, ov, nullptr, s.name); });
     std::printf("deconv3d %-28s tiles %2d x %2d  %8.2f ms  %7.1f GFLOP/s  (others busy %2.0f%%)\n", s.name,
-                deconv.tile_co(), deconv.tile_x(), t.ms, deconv.flops(s.d, s.h, s.w) / t.ms * 1e-6, 100 * t.others_busy);
+                deconv.tiles().co * deconv.tiles().vectors, deconv.tiles().x, t.ms, deconv.flops(s.d, s.h, s.w) / t.ms * 1e-6, 100 * t.others_busy);
   }
 }
 
@@ -186,14 +189,14 @@ TEST_CASE("deconv3d tile sweep (tuning aid)", "[.tune_deconv]") {
     int cin, cout, d, h, w;
   };
   const Shape shapes[] = {{"64->64 12x16x32", 64, 64, 12, 16, 32}, {"64->32 24x32x64", 64, 32, 24, 32, 64}};
-  const int tiles[][3] = {{16, 8, 1}, {16, 8, 2}, {16, 4, 2}, {16, 6, 2}, {16, 4, 4}, {16, 16, 1}};
+  const int tiles[][3] = {{16, 8, 1}, {16, 4, 2}, {16, 4, 1}, {16, 6, 1}, {16, 2, 4}, {16, 3, 2}};
   for (const Shape& s : shapes) {
     ops::Deconv3d deconv(rt, {s.cin, s.cout, true}, random_weights(s.cin, s.cout, 1), test::random_vector(s.cout, 2));
     cl::Buffer in = rt.upload(test::random_vector(std::size_t(s.cin) * s.d * s.h * s.w, 3));
     cl::Buffer out = rt.alloc(std::size_t(s.cout) * 8 * s.d * s.h * s.w * sizeof(float));
     TensorView iv{&in, 0, s.cin, s.d, s.h, s.w}, ov{&out, 0, s.cout, 2 * s.d, 2 * s.h, 2 * s.w};
     for (auto& t : tiles) {
-      deconv.set_tiles(rt, t[0], t[1], t[2]);
+      deconv.set_tiles(rt, {t[0], t[2], t[1]});
       const auto tm = test::best_device_ms(rt, 3, [&] { deconv.run(rt, iv, ov, nullptr, s.name); });
       std::printf("deconv3d %-18s tiles %2d x %2d x %d  %8.2f ms  %7.1f GFLOP/s  (others busy %2.0f%%)\n", s.name, t[0],
                   t[1], t[2], tm.ms, deconv.flops(s.d, s.h, s.w) / tm.ms * 1e-6, 100 * tm.others_busy);

@@ -17,31 +17,42 @@ Deconv3d::Deconv3d(ocl::Runtime& rt, const Deconv3dSpec& spec, const std::vector
                                                 std::to_string(spec.cout) + ": got " + std::to_string(weights.size()) +
                                                 " weights and " + std::to_string(bias.size()) + " biases, expected " +
                                                 std::to_string(nw) + " and " + std::to_string(spec.cout));
-  // Same register tile as Conv3d: a float16 of output channels x 8 outputs of one x parity.
-  set_tiles(rt, detail::default_tile_co(spec.cout), 8);
+  set_tiles(rt, default_tiles(spec));
 }
 
-void Deconv3d::set_tiles(ocl::Runtime& rt, int tile_co, int tile_x, int vectors) {
-  if ((tile_co != 1 && tile_co != 2 && tile_co != 4 && tile_co != 8 && tile_co != 16) || tile_x < 1 || tile_x > 16)
-    throw Error(ErrorCode::InvalidArgument, "Deconv3d: bad tiles " + std::to_string(tile_co) + " x " +
-                                                std::to_string(tile_x) + " (tile_co 1/2/4/8/16, tile_x 1..16)");
-  tco_ = tile_co;
-  tx_ = tile_x;
-  nv_ = vectors;
+Deconv3dTiles Deconv3d::default_tiles(const Deconv3dSpec& spec) {
+  // Measured on PoCL's AVX-512 CPU device (test "[tune_deconv]"): one float16 of output channels x 8
+  // input positions = 16 outputs along W = 16 accumulators, ~218 GFLOP/s for 64->64 and 64->32; two
+  // float16 x 4 positions measured the same, 4 x 2 and wider tiles slower. cout <= 16 uses one vector
+  // of the narrowest width that covers it.
+  Deconv3dTiles t;
+  t.co = detail::default_tile_co(spec.cout);
+  return t;
+}
+
+void Deconv3d::set_tiles(ocl::Runtime& rt, const Deconv3dTiles& t) {
+  if ((t.co != 1 && t.co != 2 && t.co != 4 && t.co != 8 && t.co != 16) || t.x < 1 || t.x > 16 || t.vectors < 1 ||
+      t.vectors > 4)
+    throw Error(ErrorCode::InvalidArgument, "Deconv3d: bad tiles co " + std::to_string(t.co) + " vectors " +
+                                                std::to_string(t.vectors) + " x " + std::to_string(t.x) +
+                                                " (co 1/2/4/8/16, vectors 1..4, x 1..16)");
+  tiles_ = t;
+  const int g = t.co * t.vectors;
   // PyTorch order is [cin][cout][27]: output channel co is 27 floats apart, input channel ci cout * 27.
-  wt_buf_ = rt.upload(detail::relayout_weights(weights_, spec_.cin, spec_.cout, tco_ * nv_, 27, std::size_t(spec_.cout) * 27));
-  bias_buf_ = rt.upload(detail::pad_bias(bias_, spec_.cout, tco_ * nv_));
+  wt_buf_ = rt.upload(detail::relayout_weights(weights_, spec_.cin, spec_.cout, g, 27, std::size_t(spec_.cout) * 27));
+  bias_buf_ = rt.upload(detail::pad_bias(bias_, spec_.cout, g));
   kernels_.clear();
 }
 
 std::size_t Deconv3d::weight_bytes() const {
-  const std::size_t g = std::size_t(tco_) * nv_;
+  const std::size_t g = std::size_t(tiles_.co) * tiles_.vectors;
   const std::size_t padded = (spec_.cout + g - 1) / g * g;
   return (padded * spec_.cin * 27 + padded) * sizeof(float);
 }
 
 cl::Kernel& Deconv3d::kernel(ocl::Runtime& rt, bool residual) {
-  const std::string opts = "-DTCO=" + std::to_string(tco_) + " -DTX=" + std::to_string(tx_) + " -DNV=" + std::to_string(nv_) +
+  const std::string opts = "-DTCO=" + std::to_string(tiles_.co) + " -DTX=" + std::to_string(tiles_.x) +
+                           " -DNV=" + std::to_string(tiles_.vectors) +
                            " -DRELU=" + (spec_.relu ? "1" : "0") + " -DRESIDUAL=" + (residual ? "1" : "0");
   auto it = kernels_.find(opts);
   if (it == kernels_.end()) it = kernels_.emplace(opts, rt.kernel("deconv3d", "deconv3d", opts)).first;
@@ -70,9 +81,9 @@ void Deconv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out
   k.setArg(10, in.d);
   k.setArg(11, in.h);
   k.setArg(12, in.w);
-  const int groups = (spec_.cout + tco_ * nv_ - 1) / (tco_ * nv_);
-  const int nxb = (in.w + tx_ - 1) / tx_;
-  rt.enqueue(k, cl::NDRange(2 * nxb, out.h, std::size_t(out.d) * groups), cl::NullRange, label);
+  const int g = tiles_.co * tiles_.vectors, groups = (spec_.cout + g - 1) / g;
+  rt.enqueue(k, cl::NDRange((in.w + tiles_.x - 1) / tiles_.x, out.h, std::size_t(out.d) * groups), cl::NullRange,
+             label);
 }
 
 }  // namespace psmnet::ops

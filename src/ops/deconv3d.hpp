@@ -17,6 +17,14 @@ struct Deconv3dSpec {
   bool relu = false;
 };
 
+// A work-item's register tile (the kernel's -D options): `vectors` (1..4) vectors of `co` (1, 2, 4, 8, 16)
+// output channels x 2 * `x` (x in 1..16) outputs along W, both x parities of x input positions.
+struct Deconv3dTiles {
+  int co = 16;
+  int vectors = 1;
+  int x = 8;
+};
+
 class Deconv3d {
  public:
   // weights [cin][cout][3][3][3] (PyTorch ConvTranspose3d order, BatchNorm folded per cout), bias [cout].
@@ -37,10 +45,11 @@ class Deconv3d {
   // Device bytes of the re-laid (zero-padded to the channel tile) weights and bias.
   std::size_t weight_bytes() const;
 
-  // Register tile: tile_co output channels (1, 2, 4, 8 or 16) x tile_x outputs of one x parity (1..16).
-  void set_tiles(ocl::Runtime& rt, int tile_co, int tile_x, int vectors = 1);
-  int tile_co() const { return tco_; }
-  int tile_x() const { return tx_; }
+  // The constructor picks tiles for the spec (default_tiles); set_tiles overrides them (tests, tuning)
+  // and re-lays the weights out. Throws InvalidArgument for values outside the ranges above.
+  static Deconv3dTiles default_tiles(const Deconv3dSpec& spec);
+  void set_tiles(ocl::Runtime& rt, const Deconv3dTiles& tiles);
+  const Deconv3dTiles& tiles() const { return tiles_; }
 
  private:
   cl::Kernel& kernel(ocl::Runtime& rt, bool residual);
@@ -48,7 +57,7 @@ class Deconv3d {
   Deconv3dSpec spec_;
   std::vector<float> weights_;  // PyTorch order, kept so set_tiles can re-lay them out
   std::vector<float> bias_;
-  int tco_ = 16, tx_ = 8, nv_ = 1;
+  Deconv3dTiles tiles_;
   cl::Buffer wt_buf_, bias_buf_;
   std::map<std::string, cl::Kernel> kernels_;  // by build options
 };

@@ -2,23 +2,29 @@
 //   out = act(conv(in) + bias [+ residual])   (ReLU after the residual add)
 // Tensors are dense C x D x H x W float32; every pointer comes with an element offset.
 //
-// Tiling: one work-item computes TCO output channels (one vector, lane = output channel) x TW output
-// voxels along W. Weights are re-laid out by the host as [cout/TCO][cin][27][TCO] (zero-padded to a
-// multiple of TCO), so one vector load gives the tile's weights for one (ci, tap); the input value is
-// broadcast. On PoCL's CPU device the vector lanes are the SIMD lanes; no local memory, no barriers.
+// Tiling: one work-item computes NV vectors of TCO output channels (lane = output channel; GCO = NV * TCO
+// channels in all) x TW output voxels along W. Weights are re-laid out by the host as
+//   [cout / GCO][kz][ky][cin][kx][GCO]   (zero-padded to a multiple of GCO)
+// so one vector load gives TCO output channels' weights for one (ci, tap) and the hot loop, over input
+// channels for one (kz, ky) row of taps, walks them contiguously. The input value is broadcast. On PoCL's
+// CPU device the vector lanes are the SIMD lanes; no local memory, no barriers. The z/y padding is
+// handled by clipping the tap ranges, the x padding by a checked row load only at the row ends.
 //
-// NDRange: global = (ceil(OW / TW), OH, OD * ceil(cout / TCO)); gid2 = cog * OD + oz, so work-items
-// that share a weight block are neighbours. Global sizes may be padded: items beyond the tensor exit.
+// NDRange: global = (ceil(OW / TW), OH, OD * ceil(cout / GCO)) or that rounded up to the local size;
+// gid2 = cog * OD + oz. Work-items beyond the tensor exit.
 //
 // COST_VOLUME: the input is PSMNet's cost volume, never materialised. With C = cin / 2:
 //   cost[ci][d][y][x] = x >= d ? left[ci][y][x] : 0            for ci <  C
 //   cost[ci][d][y][x] = x >= d ? right[ci - C][y][x - d] : 0   for ci >= C
 // where `in` holds left (C x H x W), `in2` holds right, and ID is the number of disparities.
 //
-// Options (-D): TCO in {1, 2, 4, 8, 16}, TW >= 1, STRIDE in {1, 2}, RELU, RESIDUAL, COST_VOLUME (0/1).
+// Options (-D): TCO in {1, 2, 4, 8, 16}, NV >= 1, TW >= 1, STRIDE in {1, 2}, RELU, RESIDUAL, COST_VOLUME.
 
 #ifndef TCO
 #define TCO 16
+#endif
+#ifndef NV
+#define NV 1
 #endif
 #ifndef TW
 #define TW 8
@@ -35,19 +41,66 @@
 #ifndef COST_VOLUME
 #define COST_VOLUME 0
 #endif
+#define GCO (NV * TCO)
 
 #define CAT_(a, b) a##b
 #define CAT(a, b) CAT_(a, b)
 #if TCO == 1
 typedef float vec_t;
 #define VLOAD(i, p) ((p)[i])
+#define VSTORE(v, i, p) ((p)[i] = (v))
 #else
 typedef CAT(float, TCO) vec_t;
 #define VLOAD(i, p) CAT(vload, TCO)(i, p)
+#define VSTORE(v, i, p) CAT(vstore, TCO)(v, i, p)
 #endif
 
 // Input values along x needed by TW outputs: x = ox0 * STRIDE - 1 ... (ox0 + TW - 1) * STRIDE + 1.
 #define NIN ((TW - 1) * STRIDE + 3)
+
+// For input channels ci = 0 .. n-1 with rows at src + ci * cstride (x = ix0 + j at src[ix0 + j]) and
+// weights at w + ci * 3 * GCO: acc += the row's three kx taps. CHECKED loads zero outside [lo, IW).
+#define ROW_LOOP(CHECKED)                                                                \
+  for (int ci = 0; ci < n; ++ci) {                                                       \
+    __global const float* s = src + ci * cstride + ix0;                                  \
+    float row[NIN];                                                                      \
+    _Pragma("unroll") for (int j = 0; j < NIN; ++j) row[j] =                             \
+        (!(CHECKED) || (ix0 + j >= lo && ix0 + j < IW)) ? s[j] : 0.0f;                   \
+    _Pragma("unroll") for (int kx = 0; kx < 3; ++kx) {                                   \
+      _Pragma("unroll") for (int v = 0; v < NV; ++v) {                                   \
+        const vec_t wv = VLOAD(kx * NV + v, w);                                          \
+        _Pragma("unroll") for (int t = 0; t < TW; ++t) acc[v][t] =                       \
+            fma(wv, (vec_t)(row[t * STRIDE + kx]), acc[v][t]);                           \
+      }                                                                                  \
+    }                                                                                    \
+    w += 3 * GCO;                                                                        \
+  }
+
+// All input channels of one source for one (kz, ky): the unchecked loop when the whole row segment is
+// inside [lo, IW), else the checked one.
+#define ROWS(SRC, CSTRIDE, N, W, LO)                         \
+  {                                                          \
+    __global const float* src = (SRC);                       \
+    const int cstride = (CSTRIDE), n = (N), lo = (LO);       \
+    __global const float* w = (W);                           \
+    if (ix0 >= lo && ix0 + NIN <= IW) {                      \
+      ROW_LOOP(0)                                            \
+    } else {                                                 \
+      ROW_LOOP(1)                                            \
+    }                                                        \
+  }
+
+// Stores channel l's first N tile voxels at out[obase + l * ovol + t] (+ residual, ReLU).
+#define STORE_CHANNEL(N)                                   \
+  {                                                        \
+    const int o = obase + l * ovol;                        \
+    _Pragma("unroll") for (int t = 0; t < (N); ++t) {      \
+      float r = tile[t][l];                                \
+      if (RESIDUAL) r += res[res_off + o + t];             \
+      if (RELU) r = fmax(r, 0.0f);                         \
+      out[out_off + o + t] = r;                            \
+    }                                                      \
+  }
 
 __kernel void conv3d(__global const float* restrict in, int in_off,
                      __global const float* restrict in2, int in2_off,
@@ -60,97 +113,197 @@ __kernel void conv3d(__global const float* restrict in, int in_off,
   const int g2 = (int)get_global_id(2);
   const int cog = g2 / OD;
   const int oz = g2 - cog * OD;
-  if (ox0 >= OW || oy >= OH || cog * TCO >= cout) return;
+  if (ox0 >= OW || oy >= OH || cog * GCO >= cout) return;
 
-  const vec_t b = VLOAD(cog, bias);
-  vec_t acc[TW];
+  vec_t acc[NV][TW];
 #pragma unroll
-  for (int t = 0; t < TW; ++t) acc[t] = b;
+  for (int v = 0; v < NV; ++v) {
+    const vec_t b = VLOAD(cog * NV + v, bias);
+#pragma unroll
+    for (int t = 0; t < TW; ++t) acc[v][t] = b;
+  }
 
   const int iz0 = oz * STRIDE - 1;
   const int iy0 = oy * STRIDE - 1;
   const int ix0 = ox0 * STRIDE - 1;
+  // Taps whose input plane/row lies inside the volume.
+  const int kz0 = max(0, -iz0), kz1 = min(3, ID - iz0);
+  const int ky0 = max(0, -iy0), ky1 = min(3, IH - iy0);
   const int plane = IH * IW;
-#if COST_VOLUME
-  const int C = cin / 2;
-  in += in_off;
-  in2 += in2_off;
-#else
-  in += in_off;
-  const int vol = ID * plane;
-#endif
-  __global const float* wp = wt + cog * cin * (27 * TCO);
 
-  for (int ci = 0; ci < cin; ++ci) {
-    for (int kz = 0; kz < 3; ++kz) {
-      const int iz = iz0 + kz;
-      if (iz < 0 || iz >= ID) {
-        wp += 9 * TCO;
-        continue;
-      }
-      for (int ky = 0; ky < 3; ++ky) {
-        const int iy = iy0 + ky;
-        if (iy < 0 || iy >= IH) {
-          wp += 3 * TCO;
-          continue;
-        }
-        // One input row segment, zero outside [lo, IW).
-        float row[NIN];
+  for (int kz = kz0; kz < kz1; ++kz) {
+    const int iz = iz0 + kz;
+    for (int ky = ky0; ky < ky1; ++ky) {
+      const int iy = iy0 + ky;
+      __global const float* wk = wt + (cog * 9 + kz * 3 + ky) * cin * (3 * GCO);
 #if COST_VOLUME
-        // Disparity iz: left is visible at x >= iz; right is read shifted by iz.
-        const int lo = max(iz, 0);
-        __global const float* src = ci < C ? in + ci * plane + iy * IW : in2 + (ci - C) * plane + iy * IW - iz;
+      // Disparity iz: left is visible at x >= iz, right is read shifted by iz.
+      const int C = cin / 2;
+      ROWS(in + in_off + iy * IW, plane, C, wk, iz)
+      ROWS(in2 + in2_off + iy * IW - iz, plane, C, wk + C * (3 * GCO), iz)
 #else
-        const int lo = 0;
-        __global const float* src = in + ci * vol + iz * plane + iy * IW;
+      ROWS(in + in_off + iz * IW * IH + iy * IW, ID * plane, cin, wk, 0)
 #endif
-        if (ix0 >= lo && ix0 + NIN <= IW) {
+    }
+  }
+
+  // Epilogue: lane l of vector u is output channel co = cog * GCO + u * TCO + l, voxel ox0 + t.
+  // The tile goes through private memory so that each channel's voxels are stored consecutively:
+  // storing lane by lane (channels interleaved) measured 20% slower here, 1.7x slower in deconv3d.cl.
+  const int ovol = OD * OH * OW;
+  const int obase = (cog * GCO) * ovol + (oz * OH + oy) * OW + ox0;
+  const int nco = min(GCO, cout - cog * GCO);
+  const int nt = min(TW, OW - ox0);
+  float tile[TW][GCO];
 #pragma unroll
-          for (int j = 0; j < NIN; ++j) row[j] = src[ix0 + j];
+  for (int t = 0; t < TW; ++t)
+#pragma unroll
+    for (int u = 0; u < NV; ++u) VSTORE(acc[u][t], u, tile[t]);
+  if (nt == TW) {
+    for (int l = 0; l < nco; ++l) STORE_CHANNEL(TW)
+  } else {
+    for (int l = 0; l < nco; ++l) STORE_CHANNEL(nt)
+  }
+}
+
+// ---------------------------------------------------------------------------------------------------
+// conv3d_xvec: the same convolution for stride 1 and few output channels (PSMNet's 32 -> 1 heads), where
+// a vector over output channels would be mostly padding. Here the vector runs along W instead: one
+// work-item computes 16 consecutive x (one float16) x TH output rows x TCO output channels (TCO separate
+// accumulators, weights broadcast). Each input row segment is loaded once as three float16 shifted by
+// -1, 0, +1 and feeds up to 3 of the TH output rows.
+// NDRange: global = (ceil(OW / 16), ceil(OH / TH), OD * ceil(cout / TCO)). Same weight layout with GCO = TCO.
+// Options: TCO (any >= 1), TH >= 1, RELU, RESIDUAL.
+#ifndef TH
+#define TH 4
+#endif
+
+// Loads the three shifted vectors xl[i] = x[ox0 + i - 1], xc[i] = x[ox0 + i], xr[i] = x[ox0 + i + 1] of
+// row s (zero outside [0, IW)). MODE 0: interior; 1: ox0 == 0 (left edge); 2: ox0 + 16 == IW (right
+// edge); 3: anything else (checked scalar loads).
+#define XROW(MODE)                                                                              \
+  float16 xl, xc, xr;                                                                           \
+  if ((MODE) == 0) {                                                                            \
+    xl = vload16(0, s + ox0 - 1);                                                               \
+    xc = vload16(0, s + ox0);                                                                   \
+    xr = vload16(0, s + ox0 + 1);                                                               \
+  } else if ((MODE) == 1) {                                                                     \
+    xc = vload16(0, s);                                                                         \
+    xr = vload16(0, s + 1);                                                                     \
+    xl = (float16)(0.0f, xc.s0, xc.s1, xc.s2, xc.s3, xc.s4, xc.s5, xc.s6, xc.s7, xc.s8, xc.s9,  \
+                   xc.sa, xc.sb, xc.sc, xc.sd, xc.se);                                          \
+  } else if ((MODE) == 2) {                                                                     \
+    xl = vload16(0, s + ox0 - 1);                                                               \
+    xc = vload16(0, s + ox0);                                                                   \
+    xr = (float16)(xc.s1, xc.s2, xc.s3, xc.s4, xc.s5, xc.s6, xc.s7, xc.s8, xc.s9, xc.sa, xc.sb, \
+                   xc.sc, xc.sd, xc.se, xc.sf, 0.0f);                                           \
+  } else {                                                                                      \
+    float e[18];                                                                                \
+    _Pragma("unroll") for (int j = 0; j < 18; ++j) {                                            \
+      const int x = ox0 - 1 + j;                                                                \
+      e[j] = (x >= 0 && x < IW) ? s[x] : 0.0f;                                                  \
+    }                                                                                           \
+    xl = vload16(0, e);                                                                         \
+    xc = vload16(0, e + 1);                                                                     \
+    xr = vload16(0, e + 2);                                                                     \
+  }
+
+// Over input channels for input row r_in (iy = oy0 - 1 + r_in) of plane kz: every output row r with
+// ky = r_in - r in [0, 3) gets the row's three taps.
+#define XROW_LOOP(MODE)                                                                         \
+  for (int ci = 0; ci < cin; ++ci) {                                                            \
+    __global const float* s = src + ci * vol;                                                   \
+    XROW(MODE)                                                                                  \
+    _Pragma("unroll") for (int r = 0; r < TH; ++r) {                                            \
+      const int ky = r_in - r;                                                                  \
+      if (ky >= 0 && ky < 3) {                                                                  \
+        __global const float* w = wk + (ky * cin + ci) * (3 * TCO);                             \
+        _Pragma("unroll") for (int g = 0; g < TCO; ++g) {                                       \
+          acc[g][r] = fma(xl, (float16)(w[g]), acc[g][r]);                                      \
+          acc[g][r] = fma(xc, (float16)(w[TCO + g]), acc[g][r]);                                \
+          acc[g][r] = fma(xr, (float16)(w[2 * TCO + g]), acc[g][r]);                            \
+        }                                                                                       \
+      }                                                                                         \
+    }                                                                                           \
+  }
+
+// Same arguments as conv3d (in2 is unused, the output dims equal the input dims).
+__kernel void conv3d_xvec(__global const float* restrict in, int in_off,
+                          __global const float* restrict in2, int in2_off,
+                          __global const float* restrict wt, __global const float* restrict bias,
+                          __global const float* res, int res_off,
+                          __global float* out, int out_off,
+                          int cin, int cout, int D, int H, int W, int OD, int OH, int OW) {
+  const int IW = W;
+  const int ox0 = (int)get_global_id(0) * 16;
+  const int oy0 = (int)get_global_id(1) * TH;
+  const int g2 = (int)get_global_id(2);
+  const int cog = g2 / D;
+  const int oz = g2 - cog * D;
+  if (ox0 >= W || oy0 >= H || cog * TCO >= cout) return;
+
+  float16 acc[TCO][TH];
+#pragma unroll
+  for (int g = 0; g < TCO; ++g) {
+    const float b = bias[cog * TCO + g];
+#pragma unroll
+    for (int r = 0; r < TH; ++r) acc[g][r] = (float16)(b);
+  }
+
+  const int mode = ox0 + 17 <= W ? (ox0 > 0 ? 0 : 1) : (ox0 + 16 == W && ox0 > 0 ? 2 : 3);
+  const int plane = H * W, vol = D * plane;
+  const int kz0 = max(0, 1 - oz), kz1 = min(3, D + 1 - oz);
+  for (int kz = kz0; kz < kz1; ++kz) {
+    const int iz = oz - 1 + kz;
+    __global const float* wk = wt + (cog * 9 + kz * 3) * cin * (3 * TCO);
+#pragma unroll
+    for (int r_in = 0; r_in < TH + 2; ++r_in) {
+      const int iy = oy0 - 1 + r_in;
+      if (iy >= 0 && iy < H) {
+        __global const float* src = in + in_off + iz * plane + iy * W;
+        if (mode == 0) {
+          XROW_LOOP(0)
+        } else if (mode == 1) {
+          XROW_LOOP(1)
+        } else if (mode == 2) {
+          XROW_LOOP(2)
         } else {
-#pragma unroll
-          for (int j = 0; j < NIN; ++j) {
-            const int x = ix0 + j;
-            row[j] = (x >= lo && x < IW) ? src[x] : 0.0f;
-          }
+          XROW_LOOP(3)
         }
-#pragma unroll
-        for (int kx = 0; kx < 3; ++kx) {
-          const vec_t w = VLOAD(kx, wp);
-#pragma unroll
-          for (int t = 0; t < TW; ++t) acc[t] = fma(w, (vec_t)(row[t * STRIDE + kx]), acc[t]);
-        }
-        wp += 3 * TCO;
       }
     }
   }
 
-  // Epilogue: lanes are output channels co = cog * TCO + l, voxels ox0 + t.
-  const int ovol = OD * OH * OW;
-  const int obase = (cog * TCO) * ovol + (oz * OH + oy) * OW + ox0;
   const int nco = min(TCO, cout - cog * TCO);
-  const int nt = min(TW, OW - ox0);
+  const int nx = min(16, W - ox0);
 #pragma unroll
-  for (int t = 0; t < TW; ++t) {
-    if (t < nt) {
-      float v[TCO];
-#if TCO == 1
-      v[0] = acc[t];
-#else
-      CAT(vstore, TCO)(acc[t], 0, v);
-#endif
+  for (int g = 0; g < TCO; ++g) {
 #pragma unroll
-      for (int l = 0; l < TCO; ++l) {
-        if (l < nco) {
-          const int o = obase + l * ovol + t;
-          float r = v[l];
+    for (int r = 0; r < TH; ++r) {
+      if (g < nco && oy0 + r < H) {
+        const int o = ((cog * TCO + g) * D + oz) * plane + (oy0 + r) * W + ox0;
+        float16 v = acc[g][r];
+        if (nx == 16) {
 #if RESIDUAL
-          r += res[res_off + o];
+          v += vload16(0, res + res_off + o);
 #endif
 #if RELU
-          r = fmax(r, 0.0f);
+          v = fmax(v, (float16)(0.0f));
 #endif
-          out[out_off + o] = r;
+          vstore16(v, 0, out + out_off + o);
+        } else {
+          float e[16];
+          vstore16(v, 0, e);
+          for (int j = 0; j < nx; ++j) {
+            float x = e[j];
+#if RESIDUAL
+            x += res[res_off + o + j];
+#endif
+#if RELU
+            x = fmax(x, 0.0f);
+#endif
+            out[out_off + o + j] = x;
+          }
         }
       }
     }

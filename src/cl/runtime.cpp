@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cctype>
 #include <chrono>
+#include <cstdio>
+#include <cstdlib>
 #include <sstream>
 
 #include "cl/kernel_sources.hpp"
@@ -178,6 +180,11 @@ cl::Kernel Runtime::kernel(const std::string& program, const std::string& kernel
                                          " (" + std::to_string(err) + ")\nbuild log:\n" + log);
     }
     build_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (std::getenv("PSMNET_BUILD_LOG")) {  // kernel development: show warnings of successful builds
+      std::string log = prog.getBuildInfo<CL_PROGRAM_BUILD_LOG>(device_);
+      if (log.find_first_not_of(" \n\r\t") != std::string::npos)
+        std::fprintf(stderr, "build log of %s.cl '%s':\n%s\n", program.c_str(), opts.c_str(), log.c_str());
+    }
     it = programs_.emplace(key, prog).first;
   }
   cl_int err = CL_SUCCESS;

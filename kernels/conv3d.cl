@@ -19,6 +19,8 @@
 // where `in` holds left (C x H x W), `in2` holds right, and ID is the number of disparities.
 //
 // Options (-D): TCO in {1, 2, 4, 8, 16}, NV >= 1, TW >= 1, STRIDE in {1, 2}, RELU, RESIDUAL, COST_VOLUME.
+// XVEC=1 builds the conv3d_xvec kernel below instead (each build holds one kernel: building both made
+// every PoCL build ~40% slower).
 
 #ifndef TCO
 #define TCO 16
@@ -41,6 +43,9 @@
 #ifndef COST_VOLUME
 #define COST_VOLUME 0
 #endif
+#ifndef XVEC
+#define XVEC 0
+#endif
 #define GCO (NV * TCO)
 
 #define CAT_(a, b) a##b
@@ -54,6 +59,8 @@ typedef CAT(float, TCO) vec_t;
 #define VLOAD(i, p) CAT(vload, TCO)(i, p)
 #define VSTORE(v, i, p) CAT(vstore, TCO)(v, i, p)
 #endif
+
+#if !XVEC
 
 // Input values along x needed by TW outputs: x = ox0 * STRIDE - 1 ... (ox0 + TW - 1) * STRIDE + 1.
 #define NIN ((TW - 1) * STRIDE + 3)
@@ -90,11 +97,12 @@ typedef CAT(float, TCO) vec_t;
     }                                                        \
   }
 
-// Stores channel l's first N tile voxels at out[obase + l * ovol + t] (+ residual, ReLU).
+// Stores channel l's first N tile voxels at out[obase + l * ovol + t] (+ residual, ReLU). No unroll
+// pragma: N is a constant on the hot path (LLVM unrolls that anyway) and not on the partial-tile one.
 #define STORE_CHANNEL(N)                                   \
   {                                                        \
     const int o = obase + l * ovol;                        \
-    _Pragma("unroll") for (int t = 0; t < (N); ++t) {      \
+    for (int t = 0; t < (N); ++t) {                        \
       float r = tile[t][l];                                \
       if (RESIDUAL) r += res[res_off + o + t];             \
       if (RELU) r = fmax(r, 0.0f);                         \
@@ -165,6 +173,8 @@ __kernel void conv3d(__global const float* restrict in, int in_off,
     for (int l = 0; l < nco; ++l) STORE_CHANNEL(nt)
   }
 }
+
+#else  // XVEC
 
 // ---------------------------------------------------------------------------------------------------
 // conv3d_xvec: the same convolution for stride 1 and few output channels (PSMNet's 32 -> 1 heads), where
@@ -309,3 +319,5 @@ __kernel void conv3d_xvec(__global const float* restrict in, int in_off,
     }
   }
 }
+
+#endif  // XVEC

@@ -67,11 +67,12 @@ typedef CAT(float, TCO) vec_t;
     w += 3 * GCO;                                                                                 \
   }
 
-// Stores channel l's first N tile voxels at out[obase + l * ovol + t] (+ residual, ReLU).
+// Stores channel l's first N tile voxels at out[obase + l * ovol + t] (+ residual, ReLU). No unroll
+// pragma: N is a constant on the hot path (LLVM unrolls that anyway) and not on the partial-tile one.
 #define STORE_CHANNEL(N)                                   \
   {                                                        \
     const int o = obase + l * ovol;                        \
-    _Pragma("unroll") for (int t = 0; t < (N); ++t) {      \
+    for (int t = 0; t < (N); ++t) {                        \
       float r = tile[t][l];                                \
       if (RESIDUAL) r += res[res_off + o + t];             \
       if (RELU) r = fmax(r, 0.0f);                         \

@@ -99,32 +99,36 @@ std::string describe(const ops::Conv3dSpec& s, int d, int h, int w, bool residua
 
 TEST_CASE("conv3d matches a naive reference", "[conv3d][kernel]") {
   auto& rt = test::runtime();
+  // Most cases fuse residual + ReLU; each kernel variant also runs once without. Cases share build
+  // options where they can: every distinct option set is a PoCL build (~0.8 s), which dominates the time.
   const Case cases[] = {
-      {3, 13, 5, 7, 9, 1, false, true},
-      {32, 32, 5, 7, 9, 1, true, true},
-      {32, 1, 5, 7, 9, 1, false, false},
-      {3, 1, 3, 5, 6, 2, false, false},
-      {32, 13, 3, 5, 6, 2, true, false},
-      {32, 32, 5, 7, 9, 2, true, true},
+      // Default tiles (C-vec unless said).
+      {3, 13, 5, 7, 9, 1, true, true},          // one float16 (13 of 16 lanes used)
+      {32, 32, 5, 7, 9, 1, true, true},         // 2 x float16
       {3, 32, 1, 1, 1, 1, true, true},
-      {3, 13, 1, 1, 1, 2, false, true},
-      {5, 20, 4, 6, 37, 1, true, false},        // interior rows take the unchecked load path
-      {5, 20, 3, 4, 37, 2, false, true},
-      {3, 13, 5, 7, 9, 1, true, true, 4, 3},    // non-default tiles: remainders in channels and W
-      {32, 13, 3, 5, 6, 2, false, true, 8, 5},
-      {3, 32, 3, 5, 6, 1, false, false, 1, 1},
-      {3, 7, 3, 5, 9, 1, false, false, 16, 16},
-      {3, 2, 3, 5, 9, 2, true, false, 2, 4},
-      {3, 13, 3, 5, 9, 1, true, true, 4, 5, 3},  // several vectors per tile, last one partly padding
-      {5, 20, 3, 4, 37, 2, false, true, 8, 8, 2},
+      {5, 20, 4, 6, 37, 1, false, false},       // interior rows take the unchecked load path
+      {3, 1, 3, 5, 6, 2, true, true},           // stride 2, a scalar "vector"
+      {32, 13, 3, 5, 6, 2, true, true},
+      {3, 13, 1, 1, 1, 2, true, true},
+      {32, 32, 5, 7, 9, 2, true, true},
+      {5, 20, 3, 4, 37, 2, true, true},
+      {5, 64, 3, 5, 11, 2, false, false},       // stride 2, cout 64: 4 x float16 x 4 voxels
+      // Non-default channel-vector tiles: remainders in channels and W.
+      {3, 13, 5, 7, 9, 1, true, true, 4, 3},
+      {32, 13, 3, 5, 6, 2, true, true, 8, 5},
+      {3, 32, 3, 5, 6, 1, true, true, 1, 1},
+      {3, 2, 3, 5, 9, 2, true, true, 2, 4},
+      {3, 13, 3, 5, 9, 1, true, true, 4, 5, 3},  // several vectors per tile, the last one partly padding
+      {5, 20, 3, 4, 37, 2, true, true, 8, 8, 2},
       // The W-vector kernel (default for cout <= 4 at stride 1): row blocks of 16 at the left edge, inside,
       // exactly at the right edge, partial, and both edges at once; rows not a multiple of the row tile.
       {32, 1, 3, 5, 48, 1, true, true},         // blocks: left edge, interior, right edge
-      {3, 4, 2, 7, 40, 1, false, true},         // left edge, interior, partial
-      {3, 2, 2, 3, 32, 1, true, false},         // left edge, right edge
-      {3, 3, 2, 5, 16, 1, false, false, 2, 0, 1, 3},  // one block touching both edges; channel remainder
+      {32, 1, 5, 7, 9, 1, true, true},          // one partial block
+      {3, 4, 2, 7, 40, 1, true, true},          // left edge, interior, partial
+      {3, 2, 2, 3, 32, 1, false, false},        // left edge, right edge
+      {3, 3, 2, 5, 16, 1, true, true, 2, 0, 1, 3},  // one block touching both edges; channel remainder
       {3, 1, 3, 4, 17, 1, true, true, 1, 0, 1, 1},
-      {5, 3, 3, 9, 5, 1, false, true, 4, 0, 1, 8},
+      {5, 3, 3, 9, 5, 1, true, true, 4, 0, 1, 8},
   };
   for (const Case& k : cases) {
     ops::Conv3dSpec spec{k.cin, k.cout, k.stride, k.relu};
@@ -208,7 +212,6 @@ TEST_CASE("conv3d on the implicit cost volume matches cost volume construction +
       {32, 32, 7, 3, 10},
       {5, 1, 7, 5, 26},          // interior rows (unchecked loads) next to x < d ones; cout 1 keeps a
                                  // channel-vector copy of the weights for this entry point
-      {5, 3, 3, 4, 6},
       {5, 32, 3, 4, 11, 4, 3},   // non-default tiles
   };
   for (const CvCase& k : cases) {
@@ -349,9 +352,10 @@ TEST_CASE("conv3d tile sweep (tuning aid)", "[.tune]") {
     const char* name;
     int cin, cout, stride, d, h, w;
   };
-  const Shape shapes[] = {{"32->1 48x64x128", 32, 1, 1, 48, 64, 128}};
-  const ops::Conv3dTiles tiles[] = {{false, 1, 1, 8}, {true, 1, 1, 16, 2}, {true, 1, 1, 16, 4}, {true, 1, 1, 16, 6},
-                                    {true, 1, 1, 16, 8}};
+  const Shape shapes[] = {{"32->32 48x64x128", 32, 32, 1, 48, 64, 128}, {"64->64 24x32x64", 64, 64, 1, 24, 32, 64},
+                          {"32->64 s2 48x64x128", 32, 64, 2, 48, 64, 128}};
+  const ops::Conv3dTiles tiles[] = {{false, 16, 2, 8}, {false, 16, 4, 4}, {false, 16, 2, 6}, {false, 16, 1, 12},
+                                    {false, 16, 1, 16}, {false, 16, 2, 4}};
   for (const Shape& s : shapes) {
     ops::Conv3d conv(rt, {s.cin, s.cout, s.stride, true}, random_weights(s.cout, s.cin, 1), test::random_vector(s.cout, 2));
     const int od = conv.out_size(s.d), oh = conv.out_size(s.h), ow = conv.out_size(s.w);

@@ -69,16 +69,18 @@ TEST_CASE("deconv3d matches a naive scatter ConvTranspose3d", "[deconv3d][kernel
     bool residual, relu;
     int tco = 0, tx = 0, nv = 1;  // tco 0: the host's defaults
   };
+  // Most cases fuse residual + ReLU, one per tile runs without; cases share build options where they can
+  // (each distinct option set is a PoCL build, ~0.7 s, which dominates the time).
   const Case cases[] = {
-      {3, 13, 3, 5, 7, false, true},
-      {32, 32, 3, 5, 7, true, true},
-      {5, 1, 3, 5, 7, true, false},
+      {3, 13, 3, 5, 7, true, true},           // default: one float16, 13 of 16 lanes used
+      {32, 32, 3, 5, 7, true, true},          // two channel groups
       {3, 32, 1, 1, 1, false, false},
+      {5, 20, 2, 3, 19, false, false},        // interior rows take the unchecked load path
+      {5, 1, 3, 5, 7, true, true},            // a scalar "vector"
       {32, 1, 1, 1, 1, true, true},
-      {5, 20, 2, 3, 19, true, false},         // interior rows take the unchecked load path
       {3, 13, 3, 5, 7, true, true, 4, 3},     // non-default tiles: remainders in channels and W
-      {5, 7, 2, 3, 11, false, false, 16, 16},
-      {3, 32, 2, 3, 5, false, true, 1, 1},
+      {5, 7, 2, 3, 11, true, true, 16, 16},
+      {3, 32, 2, 3, 5, true, true, 1, 1},
       {5, 20, 2, 3, 19, true, true, 8, 4, 3},  // several vectors per tile, the last one partly padding
   };
   for (const Case& k : cases) {

@@ -141,7 +141,7 @@ void Conv3d::enqueue(ocl::Runtime& rt, const Conv3dTiles& t, const cl::Buffer& w
   std::string opts = "-DTCO=" + std::to_string(t.co) + " -DRELU=" + (spec_.relu ? "1" : "0") +
                      " -DRESIDUAL=" + (residual ? "1" : "0");
   if (t.along_w)
-    opts += " -DTH=" + std::to_string(t.rows);
+    opts += " -DXVEC=1 -DTH=" + std::to_string(t.rows);
   else
     opts += " -DNV=" + std::to_string(t.vectors) + " -DTW=" + std::to_string(t.w) +
             " -DSTRIDE=" + std::to_string(spec_.stride) + " -DCOST_VOLUME=" + (cost_volume ? "1" : "0");

@@ -84,7 +84,7 @@ typedef CAT(float, TCO) vec_t;
   }
 
 // All input channels of one source for one (kz, ky): the unchecked loop when the whole row segment is
-// inside [lo, IW), else the checked one.
+// inside [lo, IW), nothing when it is all below lo (cost volume: x < d), else the checked loop.
 #define ROWS(SRC, CSTRIDE, N, W, LO)                         \
   {                                                          \
     __global const float* src = (SRC);                       \
@@ -92,7 +92,7 @@ typedef CAT(float, TCO) vec_t;
     __global const float* w = (W);                           \
     if (ix0 >= lo && ix0 + NIN <= IW) {                      \
       ROW_LOOP(0)                                            \
-    } else {                                                 \
+    } else if (ix0 + NIN > lo) {                             \
       ROW_LOOP(1)                                            \
     }                                                        \
   }

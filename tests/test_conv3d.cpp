@@ -209,6 +209,7 @@ TEST_CASE("conv3d on the implicit cost volume matches cost volume construction +
   const CvCase cases[] = {
       {5, 13, 3, 4, 6},
       {5, 13, 7, 4, 6},          // x < d for most x at the larger disparities
+      {5, 13, 12, 3, 20},        // whole row segments at x < d (skipped) next to partly visible ones
       {32, 32, 7, 3, 10},
       {5, 1, 7, 5, 26},          // interior rows (unchecked loads) next to x < d ones; cout 1 keeps a
                                  // channel-vector copy of the weights for this entry point

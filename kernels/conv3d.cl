@@ -10,7 +10,7 @@
 // CPU device the vector lanes are the SIMD lanes; no local memory, no barriers. The z/y padding is
 // handled by clipping the tap ranges, the x padding by a checked row load only at the row ends.
 //
-// NDRange: global = (ceil(OW / TW), OH, OD * ceil(cout / GCO)) or that rounded up to the local size;
+// NDRange: global = (ceil(OW / TW), OH, OD * ceil(cout / GCO)), any local size;
 // gid2 = cog * OD + oz. Work-items beyond the tensor exit.
 //
 // COST_VOLUME: the input is PSMNet's cost volume, never materialised. With C = cin / 2:

@@ -279,6 +279,11 @@ TEST_CASE("conv3d rejects bad shapes, weights and tiles with InvalidArgument", "
   TensorView no_buffer = out.view;
   no_buffer.buffer = nullptr;
   CHECK_THROWS_MATCHES(conv.run(rt, in.view, no_buffer, nullptr, "l"), Error, Catch::Predicate<Error>(is_invalid));
+  // A residual overlapping the output must be exactly the output (in place), not shifted.
+  auto two = test::device_zeros(2 * cout, 3, 3, 4);
+  TensorView lo{&two.buffer, 0, cout, 3, 3, 4}, shifted{&two.buffer, 1, cout, 3, 3, 4};
+  CHECK_NOTHROW(conv.run(rt, in.view, lo, &lo, "in place"));
+  CHECK_THROWS_WITH(conv.run(rt, in.view, lo, &shifted, "shifted"), Catch::Contains("residual") && Catch::Contains("overlap"));
   // Output overlapping the input: the conv is not in-place.
   ops::Conv3d same(rt, {cin, cin, 1, false}, random_weights(cin, cin, 43), test::random_vector(cin, 44));
   CHECK_THROWS_WITH(same.run(rt, in.view, in.view, nullptr, "inplace"), Catch::Contains("overlap"));
@@ -347,22 +352,29 @@ TEST_CASE("conv3d throughput at PSMNet shapes (256x512, D=192)", "[.bench][.conv
               exp.ms, flops / exp.ms * 1e-6, 100 * exp.others_busy, 2.0 * c * disp * h * w * 4 / 1e6);
 }
 
+// Times candidate tiles at PSMNet shapes; how the defaults in Conv3d::default_tiles were chosen.
 TEST_CASE("conv3d tile sweep (tuning aid)", "[.tune]") {
   ocl::Runtime rt("", true);
   struct Shape {
     const char* name;
-    int cin, cout, stride, d, h, w;
+    int cin, cout, stride, d, h, w;  // input dims
   };
-  const Shape shapes[] = {{"32->32 48x64x128", 32, 32, 1, 48, 64, 128}, {"64->64 24x32x64", 64, 64, 1, 24, 32, 64},
-                          {"32->64 s2 48x64x128", 32, 64, 2, 48, 64, 128}};
-  const ops::Conv3dTiles tiles[] = {{false, 16, 2, 8}, {false, 16, 4, 4}, {false, 16, 2, 6}, {false, 16, 1, 12},
-                                    {false, 16, 1, 16}, {false, 16, 2, 4}};
+  const Shape shapes[] = {{"32->32 48x64x128", 32, 32, 1, 48, 64, 128},
+                          {"64->64 24x32x64", 64, 64, 1, 24, 32, 64},
+                          {"32->64 s2 48x64x128", 32, 64, 2, 48, 64, 128},
+                          {"32->1 48x64x128", 32, 1, 1, 48, 64, 128}};
+  const ops::Conv3dTiles channel_tiles[] = {{false, 16, 2, 8}, {false, 16, 4, 4}, {false, 16, 2, 6},
+                                            {false, 16, 1, 8}, {false, 16, 1, 16}, {false, 8, 2, 8}};
+  const ops::Conv3dTiles narrow_tiles[] = {{false, 1, 1, 8}, {true, 1, 1, 16, 2}, {true, 1, 1, 16, 4},
+                                           {true, 1, 1, 16, 8}};
   for (const Shape& s : shapes) {
     ops::Conv3d conv(rt, {s.cin, s.cout, s.stride, true}, random_weights(s.cout, s.cin, 1), test::random_vector(s.cout, 2));
     const int od = conv.out_size(s.d), oh = conv.out_size(s.h), ow = conv.out_size(s.w);
     cl::Buffer in = rt.upload(test::random_vector(std::size_t(s.cin) * s.d * s.h * s.w, 3));
     cl::Buffer out = rt.alloc(std::size_t(s.cout) * od * oh * ow * sizeof(float));
     TensorView iv{&in, 0, s.cin, s.d, s.h, s.w}, ov{&out, 0, s.cout, od, oh, ow};
+    std::vector<ops::Conv3dTiles> tiles(std::begin(channel_tiles), std::end(channel_tiles));
+    if (s.cout <= 4) tiles.assign(std::begin(narrow_tiles), std::end(narrow_tiles));
     for (auto& t : tiles) {
       conv.set_tiles(rt, t);
       const auto tm = test::best_device_ms(rt, 3, [&] { conv.run(rt, iv, ov, nullptr, s.name); });

@@ -184,6 +184,7 @@ TEST_CASE("deconv3d throughput at PSMNet shapes (256x512, D=192)", "[.bench][.de
   }
 }
 
+// Times candidate tiles at PSMNet shapes; how Deconv3d::default_tiles was chosen.
 TEST_CASE("deconv3d tile sweep (tuning aid)", "[.tune_deconv]") {
   ocl::Runtime rt("", true);
   struct Shape {

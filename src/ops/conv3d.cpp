@@ -1,5 +1,6 @@
 #include "ops/conv3d.hpp"
 
+#include <algorithm>
 #include <climits>
 
 #include "psmnet/error.hpp"
@@ -14,22 +15,22 @@ int default_tile_co(int cout) {
   return t;
 }
 
-std::vector<float> relayout_weights(const std::vector<float>& w, int cin, int cout, int tco, std::size_t co_stride,
+std::vector<float> relayout_weights(const std::vector<float>& w, int cin, int cout, int g, std::size_t co_stride,
                                     std::size_t ci_stride) {
-  const int groups = (cout + tco - 1) / tco;
-  std::vector<float> out(std::size_t(groups) * cin * 27 * tco, 0.f);
+  const int groups = (cout + g - 1) / g;
+  std::vector<float> out(std::size_t(groups) * cin * 27 * g, 0.f);
   for (int co = 0; co < cout; ++co) {
-    const int g = co / tco, l = co % tco;
+    const std::size_t grp = co / g, l = co % g;
     for (int ci = 0; ci < cin; ++ci)
       for (int kzy = 0; kzy < 9; ++kzy)
         for (int kx = 0; kx < 3; ++kx)
-          out[(((std::size_t(g) * 9 + kzy) * cin + ci) * 3 + kx) * tco + l] = w[co * co_stride + ci * ci_stride + kzy * 3 + kx];
+          out[(((grp * 9 + kzy) * cin + ci) * 3 + kx) * g + l] = w[co * co_stride + ci * ci_stride + kzy * 3 + kx];
   }
   return out;
 }
 
-std::vector<float> pad_bias(const std::vector<float>& b, int cout, int tco) {
-  std::vector<float> out(std::size_t((cout + tco - 1) / tco) * tco, 0.f);
+std::vector<float> pad_bias(const std::vector<float>& b, int cout, int g) {
+  std::vector<float> out(std::size_t((cout + g - 1) / g) * g, 0.f);
   std::copy(b.begin(), b.begin() + cout, out.begin());
   return out;
 }
@@ -61,6 +62,11 @@ void check_disjoint(const std::string& label, const char* what_a, const TensorVi
   if (a0 < b1 && b0 < a1)
     throw Error(ErrorCode::InvalidArgument, label + ": " + what_a + " (" + a.shape_string() + ") and " + what_b +
                                                 " (" + b.shape_string() + ") overlap in the same buffer");
+}
+
+void check_residual(const std::string& label, const TensorView& residual, const TensorView& out) {
+  if ((*residual.buffer)() == (*out.buffer)() && residual.offset == out.offset) return;  // in place: fine
+  check_disjoint(label, "residual", residual, "output", out);
 }
 
 void check_int_range(const std::string& label, double n) {
@@ -179,7 +185,10 @@ void Conv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, 
   const int od = out_size(in.d), oh = out_size(in.h), ow = out_size(in.w);
   check_view(label, "input", in, spec_.cin, in.d, in.h, in.w);
   check_view(label, "output", out, spec_.cout, od, oh, ow);
-  if (residual) check_view(label, "residual", *residual, spec_.cout, od, oh, ow);
+  if (residual) {
+    check_view(label, "residual", *residual, spec_.cout, od, oh, ow);
+    detail::check_residual(label, *residual, out);
+  }
   detail::check_disjoint(label, "input", in, "output", out);
   enqueue(rt, tiles_, wt_buf_, bias_buf_, false, in, in, in.d, in.h, in.w, residual, out, label);
 }

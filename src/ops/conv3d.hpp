@@ -97,6 +97,8 @@ void check_view(const std::string& label, const char* what, const TensorView& v,
 // Throws InvalidArgument when a and b share a buffer and their element ranges overlap.
 void check_disjoint(const std::string& label, const char* what_a, const TensorView& a, const char* what_b,
                     const TensorView& b);
+// Throws InvalidArgument when the residual overlaps the output without being exactly it (in place).
+void check_residual(const std::string& label, const TensorView& residual, const TensorView& out);
 // Throws InvalidArgument when n exceeds the int range that the kernels index with.
 void check_int_range(const std::string& label, double n);
 

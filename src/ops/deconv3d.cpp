@@ -65,7 +65,10 @@ void Deconv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out
     throw Error(ErrorCode::InvalidArgument, label + ": input is " + in.shape_string() + ", expected non-empty");
   detail::check_view(label, "input", in, spec_.cin, in.d, in.h, in.w);
   detail::check_view(label, "output", out, spec_.cout, 2 * in.d, 2 * in.h, 2 * in.w);
-  if (residual) detail::check_view(label, "residual", *residual, spec_.cout, 2 * in.d, 2 * in.h, 2 * in.w);
+  if (residual) {
+    detail::check_view(label, "residual", *residual, spec_.cout, 2 * in.d, 2 * in.h, 2 * in.w);
+    detail::check_residual(label, *residual, out);
+  }
   detail::check_disjoint(label, "input", in, "output", out);
   cl::Kernel& k = kernel(rt, residual != nullptr);
   k.setArg(0, *in.buffer);

@@ -3,9 +3,9 @@
 // Tolerance: the kernel accumulates n = cin * 27 float32 products with fma; the reference sums in double.
 // Weights are scaled by 1 / sqrt(cin * 27) (as a trained, BN-folded layer roughly is) so outputs are O(1),
 // and the float32 rounding error of such a sum grows like sqrt(n) * 2^-24 * |partial sums|: for n = 864
-// about 2e-6 here; measured at most 3e-6 with max |ref| ~ 2. kTol = 1e-5 x (1 + max |ref|) leaves a ~10x
-// margin, 10x tighter than 1e-4, and is far below any indexing mistake (a wrong tap or channel moves
-// outputs by ~0.1).
+// about 2e-6 here; measured at most 3.5e-6 with max |ref| 1.7, i.e. 1.3e-6 x (1 + max |ref|).
+// kTol = 1e-5 x (1 + max |ref|) leaves an ~8x margin, is 10x tighter than 1e-4, and is far below any
+// indexing mistake (a wrong tap or channel moves outputs by ~0.1).
 #include <catch2/catch.hpp>
 
 #include <algorithm>

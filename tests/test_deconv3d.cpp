@@ -2,8 +2,9 @@
 // implementation of ConvTranspose3d(k 3, s 2, pad 1, output_padding 1), on random data.
 //
 // Tolerance: each output sums at most cin * 8 float32 products (fma), the reference sums in double.
-// Weights are scaled by 1 / sqrt(cin * 27) so outputs are O(1); the float32 rounding error is then ~1e-7.
-// kTol = 1e-5 x (1 + max |ref|) leaves a wide margin and is far below any tap or parity mistake (~0.1).
+// Weights are scaled by 1 / sqrt(cin * 27) so outputs are O(1); measured max error 1e-6 with max |ref|
+// 2.3, i.e. 3e-7 x (1 + max |ref|). kTol = 1e-5 x (1 + max |ref|) leaves a 30x margin and is far below
+// any tap or parity mistake (those move outputs by ~0.1).
 #include <catch2/catch.hpp>
 
 #include <algorithm>

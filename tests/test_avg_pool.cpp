@@ -9,6 +9,8 @@
 
 using namespace psmnet;
 
+using test::expect_invalid;
+
 namespace {
 
 // PyTorch AvgPool2d(k, stride=k), no padding, floor mode; double accumulation.
@@ -24,16 +26,6 @@ std::vector<float> ref_avg_pool(const std::vector<float>& in, int c, int h, int 
         out[(std::size_t(ch) * oh + oy) * ow + ox] = float(s / (double(k) * k));
       }
   return out;
-}
-
-void expect_invalid(const std::function<void()>& f, const std::string& needle) {
-  try {
-    f();
-    FAIL("expected InvalidArgument containing '" << needle << "'");
-  } catch (const Error& e) {
-    CHECK(e.code() == ErrorCode::InvalidArgument);
-    CHECK_THAT(e.what(), Catch::Contains(needle));
-  }
 }
 
 }  // namespace

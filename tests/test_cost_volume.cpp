@@ -10,6 +10,8 @@
 
 using namespace psmnet;
 
+using test::expect_invalid;
+
 namespace {
 
 // The reference's loop: cost = zeros(2C, D, H, W); for i: cost[:C, i, :, i:] = left[:, :, i:];
@@ -28,16 +30,6 @@ std::vector<float> ref_cost_volume(const std::vector<float>& left, const std::ve
           at(c + ch, i, y, x) = right[(std::size_t(ch) * h + y) * w + x - i];
         }
   return cost;
-}
-
-void expect_invalid(const std::function<void()>& f, const std::string& needle) {
-  try {
-    f();
-    FAIL("expected InvalidArgument containing '" << needle << "'");
-  } catch (const Error& e) {
-    CHECK(e.code() == ErrorCode::InvalidArgument);
-    CHECK_THAT(e.what(), Catch::Contains(needle));
-  }
 }
 
 }  // namespace

@@ -11,6 +11,8 @@
 
 using namespace psmnet;
 
+using test::expect_invalid;
+
 namespace {
 
 // PSMNet's test script: PIL RGB image -> ToTensor (float(v) / 255) -> Normalize ((x - mean) / std, float32)
@@ -36,16 +38,6 @@ std::vector<std::uint8_t> random_image(int h, int w, std::uint32_t seed) {
   img[0] = 0;  // both extremes present
   img[1] = 255;
   return img;
-}
-
-void expect_invalid(const std::function<void()>& f, const std::string& needle) {
-  try {
-    f();
-    FAIL("expected InvalidArgument containing '" << needle << "'");
-  } catch (const Error& e) {
-    CHECK(e.code() == ErrorCode::InvalidArgument);
-    CHECK_THAT(e.what(), Catch::Contains(needle));
-  }
 }
 
 }  // namespace

@@ -10,25 +10,12 @@
 
 using namespace psmnet;
 
+using test::expect_invalid;
+
+using test::ref_tap;
+using test::Tap;
+
 namespace {
-
-// One axis of PyTorch's linear interpolation (aten/src/ATen/native/UpSample.h), written out naively in
-// float: scale from area_pixel_compute_scale, source index from area_pixel_compute_source_index, then
-// guard_index_and_lambda; equal sizes copy.
-struct Tap {
-  int i0, i1;
-  float l0, l1;
-};
-
-Tap ref_tap(int dst, int in, int out, bool align) {
-  if (in == out) return {dst, dst, 1.f, 0.f};
-  float scale = align ? (out > 1 ? float(in - 1) / float(out - 1) : 0.f) : float(in) / float(out);
-  float src = align ? scale * float(dst) : scale * (float(dst) + 0.5f) - 0.5f;
-  if (!align && src < 0.f) src = 0.f;
-  int i0 = std::min(int(std::floor(src)), in - 1);
-  float l1 = std::min(std::max(src - float(i0), 0.f), 1.f);
-  return {i0, i0 < in - 1 ? i0 + 1 : i0, 1.f - l1, l1};
-}
 
 std::vector<float> ref_upsample(const std::vector<float>& in, int c, int h, int w, int oh, int ow, bool align) {
   std::vector<float> out(std::size_t(c) * oh * ow);
@@ -44,16 +31,6 @@ std::vector<float> ref_upsample(const std::vector<float>& in, int c, int h, int 
       }
     }
   return out;
-}
-
-void expect_invalid(const std::function<void()>& f, const std::string& needle) {
-  try {
-    f();
-    FAIL("expected InvalidArgument containing '" << needle << "'");
-  } catch (const Error& e) {
-    CHECK(e.code() == ErrorCode::InvalidArgument);
-    CHECK_THAT(e.what(), Catch::Contains(needle));
-  }
 }
 
 }  // namespace

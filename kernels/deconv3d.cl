@@ -35,17 +35,7 @@
 #endif
 #define GCO (NV * TCO)
 
-#define CAT_(a, b) a##b
-#define CAT(a, b) CAT_(a, b)
-#if TCO == 1
-typedef float vec_t;
-#define VLOAD(i, p) ((p)[i])
-#define VSTORE(v, i, p) ((p)[i] = (v))
-#else
-typedef CAT(float, TCO) vec_t;
-#define VLOAD(i, p) CAT(vload, TCO)(i, p)
-#define VSTORE(v, i, p) CAT(vstore, TCO)(v, i, p)
-#endif
+#include "channel_vector.cl"
 
 // Over input channels ci < cin with rows at src + ci * vol (TX + 1 inputs ix0 ... ix0 + TX) and weights
 // at w + ci * 3 * GCO: even x = 2 * (ix0 + t) gets W[kx = 1] * in[ix0 + t], odd x = 2 * (ix0 + t) + 1 gets

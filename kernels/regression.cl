@@ -66,31 +66,7 @@
 #error "VEC must be 1, 4, 8 or 16"
 #endif
 
-// PyTorch's linear source index and weights for one axis (see kernels/upsample.cl for the derivation).
-inline void linear_source(int dst, float scale, int in_size, int out_size, int align_corners, int* i0, int* i1,
-                          float* l0, float* l1) {
-  if (in_size == out_size) {
-    *i0 = dst;
-    *i1 = dst;
-    *l0 = 1.0f;
-    *l1 = 0.0f;
-    return;
-  }
-  float src;
-  if (align_corners) {
-    src = scale * (float)dst;
-  } else {
-    src = scale * ((float)dst + 0.5f) - 0.5f;
-    src = src < 0.0f ? 0.0f : src;
-  }
-  const int f = min((int)floor(src), in_size - 1);
-  const float lambda = fmin(fmax(src - (float)f, 0.0f), 1.0f);
-  *i0 = f;
-  *i1 = f + (f < in_size - 1 ? 1 : 0);
-  *l1 = lambda;
-  *l0 = 1.0f - lambda;
-}
-
+#include "linear_source.cl"
 #if VEC > 1
 // The same for VEC destinations at once (in_size != out_size: the head always upsamples by 4).
 inline void linear_source_v(intV dst, float scale, int in_size, int align_corners, intV* i0, intV* i1, floatV* l0,

@@ -9,30 +9,7 @@
 // PyTorch. Contraction into fma is switched off so the sample positions are the same on every device.
 #pragma OPENCL FP_CONTRACT OFF
 
-inline void linear_source(int dst, float scale, int in_size, int out_size, int align_corners, int* i0, int* i1,
-                          float* l0, float* l1) {
-  if (in_size == out_size) {
-    *i0 = dst;
-    *i1 = dst;
-    *l0 = 1.0f;
-    *l1 = 0.0f;
-    return;
-  }
-  float src;
-  if (align_corners) {
-    src = scale * (float)dst;
-  } else {
-    src = scale * ((float)dst + 0.5f) - 0.5f;
-    src = src < 0.0f ? 0.0f : src;
-  }
-  const int f = min((int)floor(src), in_size - 1);
-  const float lambda = fmin(fmax(src - (float)f, 0.0f), 1.0f);
-  *i0 = f;
-  *i1 = f + (f < in_size - 1 ? 1 : 0);
-  *l1 = lambda;
-  *l0 = 1.0f - lambda;
-}
-
+#include "linear_source.cl"
 // in: C x in_h x in_w from element in_off; out: C x out_h x out_w from element out_off (may be a channel
 // slice of a larger tensor). global = (out_w, out_h, C).
 __kernel void upsample_bilinear(__global const float* in, int in_off, int in_h, int in_w,

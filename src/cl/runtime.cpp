@@ -145,6 +145,26 @@ Found select_device(const std::string& selector) {
   throw Error(ErrorCode::Device, "unknown --device '" + selector + "': no device name contains it, see 'psmnet-cl devices'");
 }
 
+// Programs are built from embedded text, so the compiler has no folder to search: `#include "x.cl"`
+// lines are replaced here by kernels/x.cl (nested up to a few levels).
+std::string expand_includes(const std::string& source, int depth = 0) {
+  std::istringstream in(source);
+  std::string line, out;
+  while (std::getline(in, line)) {
+    const std::string prefix = "#include \"";
+    if (line.compare(0, prefix.size(), prefix) == 0 && line.size() > prefix.size() + 4 &&
+        line.compare(line.size() - 4, 4, ".cl\"") == 0) {
+      if (depth >= 4) throw Error(ErrorCode::OpenCL, "kernel includes nest too deep at '" + line + "'");
+      std::string name = line.substr(prefix.size(), line.size() - prefix.size() - 4);
+      out += expand_includes(kernel_source(name), depth + 1);
+    } else {
+      out += line;
+    }
+    out += '\n';
+  }
+  return out;
+}
+
 }  // namespace
 
 std::vector<DeviceInfo> list_devices() {
@@ -170,7 +190,7 @@ cl::Kernel Runtime::kernel(const std::string& program, const std::string& kernel
   if (it == programs_.end()) {
     auto t0 = std::chrono::steady_clock::now();
     cl_int err = CL_SUCCESS;
-    cl::Program prog(context_, kernel_source(program), false, &err);
+    cl::Program prog(context_, expand_includes(kernel_source(program)), false, &err);
     check(err, "clCreateProgramWithSource(" + program + ")");
     std::string opts = "-cl-std=CL1.2 " + options;
     err = prog.build(std::vector<cl::Device>{device_}, opts.c_str());

@@ -98,6 +98,29 @@ TEST_CASE("planner keeps the PSMNet arena within 5% of the lower bound", "[plann
   }
 }
 
+TEST_CASE("planner places the confidence output beside the disparity, alive to the end", "[planner]") {
+  for (model::Arch a : {model::Arch::StackHourglass, model::Arch::Basic}) {
+    model::GraphOptions o;
+    o.height = 250, o.width = 300, o.max_disparity = 64;
+    Graph plain = model::build_graph(a, o);
+    o.confidence = true;
+    Graph g = model::build_graph(a, o);
+    REQUIRE(plain.confidence == -1);
+    REQUIRE(g.confidence >= 0);
+    MemoryPlan plan = plan_memory(g, 128);
+    check_no_overlap(g, plan, 128);
+    const TensorInfo& d = g.tensors[g.disparity];
+    const TensorInfo& c = g.tensors[g.confidence];
+    CHECK(d.parent == c.parent);
+    CHECK(c.channel_offset == 1);
+    CHECK((c.c == 1 && c.h == 250 && c.w == 300));
+    CHECK(c.is_output);
+    CHECK(plan.offsets[g.confidence] == plan.offsets[g.disparity] + d.bytes());
+    // One extra H x W map at most (plus alignment).
+    CHECK(plan.arena_bytes <= plan_memory(plain, 128).arena_bytes + c.bytes() + 128);
+  }
+}
+
 TEST_CASE("graph has the reference's FLOP count", "[planner]") {
   // DESIGN.md: 1350 GFLOP at 384x1248, D = 192, and 369 GFLOP at 256x512 (both images).
   model::GraphOptions o;

@@ -1,8 +1,10 @@
 // psmnet-cl public API: load a PyTorch PSMNet checkpoint once, infer disparity for many stereo pairs on
 // an OpenCL device. Plans (memory layout) and compiled kernels are cached per input size.
 //
-// Thread safety: one Model must not be used from two threads at once; separate Model objects (each with
-// its own OpenCL context and queue) may run concurrently.
+// Thread safety: one Model must not be used from two threads at once (its plans, arena and queue are
+// shared by its calls; guard it with a mutex if you must share it); separate Model objects, each with its
+// own OpenCL context and queue, may run concurrently in different threads (tests/test_outputs.cpp checks
+// two Models in two std::threads against the reference). The free functions may be called from any thread.
 #pragma once
 #include <cstddef>
 #include <map>
@@ -29,6 +31,12 @@ struct InferOptions {
   // Interpolation semantics of the SPP and disparity upsampling: true for checkpoints trained under
   // PyTorch 0.4.0 (the original KITTI / Scene Flow releases), false for later ones. Not in the file.
   bool align_corners = false;
+};
+
+// What Model::infer_full returns: both CV_32F, the input's size.
+struct InferResult {
+  cv::Mat disparity;   // expected disparity sum_d d * p_d, in pixels of the input
+  cv::Mat confidence;  // peak softmax probability max_d p_d per pixel, in (0, 1] (1 / max_disparity .. 1)
 };
 
 struct MemoryReport {
@@ -63,8 +71,17 @@ class Model {
   DeviceDescription device() const;
   MemoryReport memory(int height, int width, const InferOptions& options = {});
 
-  // left/right: 8-bit BGR (as cv::imread gives) of the same size. Returns CV_32F disparity, same size.
+  // left/right: the same size and type, either
+  //   CV_8UC3, BGR, as cv::imread gives it (the network sees x / 255, as the reference's ToTensor), or
+  //   CV_32FC3, RGB, values in [0, 1]: taken as the already divided x, with no 8-bit rounding; an image
+  //   equal to float(u8) / 255.0f gives the u8 result (convertTo(..., 1.0 / 255) rounds some values 1 ulp
+  //   differently, which moves the disparity by up to ~1e-3 px).
+  // Returns CV_32F disparity, same size. Other types, sizes or a mix: Error(InvalidArgument).
   cv::Mat infer(const cv::Mat& left, const cv::Mat& right, const InferOptions& options = {});
+
+  // Like infer, and also the confidence (see InferResult). Plans with a confidence output are cached
+  // separately from infer's; the extra cost is one H x W float map.
+  InferResult infer_full(const cv::Mat& left, const cv::Mat& right, const InferOptions& options = {});
 
   // Like infer, and also returns the named intermediates ("feat_left", "feat_right", "cost_final")
   // as float vectors, for checking against the reference.

@@ -62,6 +62,10 @@ struct Graph {
   std::vector<TensorInfo> tensors;
   std::vector<Node> nodes;
   int disparity = -1;  // output tensor id: 1 x 1 x height x width
+  // With GraphOptions::confidence: output tensor id of the peak softmax probability, 1 x 1 x height x width.
+  // Disparity and confidence are then channels 0 and 1 of one 2 x 1 x height x width root ("head"), so the
+  // planner places and keeps them together with no special case; else -1.
+  int confidence = -1;
 
   double total_flops() const;
 };

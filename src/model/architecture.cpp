@@ -237,7 +237,14 @@ graph::Graph build_graph(Arch a, const GraphOptions& o) {
     }
     cost3 = classifier(b, "classify", cost0, -1);
   }
-  g.disparity = b.tensor("disparity", 1, 1, o.height, o.width);
+  if (o.confidence) {
+    int head = b.tensor("head", 2, 1, o.height, o.width);
+    g.disparity = b.slice("disparity", head, 0, 1);
+    g.confidence = b.slice("confidence", head, 1, 1);
+    g.tensors[g.confidence].is_output = true;
+  } else {
+    g.disparity = b.tensor("disparity", 1, 1, o.height, o.width);
+  }
   g.tensors[g.disparity].is_output = true;
   b.add(OpType::Regression, "regression", "", {cost3}, g.disparity,
         4.0 * o.max_disparity * o.height * o.width, o.max_disparity);

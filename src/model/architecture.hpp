@@ -18,6 +18,7 @@ struct GraphOptions {
   int max_disparity = 192;
   bool align_corners = false;
   bool keep_intermediates = false;  // keep features and the final cost alive to be read back (tests)
+  bool confidence = false;  // also output the regression's peak softmax probability (Graph::confidence)
 };
 
 // Throws psmnet::Error(InvalidArgument) with a one-line reason for sizes the network cannot run.

@@ -99,7 +99,7 @@ struct Model::Impl {
   std::unique_ptr<ops::UpsampleBilinear> upsample[2];          // [align_corners]
   std::unique_ptr<ops::DisparityRegression> regression[2];     // [align_corners]
   std::size_t weights_bytes = 0;
-  std::map<std::tuple<int, int, int, bool, bool>, std::unique_ptr<Plan>> plans;
+  std::map<std::tuple<int, int, int, bool, bool, bool>, std::unique_ptr<Plan>> plans;
 
   Impl(const std::string& path, const ModelOptions& o) : rt(o.device, o.profiling) {
     Checkpoint ckpt = load_checkpoint(path);
@@ -148,14 +148,15 @@ struct Model::Impl {
     for (int k : {8, 16, 32, 64}) pools[k] = std::make_unique<ops::AvgPool2d>(rt, k);
   }
 
-  Plan& plan(int h, int w, const InferOptions& o, bool keep) {
-    auto key = std::make_tuple(h, w, o.max_disparity, o.align_corners, keep);
+  Plan& plan(int h, int w, const InferOptions& o, bool keep, bool confidence = false) {
+    auto key = std::make_tuple(h, w, o.max_disparity, o.align_corners, keep, confidence);
     auto it = plans.find(key);
     if (it != plans.end()) return *it->second;
     auto p = std::make_unique<Plan>();
     model::GraphOptions go;
     go.height = h, go.width = w, go.max_disparity = o.max_disparity, go.align_corners = o.align_corners;
     go.keep_intermediates = keep;
+    go.confidence = confidence;
     p->graph = model::build_graph(arch, go);
     p->memory = graph::plan_memory(p->graph, plan_alignment(rt.info()));
     if (p->memory.arena_bytes / sizeof(float) > std::size_t(INT32_MAX))
@@ -170,10 +171,29 @@ struct Model::Impl {
     return *plans.emplace(key, std::move(p)).first->second;
   }
 
+  // Float RGB input (CV_32FC3, already x / 255): the preprocessed 3 x Hp x Wp tensor computed here with
+  // the same float operations as the device table ((x - mean[c]) / std[c], zero padding at the top and
+  // the right), then uploaded into the image tensor's place in the arena.
+  void upload_float_image(const graph::Graph& g, const cv::Mat& rgb, const TensorView& out) {
+    const int hp = g.padded_height, wp = g.padded_width;
+    std::vector<float> t(std::size_t(3) * hp * wp, 0.0f);
+    for (int y = 0; y < g.height; ++y) {
+      const float* row = rgb.ptr<float>(y);
+      for (int x = 0; x < g.width; ++x)
+        for (int c = 0; c < 3; ++c)
+          t[(std::size_t(c) * hp + y + g.top_pad) * wp + x] =
+              (row[3 * x + c] - ops::Preprocess::kMean[c]) / ops::Preprocess::kStd[c];
+    }
+    rt.write(*out.buffer, std::size_t(out.offset) * sizeof(float), t.size() * sizeof(float), t.data());
+  }
+
   void run(Plan& p, const cv::Mat& left, const cv::Mat& right) {
     const graph::Graph& g = p.graph;
-    rt.write(p.images[0], 0, std::size_t(g.height) * g.width * 3, left.data);
-    rt.write(p.images[1], 0, std::size_t(g.height) * g.width * 3, right.data);
+    const bool is_float = left.type() == CV_32FC3;
+    if (!is_float) {
+      rt.write(p.images[0], 0, std::size_t(g.height) * g.width * 3, left.data);
+      rt.write(p.images[1], 0, std::size_t(g.height) * g.width * 3, right.data);
+    }
     const bool ac = g.align_corners;
     for (const graph::Node& n : g.nodes) {
       const TensorView& out = p.views[n.output];
@@ -181,7 +201,10 @@ struct Model::Impl {
       const TensorView* residual = n.inputs.size() > 1 ? &p.views[n.inputs[1]] : nullptr;
       switch (n.type) {
         case OpType::Preprocess:
-          preprocess->run(rt, p.images[n.param], g.height, g.width, out, n.label);
+          if (is_float)
+            upload_float_image(g, n.param == 0 ? left : right, out);
+          else
+            preprocess->run(rt, p.images[n.param], g.height, g.width, out, n.label);
           break;
         case OpType::Conv2d:
           conv2d.at(n.layer)->run(rt, in(0), out, residual, n.label);
@@ -202,7 +225,8 @@ struct Model::Impl {
           deconv3d.at(n.layer)->run(rt, in(0), out, residual, n.label);
           break;
         case OpType::Regression:
-          regression[ac]->run(rt, in(0), n.param, g.top_pad, out, nullptr, n.label);
+          regression[ac]->run(rt, in(0), n.param, g.top_pad, out, g.confidence >= 0 ? &p.views[g.confidence] : nullptr,
+                              n.label);
           break;
       }
     }
@@ -211,8 +235,11 @@ struct Model::Impl {
 
   static void check_pair(const cv::Mat& left, const cv::Mat& right) {
     for (const cv::Mat* m : {&left, &right})
-      if (m->empty() || m->type() != CV_8UC3)
-        throw Error(ErrorCode::InvalidArgument, "images must be 8-bit 3-channel BGR (as cv::imread gives)");
+      if (m->empty() || (m->type() != CV_8UC3 && m->type() != CV_32FC3))
+        throw Error(ErrorCode::InvalidArgument,
+                    "images must be 8-bit 3-channel BGR (as cv::imread gives) or float 3-channel RGB in [0, 1]");
+    if (left.type() != right.type())
+      throw Error(ErrorCode::InvalidArgument, "left and right images differ in type (one 8-bit BGR, one float RGB)");
     if (left.size() != right.size())
       throw Error(ErrorCode::InvalidArgument, "left and right images differ in size: " + std::to_string(left.cols) + "x" +
                                                   std::to_string(left.rows) + " vs " + std::to_string(right.cols) + "x" +
@@ -226,21 +253,26 @@ struct Model::Impl {
   }
 
   cv::Mat infer(const cv::Mat& left_in, const cv::Mat& right_in, const InferOptions& o,
-                std::map<std::string, std::vector<float>>* intermediates) {
+                std::map<std::string, std::vector<float>>* intermediates, cv::Mat* confidence = nullptr) {
     check_pair(left_in, right_in);
     model::GraphOptions go;
     go.height = left_in.rows, go.width = left_in.cols, go.max_disparity = o.max_disparity;
     model::validate_size(arch, go);
     cv::Mat left = left_in.isContinuous() ? left_in : left_in.clone();
     cv::Mat right = right_in.isContinuous() ? right_in : right_in.clone();
-    Plan& p = plan(left.rows, left.cols, o, intermediates != nullptr);
+    Plan& p = plan(left.rows, left.cols, o, intermediates != nullptr, confidence != nullptr);
     run(p, left, right);
     cv::Mat disp(left.rows, left.cols, CV_32F);
     rt.read(p.arena, p.memory.offsets[p.graph.disparity], disp.total() * sizeof(float), disp.data);
+    if (confidence) {
+      cv::Mat conf(left.rows, left.cols, CV_32F);
+      rt.read(p.arena, p.memory.offsets[p.graph.confidence], conf.total() * sizeof(float), conf.data);
+      *confidence = conf;
+    }
     if (intermediates) {
       for (std::size_t t = 0; t < p.graph.tensors.size(); ++t) {
         const auto& ti = p.graph.tensors[t];
-        if (!ti.is_output || int(t) == p.graph.disparity) continue;
+        if (!ti.is_output || int(t) == p.graph.disparity || int(t) == p.graph.confidence) continue;
         std::string name = ti.name == "left.feature_extraction.lastconv.2" ? "feat_left"
                            : ti.name == "right.feature_extraction.lastconv.2" ? "feat_right" : "cost_final";
         (*intermediates)[name] = read(p.views[t]);
@@ -270,6 +302,12 @@ MemoryReport Model::memory(int height, int width, const InferOptions& options) {
 
 cv::Mat Model::infer(const cv::Mat& left, const cv::Mat& right, const InferOptions& options) {
   return impl_->infer(left, right, options, nullptr);
+}
+
+InferResult Model::infer_full(const cv::Mat& left, const cv::Mat& right, const InferOptions& options) {
+  InferResult r;
+  r.disparity = impl_->infer(left, right, options, nullptr, &r.confidence);
+  return r;
 }
 
 cv::Mat Model::infer_with_intermediates(const cv::Mat& left, const cv::Mat& right, const InferOptions& options,

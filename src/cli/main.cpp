@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "cli/infer_outputs.hpp"
 #include "io/array_io.hpp"
 #include "psmnet/psmnet.hpp"
 
@@ -138,6 +139,8 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"auto", "stackhourglass", "basic"}))
       ->capture_default_str();
   infer->add_option("--device", device, "Device index or name substring (default: first CPU device)");
+  psmnet::cli::InferOutputs extra;
+  extra.add_options(*infer);
   infer->footer("Example: psmnet-cl infer --weights pretrained_model_KITTI2015.tar --left L.png --right R.png --out disp.png");
 
   try {
@@ -178,12 +181,14 @@ int main(int argc, char** argv) {
       }
     } else if (*infer) {
       check_output_path(out_path);
+      extra.validate();
       cv::Mat left = read_image(left_path);
       cv::Mat right = read_image(right_path);
       if (left.size() != right.size())
         throw Error(ErrorCode::InvalidArgument, "left and right images differ in size: " + std::to_string(left.cols) +
                                                     "x" + std::to_string(left.rows) + " vs " +
                                                     std::to_string(right.cols) + "x" + std::to_string(right.rows));
+      extra.set_image_size(left.cols, left.rows);
       psmnet::ModelOptions mo;
       mo.device = device;
       mo.architecture = parse_arch(model_name);
@@ -193,9 +198,15 @@ int main(int argc, char** argv) {
       auto t0 = std::chrono::steady_clock::now();
       psmnet::Model model(weights, mo);
       auto t1 = std::chrono::steady_clock::now();
-      cv::Mat disp = model.infer(left, right, io);
+      psmnet::InferResult res;
+      if (extra.wants_confidence())
+        res = model.infer_full(left, right, io);
+      else
+        res.disparity = model.infer(left, right, io);
+      const cv::Mat& disp = res.disparity;
       auto t2 = std::chrono::steady_clock::now();
       write_disparity(out_path, disp);
+      extra.write(left, disp, res.confidence, max_disp);
       double mn, mx;
       cv::minMaxLoc(disp, &mn, &mx);
       std::fprintf(stderr, "%s: %dx%d, %s model on %s, load %.2f s (kernel builds %.2f s), infer %.2f s, disparity %.2f..%.2f\n",

@@ -1,0 +1,201 @@
+#include "io/outputs.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <regex>
+#include <sstream>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "io/array_io.hpp"
+#include "psmnet/error.hpp"
+
+namespace psmnet::io {
+
+namespace {
+
+[[noreturn]] void bad_calib(const std::string& path, const std::string& why) {
+  throw Error(ErrorCode::InvalidArgument, "calibration '" + path + "': " + why);
+}
+
+bool parse_number(const std::string& s, double& out) {
+  const char* b = s.c_str();
+  char* e = nullptr;
+  out = std::strtod(b, &e);
+  if (e == b) return false;
+  while (*e == ' ' || *e == '\t' || *e == '\r') ++e;
+  return *e == '\0' && std::isfinite(out);
+}
+
+}  // namespace
+
+StereoCalibration read_middlebury_calib(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw Error(ErrorCode::Io, "cannot open calibration '" + path + "'");
+  bool have_cam0 = false, have_baseline = false;
+  StereoCalibration c;
+  std::string line;
+  while (std::getline(in, line)) {
+    auto eq = line.find('=');
+    if (eq == std::string::npos) continue;
+    std::string key = line.substr(0, eq), value = line.substr(eq + 1);
+    key.erase(std::remove_if(key.begin(), key.end(), ::isspace), key.end());
+    if (key == "cam0") {
+      // [f 0 cx; 0 f cy; 0 0 1]
+      static const std::regex num(R"([-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?)");
+      std::string v = value;
+      auto lb = v.find('['), rb = v.find(']');
+      if (lb == std::string::npos || rb == std::string::npos || rb < lb) bad_calib(path, "cam0 is not [f 0 cx; 0 f cy; 0 0 1]");
+      v = v.substr(lb + 1, rb - lb - 1);
+      std::vector<double> m;
+      int rows = 1;
+      for (char ch : v) rows += ch == ';';
+      std::string cleaned = v;
+      std::replace(cleaned.begin(), cleaned.end(), ';', ' ');
+      std::istringstream ss(cleaned);
+      std::string tok;
+      while (ss >> tok) {
+        double x;
+        if (!std::regex_match(tok, num) || !parse_number(tok, x)) bad_calib(path, "cam0 has a non-number '" + tok + "'");
+        m.push_back(x);
+      }
+      if (m.size() != 9 || rows != 3) bad_calib(path, "cam0 must be a 3x3 matrix [f 0 cx; 0 f cy; 0 0 1]");
+      c.focal = m[0], c.cx = m[2], c.cy = m[5];
+      if (!(c.focal > 0)) bad_calib(path, "cam0 focal length must be positive");
+      have_cam0 = true;
+    } else if (key == "baseline" || key == "doffs") {
+      double x;
+      if (!parse_number(value, x)) bad_calib(path, key + " is not a number");
+      if (key == "doffs") {
+        c.doffs = x;
+      } else {
+        if (!(x > 0)) bad_calib(path, "baseline must be positive");
+        c.baseline = x / 1000.0;  // mm -> m
+        have_baseline = true;
+      }
+    }
+  }
+  if (!have_cam0) bad_calib(path, "no cam0=[f 0 cx; 0 f cy; 0 0 1] line");
+  if (!have_baseline) bad_calib(path, "no baseline= line");
+  return c;
+}
+
+cv::Mat colorize_disparity(const cv::Mat& disparity, double max_disparity) {
+  if (disparity.empty() || disparity.type() != CV_32F)
+    throw Error(ErrorCode::InvalidArgument, "colorize_disparity needs a non-empty CV_32F map");
+  if (!(max_disparity > 0)) throw Error(ErrorCode::InvalidArgument, "colorize_disparity needs max_disparity > 0");
+  cv::Mat u8;
+  cv::Mat clean = disparity.clone();
+  cv::patchNaNs(clean, 0.0);
+  clean.convertTo(u8, CV_8U, 255.0 / max_disparity);  // saturates: fixed scale 0..max_disparity
+  cv::Mat colored;
+  cv::applyColorMap(u8, colored, cv::COLORMAP_TURBO);
+
+  const int h = std::max(disparity.rows, kMinColorHeight), w = disparity.cols;
+  cv::Mat out(h, w + kColorBarWidth, CV_8UC3, cv::Scalar(255, 255, 255));
+  colored.copyTo(out(cv::Rect(0, 0, w, disparity.rows)));
+  // Bar: 16 px wide, top = max_disparity, bottom = 0, with margins for the labels.
+  const int margin = 8, bar_x = w + 6, bar_w = 16, top = margin, bottom = h - margin;
+  cv::Mat ramp(bottom - top, 1, CV_8U);
+  for (int i = 0; i < ramp.rows; ++i)
+    ramp.at<uchar>(i) = cv::saturate_cast<uchar>(255.0 * (ramp.rows - 1 - i) / std::max(1, ramp.rows - 1));
+  cv::Mat ramp_c;
+  cv::applyColorMap(ramp, ramp_c, cv::COLORMAP_TURBO);
+  cv::Mat bar;
+  cv::resize(ramp_c, bar, cv::Size(bar_w, ramp.rows), 0, 0, cv::INTER_NEAREST);
+  bar.copyTo(out(cv::Rect(bar_x, top, bar_w, ramp.rows)));
+  cv::rectangle(out, cv::Rect(bar_x - 1, top - 1, bar_w + 2, ramp.rows + 2), cv::Scalar(0, 0, 0), 1);
+  const int ticks = 4;
+  for (int k = 0; k <= ticks; ++k) {
+    const double value = max_disparity * k / ticks;
+    const int y = bottom - 1 - int(std::lround(double(ramp.rows - 1) * k / ticks));
+    cv::line(out, {bar_x + bar_w, y}, {bar_x + bar_w + 4, y}, cv::Scalar(0, 0, 0), 1);
+    char label[32];
+    std::snprintf(label, sizeof label, "%g", std::round(value * 10) / 10);
+    cv::putText(out, label, {bar_x + bar_w + 7, y + 4}, cv::FONT_HERSHEY_SIMPLEX, 0.35, cv::Scalar(0, 0, 0), 1, cv::LINE_AA);
+  }
+  return out;
+}
+
+std::string lower_extension(const std::string& path) {
+  std::string ext = std::filesystem::path(path).extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char ch) { return char(std::tolower(ch)); });
+  return ext;
+}
+
+void write_float_map(const std::string& path, const cv::Mat& map_in, double png_scale) {
+  if (map_in.empty() || map_in.type() != CV_32F) throw Error(ErrorCode::InvalidArgument, "write_float_map needs a CV_32F map");
+  cv::Mat map = map_in.isContinuous() ? map_in : map_in.clone();
+  const std::string ext = lower_extension(path);
+  if (ext == ".pfm") {
+    write_pfm(path, map.rows, map.cols, map.ptr<float>());
+  } else if (ext == ".npy") {
+    FloatArray a;
+    a.shape = {map.rows, map.cols};
+    a.data.assign(map.ptr<float>(), map.ptr<float>() + map.total());
+    write_npy(path, a);
+  } else if (ext == ".png") {
+    cv::Mat clean = map.clone(), u16;
+    cv::patchNaNs(clean, 0.0);
+    clean.convertTo(u16, CV_16U, png_scale);
+    std::vector<uchar> png;
+    if (!cv::imencode(".png", u16, png)) throw Error(ErrorCode::Io, "cannot encode '" + path + "' as PNG");
+    write_file_atomic(path, std::string(png.begin(), png.end()));
+  } else {
+    throw Error(ErrorCode::InvalidArgument, "'" + path + "' must end in .pfm, .npy or .png");
+  }
+}
+
+cv::Mat depth_from_disparity(const cv::Mat& disparity, const StereoCalibration& c) {
+  if (disparity.empty() || disparity.type() != CV_32F)
+    throw Error(ErrorCode::InvalidArgument, "depth_from_disparity needs a CV_32F map");
+  cv::Mat z(disparity.size(), CV_32F);
+  const double fb = c.focal * c.baseline;
+  for (int y = 0; y < z.rows; ++y)
+    for (int x = 0; x < z.cols; ++x) {
+      const double d = double(disparity.at<float>(y, x)) + c.doffs;
+      z.at<float>(y, x) = std::isfinite(d) && d > 0 ? float(fb / d) : std::numeric_limits<float>::infinity();
+    }
+  return z;
+}
+
+std::size_t write_ply(const std::string& path, const cv::Mat& depth, const cv::Mat& left_bgr,
+                      const StereoCalibration& c, bool binary) {
+  if (depth.type() != CV_32F || left_bgr.type() != CV_8UC3 || depth.size() != left_bgr.size())
+    throw Error(ErrorCode::InvalidArgument, "write_ply needs CV_32F depth and a CV_8UC3 image of the same size");
+  std::string body;
+  std::ostringstream ascii;
+  ascii.precision(9);
+  std::size_t n = 0;
+  for (int y = 0; y < depth.rows; ++y)
+    for (int x = 0; x < depth.cols; ++x) {
+      const float z = depth.at<float>(y, x);
+      if (!std::isfinite(z) || !(z > 0)) continue;
+      const float px = float((x - c.cx) * z / c.focal), py = float((y - c.cy) * z / c.focal);
+      const cv::Vec3b bgr = left_bgr.at<cv::Vec3b>(y, x);
+      const unsigned char rgb[3] = {bgr[2], bgr[1], bgr[0]};
+      if (binary) {
+        // PLY binary_little_endian; x86/ARM hosts are little endian.
+        const float xyz[3] = {px, py, z};
+        body.append(reinterpret_cast<const char*>(xyz), sizeof xyz);
+        body.append(reinterpret_cast<const char*>(rgb), 3);
+      } else {
+        ascii << px << ' ' << py << ' ' << z << ' ' << int(rgb[0]) << ' ' << int(rgb[1]) << ' ' << int(rgb[2]) << '\n';
+      }
+      ++n;
+    }
+  std::string header = std::string("ply\nformat ") + (binary ? "binary_little_endian" : "ascii") +
+                       " 1.0\ncomment psmnet-cl point cloud, metres\nelement vertex " + std::to_string(n) +
+                       "\nproperty float x\nproperty float y\nproperty float z\n"
+                       "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n";
+  write_file_atomic(path, header + (binary ? body : ascii.str()));
+  return n;
+}
+
+}  // namespace psmnet::io

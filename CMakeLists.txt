@@ -51,5 +51,23 @@ if(PSMNET_BUILD_TESTS)
   add_subdirectory(tests)
 endif()
 
+# Install: headers, libpsmnet, psmnet-cl, and a CMake package (find_package(psmnet_cl) ->
+# psmnet_cl::psmnet, psmnet_cl::psmnet-cl). The static library's private dependencies (OpenCL, libzip,
+# nlohmann_json) appear in its link interface, so the package config finds them again.
 include(GNUInstallDirs)
-install(TARGETS psmnet-cl RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+include(CMakePackageConfigHelpers)
+set_target_properties(psmnet-cl PROPERTIES INSTALL_RPATH_USE_LINK_PATH ON)
+install(TARGETS psmnet psmnet-cl EXPORT psmnet_clTargets
+        RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR}
+        LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR}
+        ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+        INCLUDES DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(DIRECTORY include/psmnet DESTINATION ${CMAKE_INSTALL_INCLUDEDIR} FILES_MATCHING PATTERN "*.hpp")
+set(PSMNET_CMAKE_DIR ${CMAKE_INSTALL_LIBDIR}/cmake/psmnet_cl)
+install(EXPORT psmnet_clTargets NAMESPACE psmnet_cl:: DESTINATION ${PSMNET_CMAKE_DIR})
+configure_package_config_file(cmake/psmnet_clConfig.cmake.in ${CMAKE_CURRENT_BINARY_DIR}/psmnet_clConfig.cmake
+                              INSTALL_DESTINATION ${PSMNET_CMAKE_DIR})
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/psmnet_clConfigVersion.cmake
+                                 COMPATIBILITY SameMinorVersion)
+install(FILES ${CMAKE_CURRENT_BINARY_DIR}/psmnet_clConfig.cmake ${CMAKE_CURRENT_BINARY_DIR}/psmnet_clConfigVersion.cmake
+        DESTINATION ${PSMNET_CMAKE_DIR})

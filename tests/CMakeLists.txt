@@ -19,3 +19,13 @@ set(PSMNET_FIXTURES_DIR "${PROJECT_SOURCE_DIR}/../shared/fixtures")
 add_test(NAME long.golden_sh_full
          COMMAND sh -c "test -f '${PSMNET_FIXTURES_DIR}/sh_full_disp.npy' || { echo 'SKIPPED: ${PSMNET_FIXTURES_DIR} not found'; exit 77; }; exec \"$1\" '[long]'" sh $<TARGET_FILE:psmnet_tests>)
 set_tests_properties(long.golden_sh_full PROPERTIES LABELS long TIMEOUT 1800 SKIP_RETURN_CODE 77)
+
+# install: cmake --install into a temporary prefix, build examples/consumer against it with
+# find_package(psmnet_cl) and check its mean disparity on the crop pair against the reference.
+add_executable(psmnet_npy_mean install/npy_mean.cpp)
+target_include_directories(psmnet_npy_mean PRIVATE ${PROJECT_SOURCE_DIR}/src)
+target_link_libraries(psmnet_npy_mean PRIVATE psmnet)
+add_test(NAME install.consumer
+         COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/install/check_install.sh ${CMAKE_COMMAND} ${PROJECT_BINARY_DIR}
+                 ${PROJECT_SOURCE_DIR} $<TARGET_FILE:psmnet_npy_mean> ${CMAKE_CURRENT_SOURCE_DIR}/data)
+set_tests_properties(install.consumer PROPERTIES LABELS install TIMEOUT 900)

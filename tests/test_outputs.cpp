@@ -303,14 +303,14 @@ TEST_CASE("cli: bad output flags fail before inference and leave no file", "[out
       {"--depth '" + t / "z.png" + "' --focal 1 --baseline 1", "must end in .pfm, .npy"},
       {"--focal 500 --baseline 0.1", "need --depth or --ply"},
       {"--ply-ascii", "--ply-ascii needs --ply"},
+      {"--ply '" + t / "p.ply" + "' --focal 1 --baseline 1 --cx inf", "finite"},
       {"--ply '" + t / "nofolder/p.ply" + "' --focal 1 --baseline 1", "does not exist"},
   };
   const std::size_t before = t.count();
   for (const auto& [flags, phrase] : cases) {
     Result r = run_cli(infer_args(t / "d.pfm", outs + flags));
     INFO("flags: " << flags << "\nstderr: " << r.err);
-    CHECK(r.code > 0);
-    CHECK(r.code < 128);
+    CHECK(r.code == 3);  // bad input, not a crash
     CHECK(std::count(r.err.begin(), r.err.end(), '\n') == 1);
     CHECK(r.err.find(phrase) != std::string::npos);
     CHECK(t.count() == before);  // no output, no temporary

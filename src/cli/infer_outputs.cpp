@@ -1,5 +1,6 @@
 #include "cli/infer_outputs.hpp"
 
+#include <cmath>
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 #include <vector>
@@ -66,6 +67,8 @@ void InferOutputs::validate() {
                                                 " needs --calib FILE or both --focal F (pixels) and --baseline B (metres)");
   if (!(focal > 0)) throw Error(ErrorCode::InvalidArgument, "--focal must be positive");
   if (!(baseline > 0)) throw Error(ErrorCode::InvalidArgument, "--baseline must be positive");
+  if (!std::isfinite(focal) || !std::isfinite(baseline) || !std::isfinite(cx) || !std::isfinite(cy) || !std::isfinite(doffs))
+    throw Error(ErrorCode::InvalidArgument, "--focal, --baseline, --cx, --cy and --doffs must be finite numbers");
   geometry.focal = focal, geometry.baseline = baseline, geometry.doffs = doffs;
   geometry.cx = cx, geometry.cy = cy;
 }

@@ -1,0 +1,316 @@
+#include "cli/eval_command.hpp"
+
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+
+#include "eval/datasets.hpp"
+#include "eval/metrics.hpp"
+#include "io/array_io.hpp"
+#include "psmnet/psmnet.hpp"
+
+namespace fs = std::filesystem;
+
+namespace psmnet::cli {
+namespace {
+
+struct EvalOptions {
+  std::string dataset, root, weights, device, out_dir, json;
+  int max_disparity = 192;
+  bool align_corners = false;
+  int limit = 0;
+};
+EvalOptions g_opts;
+
+using Clock = std::chrono::steady_clock;
+
+cv::Mat read_bgr(const std::string& path) {
+  cv::Mat m;
+  try {
+    m = cv::imread(path, cv::IMREAD_COLOR);
+  } catch (const cv::Exception&) {
+    m.release();
+  }
+  if (m.empty()) throw Error(ErrorCode::BadImage, "'" + path + "' is not a readable image");
+  return m;
+}
+
+std::string size_str(const cv::Mat& m) { return std::to_string(m.cols) + "x" + std::to_string(m.rows); }
+
+std::string fmt(const char* f, double v) {
+  if (!std::isfinite(v)) return "n/a";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, f, v);
+  return buf;
+}
+
+std::string pct(double fraction) { return std::isfinite(fraction) ? fmt("%.3f", 100.0 * fraction) + "%" : "n/a"; }
+
+// "EPE 1.2345 D1 12.345% bad-1 ... (n px)"
+std::string metrics_line(const eval::Metrics& m) {
+  return "EPE " + fmt("%.4f", m.epe) + " D1 " + pct(m.d1) + " bad-1 " + pct(m.bad1) + " bad-2 " + pct(m.bad2) +
+         " bad-3 " + pct(m.bad3) + " (" + std::to_string(m.count) + " px)";
+}
+
+std::string csv_num(double v) {
+  if (!std::isfinite(v)) return "";
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.17g", v);
+  return buf;
+}
+
+std::string csv_field(const std::string& s) {
+  if (s.find_first_of(",\"\n") == std::string::npos) return s;
+  std::string q = "\"";
+  for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return q + "\"";
+}
+
+std::string csv_metrics(const eval::Metrics& m) {
+  return csv_num(m.epe) + "," + csv_num(m.d1) + "," + csv_num(m.bad1) + "," + csv_num(m.bad2) + "," +
+         csv_num(m.bad3) + "," + std::to_string(m.count);
+}
+
+nlohmann::json json_metrics(const eval::Metrics& m) {
+  auto v = [](double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); };
+  return {{"epe", v(m.epe)}, {"d1", v(m.d1)},     {"bad1", v(m.bad1)},
+          {"bad2", v(m.bad2)}, {"bad3", v(m.bad3)}, {"count", m.count}};
+}
+
+// |err| on a fixed 0..8 px scale through the JET colour map; invalid ground truth black.
+void write_error_map(const std::string& path, const cv::Mat& disp, const cv::Mat& gt) {
+  cv::Mat u8(gt.size(), CV_8U);
+  for (int y = 0; y < gt.rows; ++y)
+    for (int x = 0; x < gt.cols; ++x) {
+      double e = std::fabs(double(disp.at<float>(y, x)) - gt.at<float>(y, x));
+      u8.at<uchar>(y, x) = cv::saturate_cast<uchar>(std::isfinite(e) ? e / 8.0 * 255.0 : 255.0);
+    }
+  cv::Mat colour;
+  cv::applyColorMap(u8, colour, cv::COLORMAP_JET);
+  colour.setTo(cv::Scalar(0, 0, 0), gt <= 0.f);
+  std::vector<uchar> png;
+  if (!cv::imencode(".png", colour, png)) throw Error(ErrorCode::Io, "cannot encode '" + path + "' as PNG");
+  io::write_file_atomic(path, std::string(png.begin(), png.end()));
+}
+
+std::string file_safe(const std::string& name) {
+  std::string s = name;
+  for (char& c : s)
+    if (c == '/' || c == '\\' || c == ' ') c = '_';
+  return s;
+}
+
+std::string hms(double seconds) {
+  long s = long(seconds + 0.5);
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%ld:%02ld:%02ld", s / 3600, s / 60 % 60, s % 60);
+  return buf;
+}
+
+// A one-line bar on stderr, only when stderr is a terminal; otherwise the per-image lines on stdout are
+// the progress.
+struct Progress {
+  bool on = isatty(2) != 0;
+  std::size_t total;
+  Clock::time_point start = Clock::now();
+  explicit Progress(std::size_t n) : total(n) {}
+  void clear() {
+    if (on) std::fprintf(stderr, "\r\033[K");
+  }
+  void draw(std::size_t done) {
+    if (!on) return;
+    double el = std::chrono::duration<double>(Clock::now() - start).count();
+    const int width = 30;
+    int fill = total ? int(width * done / total) : width;
+    std::string bar = std::string(fill, '#') + std::string(width - fill, '.');
+    std::string eta = done ? hms(el / done * (total - done)) : "?";
+    std::fprintf(stderr, "\r[%s] %zu/%zu  elapsed %s  ETA %s", bar.c_str(), done, total, hms(el).c_str(), eta.c_str());
+    std::fflush(stderr);
+  }
+};
+
+}  // namespace
+
+void add_eval_command(CLI::App& app) {
+  EvalOptions& o = g_opts;
+  auto* ev = app.add_subcommand("eval", "Evaluate a checkpoint on a dataset with ground truth (EPE, D1, bad-1/2/3)");
+  ev->add_option("--dataset", o.dataset, "kitti2015, kitti2012, sceneflow or middlebury")
+      ->required()
+      ->check(CLI::IsMember({"kitti2015", "kitti2012", "sceneflow", "middlebury"}));
+  ev->add_option("--root", o.root,
+                 "Dataset folder: KITTI (or its training/), Middlebury (scene folders), Scene Flow (frames_cleanpass + disparity)")
+      ->required();
+  ev->add_option("--weights", o.weights, "PyTorch checkpoint (*.tar from torch.save)")->required();
+  ev->add_option("--max-disparity", o.max_disparity, "Maximum disparity D (multiple of 4; of 16 for stackhourglass)")
+      ->capture_default_str();
+  ev->add_flag("--align-corners", o.align_corners, "Upsample with align_corners=True (PyTorch 0.4.0 checkpoints)");
+  ev->add_option("--device", o.device, "Device index or name substring (default: first CPU device)");
+  ev->add_option("--out-dir", o.out_dir, "Write eval.csv (per image) and error_maps/*.png here (created if missing)");
+  ev->add_option("--json", o.json, "Write the summary and per-image metrics as JSON to this file");
+  ev->add_option("--limit", o.limit, "Evaluate only the first N samples (in name order)")->check(CLI::PositiveNumber);
+  ev->footer(
+      "Example: psmnet-cl eval --dataset kitti2015 --root data_scene_flow --weights pretrained_model_KITTI2015.tar "
+      "--align-corners --out-dir eval_kitti --json eval_kitti.json\n"
+      "Metrics are over valid ground truth (finite, > 0), pooled over all pixels of all images; D1 = |err| > 3 px "
+      "and > 5 %. Exit 3 when a sample was skipped (missing or unreadable file), after the others are written.");
+}
+
+void run_eval_command() {
+  const EvalOptions& o = g_opts;
+  eval::Dataset dataset = eval::parse_dataset(o.dataset);
+  std::vector<eval::Sample> samples = eval::list_samples(dataset, o.root);
+  std::size_t listed = samples.size();
+  if (o.limit > 0 && std::size_t(o.limit) < samples.size()) samples.resize(std::size_t(o.limit));
+
+  std::error_code ec;
+  if (!o.json.empty()) {
+    fs::path dir = fs::path(o.json).parent_path();
+    if (!dir.empty() && !fs::is_directory(dir, ec))
+      throw Error(ErrorCode::Io, "--json folder '" + dir.string() + "' does not exist");
+  }
+  fs::path maps_dir;
+  if (!o.out_dir.empty()) {
+    maps_dir = fs::path(o.out_dir) / "error_maps";
+    fs::create_directories(maps_dir, ec);
+    if (ec) throw Error(ErrorCode::Io, "cannot create --out-dir '" + maps_dir.string() + "': " + ec.message());
+  }
+
+  ModelOptions mo;
+  mo.device = o.device;
+  InferOptions io;
+  io.max_disparity = o.max_disparity;
+  io.align_corners = o.align_corners;
+  Model model(o.weights, mo);
+
+  std::cout << "eval " << o.dataset << ": " << samples.size() << " of " << listed << " samples under '" << o.root
+            << "', " << architecture_name(model.architecture()) << " model on " << model.device().name
+            << ", max disparity " << o.max_disparity << (o.align_corners ? ", align corners" : "") << "\n"
+            << std::flush;
+
+  std::string csv = "name,width,height,seconds,epe,d1,bad1,bad2,bad3,count,noc_epe,noc_d1,noc_bad1,noc_bad2,noc_bad3,noc_count\n";
+  nlohmann::json per_image = nlohmann::json::array(), skipped_json = nlohmann::json::array();
+  std::vector<std::pair<std::string, std::string>> skipped;
+  eval::MetricsAccumulator total_all, total_noc;
+  std::size_t evaluated = 0, with_noc = 0;
+  Progress progress(samples.size());
+  progress.draw(0);
+
+  for (std::size_t i = 0; i < samples.size(); ++i) {
+    const eval::Sample& s = samples[i];
+    std::string tag = "[" + std::to_string(i + 1) + "/" + std::to_string(samples.size()) + "] " + s.name;
+    auto skip = [&](const std::string& why) {
+      skipped.emplace_back(s.name, why);
+      skipped_json.push_back({{"name", s.name}, {"reason", why}});
+      progress.clear();
+      std::cout << tag << ": skipped: " << why << "\n" << std::flush;
+      progress.draw(i + 1);
+    };
+    if (!s.missing.empty()) {
+      std::string why = "missing";
+      for (std::size_t k = 0; k < s.missing.size(); ++k) why += (k ? ", " : " ") + s.missing[k];
+      skip(why);
+      continue;
+    }
+    cv::Mat left, right, disp;
+    eval::GroundTruth gt;
+    double seconds = 0;
+    try {
+      left = read_bgr(s.left);
+      right = read_bgr(s.right);
+      if (left.size() != right.size())
+        throw Error(ErrorCode::InvalidArgument, "left " + size_str(left) + " and right " + size_str(right) + " differ in size");
+      gt = eval::load_ground_truth(dataset, s);
+      if (gt.all.size() != left.size())
+        throw Error(ErrorCode::InvalidArgument,
+                    "ground truth '" + s.gt + "' is " + size_str(gt.all) + ", the images " + size_str(left));
+      auto t0 = Clock::now();
+      disp = model.infer(left, right, io);
+      seconds = std::chrono::duration<double>(Clock::now() - t0).count();
+    } catch (const Error& e) {
+      // A bad file or an unusable size skips this sample; a device failure ends the run.
+      if (e.code() == ErrorCode::Device || e.code() == ErrorCode::OpenCL || e.code() == ErrorCode::BadCheckpoint) throw;
+      skip(e.what());
+      continue;
+    }
+    eval::MetricsAccumulator acc_all, acc_noc;
+    acc_all.add(disp, gt.all);
+    eval::Metrics m_all = acc_all.finish(), m_noc;
+    total_all.add(acc_all);
+    bool has_noc = !gt.noc.empty();
+    if (has_noc) {
+      acc_noc.add(disp, gt.noc);
+      m_noc = acc_noc.finish();
+      total_noc.add(acc_noc);
+      ++with_noc;
+    }
+    ++evaluated;
+    progress.clear();
+    std::cout << tag << " " << size_str(left) << " all: " << metrics_line(m_all);
+    if (has_noc) std::cout << " | noc: " << metrics_line(m_noc);
+    std::cout << " " << fmt("%.2f", seconds) << " s\n" << std::flush;
+    csv += csv_field(s.name) + "," + std::to_string(left.cols) + "," + std::to_string(left.rows) + "," +
+           csv_num(seconds) + "," + csv_metrics(m_all) + "," + (has_noc ? csv_metrics(m_noc) : std::string(",,,,,")) + "\n";
+    nlohmann::json img{{"name", s.name}, {"width", left.cols}, {"height", left.rows}, {"seconds", seconds},
+                       {"all", json_metrics(m_all)}, {"noc", has_noc ? json_metrics(m_noc) : nlohmann::json(nullptr)}};
+    per_image.push_back(img);
+    if (!maps_dir.empty()) write_error_map((maps_dir / (file_safe(s.name) + ".png")).string(), disp, gt.all);
+    progress.draw(i + 1);
+  }
+  progress.clear();
+
+  eval::Metrics sum_all = total_all.finish(), sum_noc = total_noc.finish();
+  auto row = [](const char* label, const eval::Metrics& m) {
+    char buf[256];
+    std::snprintf(buf, sizeof buf, "  %-4s %10s %9s %9s %9s %9s %12zu\n", label, fmt("%.4f", m.epe).c_str(),
+                  pct(m.d1).c_str(), pct(m.bad1).c_str(), pct(m.bad2).c_str(), pct(m.bad3).c_str(), m.count);
+    return std::string(buf);
+  };
+  std::cout << "\nSummary: " << o.dataset << ", " << evaluated << " evaluated, " << skipped.size()
+            << " skipped; pooled over the valid ground-truth pixels of all images\n";
+  char head[256];
+  std::snprintf(head, sizeof head, "  %-4s %10s %9s %9s %9s %9s %12s\n", "", "EPE", "D1", "bad-1", "bad-2", "bad-3", "pixels");
+  std::cout << head << row("all", sum_all);
+  if (with_noc)
+    std::cout << row("noc", sum_noc);
+  else
+    std::cout << "  noc  n/a (no non-occluded ground truth in these samples)\n";
+  if (!skipped.empty()) {
+    std::cout << "Skipped (" << skipped.size() << "):\n";
+    for (auto& [name, why] : skipped) std::cout << "  " << name << ": " << why << "\n";
+  }
+  std::cout << std::flush;
+
+  if (!o.out_dir.empty()) io::write_file_atomic((fs::path(o.out_dir) / "eval.csv").string(), csv);
+  if (!o.json.empty()) {
+    nlohmann::json j{{"dataset", o.dataset},
+                     {"root", o.root},
+                     {"weights", o.weights},
+                     {"max_disparity", o.max_disparity},
+                     {"align_corners", o.align_corners},
+                     {"device", model.device().name},
+                     {"samples", samples.size()},
+                     {"evaluated", evaluated},
+                     {"all", json_metrics(sum_all)},
+                     {"noc", with_noc ? json_metrics(sum_noc) : nlohmann::json(nullptr)},
+                     {"skipped", skipped_json},
+                     {"images", per_image}};
+    io::write_file_atomic(o.json, j.dump(2) + "\n");
+  }
+  if (!skipped.empty()) {
+    std::string names;
+    for (std::size_t k = 0; k < skipped.size() && k < 5; ++k) names += (k ? ", " : "") + skipped[k].first;
+    if (skipped.size() > 5) names += ", ...";
+    throw Error(ErrorCode::Io, std::to_string(skipped.size()) + " of " + std::to_string(samples.size()) +
+                                   " samples skipped (listed above): " + names);
+  }
+}
+
+}  // namespace psmnet::cli

@@ -9,6 +9,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "cli/eval_command.hpp"
 #include "io/array_io.hpp"
 #include "psmnet/psmnet.hpp"
 
@@ -140,6 +141,8 @@ int main(int argc, char** argv) {
   infer->add_option("--device", device, "Device index or name substring (default: first CPU device)");
   infer->footer("Example: psmnet-cl infer --weights pretrained_model_KITTI2015.tar --left L.png --right R.png --out disp.png");
 
+  psmnet::cli::add_eval_command(app);
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -202,6 +205,8 @@ int main(int argc, char** argv) {
                    out_path.c_str(), left.cols, left.rows, psmnet::architecture_name(model.architecture()),
                    model.device().name.c_str(), std::chrono::duration<double>(t1 - t0).count(),
                    model.kernel_build_seconds(), std::chrono::duration<double>(t2 - t1).count(), mn, mx);
+    } else if (app.got_subcommand("eval")) {
+      psmnet::cli::run_eval_command();
     }
   } catch (const Error& e) {
     std::cerr << "psmnet-cl: " << e.what() << "\n";

@@ -1,0 +1,503 @@
+// psmnet-cl eval on tiny datasets in each published layout (KITTI 2015, KITTI 2012, Scene Flow,
+// Middlebury) built here from the crop pair, with ground truth the test writes itself. The metrics the
+// CLI writes are checked against the test's own computation from the network's disparity (obtained by
+// calling psmnet::Model::infer directly) and that ground truth.
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <regex>
+#include <sstream>
+
+#include "eval/datasets.hpp"
+#include "eval/metrics.hpp"
+#include "io/array_io.hpp"
+#include "psmnet/psmnet.hpp"
+
+namespace fs = std::filesystem;
+using namespace psmnet;
+
+namespace {
+
+const std::string kData = PSMNET_TEST_DATA;
+const std::string kSh = kData + "/psmnet_stackhourglass_seed1.tar";
+const std::string kLeft = kData + "/crop_left.png";
+const std::string kRight = kData + "/crop_right.png";
+const std::string kMotorcycleGt = kData + "/middlebury/motorcycle_crop_disp0GT.pfm";
+constexpr int kH = 250, kW = 300;
+constexpr float kInf = std::numeric_limits<float>::infinity();
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+struct TempDir {
+  fs::path path;
+  TempDir() {
+    static int counter = 0;
+    path = fs::temp_directory_path() / ("psmnet_eval_" + std::to_string(getpid()) + "_" + std::to_string(counter++));
+    fs::create_directories(path);
+  }
+  ~TempDir() {
+    std::error_code ec;
+    fs::remove_all(path, ec);
+  }
+  std::string operator/(const std::string& name) const { return (path / name).string(); }
+};
+
+struct Result {
+  int code = -1;
+  std::string out, err;
+};
+
+Result run(const std::string& args) {
+  TempDir t;
+  std::string cmd = std::string("'") + PSMNET_CLI_PATH + "' " + args + " >'" + (t / "out") + "' 2>'" + (t / "err") + "'";
+  int status = std::system(cmd.c_str());
+  Result r;
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  r.out = slurp(t / "out");
+  r.err = slurp(t / "err");
+  return r;
+}
+
+int lines(const std::string& s) {
+  int n = 0;
+  for (char c : s) n += c == '\n';
+  return n;
+}
+
+std::string eval_args(const std::string& dataset, const std::string& root, const std::string& out_dir,
+                      const std::string& json) {
+  return "eval --dataset " + dataset + " --root '" + root + "' --weights '" + kSh + "' --max-disparity 64" +
+         (out_dir.empty() ? "" : " --out-dir '" + out_dir + "'") + (json.empty() ? "" : " --json '" + json + "'");
+}
+
+// The network's disparity for the crop pair, once per test binary.
+const cv::Mat& net_disparity() {
+  static cv::Mat d = [] {
+    Model m(kSh);
+    InferOptions o;
+    o.max_disparity = 64;
+    return m.infer(cv::imread(kLeft, cv::IMREAD_COLOR), cv::imread(kRight, cv::IMREAD_COLOR), o);
+  }();
+  return d;
+}
+
+// The test's own metrics: written out here, not taken from src/eval.
+struct Ref {
+  double abs_sum = 0;
+  long n = 0, d1 = 0, b1 = 0, b2 = 0, b3 = 0;
+  void add(const cv::Mat& disp, const std::vector<float>& gt) {
+    REQUIRE(gt.size() == disp.total());
+    for (int y = 0; y < disp.rows; ++y)
+      for (int x = 0; x < disp.cols; ++x) {
+        float g = gt[std::size_t(y) * disp.cols + x];
+        if (!std::isfinite(g) || g <= 0) continue;
+        double e = std::abs(double(disp.at<float>(y, x)) - g);
+        abs_sum += e;
+        ++n;
+        if (e > 1) ++b1;
+        if (e > 2) ++b2;
+        if (e > 3) ++b3;
+        if (e > 3 && e / g > 0.05) ++d1;
+      }
+  }
+  double epe() const { return abs_sum / n; }
+  double frac(long k) const { return double(k) / double(n); }
+};
+
+bool close(double got, double want) { return got == want || std::abs(got - want) <= 1e-6 * std::abs(want); }
+
+void check_ref(const std::vector<std::string>& f, std::size_t at, const Ref& r) {
+  INFO("csv fields from " << at);
+  REQUIRE(f.size() >= at + 6);
+  CHECK(close(std::stod(f[at]), r.epe()));
+  CHECK(close(std::stod(f[at + 1]), r.frac(r.d1)));
+  CHECK(close(std::stod(f[at + 2]), r.frac(r.b1)));
+  CHECK(close(std::stod(f[at + 3]), r.frac(r.b2)));
+  CHECK(close(std::stod(f[at + 4]), r.frac(r.b3)));
+  CHECK(std::stol(f[at + 5]) == r.n);
+}
+
+void check_ref(const nlohmann::json& j, const Ref& r) {
+  INFO(j.dump());
+  CHECK(close(j.at("epe").get<double>(), r.epe()));
+  CHECK(close(j.at("d1").get<double>(), r.frac(r.d1)));
+  CHECK(close(j.at("bad1").get<double>(), r.frac(r.b1)));
+  CHECK(close(j.at("bad2").get<double>(), r.frac(r.b2)));
+  CHECK(close(j.at("bad3").get<double>(), r.frac(r.b3)));
+  CHECK(j.at("count").get<long>() == r.n);
+}
+
+// name -> fields of out-dir/eval.csv (names here have no commas)
+std::map<std::string, std::vector<std::string>> read_csv(const fs::path& p) {
+  std::map<std::string, std::vector<std::string>> rows;
+  std::istringstream in(slurp(p));
+  std::string line;
+  std::getline(in, line);
+  CHECK(line.rfind("name,width,height,seconds,epe,d1,bad1,bad2,bad3,count,noc_epe", 0) == 0);
+  while (std::getline(in, line)) {
+    std::vector<std::string> f;
+    std::string cell;
+    std::istringstream ls(line);
+    while (std::getline(ls, cell, ',')) f.push_back(cell);
+    if (!line.empty() && line.back() == ',') f.push_back("");
+    rows[f.at(0)] = f;
+  }
+  return rows;
+}
+
+// Synthetic ground truth: a ramp 4 + x/16 + y/32 (exact in uint16/256), optionally with a block of
+// invalid pixels (rows 0..49, cols 0..99) set to `invalid`.
+std::vector<float> ramp(bool with_invalid, float invalid) {
+  std::vector<float> g(std::size_t(kH) * kW);
+  for (int y = 0; y < kH; ++y)
+    for (int x = 0; x < kW; ++x) g[std::size_t(y) * kW + x] = 4.f + x / 16.f + y / 32.f;
+  if (with_invalid)
+    for (int y = 0; y < 50; ++y)
+      for (int x = 0; x < 100; ++x) g[std::size_t(y) * kW + x] = invalid;
+  return g;
+}
+std::vector<float> constant(float v, bool with_invalid, float invalid) {
+  std::vector<float> g(std::size_t(kH) * kW, v);
+  if (with_invalid)
+    for (int y = 0; y < 50; ++y)
+      for (int x = 0; x < 100; ++x) g[std::size_t(y) * kW + x] = invalid;
+  return g;
+}
+// Non-occluded GT: gt with cols 250.. also invalid (0).
+std::vector<float> noc_of(std::vector<float> g) {
+  for (int y = 0; y < kH; ++y)
+    for (int x = 250; x < kW; ++x) g[std::size_t(y) * kW + x] = 0.f;
+  return g;
+}
+
+void write_kitti_png(const fs::path& p, const std::vector<float>& g) {
+  fs::create_directories(p.parent_path());
+  cv::Mat u16(kH, kW, CV_16U);
+  for (int i = 0; i < kH * kW; ++i) u16.at<uint16_t>(i / kW, i % kW) = uint16_t(std::lround(g[std::size_t(i)] * 256.f));
+  REQUIRE(cv::imwrite(p.string(), u16));
+}
+void write_pfm(const fs::path& p, const std::vector<float>& g) {
+  fs::create_directories(p.parent_path());
+  io::write_pfm(p.string(), kH, kW, g.data());
+}
+void write_pair(const fs::path& l, const fs::path& r) {
+  fs::create_directories(l.parent_path());
+  fs::create_directories(r.parent_path());
+  REQUIRE(cv::imwrite(l.string(), cv::imread(kLeft, cv::IMREAD_COLOR)));
+  REQUIRE(cv::imwrite(r.string(), cv::imread(kRight, cv::IMREAD_COLOR)));
+}
+void write_calib(const fs::path& p, const std::string& baseline = "baseline=193.001", bool with_ndisp = true) {
+  std::ofstream f(p);
+  f << "cam0=[3979.911 0 1244.772; 0 3979.911 1019.507; 0 0 1]\ncam1=[3979.911 0 1369.115; 0 3979.911 1019.507; 0 0 1]\n"
+    << "doffs=124.343\n" << baseline << "\nwidth=300\nheight=250\n" << (with_ndisp ? "ndisp=70\n" : "")
+    << "isint=0\nvmin=23\nvmax=61\ndyavg=0\ndymax=0\n";
+}
+
+struct Expected {
+  std::map<std::string, Ref> all, noc;
+  Ref pooled_all, pooled_noc;
+  void add(const std::string& name, const std::vector<float>& gt, const std::vector<float>* noc = nullptr) {
+    all[name].add(net_disparity(), gt);
+    pooled_all.add(net_disparity(), gt);
+    if (noc) {
+      this->noc[name].add(net_disparity(), *noc);
+      pooled_noc.add(net_disparity(), *noc);
+    }
+  }
+};
+
+// KITTI: two frames, the first with invalid pixels, and an _11 frame that must be ignored.
+Expected make_kitti(const fs::path& base, const char* l, const char* r, const char* occ, const char* noc) {
+  Expected e;
+  std::vector<float> g0 = constant(20.f, true, 0.f), g1 = ramp(false, 0.f);
+  std::vector<float> n0 = noc_of(g0), n1 = noc_of(g1);
+  for (auto [name, g, n] : {std::tuple{"000000_10", &g0, &n0}, std::tuple{"000001_10", &g1, &n1}}) {
+    write_pair(base / l / (std::string(name) + ".png"), base / r / (std::string(name) + ".png"));
+    write_kitti_png(base / occ / (std::string(name) + ".png"), *g);
+    write_kitti_png(base / noc / (std::string(name) + ".png"), *n);
+    e.add(name, *g, n);
+  }
+  fs::copy_file(kLeft, base / l / "000000_11.png");
+  return e;
+}
+
+void check_run(const Result& r, const TempDir& t, const Expected& e, bool has_noc) {
+  INFO("stdout:\n" << r.out << "\nstderr:\n" << r.err);
+  REQUIRE(r.code == 0);
+  CHECK(r.err.empty());
+  auto rows = read_csv(t.path / "out" / "eval.csv");
+  CHECK(rows.size() == e.all.size());
+  for (auto& [name, ref] : e.all) {
+    INFO("sample " << name);
+    REQUIRE(rows.count(name) == 1);
+    check_ref(rows[name], 4, ref);
+    if (has_noc && e.noc.count(name))
+      check_ref(rows[name], 10, e.noc.at(name));
+    else
+      CHECK(rows[name].at(10).empty());
+    CHECK(fs::is_regular_file(t.path / "out" / "error_maps" / (name + ".png")));
+  }
+  auto j = nlohmann::json::parse(slurp(t / "summary.json"));
+  check_ref(j.at("all"), e.pooled_all);
+  if (has_noc)
+    check_ref(j.at("noc"), e.pooled_noc);
+  else
+    CHECK(j.at("noc").is_null());
+  CHECK(j.at("evaluated").get<int>() == int(e.all.size()));
+  CHECK(j.at("skipped").empty());
+  CHECK(r.out.find("Summary: ") != std::string::npos);
+}
+
+}  // namespace
+
+TEST_CASE("eval metrics on hand-made arrays", "[eval]") {
+  // valid: the first five; errors 0.5, 2.5, 3.5, 4.0, 3.0 (exactly 3 is not bad-3)
+  cv::Mat gt = (cv::Mat_<float>(1, 8) << 1, 2, 10, 100, 10, kInf, 0, -1);
+  cv::Mat d = (cv::Mat_<float>(1, 8) << 1.5f, 4.5f, 13.5f, 104, 13, 5, 5, 5);
+  eval::Metrics m = eval::compute_metrics(d, gt);
+  CHECK(m.count == 5);
+  CHECK(m.epe == Approx(13.5 / 5));
+  CHECK(m.bad1 == Approx(4.0 / 5));
+  CHECK(m.bad2 == Approx(4.0 / 5));
+  CHECK(m.bad3 == Approx(2.0 / 5));
+  CHECK(m.d1 == Approx(1.0 / 5));  // 4 px at gt 100 is under 5 %
+
+  cv::Mat nan_gt = (cv::Mat_<float>(1, 2) << std::nanf(""), 0);
+  eval::Metrics empty = eval::compute_metrics(cv::Mat::zeros(1, 2, CV_32F), nan_gt);
+  CHECK(empty.count == 0);
+  CHECK(std::isnan(empty.epe));
+  CHECK(std::isnan(empty.d1));
+
+  // pooling adds pixels, not per-image means
+  eval::MetricsAccumulator a, b;
+  a.add(d, gt);
+  cv::Mat g2 = (cv::Mat_<float>(1, 1) << 50.f), d2 = (cv::Mat_<float>(1, 1) << 50.f);
+  b.add(d2, g2);
+  a.add(b);
+  eval::Metrics p = a.finish();
+  CHECK(p.count == 6);
+  CHECK(p.epe == Approx(13.5 / 6));
+  CHECK(p.d1 == Approx(1.0 / 6));
+
+  try {
+    eval::compute_metrics(cv::Mat::zeros(2, 2, CV_32F), cv::Mat::zeros(2, 3, CV_32F));
+    FAIL("size mismatch accepted");
+  } catch (const Error& e) {
+    CHECK(e.code() == ErrorCode::InvalidArgument);
+  }
+}
+
+TEST_CASE("eval datasets: calib.txt, KITTI PNG decoding, names", "[eval]") {
+  TempDir t;
+  write_calib(t.path / "calib.txt");
+  auto c = eval::read_middlebury_calib(t / "calib.txt");
+  CHECK(c.focal == 3979.911);
+  CHECK(c.cx == 1244.772);
+  CHECK(c.doffs == 124.343);
+  CHECK(c.baseline == 193.001);
+  CHECK(c.width == 300);
+  CHECK(c.height == 250);
+  CHECK(c.ndisp == 70);
+
+  write_kitti_png(t.path / "d.png", ramp(true, 0.f));
+  cv::Mat d = eval::read_kitti_disparity(t / "d.png");
+  CHECK(d.at<float>(0, 0) == 0.f);
+  CHECK(d.at<float>(100, 200) == 4.f + 200 / 16.f + 100 / 32.f);
+  REQUIRE(cv::imwrite(t / "u8.png", cv::Mat(4, 4, CV_8U, cv::Scalar(3))));
+  try {
+    eval::read_kitti_disparity(t / "u8.png");
+    FAIL("8-bit PNG accepted as KITTI disparity");
+  } catch (const Error& e) {
+    CHECK(e.code() == ErrorCode::BadImage);
+  }
+  CHECK_THROWS_AS(eval::parse_dataset("kitti"), Error);
+  CHECK(std::string(eval::dataset_name(eval::parse_dataset("sceneflow"))) == "sceneflow");
+}
+
+TEST_CASE("eval kitti2015 layout: per-image and pooled metrics match the test's own", "[eval]") {
+  TempDir t;
+  fs::path base = t.path / "kitti" / "training";
+  Expected e = make_kitti(base, "image_2", "image_3", "disp_occ_0", "disp_noc_0");
+  Result r = run(eval_args("kitti2015", (t.path / "kitti").string(), t / "out", t / "summary.json"));
+  check_run(r, t, e, true);
+  CHECK(r.out.find("000000_11") == std::string::npos);
+}
+
+TEST_CASE("eval sceneflow layout", "[eval]") {
+  TempDir t;
+  fs::path root = t.path / "sf";
+  Expected e;
+  std::vector<float> g0 = ramp(false, 0.f), g1 = constant(12.5f, true, kInf);
+  write_pair(root / "frames_cleanpass/TRAIN/A/0000/left/0006.png", root / "frames_cleanpass/TRAIN/A/0000/right/0006.png");
+  write_pfm(root / "disparity/TRAIN/A/0000/left/0006.pfm", g0);
+  write_pair(root / "frames_cleanpass/TRAIN/B/0001/left/0007.png", root / "frames_cleanpass/TRAIN/B/0001/right/0007.png");
+  write_pfm(root / "disparity/TRAIN/B/0001/left/0007.pfm", g1);
+  e.add("TRAIN/A/0000/0006", g0);
+  e.add("TRAIN/B/0001/0007", g1);
+  Result r = run(eval_args("sceneflow", root.string(), t / "out", t / "summary.json"));
+  INFO(r.out << r.err);
+  REQUIRE(r.code == 0);
+  auto rows = read_csv(t.path / "out" / "eval.csv");
+  for (auto& [name, ref] : e.all) {
+    INFO(name);
+    REQUIRE(rows.count(name) == 1);
+    check_ref(rows[name], 4, ref);
+    CHECK(rows[name].at(10).empty());
+    std::string flat = name;
+    std::replace(flat.begin(), flat.end(), '/', '_');
+    CHECK(fs::is_regular_file(t.path / "out" / "error_maps" / (flat + ".png")));
+  }
+  auto j = nlohmann::json::parse(slurp(t / "summary.json"));
+  check_ref(j.at("all"), e.pooled_all);
+  CHECK(j.at("noc").is_null());
+  CHECK(r.out.find("noc  n/a") != std::string::npos);
+}
+
+// KITTI 2012, rooted at its training folder, with a third frame whose right image is missing: it is
+// named, the other two are still evaluated and written, and the exit code is 3.
+TEST_CASE("eval kitti2012 layout: a missing right image is named, the others evaluated, exit 3", "[eval]") {
+  TempDir t;
+  fs::path base = t.path / "training";
+  Expected e = make_kitti(base, "colored_0", "colored_1", "disp_occ", "disp_noc");
+  fs::copy_file(kLeft, base / "colored_0" / "000002_10.png");
+  write_kitti_png(base / "disp_occ" / "000002_10.png", ramp(false, 0.f));
+  write_kitti_png(base / "disp_noc" / "000002_10.png", ramp(false, 0.f));
+  Result r = run(eval_args("kitti2012", base.string(), t / "out", t / "summary.json"));
+  INFO("stdout:\n" << r.out << "\nstderr:\n" << r.err);
+  CHECK(r.code == 3);
+  CHECK(lines(r.err) == 1);
+  CHECK(r.err.find("1 of 3 samples skipped") != std::string::npos);
+  CHECK(r.err.find("000002_10") != std::string::npos);
+  CHECK(r.out.find("[3/3] 000002_10: skipped: missing right image '" + (base / "colored_1" / "000002_10.png").string() + "'") !=
+        std::string::npos);
+  // listed again at the end, after the summary
+  std::size_t summary = r.out.find("Summary: "), listed = r.out.find("Skipped (1):");
+  REQUIRE(summary != std::string::npos);
+  REQUIRE(listed != std::string::npos);
+  CHECK(listed > summary);
+  CHECK(r.out.find("000002_10", listed) != std::string::npos);
+  auto rows = read_csv(t.path / "out" / "eval.csv");
+  REQUIRE(rows.size() == 2);
+  for (auto& [name, ref] : e.all) {
+    INFO(name);
+    REQUIRE(rows.count(name) == 1);
+    check_ref(rows[name], 4, ref);
+    check_ref(rows[name], 10, e.noc.at(name));
+  }
+  auto j = nlohmann::json::parse(slurp(t / "summary.json"));
+  check_ref(j.at("all"), e.pooled_all);
+  check_ref(j.at("noc"), e.pooled_noc);
+  CHECK(j.at("evaluated").get<int>() == 2);
+  REQUIRE(j.at("skipped").size() == 1);
+  CHECK(j.at("skipped")[0].at("name") == "000002_10");
+}
+
+TEST_CASE("eval: a malformed calib.txt is a one-line error naming the file and the key", "[eval]") {
+  TempDir t;
+  fs::path root = t.path / "mb";
+  write_pair(root / "S/im0.png", root / "S/im1.png");
+  write_pfm(root / "S/disp0GT.pfm", ramp(false, 0.f));
+  for (auto [calib, key] : {std::pair{"baseline=abc", "'baseline' is not a number"}, std::pair{"", "'ndisp' is missing"}}) {
+    if (*calib)
+      write_calib(root / "S/calib.txt", calib);
+    else
+      write_calib(root / "S/calib.txt", "baseline=193.001", false);
+    Result r = run(eval_args("middlebury", root.string(), t / "out", ""));
+    INFO("stdout:\n" << r.out << "\nstderr:\n" << r.err);
+    CHECK(r.code == 3);
+    CHECK(lines(r.err) == 1);
+    CHECK(r.err.find((root / "S" / "calib.txt").string()) != std::string::npos);
+    CHECK(r.err.find(key) != std::string::npos);
+    CHECK(r.out.empty());  // failed before the model was loaded
+    CHECK(!fs::exists(t.path / "out" / "eval.csv"));
+  }
+  Result bad = run("eval --dataset kitti --root . --weights x");
+  CHECK(bad.code == 2);
+  CHECK(lines(bad.err) == 1);
+}
+
+// Middlebury: SceneA has synthetic GT with an invalid (inf) block and a mask0nocc.png marking cols 250..
+// occluded; Motorcycle is the crop with its real ground truth (inf = unknown) and no mask. The CLI's
+// printed EPE / bad-2 for Motorcycle must match the test's own computation.
+TEST_CASE("eval middlebury layout: mask0nocc.png noc, and the Motorcycle crop with its real ground truth", "[eval]") {
+  std::vector<float> gm = io::read_pfm(kMotorcycleGt).data;
+  REQUIRE(gm.size() == std::size_t(kH) * kW);
+  std::error_code ec;
+  const std::string npy = std::string(PSMNET_SHARED_FIXTURES) + "/motorcycle_gt_disp.npy";
+  if (fs::is_regular_file(npy, ec)) {  // the committed crop is rows 100..349, cols 200..499 of the fixture
+    io::FloatArray full = io::read_npy(npy);
+    REQUIRE(full.shape == std::vector<int>{500, 741});
+    long same = 0;
+    for (int y = 0; y < kH; ++y)
+      for (int x = 0; x < kW; ++x) {
+        float a = gm[std::size_t(y) * kW + x], b = full.data[std::size_t(y + 100) * 741 + x + 200];
+        same += a == b || (std::isinf(a) && std::isinf(b));
+      }
+    CHECK(same == long(kH) * kW);
+  }
+  TempDir t;
+  fs::path root = t.path / "mb";
+  Expected e;
+  std::vector<float> ga = constant(30.f, true, kInf);
+  write_pair(root / "SceneA/im0.png", root / "SceneA/im1.png");
+  write_pfm(root / "SceneA/disp0GT.pfm", ga);
+  cv::Mat mask(kH, kW, CV_8U, cv::Scalar(255));
+  mask.colRange(250, kW).setTo(128);
+  REQUIRE(cv::imwrite((root / "SceneA/mask0nocc.png").string(), mask));
+  write_calib(root / "SceneA/calib.txt");
+  write_pair(root / "Motorcycle/im0.png", root / "Motorcycle/im1.png");
+  fs::copy_file(kMotorcycleGt, root / "Motorcycle/disp0GT.pfm");
+  write_calib(root / "Motorcycle/calib.txt");
+  std::vector<float> na = noc_of(ga);
+  e.add("SceneA", ga, &na);
+  e.add("Motorcycle", gm);
+  Result r = run(eval_args("middlebury", root.string(), t / "out", t / "summary.json"));
+  INFO("stdout:\n" << r.out << "\nstderr:\n" << r.err);
+  REQUIRE(r.code == 0);
+  CHECK(r.err.empty());
+  auto rows = read_csv(t.path / "out" / "eval.csv");
+  REQUIRE(rows.size() == 2);
+  check_ref(rows["SceneA"], 4, e.all["SceneA"]);
+  check_ref(rows["SceneA"], 10, e.noc["SceneA"]);
+  check_ref(rows["Motorcycle"], 4, e.all["Motorcycle"]);
+  CHECK(rows["Motorcycle"].at(10).empty());
+  CHECK(fs::is_regular_file(t.path / "out" / "error_maps" / "Motorcycle.png"));
+  auto j = nlohmann::json::parse(slurp(t / "summary.json"));
+  check_ref(j.at("all"), e.pooled_all);
+  check_ref(j.at("noc"), e.pooled_noc);  // over the scenes that have a mask
+
+  // the printed per-image line (names sorted: Motorcycle first) and summary rows
+  const Ref& ref = e.all["Motorcycle"];
+  CHECK(ref.n > 60000);  // most of the crop has ground truth
+  std::smatch m;
+  REQUIRE(std::regex_search(r.out, m, std::regex(R"(\[1/2\] Motorcycle 300x250 all: EPE ([0-9.]+) D1 ([0-9.]+)% bad-1 ([0-9.]+)% bad-2 ([0-9.]+)%)")));
+  double epe = std::stod(m[1]), bad2 = std::stod(m[4]);
+  CHECK(std::isfinite(epe));
+  CHECK(std::isfinite(bad2));
+  CHECK(std::abs(epe - ref.epe()) <= 0.5e-4 + 1e-9);              // printed with 4 decimals
+  CHECK(std::abs(bad2 - 100 * ref.frac(ref.b2)) <= 0.5e-3 + 1e-9);  // a percentage with 3 decimals
+  const Ref& all = e.pooled_all;
+  REQUIRE(std::regex_search(r.out, m, std::regex(R"(\n  all +([0-9.]+) +([0-9.]+)% +([0-9.]+)% +([0-9.]+)% +([0-9.]+)% +([0-9]+)\n)")));
+  CHECK(std::abs(std::stod(m[1]) - all.epe()) <= 0.5e-4 + 1e-9);
+  CHECK(std::abs(std::stod(m[2]) - 100 * all.frac(all.d1)) <= 0.5e-3 + 1e-9);
+  CHECK(std::abs(std::stod(m[4]) - 100 * all.frac(all.b2)) <= 0.5e-3 + 1e-9);
+  CHECK(std::stol(m[6]) == all.n);
+  REQUIRE(std::regex_search(r.out, m, std::regex(R"(\n  noc +([0-9.]+) )")));
+  CHECK(std::abs(std::stod(m[1]) - e.pooled_noc.epe()) <= 0.5e-4 + 1e-9);
+  WARN("Motorcycle crop, test checkpoint, D=64: EPE " << ref.epe() << " bad-2 " << 100 * ref.frac(ref.b2) << "%");
+}

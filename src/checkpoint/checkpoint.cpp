@@ -72,6 +72,14 @@ std::vector<std::uint8_t> read_file(const std::string& path, const std::string& 
   return data;
 }
 
+// A non-owning view of the checkpoint bytes (a file read into memory, or the caller's buffer).
+struct Bytes {
+  const std::uint8_t* ptr;
+  std::size_t len;
+  const std::uint8_t* data() const { return ptr; }
+  std::size_t size() const { return len; }
+};
+
 // ---- storages --------------------------------------------------------------------------------------
 
 struct StorageInfo {
@@ -336,7 +344,7 @@ struct ZipCloser {
 
 class ZipReader {
  public:
-  ZipReader(const std::vector<std::uint8_t>& data, const std::string& prefix) : prefix_(prefix), file_size_(data.size()) {
+  ZipReader(Bytes data, const std::string& prefix) : prefix_(prefix), file_size_(data.size()) {
     zip_error_t err;
     zip_error_init(&err);
     zip_source_t* src = zip_source_buffer_create(data.data(), data.size(), 0, &err);
@@ -411,7 +419,7 @@ class ZipReader {
   std::size_t file_size_;
 };
 
-Checkpoint load_zip(const std::vector<std::uint8_t>& data, const std::string& prefix) {
+Checkpoint load_zip(Bytes data, const std::string& prefix) {
   ZipReader zip(data, prefix);
   const zip_int64_t count = zip_get_num_entries(zip.get(), 0);
   if (count <= 0) bad(prefix, "zip archive has no entries (not a PyTorch checkpoint)");
@@ -472,7 +480,7 @@ Checkpoint load_zip(const std::vector<std::uint8_t>& data, const std::string& pr
 
 // ---- legacy format ---------------------------------------------------------------------------------
 
-Checkpoint load_legacy(const std::vector<std::uint8_t>& data, const std::string& prefix) {
+Checkpoint load_legacy(Bytes data, const std::string& prefix) {
   Unpickler u(data.data(), data.size(), prefix, "legacy pickle");
   const Value magic = u.load();
   if (!u.int_equals(magic, kLegacyMagic))
@@ -525,16 +533,24 @@ Checkpoint load_legacy(const std::vector<std::uint8_t>& data, const std::string&
   return ck;
 }
 
+Checkpoint load_bytes(Bytes data, const std::string& prefix) {
+  if (data.size() == 0) bad(prefix, "file is empty");
+  static const std::uint8_t kZipMagic[4] = {'P', 'K', 3, 4};
+  if (data.size() >= 4 && std::memcmp(data.data(), kZipMagic, 4) == 0) return load_zip(data, prefix);
+  if (data.data()[0] == 0x80) return load_legacy(data, prefix);
+  bad(prefix, "is not a PyTorch checkpoint (neither zip nor legacy pickle format)");
+}
+
 }  // namespace
 
 Checkpoint load_checkpoint(const std::string& path) {
   const std::string prefix = "checkpoint " + path + ": ";
   const std::vector<std::uint8_t> data = read_file(path, prefix);
-  if (data.empty()) bad(prefix, "file is empty");
-  static const std::uint8_t kZipMagic[4] = {'P', 'K', 3, 4};
-  if (data.size() >= 4 && std::memcmp(data.data(), kZipMagic, 4) == 0) return load_zip(data, prefix);
-  if (data[0] == 0x80) return load_legacy(data, prefix);
-  bad(prefix, "is not a PyTorch checkpoint (neither zip nor legacy pickle format)");
+  return load_bytes(Bytes{data.data(), data.size()}, prefix);
+}
+
+Checkpoint load_checkpoint_from_memory(const std::string& bytes, const std::string& name) {
+  return load_bytes(Bytes{reinterpret_cast<const std::uint8_t*>(bytes.data()), bytes.size()}, "checkpoint " + name + ": ");
 }
 
 }  // namespace psmnet

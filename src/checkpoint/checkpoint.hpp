@@ -29,4 +29,8 @@ struct Checkpoint {
 // tensors. Float, double, half and integer/bool storages are converted to float32.
 Checkpoint load_checkpoint(const std::string& path);
 
+// The same reader over a checkpoint already in memory (what load_checkpoint does after reading the file):
+// `name` stands for the path in messages ("checkpoint <name>: ..."). Used by the fuzz targets.
+Checkpoint load_checkpoint_from_memory(const std::string& bytes, const std::string& name);
+
 }  // namespace psmnet

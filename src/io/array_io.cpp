@@ -56,8 +56,9 @@ void write_file_atomic(const std::string& path, const std::string& bytes) {
   }
 }
 
-FloatArray read_npy(const std::string& path) {
-  std::string s = read_all(path);
+FloatArray read_npy(const std::string& path) { return parse_npy(read_all(path), path); }
+
+FloatArray parse_npy(const std::string& s, const std::string& path) {
   if (s.size() < 10 || s.compare(0, 6, "\x93NUMPY") != 0) bad(path, "is not a .npy file");
   std::size_t header_len = 0, start = 0;
   if (s[6] == 1) {
@@ -115,8 +116,9 @@ void write_npy(const std::string& path, const FloatArray& a) {
   write_file_atomic(path, out);
 }
 
-FloatArray read_pfm(const std::string& path) {
-  std::string s = read_all(path);
+FloatArray read_pfm(const std::string& path) { return parse_pfm(read_all(path), path); }
+
+FloatArray parse_pfm(const std::string& s, const std::string& path) {
   std::istringstream in(s);
   std::string magic;
   int w = 0, h = 0;

@@ -20,6 +20,11 @@ void write_npy(const std::string& path, const FloatArray& array);
 FloatArray read_pfm(const std::string& path);
 void write_pfm(const std::string& path, int height, int width, const float* data);
 
+// The parsers behind read_npy / read_pfm, over file contents already in memory; `name` stands for the
+// path in messages. Same errors (InvalidArgument) for malformed contents. Used by the fuzz targets.
+FloatArray parse_npy(const std::string& bytes, const std::string& name);
+FloatArray parse_pfm(const std::string& bytes, const std::string& name);
+
 // Writes `bytes` to path atomically: path.tmp-XXXX then rename. Throws psmnet::Error(Io).
 void write_file_atomic(const std::string& path, const std::string& bytes);
 

@@ -9,6 +9,13 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 
 option(PSMNET_BUILD_TESTS "Build the Catch2 tests" ON)
+option(PSMNET_BUILD_FUZZERS "Build the libFuzzer targets in fuzz/ (needs clang)" OFF)
+option(PSMNET_SANITIZE "Build everything with -fsanitize=address,undefined (scripts/sanitize.sh)" OFF)
+
+if(PSMNET_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 find_package(OpenCL REQUIRED)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
@@ -49,6 +56,10 @@ target_compile_definitions(psmnet-cl PRIVATE PSMNET_VERSION="${PROJECT_VERSION}"
 if(PSMNET_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+
+if(PSMNET_BUILD_FUZZERS)
+  add_subdirectory(fuzz)
 endif()
 
 include(GNUInstallDirs)

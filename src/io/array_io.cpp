@@ -127,9 +127,14 @@ FloatArray parse_pfm(const std::string& s, const std::string& path) {
   if (!in || magic != "Pf") bad(path, "is not a single-channel PFM file");
   if (w <= 0 || h <= 0 || w > (1 << 16) || h > (1 << 16)) bad(path, "declares an invalid PFM size");
   in.get();  // the single whitespace after the scale
-  std::size_t start = std::size_t(in.tellg());
-  std::size_t n = std::size_t(w) * h;
-  if (s.size() < start + n * 4) bad(path, "is a truncated PFM file");
+  // A file that ends right after the scale leaves the stream failed and tellg() at -1; taken as a size_t
+  // that start made `start + n * 4` wrap around and the rows be read from before the buffer (found by
+  // fuzz/fuzz_pfm, tests/data/fuzz_regressions/pfm/). Check the position and compare without overflow.
+  const std::streamoff pos = in.tellg();
+  if (!in || pos < 0 || std::size_t(pos) > s.size()) bad(path, "is a truncated PFM file");
+  const std::size_t start = std::size_t(pos);
+  const std::size_t n = std::size_t(w) * std::size_t(h);
+  if ((s.size() - start) / 4 < n) bad(path, "is a truncated PFM file");
   FloatArray a;
   a.shape = {h, w};
   a.data.resize(n);

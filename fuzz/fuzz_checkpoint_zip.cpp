@@ -1,17 +1,9 @@
-// libFuzzer target: arbitrary bytes as a whole checkpoint file, seeded with zip-format checkpoints
-// (torch.save >= 1.6). Every input must end in a Checkpoint or a psmnet::Error; anything else (a crash,
-// a sanitizer report, another exception type) is a finding.
-#include <cstddef>
-#include <cstdint>
-#include <string>
-
-#include "checkpoint/checkpoint.hpp"
-#include "psmnet/error.hpp"
+// libFuzzer target checkpoint_zip: arbitrary bytes as a checkpoint file, seeded with zip-format
+// checkpoints (torch.save >= 1.6).
+// See fuzz_entry.hpp for what one input goes through; scripts/fuzz.sh builds and runs it.
+#include "fuzz_entry.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  try {
-    psmnet::load_checkpoint_from_memory(std::string(reinterpret_cast<const char*>(data), size), "fuzz.tar");
-  } catch (const psmnet::Error&) {
-  }
+  psmnet::fuzz::run_checkpoint(data, size);
   return 0;
 }

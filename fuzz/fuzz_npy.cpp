@@ -1,15 +1,8 @@
-// libFuzzer target: arbitrary bytes as a .npy file (io::parse_npy, the parser behind read_npy).
-#include <cstddef>
-#include <cstdint>
-#include <string>
-
-#include "io/array_io.hpp"
-#include "psmnet/error.hpp"
+// libFuzzer target npy: arbitrary bytes as a .npy file (io::parse_npy, the parser behind read_npy).
+// See fuzz_entry.hpp for what one input goes through; scripts/fuzz.sh builds and runs it.
+#include "fuzz_entry.hpp"
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
-  try {
-    psmnet::io::parse_npy(std::string(reinterpret_cast<const char*>(data), size), "fuzz.npy");
-  } catch (const psmnet::Error&) {
-  }
+  psmnet::fuzz::run_npy(data, size);
   return 0;
 }

@@ -1,0 +1,21 @@
+#!/usr/bin/env bash
+# Builds the library and the Catch2 tests with AddressSanitizer + UndefinedBehaviorSanitizer
+# (PSMNET_SANITIZE=ON: -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all) in
+# build-asan/, and runs the test cases that need no OpenCL JIT: the checkpoint reader, the planner, the
+# weight mapping and the fuzz regressions. Leak checking is on; any sanitizer report fails the run.
+#   scripts/sanitize.sh          CXX=clang++-14 scripts/sanitize.sh to use clang instead of g++
+set -euo pipefail
+cd "$(dirname "$0")/.."
+B=build-asan
+TAGS="[checkpoint],[planner],[weights],[fuzz_regressions]"
+
+# -O1: a sanitized -O0 build of the checkpoint tests (20 MB checkpoints, element by element) is slow, and
+# -O1 keeps the reports' stack traces readable.
+cmake -S . -B "$B" -DCMAKE_BUILD_TYPE=Debug -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g" -DPSMNET_SANITIZE=ON >/dev/null
+cmake --build "$B" -j2 --target psmnet_tests
+
+export ASAN_OPTIONS="detect_leaks=1:abort_on_error=0:strict_string_checks=1:detect_stack_use_after_return=1:check_initialization_order=1${ASAN_OPTIONS:+:$ASAN_OPTIONS}"
+export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1${UBSAN_OPTIONS:+:$UBSAN_OPTIONS}"
+start=$(date +%s)
+"$B/tests/psmnet_tests" "$TAGS" --durations no
+echo "sanitize: $TAGS clean under ASan+UBSan+LSan in $(( $(date +%s) - start )) s"

@@ -56,8 +56,9 @@ void write_file_atomic(const std::string& path, const std::string& bytes) {
   }
 }
 
-FloatArray read_npy(const std::string& path) {
-  std::string s = read_all(path);
+FloatArray read_npy(const std::string& path) { return parse_npy(read_all(path), path); }
+
+FloatArray parse_npy(const std::string& s, const std::string& path) {
   if (s.size() < 10 || s.compare(0, 6, "\x93NUMPY") != 0) bad(path, "is not a .npy file");
   std::size_t header_len = 0, start = 0;
   if (s[6] == 1) {
@@ -115,8 +116,9 @@ void write_npy(const std::string& path, const FloatArray& a) {
   write_file_atomic(path, out);
 }
 
-FloatArray read_pfm(const std::string& path) {
-  std::string s = read_all(path);
+FloatArray read_pfm(const std::string& path) { return parse_pfm(read_all(path), path); }
+
+FloatArray parse_pfm(const std::string& s, const std::string& path) {
   std::istringstream in(s);
   std::string magic;
   int w = 0, h = 0;
@@ -125,9 +127,14 @@ FloatArray read_pfm(const std::string& path) {
   if (!in || magic != "Pf") bad(path, "is not a single-channel PFM file");
   if (w <= 0 || h <= 0 || w > (1 << 16) || h > (1 << 16)) bad(path, "declares an invalid PFM size");
   in.get();  // the single whitespace after the scale
-  std::size_t start = std::size_t(in.tellg());
-  std::size_t n = std::size_t(w) * h;
-  if (s.size() < start + n * 4) bad(path, "is a truncated PFM file");
+  // A file that ends right after the scale leaves the stream failed and tellg() at -1; taken as a size_t
+  // that start made `start + n * 4` wrap around and the rows be read from before the buffer (found by
+  // fuzz/fuzz_pfm, tests/data/fuzz_regressions/pfm/). Check the position and compare without overflow.
+  const std::streamoff pos = in.tellg();
+  if (!in || pos < 0 || std::size_t(pos) > s.size()) bad(path, "is a truncated PFM file");
+  const std::size_t start = std::size_t(pos);
+  const std::size_t n = std::size_t(w) * std::size_t(h);
+  if ((s.size() - start) / 4 < n) bad(path, "is a truncated PFM file");
   FloatArray a;
   a.shape = {h, w};
   a.data.resize(n);

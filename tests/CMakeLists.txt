@@ -29,3 +29,12 @@ add_test(NAME install.consumer
          COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/install/check_install.sh ${CMAKE_COMMAND} ${PROJECT_BINARY_DIR}
                  ${PROJECT_SOURCE_DIR} $<TARGET_FILE:psmnet_npy_mean> ${CMAKE_CURRENT_SOURCE_DIR}/data)
 set_tests_properties(install.consumer PROPERTIES LABELS install TIMEOUT 900)
+
+# CTest's test list is a CMake list: a '[' or ']' in a Catch test name would merge several tests into
+# one entry (and they would silently not run one by one). Refuse such names at configure time.
+foreach(src IN LISTS PSMNET_TEST_SOURCES)
+  file(STRINGS "${src}" bad_names REGEX "TEST_CASE\\(\"[^\"]*[][]")
+  if(bad_names)
+    message(FATAL_ERROR "Catch test names must not contain '[' or ']' (${src}): ${bad_names}")
+  endif()
+endforeach()

@@ -90,7 +90,7 @@ InferOptions small() {
 
 }  // namespace
 
-TEST_CASE("infer_full: reference disparity and a confidence in (0, 1]", "[outputs]") {
+TEST_CASE("infer_full: reference disparity and a confidence above 0, at most 1", "[outputs]") {
   Model model(kSh);
   cv::Mat left = cv::imread(kLeft, cv::IMREAD_COLOR), right = cv::imread(kRight, cv::IMREAD_COLOR);
   InferResult r = model.infer_full(left, right, small());
@@ -108,7 +108,7 @@ TEST_CASE("infer_full: reference disparity and a confidence in (0, 1]", "[output
   CHECK(cv::norm(plain, r.disparity, cv::NORM_INF) == 0.0);
 }
 
-TEST_CASE("infer: float RGB in [0, 1] equal to u8 / 255 gives the u8 disparity", "[outputs]") {
+TEST_CASE("infer: float RGB from 0 to 1 equal to u8 / 255 gives the u8 disparity", "[outputs]") {
   Model model(kSh);
   cv::Mat left = cv::imread(kLeft, cv::IMREAD_COLOR), right = cv::imread(kRight, cv::IMREAD_COLOR);
   cv::Mat want = model.infer(left, right, small());

@@ -11,7 +11,9 @@ target_compile_definitions(psmnet_tests PRIVATE
   PSMNET_CLI_PATH="$<TARGET_FILE:psmnet-cl>")
 add_dependencies(psmnet_tests psmnet-cl)
 
-catch_discover_tests(psmnet_tests TEST_SPEC "~[long]" PROPERTIES TIMEOUT 900)
+# "~[.]": a spec made only of exclusions also matches Catch2's hidden tests, so "~[long]" alone ran the
+# [.bench]/[.tune] benchmarks and tile sweeps (minutes each) as CTest cases.
+catch_discover_tests(psmnet_tests TEST_SPEC "~[long]~[.]" PROPERTIES TIMEOUT 900)
 
 # [long] tests (the whole Middlebury pair) read ../shared/fixtures: label "long", skipped (not passed)
 # when that folder is absent.

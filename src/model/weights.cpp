@@ -45,6 +45,20 @@ Arch check_checkpoint(const Checkpoint& ckpt, const std::string& path, const Arc
   }
   for (const auto& [key, tensor] : t)
     if (!expected.count(key)) bad(path, "unexpected key '" + key + "' for the " + arch_name(arch) + " model");
+  // Values: a NaN or Inf anywhere, or a negative variance (sqrt of it in the BatchNorm fold), would
+  // silently turn the whole disparity map into NaN.
+  for (const auto& [key, tensor] : t) {
+    const bool variance = key.size() >= 12 && key.compare(key.size() - 12, 12, ".running_var") == 0;
+    for (std::size_t i = 0; i < tensor.data.size(); ++i) {
+      const float v = tensor.data[i];
+      if (std::isnan(v)) bad(path, "tensor '" + key + "' holds NaN (at element " + std::to_string(i) + ")");
+      if (std::isinf(v))
+        bad(path, "tensor '" + key + "' holds " + (v > 0 ? "+Inf" : "-Inf") + " (at element " + std::to_string(i) + ")");
+      if (variance && v < 0)
+        bad(path, "tensor '" + key + "' holds a negative running_var (" + std::to_string(v) + " at element " +
+                      std::to_string(i) + ")");
+    }
+  }
   return arch;
 }
 
@@ -70,6 +84,15 @@ FoldedLayer fold_batchnorm(const Checkpoint& ckpt, const graph::LayerSpec& layer
     f.weights[i] = float(double(f.weights[i]) * scale[co]);
   }
   return f;
+}
+
+void check_folded(const FoldedLayer& f, const graph::LayerSpec& layer, const std::string& path) {
+  // Finite inputs can still overflow float: a huge gamma over a tiny running_var scales weights past 3.4e38.
+  for (const auto* v : {&f.weights, &f.bias})
+    for (float x : *v)
+      if (!std::isfinite(x))
+        bad(path, "layer '" + layer.weight_key + "' is not finite after folding BatchNorm '" + layer.bn_prefix +
+                      "' into it (gamma / sqrt(running_var + 1e-5) overflows float)");
 }
 
 }  // namespace psmnet::model

@@ -11,7 +11,8 @@
 
 namespace psmnet::model {
 
-// Architecture from the keys; throws BadCheckpoint naming the first missing, unexpected or misshapen key.
+// Architecture from the keys; throws BadCheckpoint naming the first missing, unexpected or misshapen key,
+// or the first tensor holding NaN or Inf, or a negative running_var.
 // `requested` (if not null) must agree with what the file holds.
 Arch check_checkpoint(const Checkpoint& ckpt, const std::string& path, const Arch* requested);
 
@@ -20,5 +21,8 @@ struct FoldedLayer {
   std::vector<float> bias;     // [cout]; zeros for convs without BatchNorm
 };
 FoldedLayer fold_batchnorm(const Checkpoint& ckpt, const graph::LayerSpec& layer);
+
+// Throws BadCheckpoint (naming `path` and the layer) when a folded weight or bias is not finite.
+void check_folded(const FoldedLayer& f, const graph::LayerSpec& layer, const std::string& path);
 
 }  // namespace psmnet::model

@@ -153,7 +153,12 @@ std::vector<DeviceInfo> list_devices() {
   return out;
 }
 
+namespace {
+constexpr const char* kInjectedNote = " [injected by PSMNET_INJECT_CL_ERROR]";
+}
+
 Runtime::Runtime(const std::string& selector, bool profiling) : profiling_(profiling) {
+  if (const char* inject = std::getenv("PSMNET_INJECT_CL_ERROR")) inject_ = inject;
   Found f = select_device(selector);
   info_ = f.info;
   device_ = f.device;
@@ -215,6 +220,8 @@ void Runtime::write(const cl::Buffer& buf, std::size_t offset_bytes, std::size_t
 }
 
 void Runtime::read(const cl::Buffer& buf, std::size_t offset_bytes, std::size_t bytes, void* dst) const {
+  if (!inject_.empty() && inject_ == "clEnqueueReadBuffer")
+    check(CL_OUT_OF_RESOURCES, std::string("clEnqueueReadBuffer") + kInjectedNote);
   check(queue_.enqueueReadBuffer(buf, CL_TRUE, offset_bytes, bytes, dst), "clEnqueueReadBuffer");
 }
 
@@ -227,11 +234,15 @@ void Runtime::enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const
                       const std::string& label) {
   cl::Event ev;
   cl_int err = queue_.enqueueNDRangeKernel(kernel, cl::NullRange, global, local, nullptr, profiling_ ? &ev : nullptr);
-  check(err, "clEnqueueNDRangeKernel(" + label + ")");
+  if (err != CL_SUCCESS) check(err, "clEnqueueNDRangeKernel(" + label + ")");
+  if (!inject_.empty() && inject_ == label) check(CL_OUT_OF_RESOURCES, "clEnqueueNDRangeKernel(" + label + ")" + kInjectedNote);
   if (profiling_) profile_.push_back({label, ev});
 }
 
-void Runtime::finish() const { check(queue_.finish(), "clFinish"); }
+void Runtime::finish() const {
+  if (!inject_.empty() && inject_ == "clFinish") check(CL_OUT_OF_RESOURCES, std::string("clFinish") + kInjectedNote);
+  check(queue_.finish(), "clFinish");
+}
 
 std::vector<ProfiledKernel> Runtime::take_profile() {
   std::vector<ProfiledKernel> out;

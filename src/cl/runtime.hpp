@@ -67,6 +67,11 @@ class Runtime {
   void fill_zero(const cl::Buffer& buf, std::size_t offset_bytes, std::size_t bytes) const;
 
   // Enqueue an NDRange; `label` names the op in errors and in the profile. local may be cl::NullRange.
+  //
+  // Fault injection, for testing error paths (a device loss or CL_OUT_OF_RESOURCES cannot be forced):
+  // when the environment variable PSMNET_INJECT_CL_ERROR is set at construction, to an op label, or to
+  // "clFinish" or "clEnqueueReadBuffer", that call fails with CL_OUT_OF_RESOURCES as if the device
+  // had returned it (the message says it was injected). Unset: no cost beyond one string compare.
   void enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local,
                const std::string& label);
   void finish() const;
@@ -86,6 +91,7 @@ class Runtime {
   std::map<std::pair<std::string, std::string>, cl::Program> programs_;
   std::vector<ProfiledKernel> profile_;
   double build_seconds_ = 0.0;
+  std::string inject_;  // PSMNET_INJECT_CL_ERROR at construction ("" = none)
 };
 
 // Round n up to a multiple of m (m > 0).

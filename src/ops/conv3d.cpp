@@ -155,19 +155,23 @@ void Conv3d::enqueue(ocl::Runtime& rt, const Conv3dTiles& t, const cl::Buffer& w
   auto it = kernels_.find(key);
   if (it == kernels_.end()) it = kernels_.emplace(key, rt.kernel("conv3d", name, opts)).first;
   cl::Kernel& k = it->second;
+  auto set = [&](cl_uint i, const auto& v) {
+    cl_int err = k.setArg(i, v);
+    if (err != CL_SUCCESS) ocl::check(err, "clSetKernelArg(conv3d " + label + ")");
+  };
 
-  k.setArg(0, *in.buffer);
-  k.setArg(1, in.offset);
-  k.setArg(2, *in2.buffer);
-  k.setArg(3, in2.offset);
-  k.setArg(4, wt);
-  k.setArg(5, bias);
-  k.setArg(6, residual ? *residual->buffer : *out.buffer);
-  k.setArg(7, residual ? residual->offset : 0);
-  k.setArg(8, *out.buffer);
-  k.setArg(9, out.offset);
+  set(0, *in.buffer);
+  set(1, in.offset);
+  set(2, *in2.buffer);
+  set(3, in2.offset);
+  set(4, wt);
+  set(5, bias);
+  set(6, residual ? *residual->buffer : *out.buffer);
+  set(7, residual ? residual->offset : 0);
+  set(8, *out.buffer);
+  set(9, out.offset);
   const int args[] = {spec_.cin, spec_.cout, id, ih, iw, out.d, out.h, out.w};
-  for (int i = 0; i < 8; ++i) k.setArg(10 + i, args[i]);
+  for (int i = 0; i < 8; ++i) set(10 + i, args[i]);
   // NullRange: PoCL picks large work-groups; explicit row-shaped ones measured no faster (within 3%).
   if (t.along_w) {
     const std::size_t groups = (spec_.cout + t.co - 1) / t.co;

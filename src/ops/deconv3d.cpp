@@ -71,19 +71,23 @@ void Deconv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out
   }
   detail::check_disjoint(label, "input", in, "output", out);
   cl::Kernel& k = kernel(rt, residual != nullptr);
-  k.setArg(0, *in.buffer);
-  k.setArg(1, in.offset);
-  k.setArg(2, wt_buf_);
-  k.setArg(3, bias_buf_);
-  k.setArg(4, residual ? *residual->buffer : *out.buffer);
-  k.setArg(5, residual ? residual->offset : 0);
-  k.setArg(6, *out.buffer);
-  k.setArg(7, out.offset);
-  k.setArg(8, spec_.cin);
-  k.setArg(9, spec_.cout);
-  k.setArg(10, in.d);
-  k.setArg(11, in.h);
-  k.setArg(12, in.w);
+  auto set = [&](cl_uint i, const auto& v) {
+    cl_int err = k.setArg(i, v);
+    if (err != CL_SUCCESS) ocl::check(err, "clSetKernelArg(deconv3d " + label + ")");
+  };
+  set(0, *in.buffer);
+  set(1, in.offset);
+  set(2, wt_buf_);
+  set(3, bias_buf_);
+  set(4, residual ? *residual->buffer : *out.buffer);
+  set(5, residual ? residual->offset : 0);
+  set(6, *out.buffer);
+  set(7, out.offset);
+  set(8, spec_.cin);
+  set(9, spec_.cout);
+  set(10, in.d);
+  set(11, in.h);
+  set(12, in.w);
   const int g = tiles_.co * tiles_.vectors, groups = (spec_.cout + g - 1) / g;
   rt.enqueue(k, cl::NDRange((in.w + tiles_.x - 1) / tiles_.x, out.h, std::size_t(out.d) * groups), cl::NullRange,
              label);

@@ -36,6 +36,12 @@ struct MemoryReport {
   std::size_t lower_bound_bytes = 0;  // max over steps of the bytes alive at that step
   std::size_t unshared_bytes = 0;     // what the intermediates would need without any sharing
   std::size_t weights_bytes = 0;      // device bytes of the folded weights and biases
+  // Against the device (plan_memory: the selected one, when any device exists): whether arena + weights
+  // + images fit CL_DEVICE_GLOBAL_MEM_SIZE and the arena one buffer; if not, fit_problem is the one-line
+  // reason (with the largest input of this aspect ratio that fits) that Model::infer would throw.
+  std::string device_name;            // "" when no device was consulted
+  bool fits_device = true;
+  std::string fit_problem;
 };
 
 struct DeviceDescription {
@@ -45,7 +51,8 @@ struct DeviceDescription {
 };
 std::vector<DeviceDescription> list_devices();
 
-// Plan only (no checkpoint, no weights): the memory an inference of this size needs.
+// Plan only (no checkpoint, no weights): the memory an inference of this size needs, and whether it fits
+// the device.
 MemoryReport plan_memory(Architecture architecture, int height, int width, int max_disparity,
                          const std::string& device = "");
 
@@ -64,6 +71,13 @@ class Model {
   MemoryReport memory(int height, int width, const InferOptions& options = {});
 
   // left/right: 8-bit BGR (as cv::imread gives) of the same size. Returns CV_32F disparity, same size.
+  // Before allocating a new size's arena, checks it against the device (see MemoryReport::fit_problem)
+  // and throws Error(Device) with that line when it does not fit.
+  //
+  // After an Error: InvalidArgument/Device (refused before anything was enqueued) leave the Model as it
+  // was. An Error(OpenCL) from an enqueue, clFinish or a read while running leaves the queue in an
+  // unknown state, so the Model is then unusable: every later infer/memory call throws Error(OpenCL)
+  // saying so (and repeating the first failure); make a new Model. Nothing aborts.
   cv::Mat infer(const cv::Mat& left, const cv::Mat& right, const InferOptions& options = {});
 
   // Like infer, and also returns the named intermediates ("feat_left", "feat_right", "cost_final")

@@ -9,6 +9,7 @@
 #include "checkpoint/checkpoint.hpp"
 #include "graph/planner.hpp"
 #include "model/architecture.hpp"
+#include "model/fit.hpp"
 #include "model/weights.hpp"
 #include "ops/avg_pool.hpp"
 #include "ops/conv2d.hpp"
@@ -40,6 +41,15 @@ DeviceDescription describe(const ocl::DeviceInfo& i) {
 }
 
 std::size_t plan_alignment(const ocl::DeviceInfo& info) { return std::max<std::size_t>(info.base_addr_align_bytes, 128); }
+
+model::DeviceLimits limits_of(const ocl::DeviceInfo& info) {
+  model::DeviceLimits l;
+  l.name = info.name, l.global_mem_bytes = info.global_mem_bytes, l.max_alloc_bytes = info.max_alloc_bytes;
+  l.alignment = plan_alignment(info);
+  return l;
+}
+
+std::size_t images_bytes(int h, int w) { return 2 * std::size_t(h) * std::size_t(w) * 3; }
 
 // One input size: the graph, its memory plan, the arena and the views of every tensor in it.
 struct Plan {
@@ -73,9 +83,13 @@ MemoryReport plan_memory(Architecture architecture, int height, int width, int m
   o.height = height, o.width = width, o.max_disparity = max_disparity;
   graph::Graph g = model::build_graph(to_arch(architecture), o);
   std::size_t align = 128;
+  bool have_device = false;
+  model::DeviceLimits limits;
   if (!device.empty() || !ocl::list_devices().empty()) {
     ocl::Runtime rt(device);
     align = plan_alignment(rt.info());
+    limits = limits_of(rt.info());
+    have_device = true;
   }
   graph::MemoryPlan p = graph::plan_memory(g, align);
   MemoryReport r;
@@ -84,6 +98,12 @@ MemoryReport plan_memory(Architecture architecture, int height, int width, int m
     std::size_t n = 1;
     for (long long d : spec.weight_shape()) n *= std::size_t(d);
     r.weights_bytes += (n + std::size_t(spec.cout)) * sizeof(float);
+  }
+  if (have_device) {
+    r.device_name = limits.name;
+    model::MemoryNeed need{r.arena_bytes, r.weights_bytes, images_bytes(height, width)};
+    r.fit_problem = model::fit_problem(to_arch(architecture), o, need, limits);
+    r.fits_device = r.fit_problem.empty();
   }
   return r;
 }
@@ -100,6 +120,7 @@ struct Model::Impl {
   std::unique_ptr<ops::DisparityRegression> regression[2];     // [align_corners]
   std::size_t weights_bytes = 0;
   std::map<std::tuple<int, int, int, bool, bool>, std::unique_ptr<Plan>> plans;
+  std::string broken;  // the first OpenCL failure while running; once set, the Model refuses work
 
   Impl(const std::string& path, const ModelOptions& o) : rt(o.device, o.profiling) {
     Checkpoint ckpt = load_checkpoint(path);
@@ -109,6 +130,7 @@ struct Model::Impl {
     go.height = go.width = 256, go.max_disparity = 64;
     for (const auto& [key, spec] : model::build_graph(arch, go).layers) {
       model::FoldedLayer f = model::fold_batchnorm(ckpt, spec);
+      model::check_folded(f, spec, path);
       switch (spec.type) {
         case OpType::Conv2d: {
           ops::Conv2dSpec s;
@@ -158,9 +180,13 @@ struct Model::Impl {
     go.keep_intermediates = keep;
     p->graph = model::build_graph(arch, go);
     p->memory = graph::plan_memory(p->graph, plan_alignment(rt.info()));
-    if (p->memory.arena_bytes / sizeof(float) > std::size_t(INT32_MAX))
-      throw Error(ErrorCode::Device, "a " + std::to_string(w) + "x" + std::to_string(h) + " input needs an arena of " +
-                                         std::to_string(p->memory.arena_bytes >> 20) + " MiB, above the 8 GiB the kernels can index");
+    // Before any allocation: does it fit the device at all (one line with what would fit if not)?
+    const model::MemoryNeed need{p->memory.arena_bytes, weights_bytes, images_bytes(h, w)};
+    model::require_fit(arch, go, need, limits_of(rt.info()));
+    // Plans of other sizes keep their arenas; drop them when they and this one do not fit together.
+    std::size_t cached = 0;
+    for (const auto& [k, q] : plans) cached += q->memory.arena_bytes + images_bytes(q->graph.height, q->graph.width);
+    if (need.total() + cached > rt.info().global_mem_bytes) plans.clear();
     p->arena = rt.alloc(p->memory.arena_bytes);
     for (auto& img : p->images) img = rt.alloc(std::size_t(h) * w * 3, CL_MEM_READ_ONLY);
     for (std::size_t t = 0; t < p->graph.tensors.size(); ++t) {
@@ -169,6 +195,30 @@ struct Model::Impl {
     }
     return *plans.emplace(key, std::move(p)).first->second;
   }
+
+  void check_usable() const {
+    if (!broken.empty())
+      throw Error(ErrorCode::OpenCL, "this Model is unusable after an earlier OpenCL failure (" + broken +
+                                         "); create a new Model");
+  }
+
+  // Runs f (enqueues, clFinish, reads of one inference). An Error(OpenCL) leaves the queue in an unknown
+  // state: remember it, so later calls refuse instead of reading garbage or failing obscurely.
+  template <typename F>
+  void guarded(F f) {
+    try {
+      f();
+    } catch (const Error& e) {
+      if (e.code() == ErrorCode::OpenCL) {
+        broken = e.what();
+        queue_drain();
+      }
+      throw;
+    }
+  }
+
+  // Best effort: wait for what is already enqueued so no kernel still runs on buffers being freed.
+  void queue_drain() noexcept { (void)rt.queue().finish(); }
 
   void run(Plan& p, const cv::Mat& left, const cv::Mat& right) {
     const graph::Graph& g = p.graph;
@@ -206,7 +256,14 @@ struct Model::Impl {
           break;
       }
     }
-    rt.finish();
+    try {
+      rt.finish();
+    } catch (const Error& e) {
+      // The in-order queue reports a failed kernel here without saying which: name the inference.
+      throw Error(e.code(), std::string(e.what()) + " after enqueueing the " + std::to_string(g.nodes.size()) +
+                                " ops of a " + std::to_string(g.width) + "x" + std::to_string(g.height) +
+                                " inference (one of them failed on the device)");
+    }
   }
 
   static void check_pair(const cv::Mat& left, const cv::Mat& right) {
@@ -227,6 +284,7 @@ struct Model::Impl {
 
   cv::Mat infer(const cv::Mat& left_in, const cv::Mat& right_in, const InferOptions& o,
                 std::map<std::string, std::vector<float>>* intermediates) {
+    check_usable();
     check_pair(left_in, right_in);
     model::GraphOptions go;
     go.height = left_in.rows, go.width = left_in.cols, go.max_disparity = o.max_disparity;
@@ -234,18 +292,20 @@ struct Model::Impl {
     cv::Mat left = left_in.isContinuous() ? left_in : left_in.clone();
     cv::Mat right = right_in.isContinuous() ? right_in : right_in.clone();
     Plan& p = plan(left.rows, left.cols, o, intermediates != nullptr);
-    run(p, left, right);
     cv::Mat disp(left.rows, left.cols, CV_32F);
-    rt.read(p.arena, p.memory.offsets[p.graph.disparity], disp.total() * sizeof(float), disp.data);
-    if (intermediates) {
-      for (std::size_t t = 0; t < p.graph.tensors.size(); ++t) {
-        const auto& ti = p.graph.tensors[t];
-        if (!ti.is_output || int(t) == p.graph.disparity) continue;
-        std::string name = ti.name == "left.feature_extraction.lastconv.2" ? "feat_left"
-                           : ti.name == "right.feature_extraction.lastconv.2" ? "feat_right" : "cost_final";
-        (*intermediates)[name] = read(p.views[t]);
+    guarded([&] {
+      run(p, left, right);
+      rt.read(p.arena, p.memory.offsets[p.graph.disparity], disp.total() * sizeof(float), disp.data);
+      if (intermediates) {
+        for (std::size_t t = 0; t < p.graph.tensors.size(); ++t) {
+          const auto& ti = p.graph.tensors[t];
+          if (!ti.is_output || int(t) == p.graph.disparity) continue;
+          std::string name = ti.name == "left.feature_extraction.lastconv.2" ? "feat_left"
+                             : ti.name == "right.feature_extraction.lastconv.2" ? "feat_right" : "cost_final";
+          (*intermediates)[name] = read(p.views[t]);
+        }
       }
-    }
+    });
     return disp;
   }
 };
@@ -261,10 +321,12 @@ DeviceDescription Model::device() const { return describe(impl_->rt.info()); }
 double Model::kernel_build_seconds() const { return impl_->rt.build_seconds(); }
 
 MemoryReport Model::memory(int height, int width, const InferOptions& options) {
+  impl_->check_usable();
   Plan& p = impl_->plan(height, width, options, false);
   MemoryReport r;
   r.arena_bytes = p.memory.arena_bytes, r.lower_bound_bytes = p.memory.lower_bound_bytes;
   r.unshared_bytes = p.memory.unshared_bytes, r.weights_bytes = impl_->weights_bytes;
+  r.device_name = impl_->rt.info().name;  // plan() refused it otherwise
   return r;
 }
 

@@ -1,9 +1,13 @@
 // psmnet-cl: the command line. Every failure inside the library is a psmnet::Error; it is caught once
 // here, printed as one line, and turned into a non-zero exit code.
+#include <unistd.h>
+
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <iostream>
 #include <nlohmann/json.hpp>
@@ -38,16 +42,97 @@ std::string lower_extension(const std::string& path) {
   return ext;
 }
 
+// Decode cap: OpenCV allocates the whole image from the size a file's header declares, so a few bytes can
+// ask for gigabytes (its default cap is 2^30 pixels = 3 GiB as BGR). We lower it to what any image the
+// network can run on needs: 32768 a side (validate_size's limit) and 8192 x 8192 = 67,108,864 pixels.
+// OpenCV 4.6 reads OPENCV_IO_MAX_IMAGE_{WIDTH,HEIGHT,PIXELS} once, into namespace-scope constants of
+// loadsave.cpp initialised while libopencv_imgcodecs is loaded, i.e. before main: a setenv in main is
+// ignored. So main sets them and re-executes itself once (enforce_decode_cap).
+constexpr const char* kMaxSide = "32768";
+constexpr const char* kMaxPixels = "67108864";
+const std::string kCapText = "at most 32768 pixels a side and 67108864 pixels (8192x8192) in all";
+
+bool env_is(const char* name, const char* value) {
+  const char* v = std::getenv(name);
+  return v && std::strcmp(v, value) == 0;
+}
+
+void enforce_decode_cap(char** argv) {
+  if (env_is("OPENCV_IO_MAX_IMAGE_WIDTH", kMaxSide) && env_is("OPENCV_IO_MAX_IMAGE_HEIGHT", kMaxSide) &&
+      env_is("OPENCV_IO_MAX_IMAGE_PIXELS", kMaxPixels))
+    return;  // already in force (this is the re-executed process)
+  if (std::getenv("PSMNET_DECODE_CAP_REEXEC")) return;  // the re-exec did not take effect: do not loop
+  setenv("OPENCV_IO_MAX_IMAGE_WIDTH", kMaxSide, 1);
+  setenv("OPENCV_IO_MAX_IMAGE_HEIGHT", kMaxSide, 1);
+  setenv("OPENCV_IO_MAX_IMAGE_PIXELS", kMaxPixels, 1);
+  setenv("PSMNET_DECODE_CAP_REEXEC", "1", 1);
+  execv("/proc/self/exe", argv);
+  // exec failed (no /proc): go on under OpenCV's own, higher cap.
+}
+
+// Runs f with file descriptor 2 sent to a temporary file and returns what was written there: decoders
+// (libpng: "libpng error: ...") print to stderr, which would break the one-line error rule.
+template <typename F>
+std::string capture_stderr(F f) {
+  std::fflush(stderr);
+  FILE* tmp = std::tmpfile();
+  const int saved = tmp ? dup(2) : -1;
+  if (saved < 0 || dup2(fileno(tmp), 2) < 0) {
+    if (saved >= 0) close(saved);
+    if (tmp) std::fclose(tmp);
+    f();
+    return "";
+  }
+  auto restore = [&] {
+    std::fflush(stderr);
+    dup2(saved, 2);
+    close(saved);
+  };
+  try {
+    f();
+  } catch (...) {
+    restore();
+    std::fclose(tmp);
+    throw;
+  }
+  restore();
+  std::string text;
+  std::rewind(tmp);
+  char buf[512];
+  for (std::size_t n; (n = std::fread(buf, 1, sizeof buf, tmp)) > 0;) text.append(buf, n);
+  std::fclose(tmp);
+  return text;
+}
+
+std::string first_line(const std::string& s) {
+  std::size_t b = s.find_first_not_of(" \n\r\t");
+  if (b == std::string::npos) return "";
+  std::size_t e = s.find_first_of("\n\r", b);
+  return s.substr(b, e == std::string::npos ? std::string::npos : e - b);
+}
+
 cv::Mat read_image(const std::string& path) {
   std::error_code ec;
   if (!fs::is_regular_file(path, ec)) throw Error(ErrorCode::Io, "cannot open image '" + path + "'");
+  if (fs::file_size(path, ec) == 0) throw Error(ErrorCode::BadImage, "'" + path + "' is empty (0 bytes), not an image");
   cv::Mat m;
-  try {
-    m = cv::imread(path, cv::IMREAD_COLOR);  // 8-bit BGR; the library converts to RGB
-  } catch (const cv::Exception&) {
-    m.release();
+  bool over_cap = false;
+  // Decoder chatter goes to the error line when decoding fails; warnings of a decoded image are dropped.
+  std::string said = capture_stderr([&] {
+    try {
+      // 8-bit BGR whatever the file holds: grey is replicated, alpha dropped, 16-bit reduced to its high byte.
+      m = cv::imread(path, cv::IMREAD_COLOR);
+    } catch (const cv::Exception& e) {
+      over_cap = std::strstr(e.what(), "CV_IO_MAX_IMAGE_") != nullptr;
+      m.release();
+    }
+  });
+  if (over_cap)
+    throw Error(ErrorCode::BadImage, "'" + path + "' declares an image larger than the decode cap (" + kCapText + ")");
+  if (m.empty()) {
+    std::string why = first_line(said);
+    throw Error(ErrorCode::BadImage, "'" + path + "' is not a readable image" + (why.empty() ? "" : " (" + why + ")"));
   }
-  if (m.empty()) throw Error(ErrorCode::BadImage, "'" + path + "' is not a readable image");
   return m;
 }
 
@@ -59,6 +144,7 @@ void check_output_path(const std::string& path) {
   std::error_code ec;
   if (!dir.empty() && !fs::is_directory(dir, ec))
     throw Error(ErrorCode::Io, "--out folder '" + dir.string() + "' does not exist");
+  if (fs::is_directory(path, ec)) throw Error(ErrorCode::Io, "--out '" + path + "' is a directory");
 }
 
 // Writes through a temporary file that is renamed at the end: a failure never leaves a partial file.
@@ -87,6 +173,14 @@ psmnet::Architecture parse_arch(const std::string& s) {
   return psmnet::Architecture::Auto;
 }
 
+// what() of an exception that is not ours (cv::Exception ends in a newline) as one line.
+std::string one_line(std::string s) {
+  while (!s.empty() && (s.back() == '\n' || s.back() == '\r' || s.back() == ' ')) s.pop_back();
+  for (char& c : s)
+    if (c == '\n' || c == '\r') c = ' ';
+  return s;
+}
+
 std::string mib(std::size_t bytes) {
   char buf[64];
   std::snprintf(buf, sizeof buf, "%.1f MiB", double(bytes) / (1 << 20));
@@ -96,6 +190,7 @@ std::string mib(std::size_t bytes) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  enforce_decode_cap(argv);
   CLI::App app{"psmnet-cl: PSMNet stereo disparity on OpenCL devices"};
   app.require_subcommand(1);
   app.set_version_flag("--version", std::string("psmnet-cl ") + PSMNET_VERSION);
@@ -175,6 +270,9 @@ int main(int argc, char** argv) {
                   << "  no sharing:   " << r.unshared_bytes << " bytes (" << mib(r.unshared_bytes) << ")\n"
                   << "  weights:      " << r.weights_bytes << " bytes (" << mib(r.weights_bytes) << ")\n"
                   << "  arena / lower bound: " << double(r.arena_bytes) / double(r.lower_bound_bytes) << "\n";
+        if (!r.device_name.empty())
+          std::cout << "  device:       " << (r.fits_device ? r.device_name + ": fits" : "does not fit: " + r.fit_problem)
+                    << "\n";
       }
     } else if (*infer) {
       check_output_path(out_path);
@@ -210,7 +308,7 @@ int main(int argc, char** argv) {
     std::cerr << "psmnet-cl: out of host memory\n";
     return kInternal;
   } catch (const std::exception& e) {
-    std::cerr << "psmnet-cl: internal error: " << e.what() << "\n";
+    std::cerr << "psmnet-cl: internal error: " << one_line(e.what()) << "\n";
     return kInternal;
   }
   return kOk;

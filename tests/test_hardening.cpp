@@ -209,7 +209,7 @@ TEST_CASE("weights: a BatchNorm fold that overflows float is refused", "[hardeni
   CHECK_NOTHROW(model::check_folded(model::fold_batchnorm(c, s), s, "x.tar"));
 }
 
-TEST_CASE("determinism: repeated inferences are bit-identical; a refused size leaves the Model usable",
+TEST_CASE("determinism: repeated inferences are bit-identical, and a refused size leaves the Model usable",
           "[hardening][determinism]") {
   Model m(kSh);
   InferOptions o;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <chrono>
+#include <mutex>
 #include <cstdio>
 #include <cstdlib>
 #include <sstream>
@@ -90,6 +91,11 @@ struct Found {
 };
 
 std::vector<Found> all_devices() {
+  // The ICD loader (ocl-icd) loads its vendor list on the first clGetPlatformIDs and is not safe when two
+  // threads do that at once: one of them saw no platform (two Models created in two threads). This lock
+  // is the one piece of process-wide state, and it guards a library's, not ours.
+  static std::mutex discovery;
+  std::lock_guard<std::mutex> lock(discovery);
   std::vector<cl::Platform> platforms;
   cl_int err = cl::Platform::get(&platforms);
   // The ICD loader reports "no platform" as an error code; that means an empty list, not a failure.

@@ -426,6 +426,15 @@ TEST_CASE("eval: a malformed calib.txt is a one-line error naming the file and t
     CHECK(r.out.empty());  // failed before the model was loaded
     CHECK(!fs::exists(t.path / "out" / "eval.csv"));
   }
+  write_calib(root / "S/calib.txt");
+  std::string args = eval_args("middlebury", root.string(), "", "");
+  args.replace(args.find("--max-disparity 64"), 18, "--max-disparity 40");
+  Result d40 = run(args);
+  INFO("stderr: " << d40.err);
+  CHECK(d40.code == 3);
+  CHECK(lines(d40.err) == 1);
+  CHECK(d40.err.find("multiple of 16") != std::string::npos);
+  CHECK(d40.out.find("skipped") == std::string::npos);
   Result bad = run("eval --dataset kitti --root . --weights x");
   CHECK(bad.code == 2);
   CHECK(lines(bad.err) == 1);

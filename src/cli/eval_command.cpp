@@ -15,6 +15,7 @@
 #include "eval/datasets.hpp"
 #include "eval/metrics.hpp"
 #include "io/array_io.hpp"
+#include "model/architecture.hpp"
 #include "psmnet/psmnet.hpp"
 
 namespace fs = std::filesystem;
@@ -189,6 +190,11 @@ void run_eval_command() {
   io.max_disparity = o.max_disparity;
   io.align_corners = o.align_corners;
   Model model(o.weights, mo);
+  // Options wrong for every image fail once here, not as one skip per sample.
+  model::GraphOptions go;
+  go.height = go.width = 256;
+  go.max_disparity = o.max_disparity;
+  model::validate_size(model.architecture() == Architecture::Basic ? model::Arch::Basic : model::Arch::StackHourglass, go);
 
   std::cout << "eval " << o.dataset << ": " << samples.size() << " of " << listed << " samples under '" << o.root
             << "', " << architecture_name(model.architecture()) << " model on " << model.device().name

@@ -325,6 +325,36 @@ TEST_CASE("eval datasets: calib.txt, KITTI PNG decoding, names", "[eval]") {
   } catch (const Error& e) {
     CHECK(e.code() == ErrorCode::BadImage);
   }
+  // Middlebury 2014 full-size scenes name the GT disp0.pfm; a scene without im1.png is listed as missing it.
+  fs::path mb = t.path / "mb";
+  fs::create_directories(mb / "Full");
+  fs::create_directories(mb / "Half");
+  fs::create_directories(mb / "not_a_scene");
+  for (auto f : {"im0.png", "im1.png", "disp0.pfm"}) std::ofstream(mb / "Full" / f) << "x";
+  std::ofstream(mb / "Half" / "im0.png") << "x";
+  auto ms = eval::list_samples(eval::Dataset::Middlebury, mb.string());
+  REQUIRE(ms.size() == 2);
+  CHECK(ms[0].name == "Full");
+  CHECK(ms[0].gt == (mb / "Full" / "disp0.pfm").string());
+  CHECK(ms[0].missing.empty());
+  CHECK(ms[0].gt_noc.empty());
+  CHECK(ms[1].name == "Half");
+  REQUIRE(ms[1].missing.size() == 2);
+  CHECK_THAT(ms[1].missing[0], Catch::StartsWith("right image"));
+  CHECK_THAT(ms[1].missing[1], Catch::StartsWith("ground truth"));
+
+  // KITTI's testing split has no ground truth folder: one clear error, not a skip per image.
+  fs::create_directories(t.path / "k" / "testing" / "image_2");
+  fs::create_directories(t.path / "k" / "testing" / "image_3");
+  try {
+    eval::list_samples(eval::Dataset::Kitti2015, (t.path / "k" / "testing").string());
+    FAIL("a KITTI folder without disp_occ_0 accepted");
+  } catch (const Error& e) {
+    CHECK(e.code() == ErrorCode::Io);
+    CHECK_THAT(e.what(), Catch::Contains("disp_occ_0") && Catch::Contains("no ground truth"));
+  }
+  CHECK_THROWS_AS(eval::list_samples(eval::Dataset::SceneFlow, (t.path / "nowhere").string()), Error);
+
   CHECK_THROWS_AS(eval::parse_dataset("kitti"), Error);
   CHECK(std::string(eval::dataset_name(eval::parse_dataset("sceneflow"))) == "sceneflow");
 }

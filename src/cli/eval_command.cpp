@@ -154,7 +154,7 @@ void add_eval_command(CLI::App& app) {
       ->capture_default_str();
   ev->add_flag("--align-corners", o.align_corners, "Upsample with align_corners=True (PyTorch 0.4.0 checkpoints)");
   ev->add_option("--device", o.device, "Device index or name substring (default: first CPU device)");
-  ev->add_option("--out-dir", o.out_dir, "Write eval.csv (per image) and error_maps/*.png here (created if missing)");
+  ev->add_option("--out-dir", o.out_dir, "Write eval.csv (per image) and error_maps/<name>.png (|err| 0..8 px as JET, invalid GT black) here; created if missing");
   ev->add_option("--json", o.json, "Write the summary and per-image metrics as JSON to this file");
   ev->add_option("--limit", o.limit, "Evaluate only the first N samples (in name order)")->check(CLI::PositiveNumber);
   ev->footer(

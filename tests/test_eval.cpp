@@ -266,16 +266,16 @@ void check_run(const Result& r, const TempDir& t, const Expected& e, bool has_no
 }  // namespace
 
 TEST_CASE("eval metrics on hand-made arrays", "[eval]") {
-  // valid: the first five; errors 0.5, 2.5, 3.5, 4.0, 3.0 (exactly 3 is not bad-3)
-  cv::Mat gt = (cv::Mat_<float>(1, 8) << 1, 2, 10, 100, 10, kInf, 0, -1);
-  cv::Mat d = (cv::Mat_<float>(1, 8) << 1.5f, 4.5f, 13.5f, 104, 13, 5, 5, 5);
+  // valid: the first six; errors 0.5, 2.5, 3.5, 4.0, 3.0 (exactly 3 is not bad-3), 3.75
+  cv::Mat gt = (cv::Mat_<float>(1, 9) << 1, 2, 10, 100, 10, 70, kInf, 0, -1);
+  cv::Mat d = (cv::Mat_<float>(1, 9) << 1.5f, 4.5f, 13.5f, 104, 13, 73.75f, 5, 5, 5);
   eval::Metrics m = eval::compute_metrics(d, gt);
-  CHECK(m.count == 5);
-  CHECK(m.epe == Approx(13.5 / 5));
-  CHECK(m.bad1 == Approx(4.0 / 5));
-  CHECK(m.bad2 == Approx(4.0 / 5));
-  CHECK(m.bad3 == Approx(2.0 / 5));
-  CHECK(m.d1 == Approx(1.0 / 5));  // 4 px at gt 100 is under 5 %
+  CHECK(m.count == 6);
+  CHECK(m.epe == Approx(17.25 / 6));
+  CHECK(m.bad1 == Approx(5.0 / 6));
+  CHECK(m.bad2 == Approx(5.0 / 6));
+  CHECK(m.bad3 == Approx(3.0 / 6));
+  CHECK(m.d1 == Approx(2.0 / 6));  // 3.5 px at gt 10 and 3.75 px at gt 70 (> 3.5); not 4 px at gt 100 (< 5)
 
   cv::Mat nan_gt = (cv::Mat_<float>(1, 2) << std::nanf(""), 0);
   eval::Metrics empty = eval::compute_metrics(cv::Mat::zeros(1, 2, CV_32F), nan_gt);
@@ -290,9 +290,9 @@ TEST_CASE("eval metrics on hand-made arrays", "[eval]") {
   b.add(d2, g2);
   a.add(b);
   eval::Metrics p = a.finish();
-  CHECK(p.count == 6);
-  CHECK(p.epe == Approx(13.5 / 6));
-  CHECK(p.d1 == Approx(1.0 / 6));
+  CHECK(p.count == 7);
+  CHECK(p.epe == Approx(17.25 / 7));
+  CHECK(p.d1 == Approx(2.0 / 7));
 
   try {
     eval::compute_metrics(cv::Mat::zeros(2, 2, CV_32F), cv::Mat::zeros(2, 3, CV_32F));
@@ -372,7 +372,11 @@ TEST_CASE("eval sceneflow layout", "[eval]") {
   TempDir t;
   fs::path root = t.path / "sf";
   Expected e;
-  std::vector<float> g0 = ramp(false, 0.f), g1 = constant(12.5f, true, kInf);
+  // g0 = the network's own disparity plus -6..6 px across the width: errors spread over the bad-1/2/3
+  // thresholds (where the offset makes it <= 0 the pixel is invalid); g1 constant with an inf block.
+  std::vector<float> g0(std::size_t(kH) * kW), g1 = constant(12.5f, true, kInf);
+  for (int y = 0; y < kH; ++y)
+    for (int x = 0; x < kW; ++x) g0[std::size_t(y) * kW + x] = net_disparity().at<float>(y, x) - 6.f + 12.f * (x + 0.5f) / kW;
   write_pair(root / "frames_cleanpass/TRAIN/A/0000/left/0006.png", root / "frames_cleanpass/TRAIN/A/0000/right/0006.png");
   write_pfm(root / "disparity/TRAIN/A/0000/left/0006.pfm", g0);
   write_pair(root / "frames_cleanpass/TRAIN/B/0001/left/0007.png", root / "frames_cleanpass/TRAIN/B/0001/right/0007.png");

@@ -441,7 +441,7 @@ TEST_CASE("eval kitti2012 layout: a missing right image is named, the others eva
   CHECK(j.at("skipped")[0].at("name") == "000002_10");
 }
 
-TEST_CASE("eval: a malformed calib.txt is a one-line error naming the file and the key", "[eval]") {
+TEST_CASE("eval: a malformed calib.txt or a bad option is a one-line error naming the file and the key", "[eval]") {
   TempDir t;
   fs::path root = t.path / "mb";
   write_pair(root / "S/im0.png", root / "S/im1.png");
@@ -469,6 +469,9 @@ TEST_CASE("eval: a malformed calib.txt is a one-line error naming the file and t
   CHECK(lines(d40.err) == 1);
   CHECK(d40.err.find("multiple of 16") != std::string::npos);
   CHECK(d40.out.find("skipped") == std::string::npos);
+  Result help = run("eval --help");
+  CHECK(help.code == 0);
+  CHECK(help.out.find("Example: psmnet-cl eval") != std::string::npos);
   Result bad = run("eval --dataset kitti --root . --weights x");
   CHECK(bad.code == 2);
   CHECK(lines(bad.err) == 1);

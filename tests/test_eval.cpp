@@ -368,6 +368,18 @@ TEST_CASE("eval kitti2015 layout: per-image and pooled metrics match the test's 
   CHECK(r.out.find("000000_11") == std::string::npos);
 }
 
+TEST_CASE("eval --limit evaluates the first N samples in name order", "[eval]") {
+  TempDir t;
+  Expected e = make_kitti(t.path / "training", "image_2", "image_3", "disp_occ_0", "disp_noc_0");
+  Result r = run(eval_args("kitti2015", t.path.string(), t / "out", "") + " --limit 1");
+  INFO("stdout:\n" << r.out << "\nstderr:\n" << r.err);
+  REQUIRE(r.code == 0);
+  CHECK(r.out.find("1 of 2 samples") != std::string::npos);
+  auto rows = read_csv(t.path / "out" / "eval.csv");
+  REQUIRE(rows.size() == 1);
+  check_ref(rows["000000_10"], 4, e.all["000000_10"]);
+}
+
 TEST_CASE("eval sceneflow layout", "[eval]") {
   TempDir t;
   fs::path root = t.path / "sf";
@@ -530,6 +542,7 @@ TEST_CASE("eval middlebury layout: mask0nocc.png noc, and the Motorcycle crop wi
   // the printed per-image line (names sorted: Motorcycle first) and summary rows
   const Ref& ref = e.all["Motorcycle"];
   CHECK(ref.n > 60000);  // most of the crop has ground truth
+  CHECK(r.out.find("note: 2 scene(s) have calib.txt ndisp above --max-disparity 64 (up to 70)") != std::string::npos);
   std::smatch m;
   REQUIRE(std::regex_search(r.out, m, std::regex(R"(\[1/2\] Motorcycle 300x250 all: EPE ([0-9.]+) D1 ([0-9.]+)% bad-1 ([0-9.]+)% bad-2 ([0-9.]+)%)")));
   double epe = std::stod(m[1]), bad2 = std::stod(m[4]);

@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -200,6 +201,13 @@ void run_eval_command() {
             << "', " << architecture_name(model.architecture()) << " model on " << model.device().name
             << ", max disparity " << o.max_disparity << (o.align_corners ? ", align corners" : "") << "\n"
             << std::flush;
+  // Middlebury's calib.txt bounds the scene's disparities; the network cannot output more than D.
+  int above = 0, max_ndisp = 0;
+  for (auto& smp : samples)
+    if (smp.calib && smp.calib->ndisp > o.max_disparity) ++above, max_ndisp = std::max(max_ndisp, smp.calib->ndisp);
+  if (above)
+    std::cout << "note: " << above << " scene(s) have calib.txt ndisp above --max-disparity " << o.max_disparity
+              << " (up to " << max_ndisp << "): their larger disparities cannot be predicted\n";
 
   std::string csv = "name,width,height,seconds,epe,d1,bad1,bad2,bad3,count,noc_epe,noc_d1,noc_bad1,noc_bad2,noc_bad3,noc_count\n";
   nlohmann::json per_image = nlohmann::json::array(), skipped_json = nlohmann::json::array();

@@ -266,16 +266,16 @@ void check_run(const Result& r, const TempDir& t, const Expected& e, bool has_no
 }  // namespace
 
 TEST_CASE("eval metrics on hand-made arrays", "[eval]") {
-  // valid: the first five; errors 0.5, 2.5, 3.5, 4.0, 3.0 (exactly 3 is not bad-3)
-  cv::Mat gt = (cv::Mat_<float>(1, 8) << 1, 2, 10, 100, 10, kInf, 0, -1);
-  cv::Mat d = (cv::Mat_<float>(1, 8) << 1.5f, 4.5f, 13.5f, 104, 13, 5, 5, 5);
+  // valid: the first six; errors 0.5, 2.5, 3.5, 4.0, 3.0 (exactly 3 is not bad-3), 3.75
+  cv::Mat gt = (cv::Mat_<float>(1, 9) << 1, 2, 10, 100, 10, 70, kInf, 0, -1);
+  cv::Mat d = (cv::Mat_<float>(1, 9) << 1.5f, 4.5f, 13.5f, 104, 13, 73.75f, 5, 5, 5);
   eval::Metrics m = eval::compute_metrics(d, gt);
-  CHECK(m.count == 5);
-  CHECK(m.epe == Approx(13.5 / 5));
-  CHECK(m.bad1 == Approx(4.0 / 5));
-  CHECK(m.bad2 == Approx(4.0 / 5));
-  CHECK(m.bad3 == Approx(2.0 / 5));
-  CHECK(m.d1 == Approx(1.0 / 5));  // 4 px at gt 100 is under 5 %
+  CHECK(m.count == 6);
+  CHECK(m.epe == Approx(17.25 / 6));
+  CHECK(m.bad1 == Approx(5.0 / 6));
+  CHECK(m.bad2 == Approx(5.0 / 6));
+  CHECK(m.bad3 == Approx(3.0 / 6));
+  CHECK(m.d1 == Approx(2.0 / 6));  // 3.5 px at gt 10 and 3.75 px at gt 70 (> 3.5); not 4 px at gt 100 (< 5)
 
   cv::Mat nan_gt = (cv::Mat_<float>(1, 2) << std::nanf(""), 0);
   eval::Metrics empty = eval::compute_metrics(cv::Mat::zeros(1, 2, CV_32F), nan_gt);
@@ -290,9 +290,9 @@ TEST_CASE("eval metrics on hand-made arrays", "[eval]") {
   b.add(d2, g2);
   a.add(b);
   eval::Metrics p = a.finish();
-  CHECK(p.count == 6);
-  CHECK(p.epe == Approx(13.5 / 6));
-  CHECK(p.d1 == Approx(1.0 / 6));
+  CHECK(p.count == 7);
+  CHECK(p.epe == Approx(17.25 / 7));
+  CHECK(p.d1 == Approx(2.0 / 7));
 
   try {
     eval::compute_metrics(cv::Mat::zeros(2, 2, CV_32F), cv::Mat::zeros(2, 3, CV_32F));
@@ -325,6 +325,36 @@ TEST_CASE("eval datasets: calib.txt, KITTI PNG decoding, names", "[eval]") {
   } catch (const Error& e) {
     CHECK(e.code() == ErrorCode::BadImage);
   }
+  // Middlebury 2014 full-size scenes name the GT disp0.pfm; a scene without im1.png is listed as missing it.
+  fs::path mb = t.path / "mb";
+  fs::create_directories(mb / "Full");
+  fs::create_directories(mb / "Half");
+  fs::create_directories(mb / "not_a_scene");
+  for (auto f : {"im0.png", "im1.png", "disp0.pfm"}) std::ofstream(mb / "Full" / f) << "x";
+  std::ofstream(mb / "Half" / "im0.png") << "x";
+  auto ms = eval::list_samples(eval::Dataset::Middlebury, mb.string());
+  REQUIRE(ms.size() == 2);
+  CHECK(ms[0].name == "Full");
+  CHECK(ms[0].gt == (mb / "Full" / "disp0.pfm").string());
+  CHECK(ms[0].missing.empty());
+  CHECK(ms[0].gt_noc.empty());
+  CHECK(ms[1].name == "Half");
+  REQUIRE(ms[1].missing.size() == 2);
+  CHECK_THAT(ms[1].missing[0], Catch::StartsWith("right image"));
+  CHECK_THAT(ms[1].missing[1], Catch::StartsWith("ground truth"));
+
+  // KITTI's testing split has no ground truth folder: one clear error, not a skip per image.
+  fs::create_directories(t.path / "k" / "testing" / "image_2");
+  fs::create_directories(t.path / "k" / "testing" / "image_3");
+  try {
+    eval::list_samples(eval::Dataset::Kitti2015, (t.path / "k" / "testing").string());
+    FAIL("a KITTI folder without disp_occ_0 accepted");
+  } catch (const Error& e) {
+    CHECK(e.code() == ErrorCode::Io);
+    CHECK_THAT(e.what(), Catch::Contains("disp_occ_0") && Catch::Contains("no ground truth"));
+  }
+  CHECK_THROWS_AS(eval::list_samples(eval::Dataset::SceneFlow, (t.path / "nowhere").string()), Error);
+
   CHECK_THROWS_AS(eval::parse_dataset("kitti"), Error);
   CHECK(std::string(eval::dataset_name(eval::parse_dataset("sceneflow"))) == "sceneflow");
 }
@@ -338,11 +368,27 @@ TEST_CASE("eval kitti2015 layout: per-image and pooled metrics match the test's 
   CHECK(r.out.find("000000_11") == std::string::npos);
 }
 
+TEST_CASE("eval --limit evaluates the first N samples in name order", "[eval]") {
+  TempDir t;
+  Expected e = make_kitti(t.path / "training", "image_2", "image_3", "disp_occ_0", "disp_noc_0");
+  Result r = run(eval_args("kitti2015", t.path.string(), t / "out", "") + " --limit 1");
+  INFO("stdout:\n" << r.out << "\nstderr:\n" << r.err);
+  REQUIRE(r.code == 0);
+  CHECK(r.out.find("1 of 2 samples") != std::string::npos);
+  auto rows = read_csv(t.path / "out" / "eval.csv");
+  REQUIRE(rows.size() == 1);
+  check_ref(rows["000000_10"], 4, e.all["000000_10"]);
+}
+
 TEST_CASE("eval sceneflow layout", "[eval]") {
   TempDir t;
   fs::path root = t.path / "sf";
   Expected e;
-  std::vector<float> g0 = ramp(false, 0.f), g1 = constant(12.5f, true, kInf);
+  // g0 = the network's own disparity plus -6..6 px across the width: errors spread over the bad-1/2/3
+  // thresholds (where the offset makes it <= 0 the pixel is invalid); g1 constant with an inf block.
+  std::vector<float> g0(std::size_t(kH) * kW), g1 = constant(12.5f, true, kInf);
+  for (int y = 0; y < kH; ++y)
+    for (int x = 0; x < kW; ++x) g0[std::size_t(y) * kW + x] = net_disparity().at<float>(y, x) - 6.f + 12.f * (x + 0.5f) / kW;
   write_pair(root / "frames_cleanpass/TRAIN/A/0000/left/0006.png", root / "frames_cleanpass/TRAIN/A/0000/right/0006.png");
   write_pfm(root / "disparity/TRAIN/A/0000/left/0006.pfm", g0);
   write_pair(root / "frames_cleanpass/TRAIN/B/0001/left/0007.png", root / "frames_cleanpass/TRAIN/B/0001/right/0007.png");
@@ -407,7 +453,7 @@ TEST_CASE("eval kitti2012 layout: a missing right image is named, the others eva
   CHECK(j.at("skipped")[0].at("name") == "000002_10");
 }
 
-TEST_CASE("eval: a malformed calib.txt is a one-line error naming the file and the key", "[eval]") {
+TEST_CASE("eval: a malformed calib.txt or a bad option is a one-line error naming the file and the key", "[eval]") {
   TempDir t;
   fs::path root = t.path / "mb";
   write_pair(root / "S/im0.png", root / "S/im1.png");
@@ -426,6 +472,18 @@ TEST_CASE("eval: a malformed calib.txt is a one-line error naming the file and t
     CHECK(r.out.empty());  // failed before the model was loaded
     CHECK(!fs::exists(t.path / "out" / "eval.csv"));
   }
+  write_calib(root / "S/calib.txt");
+  std::string args = eval_args("middlebury", root.string(), "", "");
+  args.replace(args.find("--max-disparity 64"), 18, "--max-disparity 40");
+  Result d40 = run(args);
+  INFO("stderr: " << d40.err);
+  CHECK(d40.code == 3);
+  CHECK(lines(d40.err) == 1);
+  CHECK(d40.err.find("multiple of 16") != std::string::npos);
+  CHECK(d40.out.find("skipped") == std::string::npos);
+  Result help = run("eval --help");
+  CHECK(help.code == 0);
+  CHECK(help.out.find("Example: psmnet-cl eval") != std::string::npos);
   Result bad = run("eval --dataset kitti --root . --weights x");
   CHECK(bad.code == 2);
   CHECK(lines(bad.err) == 1);
@@ -484,6 +542,7 @@ TEST_CASE("eval middlebury layout: mask0nocc.png noc, and the Motorcycle crop wi
   // the printed per-image line (names sorted: Motorcycle first) and summary rows
   const Ref& ref = e.all["Motorcycle"];
   CHECK(ref.n > 60000);  // most of the crop has ground truth
+  CHECK(r.out.find("note: 2 scene(s) have calib.txt ndisp above --max-disparity 64 (up to 70)") != std::string::npos);
   std::smatch m;
   REQUIRE(std::regex_search(r.out, m, std::regex(R"(\[1/2\] Motorcycle 300x250 all: EPE ([0-9.]+) D1 ([0-9.]+)% bad-1 ([0-9.]+)% bad-2 ([0-9.]+)%)")));
   double epe = std::stod(m[1]), bad2 = std::stod(m[4]);

@@ -2,6 +2,7 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -15,6 +16,7 @@
 #include "eval/datasets.hpp"
 #include "eval/metrics.hpp"
 #include "io/array_io.hpp"
+#include "model/architecture.hpp"
 #include "psmnet/psmnet.hpp"
 
 namespace fs = std::filesystem;
@@ -153,7 +155,7 @@ void add_eval_command(CLI::App& app) {
       ->capture_default_str();
   ev->add_flag("--align-corners", o.align_corners, "Upsample with align_corners=True (PyTorch 0.4.0 checkpoints)");
   ev->add_option("--device", o.device, "Device index or name substring (default: first CPU device)");
-  ev->add_option("--out-dir", o.out_dir, "Write eval.csv (per image) and error_maps/*.png here (created if missing)");
+  ev->add_option("--out-dir", o.out_dir, "Write eval.csv (per image) and error_maps/<name>.png (|err| 0..8 px as JET, invalid GT black) here; created if missing");
   ev->add_option("--json", o.json, "Write the summary and per-image metrics as JSON to this file");
   ev->add_option("--limit", o.limit, "Evaluate only the first N samples (in name order)")->check(CLI::PositiveNumber);
   ev->footer(
@@ -189,11 +191,23 @@ void run_eval_command() {
   io.max_disparity = o.max_disparity;
   io.align_corners = o.align_corners;
   Model model(o.weights, mo);
+  // Options wrong for every image fail once here, not as one skip per sample.
+  model::GraphOptions go;
+  go.height = go.width = 256;
+  go.max_disparity = o.max_disparity;
+  model::validate_size(model.architecture() == Architecture::Basic ? model::Arch::Basic : model::Arch::StackHourglass, go);
 
   std::cout << "eval " << o.dataset << ": " << samples.size() << " of " << listed << " samples under '" << o.root
             << "', " << architecture_name(model.architecture()) << " model on " << model.device().name
             << ", max disparity " << o.max_disparity << (o.align_corners ? ", align corners" : "") << "\n"
             << std::flush;
+  // Middlebury's calib.txt bounds the scene's disparities; the network cannot output more than D.
+  int above = 0, max_ndisp = 0;
+  for (auto& smp : samples)
+    if (smp.calib && smp.calib->ndisp > o.max_disparity) ++above, max_ndisp = std::max(max_ndisp, smp.calib->ndisp);
+  if (above)
+    std::cout << "note: " << above << " scene(s) have calib.txt ndisp above --max-disparity " << o.max_disparity
+              << " (up to " << max_ndisp << "): their larger disparities cannot be predicted\n";
 
   std::string csv = "name,width,height,seconds,epe,d1,bad1,bad2,bad3,count,noc_epe,noc_d1,noc_bad1,noc_bad2,noc_bad3,noc_count\n";
   nlohmann::json per_image = nlohmann::json::array(), skipped_json = nlohmann::json::array();

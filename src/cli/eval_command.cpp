@@ -13,6 +13,7 @@
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
+#include "cli/progress.hpp"
 #include "eval/datasets.hpp"
 #include "eval/metrics.hpp"
 #include "io/array_io.hpp"
@@ -23,14 +24,6 @@ namespace fs = std::filesystem;
 
 namespace psmnet::cli {
 namespace {
-
-struct EvalOptions {
-  std::string dataset, root, weights, device, out_dir, json;
-  int max_disparity = 192;
-  bool align_corners = false;
-  int limit = 0;
-};
-EvalOptions g_opts;
 
 using Clock = std::chrono::steady_clock;
 
@@ -110,39 +103,9 @@ std::string file_safe(const std::string& name) {
   return s;
 }
 
-std::string hms(double seconds) {
-  long s = long(seconds + 0.5);
-  char buf[32];
-  std::snprintf(buf, sizeof buf, "%ld:%02ld:%02ld", s / 3600, s / 60 % 60, s % 60);
-  return buf;
-}
-
-// A one-line bar on stderr, only when stderr is a terminal; otherwise the per-image lines on stdout are
-// the progress.
-struct Progress {
-  bool on = isatty(2) != 0;
-  std::size_t total;
-  Clock::time_point start = Clock::now();
-  explicit Progress(std::size_t n) : total(n) {}
-  void clear() {
-    if (on) std::fprintf(stderr, "\r\033[K");
-  }
-  void draw(std::size_t done) {
-    if (!on) return;
-    double el = std::chrono::duration<double>(Clock::now() - start).count();
-    const int width = 30;
-    int fill = total ? int(width * done / total) : width;
-    std::string bar = std::string(fill, '#') + std::string(width - fill, '.');
-    std::string eta = done ? hms(el / done * (total - done)) : "?";
-    std::fprintf(stderr, "\r[%s] %zu/%zu  elapsed %s  ETA %s", bar.c_str(), done, total, hms(el).c_str(), eta.c_str());
-    std::fflush(stderr);
-  }
-};
-
 }  // namespace
 
-void add_eval_command(CLI::App& app) {
-  EvalOptions& o = g_opts;
+void add_eval_command(CLI::App& app, EvalOptions& o) {
   auto* ev = app.add_subcommand("eval", "Evaluate a checkpoint on a dataset with ground truth (EPE, D1, bad-1/2/3)");
   ev->add_option("--dataset", o.dataset, "kitti2015, kitti2012, sceneflow or middlebury")
       ->required()
@@ -165,8 +128,7 @@ void add_eval_command(CLI::App& app) {
       "and > 5 %. Exit 3 when a sample was skipped (missing or unreadable file), after the others are written.");
 }
 
-void run_eval_command() {
-  const EvalOptions& o = g_opts;
+void run_eval_command(const EvalOptions& o) {
   eval::Dataset dataset = eval::parse_dataset(o.dataset);
   std::vector<eval::Sample> samples = eval::list_samples(dataset, o.root);
   std::size_t listed = samples.size();

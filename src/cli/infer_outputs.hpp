@@ -21,6 +21,7 @@ struct InferOutputs {
 
   void add_options(CLI::App& infer);
   bool wants_confidence() const { return !confidence.empty(); }
+  bool wants_any() const { return !color.empty() || !confidence.empty() || !depth.empty() || !ply.empty(); }
   // Throws psmnet::Error(InvalidArgument / Io) with a one-line reason. Reads --calib.
   void validate();
   // Image size known: fills the default principal point (the image centre) when not given.

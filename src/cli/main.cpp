@@ -14,6 +14,8 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "cli/eval_command.hpp"
+#include "cli/batch_infer.hpp"
+#include "cli/cli_io.hpp"
 #include "cli/infer_outputs.hpp"
 #include "io/array_io.hpp"
 #include "psmnet/psmnet.hpp"
@@ -21,6 +23,8 @@
 namespace fs = std::filesystem;
 using psmnet::Error;
 using psmnet::ErrorCode;
+
+using namespace psmnet::cli;
 
 namespace {
 
@@ -36,137 +40,6 @@ int exit_code(ErrorCode c) {
     case ErrorCode::OpenCL: return kDevice;
   }
   return kInternal;
-}
-
-std::string lower_extension(const std::string& path) {
-  std::string ext = fs::path(path).extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
-  return ext;
-}
-
-// Decode cap: OpenCV allocates the whole image from the size a file's header declares, so a few bytes can
-// ask for gigabytes (its default cap is 2^30 pixels = 3 GiB as BGR). We lower it to what any image the
-// network can run on needs: 32768 a side (validate_size's limit) and 8192 x 8192 = 67,108,864 pixels.
-// OpenCV 4.6 reads OPENCV_IO_MAX_IMAGE_{WIDTH,HEIGHT,PIXELS} once, into namespace-scope constants of
-// loadsave.cpp initialised while libopencv_imgcodecs is loaded, i.e. before main: a setenv in main is
-// ignored. So main sets them and re-executes itself once (enforce_decode_cap).
-constexpr const char* kMaxSide = "32768";
-constexpr const char* kMaxPixels = "67108864";
-const std::string kCapText = "at most 32768 pixels a side and 67108864 pixels (8192x8192) in all";
-
-bool env_is(const char* name, const char* value) {
-  const char* v = std::getenv(name);
-  return v && std::strcmp(v, value) == 0;
-}
-
-void enforce_decode_cap(char** argv) {
-  if (env_is("OPENCV_IO_MAX_IMAGE_WIDTH", kMaxSide) && env_is("OPENCV_IO_MAX_IMAGE_HEIGHT", kMaxSide) &&
-      env_is("OPENCV_IO_MAX_IMAGE_PIXELS", kMaxPixels))
-    return;  // already in force (this is the re-executed process)
-  if (std::getenv("PSMNET_DECODE_CAP_REEXEC")) return;  // the re-exec did not take effect: do not loop
-  setenv("OPENCV_IO_MAX_IMAGE_WIDTH", kMaxSide, 1);
-  setenv("OPENCV_IO_MAX_IMAGE_HEIGHT", kMaxSide, 1);
-  setenv("OPENCV_IO_MAX_IMAGE_PIXELS", kMaxPixels, 1);
-  setenv("PSMNET_DECODE_CAP_REEXEC", "1", 1);
-  execv("/proc/self/exe", argv);
-  // exec failed (no /proc): go on under OpenCV's own, higher cap.
-}
-
-// Runs f with file descriptor 2 sent to a temporary file and returns what was written there: decoders
-// (libpng: "libpng error: ...") print to stderr, which would break the one-line error rule.
-template <typename F>
-std::string capture_stderr(F f) {
-  std::fflush(stderr);
-  FILE* tmp = std::tmpfile();
-  const int saved = tmp ? dup(2) : -1;
-  if (saved < 0 || dup2(fileno(tmp), 2) < 0) {
-    if (saved >= 0) close(saved);
-    if (tmp) std::fclose(tmp);
-    f();
-    return "";
-  }
-  auto restore = [&] {
-    std::fflush(stderr);
-    dup2(saved, 2);
-    close(saved);
-  };
-  try {
-    f();
-  } catch (...) {
-    restore();
-    std::fclose(tmp);
-    throw;
-  }
-  restore();
-  std::string text;
-  std::rewind(tmp);
-  char buf[512];
-  for (std::size_t n; (n = std::fread(buf, 1, sizeof buf, tmp)) > 0;) text.append(buf, n);
-  std::fclose(tmp);
-  return text;
-}
-
-std::string first_line(const std::string& s) {
-  std::size_t b = s.find_first_not_of(" \n\r\t");
-  if (b == std::string::npos) return "";
-  std::size_t e = s.find_first_of("\n\r", b);
-  return s.substr(b, e == std::string::npos ? std::string::npos : e - b);
-}
-
-cv::Mat read_image(const std::string& path) {
-  std::error_code ec;
-  if (!fs::is_regular_file(path, ec)) throw Error(ErrorCode::Io, "cannot open image '" + path + "'");
-  if (fs::file_size(path, ec) == 0) throw Error(ErrorCode::BadImage, "'" + path + "' is empty (0 bytes), not an image");
-  cv::Mat m;
-  bool over_cap = false;
-  // Decoder chatter goes to the error line when decoding fails; warnings of a decoded image are dropped.
-  std::string said = capture_stderr([&] {
-    try {
-      // 8-bit BGR whatever the file holds: grey is replicated, alpha dropped, 16-bit reduced to its high byte.
-      m = cv::imread(path, cv::IMREAD_COLOR);
-    } catch (const cv::Exception& e) {
-      over_cap = std::strstr(e.what(), "CV_IO_MAX_IMAGE_") != nullptr;
-      m.release();
-    }
-  });
-  if (over_cap)
-    throw Error(ErrorCode::BadImage, "'" + path + "' declares an image larger than the decode cap (" + kCapText + ")");
-  if (m.empty()) {
-    std::string why = first_line(said);
-    throw Error(ErrorCode::BadImage, "'" + path + "' is not a readable image" + (why.empty() ? "" : " (" + why + ")"));
-  }
-  return m;
-}
-
-void check_output_path(const std::string& path) {
-  std::string ext = lower_extension(path);
-  if (ext != ".pfm" && ext != ".png" && ext != ".npy")
-    throw Error(ErrorCode::InvalidArgument, "--out '" + path + "' must end in .pfm, .png or .npy");
-  fs::path dir = fs::path(path).parent_path();
-  std::error_code ec;
-  if (!dir.empty() && !fs::is_directory(dir, ec))
-    throw Error(ErrorCode::Io, "--out folder '" + dir.string() + "' does not exist");
-  if (fs::is_directory(path, ec)) throw Error(ErrorCode::Io, "--out '" + path + "' is a directory");
-}
-
-// Writes through a temporary file that is renamed at the end: a failure never leaves a partial file.
-void write_disparity(const std::string& path, const cv::Mat& disp) {
-  std::string ext = lower_extension(path);
-  if (ext == ".pfm") {
-    psmnet::io::write_pfm(path, disp.rows, disp.cols, disp.ptr<float>());
-  } else if (ext == ".npy") {
-    psmnet::io::FloatArray a;
-    a.shape = {disp.rows, disp.cols};
-    a.data.assign(disp.ptr<float>(), disp.ptr<float>() + disp.total());
-    psmnet::io::write_npy(path, a);
-  } else {
-    // KITTI convention: uint16 = disparity * 256, rounded; 0 means invalid.
-    cv::Mat u16;
-    disp.convertTo(u16, CV_16U, 256.0);
-    std::vector<uchar> png;
-    if (!cv::imencode(".png", u16, png)) throw Error(ErrorCode::Io, "cannot encode '" + path + "' as PNG");
-    psmnet::io::write_file_atomic(path, std::string(png.begin(), png.end()));
-  }
 }
 
 psmnet::Architecture parse_arch(const std::string& s) {
@@ -223,10 +96,9 @@ int main(int argc, char** argv) {
   bool align_corners = false;
   auto* infer = app.add_subcommand("infer", "Compute the disparity of a rectified stereo pair");
   infer->add_option("--weights", weights, "PyTorch checkpoint (*.tar from torch.save, zip or legacy format)")->required();
-  infer->add_option("--left", left_path, "Left image")->required();
-  infer->add_option("--right", right_path, "Right image")->required();
-  infer->add_option("--out", out_path, "Output disparity: .pfm (float32), .png (KITTI uint16 = d*256), .npy (float32)")
-      ->required();
+  infer->add_option("--left", left_path, "Left image");
+  infer->add_option("--right", right_path, "Right image");
+  infer->add_option("--out", out_path, "Output disparity: .pfm (float32), .png (KITTI uint16 = d*256), .npy (float32)");
   infer->add_option("--max-disparity", max_disp, "Maximum disparity D (multiple of 4; of 16 for stackhourglass)")
       ->capture_default_str();
   infer->add_flag("--align-corners", align_corners,
@@ -237,9 +109,13 @@ int main(int argc, char** argv) {
   infer->add_option("--device", device, "Device index or name substring (default: first CPU device)");
   psmnet::cli::InferOutputs extra;
   extra.add_options(*infer);
-  infer->footer("Example: psmnet-cl infer --weights pretrained_model_KITTI2015.tar --left L.png --right R.png --out disp.png");
+  BatchInputs batch;
+  add_batch_options(*infer, batch);
+  infer->footer("Example: psmnet-cl infer --weights pretrained_model_KITTI2015.tar --left L.png --right R.png --out disp.png\n"
+                "Many pairs: psmnet-cl infer --weights CKPT --left-dir image_2 --right-dir image_3 --out-dir disp --format png");
 
-  psmnet::cli::add_eval_command(app);
+  psmnet::cli::EvalOptions eval_options;
+  psmnet::cli::add_eval_command(app, eval_options);
 
   try {
     app.parse(argc, argv);
@@ -281,6 +157,24 @@ int main(int argc, char** argv) {
                     << "\n";
       }
     } else if (*infer) {
+      psmnet::ModelOptions mo;
+      mo.device = device;
+      mo.architecture = parse_arch(model_name);
+      psmnet::InferOptions io;
+      io.max_disparity = max_disp;
+      io.align_corners = align_corners;
+      if (batch.active()) {
+        if (!left_path.empty() || !right_path.empty() || !out_path.empty())
+          throw Error(ErrorCode::InvalidArgument, "give one pair (--left, --right, --out) or many (--left-dir/--list, --out-dir), not both");
+        if (extra.wants_any())
+          throw Error(ErrorCode::InvalidArgument, "--color, --confidence, --depth and --ply name one file: use them with a single pair");
+        std::vector<Pair> pairs = collect_pairs(batch);
+        psmnet::Model model(weights, mo);
+        run_batch(model, io, batch, pairs);
+        return kOk;
+      }
+      if (left_path.empty() || right_path.empty() || out_path.empty())
+        throw Error(ErrorCode::InvalidArgument, "infer needs --left, --right and --out (or --left-dir, --right-dir and --out-dir, or --list and --out-dir)");
       check_output_path(out_path);
       extra.validate();
       cv::Mat left = read_image(left_path);
@@ -290,12 +184,6 @@ int main(int argc, char** argv) {
                                                     "x" + std::to_string(left.rows) + " vs " +
                                                     std::to_string(right.cols) + "x" + std::to_string(right.rows));
       extra.set_image_size(left.cols, left.rows);
-      psmnet::ModelOptions mo;
-      mo.device = device;
-      mo.architecture = parse_arch(model_name);
-      psmnet::InferOptions io;
-      io.max_disparity = max_disp;
-      io.align_corners = align_corners;
       auto t0 = std::chrono::steady_clock::now();
       psmnet::Model model(weights, mo);
       auto t1 = std::chrono::steady_clock::now();
@@ -315,7 +203,7 @@ int main(int argc, char** argv) {
                    model.device().name.c_str(), std::chrono::duration<double>(t1 - t0).count(),
                    model.kernel_build_seconds(), std::chrono::duration<double>(t2 - t1).count(), mn, mx);
     } else if (app.got_subcommand("eval")) {
-      psmnet::cli::run_eval_command();
+      psmnet::cli::run_eval_command(eval_options);
     }
   } catch (const Error& e) {
     std::cerr << "psmnet-cl: " << e.what() << "\n";

@@ -1,0 +1,36 @@
+// psmnet-cl infer over many pairs, the model loaded once: two folders of images with the same file
+// names (--left-dir, --right-dir) or a list file of "left right" lines (--list), into --out-dir.
+#pragma once
+#include <CLI/CLI.hpp>
+#include <string>
+#include <vector>
+
+#include "psmnet/psmnet.hpp"
+
+namespace psmnet::cli {
+
+struct BatchInputs {
+  std::string left_dir, right_dir, list, out_dir, format = "pfm";
+  bool active() const { return !left_dir.empty() || !right_dir.empty() || !list.empty() || !out_dir.empty(); }
+};
+
+struct Pair {
+  std::string name;  // output file stem: the left image's file name without extension
+  std::string left, right;
+};
+
+// Registers --left-dir, --right-dir, --list, --out-dir and --format on the infer subcommand.
+void add_batch_options(CLI::App& infer, BatchInputs& b);
+
+// The pairs to run, in name order. Throws psmnet::Error for a bad combination of flags, a missing folder
+// or list file, a malformed list line, or two pairs that would write the same output. A left image with
+// no right image of the same name in --right-dir is kept with right = "" (reported and skipped later).
+std::vector<Pair> collect_pairs(const BatchInputs& b);
+
+// Infers every pair with one model, writing <out-dir>/<name>.<format>; a pair whose images are missing
+// or unreadable, or of different sizes, is named on its line and skipped. A progress bar with ETA on a
+// terminal, one line per pair otherwise. Throws psmnet::Error(Io) at the end when any pair was skipped
+// (after the others are written); device and checkpoint errors stop the run.
+void run_batch(Model& model, const InferOptions& options, const BatchInputs& b, const std::vector<Pair>& pairs);
+
+}  // namespace psmnet::cli

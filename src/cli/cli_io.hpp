@@ -1,0 +1,24 @@
+// File input and output shared by the CLI's subcommands: images decoded under a size cap with decoder
+// chatter folded into the one error line, and disparity maps written atomically by extension.
+#pragma once
+#include <opencv2/core.hpp>
+#include <string>
+
+namespace psmnet::cli {
+
+// Lowers OpenCV's decode cap (see cli_io.cpp) by setting its variables and re-executing the program once.
+void enforce_decode_cap(char** argv);
+
+std::string lower_extension(const std::string& path);
+
+// 8-bit BGR whatever the file holds. Throws psmnet::Error (Io: missing; BadImage: empty, over the decode
+// cap, undecodable) with a one-line message naming the file.
+cv::Mat read_image(const std::string& path);
+
+// --out must end in .pfm, .png or .npy, in an existing folder, and not be a folder.
+void check_output_path(const std::string& path);
+
+// .pfm (float32), .npy (float32) or .png (KITTI uint16 = d * 256), through a temporary file + rename.
+void write_disparity(const std::string& path, const cv::Mat& disparity);
+
+}  // namespace psmnet::cli

@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "io/array_io.hpp"
+#include "cli_util.hpp"
 #include "test_util.hpp"
 
 namespace fs = std::filesystem;
@@ -20,71 +21,22 @@ using namespace psmnet;
 
 namespace {
 
+using test::slurp;
+using test::TempDir;
+using Result = test::CliResult;
+
+Result run(const std::string& args) { return test::run_cli(args); }
+
+// A failing run: non-zero exit (not a crash), exactly one line on stderr containing `phrase`, no output file.
+void expect_error(const std::string& args, const std::string& phrase, const std::string& out_file = "") {
+  test::expect_cli_error(args, 0, phrase, out_file);
+}
+
 const std::string kData = PSMNET_TEST_DATA;
 const std::string kSh = kData + "/psmnet_stackhourglass_seed1.tar";
 const std::string kBasic = kData + "/psmnet_basic_seed1.tar";
 const std::string kLeft = kData + "/crop_left.png";
 const std::string kRight = kData + "/crop_right.png";
-
-struct Result {
-  int code = -1;
-  std::string out, err;
-};
-
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-// A scratch folder per test case, removed at the end.
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    static int counter = 0;
-    path = fs::temp_directory_path() / ("psmnet_cli_" + std::to_string(getpid()) + "_" + std::to_string(counter++));
-    fs::create_directories(path);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-  std::string operator/(const std::string& name) const { return (path / name).string(); }
-};
-
-Result run(const std::string& args) {
-  TempDir t;
-  std::string cmd = std::string("'") + PSMNET_CLI_PATH + "' " + args + " >'" + (t / "out") + "' 2>'" + (t / "err") + "'";
-  int status = std::system(cmd.c_str());
-  Result r;
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  r.out = slurp(t / "out");
-  r.err = slurp(t / "err");
-  return r;
-}
-
-int lines(const std::string& s) {
-  int n = 0;
-  for (char c : s) n += c == '\n';
-  return n;
-}
-
-// A failing run: non-zero exit (not a crash), exactly one line on stderr containing `phrase`, no output file.
-void expect_error(const std::string& args, const std::string& phrase, const std::string& out_file = "") {
-  Result r = run(args);
-  INFO("psmnet-cl " << args << "\nstderr: " << r.err);
-  CHECK(r.code > 0);
-  CHECK(r.code < 128);
-  CHECK(lines(r.err) == 1);
-  CHECK(r.err.find(phrase) != std::string::npos);
-  if (!out_file.empty()) {
-    CHECK_FALSE(fs::exists(out_file));
-    // nor a temporary left beside it
-    for (auto& e : fs::directory_iterator(fs::path(out_file).parent_path()))
-      CHECK(e.path().filename().string().rfind(fs::path(out_file).filename().string(), 0) != 0);
-  }
-}
 
 std::string infer_args(const std::string& weights, const std::string& left, const std::string& right,
                        const std::string& out, const std::string& extra = "") {

@@ -14,7 +14,10 @@
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
+#include "cli_util.hpp"
+
 namespace fs = std::filesystem;
+using namespace psmnet;
 
 namespace {
 
@@ -24,65 +27,15 @@ const std::string kLeft = kData + "/crop_left.png";
 const std::string kRight = kData + "/crop_right.png";
 constexpr int kInputExit = 3, kDeviceExit = 5;  // src/cli/main.cpp: ExitCode
 
-struct Result {
-  int code = -1;
-  std::string out, err;
-};
+using test::slurp;
+using test::TempDir;
+using Result = test::CliResult;
 
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    static int counter = 0;
-    path = fs::temp_directory_path() / ("psmnet_hard_" + std::to_string(getpid()) + "_" + std::to_string(counter++));
-    fs::create_directories(path);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-  std::string operator/(const std::string& name) const { return (path / name).string(); }
-};
-
-// env: "NAME=value ..." put before the command.
-Result run(const std::string& args, const std::string& env = "") {
-  TempDir t;
-  std::string cmd = env + " '" + PSMNET_CLI_PATH + "' " + args + " >'" + (t / "out") + "' 2>'" + (t / "err") + "'";
-  int status = std::system(cmd.c_str());
-  Result r;
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  r.out = slurp(t / "out");
-  r.err = slurp(t / "err");
-  return r;
-}
-
-int lines(const std::string& s) {
-  int n = 0;
-  for (char c : s) n += c == '\n';
-  return n;
-}
-
-void no_output(const std::string& out_file) {
-  CHECK_FALSE(fs::exists(out_file));
-  for (auto& e : fs::directory_iterator(fs::path(out_file).parent_path()))
-    CHECK(e.path().filename().string().rfind(fs::path(out_file).filename().string() + ".tmp", 0) != 0);
-}
-
+Result run(const std::string& args, const std::string& env = "") { return test::run_cli(args, env); }
+void no_output(const std::string& out_file) { test::check_no_output(out_file); }
 Result expect_error(const std::string& args, int code, const std::string& phrase, const std::string& out_file,
                     const std::string& env = "") {
-  Result r = run(args, env);
-  INFO(env << " psmnet-cl " << args << "\nstderr: " << r.err);
-  CHECK(r.code == code);
-  CHECK(lines(r.err) == 1);
-  CHECK(r.err.find(phrase) != std::string::npos);
-  no_output(out_file);
-  return r;
+  return test::expect_cli_error(args, code, phrase, out_file, env);
 }
 
 std::string infer_args(const std::string& left, const std::string& right, const std::string& out,
@@ -225,7 +178,7 @@ TEST_CASE("cli: an output that cannot be written is one line and leaves no tempo
   Result r = run(infer_args(kLeft, kRight, t / "d.pfm"));
   INFO(r.err);
   CHECK(r.code == kInputExit);
-  CHECK(lines(r.err) == 1);
+  CHECK(test::count_lines(r.err) == 1);
   CHECK(r.err.find("--out '" + (t / "d.pfm") + "' is a directory") != std::string::npos);
   CHECK(fs::is_directory(t / "d.pfm"));
   for (auto& e : fs::directory_iterator(t.path)) CHECK(e.path().filename() == "d.pfm");

@@ -18,6 +18,7 @@
 #include <regex>
 #include <sstream>
 
+#include "cli_util.hpp"
 #include "eval/datasets.hpp"
 #include "eval/metrics.hpp"
 #include "io/array_io.hpp"
@@ -28,6 +29,12 @@ using namespace psmnet;
 
 namespace {
 
+using psmnet::test::slurp;
+using psmnet::test::TempDir;
+using Result = psmnet::test::CliResult;
+Result run(const std::string& args) { return psmnet::test::run_cli(args); }
+int lines(const std::string& s) { return psmnet::test::count_lines(s); }
+
 const std::string kData = PSMNET_TEST_DATA;
 const std::string kSh = kData + "/psmnet_stackhourglass_seed1.tar";
 const std::string kLeft = kData + "/crop_left.png";
@@ -35,49 +42,6 @@ const std::string kRight = kData + "/crop_right.png";
 const std::string kMotorcycleGt = kData + "/middlebury/motorcycle_crop_disp0GT.pfm";
 constexpr int kH = 250, kW = 300;
 constexpr float kInf = std::numeric_limits<float>::infinity();
-
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    static int counter = 0;
-    path = fs::temp_directory_path() / ("psmnet_eval_" + std::to_string(getpid()) + "_" + std::to_string(counter++));
-    fs::create_directories(path);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-  std::string operator/(const std::string& name) const { return (path / name).string(); }
-};
-
-struct Result {
-  int code = -1;
-  std::string out, err;
-};
-
-Result run(const std::string& args) {
-  TempDir t;
-  std::string cmd = std::string("'") + PSMNET_CLI_PATH + "' " + args + " >'" + (t / "out") + "' 2>'" + (t / "err") + "'";
-  int status = std::system(cmd.c_str());
-  Result r;
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  r.out = slurp(t / "out");
-  r.err = slurp(t / "err");
-  return r;
-}
-
-int lines(const std::string& s) {
-  int n = 0;
-  for (char c : s) n += c == '\n';
-  return n;
-}
 
 std::string eval_args(const std::string& dataset, const std::string& root, const std::string& out_dir,
                       const std::string& json) {

@@ -62,22 +62,6 @@ void check_largest(model::Arch a, const model::GraphOptions& o, std::size_t weig
   CHECK(std::abs(double(s.width) / s.height - double(o.width) / o.height) < 16.0 / std::min(s.width, s.height));
 }
 
-// A checkpoint with every tensor the architecture expects (as in test_weights.cpp).
-Checkpoint complete(model::Arch arch) {
-  Checkpoint c;
-  for (auto& [key, shape] : model::expected_tensors(arch)) {
-    HostTensor t;
-    std::size_t n = 1;
-    for (auto d : shape) {
-      t.shape.push_back(d);
-      n *= std::size_t(d);
-    }
-    t.data.assign(n, key.find("running_var") != std::string::npos ? 2.0f : 0.5f);
-    c.tensors[key] = t;
-  }
-  return c;
-}
-
 std::string check_message(const Checkpoint& c) {
   try {
     model::check_checkpoint(c, "x.tar", nullptr);
@@ -169,25 +153,25 @@ TEST_CASE("fit: the message says what is needed, what the device has and what fi
 
 TEST_CASE("weights: NaN, Inf and negative running_var are refused naming the tensor", "[hardening][weights]") {
   const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
-  Checkpoint c = complete(model::Arch::StackHourglass);
+  Checkpoint c = test::complete_checkpoint(model::Arch::StackHourglass);
   c.tensors["dres0.0.1.running_var"].data[5] = nan;
   CHECK(check_message(c) == "checkpoint 'x.tar': tensor 'dres0.0.1.running_var' holds NaN (at element 5)");
 
-  c = complete(model::Arch::StackHourglass);
+  c = test::complete_checkpoint(model::Arch::StackHourglass);
   c.tensors["feature_extraction.layer3.1.conv2.0.weight"].data.back() = inf;
   CHECK_THAT(check_message(c), Catch::Contains("tensor 'feature_extraction.layer3.1.conv2.0.weight' holds +Inf"));
 
-  c = complete(model::Arch::Basic);
+  c = test::complete_checkpoint(model::Arch::Basic);
   c.tensors["classify.2.weight"].data[0] = -inf;
   CHECK_THAT(check_message(c), Catch::Contains("tensor 'classify.2.weight' holds -Inf (at element 0)"));
 
-  c = complete(model::Arch::StackHourglass);
+  c = test::complete_checkpoint(model::Arch::StackHourglass);
   c.tensors["dres0.0.1.running_var"].data[3] = -0.5f;
   CHECK(check_message(c) ==
         "checkpoint 'x.tar': tensor 'dres0.0.1.running_var' holds a negative running_var (-0.500000 at element 3)");
 
   // Negative values are fine elsewhere; a zero variance is legal (eps keeps the sqrt positive).
-  c = complete(model::Arch::StackHourglass);
+  c = test::complete_checkpoint(model::Arch::StackHourglass);
   c.tensors["dres0.0.1.running_mean"].data[0] = -3.f;
   c.tensors["dres0.0.1.running_var"].data[0] = 0.f;
   CHECK(check_message(c).empty());

@@ -15,6 +15,7 @@
 #include <sstream>
 #include <thread>
 
+#include "cli_util.hpp"
 #include "io/array_io.hpp"
 #include "io/outputs.hpp"
 #include "psmnet/psmnet.hpp"
@@ -25,47 +26,15 @@ using namespace psmnet;
 
 namespace {
 
+using psmnet::test::slurp;
+using psmnet::test::TempDir;
+using Result = psmnet::test::CliResult;
+Result run_cli(const std::string& args) { return psmnet::test::run_cli(args); }
+
 const std::string kData = PSMNET_TEST_DATA;
 const std::string kSh = kData + "/psmnet_stackhourglass_seed1.tar";
 const std::string kLeft = kData + "/crop_left.png";
 const std::string kRight = kData + "/crop_right.png";
-
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-struct TempDir {
-  fs::path path;
-  TempDir() {
-    static int counter = 0;
-    path = fs::temp_directory_path() / ("psmnet_outputs_" + std::to_string(getpid()) + "_" + std::to_string(counter++));
-    fs::create_directories(path);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path, ec);
-  }
-  std::string operator/(const std::string& name) const { return (path / name).string(); }
-  std::size_t count() const { return std::size_t(std::distance(fs::directory_iterator(path), fs::directory_iterator())); }
-};
-
-struct Result {
-  int code = -1;
-  std::string err;
-};
-
-Result run_cli(const std::string& args) {
-  TempDir t;
-  std::string cmd = std::string("'") + PSMNET_CLI_PATH + "' " + args + " >/dev/null 2>'" + (t / "err") + "'";
-  int status = std::system(cmd.c_str());
-  Result r;
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  r.err = slurp(t / "err");
-  return r;
-}
 
 std::string infer_args(const std::string& out, const std::string& extra) {
   return "infer --weights '" + kSh + "' --left '" + kLeft + "' --right '" + kRight + "' --out '" + out +

@@ -10,7 +10,9 @@
 #include <string>
 #include <vector>
 
+#include "checkpoint/checkpoint.hpp"
 #include "cl/runtime.hpp"
+#include "model/architecture.hpp"
 #include "ops/tensor.hpp"
 #include "psmnet/error.hpp"
 
@@ -84,6 +86,23 @@ inline Diff compare(const std::vector<float>& got, const std::vector<float>& wan
   }
   d.mean_abs = sum / got.size();
   return d;
+}
+
+// A checkpoint with every tensor the architecture expects, filled with a simple pattern (running_var 2,
+// everything else 0.5), for tests of the checks made at load.
+inline Checkpoint complete_checkpoint(model::Arch arch) {
+  Checkpoint c;
+  for (auto& [key, shape] : model::expected_tensors(arch)) {
+    HostTensor t;
+    std::size_t n = 1;
+    for (auto d : shape) {
+      t.shape.push_back(d);
+      n *= std::size_t(d);
+    }
+    t.data.assign(n, key.find("running_var") != std::string::npos ? 2.0f : 0.5f);
+    c.tensors[key] = t;
+  }
+  return c;
 }
 
 // f must throw psmnet::Error(InvalidArgument) whose message contains needle.

@@ -5,26 +5,11 @@
 
 #include "model/weights.hpp"
 #include "psmnet/error.hpp"
+#include "test_util.hpp"
 
 using namespace psmnet;
 
 namespace {
-
-// A checkpoint with every tensor the architecture expects, filled with a simple pattern.
-Checkpoint complete(model::Arch arch) {
-  Checkpoint c;
-  for (auto& [key, shape] : model::expected_tensors(arch)) {
-    HostTensor t;
-    std::size_t n = 1;
-    for (auto d : shape) {
-      t.shape.push_back(d);
-      n *= std::size_t(d);
-    }
-    t.data.assign(n, key.find("running_var") != std::string::npos ? 2.0f : 0.5f);
-    c.tensors[key] = t;
-  }
-  return c;
-}
 
 std::string message_of(const Checkpoint& c, const model::Arch* requested = nullptr) {
   try {
@@ -38,22 +23,22 @@ std::string message_of(const Checkpoint& c, const model::Arch* requested = nullp
 }  // namespace
 
 TEST_CASE("architecture is detected from the keys", "[weights]") {
-  CHECK(model::check_checkpoint(complete(model::Arch::StackHourglass), "x.tar", nullptr) == model::Arch::StackHourglass);
-  CHECK(model::check_checkpoint(complete(model::Arch::Basic), "x.tar", nullptr) == model::Arch::Basic);
+  CHECK(model::check_checkpoint(test::complete_checkpoint(model::Arch::StackHourglass), "x.tar", nullptr) == model::Arch::StackHourglass);
+  CHECK(model::check_checkpoint(test::complete_checkpoint(model::Arch::Basic), "x.tar", nullptr) == model::Arch::Basic);
   model::Arch sh = model::Arch::StackHourglass;
-  CHECK_THAT(message_of(complete(model::Arch::Basic), &sh), Catch::Contains("holds a basic model, not the requested stackhourglass"));
+  CHECK_THAT(message_of(test::complete_checkpoint(model::Arch::Basic), &sh), Catch::Contains("holds a basic model, not the requested stackhourglass"));
 }
 
 TEST_CASE("key and shape problems are named", "[weights]") {
-  Checkpoint c = complete(model::Arch::StackHourglass);
+  Checkpoint c = test::complete_checkpoint(model::Arch::StackHourglass);
   c.tensors.erase("dres3.conv5.1.running_mean");
   CHECK_THAT(message_of(c), Catch::Contains("missing key 'dres3.conv5.1.running_mean'"));
 
-  c = complete(model::Arch::StackHourglass);
+  c = test::complete_checkpoint(model::Arch::StackHourglass);
   c.tensors["feature_extraction.layer3.1.conv2.0.weight"].shape = {128, 128, 3, 1};
   CHECK_THAT(message_of(c), Catch::Contains("'feature_extraction.layer3.1.conv2.0.weight' has shape [128, 128, 3, 1], expected [128, 128, 3, 3]"));
 
-  c = complete(model::Arch::Basic);
+  c = test::complete_checkpoint(model::Arch::Basic);
   c.tensors["extra.weight"] = HostTensor{{1}, {0.f}};
   CHECK_THAT(message_of(c), Catch::Contains("unexpected key 'extra.weight'"));
 

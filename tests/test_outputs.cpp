@@ -202,6 +202,71 @@ TEST_CASE("read_middlebury_calib: the Middlebury 2014 format, mm to metres", "[o
   test::expect_invalid([&] { io::read_middlebury_calib(t / "bad3.txt"); }, "baseline");
 }
 
+TEST_CASE("parse_middlebury_calib: one reader for eval and infer --calib, strict about what it reads", "[outputs]") {
+  const std::string mb2014 =
+      "cam0=[3979.911 0 1244.772; 0 3979.911 1019.507; 0 0 1]\n"
+      "cam1=[3979.911 0 1369.115; 0 3979.911 1019.507; 0 0 1]\n"
+      "doffs=124.343\nbaseline=193.001\nwidth=2964\nheight=1988\nndisp=270\nisint=0\nvmin=23\nvmax=245\n"
+      "dyavg=0\ndymax=0\n";
+  io::MiddleburyCalib c = io::parse_middlebury_calib(mb2014, "mb.txt");
+  CHECK(c.focal == 3979.911);
+  CHECK(c.cx == 1244.772);
+  CHECK(c.cy == 1019.507);
+  CHECK(c.baseline_mm == 193.001);
+  CHECK(c.doffs == 124.343);
+  CHECK(c.width == 2964);
+  CHECK(c.height == 1988);
+  CHECK(c.ndisp == 270);
+  io::StereoCalibration g = io::stereo_calibration(c);
+  CHECK(g.baseline == Approx(0.193001));
+  CHECK(g.doffs == 124.343);
+  // CRLF line ends, blank lines and spaces around '=' are fine; the optional keys may be absent.
+  c = io::parse_middlebury_calib("\r\n cam0 = [700 0 150;0 700 125;0 0 1] \r\n\r\nbaseline = 160\r\n", "crlf.txt");
+  CHECK(c.focal == 700);
+  CHECK(c.cy == 125);
+  CHECK(c.baseline_mm == 160);
+  CHECK(!c.doffs);
+  CHECK(!c.ndisp);
+  CHECK(io::stereo_calibration(c).doffs == 0);
+  const std::string cam = "cam0=[700 0 150; 0 700 125; 0 0 1]\n";
+  const std::pair<std::string, std::string> bad[] = {
+      {cam, "calibration 'x.txt': key 'baseline' is missing"},
+      {"baseline=1\n", "key 'cam0' is missing"},
+      {cam + "baseline=1\nbaseline=2\n", "key 'baseline' appears twice"},
+      {cam + "baseline=1\n# a comment\n", "line 3 '# a comment' is not key=value"},
+      {cam + "baseline=1\n=5\n", "line 3 '=5' is not key=value"},
+      {cam + "baseline=inf\n", "key 'baseline' is not a number: 'inf'"},
+      {cam + "baseline=nan\n", "key 'baseline' is not a number"},
+      {cam + "baseline=0x10\n", "key 'baseline' is not a number"},
+      {cam + "baseline=1e999\n", "key 'baseline' is not a number"},
+      {cam + "baseline=++1\n", "key 'baseline' is not a number"},
+      {cam + "baseline=-3\n", "key 'baseline' is not positive"},
+      {cam + "baseline=1\nndisp=2.5\n", "key 'ndisp' is not a positive integer"},
+      {cam + "baseline=1\nwidth=0\n", "key 'width' is not a positive integer"},
+      {cam + "baseline=1\nheight=1e9\n", "key 'height' is not a positive integer"},
+      {cam + "baseline=1\ndoffs=\n", "key 'doffs' is not a number"},
+      {"cam0=[700 0 150; 0 700 125; 0 0 1; 0 0 1]\nbaseline=1\n", "key 'cam0' is not a 3x3 matrix"},
+      {"cam0=[700 0 150 0; 0 700 125; 0 0]\nbaseline=1\n", "key 'cam0' is not a 3x3 matrix"},
+      {"cam0=700 0 150; 0 700 125; 0 0 1\nbaseline=1\n", "key 'cam0' is not a 3x3 matrix"},
+      {"cam0=[700 0 x; 0 700 125; 0 0 1]\nbaseline=1\n", "key 'cam0' has a non-number 'x'"},
+      {"cam0=[-700 0 150; 0 700 125; 0 0 1]\nbaseline=1\n", "key 'cam0' focal length must be positive"},
+      {cam + "baseline=1\n" + std::string(io::kMaxCalibBytes, ' '), "more than a calib.txt can be"},
+  };
+  for (const auto& [text, needle] : bad) {
+    INFO(needle);
+    test::expect_invalid([&] { io::parse_middlebury_calib(text, "x.txt"); }, needle);
+  }
+  // Control bytes and long values are quoted on one short line.
+  try {
+    io::parse_middlebury_calib(cam + "baseline=" + std::string(500, 'a') + "\r\x01\n", "x.txt");
+    FAIL("accepted");
+  } catch (const Error& e) {
+    std::string what = e.what();
+    CHECK(what.find('\n') == std::string::npos);
+    CHECK(what.size() < 160);
+  }
+}
+
 TEST_CASE("cli: --color, --confidence, --depth and --ply from one run", "[outputs]") {
   TempDir t;
   const double f = 500, b = 0.12;

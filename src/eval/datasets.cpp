@@ -1,17 +1,13 @@
 #include "eval/datasets.hpp"
 
 #include <algorithm>
-#include <cerrno>
 #include <cmath>
-#include <cstdlib>
 #include <filesystem>
-#include <fstream>
-#include <map>
-#include <sstream>
 
 #include <opencv2/imgcodecs.hpp>
 
 #include "io/array_io.hpp"
+#include "io/calib.hpp"
 #include "psmnet/error.hpp"
 
 namespace fs = std::filesystem;
@@ -26,23 +22,6 @@ bool is_file(const fs::path& p) {
 bool is_dir(const fs::path& p) {
   std::error_code ec;
   return fs::is_directory(p, ec);
-}
-
-std::string trim(const std::string& s) {
-  std::size_t b = s.find_first_not_of(" \t\r\n");
-  if (b == std::string::npos) return "";
-  std::size_t e = s.find_last_not_of(" \t\r\n");
-  return s.substr(b, e - b + 1);
-}
-
-// The whole string must be one finite number.
-bool parse_double(const std::string& s, double& out) {
-  std::string t = trim(s);
-  if (t.empty()) return false;
-  errno = 0;
-  char* end = nullptr;
-  out = std::strtod(t.c_str(), &end);
-  return errno == 0 && end == t.c_str() + t.size() && std::isfinite(out);
 }
 
 std::vector<fs::path> sorted_files(const fs::path& dir, const std::string& suffix) {
@@ -196,60 +175,19 @@ const char* dataset_name(Dataset d) {
 }
 
 MiddleburyCalib read_middlebury_calib(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw Error(ErrorCode::Io, "cannot open '" + path + "'");
-  std::map<std::string, std::string> kv;
-  std::string line;
-  while (std::getline(in, line)) {
-    line = trim(line);
-    if (line.empty()) continue;
-    std::size_t eq = line.find('=');
-    if (eq == std::string::npos)
-      throw Error(ErrorCode::InvalidArgument, "'" + path + "': line '" + line + "' is not key=value");
-    kv[trim(line.substr(0, eq))] = trim(line.substr(eq + 1));
-  }
-  auto bad = [&](const std::string& key, const std::string& why) {
-    return Error(ErrorCode::InvalidArgument, "'" + path + "': key '" + key + "' " + why);
-  };
-  auto get = [&](const std::string& key) -> const std::string& {
-    auto it = kv.find(key);
-    if (it == kv.end()) throw bad(key, "is missing");
-    return it->second;
-  };
-  auto number = [&](const std::string& key) {
-    double v;
-    if (!parse_double(get(key), v)) throw bad(key, "is not a number: '" + get(key) + "'");
-    return v;
-  };
-  auto positive_int = [&](const std::string& key) {
-    double v = number(key);
-    if (v < 1 || v > (1 << 20) || v != std::floor(v)) throw bad(key, "is not a positive integer: '" + get(key) + "'");
-    return int(v);
+  const io::MiddleburyCalib f = io::read_middlebury_calib_file(path);
+  // eval needs the keys the general reader leaves optional (ndisp for the --max-disparity note).
+  auto need = [&](const auto& v, const char* key) {
+    if (!v) io::throw_calib_error(path, key, "is missing");
+    return *v;
   };
   MiddleburyCalib c;
-  // cam0=[f 0 cx; 0 f cy; 0 0 1]
-  std::string m = get("cam0");
-  if (m.size() < 2 || m.front() != '[' || m.back() != ']') throw bad("cam0", "is not a [3x3] matrix: '" + m + "'");
-  std::string body = m.substr(1, m.size() - 2);
-  std::replace(body.begin(), body.end(), ';', ' ');
-  std::istringstream ms(body);
-  std::vector<double> k;
-  std::string tok;
-  while (ms >> tok) {
-    double v;
-    if (!parse_double(tok, v)) throw bad("cam0", "is not a [3x3] matrix: '" + m + "'");
-    k.push_back(v);
-  }
-  if (k.size() != 9 || !(k[0] > 0)) throw bad("cam0", "is not a [3x3] matrix with a positive focal length: '" + m + "'");
-  c.focal = k[0];
-  c.cx = k[2];
-  c.cy = k[5];
-  c.doffs = number("doffs");
-  c.baseline = number("baseline");
-  if (!(c.baseline > 0)) throw bad("baseline", "is not positive: '" + get("baseline") + "'");
-  c.width = positive_int("width");
-  c.height = positive_int("height");
-  c.ndisp = positive_int("ndisp");
+  c.focal = f.focal, c.cx = f.cx, c.cy = f.cy;
+  c.doffs = need(f.doffs, "doffs");
+  c.baseline = f.baseline_mm;
+  c.width = need(f.width, "width");
+  c.height = need(f.height, "height");
+  c.ndisp = need(f.ndisp, "ndisp");
   return c;
 }
 

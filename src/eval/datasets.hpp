@@ -22,7 +22,8 @@ enum class Dataset { Kitti2015, Kitti2012, SceneFlow, Middlebury };
 Dataset parse_dataset(const std::string& name);
 const char* dataset_name(Dataset d);
 
-// Middlebury calib.txt (cam0=[f 0 cx; 0 f cy; 0 0 1], doffs, baseline in mm, width, height, ndisp).
+// Middlebury calib.txt (cam0=[f 0 cx; 0 f cy; 0 0 1], doffs, baseline in mm, width, height, ndisp), read by
+// io::read_middlebury_calib_file (io/calib.hpp), with every one of these keys required here.
 struct MiddleburyCalib {
   double focal = 0, cx = 0, cy = 0, doffs = 0, baseline = 0;
   int width = 0, height = 0, ndisp = 0;

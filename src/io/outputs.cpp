@@ -7,83 +7,27 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
-#include <regex>
 #include <sstream>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "io/array_io.hpp"
+#include "io/calib.hpp"
 #include "psmnet/error.hpp"
 
 namespace psmnet::io {
 
-namespace {
-
-[[noreturn]] void bad_calib(const std::string& path, const std::string& why) {
-  throw Error(ErrorCode::InvalidArgument, "calibration '" + path + "': " + why);
+StereoCalibration stereo_calibration(const MiddleburyCalib& m) {
+  StereoCalibration c;
+  c.focal = m.focal, c.cx = m.cx, c.cy = m.cy;
+  c.baseline = m.baseline_mm / 1000.0;  // mm -> m
+  c.doffs = m.doffs.value_or(0.0);
+  return c;
 }
-
-bool parse_number(const std::string& s, double& out) {
-  const char* b = s.c_str();
-  char* e = nullptr;
-  out = std::strtod(b, &e);
-  if (e == b) return false;
-  while (*e == ' ' || *e == '\t' || *e == '\r') ++e;
-  return *e == '\0' && std::isfinite(out);
-}
-
-}  // namespace
 
 StereoCalibration read_middlebury_calib(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw Error(ErrorCode::Io, "cannot open calibration '" + path + "'");
-  bool have_cam0 = false, have_baseline = false;
-  StereoCalibration c;
-  std::string line;
-  while (std::getline(in, line)) {
-    auto eq = line.find('=');
-    if (eq == std::string::npos) continue;
-    std::string key = line.substr(0, eq), value = line.substr(eq + 1);
-    key.erase(std::remove_if(key.begin(), key.end(), ::isspace), key.end());
-    if (key == "cam0") {
-      // [f 0 cx; 0 f cy; 0 0 1]
-      static const std::regex num(R"([-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?)");
-      std::string v = value;
-      auto lb = v.find('['), rb = v.find(']');
-      if (lb == std::string::npos || rb == std::string::npos || rb < lb) bad_calib(path, "cam0 is not [f 0 cx; 0 f cy; 0 0 1]");
-      v = v.substr(lb + 1, rb - lb - 1);
-      std::vector<double> m;
-      int rows = 1;
-      for (char ch : v) rows += ch == ';';
-      std::string cleaned = v;
-      std::replace(cleaned.begin(), cleaned.end(), ';', ' ');
-      std::istringstream ss(cleaned);
-      std::string tok;
-      while (ss >> tok) {
-        double x;
-        if (!std::regex_match(tok, num) || !parse_number(tok, x)) bad_calib(path, "cam0 has a non-number '" + tok + "'");
-        m.push_back(x);
-      }
-      if (m.size() != 9 || rows != 3) bad_calib(path, "cam0 must be a 3x3 matrix [f 0 cx; 0 f cy; 0 0 1]");
-      c.focal = m[0], c.cx = m[2], c.cy = m[5];
-      if (!(c.focal > 0)) bad_calib(path, "cam0 focal length must be positive");
-      have_cam0 = true;
-    } else if (key == "baseline" || key == "doffs") {
-      double x;
-      if (!parse_number(value, x)) bad_calib(path, key + " is not a number");
-      if (key == "doffs") {
-        c.doffs = x;
-      } else {
-        if (!(x > 0)) bad_calib(path, "baseline must be positive");
-        c.baseline = x / 1000.0;  // mm -> m
-        have_baseline = true;
-      }
-    }
-  }
-  if (!have_cam0) bad_calib(path, "no cam0=[f 0 cx; 0 f cy; 0 0 1] line");
-  if (!have_baseline) bad_calib(path, "no baseline= line");
-  return c;
+  return stereo_calibration(read_middlebury_calib_file(path));
 }
 
 cv::Mat colorize_disparity(const cv::Mat& disparity, double max_disparity) {

@@ -6,6 +6,8 @@
 
 #include <opencv2/core.hpp>
 
+#include "io/calib.hpp"
+
 namespace psmnet::io {
 
 // Pinhole stereo geometry of a rectified pair, in pixels and metres.
@@ -16,9 +18,10 @@ struct StereoCalibration {
   double doffs = 0;     // x-difference of the principal points (Middlebury), pixels: Z = f * B / (d + doffs)
 };
 
-// Middlebury calib.txt: "cam0=[f 0 cx; 0 f cy; 0 0 1]", "doffs=...", "baseline=..." (millimetres, turned
-// into metres here); other keys are ignored. Throws Error(Io) when unreadable, Error(InvalidArgument)
-// naming the file and the key when cam0 or baseline is missing or malformed, or f / baseline <= 0.
+// Middlebury calib.txt through io::read_middlebury_calib_file (io/calib.hpp: the format, its checks and
+// errors), as geometry: cam0's f, cx, cy, the baseline turned from millimetres into metres, doffs (0 when
+// the file has none). Error(Io) when unreadable, Error(InvalidArgument) naming the file and the key.
+StereoCalibration stereo_calibration(const MiddleburyCalib& calib);
 StereoCalibration read_middlebury_calib(const std::string& path);
 
 // Colour-coded disparity: COLORMAP_TURBO on the fixed scale 0..max_disparity (values outside are

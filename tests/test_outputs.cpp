@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
@@ -137,6 +138,54 @@ TEST_CASE("infer: float RGB from 0 to 1 equal to u8 / 255 gives the u8 disparity
   cv::Mat gray;
   cv::cvtColor(left, gray, cv::COLOR_BGR2GRAY);
   test::expect_invalid([&] { model.infer(gray, gray, small()); }, "3-channel");
+}
+
+TEST_CASE("infer: a float image holding NaN or Inf is refused, naming the image and the pixel", "[outputs]") {
+  Model model(kSh);
+  cv::Mat left = cv::imread(kLeft, cv::IMREAD_COLOR), right = cv::imread(kRight, cv::IMREAD_COLOR);
+  cv::Mat lf, rf;
+  cv::cvtColor(left, lf, cv::COLOR_BGR2RGB);
+  cv::cvtColor(right, rf, cv::COLOR_BGR2RGB);
+  lf.convertTo(lf, CV_32FC3, 1.0 / 255);
+  rf.convertTo(rf, CV_32FC3, 1.0 / 255);
+  const cv::Mat want = model.infer(lf, rf, small());
+  const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+  struct Case {
+    bool in_left;
+    int x, y, c;
+    float v;
+    std::string needle;
+  };
+  const Case cases[] = {{true, 7, 3, 1, nan, "left image holds NaN at (x, y) = (7, 3), channel 1"},
+                        {false, left.cols - 1, left.rows - 1, 2, inf,
+                         "right image holds +Inf at (x, y) = (" + std::to_string(left.cols - 1) + ", " +
+                             std::to_string(left.rows - 1) + "), channel 2"},
+                        {true, 0, 0, 0, -inf, "left image holds -Inf at (x, y) = (0, 0), channel 0"}};
+  for (const Case& k : cases) {
+    INFO(k.needle);
+    cv::Mat l = lf.clone(), r = rf.clone();
+    (k.in_left ? l : r).at<cv::Vec3f>(k.y, k.x)[k.c] = k.v;
+    test::expect_invalid([&] { model.infer(l, r, small()); }, k.needle);
+    test::expect_invalid([&] { model.infer_full(l, r, small()); }, k.needle);
+    // A non-continuous view is scanned row by row: the bad pixel inside a crop is found, one outside not.
+    cv::Mat big(l.rows + 2, l.cols + 4, CV_32FC3, cv::Scalar(0.5, 0.5, 0.5));
+    l.copyTo(big(cv::Rect(2, 1, l.cols, l.rows)));
+    cv::Mat bigr(big.size(), CV_32FC3, cv::Scalar(0.5, 0.5, 0.5));
+    r.copyTo(bigr(cv::Rect(2, 1, r.cols, r.rows)));
+    test::expect_invalid([&] { model.infer(big(cv::Rect(2, 1, l.cols, l.rows)), bigr(cv::Rect(2, 1, r.cols, r.rows)), small()); },
+                         k.needle);
+  }
+  // NaN outside the crop is not part of the image.
+  cv::Mat big(lf.rows + 2, lf.cols + 4, CV_32FC3, cv::Scalar(nan, nan, nan));
+  lf.copyTo(big(cv::Rect(2, 1, lf.cols, lf.rows)));
+  // Finite values outside [0, 1] are accepted as they are.
+  cv::Mat bright;
+  lf.convertTo(bright, CV_32FC3, 2.0, -0.5);  // -0.5 .. 1.5
+  CHECK(cv::checkRange(model.infer(bright, rf, small())));
+  // The refusals left the Model as it was: the same disparity as before, bit for bit.
+  CHECK(cv::norm(model.infer(big(cv::Rect(2, 1, lf.cols, lf.rows)), rf, small()), want, cv::NORM_INF) == 0.0);
+  InferResult after = model.infer_full(lf, rf, small());
+  CHECK(cv::norm(after.disparity, want, cv::NORM_INF) == 0.0);
 }
 
 TEST_CASE("two Models in two threads both give the reference disparity", "[outputs]") {

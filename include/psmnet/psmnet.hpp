@@ -82,7 +82,10 @@ class Model {
   //   CV_8UC3, BGR, as cv::imread gives it (the network sees x / 255, as the reference's ToTensor), or
   //   CV_32FC3, RGB, values in [0, 1]: taken as the already divided x, with no 8-bit rounding; an image
   //   equal to float(u8) / 255.0f gives the u8 result (convertTo(..., 1.0 / 255) rounds some values 1 ulp
-  //   differently, which moves the disparity by up to ~1e-3 px).
+  //   differently, which moves the disparity by up to ~1e-3 px). Every value must be finite: a NaN or
+  //   +-Inf anywhere in either image is refused with Error(InvalidArgument) naming the image, the value and
+  //   where ("left image holds NaN at (x, y) = (12, 3), channel 0; ..."), before anything is enqueued.
+  //   Finite values outside [0, 1] are not checked and are used as given.
   // Returns CV_32F disparity, same size. Other types, sizes or a mix: Error(InvalidArgument).
   // Before allocating a new size's arena, checks it against the device (see MemoryReport::fit_problem)
   // and throws Error(Device) with that line when it does not fit.

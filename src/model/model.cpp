@@ -1,6 +1,7 @@
 // psmnet::Model: the checkpoint turned into op objects (weights on the device), a plan per input size
 // (graph + arena offsets + arena buffer), and the executor that walks the graph's ops in order.
 #include <chrono>
+#include <cmath>
 #include <map>
 #include <memory>
 #include <tuple>
@@ -303,6 +304,26 @@ struct Model::Impl {
       throw Error(ErrorCode::InvalidArgument, "left and right images differ in size: " + std::to_string(left.cols) + "x" +
                                                   std::to_string(left.rows) + " vs " + std::to_string(right.cols) + "x" +
                                                   std::to_string(right.rows));
+    if (left.type() == CV_32FC3) {
+      check_finite(left, "left");
+      check_finite(right, "right");
+    }
+  }
+
+  // A NaN or an infinity would spread through every convolution around it and come out as a NaN disparity
+  // with no error, so a float image holding one is refused here, before anything is enqueued. Finite
+  // values outside [0, 1] are taken as they are.
+  static void check_finite(const cv::Mat& m, const char* which) {
+    for (int y = 0; y < m.rows; ++y) {
+      const float* row = m.ptr<float>(y);
+      for (int i = 0; i < m.cols * 3; ++i) {
+        if (std::isfinite(row[i])) continue;
+        const char* what = std::isnan(row[i]) ? "NaN" : row[i] > 0 ? "+Inf" : "-Inf";
+        throw Error(ErrorCode::InvalidArgument, std::string(which) + " image holds " + what + " at (x, y) = (" +
+                                                    std::to_string(i / 3) + ", " + std::to_string(y) + "), channel " +
+                                                    std::to_string(i % 3) + "; float images must be finite");
+      }
+    }
   }
 
   std::vector<float> read(const TensorView& v) {

@@ -3,6 +3,7 @@
 // the code that found it. Each function returns normally on success or on psmnet::Error (the documented
 // way to refuse bad input); anything else escaping it, or a crash, is a finding.
 #pragma once
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <string>
@@ -10,6 +11,7 @@
 #include "checkpoint/checkpoint.hpp"
 #include "checkpoint/unpickler.hpp"
 #include "io/array_io.hpp"
+#include "io/calib.hpp"
 #include "psmnet/error.hpp"
 
 namespace psmnet::fuzz {
@@ -66,6 +68,21 @@ inline void run_npy(const std::uint8_t* data, std::size_t size) {
 inline void run_pfm(const std::uint8_t* data, std::size_t size) {
   try {
     (void)io::parse_pfm(std::string(reinterpret_cast<const char*>(data), size), "fuzz.pfm");
+  } catch (const Error&) {
+  }
+}
+
+// calib: arbitrary bytes as a Middlebury calib.txt (io::parse_middlebury_calib, the parser behind both
+// eval's and infer --calib's readers); what it accepts must hold the documented invariants.
+inline void run_calib(const std::uint8_t* data, std::size_t size) {
+  try {
+    const io::MiddleburyCalib c =
+        io::parse_middlebury_calib(std::string(reinterpret_cast<const char*>(data), size), "fuzz.txt");
+    if (!(c.focal > 0) || !(c.baseline_mm > 0) || !std::isfinite(c.focal) || !std::isfinite(c.baseline_mm) ||
+        !std::isfinite(c.cx) || !std::isfinite(c.cy) || (c.doffs && !std::isfinite(*c.doffs)))
+      __builtin_trap();
+    for (const auto& v : {c.width, c.height, c.ndisp})
+      if (v && (*v < 1 || *v > (1 << 20))) __builtin_trap();
   } catch (const Error&) {
   }
 }

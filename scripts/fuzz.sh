@@ -9,7 +9,7 @@ set -uo pipefail
 cd "$(dirname "$0")/.."
 SECONDS_PER_TARGET="${1:-60}"
 CXX_FUZZ="${CXX_FUZZ:-clang++-14}"
-TARGETS="${PSMNET_FUZZ_TARGETS:-checkpoint_zip checkpoint_legacy unpickler npy pfm}"
+TARGETS="${PSMNET_FUZZ_TARGETS:-checkpoint_zip checkpoint_legacy unpickler npy pfm calib}"
 B=build-fuzz
 
 cmake -S . -B "$B" -DCMAKE_BUILD_TYPE=Release -DCMAKE_CXX_COMPILER="$CXX_FUZZ" \
@@ -35,7 +35,7 @@ seed_files() {
 }
 max_len() {
   case "$1" in
-    npy|pfm) echo 4096 ;;
+    npy|pfm|calib) echo 4096 ;;
     *) echo 16384 ;;  # the tiny checkpoints are < 5 KB; the real data.pkl seeds are used as a 16 KB prefix
   esac
 }

@@ -56,7 +56,8 @@ TEST_CASE("fuzz regressions: every kept crashing input is refused or loaded, nev
                             {"checkpoint_legacy", psmnet::fuzz::run_checkpoint},
                             {"unpickler", psmnet::fuzz::run_unpickler},
                             {"npy", psmnet::fuzz::run_npy},
-                            {"pfm", psmnet::fuzz::run_pfm}};
+                            {"pfm", psmnet::fuzz::run_pfm},
+                            {"calib", psmnet::fuzz::run_calib}};
   std::size_t total = 0;
   for (const Target& t : targets) total += replay_dir(kData + "/fuzz_regressions/" + t.name, t.entry);
   CHECK(total > 0);
@@ -66,14 +67,14 @@ TEST_CASE("fuzz regressions: the seed corpus and the hostile fixtures go through
   // Every file through every entry point: a checkpoint handed to the npy parser must be refused as cleanly
   // as one handed to the checkpoint reader.
   const Entry entries[] = {psmnet::fuzz::run_checkpoint, psmnet::fuzz::run_unpickler, psmnet::fuzz::run_npy,
-                           psmnet::fuzz::run_pfm};
+                           psmnet::fuzz::run_pfm, psmnet::fuzz::run_calib};
   std::size_t n = 0;
   for (Entry e : entries) {
-    for (const char* t : {"unpickler", "npy", "pfm"}) n += replay_dir(kSeeds + "/" + t, e);
+    for (const char* t : {"unpickler", "npy", "pfm", "calib"}) n += replay_dir(kSeeds + "/" + t, e);
     n += replay_dir(kData + "/tiny", e);
     n += replay_dir(kData + "/hostile", e);
   }
-  CHECK(n > 4 * 40);
+  CHECK(n > 5 * 40);
 }
 
 TEST_CASE("fuzz regressions: a PFM that ends right after its scale is refused as truncated", "[fuzz_regressions]") {

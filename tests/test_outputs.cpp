@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
@@ -108,6 +109,54 @@ TEST_CASE("infer: float RGB from 0 to 1 equal to u8 / 255 gives the u8 disparity
   test::expect_invalid([&] { model.infer(gray, gray, small()); }, "3-channel");
 }
 
+TEST_CASE("infer: a float image holding NaN or Inf is refused, naming the image and the pixel", "[outputs]") {
+  Model model(kSh);
+  cv::Mat left = cv::imread(kLeft, cv::IMREAD_COLOR), right = cv::imread(kRight, cv::IMREAD_COLOR);
+  cv::Mat lf, rf;
+  cv::cvtColor(left, lf, cv::COLOR_BGR2RGB);
+  cv::cvtColor(right, rf, cv::COLOR_BGR2RGB);
+  lf.convertTo(lf, CV_32FC3, 1.0 / 255);
+  rf.convertTo(rf, CV_32FC3, 1.0 / 255);
+  const cv::Mat want = model.infer(lf, rf, small());
+  const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
+  struct Case {
+    bool in_left;
+    int x, y, c;
+    float v;
+    std::string needle;
+  };
+  const Case cases[] = {{true, 7, 3, 1, nan, "left image holds NaN at (x, y) = (7, 3), channel 1"},
+                        {false, left.cols - 1, left.rows - 1, 2, inf,
+                         "right image holds +Inf at (x, y) = (" + std::to_string(left.cols - 1) + ", " +
+                             std::to_string(left.rows - 1) + "), channel 2"},
+                        {true, 0, 0, 0, -inf, "left image holds -Inf at (x, y) = (0, 0), channel 0"}};
+  for (const Case& k : cases) {
+    INFO(k.needle);
+    cv::Mat l = lf.clone(), r = rf.clone();
+    (k.in_left ? l : r).at<cv::Vec3f>(k.y, k.x)[k.c] = k.v;
+    test::expect_invalid([&] { model.infer(l, r, small()); }, k.needle);
+    test::expect_invalid([&] { model.infer_full(l, r, small()); }, k.needle);
+    // A non-continuous view is scanned row by row: the bad pixel inside a crop is found, one outside not.
+    cv::Mat big(l.rows + 2, l.cols + 4, CV_32FC3, cv::Scalar(0.5, 0.5, 0.5));
+    l.copyTo(big(cv::Rect(2, 1, l.cols, l.rows)));
+    cv::Mat bigr(big.size(), CV_32FC3, cv::Scalar(0.5, 0.5, 0.5));
+    r.copyTo(bigr(cv::Rect(2, 1, r.cols, r.rows)));
+    test::expect_invalid([&] { model.infer(big(cv::Rect(2, 1, l.cols, l.rows)), bigr(cv::Rect(2, 1, r.cols, r.rows)), small()); },
+                         k.needle);
+  }
+  // NaN outside the crop is not part of the image.
+  cv::Mat big(lf.rows + 2, lf.cols + 4, CV_32FC3, cv::Scalar(nan, nan, nan));
+  lf.copyTo(big(cv::Rect(2, 1, lf.cols, lf.rows)));
+  // Finite values outside [0, 1] are accepted as they are.
+  cv::Mat bright;
+  lf.convertTo(bright, CV_32FC3, 2.0, -0.5);  // -0.5 .. 1.5
+  CHECK(cv::checkRange(model.infer(bright, rf, small())));
+  // The refusals left the Model as it was: the same disparity as before, bit for bit.
+  CHECK(cv::norm(model.infer(big(cv::Rect(2, 1, lf.cols, lf.rows)), rf, small()), want, cv::NORM_INF) == 0.0);
+  InferResult after = model.infer_full(lf, rf, small());
+  CHECK(cv::norm(after.disparity, want, cv::NORM_INF) == 0.0);
+}
+
 TEST_CASE("two Models in two threads both give the reference disparity", "[outputs]") {
   cv::Mat left = cv::imread(kLeft, cv::IMREAD_COLOR), right = cv::imread(kRight, cv::IMREAD_COLOR);
   cv::Mat out[2];
@@ -169,6 +218,71 @@ TEST_CASE("read_middlebury_calib: the Middlebury 2014 format, mm to metres", "[o
   test::expect_invalid([&] { io::read_middlebury_calib(t / "bad2.txt"); }, "baseline");
   std::ofstream(t / "bad3.txt") << "cam0=[3997.684 0 1176.728; 0 3997.684 1011.728; 0 0 1]\nbaseline=abc\n";
   test::expect_invalid([&] { io::read_middlebury_calib(t / "bad3.txt"); }, "baseline");
+}
+
+TEST_CASE("parse_middlebury_calib: one reader for eval and infer --calib, strict about what it reads", "[outputs]") {
+  const std::string mb2014 =
+      "cam0=[3979.911 0 1244.772; 0 3979.911 1019.507; 0 0 1]\n"
+      "cam1=[3979.911 0 1369.115; 0 3979.911 1019.507; 0 0 1]\n"
+      "doffs=124.343\nbaseline=193.001\nwidth=2964\nheight=1988\nndisp=270\nisint=0\nvmin=23\nvmax=245\n"
+      "dyavg=0\ndymax=0\n";
+  io::MiddleburyCalib c = io::parse_middlebury_calib(mb2014, "mb.txt");
+  CHECK(c.focal == 3979.911);
+  CHECK(c.cx == 1244.772);
+  CHECK(c.cy == 1019.507);
+  CHECK(c.baseline_mm == 193.001);
+  CHECK(c.doffs == 124.343);
+  CHECK(c.width == 2964);
+  CHECK(c.height == 1988);
+  CHECK(c.ndisp == 270);
+  io::StereoCalibration g = io::stereo_calibration(c);
+  CHECK(g.baseline == Approx(0.193001));
+  CHECK(g.doffs == 124.343);
+  // CRLF line ends, blank lines and spaces around '=' are fine; the optional keys may be absent.
+  c = io::parse_middlebury_calib("\r\n cam0 = [700 0 150;0 700 125;0 0 1] \r\n\r\nbaseline = 160\r\n", "crlf.txt");
+  CHECK(c.focal == 700);
+  CHECK(c.cy == 125);
+  CHECK(c.baseline_mm == 160);
+  CHECK(!c.doffs);
+  CHECK(!c.ndisp);
+  CHECK(io::stereo_calibration(c).doffs == 0);
+  const std::string cam = "cam0=[700 0 150; 0 700 125; 0 0 1]\n";
+  const std::pair<std::string, std::string> bad[] = {
+      {cam, "calibration 'x.txt': key 'baseline' is missing"},
+      {"baseline=1\n", "key 'cam0' is missing"},
+      {cam + "baseline=1\nbaseline=2\n", "key 'baseline' appears twice"},
+      {cam + "baseline=1\n# a comment\n", "line 3 '# a comment' is not key=value"},
+      {cam + "baseline=1\n=5\n", "line 3 '=5' is not key=value"},
+      {cam + "baseline=inf\n", "key 'baseline' is not a number: 'inf'"},
+      {cam + "baseline=nan\n", "key 'baseline' is not a number"},
+      {cam + "baseline=0x10\n", "key 'baseline' is not a number"},
+      {cam + "baseline=1e999\n", "key 'baseline' is not a number"},
+      {cam + "baseline=++1\n", "key 'baseline' is not a number"},
+      {cam + "baseline=-3\n", "key 'baseline' is not positive"},
+      {cam + "baseline=1\nndisp=2.5\n", "key 'ndisp' is not a positive integer"},
+      {cam + "baseline=1\nwidth=0\n", "key 'width' is not a positive integer"},
+      {cam + "baseline=1\nheight=1e9\n", "key 'height' is not a positive integer"},
+      {cam + "baseline=1\ndoffs=\n", "key 'doffs' is not a number"},
+      {"cam0=[700 0 150; 0 700 125; 0 0 1; 0 0 1]\nbaseline=1\n", "key 'cam0' is not a 3x3 matrix"},
+      {"cam0=[700 0 150 0; 0 700 125; 0 0]\nbaseline=1\n", "key 'cam0' is not a 3x3 matrix"},
+      {"cam0=700 0 150; 0 700 125; 0 0 1\nbaseline=1\n", "key 'cam0' is not a 3x3 matrix"},
+      {"cam0=[700 0 x; 0 700 125; 0 0 1]\nbaseline=1\n", "key 'cam0' has a non-number 'x'"},
+      {"cam0=[-700 0 150; 0 700 125; 0 0 1]\nbaseline=1\n", "key 'cam0' focal length must be positive"},
+      {cam + "baseline=1\n" + std::string(io::kMaxCalibBytes, ' '), "more than a calib.txt can be"},
+  };
+  for (const auto& [text, needle] : bad) {
+    INFO(needle);
+    test::expect_invalid([&] { io::parse_middlebury_calib(text, "x.txt"); }, needle);
+  }
+  // Control bytes and long values are quoted on one short line.
+  try {
+    io::parse_middlebury_calib(cam + "baseline=" + std::string(500, 'a') + "\r\x01\n", "x.txt");
+    FAIL("accepted");
+  } catch (const Error& e) {
+    std::string what = e.what();
+    CHECK(what.find('\n') == std::string::npos);
+    CHECK(what.size() < 160);
+  }
 }
 
 TEST_CASE("cli: --color, --confidence, --depth and --ply from one run", "[outputs]") {

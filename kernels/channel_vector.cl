@@ -1,5 +1,5 @@
 // Included by conv3d.cl and deconv3d.cl (not a program of its own): vec_t is TCO output channels as
-// one OpenCL vector (float for TCO == 1), with matching loads and stores.
+// one OpenCL vector (float for TCO == 1), with matching loads and stores; and the epilogue store both use.
 #define CAT_(a, b) a##b
 #define CAT(a, b) CAT_(a, b)
 #if TCO == 1
@@ -11,3 +11,17 @@ typedef CAT(float, TCO) vec_t;
 #define VLOAD(i, p) CAT(vload, TCO)(i, p)
 #define VSTORE(v, i, p) CAT(vstore, TCO)(v, i, p)
 #endif
+
+// Stores channel l's first N tile voxels at out[obase + l * ovol + t] (+ residual, ReLU); the kernel names
+// tile, obase, ovol, res, res_off, out and out_off. No unroll pragma: N is a constant on the hot path
+// (LLVM unrolls that anyway) and not on the partial-tile one.
+#define STORE_CHANNEL(N)                       \
+  {                                            \
+    const int o = obase + l * ovol;            \
+    for (int t = 0; t < (N); ++t) {            \
+      float r = tile[t][l];                    \
+      if (RESIDUAL) r += res[res_off + o + t]; \
+      if (RELU) r = fmax(r, 0.0f);             \
+      out[out_off + o + t] = r;                \
+    }                                          \
+  }

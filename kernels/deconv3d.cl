@@ -57,19 +57,6 @@
     w += 3 * GCO;                                                                                 \
   }
 
-// Stores channel l's first N tile voxels at out[obase + l * ovol + t] (+ residual, ReLU). No unroll
-// pragma: N is a constant on the hot path (LLVM unrolls that anyway) and not on the partial-tile one.
-#define STORE_CHANNEL(N)                                   \
-  {                                                        \
-    const int o = obase + l * ovol;                        \
-    for (int t = 0; t < (N); ++t) {                        \
-      float r = tile[t][l];                                \
-      if (RESIDUAL) r += res[res_off + o + t];             \
-      if (RELU) r = fmax(r, 0.0f);                         \
-      out[out_off + o + t] = r;                            \
-    }                                                      \
-  }
-
 __kernel void deconv3d(__global const float* restrict in, int in_off,
                        __global const float* restrict wt, __global const float* restrict bias,
                        __global const float* res, int res_off,

@@ -52,6 +52,24 @@ struct MemoryReport {
   std::string fit_problem;
 };
 
+// One op of an inference, as ModelOptions::profiling records it (Model::last_profile).
+struct LayerProfile {
+  std::string label;        // unique op name, e.g. "left.feature_extraction.layer2.3.conv1", "cost_volume"
+  std::string op;           // conv2d, conv3d, costvolume_conv3d, deconv3d, avgpool, upsample, regression, preprocess
+  double seconds = 0;       // device time between the kernel's OpenCL START and END events
+  double flops = 0;         // direct-convolution FLOPs (multiply-add = 2); 0 for ops without MACs
+  std::size_t bytes = 0;    // bytes read + written, weights included, with no reuse across ops assumed
+};
+
+// The FMA throughput of a device, from a microbenchmark kernel (float16 vectors of independent FMA
+// chains, enough work-items for every compute unit): the "peak" that benchmarks compare against.
+struct PeakReport {
+  std::string device_name;
+  double gflops = 0;       // best of the timed launches
+  double seconds = 0;      // device time of that launch
+};
+PeakReport measure_peak(const std::string& device = "");
+
 struct DeviceDescription {
   int index = 0;
   std::string platform, name, type;
@@ -107,6 +125,10 @@ class Model {
 
   // Seconds spent compiling OpenCL programs so far.
   double kernel_build_seconds() const;
+
+  // With ModelOptions::profiling: the ops of the last infer* call in execution order, with their device
+  // times (an op that enqueued several kernels gets their sum). Empty without profiling.
+  std::vector<LayerProfile> last_profile() const;
 
  private:
   struct Impl;

@@ -9,10 +9,12 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <iomanip>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "cli/bench_command.hpp"
 #include "cli/eval_command.hpp"
 #include "cli/batch_infer.hpp"
 #include "cli/cli_io.hpp"
@@ -72,7 +74,9 @@ int main(int argc, char** argv) {
 
   // devices
   auto* devices = app.add_subcommand("devices", "List OpenCL devices with the index --device takes");
-  devices->footer("Example: psmnet-cl devices");
+  bool devices_peak = false;
+  devices->add_flag("--peak", devices_peak, "Also measure each device's FMA peak GFLOP/s (a microbenchmark kernel, ~1 s per device)");
+  devices->footer("Example: psmnet-cl devices --peak");
 
   // plan
   int plan_h = 0, plan_w = 0, plan_d = 192;
@@ -116,6 +120,8 @@ int main(int argc, char** argv) {
 
   psmnet::cli::EvalOptions eval_options;
   psmnet::cli::add_eval_command(app, eval_options);
+  psmnet::cli::BenchOptions bench_options;
+  psmnet::cli::add_bench_command(app, bench_options);
 
   try {
     app.parse(argc, argv);
@@ -134,9 +140,16 @@ int main(int argc, char** argv) {
     if (*devices) {
       auto list = psmnet::list_devices();
       if (list.empty()) throw Error(ErrorCode::Device, "no OpenCL device found (is pocl-opencl-icd installed?)");
-      for (auto& d : list)
+      for (auto& d : list) {
         std::cout << d.index << ": " << d.platform << " / " << d.name << " [" << d.type << ", "
-                  << mib(d.global_mem_bytes) << "]\n";
+                  << mib(d.global_mem_bytes) << "]";
+        if (devices_peak) {
+          psmnet::PeakReport p = psmnet::measure_peak(std::to_string(d.index));
+          std::cout << " FMA peak " << std::fixed << std::setprecision(1) << p.gflops << " GFLOP/s"
+                    << std::defaultfloat;
+        }
+        std::cout << "\n" << std::flush;
+      }
     } else if (*plan) {
       auto r = psmnet::plan_memory(parse_arch(plan_model), plan_h, plan_w, plan_d, plan_device);
       if (plan_json) {
@@ -202,6 +215,8 @@ int main(int argc, char** argv) {
                    out_path.c_str(), left.cols, left.rows, psmnet::architecture_name(model.architecture()),
                    model.device().name.c_str(), std::chrono::duration<double>(t1 - t0).count(),
                    model.kernel_build_seconds(), std::chrono::duration<double>(t2 - t1).count(), mn, mx);
+    } else if (app.got_subcommand("bench")) {
+      psmnet::cli::run_bench_command(bench_options);
     } else if (app.got_subcommand("eval")) {
       psmnet::cli::run_eval_command(eval_options);
     }

@@ -121,6 +121,7 @@ struct Model::Impl {
   std::unique_ptr<ops::DisparityRegression> regression[2];     // [align_corners]
   std::size_t weights_bytes = 0;
   std::map<std::tuple<int, int, int, bool, bool, bool>, std::unique_ptr<Plan>> plans;
+  std::vector<LayerProfile> profile;  // of the last run, when profiling
   std::string broken;  // the first OpenCL failure while running; once set, the Model refuses work
   static constexpr std::size_t kMaxCachedPlans = 2;
 
@@ -291,6 +292,21 @@ struct Model::Impl {
                                 " ops of a " + std::to_string(g.width) + "x" + std::to_string(g.height) +
                                 " inference (one of them failed on the device)");
     }
+    if (rt.profiling()) collect_profile(g);
+  }
+
+  // Device time per graph node from the profiling events of the run just finished (labels are unique).
+  void collect_profile(const graph::Graph& g) {
+    std::map<std::string, double> seconds;
+    for (const auto& k : rt.take_profile()) {
+      cl_ulong start = 0, end = 0;
+      ocl::check(k.event.getProfilingInfo(CL_PROFILING_COMMAND_START, &start), "clGetEventProfilingInfo(" + k.label + ")");
+      ocl::check(k.event.getProfilingInfo(CL_PROFILING_COMMAND_END, &end), "clGetEventProfilingInfo(" + k.label + ")");
+      seconds[k.label] += double(end - start) * 1e-9;
+    }
+    profile.clear();
+    for (const graph::Node& n : g.nodes)
+      profile.push_back({n.label, graph::op_name(n.type), seconds[n.label], n.flops, n.bytes});
   }
 
   static void check_pair(const cv::Mat& left, const cv::Mat& right) {
@@ -374,6 +390,7 @@ Model& Model::operator=(Model&&) noexcept = default;
 Architecture Model::architecture() const { return from_arch(impl_->arch); }
 DeviceDescription Model::device() const { return describe(impl_->rt.info()); }
 double Model::kernel_build_seconds() const { return impl_->rt.build_seconds(); }
+std::vector<LayerProfile> Model::last_profile() const { return impl_->profile; }
 
 MemoryReport Model::memory(int height, int width, const InferOptions& options) {
   impl_->check_usable();

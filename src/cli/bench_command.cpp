@@ -1,0 +1,340 @@
+#include "cli/bench_command.hpp"
+
+#include <fcntl.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+
+#include "io/array_io.hpp"
+#include "psmnet/psmnet.hpp"
+
+extern char** environ;
+
+namespace fs = std::filesystem;
+
+namespace psmnet::cli {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+psmnet::Architecture parse_arch(const std::string& s) {
+  if (s == "stackhourglass") return psmnet::Architecture::StackHourglass;
+  if (s == "basic") return psmnet::Architecture::Basic;
+  return psmnet::Architecture::Auto;
+}
+
+// A deterministic textured pair: the right image is noise, the left the same noise shifted by 1/16 of
+// the width (time does not depend on the content; a real shift keeps the disparities plausible).
+void synthetic_pair(int h, int w, cv::Mat& left, cv::Mat& right) {
+  right.create(h, w, CV_8UC3);
+  cv::RNG rng(20181);
+  rng.fill(right, cv::RNG::UNIFORM, 0, 256);
+  left.create(h, w, CV_8UC3);
+  const int shift = std::max(1, w / 16);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x) left.at<cv::Vec3b>(y, x) = right.at<cv::Vec3b>(y, std::max(0, x - shift));
+}
+
+psmnet::ModelOptions model_options(const BenchOptions& o, const std::string& device, bool profiling) {
+  psmnet::ModelOptions mo;
+  mo.device = device;
+  mo.architecture = parse_arch(o.model);
+  mo.profiling = profiling;
+  return mo;
+}
+
+psmnet::InferOptions infer_options(const BenchOptions& o) {
+  psmnet::InferOptions io;
+  io.max_disparity = o.max_disparity;
+  io.align_corners = o.align_corners;
+  return io;
+}
+
+// What one device measured.
+struct DeviceResult {
+  psmnet::DeviceDescription device;
+  psmnet::Architecture architecture = psmnet::Architecture::Auto;
+  std::vector<double> times;
+  double load_s = 0, build_s = 0, first_infer_s = 0;
+  psmnet::PeakReport peak;
+  psmnet::MemoryReport memory;
+  std::vector<psmnet::LayerProfile> layers;  // seconds = median over the timed runs
+  nlohmann::json startup;                    // --startup: cold/warm second-process times
+};
+
+// --startup: this program again, in a new process (`bench --startup-probe`), wall time from spawn to
+// exit. cache_dir non-empty: PoCL's kernel cache pointed at it (an empty folder = a cold start).
+double spawn_probe(const BenchOptions& o, int device_index, const std::string& cache_dir, nlohmann::json& reply) {
+  std::vector<std::string> args = {"psmnet-cl", "bench", "--startup-probe", "--weights", o.weights,
+                                   "--height", std::to_string(o.height), "--width", std::to_string(o.width),
+                                   "--max-disparity", std::to_string(o.max_disparity), "--model", o.model,
+                                   "--device", std::to_string(device_index)};
+  if (o.align_corners) args.push_back("--align-corners");
+  std::vector<char*> argv;
+  for (auto& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  std::vector<std::string> env_strings;
+  for (char** e = environ; *e; ++e)
+    if (cache_dir.empty() || std::strncmp(*e, "POCL_CACHE_DIR=", 15) != 0) env_strings.emplace_back(*e);
+  if (!cache_dir.empty()) env_strings.push_back("POCL_CACHE_DIR=" + cache_dir);
+  std::vector<char*> envp;
+  for (auto& e : env_strings) envp.push_back(e.data());
+  envp.push_back(nullptr);
+
+  const fs::path out_file = fs::temp_directory_path() / ("psmnet-bench-probe-" + std::to_string(::getpid()) + ".json");
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, out_file.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0600);
+  const auto t0 = Clock::now();
+  pid_t pid = 0;
+  const int rc = posix_spawn(&pid, "/proc/self/exe", &actions, nullptr, argv.data(), envp.data());
+  posix_spawn_file_actions_destroy(&actions);
+  if (rc != 0) throw Error(ErrorCode::Io, std::string("bench --startup: cannot start a second process: ") + std::strerror(rc));
+  int status = 0;
+  while (::waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  const double wall = since(t0);
+  std::string text;
+  {
+    std::ifstream in(out_file);
+    std::getline(in, text);
+  }
+  std::error_code ec;
+  fs::remove(out_file, ec);
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0)
+    throw Error(ErrorCode::Device, "bench --startup: the second process failed (status " + std::to_string(status) + ")");
+  reply = nlohmann::json::parse(text, nullptr, false);
+  if (reply.is_discarded()) throw Error(ErrorCode::Device, "bench --startup: the second process printed no result");
+  return wall;
+}
+
+nlohmann::json measure_startup(const BenchOptions& o, int device_index, bool is_pocl) {
+  nlohmann::json j;
+  nlohmann::json reply;
+  if (is_pocl) {
+    // Cold: PoCL's kernel cache in a fresh empty folder (removed afterwards).
+    char tmpl[] = "/tmp/psmnet-bench-cold-XXXXXX";
+    if (!::mkdtemp(tmpl)) throw Error(ErrorCode::Io, "bench --startup: cannot create a temporary folder");
+    const double cold = spawn_probe(o, device_index, tmpl, reply);
+    std::error_code ec;
+    fs::remove_all(tmpl, ec);
+    j["cold_start_s"] = cold;
+    j["cold_build_s"] = reply.value("build_s", 0.0);
+    j["cold_first_infer_s"] = reply.value("first_infer_s", 0.0);
+  }
+  const double warm = spawn_probe(o, device_index, "", reply);
+  j["warm_start_s"] = warm;
+  j["warm_build_s"] = reply.value("build_s", 0.0);
+  j["warm_load_s"] = reply.value("load_s", 0.0);
+  j["warm_first_infer_s"] = reply.value("first_infer_s", 0.0);
+  return j;
+}
+
+DeviceResult bench_device(const BenchOptions& o, const std::string& selector, const cv::Mat& left, const cv::Mat& right) {
+  DeviceResult r;
+  const psmnet::InferOptions io = infer_options(o);
+  auto t0 = Clock::now();
+  psmnet::Model model(o.weights, model_options(o, selector, true));
+  r.load_s = since(t0);
+  r.build_s = model.kernel_build_seconds();
+  r.device = model.device();
+  r.architecture = model.architecture();
+  t0 = Clock::now();
+  (void)model.infer(left, right, io);
+  r.first_infer_s = since(t0);
+  for (int i = 1; i < o.warmup; ++i) (void)model.infer(left, right, io);
+  std::vector<std::vector<psmnet::LayerProfile>> runs;
+  for (int i = 0; i < o.repeat; ++i) {
+    t0 = Clock::now();
+    (void)model.infer(left, right, io);
+    r.times.push_back(since(t0));
+    runs.push_back(model.last_profile());
+  }
+  r.layers = runs.at(0);
+  for (std::size_t k = 0; k < r.layers.size(); ++k) {
+    std::vector<double> s;
+    for (const auto& run : runs) s.push_back(run.at(k).seconds);
+    r.layers[k].seconds = median(s);
+  }
+  r.memory = model.memory(o.height, o.width, io);
+  r.peak = psmnet::measure_peak(std::to_string(r.device.index));
+  if (o.startup) r.startup = measure_startup(o, r.device.index, r.device.platform.find("Portable") != std::string::npos);
+  return r;
+}
+
+double pct_of(double gflops, double peak) { return peak > 0 ? 100.0 * gflops / peak : 0.0; }
+
+nlohmann::json to_json(const BenchOptions& o, const DeviceResult& r) {
+  const double med = median(r.times);
+  double flops = 0, kernel_s = 0;
+  std::size_t bytes = 0;
+  nlohmann::json layers = nlohmann::json::array();
+  for (const auto& l : r.layers) {
+    flops += l.flops, kernel_s += l.seconds, bytes += l.bytes;
+    const double gf = l.seconds > 0 ? l.flops / l.seconds * 1e-9 : 0.0;
+    layers.push_back({{"label", l.label}, {"op", l.op}, {"ms", l.seconds * 1e3}, {"gflop", l.flops * 1e-9},
+                      {"gflops", gf}, {"percent_of_peak", pct_of(gf, r.peak.gflops)}, {"bytes", l.bytes}});
+  }
+  const double gflops = med > 0 ? flops * 1e-9 / med : 0.0;
+  nlohmann::json j{{"index", r.device.index}, {"name", r.device.name}, {"platform", r.device.platform},
+                   {"type", r.device.type}, {"median_s", med},
+                   {"min_s", *std::min_element(r.times.begin(), r.times.end())}, {"times_s", r.times},
+                   {"gflop", flops * 1e-9}, {"gflops", gflops}, {"peak_gflops", r.peak.gflops},
+                   {"percent_of_peak", pct_of(gflops, r.peak.gflops)}, {"kernel_seconds", kernel_s},
+                   {"kernel_gflops", kernel_s > 0 ? flops * 1e-9 / kernel_s : 0.0}, {"bytes", bytes},
+                   {"arena_bytes", r.memory.arena_bytes}, {"lower_bound_bytes", r.memory.lower_bound_bytes},
+                   {"unshared_bytes", r.memory.unshared_bytes}, {"weights_bytes", r.memory.weights_bytes},
+                   {"load_s", r.load_s}, {"build_s", r.build_s}, {"first_infer_s", r.first_infer_s},
+                   {"layers", layers}};
+  if (!r.startup.is_null()) {
+    j["startup"] = r.startup;
+    j["startup"]["warm_start_over_run_s"] = r.startup.value("warm_start_s", 0.0) - med;
+  }
+  (void)o;
+  return j;
+}
+
+void print_report(const BenchOptions& o, const nlohmann::json& d) {
+  const double peak = d["peak_gflops"];
+  std::printf("\n%s / %s [%s]\n", d["platform"].get<std::string>().c_str(), d["name"].get<std::string>().c_str(),
+              d["type"].get<std::string>().c_str());
+  if (o.layers) {
+    std::printf("  %-52s %-17s %9s %8s %8s %6s %9s\n", "layer", "op", "ms", "GFLOP", "GFLOP/s", "%peak", "MB");
+    for (const auto& l : d["layers"])
+      std::printf("  %-52s %-17s %9.3f %8.3f %8.1f %6.1f %9.2f\n", l["label"].get<std::string>().c_str(),
+                  l["op"].get<std::string>().c_str(), l["ms"].get<double>(), l["gflop"].get<double>(),
+                  l["gflops"].get<double>(), l["percent_of_peak"].get<double>(), l["bytes"].get<double>() / 1e6);
+  }
+  // Time share by op type.
+  std::map<std::string, std::pair<double, double>> by_op;  // op -> (ms, gflop)
+  for (const auto& l : d["layers"]) {
+    auto& e = by_op[l["op"].get<std::string>()];
+    e.first += l["ms"].get<double>(), e.second += l["gflop"].get<double>();
+  }
+  const double kernel_ms = d["kernel_seconds"].get<double>() * 1e3;
+  std::printf("  by op:\n");
+  for (const auto& [op, e] : by_op)
+    std::printf("    %-18s %9.1f ms %5.1f%%  %8.2f GFLOP %8.1f GFLOP/s %5.1f%% of peak\n", op.c_str(), e.first,
+                kernel_ms > 0 ? 100 * e.first / kernel_ms : 0.0, e.second, e.first > 0 ? e.second / e.first * 1e3 : 0.0,
+                e.first > 0 ? pct_of(e.second / e.first * 1e3, peak) : 0.0);
+  std::printf("  end to end: median %.3f s, min %.3f s over %zu runs (after %d warm-up)\n", d["median_s"].get<double>(),
+              d["min_s"].get<double>(), d["times_s"].size(), o.warmup);
+  std::printf("  compute: %.1f GFLOP, %.1f GFLOP/s end to end (%.1f%% of the measured %.1f GFLOP/s FMA peak); "
+              "kernels alone %.3f s = %.1f GFLOP/s\n",
+              d["gflop"].get<double>(), d["gflops"].get<double>(), d["percent_of_peak"].get<double>(), peak,
+              d["kernel_seconds"].get<double>(), d["kernel_gflops"].get<double>());
+  std::printf("  bytes moved (no reuse across ops): %.2f GB\n", d["bytes"].get<double>() / 1e9);
+  const double arena = d["arena_bytes"].get<double>(), lb = d["lower_bound_bytes"].get<double>();
+  std::printf("  memory: arena %.1f MiB = %.3f x lower bound %.1f MiB; weights %.1f MiB; arena + weights %.1f MiB "
+              "(no sharing: %.1f MiB)\n",
+              arena / (1 << 20), lb > 0 ? arena / lb : 0.0, lb / (1 << 20), d["weights_bytes"].get<double>() / (1 << 20),
+              (arena + d["weights_bytes"].get<double>()) / (1 << 20), d["unshared_bytes"].get<double>() / (1 << 20));
+  std::printf("  start: load %.2f s (kernel builds %.2f s), first inference %.2f s\n", d["load_s"].get<double>(),
+              d["build_s"].get<double>(), d["first_infer_s"].get<double>());
+  if (d.contains("startup")) {
+    const auto& s = d["startup"];
+    if (s.contains("cold_start_s"))
+      std::printf("  second process, kernel cache empty: %.2f s to the first disparity (kernel builds %.2f s, first "
+                  "inference %.2f s)\n",
+                  s["cold_start_s"].get<double>(), s["cold_build_s"].get<double>(), s["cold_first_infer_s"].get<double>());
+    std::printf("  second process, kernel cache present: %.2f s to the first disparity (kernel builds %.2f s, first "
+                "inference %.2f s) = warm run + %.2f s\n",
+                s["warm_start_s"].get<double>(), s["warm_build_s"].get<double>(), s["warm_first_infer_s"].get<double>(),
+                s["warm_start_over_run_s"].get<double>());
+  }
+}
+
+void run_startup_probe(const BenchOptions& o) {
+  cv::Mat left, right;
+  synthetic_pair(o.height, o.width, left, right);
+  auto t0 = Clock::now();
+  psmnet::Model model(o.weights, model_options(o, o.device, false));
+  const double load = since(t0);
+  t0 = Clock::now();
+  (void)model.infer(left, right, infer_options(o));
+  nlohmann::json j{{"load_s", load}, {"build_s", model.kernel_build_seconds()}, {"first_infer_s", since(t0)}};
+  std::cout << j.dump() << std::endl;
+}
+
+}  // namespace
+
+void add_bench_command(CLI::App& app, BenchOptions& o) {
+  auto* c = app.add_subcommand("bench", "Time inference per device: end to end, per layer, GFLOP/s vs the device's peak, memory");
+  c->add_option("--weights", o.weights, "PyTorch checkpoint (*.tar)")->required();
+  c->add_option("--height", o.height, "Image height in pixels")->capture_default_str();
+  c->add_option("--width", o.width, "Image width in pixels")->capture_default_str();
+  c->add_option("--max-disparity", o.max_disparity, "Maximum disparity D")->capture_default_str();
+  c->add_option("--model", o.model, "auto, stackhourglass or basic")
+      ->check(CLI::IsMember({"auto", "stackhourglass", "basic"}))
+      ->capture_default_str();
+  c->add_flag("--align-corners", o.align_corners, "Upsample with align_corners=True");
+  c->add_option("--device", o.device, "Device index, name substring, or 'all' (default: first CPU device)");
+  c->add_option("--repeat", o.repeat, "Timed inferences per device")->check(CLI::Range(1, 1000))->capture_default_str();
+  c->add_option("--warmup", o.warmup, "Untimed inferences first (the first one also builds the size's plan)")
+      ->check(CLI::Range(1, 100))
+      ->capture_default_str();
+  c->add_option("--json", o.json, "Write the results as JSON to this file");
+  c->add_flag("--startup", o.startup,
+              "Also time a second process to its first disparity, with PoCL's kernel cache empty (cold) and present (warm)");
+  c->add_flag("!--no-layers", o.layers, "Do not print the per-layer table");
+  c->add_flag("--startup-probe", o.startup_probe, "internal: what --startup runs")->group("");
+  c->footer("Example: psmnet-cl bench --weights pretrained_model_KITTI2015.tar --height 384 --width 1248 --device all --json bench.json");
+}
+
+void run_bench_command(const BenchOptions& o) {
+  if (o.startup_probe) return run_startup_probe(o);
+  if (!o.json.empty()) {
+    const fs::path parent = fs::path(o.json).parent_path();
+    if (!parent.empty() && !fs::is_directory(parent))
+      throw Error(ErrorCode::Io, "--json '" + o.json + "': folder '" + parent.string() + "' does not exist");
+  }
+  std::vector<std::string> selectors;
+  if (o.device == "all") {
+    for (const auto& d : psmnet::list_devices()) selectors.push_back(std::to_string(d.index));
+    if (selectors.empty()) throw Error(ErrorCode::Device, "no OpenCL device found (is pocl-opencl-icd installed?)");
+  } else {
+    selectors.push_back(o.device);
+  }
+  cv::Mat left, right;
+  synthetic_pair(o.height, o.width, left, right);
+  nlohmann::json out{{"height", o.height}, {"width", o.width}, {"max_disparity", o.max_disparity},
+                     {"align_corners", o.align_corners}, {"repeat", o.repeat}, {"warmup", o.warmup}};
+  nlohmann::json devices = nlohmann::json::array();
+  for (const auto& sel : selectors) {
+    DeviceResult r = bench_device(o, sel, left, right);
+    nlohmann::json d = to_json(o, r);
+    out["network"] = psmnet::architecture_name(r.architecture);
+    print_report(o, d);
+    devices.push_back(d);
+  }
+  std::printf("\n%s %dx%d D=%d\n", out["network"].get<std::string>().c_str(), o.width, o.height, o.max_disparity);
+  for (const auto& d : devices)
+    std::printf("  %-40s median %.3f s  min %.3f s  %.1f GFLOP/s  %.1f%% of peak\n", d["name"].get<std::string>().c_str(),
+                d["median_s"].get<double>(), d["min_s"].get<double>(), d["gflops"].get<double>(),
+                d["percent_of_peak"].get<double>());
+  for (const char* k : {"median_s", "min_s", "gflop", "gflops", "peak_gflops", "arena_bytes"}) out[k] = devices[0][k];
+  out["devices"] = devices;
+  if (!o.json.empty()) io::write_file_atomic(o.json, out.dump(2) + "\n");
+}
+
+}  // namespace psmnet::cli

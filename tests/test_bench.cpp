@@ -1,0 +1,147 @@
+// The measuring tools: the FMA peak kernel (its arithmetic against the same chains on the host), the
+// Model's per-op profile (one entry per graph node, FLOPs and bytes from the graph), and `psmnet-cl
+// bench` (its JSON totals consistent with its layers and with `plan`, its bad input refused).
+#include <catch2/catch.hpp>
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include "cl/peak.hpp"
+#include "cli_util.hpp"
+#include "model/architecture.hpp"
+#include "psmnet/psmnet.hpp"
+
+using namespace psmnet;
+using test::TempDir;
+
+namespace {
+const std::string kData = PSMNET_TEST_DATA;
+const std::string kSh = kData + "/psmnet_stackhourglass_seed1.tar";
+}  // namespace
+
+TEST_CASE("peak: the FMA kernel computes the chains it claims", "[bench]") {
+  ocl::Runtime rt("");
+  const int items = 4, iters = 1000, chains = 8;
+  const float a = 0.999999f, b = 1e-6f;
+  cl::Kernel k = rt.kernel("peak", "fma_peak", "-DNACC=8");
+  cl::Buffer out = rt.alloc(items * sizeof(float));
+  ocl::check(k.setArg(0, out), "setArg");
+  ocl::check(k.setArg(1, iters), "setArg");
+  ocl::check(k.setArg(2, a), "setArg");
+  ocl::check(k.setArg(3, b), "setArg");
+  rt.enqueue(k, cl::NDRange(items), cl::NDRange(1), "fma_peak");
+  std::vector<float> got(items);
+  rt.read(out, 0, items * sizeof(float), got.data());
+  for (int g = 0; g < items; ++g) {
+    // Every lane of chain c starts at g * 1e-3 + c and runs acc = fma(acc, a, b).
+    double sum = 0;
+    for (int c = 0; c < chains; ++c) {
+      float acc = float(g) * 1e-3f + float(c);
+      for (int i = 0; i < iters; ++i) acc = std::fma(acc, a, b);
+      sum += 16.0 * acc;
+    }
+    CHECK(got[g] == Approx(sum).epsilon(1e-5));
+  }
+}
+
+TEST_CASE("peak: measure_fma_peak reports FLOPs / seconds of its best launch", "[bench]") {
+  ocl::Runtime rt("", /*profiling=*/true);
+  ocl::PeakMeasurement m = ocl::measure_fma_peak(rt, 2);
+  REQUIRE(m.seconds > 0.0);
+  CHECK(m.seconds >= 0.01);  // sized to ~50 ms, so the event resolution does not matter
+  CHECK(m.gflops == Approx(m.flops / m.seconds * 1e-9));
+  CHECK(m.gflops > 1.0);
+  ocl::Runtime plain("");
+  CHECK_THROWS_AS(ocl::measure_fma_peak(plain), Error);
+}
+
+TEST_CASE("profile: one entry per graph node with the graph's FLOPs and bytes", "[bench]") {
+  cv::Mat left = cv::imread(kData + "/crop_left.png"), right = cv::imread(kData + "/crop_right.png");
+  InferOptions io;
+  io.max_disparity = 64;
+  ModelOptions mo;
+  mo.profiling = true;
+  Model model(kSh, mo);
+  CHECK(model.last_profile().empty());
+  (void)model.infer(left, right, io);
+  const auto prof = model.last_profile();
+  model::GraphOptions go;
+  go.height = left.rows, go.width = left.cols, go.max_disparity = 64;
+  const graph::Graph g = model::build_graph(model::Arch::StackHourglass, go);
+  REQUIRE(prof.size() == g.nodes.size());
+  double flops = 0;
+  for (std::size_t i = 0; i < prof.size(); ++i) {
+    INFO(prof[i].label);
+    CHECK(prof[i].label == g.nodes[i].label);
+    CHECK(prof[i].op == graph::op_name(g.nodes[i].type));
+    CHECK(prof[i].flops == g.nodes[i].flops);
+    CHECK(prof[i].bytes == g.nodes[i].bytes);
+    CHECK(prof[i].seconds > 0.0);  // every node of an 8-bit inference runs a kernel
+    flops += prof[i].flops;
+  }
+  CHECK(flops == Approx(g.total_flops()));
+
+  Model quiet(kSh);
+  (void)quiet.infer(left, right, io);
+  CHECK(quiet.last_profile().empty());
+}
+
+TEST_CASE("cli: bench --json totals agree with its layers and with plan", "[cli][bench]") {
+  TempDir t;
+  test::CliResult r = test::run_cli("bench --weights '" + kSh + "' --height 250 --width 300 --max-disparity 64 "
+                                    "--repeat 2 --no-layers --json '" + (t / "b.json") + "'");
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  CHECK(r.out.find("median") != std::string::npos);
+  auto j = nlohmann::json::parse(test::slurp(t / "b.json"));
+  for (const char* k : {"median_s", "min_s", "gflop", "gflops", "peak_gflops", "arena_bytes"}) CHECK(j.contains(k));
+  CHECK(j["network"] == "stackhourglass");
+  REQUIRE(j["devices"].size() == 1);
+  const auto& d = j["devices"][0];
+  CHECK(d["median_s"] == j["median_s"]);
+  REQUIRE(d["times_s"].size() == 2);
+  const double t0 = d["times_s"][0], t1 = d["times_s"][1];
+  CHECK(double(d["min_s"]) == std::min(t0, t1));
+  CHECK(double(d["median_s"]) == Approx(0.5 * (t0 + t1)));
+  double gflop = 0, ms = 0, bytes = 0;
+  for (const auto& l : d["layers"]) {
+    gflop += double(l["gflop"]), ms += double(l["ms"]), bytes += double(l["bytes"]);
+    if (double(l["ms"]) > 0) CHECK(double(l["gflops"]) == Approx(double(l["gflop"]) / double(l["ms"]) * 1e3));
+    CHECK(double(l["percent_of_peak"]) == Approx(100.0 * double(l["gflops"]) / double(d["peak_gflops"])));
+  }
+  model::GraphOptions go;
+  go.height = 250, go.width = 300, go.max_disparity = 64;
+  CHECK(gflop == Approx(model::build_graph(model::Arch::StackHourglass, go).total_flops() * 1e-9));
+  CHECK(double(d["gflop"]) == Approx(gflop));
+  CHECK(double(d["kernel_seconds"]) == Approx(ms * 1e-3));
+  CHECK(double(d["bytes"]) == Approx(bytes));
+  CHECK(double(d["gflops"]) == Approx(double(d["gflop"]) / double(d["median_s"])));
+  CHECK(double(d["percent_of_peak"]) == Approx(100.0 * double(d["gflops"]) / double(d["peak_gflops"])));
+  CHECK(double(d["peak_gflops"]) > 1.0);
+
+  test::CliResult plan = test::run_cli("plan --height 250 --width 300 --max-disparity 64 --json");
+  REQUIRE(plan.code == 0);
+  auto p = nlohmann::json::parse(plan.out);
+  CHECK(d["arena_bytes"] == p["arena_bytes"]);
+  CHECK(d["lower_bound_bytes"] == p["lower_bound_bytes"]);
+}
+
+TEST_CASE("cli: bench refuses bad input in one line", "[cli][bench]") {
+  TempDir t;
+  const std::string base = "bench --weights '" + kSh + "' ";
+  test::expect_cli_error(base + "--height 250 --width 300 --max-disparity 64 --json '" + (t / "no/b.json") + "'", 3,
+                         "does not exist");
+  test::expect_cli_error(base + "--height 100 --width 300 --max-disparity 64 --json '" + (t / "b.json") + "'", 3,
+                         "256", t / "b.json");
+  test::expect_cli_error(base + "--height 250 --width 300 --max-disparity 30", 3, "multiple");
+  test::expect_cli_error(base + "--repeat 0", 2, "repeat");
+  test::expect_cli_error("bench --weights '" + (t / "missing.tar") + "'", 3, "missing.tar");
+  test::expect_cli_error(base + "--device nosuchdevice", 5, "nosuchdevice");
+}
+
+TEST_CASE("cli: devices --peak prints a peak per device", "[cli][bench]") {
+  test::CliResult r = test::run_cli("devices --peak");
+  REQUIRE(r.code == 0);
+  CHECK(r.out.find("FMA peak") != std::string::npos);
+  CHECK(r.out.find("GFLOP/s") != std::string::npos);
+}

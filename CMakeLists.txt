@@ -62,6 +62,18 @@ if(PSMNET_BUILD_FUZZERS)
   add_subdirectory(fuzz)
 endif()
 
+# Kernel microbenchmarks (benchmarks/): built when Google Benchmark (libbenchmark-dev) is installed; without
+# it the option does nothing but say so.
+option(PSMNET_BUILD_BENCHMARKS "Build the Google Benchmark kernel microbenchmarks (benchmarks/) if found" ON)
+if(PSMNET_BUILD_BENCHMARKS)
+  find_package(benchmark QUIET)
+  if(benchmark_FOUND)
+    add_subdirectory(benchmarks)
+  else()
+    message(STATUS "Google Benchmark not found (libbenchmark-dev): benchmarks/ is not built")
+  endif()
+endif()
+
 # Install: headers, libpsmnet, psmnet-cl, and a CMake package (find_package(psmnet_cl) ->
 # psmnet_cl::psmnet, psmnet_cl::psmnet-cl). The static library's private dependencies (OpenCL, libzip,
 # nlohmann_json) appear in its link interface, so the package config finds them again.

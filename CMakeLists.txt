@@ -56,6 +56,7 @@ target_compile_definitions(psmnet-cl PRIVATE PSMNET_VERSION="${PROJECT_VERSION}"
 if(PSMNET_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+  add_subdirectory(benchmarks)
 endif()
 
 if(PSMNET_BUILD_FUZZERS)

@@ -176,6 +176,27 @@ def main():
         p = run("--run", "--out-dir", os.path.join(tmp, "bad"))
         check(p.returncode == 2 and p.stderr.startswith("error:"), f"--run without --weights: {p.returncode}")
 
+        # --run: a stand-in psmnet-cl records its arguments and writes the sample; then one that fails
+        stub = os.path.join(tmp, "psmnet-cl")
+        with open(stub, "w") as f:
+            f.write(f"#!{sys.executable}\nimport shutil, sys\nopen({os.path.join(tmp, 'argv')!r}, 'w').write("
+                    f"' '.join(sys.argv[1:]))\nshutil.copy({SAMPLE!r}, sys.argv[sys.argv.index('--json') + 1])\n")
+        os.chmod(stub, 0o755)
+        out_run = os.path.join(tmp, "run")
+        p = run("--run", "--psmnet-cl", stub, "--weights", "w.tar", "--height", "256", "--width", "512",
+                "--max-disparity", "192", "--repeat", "3", "--device", "1", "--no-torch", "--out-dir", out_run)
+        argv = open(os.path.join(tmp, "argv")).read() if os.path.exists(os.path.join(tmp, "argv")) else ""
+        check(p.returncode == 0 and argv.startswith("bench --weights w.tar --height 256 --width 512 --max-disparity "
+                                                    "192 --repeat 3 --json ") and argv.endswith(" --device 1"),
+              f"--run: exit {p.returncode}, psmnet-cl got {argv!r}; {p.stderr.strip()}")
+        if p.returncode == 0:
+            check_report(doc, open(os.path.join(out_run, "report.md")).read())
+        with open(stub, "w") as f:
+            f.write("#!/bin/sh\necho 'error: no such device' >&2\nexit 5\n")
+        p = run("--run", "--psmnet-cl", stub, "--weights", "w.tar", "--no-torch", "--out-dir", out_run)
+        check(p.returncode == 1 and p.stderr.strip().splitlines() == [
+            "error: psmnet-cl bench failed (exit 5): error: no such device"], f"--run, bench fails: {p.stderr!r}")
+
         # PyTorch on a tiny size: the speedup line agrees with the two medians
         if importable("torch") and os.path.exists(CKPT):
             tiny = copy.deepcopy(one)

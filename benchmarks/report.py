@@ -207,35 +207,41 @@ def speedup_line(doc, torch_result):
 # ---------------------------------------------------------------- chart
 
 def chart(d, path, top):
-    """Horizontal bars: the `top` slowest layers (slowest on top), the rest as one grey bar; op totals."""
+    """Time by op type, then the `top` slowest layers as horizontal bars (slowest on top, coloured by op);
+    the remaining layers are summed in the panel's title, not drawn (a bar for them would flatten the rest)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
 
     rows = layer_rows(d)
     ops = op_summary(rows)
     palette = plt.get_cmap("tab10").colors
     colour = {o["op"]: palette[i % len(palette)] for i, o in enumerate(ops)}
     ranked = sorted(rows, key=lambda r: -r["ms"])
-    shown, rest = ranked[:top], ranked[top:]
-    bars = [(r["label"], r["ms"], colour[r["op"]]) for r in shown]
-    if rest:
-        bars.append((f"other ({len(rest)} layers)", sum(r["ms"] for r in rest), (0.6, 0.6, 0.6)))
-    n = len(bars)
-    fig, (ax_op, ax) = plt.subplots(2, 1, figsize=(10, 1.5 + 0.3 * len(ops) + 0.22 * n + 1.2),
-                                    gridspec_kw={"height_ratios": [max(len(ops), 1) + 1, n + 1]})
-    ax_op.barh([o["op"] for o in ops][::-1], [o["ms"] for o in ops][::-1],
-               color=[colour[o["op"]] for o in ops][::-1])
-    for o_i, o in enumerate(ops[::-1]):
-        ax_op.text(o["ms"], o_i, f" {o['share']:.1f}%" if o["share"] is not None else "", va="center", fontsize=8)
+    shown, rest = ranked[:top][::-1], ranked[top:]
+    total = sum(r["ms"] for r in rows)
+    fig, (ax_op, ax) = plt.subplots(2, 1, figsize=(10, 2.5 + 0.3 * len(ops) + 0.22 * len(shown)),
+                                    gridspec_kw={"height_ratios": [len(ops) + 1.5, len(shown) + 2]})
+    ax_op.barh(range(len(ops)), [o["ms"] for o in ops[::-1]], color=[colour[o["op"]] for o in ops[::-1]])
+    ax_op.set_yticks(range(len(ops)))
+    ax_op.set_yticklabels([o["op"] for o in ops[::-1]])
+    for i, o in enumerate(ops[::-1]):
+        if o["share"] is not None:
+            ax_op.text(o["ms"], i, f" {o['share']:.1f}%", va="center", fontsize=8)
+    ax_op.set_xlim(0, 1.12 * max([o["ms"] for o in ops] + [1e-6]))
     ax_op.set_xlabel("ms (sum over layers)")
-    ax_op.set_title(f"{d['name']}: time by op type")
-    ax.barh(range(n), [b[1] for b in bars][::-1], color=[b[2] for b in bars][::-1])
-    ax.set_yticks(range(n))
-    ax.set_yticklabels([b[0] for b in bars][::-1], fontsize=7)
+    ax_op.set_title(f"{d['name']}: time by op type ({total:.1f} ms of layers)")
+    ax.barh(range(len(shown)), [r["ms"] for r in shown], color=[colour[r["op"]] for r in shown])
+    ax.set_yticks(range(len(shown)))
+    ax.set_yticklabels([r["label"] for r in shown], fontsize=7)
+    ax.set_ylim(-0.6, len(shown) - 0.4)
     ax.set_xlabel("ms")
-    ax.set_title(f"time per layer ({'top ' + str(len(shown)) + ' of ' + str(len(rows)) if rest else 'all layers'})")
-    from matplotlib.patches import Patch
+    title = f"slowest {len(shown)} of {len(rows)} layers" if rest else f"all {len(rows)} layers"
+    if rest:
+        rest_ms = sum(r["ms"] for r in rest)
+        title += f"; the other {len(rest)}: {rest_ms:.1f} ms ({100 * rest_ms / total:.1f}%)" if total > 0 else ""
+    ax.set_title(title)
     ax.legend(handles=[Patch(color=colour[o["op"]], label=o["op"]) for o in ops], loc="lower right", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

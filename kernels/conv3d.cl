@@ -159,10 +159,14 @@ __kernel void conv3d(__global const float* restrict in, int in_off,
 // work-item computes 16 consecutive x (one float16) x TH output rows x TCO output channels (TCO separate
 // accumulators, weights broadcast). Each input row segment is loaded once as three float16 shifted by
 // -1, 0, +1 and feeds up to 3 of the TH output rows.
-// NDRange: global = (ceil(OW / 16), ceil(OH / TH), OD * ceil(cout / TCO)). Same weight layout with GCO = TCO.
-// Options: TCO (any >= 1), TH >= 1, RELU, RESIDUAL.
+// NDRange: global = (ceil(OW / 16), ceil(OH / TH), ceil(OD / TZ) * ceil(cout / TCO)): each work-item walks
+// TZ output planes. Same weight layout with GCO = TCO.
+// Options: TCO (any >= 1), TH >= 1, TZ >= 1, RELU, RESIDUAL.
 #ifndef TH
 #define TH 4
+#endif
+#ifndef TZ
+#define TZ 1
 #endif
 
 // Loads the three shifted vectors xl[i] = x[ox0 + i - 1], xc[i] = x[ox0 + i], xr[i] = x[ox0 + i + 1] of
@@ -225,10 +229,17 @@ __kernel void conv3d_xvec(__global const float* restrict in, int in_off,
   const int ox0 = (int)get_global_id(0) * 16;
   const int oy0 = (int)get_global_id(1) * TH;
   const int g2 = (int)get_global_id(2);
-  const int cog = g2 / D;
-  const int oz = g2 - cog * D;
+  const int zchunks = (D + TZ - 1) / TZ;
+  const int cog = g2 / zchunks;
+  const int oz0 = (g2 - cog * zchunks) * TZ;
   if (ox0 >= W || oy0 >= H || cog * TCO >= cout) return;
 
+  const int mode = ox0 + 17 <= W ? (ox0 > 0 ? 0 : 1) : (ox0 + 16 == W && ox0 > 0 ? 2 : 3);
+  const int plane = H * W, vol = D * plane;
+  // TZ consecutive output planes, one after the other: the input planes oz0 - 1 ... oz0 + TZ that they
+  // share are read from memory once and then from cache (the 32 -> 1 heads are bound by memory traffic
+  // when every plane is its own work-item).
+  for (int oz = oz0; oz < min(oz0 + TZ, D); ++oz) {
   float16 acc[TCO][TH];
 #pragma unroll
   for (int g = 0; g < TCO; ++g) {
@@ -237,8 +248,6 @@ __kernel void conv3d_xvec(__global const float* restrict in, int in_off,
     for (int r = 0; r < TH; ++r) acc[g][r] = (float16)(b);
   }
 
-  const int mode = ox0 + 17 <= W ? (ox0 > 0 ? 0 : 1) : (ox0 + 16 == W && ox0 > 0 ? 2 : 3);
-  const int plane = H * W, vol = D * plane;
   const int kz0 = max(0, 1 - oz), kz1 = min(3, D + 1 - oz);
   for (int kz = kz0; kz < kz1; ++kz) {
     const int iz = oz - 1 + kz;
@@ -295,6 +304,7 @@ __kernel void conv3d_xvec(__global const float* restrict in, int in_off,
       }
     }
   }
+  }  // oz
 }
 
 #endif  // XVEC

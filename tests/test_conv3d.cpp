@@ -84,14 +84,15 @@ struct Case {
   bool residual, relu;
   int tco = 0, tw = 0, nv = 1;  // channel-vector tiles; tco 0: the host's defaults
   int xrows = 0;                // > 0: W-vector tiles with tco channels x xrows rows
+  int xplanes = 1;              // W-vector tiles: output planes per work-item
 };
 
 std::string describe(const ops::Conv3dSpec& s, int d, int h, int w, bool residual, const ops::Conv3dTiles& t) {
   char buf[200];
   std::snprintf(buf, sizeof buf,
                 "cin %d cout %d in %dx%dx%d stride %d residual %d relu %d tiles: along_w %d co %d vectors %d w %d "
-                "rows %d",
-                s.cin, s.cout, d, h, w, s.stride, residual, s.relu, t.along_w, t.co, t.vectors, t.w, t.rows);
+                "rows %d planes %d",
+                s.cin, s.cout, d, h, w, s.stride, residual, s.relu, t.along_w, t.co, t.vectors, t.w, t.rows, t.planes);
   return buf;
 }
 
@@ -129,6 +130,10 @@ TEST_CASE("conv3d matches a naive reference", "[conv3d][kernel]") {
       {3, 3, 2, 5, 16, 1, true, true, 2, 0, 1, 3},  // one block touching both edges; channel remainder
       {3, 1, 3, 4, 17, 1, true, true, 1, 0, 1, 1},
       {5, 3, 3, 9, 5, 1, true, true, 4, 0, 1, 8},
+      // Several output planes per work-item: chunks that divide D, a partial last chunk, one chunk > D.
+      {32, 1, 6, 5, 48, 1, true, true, 1, 0, 1, 4, 3},
+      {32, 1, 7, 5, 20, 1, true, true, 1, 0, 1, 2, 4},
+      {3, 2, 3, 7, 17, 1, false, false, 2, 0, 1, 3, 8},
   };
   for (const Case& k : cases) {
     ops::Conv3dSpec spec{k.cin, k.cout, k.stride, k.relu};
@@ -140,6 +145,7 @@ TEST_CASE("conv3d matches a naive reference", "[conv3d][kernel]") {
       t.along_w = true;
       t.co = k.tco;
       t.rows = k.xrows;
+      t.planes = k.xplanes;
       conv.set_tiles(rt, t);
     } else if (k.tco) {
       conv.set_tiles(rt, {false, k.tco, k.nv, k.tw});
@@ -365,8 +371,10 @@ TEST_CASE("conv3d tile sweep (tuning aid)", "[.tune]") {
                           {"32->1 48x64x128", 32, 1, 1, 48, 64, 128}};
   const ops::Conv3dTiles channel_tiles[] = {{false, 16, 2, 8}, {false, 16, 4, 4}, {false, 16, 2, 6},
                                             {false, 16, 1, 8}, {false, 16, 1, 16}, {false, 8, 2, 8}};
-  const ops::Conv3dTiles narrow_tiles[] = {{false, 1, 1, 8}, {true, 1, 1, 16, 2}, {true, 1, 1, 16, 4},
-                                           {true, 1, 1, 16, 8}};
+  const ops::Conv3dTiles narrow_tiles[] = {{false, 1, 1, 8},        {true, 1, 1, 16, 2},     {true, 1, 1, 16, 4},
+                                           {true, 1, 1, 16, 8},     {true, 1, 1, 16, 4, 4},  {true, 1, 1, 16, 4, 8},
+                                           {true, 1, 1, 16, 4, 16}, {true, 1, 1, 16, 4, 48}, {true, 1, 1, 16, 2, 8},
+                                           {true, 1, 1, 16, 8, 8}};
   for (const Shape& s : shapes) {
     ops::Conv3d conv(rt, {s.cin, s.cout, s.stride, true}, random_weights(s.cout, s.cin, 1), test::random_vector(s.cout, 2));
     const int od = conv.out_size(s.d), oh = conv.out_size(s.h), ow = conv.out_size(s.w);
@@ -378,8 +386,8 @@ TEST_CASE("conv3d tile sweep (tuning aid)", "[.tune]") {
     for (auto& t : tiles) {
       conv.set_tiles(rt, t);
       const auto tm = test::best_device_ms(rt, 3, [&] { conv.run(rt, iv, ov, nullptr, s.name); });
-      std::printf("conv3d %-22s tiles %s %2d x %2d x %d  %8.2f ms  %7.1f GFLOP/s  (others busy %2.0f%%)\n", s.name,
-                  t.along_w ? "W-vec" : "C-vec", t.co, t.along_w ? t.rows : t.w, t.vectors, tm.ms,
+      std::printf("conv3d %-22s tiles %s %2d x %2d x %d x %2d  %8.2f ms  %7.1f GFLOP/s  (others busy %2.0f%%)\n", s.name,
+                  t.along_w ? "W-vec" : "C-vec", t.co, t.along_w ? t.rows : t.w, t.vectors, t.planes, tm.ms,
                   conv.flops(od, oh, ow) / tm.ms * 1e-6, 100 * tm.others_busy);
     }
   }

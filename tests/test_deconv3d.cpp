@@ -83,6 +83,10 @@ TEST_CASE("deconv3d matches a naive scatter ConvTranspose3d", "[deconv3d][kernel
       {5, 7, 2, 3, 11, true, true, 16, 16},
       {3, 32, 2, 3, 5, true, true, 1, 1},
       {5, 20, 2, 3, 19, true, true, 8, 4, 3},  // several vectors per tile, the last one partly padding
+      // The tuner's candidates: 2 x float16 of output channels, W not a multiple of the x tile.
+      {8, 32, 2, 3, 19, true, true, 16, 4, 2},
+      {8, 32, 2, 3, 19, true, true, 16, 5, 2},
+      {8, 32, 2, 3, 19, true, true, 16, 6, 1},
   };
   for (const Case& k : cases) {
     INFO("cin " << k.cin << " cout " << k.cout << " in " << k.d << "x" << k.h << "x" << k.w << " residual "
@@ -193,7 +197,7 @@ TEST_CASE("deconv3d tile sweep (tuning aid)", "[.tune_deconv]") {
     int cin, cout, d, h, w;
   };
   const Shape shapes[] = {{"64->64 12x16x32", 64, 64, 12, 16, 32}, {"64->32 24x32x64", 64, 32, 24, 32, 64}};
-  const int tiles[][3] = {{16, 8, 1}, {16, 4, 2}, {16, 4, 1}, {16, 6, 1}, {16, 2, 4}, {16, 3, 2}};
+  const int tiles[][3] = {{16, 8, 1}, {16, 4, 2}, {16, 4, 1}, {16, 6, 1}, {16, 2, 4}, {16, 3, 2}, {16, 6, 2}, {16, 5, 2}, {16, 12, 1}, {16, 10, 1}};
   for (const Shape& s : shapes) {
     ops::Deconv3d deconv(rt, {s.cin, s.cout, true}, random_weights(s.cin, s.cout, 1), test::random_vector(s.cout, 2));
     cl::Buffer in = rt.upload(test::random_vector(std::size_t(s.cin) * s.d * s.h * s.w, 3));

@@ -7,6 +7,7 @@
 // two Models in two std::threads against the reference). The free functions may be called from any thread.
 #pragma once
 #include <cstddef>
+#include <functional>
 #include <map>
 #include <memory>
 #include <string>
@@ -24,7 +25,35 @@ struct ModelOptions {
   std::string device;                        // "" = first CPU device; an index or a name substring
   Architecture architecture = Architecture::Auto;  // Auto: read from the checkpoint's keys
   bool profiling = false;                    // record per-kernel OpenCL profiling events
+  // Register tiles tuned by `psmnet-cl tune` (psmnet::tune): "" = the default cache file
+  // ($PSMNET_TILE_CACHE, else $XDG_CACHE_HOME or ~/.cache: psmnet-cl/tiles.json) when it exists;
+  // "none" = the built-in defaults only; else a path. Layers the cache does not name keep the defaults.
+  // A cache file that exists but is not one throws Error(InvalidArgument) naming it.
+  std::string tile_cache;
 };
+
+// psmnet::tune: the fastest register tiles of each layer class on a device, stored in a tile cache.
+struct TuneOptions {
+  Architecture architecture = Architecture::StackHourglass;
+  int height = 256, width = 512, max_disparity = 192;  // the size whose layer shapes are timed
+  std::string device;                                  // as ModelOptions::device
+  std::string cache_path;                              // "" = the default cache file (see ModelOptions)
+  std::string only;        // tune only the layer classes whose key contains this ("" = all)
+};
+struct TunedLayerClass {
+  std::string key;          // e.g. "conv3d 32->32 s1"
+  std::string example;      // the layer it was timed at (its most expensive one), e.g. "dres0.2"
+  std::string best_tiles, default_tiles;
+  double best_ms = 0, default_ms = 0;  // device time of one launch at the tuned size
+  int candidates = 0;
+};
+struct TuneReport {
+  std::string device_name, cache_path;
+  std::vector<TunedLayerClass> layers;
+};
+// Times every candidate (seconds to minutes), then writes the winners for this device into the cache
+// (merged with this device's earlier entries; other devices' entries are kept). on_layer, when given, sees each class as it is done.
+TuneReport tune(const TuneOptions& options, const std::function<void(const TunedLayerClass&)>& on_layer = {});
 
 struct InferOptions {
   int max_disparity = 192;  // D, a multiple of 4 (of 16 for stackhourglass)
@@ -129,6 +158,11 @@ class Model {
   // With ModelOptions::profiling: the ops of the last infer* call in execution order, with their device
   // times (an op that enqueued several kernels gets their sum). Empty without profiling.
   std::vector<LayerProfile> last_profile() const;
+
+  // The tile cache file whose entries this Model uses and how many layer classes it named ("" and 0:
+  // built-in defaults only).
+  std::string tile_cache_path() const;
+  int tuned_layer_classes() const;
 
  private:
   struct Impl;

@@ -265,6 +265,20 @@ void Runtime::enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const
   if (profiling_) profile_.push_back({label, ev});
 }
 
+void Runtime::enqueue_fixed(const cl::Kernel& kernel, const cl::NDRange& global, const std::string& label) {
+  const bool cpu = info_.is_cpu;
+  if (global.dimensions() == 2) {
+    const std::size_t lx = cpu ? 8 : 16, ly = cpu ? 4 : 16;
+    enqueue(kernel, cl::NDRange(round_up(global[0], lx), round_up(global[1], ly)), cl::NDRange(lx, ly), label);
+  } else if (global.dimensions() == 3) {
+    const std::size_t l = cpu ? 4 : 8;
+    enqueue(kernel, cl::NDRange(round_up(global[0], l), round_up(global[1], l), global[2]), cl::NDRange(l, l, 1), label);
+  } else {
+    const std::size_t l = cpu ? 16 : 64;
+    enqueue(kernel, cl::NDRange(round_up(global[0], l)), cl::NDRange(l), label);
+  }
+}
+
 void Runtime::finish() const {
   if (!inject_.empty() && inject_ == "clFinish") check(CL_OUT_OF_RESOURCES, std::string("clFinish") + kInjectedNote);
   check(queue_.finish(), "clFinish");

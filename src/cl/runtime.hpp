@@ -74,6 +74,12 @@ class Runtime {
   // had returned it (the message says it was injected). Unset: no cost beyond one string compare.
   void enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local,
                const std::string& label);
+  // enqueue with a fixed work-group shape (CPU 4 x 4 x 1, GPU 8 x 8 x 1; 2D: 8 x 4 / 16 x 16) and the
+  // global size rounded up to it; the kernel must exit for the extra work-items. Why not NullRange:
+  // PoCL compiles one work-group function per local size, so its choice made every new input size pay
+  // seconds of compiles, and for small grids it picked work-groups of thousands of items whose private
+  // tiles overflowed the worker thread's stack (a crash in deconv3d at 256x256).
+  void enqueue_fixed(const cl::Kernel& kernel, const cl::NDRange& global, const std::string& label);
   void finish() const;
 
   // Profiling: the kernels enqueued since the last take, with their events (empty unless profiling).

@@ -74,6 +74,8 @@ psmnet::InferOptions infer_options(const BenchOptions& o) {
 struct DeviceResult {
   psmnet::DeviceDescription device;
   psmnet::Architecture architecture = psmnet::Architecture::Auto;
+  std::string tile_cache;  // the tile cache file used ("" = built-in tiles)
+  int tuned_classes = 0;
   std::vector<double> times;
   double load_s = 0, build_s = 0, first_infer_s = 0;
   psmnet::PeakReport peak;
@@ -159,6 +161,8 @@ DeviceResult bench_device(const BenchOptions& o, const std::string& selector, co
   r.build_s = model.kernel_build_seconds();
   r.device = model.device();
   r.architecture = model.architecture();
+  r.tile_cache = model.tile_cache_path();
+  r.tuned_classes = model.tuned_layer_classes();
   t0 = Clock::now();
   (void)model.infer(left, right, io);
   r.first_infer_s = since(t0);
@@ -205,6 +209,7 @@ nlohmann::json to_json(const BenchOptions& o, const DeviceResult& r) {
                    {"arena_bytes", r.memory.arena_bytes}, {"lower_bound_bytes", r.memory.lower_bound_bytes},
                    {"unshared_bytes", r.memory.unshared_bytes}, {"weights_bytes", r.memory.weights_bytes},
                    {"load_s", r.load_s}, {"build_s", r.build_s}, {"first_infer_s", r.first_infer_s},
+                   {"tile_cache", r.tile_cache}, {"tuned_layer_classes", r.tuned_classes},
                    {"layers", layers}};
   if (!r.startup.is_null()) {
     j["startup"] = r.startup;
@@ -249,6 +254,11 @@ void print_report(const BenchOptions& o, const nlohmann::json& d) {
               "(no sharing: %.1f MiB)\n",
               arena / (1 << 20), lb > 0 ? arena / lb : 0.0, lb / (1 << 20), d["weights_bytes"].get<double>() / (1 << 20),
               (arena + d["weights_bytes"].get<double>()) / (1 << 20), d["unshared_bytes"].get<double>() / (1 << 20));
+  if (d["tile_cache"].get<std::string>().empty())
+    std::printf("  tiles: built-in defaults (no tile cache; see psmnet-cl tune)\n");
+  else
+    std::printf("  tiles: %d layer classes from %s\n", d["tuned_layer_classes"].get<int>(),
+                d["tile_cache"].get<std::string>().c_str());
   std::printf("  start: load %.2f s (kernel builds %.2f s), first inference %.2f s\n", d["load_s"].get<double>(),
               d["build_s"].get<double>(), d["first_infer_s"].get<double>());
   if (d.contains("startup")) {

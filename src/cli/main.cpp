@@ -123,6 +123,22 @@ int main(int argc, char** argv) {
   psmnet::cli::BenchOptions bench_options;
   psmnet::cli::add_bench_command(app, bench_options);
 
+  // tune
+  psmnet::TuneOptions tune_options;
+  std::string tune_model = "stackhourglass";
+  auto* tune = app.add_subcommand("tune", "Time candidate register tiles of every layer class on a device and store the fastest in the tile cache");
+  tune->add_option("--height", tune_options.height, "Image height whose layer shapes are timed")->capture_default_str();
+  tune->add_option("--width", tune_options.width, "Image width whose layer shapes are timed")->capture_default_str();
+  tune->add_option("--max-disparity", tune_options.max_disparity, "Maximum disparity D")->capture_default_str();
+  tune->add_option("--model", tune_model, "stackhourglass or basic")
+      ->check(CLI::IsMember({"stackhourglass", "basic"}))
+      ->capture_default_str();
+  tune->add_option("--device", tune_options.device, "Device index or name substring (default: first CPU device)");
+  tune->add_option("--cache", tune_options.cache_path,
+                   "Tile cache file (default: $PSMNET_TILE_CACHE, else ~/.cache/psmnet-cl/tiles.json); infer, eval and bench read it");
+  tune->add_option("--only", tune_options.only, "Tune only the layer classes whose name contains this, e.g. 'deconv3d'");
+  tune->footer("Example: psmnet-cl tune --height 384 --width 1248 --max-disparity 192");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::CallForHelp& e) {
@@ -215,6 +231,19 @@ int main(int argc, char** argv) {
                    out_path.c_str(), left.cols, left.rows, psmnet::architecture_name(model.architecture()),
                    model.device().name.c_str(), std::chrono::duration<double>(t1 - t0).count(),
                    model.kernel_build_seconds(), std::chrono::duration<double>(t2 - t1).count(), mn, mx);
+    } else if (*tune) {
+      tune_options.architecture = parse_arch(tune_model);
+      bool header = false;
+      psmnet::TuneReport r = psmnet::tune(tune_options, [&](const psmnet::TunedLayerClass& c) {
+        if (!header)
+          std::printf("%-24s %-40s %10s %10s %7s  %s\n", "layer class", "(timed at)", "default ms", "best ms", "gain", "best tiles");
+        header = true;
+        std::printf("%-24s %-40s %10.3f %10.3f %6.2fx  %s\n", c.key.c_str(), c.example.c_str(), c.default_ms, c.best_ms,
+                    c.best_ms > 0 ? c.default_ms / c.best_ms : 0.0, c.best_tiles.c_str());
+        std::fflush(stdout);
+      });
+      std::printf("%zu layer classes tuned on %s, written to %s\n", r.layers.size(), r.device_name.c_str(),
+                  r.cache_path.c_str());
     } else if (app.got_subcommand("bench")) {
       psmnet::cli::run_bench_command(bench_options);
     } else if (app.got_subcommand("eval")) {

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <map>
+#include <set>
 #include <memory>
 #include <tuple>
 
@@ -11,6 +12,8 @@
 #include "graph/planner.hpp"
 #include "model/architecture.hpp"
 #include "model/fit.hpp"
+#include "model/tile_cache.hpp"
+#include "model/tune.hpp"
 #include "model/weights.hpp"
 #include "ops/avg_pool.hpp"
 #include "ops/conv2d.hpp"
@@ -122,6 +125,8 @@ struct Model::Impl {
   std::size_t weights_bytes = 0;
   std::map<std::tuple<int, int, int, bool, bool, bool>, std::unique_ptr<Plan>> plans;
   std::vector<LayerProfile> profile;  // of the last run, when profiling
+  std::string tile_cache_path;
+  int tuned_classes = 0;
   std::string broken;  // the first OpenCL failure while running; once set, the Model refuses work
   static constexpr std::size_t kMaxCachedPlans = 2;
 
@@ -131,15 +136,31 @@ struct Model::Impl {
     arch = model::check_checkpoint(ckpt, path, o.architecture == Architecture::Auto ? nullptr : &requested);
     model::GraphOptions go;
     go.height = go.width = 256, go.max_disparity = 64;
+    const std::string cache_path = o.tile_cache == "none" ? "" : o.tile_cache.empty() ? model::default_tile_cache_path() : o.tile_cache;
+    const model::TileCache tiles = model::TileCache::load(cache_path, rt.info());
+    if (!tiles.empty()) tile_cache_path = cache_path;
+    std::set<std::string> tuned;
     for (const auto& [key, spec] : model::build_graph(arch, go).layers) {
       model::FoldedLayer f = model::fold_batchnorm(ckpt, spec);
       model::check_folded(f, spec, path);
+      const std::string tile_key = model::layer_tile_key(spec);
+      const bool cached = tiles.find(tile_key) != nullptr;
+      if (cached) tuned.insert(tile_key);
+      // A cached tile the op refuses names the cache file.
+      auto from_cache = [&](auto apply) {
+        try {
+          apply();
+        } catch (const Error& e) {
+          throw Error(ErrorCode::InvalidArgument, "tile cache '" + cache_path + "', layer '" + tile_key + "': " + e.what());
+        }
+      };
       switch (spec.type) {
         case OpType::Conv2d: {
           ops::Conv2dSpec s;
           s.cin = spec.cin, s.cout = spec.cout, s.kernel = spec.kernel, s.stride = spec.stride;
           s.dilation = spec.dilation, s.pad = spec.pad, s.relu = spec.relu;
-          auto op = std::make_unique<ops::Conv2d>(rt, s, f.weights, f.bias);
+          std::unique_ptr<ops::Conv2d> op;
+          from_cache([&] { op = std::make_unique<ops::Conv2d>(rt, s, f.weights, f.bias, tiles.conv2d(tile_key, {})); });
           weights_bytes += op->weight_bytes();
           conv2d[key] = std::move(op);
           break;
@@ -149,6 +170,7 @@ struct Model::Impl {
           ops::Conv3dSpec s;
           s.cin = spec.cin, s.cout = spec.cout, s.stride = spec.stride, s.relu = spec.relu;
           auto op = std::make_unique<ops::Conv3d>(rt, s, f.weights, f.bias);
+          if (cached) from_cache([&] { op->set_tiles(rt, tiles.conv3d(tile_key, op->tiles())); });
           weights_bytes += op->weight_bytes();
           conv3d[key] = std::move(op);
           break;
@@ -157,6 +179,7 @@ struct Model::Impl {
           ops::Deconv3dSpec s;
           s.cin = spec.cin, s.cout = spec.cout, s.relu = spec.relu;
           auto op = std::make_unique<ops::Deconv3d>(rt, s, f.weights, f.bias);
+          if (cached) from_cache([&] { op->set_tiles(rt, tiles.deconv3d(tile_key, op->tiles())); });
           weights_bytes += op->weight_bytes();
           deconv3d[key] = std::move(op);
           break;
@@ -165,6 +188,7 @@ struct Model::Impl {
           break;
       }
     }
+    tuned_classes = int(tuned.size());
     preprocess = std::make_unique<ops::Preprocess>(rt);
     for (int ac = 0; ac < 2; ++ac) {
       upsample[ac] = std::make_unique<ops::UpsampleBilinear>(rt, ac == 1);
@@ -391,6 +415,33 @@ Architecture Model::architecture() const { return from_arch(impl_->arch); }
 DeviceDescription Model::device() const { return describe(impl_->rt.info()); }
 double Model::kernel_build_seconds() const { return impl_->rt.build_seconds(); }
 std::vector<LayerProfile> Model::last_profile() const { return impl_->profile; }
+std::string Model::tile_cache_path() const { return impl_->tile_cache_path; }
+int Model::tuned_layer_classes() const { return impl_->tuned_classes; }
+
+TuneReport tune(const TuneOptions& o, const std::function<void(const TunedLayerClass&)>& on_layer) {
+  ocl::Runtime rt(o.device, /*profiling=*/true);
+  model::GraphOptions go;
+  go.height = o.height, go.width = o.width, go.max_disparity = o.max_disparity;
+  const model::Arch arch = to_arch(o.architecture == Architecture::Auto ? Architecture::StackHourglass : o.architecture);
+  TuneReport report;
+  report.device_name = rt.info().name;
+  report.cache_path = o.cache_path.empty() ? model::default_tile_cache_path() : o.cache_path;
+  if (report.cache_path.empty()) throw Error(ErrorCode::InvalidArgument, "no tile cache path: give one (--cache) or set HOME");
+  // Refuse a broken cache before minutes of timing, not after; keep this device's other classes.
+  std::map<std::string, nlohmann::json> entries = model::TileCache::load(report.cache_path, rt.info()).entries();
+  model::tune_tiles(rt, arch, go, [&](const model::TunedTiles& t) {
+    TunedLayerClass c;
+    c.key = t.key, c.example = t.example, c.candidates = t.candidates;
+    c.best_ms = t.best_ms, c.default_ms = t.default_ms;
+    c.best_tiles = model::describe_tiles(t.best);
+    c.default_tiles = model::describe_tiles(t.default_tiles);
+    entries[t.key] = t.best;
+    report.layers.push_back(c);
+    if (on_layer) on_layer(c);
+  }, o.only);
+  model::TileCache::store(report.cache_path, rt.info(), entries);
+  return report;
+}
 
 MemoryReport Model::memory(int height, int width, const InferOptions& options) {
   impl_->check_usable();

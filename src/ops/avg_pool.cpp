@@ -33,7 +33,7 @@ void AvgPool2d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& ou
   arg(cl_int(out.offset));
   arg(cl_int(out.h));
   arg(cl_int(out.w));
-  rt.enqueue(kernel_, cl::NDRange(out.w, out.h, out.c), cl::NullRange, label);
+  rt.enqueue_fixed(kernel_, cl::NDRange(out.w, out.h, out.c), label);
 }
 
 }  // namespace psmnet::ops

@@ -101,13 +101,16 @@ Conv3dTiles Conv3d::default_tiles(const Conv3dSpec& spec) {
   //   input feeds 6 FMAs, each weight vector 8. 20+ accumulators spill and halve the speed.
   // - stride 2, cout > 32: 4 float16 x 4 voxels (stride 2 reuses each input along W less, so reuse it
   //   across more channels instead): ~220 vs ~180 GFLOP/s for 32->64 and 64->64.
-  // - cout <= 4 at stride 1 (the 32->1 heads): the W-vector kernel, ~4x the scalar channel tile.
+  // - cout <= 4 at stride 1 (the 32->1 heads): the W-vector kernel, ~4x the scalar channel tile; each
+  //   work-item walks 8 output planes so the input planes they share come from cache: 32->1 at 48x64x128
+  //   9.6 ms vs 17.5 ms with one plane per work-item (4 planes 10.4, 16 10.5, all 48 12.2 ms).
   // - otherwise one vector of the narrowest width covering cout.
   Conv3dTiles t;
   if (spec.cout <= 4 && spec.stride == 1) {
     t.along_w = true;
     t.co = spec.cout;
     t.rows = 4;
+    t.planes = 8;
     return t;
   }
   t.co = detail::default_tile_co(spec.cout);
@@ -117,7 +120,7 @@ Conv3dTiles Conv3d::default_tiles(const Conv3dSpec& spec) {
 }
 
 void Conv3d::set_tiles(ocl::Runtime& rt, const Conv3dTiles& t) {
-  const bool ok = t.along_w ? (t.co >= 1 && t.co <= 4 && t.rows >= 1 && t.rows <= 8)
+  const bool ok = t.along_w ? (t.co >= 1 && t.co <= 4 && t.rows >= 1 && t.rows <= 8 && t.planes >= 1 && t.planes <= 64)
                             : ((t.co == 1 || t.co == 2 || t.co == 4 || t.co == 8 || t.co == 16) && t.w >= 1 &&
                                t.w <= 16 && t.vectors >= 1 && t.vectors <= 4);
   if (!ok || (t.along_w && spec_.stride != 1))
@@ -147,7 +150,7 @@ void Conv3d::enqueue(ocl::Runtime& rt, const Conv3dTiles& t, const cl::Buffer& w
   std::string opts = "-DTCO=" + std::to_string(t.co) + " -DRELU=" + (spec_.relu ? "1" : "0") +
                      " -DRESIDUAL=" + (residual ? "1" : "0");
   if (t.along_w)
-    opts += " -DXVEC=1 -DTH=" + std::to_string(t.rows);
+    opts += " -DXVEC=1 -DTH=" + std::to_string(t.rows) + " -DTZ=" + std::to_string(t.planes);
   else
     opts += " -DNV=" + std::to_string(t.vectors) + " -DTW=" + std::to_string(t.w) +
             " -DSTRIDE=" + std::to_string(spec_.stride) + " -DCOST_VOLUME=" + (cost_volume ? "1" : "0");
@@ -172,13 +175,13 @@ void Conv3d::enqueue(ocl::Runtime& rt, const Conv3dTiles& t, const cl::Buffer& w
   set(9, out.offset);
   const int args[] = {spec_.cin, spec_.cout, id, ih, iw, out.d, out.h, out.w};
   for (int i = 0; i < 8; ++i) set(10 + i, args[i]);
-  // NullRange: PoCL picks large work-groups; explicit row-shaped ones measured no faster (within 3%).
   if (t.along_w) {
     const std::size_t groups = (spec_.cout + t.co - 1) / t.co;
-    rt.enqueue(k, cl::NDRange((out.w + 15) / 16, (out.h + t.rows - 1) / t.rows, out.d * groups), cl::NullRange, label);
+    const std::size_t zchunks = (out.d + t.planes - 1) / t.planes;
+    rt.enqueue_fixed(k, cl::NDRange((out.w + 15) / 16, (out.h + t.rows - 1) / t.rows, zchunks * groups), label);
   } else {
     const std::size_t g = t.co * t.vectors, groups = (spec_.cout + g - 1) / g;
-    rt.enqueue(k, cl::NDRange((out.w + t.w - 1) / t.w, out.h, out.d * groups), cl::NullRange, label);
+    rt.enqueue_fixed(k, cl::NDRange((out.w + t.w - 1) / t.w, out.h, out.d * groups), label);
   }
 }
 

@@ -29,6 +29,7 @@ struct Conv3dTiles {
   int vectors = 1;
   int w = 8;
   int rows = 4;
+  int planes = 1;  // along_w only: output planes (1..64) one work-item walks, so their inputs stay in cache
 };
 
 class Conv3d {

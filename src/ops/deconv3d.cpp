@@ -89,8 +89,7 @@ void Deconv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out
   set(11, in.h);
   set(12, in.w);
   const int g = tiles_.co * tiles_.vectors, groups = (spec_.cout + g - 1) / g;
-  rt.enqueue(k, cl::NDRange((in.w + tiles_.x - 1) / tiles_.x, out.h, std::size_t(out.d) * groups), cl::NullRange,
-             label);
+  rt.enqueue_fixed(k, cl::NDRange((in.w + tiles_.x - 1) / tiles_.x, out.h, std::size_t(out.d) * groups), label);
 }
 
 }  // namespace psmnet::ops

@@ -59,7 +59,7 @@ void Preprocess::run(ocl::Runtime& rt, const cl::Buffer& bgr8, int h, int w, con
   arg(cl_int(p.hp));
   arg(cl_int(p.wp));
   arg(cl_int(p.top_pad));
-  rt.enqueue(kernel_, cl::NDRange(p.wp, p.hp), cl::NullRange, label);
+  rt.enqueue_fixed(kernel_, cl::NDRange(p.wp, p.hp), label);
 }
 
 }  // namespace psmnet::ops

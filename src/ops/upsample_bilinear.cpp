@@ -38,7 +38,7 @@ void UpsampleBilinear::run(ocl::Runtime& rt, const TensorView& in, const TensorV
   arg(cl_float(linear_scale(in.h, out.h, align_corners_)));
   arg(cl_float(linear_scale(in.w, out.w, align_corners_)));
   arg(cl_int(align_corners_ ? 1 : 0));
-  rt.enqueue(kernel_, cl::NDRange(out.w, out.h, out.c), cl::NullRange, label);
+  rt.enqueue_fixed(kernel_, cl::NDRange(out.w, out.h, out.c), label);
 }
 
 }  // namespace psmnet::ops

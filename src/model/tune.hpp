@@ -1,0 +1,31 @@
+// `psmnet-cl tune`: for every layer class (model::layer_tile_key) of the network at one input size,
+// time the candidate register tiles of its op on the device (device time from profiling events, best of
+// 3 after a warm-up that also compiles) and keep the fastest; the built-in default is always a candidate.
+#pragma once
+#include <functional>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "cl/runtime.hpp"
+#include "model/architecture.hpp"
+
+namespace psmnet::model {
+
+struct TunedTiles {
+  std::string key;            // layer class
+  std::string example;        // the first layer of that class, e.g. "dres1.0"
+  nlohmann::json best;        // tiles (as in the cache file) + "ms" and "default_ms"
+  nlohmann::json default_tiles;
+  double best_ms = 0, default_ms = 0;
+  int candidates = 0;
+};
+
+// rt must be a profiling runtime. on_done is called after each layer class (progress). only: tune just
+// the classes whose key contains it ("" = all).
+std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Arch arch, const GraphOptions& options,
+                                   const std::function<void(const TunedTiles&)>& on_done = {},
+                                   const std::string& only = "");
+
+}  // namespace psmnet::model

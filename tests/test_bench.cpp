@@ -87,16 +87,17 @@ TEST_CASE("profile: one entry per graph node with the graph's FLOPs and bytes", 
 }
 
 TEST_CASE("cli: bench --json totals agree with its layers and with plan", "[cli][bench]") {
+  // One device here (PoCL); with more, devices[0] is the one the checks below read.
   TempDir t;
   test::CliResult r = test::run_cli("bench --weights '" + kSh + "' --height 250 --width 300 --max-disparity 64 "
-                                    "--repeat 2 --no-layers --json '" + (t / "b.json") + "'");
+                                    "--repeat 2 --no-layers --device all --json '" + (t / "b.json") + "'");
   INFO(r.err);
   REQUIRE(r.code == 0);
   CHECK(r.out.find("median") != std::string::npos);
   auto j = nlohmann::json::parse(test::slurp(t / "b.json"));
   for (const char* k : {"median_s", "min_s", "gflop", "gflops", "peak_gflops", "arena_bytes"}) CHECK(j.contains(k));
   CHECK(j["network"] == "stackhourglass");
-  REQUIRE(j["devices"].size() == 1);
+  REQUIRE(j["devices"].size() == psmnet::list_devices().size());  // --device all
   const auto& d = j["devices"][0];
   CHECK(d["median_s"] == j["median_s"]);
   REQUIRE(d["times_s"].size() == 2);

@@ -25,3 +25,16 @@ typedef CAT(float, TCO) vec_t;
       out[out_off + o + t] = r;                \
     }                                          \
   }
+
+// The full-tile store of STORE_CHANNEL when N is 2, 4, 8 or 16 (a compile-time constant): channel l's
+// voxels gathered into one vector, then residual add, ReLU and the store as vector operations.
+#define STORE_CHANNEL_VN(N)                                   \
+  {                                                           \
+    const int o = obase + l * ovol;                           \
+    float col[N];                                             \
+    _Pragma("unroll") for (int t = 0; t < (N); ++t) col[t] = tile[t][l]; \
+    CAT(float, N) r = CAT(vload, N)(0, col);                  \
+    if (RESIDUAL) r += CAT(vload, N)(0, res + res_off + o);   \
+    if (RELU) r = fmax(r, (CAT(float, N))(0.0f));             \
+    CAT(vstore, N)(r, 0, out + out_off + o);                  \
+  }

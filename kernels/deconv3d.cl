@@ -116,7 +116,17 @@ __kernel void deconv3d(__global const float* restrict in, int in_off,
 #pragma unroll
     for (int u = 0; u < NV; ++u) VSTORE(acc[u][t], u, tile[t]);
   if (nt == 2 * TX) {
+#if TX == 8
+    for (int l = 0; l < nco; ++l) STORE_CHANNEL_VN(16)
+#elif TX == 4
+    for (int l = 0; l < nco; ++l) STORE_CHANNEL_VN(8)
+#elif TX == 2
+    for (int l = 0; l < nco; ++l) STORE_CHANNEL_VN(4)
+#elif TX == 1
+    for (int l = 0; l < nco; ++l) STORE_CHANNEL_VN(2)
+#else
     for (int l = 0; l < nco; ++l) STORE_CHANNEL(2 * TX)
+#endif
   } else {
     for (int l = 0; l < nco; ++l) STORE_CHANNEL(nt)
   }

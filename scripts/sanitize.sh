@@ -2,12 +2,12 @@
 # Builds the library and the Catch2 tests with AddressSanitizer + UndefinedBehaviorSanitizer
 # (PSMNET_SANITIZE=ON: -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all) in
 # build-asan/, and runs the test cases that need no OpenCL JIT: the checkpoint reader, the planner, the
-# weight mapping and the fuzz regressions. Leak checking is on; any sanitizer report fails the run.
+# weight mapping, the fuzz regressions and the tile cache file parser. Leak checking is on; any sanitizer report fails the run.
 #   scripts/sanitize.sh          CXX=clang++-14 scripts/sanitize.sh to use clang instead of g++
 set -euo pipefail
 cd "$(dirname "$0")/.."
 B=build-asan
-TAGS="[checkpoint],[planner],[weights],[fuzz_regressions]"
+TAGS="[checkpoint],[planner],[weights],[fuzz_regressions],[tile_cache_file]"
 
 # -O1: a sanitized -O0 build of the checkpoint tests (20 MB checkpoints, element by element) is slow, and
 # -O1 keeps the reports' stack traces readable.

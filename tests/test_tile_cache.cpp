@@ -29,7 +29,7 @@ ocl::DeviceInfo fake_device(const std::string& name) {
 }
 }  // namespace
 
-TEST_CASE("tile cache: round trip per device, other devices kept", "[tiles]") {
+TEST_CASE("tile cache: round trip per device, other devices kept", "[tiles][tile_cache_file]") {
   TempDir t;
   const std::string path = t / "sub/tiles.json";
   const auto a = fake_device("a"), b = fake_device("b");
@@ -48,7 +48,7 @@ TEST_CASE("tile cache: round trip per device, other devices kept", "[tiles]") {
   CHECK(ca.conv2d("conv2d 64->64 k3 s1 d1", fallback).px == 4);
 }
 
-TEST_CASE("tile cache: a file that is not one is refused naming it", "[tiles]") {
+TEST_CASE("tile cache: a file that is not one is refused naming it", "[tiles][tile_cache_file]") {
   TempDir t;
   const auto d = fake_device("a");
   const std::pair<const char*, const char*> bad[] = {

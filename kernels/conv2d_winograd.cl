@@ -1,0 +1,289 @@
+// Winograd F(4x4, 3x3) convolution for 3x3, stride-1 2D convs (NCHW, N = 1), PyTorch semantics (zero
+// padding, cross-correlation):  out = act(conv(in) + bias [+ residual]), ReLU after the residual add.
+// Lavin & Gray 2016: Y = A^T [ (G g G^T) (.) (B^T d B) ] A, with the points 0, +-1, +-2, inf.
+//
+// Three kernels over a workspace the host (and the memory planner) provides:
+//   wino_input : V[p][ci][t] = (B^T d B)[p] of the 6x6 input tile of tile t           (p = 0..35)
+//   wino_gemm  : M[p][co][t] = sum_ci U[p][co][ci] V[p][ci][t]   (U = G g G^T, transformed on the host)
+//   wino_output: out tile (4x4) = A^T M A + bias [+ residual], ReLU; written into NCHW
+//
+// Dilation DIL is handled by the dilated tile lattice: a tile holds 4x4 output pixels DIL apart and reads
+// a 6x6 input tile DIL apart, so DIL x DIL interleaved tiles cover a block of 4*DIL x 4*DIL pixels. Tile
+// row ty starts at output row (ty / DIL) * 4 * DIL + ty % DIL; columns the same way.
+//
+// Vectorisation (PoCL's CPU device turns explicit vectors into AVX-512; it does not vectorise across
+// work-items reliably): every vector holds 16 consecutive tiles of one tile row, so one "group" of 16
+// tiles covers 64 consecutive pixels of a row (for DIL 1 and 2 alike). Gathering a tile coordinate out
+// of 64 contiguous pixels is a stride-4 deinterleave (DIL 1) or a pairwise one (DIL 2), written as
+// swizzles that clang lowers to shuffles. The tile dimension is padded per tile row to TWP = 16 * TWG.
+//
+// Workspace layout (floats): V = [36][cin][RS], M = [36][COUTP][RS], rows of TP = TH * TWP tiles (a
+// multiple of 16) padded to RS floats; the p planes are VPS (MPS) floats apart. The host pads RS, VPS and
+// MPS to an odd number of 64-byte lines: with power-of-two strides the 36 planes a work-item touches (and
+// the rows of a GEMM block) would all map to the same few L1 sets and evict each other.
+// Build options (-D): DIL (1 or 2), WCO (output channels per GEMM work-item), WNT (16-tile vectors per
+// GEMM work-item). All index arithmetic is int; the host checks every buffer fits in int range.
+
+#ifndef DIL
+#define DIL 1
+#endif
+#ifndef WCO
+#define WCO 8
+#endif
+#ifndef WNT
+#define WNT 2
+#endif
+
+// B^T applied to d0..d5 (one column or one row of a 6x6 tile).
+#define BT6(d0, d1, d2, d3, d4, d5, t0, t1, t2, t3, t4, t5) \
+  {                                                         \
+    const float16 a_ = d4 - d2, b_ = d3 - d1;               \
+    t0 = fma(4.0f, d0, fma(-5.0f, d2, d4));                 \
+    t1 = (d3 + d4) - 4.0f * (d1 + d2);                      \
+    t2 = (d4 - d3) + 4.0f * (d1 - d2);                      \
+    t3 = fma(2.0f, b_, a_);                                 \
+    t4 = fma(-2.0f, b_, a_);                                \
+    t5 = fma(4.0f, d1, fma(-5.0f, d3, d5));                 \
+  }
+
+// A^T applied to m0..m5: four outputs.
+#define AT6(m0, m1, m2, m3, m4, m5, y0, y1, y2, y3) \
+  {                                                 \
+    const float16 s12 = m1 + m2, d12 = m1 - m2;     \
+    const float16 s34 = m3 + m4, d34 = m3 - m4;     \
+    y0 = m0 + s12 + s34;                            \
+    y1 = fma(2.0f, d34, d12);                       \
+    y2 = fma(4.0f, s34, s12);                       \
+    y3 = fma(8.0f, d34, d12) + m5;                  \
+  }
+
+// 16 consecutive pixels starting at in[idx] (x coordinate x0 for the first), zero outside [0, W), for
+// the row groups that touch the left or right border. The lanes outside the row are masked; the load
+// itself stays inside the input tensor [lo, hi) (it may read a neighbouring row there), and only where
+// even that is impossible (first/last row of the tensor) it goes lane by lane, in a function of its own
+// so that the rare path does not bloat the inlined common one.
+__attribute__((noinline)) float16 load_px_lanes(const __global float* in, int idx, int x0, int W) {
+  float t[16];
+  for (int i = 0; i < 16; ++i) t[i] = (x0 + i >= 0 && x0 + i < W) ? in[idx + i] : 0.0f;
+  return vload16(0, t);
+}
+inline __attribute__((always_inline)) float16 load_px_edge(const __global float* in, int idx, int x0, int W, int lo,
+                                                           int hi) {
+  if (idx < lo || idx + 16 > hi) return load_px_lanes(in, idx, x0, W);
+  const int16 x = (int16)(x0) + (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  return select((float16)(0.0f), vload16(0, in + idx), (x >= 0) & (x < W));
+}
+
+// Tile coordinate c (0..5) of 16 tiles from 8 pixel vectors: S0..S3 are pixels xb + 0..63, S4..S7 pixels
+// xb + 4*DIL + 0..63 (taps 4 and 5 are taps 0 and 1 of the next tile over).
+#if DIL == 1
+#define DEI(S0, S1, S2, S3, sw) (float16)(S0.sw, S1.sw, S2.sw, S3.sw)
+#define TAP0 s048c
+#define TAP1 s159d
+#define TAP2 s26ae
+#define TAP3 s37bf
+#elif DIL == 2
+#define DEI(S0, S1, S2, S3, sw) (float16)(S0.sw, S1.sw, S2.sw, S3.sw)
+#define TAP0 s0189
+#define TAP1 s23ab
+#define TAP2 s45cd
+#define TAP3 s67ef
+#else
+#error "DIL must be 1 or 2"
+#endif
+
+// Global (TWG, TH, cin) rounded up to the work-group size; each work-item: 16 tiles x 1 input channel.
+__kernel void wino_input(__global const float* restrict in, int in_off, __global float* restrict V, int v_off,
+                         int cin, int H, int W, int pad, int TH, int TWG, int RS, int VPS) {
+  V += v_off;
+  const int g = get_global_id(0), ty = get_global_id(1), ci = get_global_id(2);
+  if (g >= TWG || ty >= TH || ci >= cin) return;
+  const int HW = H * W;
+  const int lo = in_off, hi = in_off + cin * HW;
+  const int yb = (ty / DIL) * 4 * DIL + ty % DIL - pad;
+  const int xb = g * 64 - pad;
+  const int edge = xb < 0 || xb + 4 * DIL + 64 > W;
+
+  // Column transform first, on whole pixel vectors, one slot s (16 pixels of the 6 rows) at a time:
+  // t[k][s] = sum_r B^T[k][r] d[r][s]. Rows outside the input are zero (a uniform test per row).
+  int rows[6];
+  bool inside[6];
+#pragma unroll
+  for (int r = 0; r < 6; ++r) {
+    const int y = yb + r * DIL;
+    inside[r] = y >= 0 && y < H;
+    rows[r] = in_off + ci * HW + y * W;
+  }
+  float16 t[6][8];
+#define COLUMNS(LOAD)                                                                                 \
+  _Pragma("unroll") for (int s = 0; s < 8; ++s) {                                                    \
+    const int x = xb + (s >= 4 ? 4 * DIL : 0) + (s & 3) * 16;                                        \
+    float16 d[6];                                                                                     \
+    _Pragma("unroll") for (int r = 0; r < 6; ++r) d[r] = inside[r] ? LOAD : (float16)(0.0f);          \
+    BT6(d[0], d[1], d[2], d[3], d[4], d[5], t[0][s], t[1][s], t[2][s], t[3][s], t[4][s], t[5][s]);   \
+  }
+  if (!edge) {
+    COLUMNS(vload16(0, in + rows[r] + x))
+  } else {
+    COLUMNS(load_px_edge(in, rows[r] + x, x, W, lo, hi))
+  }
+#undef COLUMNS
+
+  // Row transform on the deinterleaved tile columns, then store V[k * 6 + j][ci][tiles].
+  const int TWP = TWG * 16;
+  __global float* vp = V + ci * RS + ty * TWP + g * 16;
+#pragma unroll
+  for (int k = 0; k < 6; ++k) {
+    const float16 c0 = DEI(t[k][0], t[k][1], t[k][2], t[k][3], TAP0);
+    const float16 c1 = DEI(t[k][0], t[k][1], t[k][2], t[k][3], TAP1);
+    const float16 c2 = DEI(t[k][0], t[k][1], t[k][2], t[k][3], TAP2);
+    const float16 c3 = DEI(t[k][0], t[k][1], t[k][2], t[k][3], TAP3);
+    const float16 c4 = DEI(t[k][4], t[k][5], t[k][6], t[k][7], TAP0);
+    const float16 c5 = DEI(t[k][4], t[k][5], t[k][6], t[k][7], TAP1);
+    float16 u0, u1, u2, u3, u4, u5;
+    BT6(c0, c1, c2, c3, c4, c5, u0, u1, u2, u3, u4, u5);
+    // Aligned vector stores (the host keeps the workspace 64-byte aligned): vstore16 is split into
+    // three narrower stores by PoCL's LLVM.
+    __global float16* vq = (__global float16*)vp + k * 6 * (VPS / 16);
+    vq[0] = u0;
+    vq[VPS / 16] = u1;
+    vq[2 * (VPS / 16)] = u2;
+    vq[3 * (VPS / 16)] = u3;
+    vq[4 * (VPS / 16)] = u4;
+    vq[5 * (VPS / 16)] = u5;
+  }
+}
+
+// Global (ceil(TP / (16 * WNT)), co_blocks, 36) rounded up; each work-item: WCO output channels x
+// 16 * WNT tiles of one p. U is [36][co_blocks][cin][WCO] (zero past cout): a broadcast scalar per
+// (ci, co) times WNT tile vectors, WCO * WNT accumulators, the same register tile as conv2d.cl.
+__kernel void wino_gemm(__global const float* restrict V, int v_off, __global const float* restrict U,
+                        __global float* restrict M, int m_off, int cin, int co_blocks, int TP, int RS, int VPS,
+                        int MPS) {
+  V += v_off;
+  M += m_off;
+  const int tb = get_global_id(0), cob = get_global_id(1), p = get_global_id(2);
+  const int t0 = tb * WNT * 16;
+  if (t0 >= TP || cob >= co_blocks || p >= 36) return;
+  const __global float* vp = V + p * VPS + t0;
+  const __global float* up = U + (p * co_blocks + cob) * cin * WCO;
+  __global float* mp = M + p * MPS + cob * WCO * RS + t0;
+  if (t0 + WNT * 16 <= TP) {
+    float16 acc[WCO][WNT];
+#pragma unroll
+    for (int c = 0; c < WCO; ++c)
+#pragma unroll
+      for (int n = 0; n < WNT; ++n) acc[c][n] = (float16)(0.0f);
+    for (int ci = 0; ci < cin; ++ci) {
+      float16 v[WNT];
+#pragma unroll
+      for (int n = 0; n < WNT; ++n) v[n] = vload16(n, vp);
+#pragma unroll
+      for (int c = 0; c < WCO; ++c) {
+        const float16 u = (float16)(up[c]);
+#pragma unroll
+        for (int n = 0; n < WNT; ++n) acc[c][n] = fma(u, v[n], acc[c][n]);
+      }
+      vp += RS;
+      up += WCO;
+    }
+#pragma unroll
+    for (int c = 0; c < WCO; ++c)
+#pragma unroll
+      for (int n = 0; n < WNT; ++n) ((__global float16*)(mp + c * RS))[n] = acc[c][n];
+  } else {
+    // Last, partial block: one 16-tile vector at a time.
+    for (int n = 0; t0 + n * 16 < TP; ++n) {
+      float16 acc[WCO];
+#pragma unroll
+      for (int c = 0; c < WCO; ++c) acc[c] = (float16)(0.0f);
+      const __global float* vq = vp + n * 16;
+      const __global float* uq = up;
+      for (int ci = 0; ci < cin; ++ci) {
+        const float16 v = vload16(0, vq);
+#pragma unroll
+        for (int c = 0; c < WCO; ++c) acc[c] = fma((float16)(uq[c]), v, acc[c]);
+        vq += RS;
+        uq += WCO;
+      }
+#pragma unroll
+      for (int c = 0; c < WCO; ++c) *(__global float16*)(mp + c * RS + n * 16) = acc[c];
+    }
+  }
+}
+
+// Output pixels 16k..16k+15 of a group's row from its four tile columns Y0..Y3 (lane = tile).
+#if DIL == 1
+// pixel 4l + j is tile l, column j
+#define IL(Y0, Y1, Y2, Y3, a, b, c, d)                                                                \
+  (float16)(Y0.s##a, Y1.s##a, Y2.s##a, Y3.s##a, Y0.s##b, Y1.s##b, Y2.s##b, Y3.s##b, Y0.s##c, Y1.s##c, \
+            Y2.s##c, Y3.s##c, Y0.s##d, Y1.s##d, Y2.s##d, Y3.s##d)
+#else
+// pixel 8 * (l / 2) + l % 2 + 2j is tile l, column j
+#define IL(Y0, Y1, Y2, Y3, a, b, c, d) \
+  (float16)(Y0.s##a##b, Y1.s##a##b, Y2.s##a##b, Y3.s##a##b, Y0.s##c##d, Y1.s##c##d, Y2.s##c##d, Y3.s##c##d)
+#endif
+
+// Bias, residual, ReLU and the store of 16 pixels of one output row starting at column x.
+inline __attribute__((always_inline)) void store_px(float16 r, __global float* out, int idx, __global const float* res, int ridx, int has_res,
+                     int relu, int x, int Wo) {
+  if (x + 16 <= Wo) {
+    if (has_res) r += vload16(0, res + ridx);
+    if (relu) r = select(r, (float16)(0.0f), r < (float16)(0.0f));  // keeps NaN, like torch.relu
+    vstore16(r, 0, out + idx);
+    return;
+  }
+  float t[16];
+  vstore16(r, 0, t);
+  for (int i = 0; i < 16 && x + i < Wo; ++i) {
+    float v = t[i];
+    if (has_res) v += res[ridx + i];
+    if (relu) v = v < 0.0f ? 0.0f : v;
+    out[idx + i] = v;
+  }
+}
+
+// Global (TWG, TH, cout) rounded up; each work-item: 16 tiles x 1 output channel. The residual may be
+// the output itself: every element is read by the work-item that then writes it.
+__kernel void wino_output(__global const float* restrict M, int m_off, __global const float* restrict bias,
+                          __global float* out, int out_off, __global const float* res, int res_off, int has_res,
+                          int cout, int Ho, int Wo, int TH, int TWG, int RS, int MPS, int relu) {
+  const int g = get_global_id(0), ty = get_global_id(1), co = get_global_id(2);
+  if (g >= TWG || ty >= TH || co >= cout) return;
+  const int TWP = TWG * 16;
+  const __global float* mp = M + m_off + co * RS + ty * TWP + g * 16;
+  const int step = MPS;
+
+  // Columns first: z[i][b] = sum_a A^T[i][a] m[a][b]; then rows.
+  float16 z[4][6];
+#pragma unroll
+  for (int b = 0; b < 6; ++b) {
+    const float16 m0 = vload16(0, mp + (0 * 6 + b) * step), m1 = vload16(0, mp + (1 * 6 + b) * step);
+    const float16 m2 = vload16(0, mp + (2 * 6 + b) * step), m3 = vload16(0, mp + (3 * 6 + b) * step);
+    const float16 m4 = vload16(0, mp + (4 * 6 + b) * step), m5 = vload16(0, mp + (5 * 6 + b) * step);
+    AT6(m0, m1, m2, m3, m4, m5, z[0][b], z[1][b], z[2][b], z[3][b]);
+  }
+  const float bv = bias[co];
+  const int HWo = Ho * Wo;
+  const int x0 = g * 64;
+  const int yb = (ty / DIL) * 4 * DIL + ty % DIL;
+#pragma unroll
+  for (int i = 0; i < 4; ++i) {
+    const int y = yb + i * DIL;
+    if (y >= Ho) continue;
+    float16 y0, y1, y2, y3;
+    AT6(z[i][0], z[i][1], z[i][2], z[i][3], z[i][4], z[i][5], y0, y1, y2, y3);
+    y0 += bv, y1 += bv, y2 += bv, y3 += bv;
+    const int base = co * HWo + y * Wo + x0;
+    store_px(IL(y0, y1, y2, y3, 0, 1, 2, 3), out, out_off + base, res, res_off + base, has_res, relu, x0, Wo);
+    if (x0 + 16 >= Wo) continue;
+    store_px(IL(y0, y1, y2, y3, 4, 5, 6, 7), out, out_off + base + 16, res, res_off + base + 16, has_res, relu,
+             x0 + 16, Wo);
+    if (x0 + 32 >= Wo) continue;
+    store_px(IL(y0, y1, y2, y3, 8, 9, a, b), out, out_off + base + 32, res, res_off + base + 32, has_res, relu,
+             x0 + 32, Wo);
+    if (x0 + 48 >= Wo) continue;
+    store_px(IL(y0, y1, y2, y3, c, d, e, f), out, out_off + base + 48, res, res_off + base + 48, has_res, relu,
+             x0 + 48, Wo);
+  }
+}

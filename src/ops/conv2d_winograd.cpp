@@ -1,0 +1,209 @@
+#include "ops/conv2d_winograd.hpp"
+
+#include <climits>
+#include <sstream>
+
+#include "ops/validate.hpp"
+#include "psmnet/error.hpp"
+
+namespace psmnet::ops {
+
+namespace {
+
+constexpr int kAlpha = 6;           // input tile side: m + r - 1 = 4 + 3 - 1
+constexpr int kPositions = 36;      // kAlpha * kAlpha
+constexpr int kGroup = 16;          // tiles per vector (one float16)
+constexpr WinogradTiles kDefault{8, 2};
+
+std::string spec_string(const Conv2dSpec& s) {
+  std::ostringstream o;
+  o << "conv2d_winograd(cin=" << s.cin << ", cout=" << s.cout << ", kernel=" << s.kernel << ", stride=" << s.stride
+    << ", dilation=" << s.dilation << ", pad=" << s.pad << ")";
+  return o.str();
+}
+
+// G of F(4x4, 3x3) for the points 0, 1, -1, 2, -2 (and infinity); kernels/conv2d_winograd.cl holds the
+// matching B^T and A^T.
+constexpr double kG[kAlpha][3] = {
+    {1.0 / 4, 0, 0},
+    {-1.0 / 6, -1.0 / 6, -1.0 / 6},
+    {-1.0 / 6, 1.0 / 6, -1.0 / 6},
+    {1.0 / 24, 1.0 / 12, 1.0 / 6},
+    {1.0 / 24, -1.0 / 12, 1.0 / 6},
+    {0, 0, 1},
+};
+
+int ceil_div(int a, int b) { return (a + b - 1) / b; }
+
+}  // namespace
+
+bool Conv2dWinograd::supports(const Conv2dSpec& s) {
+  return s.cin >= 1 && s.cout >= 1 && s.kernel == 3 && s.stride == 1 && (s.dilation == 1 || s.dilation == 2) &&
+         s.pad >= 0;
+}
+
+// Measured on the 2-core Zen 5 under PoCL 3.1 ("[conv2d_winograd_bench]", device time, best of 5, two
+// rounds; the spread between rounds is large on this shared machine): 128->128 at 64x128 1.3-1.8x
+// (dilation 1 and 2 alike), 320->128 at 64x128 2.0-2.9x, 64->64 at 64x128 0.95-1.5x, 64->64 at 96x312
+// 0.86-1.1x, 32->32 at 128x256 and 192x624 0.36-0.9x. With few channels the transforms (memory-bound:
+// V and M are 2.25x the input and output) are not amortised over enough GEMM work, so only cin >= 128
+// takes Winograd.
+bool Conv2dWinograd::preferred(const Conv2dSpec& s) { return supports(s) && s.cin >= 128; }
+
+Conv2dWinograd::Layout Conv2dWinograd::layout(const Conv2dSpec& s, int co, int out_h, int out_w) {
+  // DIL x DIL interleaved tiles per block of 4*DIL x 4*DIL output pixels (the dilated tile lattice).
+  const int d = s.dilation;
+  Layout l;
+  l.th = d * ceil_div(out_h, 4 * d);
+  const int tw = d * ceil_div(out_w, 4 * d);
+  l.twg = ceil_div(tw, kGroup);
+  l.tp = l.th * l.twg * kGroup;
+  const int coutp = ceil_div(s.cout, co) * co;
+  // Odd numbers of 64-byte lines (16 floats) between rows and between planes, so that the 36 planes one
+  // work-item reads or writes, and the rows of one GEMM block, fall into distinct L1 sets.
+  auto odd_lines = [](std::size_t floats) { return (floats / kGroup) % 2 == 0 ? floats + kGroup : floats; };
+  l.rs = int(odd_lines(std::size_t(l.tp)));
+  const std::size_t vps = odd_lines(std::size_t(s.cin) * l.rs), mps = odd_lines(std::size_t(coutp) * l.rs);
+  if (vps > std::size_t(INT_MAX) / kPositions || mps > std::size_t(INT_MAX) / kPositions)
+    invalid(spec_string(s) + ": " + std::to_string(out_h) + "x" + std::to_string(out_w) +
+            " output needs a workspace too large for int indexing");
+  l.vps = int(vps), l.mps = int(mps);
+  l.v_floats = kPositions * vps;
+  l.m_floats = kPositions * mps;
+  return l;
+}
+
+std::size_t Conv2dWinograd::workspace_floats(const Conv2dSpec& spec, int out_h, int out_w) {
+  const Layout l = layout(spec, kDefault.co, out_h, out_w);
+  return l.v_floats + l.m_floats;
+}
+
+std::size_t Conv2dWinograd::workspace_floats(int out_h, int out_w) const {
+  const Layout l = layout(spec_, tiles_.co, out_h, out_w);
+  return l.v_floats + l.m_floats;
+}
+
+double Conv2dWinograd::flops(int out_h, int out_w) const {
+  return 2.0 * spec_.cin * 9 * spec_.cout * double(out_h) * out_w;
+}
+
+Conv2dWinograd::Conv2dWinograd(ocl::Runtime& rt, const Conv2dSpec& spec, const std::vector<float>& weights,
+                               const std::vector<float>& bias, const WinogradTiles& tiles)
+    : spec_(spec) {
+  const Conv2dSpec& s = spec_;
+  if (!supports(s)) invalid(spec_string(s) + ": needs cin, cout >= 1, kernel 3, stride 1, dilation 1 or 2, pad >= 0");
+  const std::size_t want_w = std::size_t(s.cout) * s.cin * 9;
+  if (weights.size() != want_w)
+    invalid(spec_string(s) + ": expected " + std::to_string(want_w) + " weights ([cout][cin][3][3]), got " +
+            std::to_string(weights.size()));
+  if (bias.size() != std::size_t(s.cout))
+    invalid(spec_string(s) + ": expected " + std::to_string(s.cout) + " biases, got " + std::to_string(bias.size()));
+  tiles_.co = tiles.co > 0 ? tiles.co : kDefault.co;
+  tiles_.nt = tiles.nt > 0 ? tiles.nt : kDefault.nt;
+  if (tiles_.co > 32 || tiles_.nt > 4)
+    invalid(spec_string(s) + ": GEMM tile must be co 1..32 x nt 1..4, got co " + std::to_string(tiles_.co) + " nt " +
+            std::to_string(tiles_.nt));
+  const int co = tiles_.co;
+  co_blocks_ = ceil_div(s.cout, co);
+  const std::size_t u_floats = std::size_t(kPositions) * co_blocks_ * co * s.cin;
+  if (u_floats > std::size_t(INT_MAX)) invalid(spec_string(s) + ": too many weights for int indexing");
+
+  // U[p][co_block][ci][co_tile] = (G g G^T)[p] in double, zero past cout.
+  std::vector<float> u(u_floats, 0.0f);
+  for (int o = 0; o < s.cout; ++o)
+    for (int i = 0; i < s.cin; ++i) {
+      const float* g = &weights[(std::size_t(o) * s.cin + i) * 9];
+      double gg[kAlpha][3];  // G g
+      for (int a = 0; a < kAlpha; ++a)
+        for (int kx = 0; kx < 3; ++kx)
+          gg[a][kx] = kG[a][0] * g[kx] + kG[a][1] * g[3 + kx] + kG[a][2] * g[6 + kx];
+      for (int a = 0; a < kAlpha; ++a)
+        for (int b = 0; b < kAlpha; ++b) {
+          const double v = gg[a][0] * kG[b][0] + gg[a][1] * kG[b][1] + gg[a][2] * kG[b][2];
+          const int p = a * kAlpha + b;
+          u[((std::size_t(p) * co_blocks_ + o / co) * s.cin + i) * co + o % co] = float(v);
+        }
+    }
+  u_ = rt.upload(u);
+  bias_ = rt.upload(bias);
+  weight_bytes_ = (u.size() + bias.size()) * sizeof(float);
+
+  std::ostringstream opts;
+  opts << "-DDIL=" << s.dilation << " -DWCO=" << co << " -DWNT=" << tiles_.nt;
+  input_ = rt.kernel("conv2d_winograd", "wino_input", opts.str());
+  gemm_ = rt.kernel("conv2d_winograd", "wino_gemm", opts.str());
+  output_ = rt.kernel("conv2d_winograd", "wino_output", opts.str());
+}
+
+void Conv2dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
+                         const TensorView& workspace, const std::string& label) {
+  const Conv2dSpec& s = spec_;
+  auto fail = [&](const std::string& why) {
+    invalid("conv2d_winograd '" + label + "' " + spec_string(s) + ": input " + in.shape_string() + ", output " +
+            out.shape_string() + (residual ? ", residual " + residual->shape_string() : std::string()) + ": " + why);
+  };
+  if (!in.buffer || !out.buffer || !workspace.buffer || (residual && !residual->buffer)) fail("a tensor has no buffer");
+  if (in.c != s.cin || in.d != 1 || in.h < 1 || in.w < 1)
+    fail("input must be " + std::to_string(s.cin) + "x1xHxW with H, W >= 1");
+  const int ho = out_size(in.h), wo = out_size(in.w);
+  if (ho < 1 || wo < 1) fail("input is smaller than the dilated kernel");
+  if (out.c != s.cout || out.d != 1 || out.h != ho || out.w != wo)
+    fail("output must be " + std::to_string(s.cout) + "x1x" + std::to_string(ho) + "x" + std::to_string(wo));
+  if (residual && (residual->c != out.c || residual->d != out.d || residual->h != out.h || residual->w != out.w))
+    fail("residual must have the output's shape");
+  check_view(in, "input", label);
+  check_view(out, "output", label);
+  if (residual) check_view(*residual, "residual", label);
+  check_view(workspace, "workspace", label);
+  const Layout l = layout(s, tiles_.co, ho, wo);
+  if (workspace.elements() < l.v_floats + l.m_floats)
+    fail("workspace has " + std::to_string(workspace.elements()) + " floats, needs " +
+         std::to_string(l.v_floats + l.m_floats));
+  if (std::size_t(workspace.offset) + l.v_floats + l.m_floats > std::size_t(INT_MAX))
+    fail("workspace is too large for int indexing");
+  // The kernels store whole aligned float16 vectors into V and M.
+  if (workspace.offset % 16 != 0) fail("workspace offset must be a multiple of 16 floats (64 bytes)");
+  if (overlap(in, out)) fail("output overlaps the input");
+  if (residual && overlap(*residual, out) && residual->offset != out.offset) fail("residual partly overlaps the output");
+  for (const TensorView* v : {&in, &out, residual})
+    if (v && overlap(*v, workspace)) fail("workspace overlaps a tensor");
+
+  const cl_int v_off = workspace.offset, m_off = cl_int(workspace.offset + l.v_floats);
+  auto set = [&](cl::Kernel& k, const char* name) {
+    int a = 0;
+    return [&k, a, name, &label](const auto& v) mutable {
+      ocl::check(k.setArg(a++, v), std::string("clSetKernelArg(") + name + " " + label + ")");
+    };
+  };
+  // One work-group of 8 along the channels: PoCL compiles one work-group function per local size, so a
+  // fixed one avoids rebuilds per map size; PSMNet's channel counts are multiples of 8.
+  const cl::NDRange local(1, 1, 32);
+  {
+    auto arg = set(input_, "wino_input");
+    arg(*in.buffer), arg(cl_int(in.offset)), arg(*workspace.buffer), arg(v_off), arg(cl_int(s.cin)),
+        arg(cl_int(in.h)), arg(cl_int(in.w)), arg(cl_int(s.pad)), arg(cl_int(l.th)), arg(cl_int(l.twg)),
+        arg(cl_int(l.rs)), arg(cl_int(l.vps));
+    rt.enqueue(input_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cin, 32)), local, label);
+  }
+  {
+    auto arg = set(gemm_, "wino_gemm");
+    arg(*workspace.buffer), arg(v_off), arg(u_), arg(*workspace.buffer), arg(m_off), arg(cl_int(s.cin)),
+        arg(cl_int(co_blocks_)), arg(cl_int(l.tp)), arg(cl_int(l.rs)), arg(cl_int(l.vps)), arg(cl_int(l.mps));
+    const std::size_t tblocks = std::size_t(ceil_div(l.tp, kGroup * tiles_.nt));
+    // A work-group runs all co blocks of 8 tile blocks of one p, so each 16 * nt x cin block of V is read
+    // from memory once and then from L1 by every co block (the GEMM is memory-bound otherwise), and is
+    // big enough that PoCL's per-work-group cost (~1 us) stays small.
+    rt.enqueue(gemm_, cl::NDRange(ocl::round_up(tblocks, 8), co_blocks_, kPositions), cl::NDRange(8, co_blocks_, 1), label);
+  }
+  {
+    const TensorView& res = residual ? *residual : out;  // unused (has_res = 0) without a residual
+    auto arg = set(output_, "wino_output");
+    arg(*workspace.buffer), arg(m_off), arg(bias_), arg(*out.buffer), arg(cl_int(out.offset)), arg(*res.buffer),
+        arg(cl_int(res.offset)), arg(cl_int(residual ? 1 : 0)), arg(cl_int(s.cout)), arg(cl_int(ho)), arg(cl_int(wo)),
+        arg(cl_int(l.th)), arg(cl_int(l.twg)), arg(cl_int(l.rs)), arg(cl_int(l.mps)),
+        arg(cl_int(s.relu ? 1 : 0));
+    rt.enqueue(output_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cout, 32)), local, label);
+  }
+}
+
+}  // namespace psmnet::ops

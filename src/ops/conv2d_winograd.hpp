@@ -1,0 +1,70 @@
+// Winograd F(4x4, 3x3) 2D convolution (NCHW, N = 1) for 3x3, stride-1 convs with dilation 1 or 2, with the
+// same semantics as Conv2d::run (folded BatchNorm bias, optional residual add, ReLU after the add, output
+// possibly a channel slice, residual possibly the output itself). kernels/conv2d_winograd.cl: input
+// transform, 36 GEMMs over the tile positions, output transform with the fused epilogue.
+//
+// Scratch: the transformed input V and the GEMM output M live in a caller-provided workspace view
+// (workspace_floats), so the memory planner places it like any tensor (graph::Node::workspace).
+#pragma once
+#include <cstddef>
+#include <string>
+#include <vector>
+
+#include "cl/runtime.hpp"
+#include "ops/conv2d.hpp"
+#include "ops/tensor.hpp"
+
+namespace psmnet::ops {
+
+// GEMM register tile: co output channels x nt vectors of 16 tiles. 0 = default.
+struct WinogradTiles {
+  int co = 0, nt = 0;
+};
+
+class Conv2dWinograd {
+ public:
+  // weights: [cout][cin][3][3] (PyTorch order, BatchNorm folded); bias: [cout]. The weights are
+  // transformed (U = G g G^T) on the host in double, once. spec: kernel 3, stride 1, dilation 1 or 2,
+  // any pad >= 0. Throws psmnet::Error(InvalidArgument) otherwise.
+  Conv2dWinograd(ocl::Runtime& rt, const Conv2dSpec& spec, const std::vector<float>& weights,
+                 const std::vector<float>& bias, const WinogradTiles& tiles = {});
+
+  // Whether a spec can run here at all.
+  static bool supports(const Conv2dSpec& spec);
+  // Whether PSMNet should run this layer with Winograd instead of the direct Conv2d (measured; see .cpp).
+  static bool preferred(const Conv2dSpec& spec);
+
+  const Conv2dSpec& spec() const { return spec_; }
+  const WinogradTiles& tiles() const { return tiles_; }
+  int out_size(int in) const { return in + 2 * spec_.pad - 2 * spec_.dilation; }
+
+  // Floats of workspace run() needs for an out_h x out_w output (V then M), for the default tiles; the
+  // static form is what the graph builder reserves.
+  std::size_t workspace_floats(int out_h, int out_w) const;
+  static std::size_t workspace_floats(const Conv2dSpec& spec, int out_h, int out_w);
+
+  // As Conv2d::run; workspace: a view of at least workspace_floats(out_h, out_w) elements, disjoint
+  // from in, out and residual. Enqueues three kernels under `label`.
+  void run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
+           const TensorView& workspace, const std::string& label);
+
+  double flops(int out_h, int out_w) const;  // direct-convolution FLOPs (2*cin*9*cout*out_h*out_w)
+  std::size_t weight_bytes() const { return weight_bytes_; }
+
+ private:
+  struct Layout {
+    int th = 0, twg = 0, tp = 0;  // tile rows, 16-tile groups per row, padded tile count
+    int rs = 0, vps = 0, mps = 0;  // row stride, V and M plane strides (floats, odd multiples of 16)
+    std::size_t v_floats = 0, m_floats = 0;
+  };
+  static Layout layout(const Conv2dSpec& s, int co, int out_h, int out_w);
+
+  Conv2dSpec spec_;
+  WinogradTiles tiles_;
+  int co_blocks_ = 0;
+  cl::Buffer u_, bias_;
+  std::size_t weight_bytes_ = 0;
+  cl::Kernel input_, gemm_, output_;
+};
+
+}  // namespace psmnet::ops

@@ -1,0 +1,336 @@
+// Conv2dWinograd (F(4x4, 3x3)) against a naive double-precision direct convolution on random data:
+// PSMNet's 3x3 stride-1 shapes (dilation 1 and 2), sizes that are not multiples of the 4x4 tile or of the
+// 16-tile vector groups, odd channel counts, every GEMM register tile path, residual / ReLU / slice /
+// in-place outputs, NaN around the input (the border masking must never let it in), and bad input.
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <string>
+
+#include "bench_util.hpp"
+#include "ops/conv2d.hpp"
+#include "ops/conv2d_winograd.hpp"
+#include "psmnet/error.hpp"
+#include "test_util.hpp"
+
+using namespace psmnet;
+using ops::Conv2dSpec;
+using ops::Conv2dWinograd;
+using ops::WinogradTiles;
+
+namespace {
+
+// out = act(conv(in) + bias [+ res]), 3x3 stride 1, PyTorch semantics, accumulated in double.
+std::vector<float> reference(const Conv2dSpec& s, const std::vector<float>& in, int H, int W,
+                             const std::vector<float>& w, const std::vector<float>& b, const std::vector<float>* res,
+                             int Ho, int Wo) {
+  std::vector<float> out(std::size_t(s.cout) * Ho * Wo);
+  for (int co = 0; co < s.cout; ++co)
+    for (int oy = 0; oy < Ho; ++oy)
+      for (int ox = 0; ox < Wo; ++ox) {
+        double acc = b[co];
+        for (int ci = 0; ci < s.cin; ++ci)
+          for (int ky = 0; ky < 3; ++ky) {
+            const int iy = oy - s.pad + ky * s.dilation;
+            if (iy < 0 || iy >= H) continue;
+            for (int kx = 0; kx < 3; ++kx) {
+              const int ix = ox - s.pad + kx * s.dilation;
+              if (ix < 0 || ix >= W) continue;
+              acc += double(in[(std::size_t(ci) * H + iy) * W + ix]) * w[((std::size_t(co) * s.cin + ci) * 3 + ky) * 3 + kx];
+            }
+          }
+        const std::size_t idx = (std::size_t(co) * Ho + oy) * Wo + ox;
+        if (res) acc += (*res)[idx];
+        if (s.relu && acc < 0) acc = 0;
+        out[idx] = float(acc);
+      }
+  return out;
+}
+
+// Tolerance. F(4x4, 3x3) computes each output from 36 transformed products whose transforms have
+// coefficients up to 5 (B^T), 8 (A^T) and 1/4..1/24 (G): the float32 rounding of the transformed values
+// is ~10x that of a direct sum (Lavin & Gray; Barabasz et al. 2020 measure F(4,3) float32 errors
+// ~10-20x direct). For uniform [-1, 1] data the worst case measured here is 1.3e-5 * (1 + max|ref|)
+// (320 -> 128; see the INFO line); 1e-4 * (1 + max|ref|) leaves margin while one wrong coefficient or a misplaced
+// tile (errors of O(0.1..1) on many outputs) exceeds it by orders of magnitude.
+constexpr double kRelTol = 1e-4;
+
+Conv2dSpec spec(int cin, int cout, int dil, int pad, bool relu) {
+  Conv2dSpec s;
+  s.cin = cin, s.cout = cout, s.kernel = 3, s.stride = 1, s.dilation = dil, s.pad = pad, s.relu = relu;
+  return s;
+}
+
+struct Case {
+  Conv2dSpec spec;
+  int h = 1, w = 1;
+  bool residual = false;
+  WinogradTiles tiles{};
+};
+
+std::string describe(const Case& c) {
+  const auto& s = c.spec;
+  return std::to_string(s.cin) + "->" + std::to_string(s.cout) + " d" + std::to_string(s.dilation) + " p" +
+         std::to_string(s.pad) + (s.relu ? " relu" : "") + (c.residual ? " +res" : "") + " at " +
+         std::to_string(c.h) + "x" + std::to_string(c.w) + " tile co" + std::to_string(c.tiles.co) + " nt" +
+         std::to_string(c.tiles.nt);
+}
+
+// Runs one case with the input inside a bigger buffer surrounded by NaN, and compares.
+void check_case(const Case& c, std::uint32_t seed) {
+  auto& rt = test::runtime();
+  const Conv2dSpec& s = c.spec;
+  auto w = test::random_vector(std::size_t(s.cout) * s.cin * 9, seed);
+  auto b = test::random_vector(s.cout, seed + 1, -0.5f, 0.5f);
+  auto x = test::random_vector(std::size_t(s.cin) * c.h * c.w, seed + 2);
+  Conv2dWinograd conv(rt, s, w, b, c.tiles);
+  const int ho = conv.out_size(c.h), wo = conv.out_size(c.w);
+  REQUIRE(ho >= 1);
+  REQUIRE(wo >= 1);
+  std::vector<float> r;
+  if (c.residual) r = test::random_vector(std::size_t(s.cout) * ho * wo, seed + 3);
+
+  const int guard = 100;
+  std::vector<float> in_buf(x.size() + 2 * guard, std::nanf(""));
+  std::copy(x.begin(), x.end(), in_buf.begin() + guard);
+  auto in = test::to_device(in_buf, 1, 1, 1, int(in_buf.size()));
+  TensorView in_view{&in.buffer, guard, s.cin, 1, c.h, c.w};
+  auto out = test::to_device(std::vector<float>(std::size_t(s.cout) * ho * wo, std::nanf("")), s.cout, 1, ho, wo);
+  test::DeviceTensor res;
+  if (c.residual) res = test::to_device(r, s.cout, 1, ho, wo);
+  // NaN-filled workspace: every value the kernels read must have been written first.
+  const std::size_t ws = conv.workspace_floats(ho, wo);
+  auto work = test::to_device(std::vector<float>(ws, std::nanf("")), int(ws), 1, 1, 1);
+  conv.run(rt, in_view, out.view, c.residual ? &res.view : nullptr, work.view, "test");
+  auto got = test::from_device(out.view);
+  auto want = reference(s, x, c.h, c.w, w, b, c.residual ? &r : nullptr, ho, wo);
+  auto d = test::compare(got, want);
+  INFO(describe(c) << ": max err " << d.max_abs << " = " << d.max_abs / (1.0 + d.max_ref)
+                   << " x (1 + max|ref|), mean err " << d.mean_abs << ", max |ref| " << d.max_ref);
+  CHECK(d.max_abs <= kRelTol * (1.0 + d.max_ref));
+}
+
+}  // namespace
+
+TEST_CASE("conv2d_winograd: supports only 3x3 stride-1 convs with dilation 1 or 2", "[conv2d_winograd]") {
+  CHECK(Conv2dWinograd::supports(spec(32, 32, 1, 1, true)));
+  CHECK(Conv2dWinograd::supports(spec(128, 128, 2, 2, false)));
+  Conv2dSpec s = spec(32, 32, 1, 1, true);
+  s.stride = 2;
+  CHECK_FALSE(Conv2dWinograd::supports(s));
+  s = spec(32, 32, 1, 0, true);
+  s.kernel = 1;
+  CHECK_FALSE(Conv2dWinograd::supports(s));
+  CHECK_FALSE(Conv2dWinograd::supports(spec(32, 32, 3, 3, true)));
+  auto& rt = test::runtime();
+  Conv2dWinograd c(rt, spec(4, 6, 2, 2, false), std::vector<float>(6 * 4 * 9), std::vector<float>(6));
+  CHECK(c.out_size(7) == 7);
+  CHECK(c.flops(7, 9) == 2.0 * 4 * 9 * 6 * 63);
+  // V (36 x cin x tiles) and M (36 x padded cout x tiles): 2 tile rows of 16 padded tiles = 32 tiles,
+  // rows padded to 48 floats and planes to 4 * 48 + 16 (V) and 8 * 48 + 16 (M): odd numbers of lines.
+  CHECK(c.workspace_floats(7, 9) == 36u * (4 * 48 + 16) + 36u * (8 * 48 + 16));
+  CHECK(Conv2dWinograd::workspace_floats(spec(4, 6, 2, 2, false), 7, 9) == c.workspace_floats(7, 9));
+}
+
+TEST_CASE("conv2d_winograd matches the reference on every PSMNet shape", "[conv2d_winograd][kernel]") {
+  // PSMNet's channel counts and dilations on shrunk, odd maps; widths up to 211 so that row groups of 64
+  // pixels take the interior path as well as the left/right border paths.
+  const Case cases[] = {
+      {spec(32, 32, 1, 1, true), 17, 31},            // firstconv 2/3, layer1 conv1
+      {spec(32, 32, 1, 1, false), 13, 150, true},    // layer1 conv2 + identity residual
+      {spec(64, 64, 1, 1, true), 9, 29},             // layer2 conv1
+      {spec(64, 64, 1, 1, false), 11, 211, true},    // layer2 conv2 + residual
+      {spec(64, 128, 1, 1, true), 9, 29},            // layer3 first conv
+      {spec(128, 128, 1, 1, false), 9, 70, true},    // layer3 conv2 + residual
+      {spec(128, 128, 2, 2, true), 9, 37},           // layer4 dilation 2
+      {spec(128, 128, 2, 2, false), 10, 150, true},  // layer4 conv2 + residual
+      {spec(320, 128, 1, 1, true), 6, 27},           // lastconv 3x3 on the concatenation
+  };
+  std::uint32_t seed = 300;
+  for (const auto& c : cases) check_case(c, seed += 10);
+}
+
+TEST_CASE("conv2d_winograd matches the reference on awkward sizes", "[conv2d_winograd][kernel]") {
+  const int dil = GENERATE(1, 2);
+  const int pad = GENERATE(0, 1, 2);
+  // Channel counts that are not multiples of the GEMM tile (8) or of the work-group (8).
+  const auto cio = GENERATE(std::make_pair(3, 13), std::make_pair(13, 7), std::make_pair(32, 33));
+  // Maps smaller than one tile, not multiples of 4 (or 8 for dilation 2), wider than one 64-pixel group.
+  const auto hw = GENERATE(std::make_pair(5, 5), std::make_pair(7, 11), std::make_pair(6, 70), std::make_pair(17, 29),
+                           std::make_pair(9, 133));
+  const bool residual = GENERATE(false, true);
+  if (hw.first + 2 * pad - 2 * dil < 1 || hw.second + 2 * pad - 2 * dil < 1) return;
+  Case c{spec(cio.first, cio.second, dil, pad, !residual), hw.first, hw.second, residual};
+  check_case(c, 7u + std::uint32_t(cio.second * 131 + hw.second * 7 + hw.first + pad * 1000 + dil * 5000));
+  // ReLU together with the residual (ReLU after the add) on one map size.
+  if (residual && hw.first == 7) {
+    c.spec.relu = true;
+    check_case(c, 99u);
+  }
+}
+
+TEST_CASE("conv2d_winograd: single pixels and single channels", "[conv2d_winograd][kernel]") {
+  check_case({spec(1, 1, 1, 1, false), 1, 1}, 1);
+  check_case({spec(1, 1, 2, 2, true), 1, 1, true}, 2);
+  check_case({spec(5, 1, 1, 1, true), 3, 2}, 3);
+  check_case({spec(1, 9, 2, 2, false), 2, 9, true}, 4);
+}
+
+TEST_CASE("conv2d_winograd is correct for every GEMM register tile", "[conv2d_winograd][kernel]") {
+  // nt 3: the tile count (a multiple of 16) is not always a multiple of 48, so the partial last block runs.
+  const WinogradTiles t = GENERATE(values<WinogradTiles>({{1, 1}, {4, 3}, {8, 1}, {8, 3}, {16, 2}, {32, 1}}));
+  check_case({spec(9, 33, 1, 1, true), 13, 37, true, t}, 11);
+  check_case({spec(6, 13, 2, 2, false), 9, 23, false, t}, 12);
+}
+
+TEST_CASE("conv2d_winograd writes into a channel slice of a bigger tensor and nowhere else", "[conv2d_winograd][kernel]") {
+  auto& rt = test::runtime();
+  const Conv2dSpec s = spec(32, 13, 1, 1, true);
+  const int H = 7, W = 75, total_c = 40, c0 = 17;  // channels 17..29 of a 40-channel tensor
+  auto w = test::random_vector(std::size_t(13) * 32 * 9, 1);
+  auto b = test::random_vector(13, 2);
+  auto x = test::random_vector(std::size_t(32) * H * W, 3);
+  auto r = test::random_vector(std::size_t(13) * H * W, 4);
+  Conv2dWinograd conv(rt, s, w, b);
+  auto in = test::to_device(x, 32, 1, H, W);
+  std::vector<float> res_buf(5 + r.size(), 0.f);
+  std::copy(r.begin(), r.end(), res_buf.begin() + 5);
+  auto res = test::to_device(res_buf, 1, 1, 1, int(res_buf.size()));
+  TensorView res_view{&res.buffer, 5, 13, 1, H, W};
+  const float sentinel = -12345.5f;
+  auto out = test::to_device(std::vector<float>(std::size_t(total_c) * H * W, sentinel), total_c, 1, H, W);
+  TensorView slice{&out.buffer, c0 * H * W, 13, 1, H, W};
+  // The workspace sits at an offset inside a buffer of its own.
+  const std::size_t ws = conv.workspace_floats(H, W);
+  auto work = test::device_zeros(1, 1, 1, int(ws + 32));
+  TensorView ws_view{&work.buffer, 32, int(ws), 1, 1, 1};
+  conv.run(rt, in.view, slice, &res_view, ws_view, "slice");
+  auto got = test::from_device(out.view);
+  auto want = reference(s, x, H, W, w, b, &r, H, W);
+  std::vector<float> got_slice(got.begin() + c0 * H * W, got.begin() + (c0 + 13) * H * W);
+  auto d = test::compare(got_slice, want);
+  INFO("max err " << d.max_abs << ", max |ref| " << d.max_ref);
+  CHECK(d.max_abs <= kRelTol * (1.0 + d.max_ref));
+  std::size_t touched = 0;
+  for (std::size_t i = 0; i < got.size(); ++i)
+    if ((i < std::size_t(c0) * H * W || i >= std::size_t(c0 + 13) * H * W) && got[i] != sentinel) ++touched;
+  CHECK(touched == 0);
+}
+
+TEST_CASE("conv2d_winograd adds the residual in place when it is the output itself", "[conv2d_winograd][kernel]") {
+  auto& rt = test::runtime();
+  const Conv2dSpec s = spec(8, 33, 2, 2, true);
+  const int H = 11, W = 19;
+  auto w = test::random_vector(std::size_t(33) * 8 * 9, 21);
+  auto b = test::random_vector(33, 22);
+  auto x = test::random_vector(std::size_t(8) * H * W, 23);
+  auto r = test::random_vector(std::size_t(33) * H * W, 24);
+  Conv2dWinograd conv(rt, s, w, b);
+  auto in = test::to_device(x, 8, 1, H, W);
+  auto out = test::to_device(r, 33, 1, H, W);
+  const std::size_t ws = conv.workspace_floats(H, W);
+  auto work = test::device_zeros(int(ws), 1, 1, 1);
+  conv.run(rt, in.view, out.view, &out.view, work.view, "in-place");
+  auto d = test::compare(test::from_device(out.view), reference(s, x, H, W, w, b, &r, H, W));
+  INFO("max err " << d.max_abs << ", max |ref| " << d.max_ref);
+  CHECK(d.max_abs <= kRelTol * (1.0 + d.max_ref));
+}
+
+TEST_CASE("conv2d_winograd rejects bad specs, shapes and workspaces with InvalidArgument", "[conv2d_winograd]") {
+  auto& rt = test::runtime();
+  const Conv2dSpec s = spec(4, 6, 1, 1, false);
+  std::vector<float> w(6 * 4 * 9), b(6);
+  test::expect_invalid([&] { Conv2dWinograd(rt, s, std::vector<float>(10), b); }, "weights");
+  test::expect_invalid([&] { Conv2dWinograd(rt, s, w, std::vector<float>(5)); }, "biases");
+  Conv2dSpec s2 = s;
+  s2.stride = 2;
+  test::expect_invalid([&] { Conv2dWinograd(rt, s2, w, b); }, "stride 1");
+  test::expect_invalid([&] { Conv2dWinograd(rt, spec(4, 6, 3, 3, false), w, b); }, "dilation 1 or 2");
+  test::expect_invalid([&] { Conv2dWinograd(rt, s, w, b, WinogradTiles{64, 1}); }, "GEMM tile");
+
+  Conv2dWinograd conv(rt, s, w, b);
+  auto in = test::device_zeros(4, 1, 5, 7);
+  auto out = test::device_zeros(6, 1, 5, 7);
+  const int ws = int(conv.workspace_floats(5, 7));
+  auto work = test::device_zeros(ws, 1, 1, 1);
+  CHECK_NOTHROW(conv.run(rt, in.view, out.view, nullptr, work.view, "ok"));
+  auto wrong_cin = test::device_zeros(3, 1, 5, 7);
+  test::expect_invalid([&] { conv.run(rt, wrong_cin.view, out.view, nullptr, work.view, "layer_x"); }, "layer_x");
+  auto wrong_hw = test::device_zeros(6, 1, 5, 6);
+  test::expect_invalid([&] { conv.run(rt, in.view, wrong_hw.view, nullptr, work.view, "layer_y"); }, "6x1x5x7");
+  test::expect_invalid([&] { conv.run(rt, in.view, out.view, &wrong_hw.view, work.view, "res"); }, "residual");
+  auto small = test::device_zeros(ws - 1, 1, 1, 1);
+  test::expect_invalid([&] { conv.run(rt, in.view, out.view, nullptr, small.view, "ws"); }, "workspace has");
+  // A workspace that overlaps the output.
+  auto both = test::device_zeros(224 + ws, 1, 1, 1);
+  TensorView out_part{&both.buffer, 0, 6, 1, 5, 7}, ws_part{&both.buffer, 208, ws, 1, 1, 1};
+  test::expect_invalid([&] { conv.run(rt, in.view, out_part, nullptr, ws_part, "ovl"); }, "workspace overlaps");
+  TensorView ws_odd{&both.buffer, 220, ws, 1, 1, 1};
+  test::expect_invalid([&] { conv.run(rt, in.view, out_part, nullptr, ws_odd, "odd"); }, "multiple of 16");
+  TensorView ws_after{&both.buffer, 224, ws, 1, 1, 1};
+  CHECK_NOTHROW(conv.run(rt, in.view, out_part, nullptr, ws_after, "disjoint"));
+  // Input smaller than the dilated kernel.
+  Conv2dWinograd p0(rt, spec(4, 6, 2, 0, false), w, b);
+  auto tiny = test::device_zeros(4, 1, 4, 7);
+  test::expect_invalid([&] { p0.run(rt, tiny.view, out.view, nullptr, work.view, "tiny"); }, "smaller");
+  rt.finish();
+}
+
+// Not run by default (hidden tag): Winograd vs the direct Conv2d at PSMNet's 256x512 shapes, device time
+// from profiling events (best undisturbed run, see bench_util.hpp).
+// ./build/tests/psmnet_tests "[conv2d_winograd_bench]"
+TEST_CASE("conv2d_winograd vs direct conv2d at PSMNet shapes", "[.][conv2d_winograd_bench]") {
+  ocl::Runtime rt("", true);
+  struct Shape {
+    Conv2dSpec spec;
+    int h, w;
+    const char* name;
+  };
+  const Shape shapes[] = {
+      {spec(32, 32, 1, 1, true), 128, 256, "32->32 at 128x256"},
+      {spec(64, 64, 1, 1, true), 64, 128, "64->64 at 64x128"},
+      {spec(128, 128, 1, 1, true), 64, 128, "128->128 d1 at 64x128"},
+      {spec(128, 128, 2, 2, true), 64, 128, "128->128 d2 at 64x128"},
+      {spec(320, 128, 1, 1, true), 64, 128, "320->128 at 64x128 (lastconv.0)"},
+      {spec(64, 64, 1, 1, true), 96, 312, "64->64 at 96x312 (384x1248)"},
+      {spec(32, 32, 1, 1, true), 192, 624, "32->32 at 192x624 (384x1248)"},
+  };
+  for (const auto& sh : shapes) {
+    const auto& s = sh.spec;
+    auto w = test::random_vector(std::size_t(s.cout) * s.cin * 9, 1);
+    auto b = test::random_vector(s.cout, 2);
+    ops::Conv2d direct(rt, s, w, b);
+    Conv2dWinograd wino(rt, s, w, b);
+    cl::Buffer in = rt.upload(test::random_vector(std::size_t(s.cin) * sh.h * sh.w, 3));
+    cl::Buffer out = rt.alloc(std::size_t(s.cout) * sh.h * sh.w * sizeof(float));
+    const std::size_t ws = wino.workspace_floats(sh.h, sh.w);
+    cl::Buffer work = rt.alloc(ws * sizeof(float));
+    TensorView iv{&in, 0, s.cin, 1, sh.h, sh.w}, ov{&out, 0, s.cout, 1, sh.h, sh.w}, wv{&work, 0, int(ws), 1, 1, 1};
+    const double f = direct.flops(sh.h, sh.w);
+    for (int round = 0; round < 2; ++round) {  // alternate, so a disturbance hits both alike
+      const test::Timing td = test::best_device_ms(rt, 5, [&] { direct.run(rt, iv, ov, nullptr, "direct"); });
+      const test::Timing tw = test::best_device_ms(rt, 5, [&] { wino.run(rt, iv, ov, nullptr, wv, "wino"); });
+      std::printf("%-34s direct %7.3f ms (%5.0f GFLOP/s, others busy %.2f)  winograd %7.3f ms (%5.0f eq. GFLOP/s, "
+                  "others busy %.2f)  speedup %.2fx  workspace %.1f MB\n",
+                  sh.name, td.ms, f / td.ms * 1e-6, td.others_busy, tw.ms, f / tw.ms * 1e-6, tw.others_busy,
+                  td.ms / tw.ms, double(ws) * 4e-6);
+    }
+    // Where Winograd's time goes: the best of 5 runs of each of its three kernels.
+    double part[3] = {1e300, 1e300, 1e300};
+    for (int i = 0; i < 5; ++i) {
+      wino.run(rt, iv, ov, nullptr, wv, "wino");
+      rt.finish();
+      auto prof = rt.take_profile();
+      for (std::size_t k = 0; k < prof.size() && k < 3; ++k)
+        std::printf(" %.3f", 1e-6 * double(prof[k].event.getProfilingInfo<CL_PROFILING_COMMAND_END>() -
+                                                  prof[k].event.getProfilingInfo<CL_PROFILING_COMMAND_START>())),
+        part[k] = std::min(part[k], 1e-6 * double(prof[k].event.getProfilingInfo<CL_PROFILING_COMMAND_END>() -
+                                                  prof[k].event.getProfilingInfo<CL_PROFILING_COMMAND_START>()));
+    }
+    std::printf("%-34s   input transform %.3f ms, GEMM %.3f ms (%.0f GFLOP/s), output transform %.3f ms\n", sh.name,
+                part[0], part[1], 2.0 * 36 * s.cin * s.cout * (ws / 36.0 / (s.cin + (s.cout + 7) / 8 * 8)) / part[1] * 1e-6,
+                part[2]);
+  }
+}

@@ -6,6 +6,7 @@ const char* op_name(OpType t) {
   switch (t) {
     case OpType::Preprocess: return "preprocess";
     case OpType::Conv2d: return "conv2d";
+    case OpType::Conv2dWinograd: return "conv2d_winograd";
     case OpType::AvgPool: return "avgpool";
     case OpType::Upsample: return "upsample";
     case OpType::CostVolumeConv3d: return "costvolume_conv3d";

@@ -12,6 +12,7 @@ namespace psmnet::graph {
 enum class OpType {
   Preprocess,         // 8-bit BGR image -> normalised, padded 3 x Hp x Wp (input: the image, not a tensor)
   Conv2d,             // 3x3 or 1x1, fused bias (+ residual) (+ ReLU)
+  Conv2dWinograd,     // the same conv (3x3, stride 1) as Winograd F(4x4, 3x3), over a workspace tensor
   AvgPool,            // k = stride = param
   Upsample,           // bilinear to the output's size
   CostVolumeConv3d,   // first 3D conv reading left/right features as the cost volume, implicitly
@@ -28,6 +29,7 @@ struct LayerSpec {
   std::string bn_prefix;   // e.g. "feature_extraction.layer1.0.conv1.0.1" ("" when the conv has no BatchNorm)
   int cin = 0, cout = 0, kernel = 3, stride = 1, dilation = 1, pad = 1;
   bool relu = false;
+  bool winograd = false;  // Conv2d layers run as OpType::Conv2dWinograd (weights transformed at load)
   std::vector<long long> weight_shape() const;  // the PyTorch shape of weight_key
 };
 
@@ -47,6 +49,7 @@ struct Node {
   std::string layer;        // key into Graph::layers for ops with weights, else ""
   std::vector<int> inputs;  // tensor ids read (Conv: [in] or [in, residual]; CostVolumeConv3d: [left, right])
   int output = -1;          // tensor id written
+  int workspace = -1;       // >= 0: scratch tensor alive only during this node (Conv2dWinograd's V and M)
   int param = 0;            // AvgPool: kernel; Preprocess: 0 left / 1 right; Regression: maxdisp
   double flops = 0;         // direct-convolution FLOPs (multiply-add = 2)
   std::size_t bytes = 0;    // bytes read + written, weights included, assuming no cache reuse across ops

@@ -27,6 +27,8 @@ std::vector<Lifetime> root_lifetimes(const Graph& g) {
   for (int i = 0; i < int(g.nodes.size()); ++i) {
     for (int t : g.nodes[i].inputs) touch(t, i);
     touch(g.nodes[i].output, i);
+    // A workspace lives for its node only, so it goes into memory that is free at that step.
+    if (g.nodes[i].workspace >= 0) touch(g.nodes[i].workspace, i);
   }
   const int end = int(g.nodes.size());
   for (int t = 0; t < int(g.tensors.size()); ++t)

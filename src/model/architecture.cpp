@@ -1,7 +1,9 @@
 #include "model/architecture.hpp"
 
+#include <climits>
 #include <stdexcept>
 
+#include "ops/conv2d_winograd.hpp"
 #include "psmnet/error.hpp"
 
 namespace psmnet::model {
@@ -34,7 +36,7 @@ namespace {
 
 class Builder {
  public:
-  explicit Builder(Graph& g) : g_(g) {}
+  Builder(Graph& g, bool winograd) : g_(g), winograd_(winograd) {}
 
   int tensor(const std::string& name, int c, int d, int h, int w) {
     TensorInfo t;
@@ -93,7 +95,17 @@ class Builder {
     std::vector<int> ins{in};
     if (residual >= 0) ins.push_back(residual);
     double flops = 2.0 * x.c * kernel * kernel * cout * oh * ow;
-    return add(OpType::Conv2d, side + path, path, ins, out, flops);
+    ops::Conv2dSpec s;
+    s.cin = x.c, s.cout = cout, s.kernel = kernel, s.stride = stride, s.dilation = dilation, s.pad = pad;
+    if (!winograd_ || !ops::Conv2dWinograd::preferred(s)) return add(OpType::Conv2d, side + path, path, ins, out, flops);
+    g_.layers.at(path).winograd = true;
+    add(OpType::Conv2dWinograd, side + path, path, ins, out, flops);
+    // Scratch for V and M, alive during this node only: the planner puts it where memory is free then.
+    const std::size_t ws = ops::Conv2dWinograd::workspace_floats(s, oh, ow);
+    if (ws > std::size_t(INT_MAX)) throw Error(ErrorCode::InvalidArgument, side + path + ": Winograd workspace too large");
+    g_.nodes.back().workspace = tensor(side + path + ".workspace", int(ws), 1, 1, 1);
+    g_.nodes.back().bytes += 2 * ws * sizeof(float);  // V and M, each written once and read once
+    return out;
   }
 
   int conv3d(const std::string& path, bool bn, int in, int cout, int stride, bool relu, int residual = -1) {
@@ -116,6 +128,7 @@ class Builder {
 
  private:
   Graph& g_;
+  bool winograd_;
 };
 
 // BasicBlock: relu(bn(conv1(x))) -> bn(conv2(.)) + shortcut, no ReLU after the sum.
@@ -200,7 +213,7 @@ graph::Graph build_graph(Arch a, const GraphOptions& o) {
   g.padded_height = p.hp, g.padded_width = p.wp, g.top_pad = p.top_pad, g.right_pad = p.right_pad;
   g.max_disparity = o.max_disparity;
   g.align_corners = o.align_corners;
-  Builder b(g);
+  Builder b(g, o.winograd);
 
   int feats[2];
   for (int side = 0; side < 2; ++side) {

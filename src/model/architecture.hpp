@@ -19,6 +19,8 @@ struct GraphOptions {
   bool align_corners = false;
   bool keep_intermediates = false;  // keep features and the final cost alive to be read back (tests)
   bool confidence = false;  // also output the regression's peak softmax probability (Graph::confidence)
+  // Run the 3x3 stride-1 convs that ops::Conv2dWinograd::preferred picks as Winograd (with a workspace).
+  bool winograd = true;
 };
 
 // Throws psmnet::Error(InvalidArgument) with a one-line reason for sizes the network cannot run.

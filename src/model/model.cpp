@@ -17,6 +17,7 @@
 #include "model/weights.hpp"
 #include "ops/avg_pool.hpp"
 #include "ops/conv2d.hpp"
+#include "ops/conv2d_winograd.hpp"
 #include "ops/conv3d.hpp"
 #include "ops/deconv3d.hpp"
 #include "ops/disparity_regression.hpp"
@@ -101,6 +102,7 @@ MemoryReport plan_memory(Architecture architecture, int height, int width, int m
   for (const auto& [key, spec] : g.layers) {
     std::size_t n = 1;
     for (long long d : spec.weight_shape()) n *= std::size_t(d);
+    if (spec.winograd) n = n / 9 * 36;  // U = G g G^T: 6x6 per 3x3 kernel
     r.weights_bytes += (n + std::size_t(spec.cout)) * sizeof(float);
   }
   if (have_device) {
@@ -116,6 +118,7 @@ struct Model::Impl {
   ocl::Runtime rt;
   model::Arch arch;
   std::map<std::string, std::unique_ptr<ops::Conv2d>> conv2d;
+  std::map<std::string, std::unique_ptr<ops::Conv2dWinograd>> winograd;  // layers with LayerSpec::winograd
   std::map<std::string, std::unique_ptr<ops::Conv3d>> conv3d;
   std::map<std::string, std::unique_ptr<ops::Deconv3d>> deconv3d;
   std::map<int, std::unique_ptr<ops::AvgPool2d>> pools;
@@ -159,6 +162,12 @@ struct Model::Impl {
           ops::Conv2dSpec s;
           s.cin = spec.cin, s.cout = spec.cout, s.kernel = spec.kernel, s.stride = spec.stride;
           s.dilation = spec.dilation, s.pad = spec.pad, s.relu = spec.relu;
+          if (spec.winograd) {  // only the Winograd form is ever run for this layer
+            auto op = std::make_unique<ops::Conv2dWinograd>(rt, s, f.weights, f.bias);
+            weights_bytes += op->weight_bytes();
+            winograd[key] = std::move(op);
+            break;
+          }
           std::unique_ptr<ops::Conv2d> op;
           from_cache([&] { op = std::make_unique<ops::Conv2d>(rt, s, f.weights, f.bias, tiles.conv2d(tile_key, {})); });
           weights_bytes += op->weight_bytes();
@@ -286,6 +295,9 @@ struct Model::Impl {
           break;
         case OpType::Conv2d:
           conv2d.at(n.layer)->run(rt, in(0), out, residual, n.label);
+          break;
+        case OpType::Conv2dWinograd:
+          winograd.at(n.layer)->run(rt, in(0), out, residual, p.views.at(n.workspace), n.label);
           break;
         case OpType::AvgPool:
           pools.at(n.param)->run(rt, in(0), out, n.label);

@@ -147,7 +147,7 @@ struct Model::Impl {
       model::FoldedLayer f = model::fold_batchnorm(ckpt, spec);
       model::check_folded(f, spec, path);
       const std::string tile_key = model::layer_tile_key(spec);
-      const bool cached = tiles.find(tile_key) != nullptr;
+      const bool cached = !spec.winograd && tiles.find(tile_key) != nullptr;
       if (cached) tuned.insert(tile_key);
       // A cached tile the op refuses names the cache file.
       auto from_cache = [&](auto apply) {

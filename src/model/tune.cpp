@@ -132,6 +132,7 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Arch arch, const GraphOptio
   std::vector<std::string> order;
   for (const graph::Node& n : g.nodes) {
     if (n.layer.empty()) continue;
+    if (g.layers.at(n.layer).winograd) continue;  // runs as Conv2dWinograd: no direct-conv tiles to tune
     const std::string key = layer_tile_key(g.layers.at(n.layer));
     if (key.empty() || (!only.empty() && key.find(only) == std::string::npos)) continue;
     auto [it, fresh] = largest.emplace(key, &n);

@@ -42,13 +42,14 @@ bool Conv2dWinograd::supports(const Conv2dSpec& s) {
          s.pad >= 0;
 }
 
-// Measured on the 2-core Zen 5 under PoCL 3.1 ("[conv2d_winograd_bench]", device time, best of 5, two
-// rounds; the spread between rounds is large on this shared machine): 128->128 at 64x128 1.3-1.8x
-// (dilation 1 and 2 alike), 320->128 at 64x128 2.0-2.9x, 64->64 at 64x128 0.95-1.5x, 64->64 at 96x312
-// 0.86-1.1x, 32->32 at 128x256 and 192x624 0.36-0.9x. With few channels the transforms (memory-bound:
-// V and M are 2.25x the input and output) are not amortised over enough GEMM work, so only cin >= 128
-// takes Winograd.
-bool Conv2dWinograd::preferred(const Conv2dSpec& s) { return supports(s) && s.cin >= 128; }
+// Measured on the 2-core Zen 5 under PoCL 3.1. Alone ("[conv2d_winograd_bench]", device time, best of 5,
+// two rounds; the spread between rounds is large on this shared machine): 128->128 at 64x128 1.3-1.8x
+// (dilation 1 and 2 alike), 320->128 at 64x128 2.0-2.9x, 64->64 at 64x128 0.95-1.5x, 32->32 at 128x256
+// 0.36-0.9x. Inside the 256x512 network (psmnet-cl bench, per layer): 128->128 3.4-4.0 ms vs 7.9-8.5 ms
+// direct, 64->64 1.4 vs 2.4-2.6 ms, 32->32 2.5-4.6 vs 2.4-4.8 ms (no gain). With 32 channels the
+// transforms (V and M are 2.25x the input and output) are not amortised over enough GEMM work, so
+// cin >= 64 takes Winograd.
+bool Conv2dWinograd::preferred(const Conv2dSpec& s) { return supports(s) && s.cin >= 64; }
 
 Conv2dWinograd::Layout Conv2dWinograd::layout(const Conv2dSpec& s, int co, int out_h, int out_w) {
   // DIL x DIL interleaved tiles per block of 4*DIL x 4*DIL output pixels (the dilated tile lattice).

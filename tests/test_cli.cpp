@@ -79,9 +79,11 @@ TEST_CASE("cli: plan prints the memory plan as JSON", "[cli]") {
   double arena = j["arena_bytes"], lower = j["lower_bound_bytes"], weights = j["weights_bytes"];
   CHECK(arena <= 1.05 * lower);
   CHECK(arena + weights <= 1.2e9);
-  // weights: 5,224,768 parameters + BatchNorm statistics folded away = float32 weights and biases
-  CHECK(weights > 5224768.0 * 4 * 0.99);
-  CHECK(weights < 5224768.0 * 4 * 1.01);
+  // weights: 5,224,768 parameters + BatchNorm statistics folded away = float32 weights and biases, where
+  // the 3,207,168 3x3 weights of the Winograd layers (layer2-4, lastconv.0) are held as 6x6 = 4x as many.
+  const double floats = 5224768.0 + 3 * 3207168.0;
+  CHECK(weights > floats * 4 * 0.99);
+  CHECK(weights < floats * 4 * 1.01);
 }
 
 TEST_CASE("cli: every subcommand has --help with an example", "[cli]") {

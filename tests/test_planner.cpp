@@ -23,6 +23,7 @@ void check_no_overlap(const Graph& g, const MemoryPlan& plan, std::size_t align)
   for (int i = 0; i < int(g.nodes.size()); ++i) {
     std::vector<int> touched = g.nodes[i].inputs;
     touched.push_back(g.nodes[i].output);
+    if (g.nodes[i].workspace >= 0) touched.push_back(g.nodes[i].workspace);
     for (int t : touched) {
       int r = root_of(g, t);
       first[r] = std::min(first[r], i);
@@ -96,6 +97,36 @@ TEST_CASE("planner keeps the PSMNet arena within 5% of the lower bound", "[plann
     CHECK(double(plan.arena_bytes) <= 1.05 * double(plan.lower_bound_bytes));
     CHECK(plan.unshared_bytes > plan.arena_bytes);
   }
+}
+
+TEST_CASE("planner gives each Winograd conv a workspace alive during that node only", "[planner]") {
+  model::GraphOptions o;
+  o.height = 256, o.width = 512, o.max_disparity = 192;
+  Graph g = model::build_graph(model::Arch::StackHourglass, o);
+  const std::vector<Lifetime> life = root_lifetimes(g);
+  int winograd = 0;
+  for (int i = 0; i < int(g.nodes.size()); ++i) {
+    const Node& n = g.nodes[i];
+    if (n.type != OpType::Conv2dWinograd) {
+      CHECK(n.workspace < 0);
+      continue;
+    }
+    ++winograd;
+    const LayerSpec& s = g.layers.at(n.layer);
+    CHECK(s.winograd);
+    CHECK((s.kernel == 3 && s.stride == 1));
+    REQUIRE(n.workspace >= 0);
+    CHECK(life[n.workspace].first == i);
+    CHECK(life[n.workspace].last == i);
+  }
+  // layer2 (15 blocks x 2 + conv2 of block 0), layer3 (6), layer4 (6), lastconv.0, per image.
+  CHECK(winograd == 2 * (31 + 6 + 6 + 1));
+  // The whole feature net is far below the 3D peak: the workspaces cost no arena.
+  model::GraphOptions direct = o;
+  direct.winograd = false;
+  Graph gd = model::build_graph(model::Arch::StackHourglass, direct);
+  for (const Node& n : gd.nodes) CHECK(n.type != OpType::Conv2dWinograd);
+  CHECK(plan_memory(g, 128).arena_bytes == plan_memory(gd, 128).arena_bytes);
 }
 
 TEST_CASE("planner places the confidence output beside the disparity, alive to the end", "[planner]") {

@@ -77,7 +77,7 @@ TEST_CASE("tile cache: a Model with non-default tiles gives the reference dispar
   const std::string path = t / "tiles.json";
   ocl::Runtime rt("");
   model::TileCache::store(path, rt.info(),
-                          {{"conv2d 64->64 k3 s1 d1", model::to_json(ops::Conv2dTiles{16, 5})},
+                          {{"conv2d 32->32 k3 s1 d1", model::to_json(ops::Conv2dTiles{16, 5})},  // 64->64 is Winograd
                            {"conv3d 32->32 s1", model::to_json(ops::Conv3dTiles{false, 8, 1, 3})},
                            {"conv3d 32->1 s1", model::to_json(ops::Conv3dTiles{true, 1, 1, 8, 2, 3})},
                            {"costvolume 64->32", model::to_json(ops::Conv3dTiles{false, 16, 1, 5})},

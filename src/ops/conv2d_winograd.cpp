@@ -13,7 +13,7 @@ namespace {
 constexpr int kAlpha = 6;           // input tile side: m + r - 1 = 4 + 3 - 1
 constexpr int kPositions = 36;      // kAlpha * kAlpha
 constexpr int kGroup = 16;          // tiles per vector (one float16)
-constexpr WinogradTiles kDefault{8, 2};
+constexpr WinogradTiles kDefault{8, 3};  // in the 256x512 network: Winograd total 161 ms vs 175 (8x2), 174 (16x1)
 
 std::string spec_string(const Conv2dSpec& s) {
   std::ostringstream o;

@@ -28,6 +28,7 @@
 #include "cl/runtime.hpp"
 #include "ops/avg_pool.hpp"
 #include "ops/conv2d.hpp"
+#include "ops/conv2d_winograd.hpp"
 #include "ops/conv3d.hpp"
 #include "ops/deconv3d.hpp"
 #include "ops/disparity_regression.hpp"
@@ -101,6 +102,27 @@ struct Conv2dBench : Bench {
     label = "co" + std::to_string(conv.tiles().co) + " px" + std::to_string(conv.tiles().px);
   }
   void enqueue(ocl::Runtime& rt) override { conv.run(rt, in.view, out.view, nullptr, "conv2d"); }
+};
+
+// The same 3x3 stride-1 layers as Winograd F(4x4, 3x3); the workspace is a buffer of its own here (the
+// network plans it in the arena). FLOPs are the direct convolution's, so GFLOP/s compare with conv2d's.
+struct Conv2dWinogradBench : Bench {
+  ops::Conv2dWinograd conv;
+  Tensor in, out;
+  cl::Buffer ws_buffer;
+  TensorView ws;
+  Conv2dWinogradBench(ocl::Runtime& rt, const ops::Conv2dSpec& s, int h, int w)
+      : conv(rt, s, random_vector(std::size_t(s.cout) * s.cin * 9, 1, -0.1f, 0.1f), random_vector(s.cout, 2)),
+        in(rt, s.cin, 1, h, w, 3),
+        out(rt, s.cout, 1, conv.out_size(h), conv.out_size(w), 0) {
+    const std::size_t n = conv.workspace_floats(out.view.h, out.view.w);
+    ws_buffer = rt.alloc(n * sizeof(float));
+    ws = TensorView{&ws_buffer, 0, int(n), 1, 1, 1};
+    flops = conv.flops(out.view.h, out.view.w);
+    bytes = in.bytes() + out.bytes() + weight_bytes(double(s.cout) * s.cin * 9, s.cout);
+    label = "F(4x4,3x3) co" + std::to_string(conv.tiles().co) + " nt" + std::to_string(conv.tiles().nt);
+  }
+  void enqueue(ocl::Runtime& rt) override { conv.run(rt, in.view, out.view, nullptr, ws, "conv2d_winograd"); }
 };
 
 ops::Conv2dSpec conv2d_spec(int cin, int cout, int kernel, int stride, int dilation) {
@@ -305,6 +327,14 @@ void register_all() {
   for (const C2& c : c2)
     add<Conv2dBench>("conv2d/" + chans(c.cin, c.cout) + "/" + c.what + "/" + dims(c.h, c.w),
                      conv2d_spec(c.cin, c.cout, c.kernel, c.stride, c.dilation), c.h, c.w);
+
+  // conv2d_winograd: the layers the network runs as Winograd (Conv2dWinograd::preferred), same names.
+  for (const C2& c : c2) {
+    const ops::Conv2dSpec spec = conv2d_spec(c.cin, c.cout, c.kernel, c.stride, c.dilation);
+    if (ops::Conv2dWinograd::supports(spec))
+      add<Conv2dWinogradBench>("conv2d_winograd/" + chans(c.cin, c.cout) + "/" + c.what + "/" + dims(c.h, c.w), spec,
+                               c.h, c.w);
+  }
 
   // SPP: pool layer4's 128 x 64 x 128 output, then upsample each branch's 32 channels back.
   for (int k : {64, 32, 16, 8}) add<AvgPoolBench>("avg_pool/k" + std::to_string(k) + "/" + dims(128, kH4, kW4), k, 128, kH4, kW4);

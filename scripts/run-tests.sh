@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
 # THE test command of psmnet-cl (README.md, .ci/run): the Release build and its CTest suite, then the
 # ASan+UBSan run of the tests that need no OpenCL JIT (scripts/sanitize.sh), then every libFuzzer target
-# for PSMNET_FUZZ_SECONDS seconds each (scripts/fuzz.sh, default 60). Stops at the first failure.
+# for PSMNET_FUZZ_SECONDS seconds each (scripts/fuzz.sh, default 30: CI must stay under 20 minutes). Stops at the first failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
 cmake --build build -j2
 ctest --test-dir build --output-on-failure
 ./scripts/sanitize.sh
-./scripts/fuzz.sh "${PSMNET_FUZZ_SECONDS:-60}"
+./scripts/fuzz.sh "${PSMNET_FUZZ_SECONDS:-30}"

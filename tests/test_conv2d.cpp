@@ -12,6 +12,7 @@
 
 #include "ops/conv2d.hpp"
 #include "psmnet/error.hpp"
+#include "naive_conv2d.hpp"
 #include "test_util.hpp"
 
 using namespace psmnet;
@@ -21,33 +22,7 @@ using ops::Conv2dTiles;
 
 namespace {
 
-// out = act(conv(in) + bias [+ res]), PyTorch semantics, accumulated in double.
-std::vector<float> reference(const Conv2dSpec& s, const std::vector<float>& in, int H, int W,
-                             const std::vector<float>& w, const std::vector<float>& b, const std::vector<float>* res,
-                             int Ho, int Wo) {
-  const int k = s.kernel;
-  std::vector<float> out(std::size_t(s.cout) * Ho * Wo);
-  for (int co = 0; co < s.cout; ++co)
-    for (int oy = 0; oy < Ho; ++oy)
-      for (int ox = 0; ox < Wo; ++ox) {
-        double acc = b[co];
-        for (int ci = 0; ci < s.cin; ++ci)
-          for (int ky = 0; ky < k; ++ky) {
-            const int iy = oy * s.stride - s.pad + ky * s.dilation;
-            if (iy < 0 || iy >= H) continue;
-            for (int kx = 0; kx < k; ++kx) {
-              const int ix = ox * s.stride - s.pad + kx * s.dilation;
-              if (ix < 0 || ix >= W) continue;
-              acc += double(in[(std::size_t(ci) * H + iy) * W + ix]) * w[((std::size_t(co) * s.cin + ci) * k + ky) * k + kx];
-            }
-          }
-        const std::size_t idx = (std::size_t(co) * Ho + oy) * Wo + ox;
-        if (res) acc += (*res)[idx];
-        if (s.relu && acc < 0) acc = 0;
-        out[idx] = float(acc);
-      }
-  return out;
-}
+using test::naive_conv2d;
 
 // Tolerance. The kernel sums n = cin*k*k products (+ bias, + residual) in float32 with FMAs, in an
 // order that differs from the reference's (double). Each rounding contributes at most u = 2^-24 times a
@@ -93,7 +68,7 @@ void check_case(const Case& c, std::uint32_t seed) {
   }
   conv.run(rt, in.view, out.view, c.residual ? &res.view : nullptr, "test");
   auto got = test::from_device(out.view);
-  auto want = reference(s, x, c.h, c.w, w, b, c.residual ? &r : nullptr, ho, wo);
+  auto want = naive_conv2d(s, x, c.h, c.w, w, b, c.residual ? &r : nullptr, ho, wo);
   auto d = test::compare(got, want);
   INFO(describe(c) << " (tile used co" << conv.tiles().co << " px" << conv.tiles().px << "): max err " << d.max_abs
                    << ", mean err " << d.mean_abs << ", max |ref| " << d.max_ref);
@@ -228,7 +203,7 @@ TEST_CASE("conv2d writes into a channel slice of a bigger tensor and nowhere els
   conv.run(rt, in_view, slice, &res_view, "slice");
   auto got = test::from_device(out.view);
 
-  auto want = reference(s, x, H, W, w, b, &r, H, W);
+  auto want = naive_conv2d(s, x, H, W, w, b, &r, H, W);
   std::vector<float> got_slice(got.begin() + c0 * H * W, got.begin() + (c0 + 13) * H * W);
   auto d = test::compare(got_slice, want);
   INFO("max err " << d.max_abs << ", max |ref| " << d.max_ref);
@@ -251,7 +226,7 @@ TEST_CASE("conv2d adds the residual in place when it is the output itself", "[co
   auto in = test::to_device(x, 8, 1, H, W);
   auto out = test::to_device(r, 33, 1, H, W);
   conv.run(rt, in.view, out.view, &out.view, "in-place");
-  auto d = test::compare(test::from_device(out.view), reference(s, x, H, W, w, b, &r, H, W));
+  auto d = test::compare(test::from_device(out.view), naive_conv2d(s, x, H, W, w, b, &r, H, W));
   INFO("max err " << d.max_abs << ", max |ref| " << d.max_ref);
   CHECK(d.max_abs <= kRelTol * (1.0 + d.max_ref));
 }

@@ -13,6 +13,7 @@
 #include "ops/conv2d.hpp"
 #include "ops/conv2d_winograd.hpp"
 #include "psmnet/error.hpp"
+#include "naive_conv2d.hpp"
 #include "test_util.hpp"
 
 using namespace psmnet;
@@ -22,32 +23,7 @@ using ops::WinogradTiles;
 
 namespace {
 
-// out = act(conv(in) + bias [+ res]), 3x3 stride 1, PyTorch semantics, accumulated in double.
-std::vector<float> reference(const Conv2dSpec& s, const std::vector<float>& in, int H, int W,
-                             const std::vector<float>& w, const std::vector<float>& b, const std::vector<float>* res,
-                             int Ho, int Wo) {
-  std::vector<float> out(std::size_t(s.cout) * Ho * Wo);
-  for (int co = 0; co < s.cout; ++co)
-    for (int oy = 0; oy < Ho; ++oy)
-      for (int ox = 0; ox < Wo; ++ox) {
-        double acc = b[co];
-        for (int ci = 0; ci < s.cin; ++ci)
-          for (int ky = 0; ky < 3; ++ky) {
-            const int iy = oy - s.pad + ky * s.dilation;
-            if (iy < 0 || iy >= H) continue;
-            for (int kx = 0; kx < 3; ++kx) {
-              const int ix = ox - s.pad + kx * s.dilation;
-              if (ix < 0 || ix >= W) continue;
-              acc += double(in[(std::size_t(ci) * H + iy) * W + ix]) * w[((std::size_t(co) * s.cin + ci) * 3 + ky) * 3 + kx];
-            }
-          }
-        const std::size_t idx = (std::size_t(co) * Ho + oy) * Wo + ox;
-        if (res) acc += (*res)[idx];
-        if (s.relu && acc < 0) acc = 0;
-        out[idx] = float(acc);
-      }
-  return out;
-}
+using test::naive_conv2d;
 
 // Tolerance. F(4x4, 3x3) computes each output from 36 transformed products whose transforms have
 // coefficients up to 5 (B^T), 8 (A^T) and 1/4..1/24 (G): the float32 rounding of the transformed values
@@ -105,7 +81,7 @@ void check_case(const Case& c, std::uint32_t seed) {
   auto work = test::to_device(std::vector<float>(ws, std::nanf("")), int(ws), 1, 1, 1);
   conv.run(rt, in_view, out.view, c.residual ? &res.view : nullptr, work.view, "test");
   auto got = test::from_device(out.view);
-  auto want = reference(s, x, c.h, c.w, w, b, c.residual ? &r : nullptr, ho, wo);
+  auto want = naive_conv2d(s, x, c.h, c.w, w, b, c.residual ? &r : nullptr, ho, wo);
   auto d = test::compare(got, want);
   INFO(describe(c) << ": max err " << d.max_abs << " = " << d.max_abs / (1.0 + d.max_ref)
                    << " x (1 + max|ref|), mean err " << d.mean_abs << ", max |ref| " << d.max_ref);
@@ -208,7 +184,7 @@ TEST_CASE("conv2d_winograd writes into a channel slice of a bigger tensor and no
   TensorView ws_view{&work.buffer, 32, int(ws), 1, 1, 1};
   conv.run(rt, in.view, slice, &res_view, ws_view, "slice");
   auto got = test::from_device(out.view);
-  auto want = reference(s, x, H, W, w, b, &r, H, W);
+  auto want = naive_conv2d(s, x, H, W, w, b, &r, H, W);
   std::vector<float> got_slice(got.begin() + c0 * H * W, got.begin() + (c0 + 13) * H * W);
   auto d = test::compare(got_slice, want);
   INFO("max err " << d.max_abs << ", max |ref| " << d.max_ref);
@@ -233,7 +209,7 @@ TEST_CASE("conv2d_winograd adds the residual in place when it is the output itse
   const std::size_t ws = conv.workspace_floats(H, W);
   auto work = test::device_zeros(int(ws), 1, 1, 1);
   conv.run(rt, in.view, out.view, &out.view, work.view, "in-place");
-  auto d = test::compare(test::from_device(out.view), reference(s, x, H, W, w, b, &r, H, W));
+  auto d = test::compare(test::from_device(out.view), naive_conv2d(s, x, H, W, w, b, &r, H, W));
   INFO("max err " << d.max_abs << ", max |ref| " << d.max_ref);
   CHECK(d.max_abs <= kRelTol * (1.0 + d.max_ref));
 }

@@ -26,6 +26,25 @@ std::string spec_string(const Conv2dSpec& s) {
 
 }  // namespace
 
+namespace detail {
+
+std::pair<int, int> check_conv2d_shapes(const Conv2dSpec& s, const TensorView& in, const TensorView& out,
+                                        const TensorView* residual, const std::function<int(int)>& out_size,
+                                        const std::function<void(const std::string&)>& fail) {
+  if (!in.buffer || !out.buffer || (residual && !residual->buffer)) fail("a tensor has no buffer");
+  if (in.c != s.cin || in.d != 1 || in.h < 1 || in.w < 1)
+    fail("input must be " + std::to_string(s.cin) + "x1xHxW with H, W >= 1");
+  const int ho = out_size(in.h), wo = out_size(in.w);
+  if (ho < 1 || wo < 1) fail("input is smaller than the dilated kernel");
+  if (out.c != s.cout || out.d != 1 || out.h != ho || out.w != wo)
+    fail("output must be " + std::to_string(s.cout) + "x1x" + std::to_string(ho) + "x" + std::to_string(wo));
+  if (residual && (residual->c != out.c || residual->d != out.d || residual->h != out.h || residual->w != out.w))
+    fail("residual must have the output's shape");
+  return {ho, wo};
+}
+
+}  // namespace detail
+
 Conv2dTiles Conv2d::default_tiles(const ocl::DeviceInfo& device, const Conv2dSpec& spec) {
   Conv2dTiles t;
   if (device.is_cpu) {
@@ -115,15 +134,7 @@ void Conv2d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, 
     invalid("conv2d '" + label + "' " + spec_string(s) + ": input " + in.shape_string() + ", output " +
             out.shape_string() + (residual ? ", residual " + residual->shape_string() : std::string()) + ": " + why);
   };
-  if (!in.buffer || !out.buffer || (residual && !residual->buffer)) fail("a tensor has no buffer");
-  if (in.c != s.cin || in.d != 1 || in.h < 1 || in.w < 1)
-    fail("input must be " + std::to_string(s.cin) + "x1xHxW with H, W >= 1");
-  const int ho = out_size(in.h), wo = out_size(in.w);
-  if (ho < 1 || wo < 1) fail("input is smaller than the dilated kernel");
-  if (out.c != s.cout || out.d != 1 || out.h != ho || out.w != wo)
-    fail("output must be " + std::to_string(s.cout) + "x1x" + std::to_string(ho) + "x" + std::to_string(wo));
-  if (residual && (residual->c != out.c || residual->d != out.d || residual->h != out.h || residual->w != out.w))
-    fail("residual must have the output's shape");
+  const auto [ho, wo] = detail::check_conv2d_shapes(s, in, out, residual, [this](int n) { return out_size(n); }, fail);
 
   auto check_fits = [&](const TensorView& v, const char* what) {
     const std::size_t cap = v.buffer->getInfo<CL_MEM_SIZE>() / sizeof(float);

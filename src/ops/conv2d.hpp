@@ -2,6 +2,8 @@
 // register-tiled OpenCL kernel (kernels/conv2d.cl). Used by PSMNet's feature extractor and SPP.
 #pragma once
 #include <cstddef>
+#include <functional>
+#include <utility>
 #include <string>
 #include <vector>
 
@@ -21,6 +23,15 @@ struct Conv2dSpec {
 struct Conv2dTiles {
   int co = 0, px = 0;
 };
+
+namespace detail {
+// The shape rules of Conv2d::run and Conv2dWinograd::run: buffers present, input cin x 1 x H x W, output
+// cout x 1 x out_size(H) x out_size(W), a residual of the output's shape. Calls fail (which must throw)
+// with the reason; returns the output size (height, width).
+std::pair<int, int> check_conv2d_shapes(const Conv2dSpec& s, const TensorView& in, const TensorView& out,
+                                        const TensorView* residual, const std::function<int(int)>& out_size,
+                                        const std::function<void(const std::string&)>& fail);
+}  // namespace detail
 
 class Conv2d {
  public:

@@ -143,15 +143,8 @@ void Conv2dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
     invalid("conv2d_winograd '" + label + "' " + spec_string(s) + ": input " + in.shape_string() + ", output " +
             out.shape_string() + (residual ? ", residual " + residual->shape_string() : std::string()) + ": " + why);
   };
-  if (!in.buffer || !out.buffer || !workspace.buffer || (residual && !residual->buffer)) fail("a tensor has no buffer");
-  if (in.c != s.cin || in.d != 1 || in.h < 1 || in.w < 1)
-    fail("input must be " + std::to_string(s.cin) + "x1xHxW with H, W >= 1");
-  const int ho = out_size(in.h), wo = out_size(in.w);
-  if (ho < 1 || wo < 1) fail("input is smaller than the dilated kernel");
-  if (out.c != s.cout || out.d != 1 || out.h != ho || out.w != wo)
-    fail("output must be " + std::to_string(s.cout) + "x1x" + std::to_string(ho) + "x" + std::to_string(wo));
-  if (residual && (residual->c != out.c || residual->d != out.d || residual->h != out.h || residual->w != out.w))
-    fail("residual must have the output's shape");
+  if (!workspace.buffer) fail("the workspace has no buffer");
+  const auto [ho, wo] = detail::check_conv2d_shapes(s, in, out, residual, [this](int n) { return out_size(n); }, fail);
   check_view(in, "input", label);
   check_view(out, "output", label);
   if (residual) check_view(*residual, "residual", label);

@@ -136,6 +136,7 @@ TEST_CASE("cli: bench refuses bad input in one line", "[cli][bench]") {
                          "256", t / "b.json");
   test::expect_cli_error(base + "--height 250 --width 300 --max-disparity 30", 3, "multiple");
   test::expect_cli_error(base + "--repeat 0", 2, "repeat");
+  test::expect_cli_error(base + "--warmup 0", 2, "warmup");
   test::expect_cli_error("bench --weights '" + (t / "missing.tar") + "'", 3, "missing.tar");
   test::expect_cli_error(base + "--device nosuchdevice", 5, "nosuchdevice");
 }

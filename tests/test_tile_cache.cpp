@@ -158,6 +158,14 @@ TEST_CASE("cli: tune writes the cache that infer then reads", "[cli][tiles]") {
   CHECK(d.mean_abs <= 1e-3);
   CHECK(d.max_abs <= 2e-2);
 
+  // Bad sizes and classes are refused before any timing, and the cache is left as it was.
+  const std::string before = test::slurp(cache);
+  test::expect_cli_error("tune --height 100 --width 256 --cache '" + cache + "'", 3, "256x256");
+  test::expect_cli_error("tune --max-disparity 30 --cache '" + cache + "'", 3, "multiple");
+  test::expect_cli_error("tune --only nothing --cache '" + cache + "'", 3, "no layer class contains 'nothing'");
+  test::expect_cli_error("tune --device nosuchdevice --cache '" + cache + "'", 5, "nosuchdevice");
+  CHECK(test::slurp(cache) == before);
+
   write_text(cache, "garbage");
   test::expect_cli_error("tune --only 'conv3d 32->1' --cache '" + cache + "'", 3, "is not JSON");
   CHECK(test::slurp(cache) == "garbage");

@@ -29,10 +29,7 @@ PeakMeasurement measure_fma_peak(Runtime& rt, int launches) {
   cl::Kernel k = rt.kernel("peak", "fma_peak", "-DNACC=" + std::to_string(kChains));
   cl::Buffer out = rt.alloc(global * sizeof(float));
   auto launch = [&](int iters) {
-    check(k.setArg(0, out), "clSetKernelArg(fma_peak)");
-    check(k.setArg(1, iters), "clSetKernelArg(fma_peak)");
-    check(k.setArg(2, 0.999999f), "clSetKernelArg(fma_peak)");
-    check(k.setArg(3, 1e-6f), "clSetKernelArg(fma_peak)");
+    set_args(k, "fma_peak", out, cl_int(iters), 0.999999f, 1e-6f);
     rt.take_profile();
     rt.enqueue(k, cl::NDRange(global), cl::NDRange(local), "fma_peak");
     rt.finish();

@@ -100,6 +100,24 @@ class Runtime {
   std::string inject_;  // PSMNET_INJECT_CL_ERROR at construction ("" = none)
 };
 
+// Sets kernel arguments first, first + 1, ... to args in order; a failure throws naming `what` (the op
+// and its label). Returns the index after the last one set.
+template <typename... Args>
+cl_uint set_args_from(cl::Kernel& k, cl_uint first, const std::string& what, const Args&... args) {
+  cl_uint i = first;
+  auto one = [&](const auto& v) {
+    const cl_int err = k.setArg(i++, v);
+    if (err != CL_SUCCESS) check(err, "clSetKernelArg(" + what + ", arg " + std::to_string(i - 1) + ")");
+  };
+  (one(args), ...);
+  return i;
+}
+// All of a kernel's arguments from 0.
+template <typename... Args>
+cl_uint set_args(cl::Kernel& k, const std::string& what, const Args&... args) {
+  return set_args_from(k, 0, what, args...);
+}
+
 // Round n up to a multiple of m (m > 0).
 inline std::size_t round_up(std::size_t n, std::size_t m) { return (n + m - 1) / m * m; }
 

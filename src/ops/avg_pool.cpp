@@ -23,16 +23,8 @@ void AvgPool2d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& ou
     invalid(label + ": output must be " + std::to_string(in.c) + "x1x" + std::to_string(out_size(in.h)) + "x" +
             std::to_string(out_size(in.w)) + shapes);
   if (overlap(in, out)) invalid(label + ": output overlaps the input" + shapes);
-  int a = 0;
-  auto arg = [&](const auto& v) { ocl::check(kernel_.setArg(a++, v), "clSetKernelArg(avg_pool2d " + label + ")"); };
-  arg(*in.buffer);
-  arg(cl_int(in.offset));
-  arg(cl_int(in.h));
-  arg(cl_int(in.w));
-  arg(*out.buffer);
-  arg(cl_int(out.offset));
-  arg(cl_int(out.h));
-  arg(cl_int(out.w));
+  ocl::set_args(kernel_, "avg_pool2d " + label, *in.buffer, cl_int(in.offset), cl_int(in.h), cl_int(in.w), *out.buffer,
+                cl_int(out.offset), cl_int(out.h), cl_int(out.w));
   rt.enqueue_fixed(kernel_, cl::NDRange(out.w, out.h, out.c), label);
 }
 

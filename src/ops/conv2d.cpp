@@ -156,25 +156,10 @@ void Conv2d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, 
   if (residual && overlap(*residual, out) && residual->offset != out.offset) fail("residual partly overlaps the output");
 
   const TensorView& res = residual ? *residual : out;  // unused (has_res = 0) without a residual
-  int a = 0;
-  auto arg = [&](const auto& v) { ocl::check(kernel_.setArg(a++, v), "clSetKernelArg(conv2d " + label + ")"); };
-  arg(*in.buffer);
-  arg(cl_int(in.offset));
-  arg(weights_);
-  arg(bias_);
-  arg(*out.buffer);
-  arg(cl_int(out.offset));
-  arg(*res.buffer);
-  arg(cl_int(res.offset));
-  arg(cl_int(residual ? 1 : 0));
-  arg(cl_int(s.cin));
-  arg(cl_int(s.cout));
-  arg(cl_int(in.h));
-  arg(cl_int(in.w));
-  arg(cl_int(ho));
-  arg(cl_int(wo));
-  arg(cl_int(s.pad));
-  arg(cl_int(s.relu ? 1 : 0));
+  ocl::set_args(kernel_, "conv2d " + label, *in.buffer, cl_int(in.offset), weights_, bias_, *out.buffer,
+                cl_int(out.offset), *res.buffer, cl_int(res.offset), cl_int(residual ? 1 : 0), cl_int(s.cin),
+                cl_int(s.cout), cl_int(in.h), cl_int(in.w), cl_int(ho), cl_int(wo), cl_int(s.pad),
+                cl_int(s.relu ? 1 : 0));
 
   const std::size_t tiles_w = std::size_t((wo + tiles_.px - 1) / tiles_.px);
   rt.enqueue(kernel_, cl::NDRange(ocl::round_up(tiles_w, local_[0]), ocl::round_up(ho, local_[1]), co_blocks_), local_,

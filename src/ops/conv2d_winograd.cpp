@@ -163,26 +163,17 @@ void Conv2dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
     if (v && overlap(*v, workspace)) fail("workspace overlaps a tensor");
 
   const cl_int v_off = workspace.offset, m_off = cl_int(workspace.offset + l.v_floats);
-  auto set = [&](cl::Kernel& k, const char* name) {
-    int a = 0;
-    return [&k, a, name, &label](const auto& v) mutable {
-      ocl::check(k.setArg(a++, v), std::string("clSetKernelArg(") + name + " " + label + ")");
-    };
-  };
   // One work-group of 8 along the channels: PoCL compiles one work-group function per local size, so a
   // fixed one avoids rebuilds per map size; PSMNet's channel counts are multiples of 8.
   const cl::NDRange local(1, 1, 32);
   {
-    auto arg = set(input_, "wino_input");
-    arg(*in.buffer), arg(cl_int(in.offset)), arg(*workspace.buffer), arg(v_off), arg(cl_int(s.cin)),
-        arg(cl_int(in.h)), arg(cl_int(in.w)), arg(cl_int(s.pad)), arg(cl_int(l.th)), arg(cl_int(l.twg)),
-        arg(cl_int(l.rs)), arg(cl_int(l.vps));
+    ocl::set_args(input_, "wino_input " + label, *in.buffer, cl_int(in.offset), *workspace.buffer, v_off, cl_int(s.cin),
+                  cl_int(in.h), cl_int(in.w), cl_int(s.pad), cl_int(l.th), cl_int(l.twg), cl_int(l.rs), cl_int(l.vps));
     rt.enqueue(input_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cin, 32)), local, label);
   }
   {
-    auto arg = set(gemm_, "wino_gemm");
-    arg(*workspace.buffer), arg(v_off), arg(u_), arg(*workspace.buffer), arg(m_off), arg(cl_int(s.cin)),
-        arg(cl_int(co_blocks_)), arg(cl_int(l.tp)), arg(cl_int(l.rs)), arg(cl_int(l.vps)), arg(cl_int(l.mps));
+    ocl::set_args(gemm_, "wino_gemm " + label, *workspace.buffer, v_off, u_, *workspace.buffer, m_off, cl_int(s.cin),
+                  cl_int(co_blocks_), cl_int(l.tp), cl_int(l.rs), cl_int(l.vps), cl_int(l.mps));
     const std::size_t tblocks = std::size_t(ceil_div(l.tp, kGroup * tiles_.nt));
     // A work-group runs all co blocks of 8 tile blocks of one p, so each 16 * nt x cin block of V is read
     // from memory once and then from L1 by every co block (the GEMM is memory-bound otherwise), and is
@@ -191,11 +182,9 @@ void Conv2dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
   }
   {
     const TensorView& res = residual ? *residual : out;  // unused (has_res = 0) without a residual
-    auto arg = set(output_, "wino_output");
-    arg(*workspace.buffer), arg(m_off), arg(bias_), arg(*out.buffer), arg(cl_int(out.offset)), arg(*res.buffer),
-        arg(cl_int(res.offset)), arg(cl_int(residual ? 1 : 0)), arg(cl_int(s.cout)), arg(cl_int(ho)), arg(cl_int(wo)),
-        arg(cl_int(l.th)), arg(cl_int(l.twg)), arg(cl_int(l.rs)), arg(cl_int(l.mps)),
-        arg(cl_int(s.relu ? 1 : 0));
+    ocl::set_args(output_, "wino_output " + label, *workspace.buffer, m_off, bias_, *out.buffer, cl_int(out.offset),
+                  *res.buffer, cl_int(res.offset), cl_int(residual ? 1 : 0), cl_int(s.cout), cl_int(ho), cl_int(wo),
+                  cl_int(l.th), cl_int(l.twg), cl_int(l.rs), cl_int(l.mps), cl_int(s.relu ? 1 : 0));
     rt.enqueue(output_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cout, 32)), local, label);
   }
 }

@@ -158,23 +158,10 @@ void Conv3d::enqueue(ocl::Runtime& rt, const Conv3dTiles& t, const cl::Buffer& w
   auto it = kernels_.find(key);
   if (it == kernels_.end()) it = kernels_.emplace(key, rt.kernel("conv3d", name, opts)).first;
   cl::Kernel& k = it->second;
-  auto set = [&](cl_uint i, const auto& v) {
-    cl_int err = k.setArg(i, v);
-    if (err != CL_SUCCESS) ocl::check(err, "clSetKernelArg(conv3d " + label + ")");
-  };
-
-  set(0, *in.buffer);
-  set(1, in.offset);
-  set(2, *in2.buffer);
-  set(3, in2.offset);
-  set(4, wt);
-  set(5, bias);
-  set(6, residual ? *residual->buffer : *out.buffer);
-  set(7, residual ? residual->offset : 0);
-  set(8, *out.buffer);
-  set(9, out.offset);
-  const int args[] = {spec_.cin, spec_.cout, id, ih, iw, out.d, out.h, out.w};
-  for (int i = 0; i < 8; ++i) set(10 + i, args[i]);
+  ocl::set_args(k, "conv3d " + label, *in.buffer, cl_int(in.offset), *in2.buffer, cl_int(in2.offset), wt, bias,
+                residual ? *residual->buffer : *out.buffer, cl_int(residual ? residual->offset : 0), *out.buffer,
+                cl_int(out.offset), cl_int(spec_.cin), cl_int(spec_.cout), cl_int(id), cl_int(ih), cl_int(iw),
+                cl_int(out.d), cl_int(out.h), cl_int(out.w));
   if (t.along_w) {
     const std::size_t groups = (spec_.cout + t.co - 1) / t.co;
     const std::size_t zchunks = (out.d + t.planes - 1) / t.planes;

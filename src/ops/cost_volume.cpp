@@ -27,22 +27,12 @@ void CostVolume::run(ocl::Runtime& rt, const TensorView& left, const TensorView&
     invalid(label + ": cost volume must be " + std::to_string(2 * left.c) + "xDx" + std::to_string(left.h) + "x" +
             std::to_string(left.w) + shapes);
   if (overlap(out, left) || overlap(out, right)) invalid(label + ": cost volume overlaps the features" + shapes);
-  int a = 0;
-  auto arg = [&](const auto& v) { ocl::check(kernel_.setArg(a++, v), "clSetKernelArg(cost_volume " + label + ")"); };
-  arg(*left.buffer);
-  arg(cl_int(left.offset));
-  arg(*right.buffer);
-  arg(cl_int(right.offset));
-  arg(*out.buffer);
-  arg(cl_int(out.offset));
-  arg(cl_int(left.c));
-  arg(cl_int(out.d));
-  arg(cl_int(out.h));
-  arg(cl_int(out.w));
   // Chunks of 16 x per work-item: a whole row on CPUs, one chunk on GPUs (see kernels/cost_volume.cl).
   const int row_chunks = (out.w + 15) / 16;
   const int chunks = std::min(row_chunks, chunks_ > 0 ? chunks_ : rt.info().is_cpu ? row_chunks : 1);
-  arg(cl_int(chunks));
+  ocl::set_args(kernel_, "cost_volume " + label, *left.buffer, cl_int(left.offset), *right.buffer, cl_int(right.offset),
+                *out.buffer, cl_int(out.offset), cl_int(left.c), cl_int(out.d), cl_int(out.h), cl_int(out.w),
+                cl_int(chunks));
   rt.enqueue(kernel_, cl::NDRange((row_chunks + chunks - 1) / chunks, out.h, std::size_t(out.c) * out.d),
              cl::NullRange, label);
 }

@@ -71,23 +71,9 @@ void Deconv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out
   }
   detail::check_disjoint(label, "input", in, "output", out);
   cl::Kernel& k = kernel(rt, residual != nullptr);
-  auto set = [&](cl_uint i, const auto& v) {
-    cl_int err = k.setArg(i, v);
-    if (err != CL_SUCCESS) ocl::check(err, "clSetKernelArg(deconv3d " + label + ")");
-  };
-  set(0, *in.buffer);
-  set(1, in.offset);
-  set(2, wt_buf_);
-  set(3, bias_buf_);
-  set(4, residual ? *residual->buffer : *out.buffer);
-  set(5, residual ? residual->offset : 0);
-  set(6, *out.buffer);
-  set(7, out.offset);
-  set(8, spec_.cin);
-  set(9, spec_.cout);
-  set(10, in.d);
-  set(11, in.h);
-  set(12, in.w);
+  ocl::set_args(k, "deconv3d " + label, *in.buffer, cl_int(in.offset), wt_buf_, bias_buf_,
+                residual ? *residual->buffer : *out.buffer, cl_int(residual ? residual->offset : 0), *out.buffer,
+                cl_int(out.offset), cl_int(spec_.cin), cl_int(spec_.cout), cl_int(in.d), cl_int(in.h), cl_int(in.w));
   const int g = tiles_.co * tiles_.vectors, groups = (spec_.cout + g - 1) / g;
   rt.enqueue_fixed(k, cl::NDRange((in.w + tiles_.x - 1) / tiles_.x, out.h, std::size_t(out.d) * groups), label);
 }

@@ -44,28 +44,13 @@ void DisparityRegression::run(ocl::Runtime& rt, const TensorView& cost, int maxd
     invalid(label + ": full-resolution map too large for int indexing" + shapes);
 
   cl::Kernel& k = confidence ? kernel_conf_ : kernel_;
-  int a = 0;
-  auto arg = [&](const auto& v) {
-    ocl::check(k.setArg(a++, v), "clSetKernelArg(disparity_regression " + label + ")");
-  };
-  arg(*cost.buffer);
-  arg(cl_int(cost.offset));
-  arg(cl_int(cost.d));
-  arg(cl_int(cost.h));
-  arg(cl_int(cost.w));
-  arg(cl_int(disparity.h));
-  arg(cl_int(disparity.w));
-  arg(cl_int(top_pad));
-  arg(cl_float(linear_scale(cost.d, 4 * cost.d, align_corners_)));
-  arg(cl_float(linear_scale(cost.h, 4 * cost.h, align_corners_)));
-  arg(cl_float(linear_scale(cost.w, 4 * cost.w, align_corners_)));
-  arg(cl_int(align_corners_ ? 1 : 0));
-  arg(*disparity.buffer);
-  arg(cl_int(disparity.offset));
-  if (confidence) {
-    arg(*confidence->buffer);
-    arg(cl_int(confidence->offset));
-  }
+  const std::string what = "disparity_regression " + label;
+  const cl_uint next = ocl::set_args(
+      k, what, *cost.buffer, cl_int(cost.offset), cl_int(cost.d), cl_int(cost.h), cl_int(cost.w), cl_int(disparity.h),
+      cl_int(disparity.w), cl_int(top_pad), cl_float(linear_scale(cost.d, 4 * cost.d, align_corners_)),
+      cl_float(linear_scale(cost.h, 4 * cost.h, align_corners_)), cl_float(linear_scale(cost.w, 4 * cost.w, align_corners_)),
+      cl_int(align_corners_ ? 1 : 0), *disparity.buffer, cl_int(disparity.offset));
+  if (confidence) ocl::set_args_from(k, next, what, *confidence->buffer, cl_int(confidence->offset));
   // Explicit work-groups (the kernel shares the d taps per group, so the global size is rounded up). Small
   // groups on PoCL: with cl::NullRange it picked groups of thousands of work-items for the full-size map, and
   // their private arrays (4 KB each at VEC = 16) overflowed its worker stacks (segfault at 96x312).

@@ -48,17 +48,8 @@ void Preprocess::run(ocl::Runtime& rt, const cl::Buffer& bgr8, int h, int w, con
     invalid(label + ": output must be 3x1x" + std::to_string(p.hp) + "x" + std::to_string(p.wp) +
             " (padded to multiples of 16)" + shapes);
   if (bgr8() == (*out.buffer)()) invalid(label + ": output overlaps the image" + shapes);
-  int a = 0;
-  auto arg = [&](const auto& v) { ocl::check(kernel_.setArg(a++, v), "clSetKernelArg(preprocess " + label + ")"); };
-  arg(bgr8);
-  arg(cl_int(h));
-  arg(cl_int(w));
-  arg(lut_);
-  arg(*out.buffer);
-  arg(cl_int(out.offset));
-  arg(cl_int(p.hp));
-  arg(cl_int(p.wp));
-  arg(cl_int(p.top_pad));
+  ocl::set_args(kernel_, "preprocess " + label, bgr8, cl_int(h), cl_int(w), lut_, *out.buffer, cl_int(out.offset),
+                cl_int(p.hp), cl_int(p.wp), cl_int(p.top_pad));
   rt.enqueue_fixed(kernel_, cl::NDRange(p.wp, p.hp), label);
 }
 

@@ -23,21 +23,10 @@ void UpsampleBilinear::run(ocl::Runtime& rt, const TensorView& in, const TensorV
   if (in.d != 1 || out.d != 1) invalid(label + ": bilinear upsample needs 2D tensors (d == 1)" + shapes);
   if (out.c != in.c) invalid(label + ": input and output channel counts differ" + shapes);
   if (overlap(in, out)) invalid(label + ": output overlaps the input" + shapes);
-  int a = 0;
-  auto arg = [&](const auto& v) {
-    ocl::check(kernel_.setArg(a++, v), "clSetKernelArg(upsample_bilinear " + label + ")");
-  };
-  arg(*in.buffer);
-  arg(cl_int(in.offset));
-  arg(cl_int(in.h));
-  arg(cl_int(in.w));
-  arg(*out.buffer);
-  arg(cl_int(out.offset));
-  arg(cl_int(out.h));
-  arg(cl_int(out.w));
-  arg(cl_float(linear_scale(in.h, out.h, align_corners_)));
-  arg(cl_float(linear_scale(in.w, out.w, align_corners_)));
-  arg(cl_int(align_corners_ ? 1 : 0));
+  ocl::set_args(kernel_, "upsample_bilinear " + label, *in.buffer, cl_int(in.offset), cl_int(in.h), cl_int(in.w),
+                *out.buffer, cl_int(out.offset), cl_int(out.h), cl_int(out.w),
+                cl_float(linear_scale(in.h, out.h, align_corners_)), cl_float(linear_scale(in.w, out.w, align_corners_)),
+                cl_int(align_corners_ ? 1 : 0));
   rt.enqueue_fixed(kernel_, cl::NDRange(out.w, out.h, out.c), label);
 }
 

@@ -10,12 +10,6 @@ namespace {
 constexpr int kChains = 8;      // NACC in peak.cl
 constexpr int kLanes = 16;      // float16
 
-double event_seconds(const cl::Event& ev, const std::string& what) {
-  cl_ulong start = 0, end = 0;
-  check(ev.getProfilingInfo(CL_PROFILING_COMMAND_START, &start), "clGetEventProfilingInfo(" + what + ")");
-  check(ev.getProfilingInfo(CL_PROFILING_COMMAND_END, &end), "clGetEventProfilingInfo(" + what + ")");
-  return double(end - start) * 1e-9;
-}
 }  // namespace
 
 PeakMeasurement measure_fma_peak(Runtime& rt, int launches) {
@@ -34,7 +28,7 @@ PeakMeasurement measure_fma_peak(Runtime& rt, int launches) {
     rt.enqueue(k, cl::NDRange(global), cl::NDRange(local), "fma_peak");
     rt.finish();
     auto p = rt.take_profile();
-    return event_seconds(p.at(0).event, "fma_peak");
+    return p.at(0).seconds();
   };
   // Size the launch: grow the loop until one launch takes ~50 ms.
   int iters = 1024;

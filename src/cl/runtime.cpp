@@ -284,6 +284,13 @@ void Runtime::finish() const {
   check(queue_.finish(), "clFinish");
 }
 
+double ProfiledKernel::seconds() const {
+  cl_ulong start = 0, end = 0;
+  check(event.getProfilingInfo(CL_PROFILING_COMMAND_START, &start), "clGetEventProfilingInfo(" + label + ")");
+  check(event.getProfilingInfo(CL_PROFILING_COMMAND_END, &end), "clGetEventProfilingInfo(" + label + ")");
+  return double(end - start) * 1e-9;
+}
+
 std::vector<ProfiledKernel> Runtime::take_profile() {
   std::vector<ProfiledKernel> out;
   out.swap(profile_);

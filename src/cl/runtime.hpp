@@ -39,6 +39,7 @@ std::vector<DeviceInfo> list_devices();
 struct ProfiledKernel {
   std::string label;
   cl::Event event;
+  double seconds() const;  // device time, CL_PROFILING_COMMAND_END - START; a failure names the label
 };
 
 class Runtime {

@@ -334,12 +334,7 @@ struct Model::Impl {
   // Device time per graph node from the profiling events of the run just finished (labels are unique).
   void collect_profile(const graph::Graph& g) {
     std::map<std::string, double> seconds;
-    for (const auto& k : rt.take_profile()) {
-      cl_ulong start = 0, end = 0;
-      ocl::check(k.event.getProfilingInfo(CL_PROFILING_COMMAND_START, &start), "clGetEventProfilingInfo(" + k.label + ")");
-      ocl::check(k.event.getProfilingInfo(CL_PROFILING_COMMAND_END, &end), "clGetEventProfilingInfo(" + k.label + ")");
-      seconds[k.label] += double(end - start) * 1e-9;
-    }
+    for (const auto& k : rt.take_profile()) seconds[k.label] += k.seconds();
     profile.clear();
     for (const graph::Node& n : g.nodes)
       profile.push_back({n.label, graph::op_name(n.type), seconds[n.label], n.flops, n.bytes});

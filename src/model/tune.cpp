@@ -34,12 +34,7 @@ double best_ms(ocl::Runtime& rt, F f, int runs = 3) {
     f();
     rt.finish();
     double ms = 0;
-    for (const auto& p : rt.take_profile()) {
-      cl_ulong s = 0, e = 0;
-      ocl::check(p.event.getProfilingInfo(CL_PROFILING_COMMAND_START, &s), "clGetEventProfilingInfo");
-      ocl::check(p.event.getProfilingInfo(CL_PROFILING_COMMAND_END, &e), "clGetEventProfilingInfo");
-      ms += double(e - s) * 1e-6;
-    }
+    for (const auto& p : rt.take_profile()) ms += p.seconds() * 1e3;
     best = std::min(best, ms);
   }
   return best;

@@ -17,6 +17,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 
+#include "cli/cli_io.hpp"
 #include "io/array_io.hpp"
 #include "psmnet/psmnet.hpp"
 
@@ -35,12 +36,6 @@ double median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   const std::size_t n = v.size();
   return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
-
-psmnet::Architecture parse_arch(const std::string& s) {
-  if (s == "stackhourglass") return psmnet::Architecture::StackHourglass;
-  if (s == "basic") return psmnet::Architecture::Basic;
-  return psmnet::Architecture::Auto;
 }
 
 // A deterministic textured pair: the right image is noise, the left the same noise shifted by 1/16 of

@@ -76,6 +76,12 @@ std::string first_line(const std::string& s) {
 
 }  // namespace
 
+psmnet::Architecture parse_arch(const std::string& s) {
+  if (s == "stackhourglass") return psmnet::Architecture::StackHourglass;
+  if (s == "basic") return psmnet::Architecture::Basic;
+  return psmnet::Architecture::Auto;
+}
+
 std::string lower_extension(const std::string& path) {
   std::string ext = fs::path(path).extension().string();
   std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });

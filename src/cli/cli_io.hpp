@@ -4,12 +4,17 @@
 #include <opencv2/core.hpp>
 #include <string>
 
+#include "psmnet/psmnet.hpp"
+
 namespace psmnet::cli {
 
 // Lowers OpenCV's decode cap (see cli_io.cpp) by setting its variables and re-executing the program once.
 void enforce_decode_cap(char** argv);
 
 std::string lower_extension(const std::string& path);
+
+// --model's value ("stackhourglass", "basic", anything else: auto; CLI11 checks the set).
+psmnet::Architecture parse_arch(const std::string& s);
 
 // 8-bit BGR whatever the file holds. Throws psmnet::Error (Io: missing; BadImage: empty, over the decode
 // cap, undecodable) with a one-line message naming the file.

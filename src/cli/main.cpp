@@ -44,12 +44,6 @@ int exit_code(ErrorCode c) {
   return kInternal;
 }
 
-psmnet::Architecture parse_arch(const std::string& s) {
-  if (s == "stackhourglass") return psmnet::Architecture::StackHourglass;
-  if (s == "basic") return psmnet::Architecture::Basic;
-  return psmnet::Architecture::Auto;
-}
-
 // what() of an exception that is not ours (cv::Exception ends in a newline) as one line.
 std::string one_line(std::string s) {
   while (!s.empty() && (s.back() == '\n' || s.back() == '\r' || s.back() == ' ')) s.pop_back();

@@ -183,7 +183,7 @@ DeviceResult bench_device(const BenchOptions& o, const std::string& selector, co
 
 double pct_of(double gflops, double peak) { return peak > 0 ? 100.0 * gflops / peak : 0.0; }
 
-nlohmann::json to_json(const BenchOptions& o, const DeviceResult& r) {
+nlohmann::json to_json(const DeviceResult& r) {
   const double med = median(r.times);
   double flops = 0, kernel_s = 0;
   std::size_t bytes = 0;
@@ -210,7 +210,6 @@ nlohmann::json to_json(const BenchOptions& o, const DeviceResult& r) {
     j["startup"] = r.startup;
     j["startup"]["warm_start_over_run_s"] = r.startup.value("warm_start_s", 0.0) - med;
   }
-  (void)o;
   return j;
 }
 
@@ -327,7 +326,7 @@ void run_bench_command(const BenchOptions& o) {
   nlohmann::json devices = nlohmann::json::array();
   for (const auto& sel : selectors) {
     DeviceResult r = bench_device(o, sel, left, right);
-    nlohmann::json d = to_json(o, r);
+    nlohmann::json d = to_json(r);
     out["network"] = psmnet::architecture_name(r.architecture);
     print_report(o, d);
     devices.push_back(d);

@@ -8,7 +8,8 @@
 // lane: PoCL's implicit vectorisation across work-items gives up on kernels with inner loops, so on CPUs the
 // host asks for VEC = 16 (one AVX-512 register, exp() on whole vectors); GPUs get VEC = 1 (plain scalar code).
 //   1. the bilinear (y, x) taps and weights, once (y is the same for all lanes);
-//   2. the D4 coarse values of each lane, bilinearly gathered, kept in a private array g[MAX_D4]. With
+//   2. the D4 coarse values of each lane, bilinearly gathered, kept in a private array g[MAX_D4] (the host
+//      builds the kernel with MAX_D4 >= D4: 64, or the next multiple of 64 for deeper costs). With
 //      VEC > 1 a lane's x taps lie within NCOL consecutive coarse columns (the x scale is <= 1/4), so each
 //      coarse row is one NCOL-wide load and shuffle() picks every lane's two taps;
 //   3. for d = 0..D-1: v_d = g[i0(d)] * l0(d) + g[i1(d)] * l1(d); the d taps are the same for all pixels,

@@ -117,6 +117,39 @@ TEST_CASE("disparity regression matches the materialised trilinear + softmax ref
   CHECK(worst_disp <= 1e-4);
 }
 
+TEST_CASE("disparity regression beyond 64 coarse levels matches the reference", "[misc][kernel][regression]") {
+  // D4 = 80 (maxdisp 320), 65 (the first deeper than the default build) and 256 (maxdisp 1024, the most the
+  // network takes): the kernel is rebuilt for the next multiple of 64 levels.
+  auto& rt = test::runtime();
+  struct Case {
+    int d4, h4, w4, top_pad, out_h, out_w;
+  };
+  const Case cases[] = {{80, 3, 5, 2, 10, 19}, {65, 2, 9, 0, 8, 36}, {256, 2, 3, 1, 7, 12}};
+  for (int vec : {0, 1})
+    for (bool align : {false, true}) {
+      ops::DisparityRegression head(rt, align, vec);
+      for (const Case& t : cases)
+        for (float range : {1.f, 10.f, 60.f}) {
+          CAPTURE(vec, align, t.d4, range);
+          auto data = test::random_vector(std::size_t(t.d4) * t.h4 * t.w4, 11 + t.d4, -range, range);
+          auto cost = test::to_device(data, 1, t.d4, t.h4, t.w4);
+          auto disp = test::device_zeros(1, 1, t.out_h, t.out_w);
+          auto conf = test::device_zeros(1, 1, t.out_h, t.out_w);
+          head.run(rt, cost.view, 4 * t.d4, t.top_pad, disp.view, &conf.view, "deep head");
+          RefOut want = ref_head(data, t.d4, t.h4, t.w4, align, t.top_pad, t.out_h, t.out_w);
+          // The bounds of the 64-level test, scaled by the disparity range: float ulp at 1023 is 6.1e-5.
+          CHECK(test::compare(test::from_device(disp.view), want.disparity).max_abs <= 1e-4 * t.d4 / 48.0);
+          CHECK(test::compare(test::from_device(conf.view), want.confidence).max_abs <= 1e-6);
+        }
+      // Back to a shallow cost after a deep one: still right.
+      auto data = test::random_vector(std::size_t(16) * 3 * 4, 5, -10.f, 10.f);
+      auto cost = test::to_device(data, 1, 16, 3, 4);
+      auto disp = test::device_zeros(1, 1, 12, 16);
+      head.run(rt, cost.view, 64, 0, disp.view, nullptr, "shallow head");
+      CHECK(test::compare(test::from_device(disp.view), ref_head(data, 16, 3, 4, align, 0, 12, 16).disparity).max_abs <= 1e-4);
+    }
+}
+
 TEST_CASE("disparity regression honours view offsets", "[misc][kernel][regression]") {
   auto& rt = test::runtime();
   const int d4 = 8, h4 = 3, w4 = 4, out_h = 10, out_w = 13, top_pad = 2, n = d4 * h4 * w4, m = out_h * out_w;
@@ -146,7 +179,7 @@ TEST_CASE("disparity regression rejects bad shapes", "[misc][regression]") {
   auto conf_wrong = test::device_zeros(1, 1, 14, 19);
   auto too_wide = test::device_zeros(1, 1, 14, 21);
   auto two_c = test::device_zeros(2, 12, 4, 5);
-  auto deep = test::device_zeros(1, 65, 2, 2);
+  auto deep = test::device_zeros(1, 257, 2, 2);
   auto deep_out = test::device_zeros(1, 1, 8, 8);
   expect_invalid([&] { head.run(rt, cost.view, 47, 0, disp.view, nullptr, "head1"); }, "head1");
   expect_invalid([&] { head.run(rt, cost.view, 47, 0, disp.view, nullptr, "head1"); }, "1x12x4x5");
@@ -155,7 +188,7 @@ TEST_CASE("disparity regression rejects bad shapes", "[misc][regression]") {
   expect_invalid([&] { head.run(rt, cost.view, 48, 0, too_wide.view, nullptr, "h4"); }, "out_w <= W");
   expect_invalid([&] { head.run(rt, cost.view, 48, 0, disp.view, &conf_wrong.view, "h5"); }, "confidence");
   expect_invalid([&] { head.run(rt, two_c.view, 48, 0, disp.view, nullptr, "h6"); }, "1 x D4");
-  expect_invalid([&] { head.run(rt, deep.view, 260, 0, deep_out.view, nullptr, "h7"); }, "at most 64");
+  expect_invalid([&] { head.run(rt, deep.view, 1028, 0, deep_out.view, nullptr, "h7"); }, "at most 256");
   expect_invalid([&] { head.run(rt, cost.view, 48, 0, disp.view, &disp.view, "h8"); }, "overlap");
   expect_invalid([&] { head.run(rt, cost.view, 48, 0, cost.view, nullptr, "h9"); }, "disparity must be");
   expect_invalid([&] { ops::DisparityRegression(rt, false, 3); }, "pixels per work-item");

@@ -13,9 +13,14 @@ DisparityRegression::DisparityRegression(ocl::Runtime& rt, bool align_corners, i
   if (vec < 0 || (vec_ != 1 && vec_ != 4 && vec_ != 8 && vec_ != 16))
     invalid("DisparityRegression: pixels per work-item must be 0 (default), 1, 4, 8 or 16, got " +
             std::to_string(vec));
-  const std::string opts = "-DMAX_D4=" + std::to_string(kMaxCoarseLevels) + " -DVEC=" + std::to_string(vec_);
+  build(rt, kLevelsStep);
+}
+
+void DisparityRegression::build(ocl::Runtime& rt, int levels) {
+  const std::string opts = "-DMAX_D4=" + std::to_string(levels) + " -DVEC=" + std::to_string(vec_);
   kernel_ = rt.kernel("regression", "disparity_regression", opts);
   kernel_conf_ = rt.kernel("regression", "disparity_regression_conf", opts);
+  levels_ = levels;
 }
 
 void DisparityRegression::run(ocl::Runtime& rt, const TensorView& cost, int maxdisp, int top_pad,
@@ -42,6 +47,8 @@ void DisparityRegression::run(ocl::Runtime& rt, const TensorView& cost, int maxd
     invalid(label + ": outputs overlap the cost or each other" + shapes);
   if (std::size_t(4) * cost.h * 4 * cost.w > std::size_t(INT_MAX))
     invalid(label + ": full-resolution map too large for int indexing" + shapes);
+  // Deeper than the kernels hold: the next multiple of 64 levels (a program of its own, cached by the runtime).
+  if (cost.d > levels_) build(rt, (cost.d + kLevelsStep - 1) / kLevelsStep * kLevelsStep);
 
   cl::Kernel& k = confidence ? kernel_conf_ : kernel_;
   const std::string what = "disparity_regression " + label;

@@ -12,8 +12,12 @@ namespace psmnet::ops {
 
 class DisparityRegression {
  public:
-  // Most coarse disparity levels (D4 = maxdisp / 4) the kernel holds in private memory (-DMAX_D4).
-  static constexpr int kMaxCoarseLevels = 64;
+  // Most coarse disparity levels (D4 = maxdisp / 4): the network's max disparity 1024 (validate_size).
+  // The kernel holds D4 values per pixel in a private array of -DMAX_D4 and 4 * MAX_D4 taps in local
+  // memory (16 bytes each, 16 KiB at 256): it is built for 64 levels, and again for the next multiple of 64
+  // when a cost is deeper.
+  static constexpr int kMaxCoarseLevels = 256;
+  static constexpr int kLevelsStep = 64;
 
   // vec: output pixels per work-item, one per vector lane (-DVEC: 1, 4, 8 or 16); 0 = the device default
   // (16 on CPUs, where PoCL does not vectorise this loop-heavy kernel across work-items by itself; 1 on
@@ -32,8 +36,11 @@ class DisparityRegression {
            const TensorView* confidence, const std::string& label);
 
  private:
+  void build(ocl::Runtime& rt, int levels);
+
   bool align_corners_;
   int vec_;
+  int levels_ = 0;  // the MAX_D4 the kernels were built with
   cl::Kernel kernel_, kernel_conf_;
 };
 

@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "cli/cli_io.hpp"
+#include "cli/path_guard.hpp"
 #include "cli/progress.hpp"
 #include "model/architecture.hpp"
 
@@ -42,6 +43,37 @@ std::vector<Pair> from_folders(const BatchInputs& b) {
   return pairs;
 }
 
+fs::path absolute_folder(const std::string& file) {
+  std::error_code ec;
+  return fs::absolute(file, ec).lexically_normal().parent_path();
+}
+
+bool is_below(const fs::path& p, const fs::path& folder) {
+  const fs::path rel = p.lexically_relative(folder);
+  return !rel.empty() && *rel.begin() != "..";
+}
+
+// Pair names of a list: the left file's stem when all left images share one folder (outputs side by side,
+// as for --left-dir), else its path below the list's folder (below the deepest shared folder when some
+// lie outside it), so <scene>/im0.png and <other>/im0.png give <scene>/im0 and <other>/im0.
+void name_by_relative_path(std::vector<Pair>& pairs, const fs::path& list_folder) {
+  std::vector<fs::path> folders;
+  for (const Pair& p : pairs) folders.push_back(absolute_folder(p.left));
+  const bool one_folder = std::all_of(folders.begin(), folders.end(), [&](const fs::path& f) { return f == folders[0]; });
+  std::error_code ec;
+  fs::path base = fs::absolute(list_folder.empty() ? fs::path(".") : list_folder, ec).lexically_normal();
+  if (!base.empty() && base.filename().empty()) base = base.parent_path();  // "a/b/" -> "a/b"
+  if (!std::all_of(folders.begin(), folders.end(), [&](const fs::path& f) { return f == base || is_below(f, base); })) {
+    base = folders[0];
+    for (const fs::path& f : folders)
+      while (f != base && !is_below(f, base)) base = base.parent_path();
+  }
+  for (std::size_t i = 0; i < pairs.size(); ++i) {
+    const fs::path stem = fs::path(pairs[i].left).stem();
+    pairs[i].name = one_folder ? stem.generic_string() : (folders[i].lexically_relative(base) / stem).lexically_normal().generic_string();
+  }
+}
+
 std::vector<Pair> from_list(const BatchInputs& b) {
   std::ifstream in(b.list);
   if (!in) throw Error(ErrorCode::Io, "cannot open list file '" + b.list + "'");
@@ -51,17 +83,19 @@ std::vector<Pair> from_list(const BatchInputs& b) {
   std::string line;
   for (int n = 1; std::getline(in, line); ++n) {
     std::istringstream words(line);
-    std::string left, right, extra;
-    if (!(words >> left) || left[0] == '#') continue;  // blank line or comment
-    if (!(words >> right) || (words >> extra))
+    std::vector<std::string> w;  // the words before a comment
+    for (std::string word; words >> word && word[0] != '#';) w.push_back(word);
+    if (w.empty()) continue;  // blank line or comment
+    if (w.size() != 2)
       invalid("list file '" + b.list + "' line " + std::to_string(n) + ": expected two paths, 'left right'");
+    const std::string &left = w[0], &right = w[1];
     Pair p;
-    p.name = fs::path(left).stem().string();
     p.left = resolve(left);
     p.right = resolve(right);
     pairs.push_back(p);
   }
   if (pairs.empty()) invalid("list file '" + b.list + "' names no pairs");
+  name_by_relative_path(pairs, base);
   return pairs;
 }
 
@@ -71,7 +105,9 @@ void add_batch_options(CLI::App& infer, BatchInputs& b) {
   infer.add_option("--left-dir", b.left_dir, "Many pairs: folder of left images (right images: same names in --right-dir)");
   infer.add_option("--right-dir", b.right_dir, "Many pairs: folder of right images");
   infer.add_option("--list", b.list, "Many pairs: a text file of 'left right' lines (relative to the file's folder; # comments)");
-  infer.add_option("--out-dir", b.out_dir, "Many pairs: folder for <left name>.<format> disparities (created if missing)");
+  infer.add_option("--out-dir", b.out_dir,
+                   "Many pairs: folder for <left name>.<format> disparities (created if missing); left images of a "
+                   "--list in several folders give <folder below the list's>/<left name>.<format>");
   infer.add_option("--format", b.format, "Many pairs: pfm, png or npy")->check(CLI::IsMember({"pfm", "png", "npy"}))->capture_default_str();
 }
 
@@ -89,6 +125,25 @@ std::vector<Pair> collect_pairs(const BatchInputs& b) {
   return pairs;
 }
 
+std::string output_path(const BatchInputs& b, const Pair& p) {
+  return (fs::path(b.out_dir) / (p.name + "." + b.format)).string();
+}
+
+void check_batch_paths(const BatchInputs& b, const std::vector<Pair>& pairs, const std::string& weights) {
+  std::error_code ec;
+  if (fs::exists(b.out_dir, ec) && !fs::is_directory(b.out_dir, ec))
+    throw Error(ErrorCode::Io, "--out-dir '" + b.out_dir + "' is a file, not a folder");
+  const bool folders = b.list.empty();
+  PathGuard guard;
+  guard.input("--weights", weights);
+  guard.input("--list", b.list);
+  for (const Pair& p : pairs) {
+    guard.input(folders ? "--left-dir" : "--list", p.left);
+    guard.input(folders ? "--right-dir" : "--list", p.right);
+  }
+  for (const Pair& p : pairs) guard.output("--out-dir", output_path(b, p));
+}
+
 void run_batch(Model& model, const InferOptions& options, const BatchInputs& b, const std::vector<Pair>& pairs) {
   // Options wrong for every pair fail once here, not as one skip per pair.
   model::GraphOptions go;
@@ -98,12 +153,17 @@ void run_batch(Model& model, const InferOptions& options, const BatchInputs& b, 
   std::error_code ec;
   fs::create_directories(b.out_dir, ec);
   if (!fs::is_directory(b.out_dir, ec)) throw Error(ErrorCode::Io, "cannot create --out-dir '" + b.out_dir + "'");
+  for (const Pair& p : pairs) {  // sub-folders of names like "Motorcycle/im0"
+    const fs::path dir = fs::path(output_path(b, p)).parent_path();
+    fs::create_directories(dir, ec);
+    if (!fs::is_directory(dir, ec)) throw Error(ErrorCode::Io, "cannot create folder '" + dir.string() + "' in --out-dir");
+  }
   Progress progress(pairs.size());
   std::vector<std::string> skipped;
   for (std::size_t i = 0; i < pairs.size(); ++i) {
     const Pair& p = pairs[i];
     progress.draw(i);
-    const std::string out = (fs::path(b.out_dir) / (p.name + "." + b.format)).string();
+    const std::string out = output_path(b, p);
     std::string line = "[" + std::to_string(i + 1) + "/" + std::to_string(pairs.size()) + "] " + p.name + ": ";
     auto t0 = std::chrono::steady_clock::now();
     try {

@@ -15,7 +15,10 @@ struct BatchInputs {
 };
 
 struct Pair {
-  std::string name;  // output file stem: the left image's file name without extension
+  // The output's path below --out-dir without extension: the left image's file name without extension
+  // when all left images share one folder, else its path relative to the list's folder (or, for images
+  // outside it, to the deepest folder they all share), e.g. "Motorcycle/im0".
+  std::string name;
   std::string left, right;
 };
 
@@ -25,9 +28,17 @@ void add_batch_options(CLI::App& infer, BatchInputs& b);
 // The pairs to run, in name order. Throws psmnet::Error for a bad combination of flags, a missing folder
 // or list file, a malformed list line, or two pairs that would write the same output. A left image with
 // no right image of the same name in --right-dir is kept with right = "" (reported and skipped later).
+// List lines: "left right", blank lines and "# comments" (a word starting with '#' ends the line).
 std::vector<Pair> collect_pairs(const BatchInputs& b);
 
-// Infers every pair with one model, writing <out-dir>/<name>.<format>; a pair whose images are missing
+// Where pair p's disparity goes: <out-dir>/<name>.<format>.
+std::string output_path(const BatchInputs& b, const Pair& p);
+
+// Refuses (psmnet::Error(InvalidArgument)) before anything runs an output that is one of the run's input
+// files (an image, the list, the weights) or another output, and an --out-dir that is an existing file.
+void check_batch_paths(const BatchInputs& b, const std::vector<Pair>& pairs, const std::string& weights);
+
+// Infers every pair with one model, writing <out-dir>/<name>.<format> (sub-folders made as needed); a pair whose images are missing
 // or unreadable, or of different sizes, is named on its line and skipped. A progress bar with ETA on a
 // terminal, one line per pair otherwise. Throws psmnet::Error(Io) at the end when any pair was skipped
 // (after the others are written); device and checkpoint errors stop the run.

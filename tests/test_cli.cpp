@@ -4,6 +4,7 @@
 #include <unistd.h>
 
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -70,12 +71,29 @@ TEST_CASE("cli: infer writes pfm, png and npy equal to the reference", "[cli]") 
       CHECK(png.at<uint16_t>(y, x) == uint16_t(std::lround(pfm.data[y * 300 + x] * 256.0f)));
 }
 
+TEST_CASE("cli: infer at max disparity 320, above the regression's default 64 coarse levels", "[cli]") {
+  TempDir t;
+  Result r = run(infer_args(kSh, kLeft, kRight, t / "d320.pfm", "--max-disparity 320"));
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  io::FloatArray d = io::read_pfm(t / "d320.pfm");
+  REQUIRE(d.shape == std::vector<int>{250, 300});
+  // A softmax-weighted mean of 0..319: finite and inside that range everywhere.
+  for (float v : d.data) {
+    REQUIRE(std::isfinite(v));
+    REQUIRE(v >= 0.f);
+    REQUIRE(v <= 319.f);
+  }
+}
+
 TEST_CASE("cli: plan prints the memory plan as JSON", "[cli]") {
   Result r = run("plan --height 384 --width 1248 --max-disparity 192 --json");
   REQUIRE(r.code == 0);
   auto j = nlohmann::json::parse(r.out);
-  CHECK(j.size() == 4);
-  for (const char* k : {"arena_bytes", "lower_bound_bytes", "unshared_bytes", "weights_bytes"}) CHECK(j.contains(k));
+  CHECK(j.size() == 7);
+  for (const char* k : {"arena_bytes", "lower_bound_bytes", "unshared_bytes", "weights_bytes", "device", "fits_device",
+                        "fit_problem"})
+    CHECK(j.contains(k));
   double arena = j["arena_bytes"], lower = j["lower_bound_bytes"], weights = j["weights_bytes"];
   CHECK(arena <= 1.05 * lower);
   CHECK(arena + weights <= 1.2e9);

@@ -18,6 +18,7 @@
 #include <opencv2/core.hpp>
 
 #include "cli/cli_io.hpp"
+#include "cli/path_guard.hpp"
 #include "io/array_io.hpp"
 #include "psmnet/psmnet.hpp"
 
@@ -287,7 +288,7 @@ void add_bench_command(CLI::App& app, BenchOptions& o) {
   c->add_option("--weights", o.weights, "PyTorch checkpoint (*.tar)")->required();
   c->add_option("--height", o.height, "Image height in pixels")->capture_default_str();
   c->add_option("--width", o.width, "Image width in pixels")->capture_default_str();
-  c->add_option("--max-disparity", o.max_disparity, "Maximum disparity D")->capture_default_str();
+  c->add_option("--max-disparity", o.max_disparity, "Maximum disparity D (multiple of 4; of 16 for stackhourglass; at most 1024)")->capture_default_str();
   c->add_option("--model", o.model, "auto, stackhourglass or basic")
       ->check(CLI::IsMember({"auto", "stackhourglass", "basic"}))
       ->capture_default_str();
@@ -307,6 +308,13 @@ void add_bench_command(CLI::App& app, BenchOptions& o) {
 
 void run_bench_command(const BenchOptions& o) {
   if (o.startup_probe) return run_startup_probe(o);
+  // Everything that needs no weights is checked before the checkpoint is read.
+  check_size_and_disparity(parse_arch(o.model), o.height, o.width, o.max_disparity);
+  {
+    PathGuard guard;
+    guard.input("--weights", o.weights);
+    guard.output("--json", o.json);
+  }
   if (!o.json.empty()) {
     const fs::path parent = fs::path(o.json).parent_path();
     if (!parent.empty() && !fs::is_directory(parent))

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "io/array_io.hpp"
+#include "model/architecture.hpp"
 #include "psmnet/error.hpp"
 
 namespace fs = std::filesystem;
@@ -124,6 +125,14 @@ cv::Mat read_image(const std::string& path) {
     throw Error(ErrorCode::BadImage, "'" + path + "' is not a readable image" + (why.empty() ? "" : " (" + why + ")"));
   }
   return m;
+}
+
+void check_size_and_disparity(psmnet::Architecture requested, int height, int width, int max_disparity) {
+  model::GraphOptions go;
+  go.height = height > 0 ? height : 256;
+  go.width = width > 0 ? width : 256;
+  go.max_disparity = max_disparity;
+  model::validate_size(requested == psmnet::Architecture::StackHourglass ? model::Arch::StackHourglass : model::Arch::Basic, go);
 }
 
 void check_output_path(const std::string& path) {

@@ -13,6 +13,8 @@
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
+#include "cli/cli_io.hpp"
+#include "cli/path_guard.hpp"
 #include "cli/progress.hpp"
 #include "eval/datasets.hpp"
 #include "eval/metrics.hpp"
@@ -103,6 +105,25 @@ std::string file_safe(const std::string& name) {
   return s;
 }
 
+std::string error_map_path(const fs::path& maps_dir, const eval::Sample& s) {
+  return (maps_dir / (file_safe(s.name) + ".png")).string();
+}
+
+// No output (eval.csv, an error map, --json) may be a dataset file, the weights or another output.
+void check_output_paths(const EvalOptions& o, const std::vector<eval::Sample>& samples) {
+  PathGuard guard;
+  guard.input("--weights", o.weights);
+  for (const eval::Sample& s : samples) {
+    for (const std::string* f : {&s.left, &s.right, &s.gt, &s.gt_noc}) guard.input("--root", *f);
+    if (s.calib) guard.input("--root", (fs::path(s.left).parent_path() / "calib.txt").string());  // Middlebury
+  }
+  if (!o.out_dir.empty()) {
+    guard.output("--out-dir", (fs::path(o.out_dir) / "eval.csv").string());
+    for (const eval::Sample& s : samples) guard.output("--out-dir", error_map_path(fs::path(o.out_dir) / "error_maps", s));
+  }
+  guard.output("--json", o.json);
+}
+
 }  // namespace
 
 void add_eval_command(CLI::App& app, EvalOptions& o) {
@@ -114,7 +135,7 @@ void add_eval_command(CLI::App& app, EvalOptions& o) {
                  "Dataset folder: KITTI (or its training/), Middlebury (scene folders), Scene Flow (frames_cleanpass + disparity)")
       ->required();
   ev->add_option("--weights", o.weights, "PyTorch checkpoint (*.tar from torch.save)")->required();
-  ev->add_option("--max-disparity", o.max_disparity, "Maximum disparity D (multiple of 4; of 16 for stackhourglass)")
+  ev->add_option("--max-disparity", o.max_disparity, "Maximum disparity D (multiple of 4; of 16 for stackhourglass; at most 1024)")
       ->capture_default_str();
   ev->add_flag("--align-corners", o.align_corners, "Upsample with align_corners=True (PyTorch 0.4.0 checkpoints)");
   ev->add_option("--device", o.device, "Device index or name substring (default: first CPU device)");
@@ -134,6 +155,9 @@ void run_eval_command(const EvalOptions& o) {
   std::size_t listed = samples.size();
   if (o.limit > 0 && std::size_t(o.limit) < samples.size()) samples.resize(std::size_t(o.limit));
 
+  // Everything that needs no weights is checked before the checkpoint is read.
+  check_size_and_disparity(Architecture::Auto, 0, 0, o.max_disparity);
+  check_output_paths(o, samples);
   std::error_code ec;
   if (!o.json.empty()) {
     fs::path dir = fs::path(o.json).parent_path();
@@ -237,7 +261,7 @@ void run_eval_command(const EvalOptions& o) {
     nlohmann::json img{{"name", s.name}, {"width", left.cols}, {"height", left.rows}, {"seconds", seconds},
                        {"all", json_metrics(m_all)}, {"noc", has_noc ? json_metrics(m_noc) : nlohmann::json(nullptr)}};
     per_image.push_back(img);
-    if (!maps_dir.empty()) write_error_map((maps_dir / (file_safe(s.name) + ".png")).string(), disp, gt.all);
+    if (!maps_dir.empty()) write_error_map(error_map_path(maps_dir, s), disp, gt.all);
     progress.draw(i + 1);
   }
   progress.clear();

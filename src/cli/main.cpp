@@ -19,6 +19,7 @@
 #include "cli/batch_infer.hpp"
 #include "cli/cli_io.hpp"
 #include "cli/infer_outputs.hpp"
+#include "cli/path_guard.hpp"
 #include "io/array_io.hpp"
 #include "psmnet/psmnet.hpp"
 
@@ -79,13 +80,14 @@ int main(int argc, char** argv) {
   auto* plan = app.add_subcommand("plan", "Print the device memory plan for an input size (no weights needed)");
   plan->add_option("--height", plan_h, "Image height in pixels")->required();
   plan->add_option("--width", plan_w, "Image width in pixels")->required();
-  plan->add_option("--max-disparity", plan_d, "Maximum disparity D (multiple of 4; of 16 for stackhourglass)")
+  plan->add_option("--max-disparity", plan_d, "Maximum disparity D (multiple of 4; of 16 for stackhourglass; at most 1024)")
       ->capture_default_str();
   plan->add_option("--model", plan_model, "stackhourglass or basic")
       ->check(CLI::IsMember({"stackhourglass", "basic"}))
       ->capture_default_str();
   plan->add_option("--device", plan_device, "Device index or name substring (default: first CPU device)");
-  plan->add_flag("--json", plan_json, "Print JSON: arena_bytes, lower_bound_bytes, unshared_bytes, weights_bytes");
+  plan->add_flag("--json", plan_json,
+                 "Print JSON: arena_bytes, lower_bound_bytes, unshared_bytes, weights_bytes, device, fits_device, fit_problem");
   plan->footer("Example: psmnet-cl plan --height 384 --width 1248 --max-disparity 192 --json");
 
   // infer
@@ -97,7 +99,7 @@ int main(int argc, char** argv) {
   infer->add_option("--left", left_path, "Left image");
   infer->add_option("--right", right_path, "Right image");
   infer->add_option("--out", out_path, "Output disparity: .pfm (float32), .png (KITTI uint16 = d*256), .npy (float32)");
-  infer->add_option("--max-disparity", max_disp, "Maximum disparity D (multiple of 4; of 16 for stackhourglass)")
+  infer->add_option("--max-disparity", max_disp, "Maximum disparity D (multiple of 4; of 16 for stackhourglass; at most 1024)")
       ->capture_default_str();
   infer->add_flag("--align-corners", align_corners,
                   "Upsample with align_corners=True (checkpoints trained under PyTorch 0.4.0, e.g. the original KITTI release)");
@@ -167,6 +169,11 @@ int main(int argc, char** argv) {
                          {"lower_bound_bytes", r.lower_bound_bytes},
                          {"unshared_bytes", r.unshared_bytes},
                          {"weights_bytes", r.weights_bytes}};
+        // The device verdict the text prints; null when no device was consulted.
+        const bool consulted = !r.device_name.empty();
+        j["device"] = consulted ? nlohmann::json(r.device_name) : nlohmann::json(nullptr);
+        j["fits_device"] = consulted ? nlohmann::json(r.fits_device) : nlohmann::json(nullptr);
+        j["fit_problem"] = consulted ? nlohmann::json(r.fit_problem) : nlohmann::json(nullptr);
         std::cout << j.dump(2) << "\n";
       } else {
         std::cout << plan_model << " " << plan_w << "x" << plan_h << " D=" << plan_d << "\n"
@@ -191,7 +198,10 @@ int main(int argc, char** argv) {
           throw Error(ErrorCode::InvalidArgument, "give one pair (--left, --right, --out) or many (--left-dir/--list, --out-dir), not both");
         if (extra.wants_any())
           throw Error(ErrorCode::InvalidArgument, "--color, --confidence, --depth and --ply name one file: use them with a single pair");
+        // Everything that needs no weights is checked before the checkpoint is read.
+        check_size_and_disparity(mo.architecture, 0, 0, max_disp);
         std::vector<Pair> pairs = collect_pairs(batch);
+        check_batch_paths(batch, pairs, weights);
         psmnet::Model model(weights, mo);
         run_batch(model, io, batch, pairs);
         return kOk;
@@ -199,13 +209,28 @@ int main(int argc, char** argv) {
       if (left_path.empty() || right_path.empty() || out_path.empty())
         throw Error(ErrorCode::InvalidArgument, "infer needs --left, --right and --out (or --left-dir, --right-dir and --out-dir, or --list and --out-dir)");
       check_output_path(out_path);
+      {
+        // No output may overwrite an input or another output.
+        PathGuard guard;
+        guard.input("--left", left_path);
+        guard.input("--right", right_path);
+        guard.input("--weights", weights);
+        guard.input("--calib", extra.calib);
+        guard.output("--out", out_path);
+        guard.output("--color", extra.color);
+        guard.output("--confidence", extra.confidence);
+        guard.output("--depth", extra.depth);
+        guard.output("--ply", extra.ply);
+      }
       extra.validate();
+      check_size_and_disparity(mo.architecture, 0, 0, max_disp);
       cv::Mat left = read_image(left_path);
       cv::Mat right = read_image(right_path);
       if (left.size() != right.size())
         throw Error(ErrorCode::InvalidArgument, "left and right images differ in size: " + std::to_string(left.cols) +
                                                     "x" + std::to_string(left.rows) + " vs " +
                                                     std::to_string(right.cols) + "x" + std::to_string(right.rows));
+      check_size_and_disparity(mo.architecture, left.rows, left.cols, max_disp);
       extra.set_image_size(left.cols, left.rows);
       auto t0 = std::chrono::steady_clock::now();
       psmnet::Model model(weights, mo);

@@ -18,7 +18,7 @@ if(PSMNET_SANITIZE)
 endif()
 
 find_package(OpenCL REQUIRED)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs calib3d)
 find_package(nlohmann_json REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(PkgConfig REQUIRED)
@@ -41,7 +41,7 @@ add_library(psmnet_cl::psmnet ALIAS psmnet)
 target_include_directories(psmnet
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
-target_link_libraries(psmnet PUBLIC opencv_core opencv_imgproc opencv_imgcodecs
+target_link_libraries(psmnet PUBLIC opencv_core opencv_imgproc opencv_imgcodecs opencv_calib3d
                              PRIVATE OpenCL::OpenCL PkgConfig::LIBZIP nlohmann_json::nlohmann_json)
 target_compile_options(psmnet PRIVATE -Wall -Wextra)
 set_target_properties(psmnet PROPERTIES POSITION_INDEPENDENT_CODE ON)

@@ -1,6 +1,7 @@
 #!/bin/sh
-# The install test: cmake --install the build into a fresh prefix, build examples/consumer against it
-# with find_package(psmnet_cl), run it on the crop pair and compare its mean disparity with the
+# The install test: cmake --install the build into a fresh prefix, build examples/consumer and
+# examples/stereo_matcher (psmnet::StereoPSMNet as a cv::StereoMatcher) against it with
+# find_package(psmnet_cl), run each on the crop pair and compare its mean disparity with the
 # reference's (tests/data/sh_small_disp.npy) within 1e-3 px.
 #   check_install.sh CMAKE BUILD_DIR SOURCE_DIR NPY_MEAN DATA_DIR
 set -eu
@@ -8,7 +9,7 @@ cmake=$1 build=$2 src=$3 npy_mean=$4 data=$5
 work=$(mktemp -d "${TMPDIR:-/tmp}/psmnet_install.XXXXXX")
 trap 'rm -rf "$work"' EXIT
 "$cmake" --install "$build" --prefix "$work/prefix" >"$work/install.log" || { cat "$work/install.log"; exit 1; }
-for f in include/psmnet/psmnet.hpp include/psmnet/error.hpp bin/psmnet-cl; do
+for f in include/psmnet/psmnet.hpp include/psmnet/error.hpp include/psmnet/stereo_matcher.hpp bin/psmnet-cl; do
   test -e "$work/prefix/$f" || { echo "missing $f in the install"; exit 1; }
 done
 # Public headers must not reach into the source tree.
@@ -16,13 +17,18 @@ if grep -n '#include "' "$work/prefix/include/psmnet/"*.hpp | grep -v '"psmnet/'
   echo "a public header includes a private one"; exit 1
 fi
 "$work/prefix/bin/psmnet-cl" --version
-"$cmake" -S "$src/examples/consumer" -B "$work/consumer" -DCMAKE_PREFIX_PATH="$work/prefix" \
-  -DCMAKE_BUILD_TYPE=Release >"$work/configure.log" 2>&1 || { cat "$work/configure.log"; exit 1; }
-"$cmake" --build "$work/consumer" -j2 >"$work/build.log" 2>&1 || { cat "$work/build.log"; exit 1; }
-out=$("$work/consumer/psmnet_consumer" "$data/psmnet_stackhourglass_seed1.tar" "$data/crop_left.png" \
-      "$data/crop_right.png" 64)
-echo "$out"
-got=$(echo "$out" | sed -n 's/^mean disparity //p')
 want=$("$npy_mean" "$data/sh_small_disp.npy")
 echo "reference mean $want"
-awk -v g="$got" -v w="$want" 'BEGIN { d = g - w; if (d < 0) d = -d; if (g == "" || d > 1e-3) { print "mean differs by " d; exit 1 } }'
+# example NAME: configure and build examples/NAME against the install, run it on the crop pair (D = 64).
+example() {
+  "$cmake" -S "$src/examples/$1" -B "$work/$1" -DCMAKE_PREFIX_PATH="$work/prefix" \
+    -DCMAKE_BUILD_TYPE=Release >"$work/configure.log" 2>&1 || { cat "$work/configure.log"; exit 1; }
+  "$cmake" --build "$work/$1" -j2 >"$work/build.log" 2>&1 || { cat "$work/build.log"; exit 1; }
+  out=$("$work/$1/psmnet_$1" "$data/psmnet_stackhourglass_seed1.tar" "$data/crop_left.png" \
+        "$data/crop_right.png" 64)
+  echo "$1: $out"
+  got=$(echo "$out" | sed -n 's/^mean disparity //p')
+  awk -v g="$got" -v w="$want" 'BEGIN { d = g - w; if (d < 0) d = -d; if (g == "" || d > 1e-3) { print "mean differs by " d; exit 1 } }'
+}
+example consumer
+example stereo_matcher

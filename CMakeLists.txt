@@ -12,6 +12,17 @@ option(PSMNET_BUILD_TESTS "Build the Catch2 tests" ON)
 option(PSMNET_BUILD_FUZZERS "Build the libFuzzer targets in fuzz/ (needs clang)" OFF)
 option(PSMNET_SANITIZE "Build everything with -fsanitize=address,undefined (scripts/sanitize.sh)" OFF)
 
+# The psmnet_cl Python module (python/): `pip install .` turns it on (pyproject.toml); off in the plain
+# build, which it would slow by a pybind11 compile. PSMNET_PYTHON_PREBUILT=PREFIX builds only the module,
+# against the psmnet_cl package installed there (scripts/test-python.sh reuses the tested build this way).
+option(PSMNET_BUILD_PYTHON "Build the psmnet_cl Python module (needs pybind11-dev, python3-dev)" OFF)
+set(PSMNET_PYTHON_PREBUILT "" CACHE PATH "Build only the Python module, against psmnet_cl installed under this prefix")
+if(PSMNET_PYTHON_PREBUILT)
+  find_package(psmnet_cl REQUIRED CONFIG PATHS "${PSMNET_PYTHON_PREBUILT}" NO_DEFAULT_PATH)
+  add_subdirectory(python)
+  return()
+endif()
+
 if(PSMNET_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
   add_link_options(-fsanitize=address,undefined)
@@ -56,6 +67,10 @@ target_compile_definitions(psmnet-cl PRIVATE PSMNET_VERSION="${PROJECT_VERSION}"
 if(PSMNET_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+
+if(PSMNET_BUILD_PYTHON)
+  add_subdirectory(python)
 endif()
 
 if(PSMNET_BUILD_FUZZERS)

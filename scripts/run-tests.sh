@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# THE test command of psmnet-cl (README.md, .ci/run): the Release build and its CTest suite, then the
+# THE test command of psmnet-cl (README.md, .ci/run): the Release build and its CTest suite, the Python
+# module's pytest in a fresh venv (scripts/test-python.sh), then the
 # ASan+UBSan run of the tests that need no OpenCL JIT (scripts/sanitize.sh), then every libFuzzer target
 # for PSMNET_FUZZ_SECONDS seconds each (scripts/fuzz.sh, default 30: CI must stay under 20 minutes). Stops at the first failure.
 set -euo pipefail
@@ -7,5 +8,6 @@ cd "$(dirname "$0")/.."
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
 cmake --build build -j2
 ctest --test-dir build --output-on-failure
+./scripts/test-python.sh
 ./scripts/sanitize.sh
 ./scripts/fuzz.sh "${PSMNET_FUZZ_SECONDS:-30}"

@@ -1,0 +1,277 @@
+// The psmnet_cl Python module: psmnet::Model and the device list over NumPy arrays (docs/API.md, Python).
+// Arrays are checked here (dtype, shape, contiguity) so a wrong one is an exception naming the problem;
+// the library checks the values (NaN/Inf) and sizes. The GIL is released while the device works; a
+// mutex per Model keeps two Python threads from using one C++ Model at once (it is not thread-safe).
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "psmnet/psmnet.hpp"
+
+namespace py = pybind11;
+
+namespace {
+
+psmnet::Error invalid(const std::string& message) { return psmnet::Error(psmnet::ErrorCode::InvalidArgument, message); }
+
+// A view (no copy) of an HxWx3 uint8 or float32 C-contiguous array as a cv::Mat; the array must outlive it.
+cv::Mat image_view(const py::array& a, const char* name) {
+  const bool u8 = a.dtype().is(py::dtype::of<std::uint8_t>());
+  const bool f32 = a.dtype().is(py::dtype::of<float>());
+  if (!u8 && !f32)
+    throw invalid(std::string(name) + " image has dtype " + std::string(py::str(a.dtype())) +
+                  "; expected uint8 (BGR, as cv2.imread gives) or float32 (RGB in [0, 1])");
+  if (a.ndim() != 3 || a.shape(2) != 3) {
+    std::string shape = "(";
+    for (py::ssize_t i = 0; i < a.ndim(); ++i) shape += (i ? ", " : "") + std::to_string(a.shape(i));
+    throw invalid(std::string(name) + " image has shape " + shape + (a.ndim() == 1 ? ",)" : ")") +
+                  "; expected (height, width, 3)");
+  }
+  if (!(a.flags() & py::array::c_style))
+    throw invalid(std::string(name) + " image is not C-contiguous; pass numpy.ascontiguousarray(image)");
+  return cv::Mat(int(a.shape(0)), int(a.shape(1)), u8 ? CV_8UC3 : CV_32FC3, const_cast<void*>(a.data()));
+}
+
+py::array_t<float> to_numpy(const cv::Mat& m) {
+  py::array_t<float> out({py::ssize_t(m.rows), py::ssize_t(m.cols)});
+  cv::Mat view(m.rows, m.cols, CV_32F, out.mutable_data());
+  m.copyTo(view);
+  return out;
+}
+
+psmnet::Architecture parse_architecture(const std::string& name) {
+  if (name == "auto") return psmnet::Architecture::Auto;
+  if (name == "stackhourglass") return psmnet::Architecture::StackHourglass;
+  if (name == "basic") return psmnet::Architecture::Basic;
+  throw invalid("architecture must be \"auto\", \"stackhourglass\" or \"basic\", got \"" + name + "\"");
+}
+
+// device=None: the library's default; an int: an index; a str: an index or a name substring.
+std::string device_selector(const py::object& device) {
+  if (device.is_none()) return "";
+  if (py::isinstance<py::bool_>(device)) throw invalid("device must be None, an index or a name, got a bool");
+  if (py::isinstance<py::int_>(device)) return std::to_string(device.cast<long long>());
+  if (py::isinstance<py::str>(device)) return device.cast<std::string>();
+  throw invalid("device must be None, an index or a name, got " + std::string(py::str(device.get_type())));
+}
+
+std::string path_string(const py::object& path, const char* what) {
+  py::object fs = py::module_::import("os").attr("fspath");
+  try {
+    return py::str(fs(path)).cast<std::string>();
+  } catch (const py::error_already_set&) {
+    throw invalid(std::string(what) + " must be a path (str or os.PathLike)");
+  }
+}
+
+py::dict device_dict(const psmnet::DeviceDescription& d) {
+  py::dict r;
+  r["index"] = d.index;
+  r["platform"] = d.platform;
+  r["name"] = d.name;
+  r["type"] = d.type;
+  r["global_mem_bytes"] = d.global_mem_bytes;
+  r["max_alloc_bytes"] = d.max_alloc_bytes;
+  return r;
+}
+
+class PyModel {
+ public:
+  PyModel(const py::object& weights, const py::object& device, int max_disparity, bool align_corners,
+          const std::string& architecture, const py::object& tile_cache) {
+    psmnet::ModelOptions mo;
+    mo.device = device_selector(device);
+    mo.architecture = parse_architecture(architecture);
+    mo.tile_cache = tile_cache.is_none() ? "" : path_string(tile_cache, "tile_cache");
+    defaults_.max_disparity = max_disparity;
+    defaults_.align_corners = align_corners;
+    const std::string path = path_string(weights, "weights");
+    py::gil_scoped_release release;
+    model_.emplace(path, mo);
+  }
+
+  py::array_t<float> infer(const py::array& left, const py::array& right, std::optional<int> max_disparity) {
+    cv::Mat l, r;
+    psmnet::InferOptions o = options(left, right, max_disparity, l, r);
+    cv::Mat d;
+    {
+      py::gil_scoped_release release;
+      std::lock_guard<std::mutex> lock(mutex_);
+      d = model_->infer(l, r, o);
+    }
+    return to_numpy(d);
+  }
+
+  py::tuple infer_full(const py::array& left, const py::array& right, std::optional<int> max_disparity) {
+    cv::Mat l, r;
+    psmnet::InferOptions o = options(left, right, max_disparity, l, r);
+    psmnet::InferResult result;
+    {
+      py::gil_scoped_release release;
+      std::lock_guard<std::mutex> lock(mutex_);
+      result = model_->infer_full(l, r, o);
+    }
+    return py::make_tuple(to_numpy(result.disparity), to_numpy(result.confidence));
+  }
+
+  py::dict memory(int height, int width, std::optional<int> max_disparity) {
+    psmnet::InferOptions o = defaults_;
+    if (max_disparity) o.max_disparity = *max_disparity;
+    psmnet::MemoryReport m;
+    {
+      py::gil_scoped_release release;
+      std::lock_guard<std::mutex> lock(mutex_);
+      m = model_->memory(height, width, o);
+    }
+    py::dict r;
+    r["arena_bytes"] = m.arena_bytes;
+    r["lower_bound_bytes"] = m.lower_bound_bytes;
+    r["unshared_bytes"] = m.unshared_bytes;
+    r["weights_bytes"] = m.weights_bytes;
+    r["device_name"] = m.device_name;
+    r["fits_device"] = m.fits_device;
+    r["fit_problem"] = m.fit_problem;
+    return r;
+  }
+
+  std::string architecture() const { return psmnet::architecture_name(model_->architecture()); }
+  py::dict device() const { return device_dict(model_->device()); }
+  int max_disparity() const { return defaults_.max_disparity; }
+  bool align_corners() const { return defaults_.align_corners; }
+
+ private:
+  psmnet::InferOptions options(const py::array& left, const py::array& right, std::optional<int> max_disparity,
+                               cv::Mat& l, cv::Mat& r) const {
+    l = image_view(left, "left");
+    r = image_view(right, "right");  // a type or size mismatch: Model's own message
+    psmnet::InferOptions o = defaults_;
+    if (max_disparity) o.max_disparity = *max_disparity;
+    return o;
+  }
+
+  std::optional<psmnet::Model> model_;
+  psmnet::InferOptions defaults_;
+  std::mutex mutex_;
+};
+
+}  // namespace
+
+PYBIND11_MODULE(psmnet_cl, m) {
+  m.doc() = "PSMNet stereo disparity on OpenCL (psmnet-cl). See docs/API.md, Python.";
+  m.attr("__version__") = PSMNET_VERSION;
+
+  // One exception class per psmnet::ErrorCode, all under psmnet_cl.Error (a RuntimeError).
+  static py::exception<psmnet::Error> base(m, "Error", PyExc_RuntimeError);
+  static py::exception<psmnet::Error> invalid_argument(m, "InvalidArgumentError", base.ptr());
+  static py::exception<psmnet::Error> io(m, "IoError", base.ptr());
+  static py::exception<psmnet::Error> bad_image(m, "BadImageError", base.ptr());
+  static py::exception<psmnet::Error> bad_checkpoint(m, "BadCheckpointError", base.ptr());
+  static py::exception<psmnet::Error> device(m, "DeviceError", base.ptr());
+  static py::exception<psmnet::Error> opencl(m, "OpenCLError", base.ptr());
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const psmnet::Error& e) {
+      switch (e.code()) {
+        case psmnet::ErrorCode::InvalidArgument: invalid_argument(e.what()); return;
+        case psmnet::ErrorCode::Io: io(e.what()); return;
+        case psmnet::ErrorCode::BadImage: bad_image(e.what()); return;
+        case psmnet::ErrorCode::BadCheckpoint: bad_checkpoint(e.what()); return;
+        case psmnet::ErrorCode::Device: device(e.what()); return;
+        case psmnet::ErrorCode::OpenCL: opencl(e.what()); return;
+      }
+      base(e.what());
+    } catch (const cv::Exception& e) {
+      base(e.what());
+    }
+  });
+
+  py::class_<PyModel>(m, "Model",
+                      "Model(weights, device=None, max_disparity=192, align_corners=False, architecture='auto', "
+                      "tile_cache=None): loads a PSMNet checkpoint onto an OpenCL device.")
+      .def(py::init<const py::object&, const py::object&, int, bool, const std::string&, const py::object&>(),
+           py::arg("weights"), py::arg("device") = py::none(), py::arg("max_disparity") = 192,
+           py::arg("align_corners") = false, py::arg("architecture") = "auto", py::arg("tile_cache") = py::none())
+      .def("infer", &PyModel::infer, py::arg("left"), py::arg("right"), py::arg("max_disparity") = py::none(),
+           "HxWx3 uint8 BGR or float32 RGB in [0, 1] pair -> HxW float32 disparity in pixels.")
+      .def("infer_full", &PyModel::infer_full, py::arg("left"), py::arg("right"),
+           py::arg("max_disparity") = py::none(), "Like infer: (disparity, confidence), both HxW float32.")
+      .def("memory", &PyModel::memory, py::arg("height"), py::arg("width"), py::arg("max_disparity") = py::none(),
+           "Device memory one inference of this size needs, and whether it fits the device (a dict).")
+      .def_property_readonly("architecture", &PyModel::architecture)
+      .def_property_readonly("device", &PyModel::device)
+      .def_property_readonly("max_disparity", &PyModel::max_disparity)
+      .def_property_readonly("align_corners", &PyModel::align_corners);
+
+  m.def("devices", [] {
+    py::list out;
+    for (const auto& d : psmnet::list_devices()) out.append(device_dict(d));
+    return out;
+  }, "The OpenCL devices, as psmnet-cl devices lists them (a list of dicts).");
+
+  // Image helpers over OpenCV, so the examples need no cv2.
+  m.def("imread", [](const py::object& path_object) {
+    const std::string path = path_string(path_object, "path");
+    cv::Mat image = cv::imread(path, cv::IMREAD_COLOR);
+    if (image.empty()) throw psmnet::Error(psmnet::ErrorCode::BadImage, "cannot read an image from " + path);
+    py::array_t<std::uint8_t> out({py::ssize_t(image.rows), py::ssize_t(image.cols), py::ssize_t(3)});
+    image.copyTo(cv::Mat(image.rows, image.cols, CV_8UC3, out.mutable_data()));
+    return out;
+  }, py::arg("path"), "Reads an image as HxWx3 uint8 BGR, as cv2.imread does.");
+  m.def("colorize", [](const py::array& disparity, double max_disparity) {
+    if (!disparity.dtype().is(py::dtype::of<float>()) || disparity.ndim() != 2 ||
+        !(disparity.flags() & py::array::c_style))
+      throw invalid("disparity must be a C-contiguous HxW float32 array");
+    if (!(max_disparity > 0)) throw invalid("max_disparity must be positive");
+    cv::Mat d(int(disparity.shape(0)), int(disparity.shape(1)), CV_32F, const_cast<void*>(disparity.data()));
+    cv::Mat u8;
+    d.convertTo(u8, CV_8U, 255.0 / max_disparity);  // saturates outside 0..max_disparity
+    py::array_t<std::uint8_t> out({py::ssize_t(d.rows), py::ssize_t(d.cols), py::ssize_t(3)});
+    cv::Mat colour(d.rows, d.cols, CV_8UC3, out.mutable_data());
+    cv::applyColorMap(u8, colour, cv::COLORMAP_TURBO);
+    return out;
+  }, py::arg("disparity"), py::arg("max_disparity"),
+     "HxW disparity -> HxWx3 uint8 BGR on the turbo scale 0..max_disparity.");
+  m.def("imwrite", [](const py::object& path_object, const py::array& image) {
+    const std::string path = path_string(path_object, "path");
+    if (!image.dtype().is(py::dtype::of<std::uint8_t>()) || image.ndim() != 3 || image.shape(2) != 3 ||
+        !(image.flags() & py::array::c_style))
+      throw invalid("image must be a C-contiguous HxWx3 uint8 array");
+    cv::Mat m(int(image.shape(0)), int(image.shape(1)), CV_8UC3, const_cast<void*>(image.data()));
+    // Encoded in memory, written to a temporary file and renamed: never a half-written image.
+    std::vector<unsigned char> bytes;
+    bool ok = false;
+    try {
+      ok = cv::imencode(std::filesystem::path(path).extension().string(), m, bytes);
+    } catch (const cv::Exception&) {
+    }
+    if (!ok) throw invalid("cannot encode an image for " + path + " (unknown extension?)");
+    const std::string tmp = path + ".tmp";
+    {
+      std::ofstream out(tmp, std::ios::binary);
+      out.write(reinterpret_cast<const char*>(bytes.data()), std::streamsize(bytes.size()));
+      if (!out.flush()) {
+        std::remove(tmp.c_str());
+        throw psmnet::Error(psmnet::ErrorCode::Io, "cannot write " + path);
+      }
+    }
+    std::error_code ec;
+    std::filesystem::rename(tmp, path, ec);
+    if (ec) {
+      std::remove(tmp.c_str());
+      throw psmnet::Error(psmnet::ErrorCode::Io, "cannot write " + path + ": " + ec.message());
+    }
+  }, py::arg("path"), py::arg("image"), "Writes an HxWx3 uint8 BGR image (format by extension).");
+}

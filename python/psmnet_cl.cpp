@@ -26,10 +26,16 @@ namespace {
 
 psmnet::Error invalid(const std::string& message) { return psmnet::Error(psmnet::ErrorCode::InvalidArgument, message); }
 
+// NumPy's equivalence, not descriptor identity: a native float32 from any source passes, '>f4' does not.
+template <typename T>
+bool has_dtype(const py::array& a) {
+  return py::isinstance<py::array_t<T, 0>>(a);
+}
+
 // A view (no copy) of an HxWx3 uint8 or float32 C-contiguous array as a cv::Mat; the array must outlive it.
 cv::Mat image_view(const py::array& a, const char* name) {
-  const bool u8 = a.dtype().is(py::dtype::of<std::uint8_t>());
-  const bool f32 = a.dtype().is(py::dtype::of<float>());
+  const bool u8 = has_dtype<std::uint8_t>(a);
+  const bool f32 = has_dtype<float>(a);
   if (!u8 && !f32)
     throw invalid(std::string(name) + " image has dtype " + std::string(py::str(a.dtype())) +
                   "; expected uint8 (BGR, as cv2.imread gives) or float32 (RGB in [0, 1])");
@@ -231,7 +237,7 @@ PYBIND11_MODULE(psmnet_cl, m) {
     return out;
   }, py::arg("path"), "Reads an image as HxWx3 uint8 BGR, as cv2.imread does.");
   m.def("colorize", [](const py::array& disparity, double max_disparity) {
-    if (!disparity.dtype().is(py::dtype::of<float>()) || disparity.ndim() != 2 ||
+    if (!has_dtype<float>(disparity) || disparity.ndim() != 2 ||
         !(disparity.flags() & py::array::c_style))
       throw invalid("disparity must be a C-contiguous HxW float32 array");
     if (!(max_disparity > 0)) throw invalid("max_disparity must be positive");
@@ -246,7 +252,7 @@ PYBIND11_MODULE(psmnet_cl, m) {
      "HxW disparity -> HxWx3 uint8 BGR on the turbo scale 0..max_disparity.");
   m.def("imwrite", [](const py::object& path_object, const py::array& image) {
     const std::string path = path_string(path_object, "path");
-    if (!image.dtype().is(py::dtype::of<std::uint8_t>()) || image.ndim() != 3 || image.shape(2) != 3 ||
+    if (!has_dtype<std::uint8_t>(image) || image.ndim() != 3 || image.shape(2) != 3 ||
         !(image.flags() & py::array::c_style))
       throw invalid("image must be a C-contiguous HxWx3 uint8 array");
     cv::Mat m(int(image.shape(0)), int(image.shape(1)), CV_8UC3, const_cast<void*>(image.data()));

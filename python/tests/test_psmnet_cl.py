@@ -62,6 +62,10 @@ def test_float32_rgb_equals_reference(sh_model):
     left, right = crop_pair()
     rgb = [np.ascontiguousarray(a[:, :, ::-1]).astype(np.float32) / np.float32(255) for a in (left, right)]
     assert_reference(sh_model.infer(*rgb), "sh_small")
+    # A read-only float32 of another descriptor object ('<f4' from bytes) is the same dtype.
+    right_view = np.frombuffer(rgb[1].tobytes(), dtype=np.dtype("<f4")).reshape(rgb[1].shape)
+    assert not right_view.flags.writeable
+    assert_reference(sh_model.infer(rgb[0], right_view), "sh_small")
 
 
 def test_align_corners_and_max_disparity_per_call():
@@ -154,6 +158,7 @@ def test_errors_are_one_class_per_code_under_error():
 @pytest.mark.parametrize("make, message", [
     (lambda a: a.astype(np.float64), "dtype float64"),
     (lambda a: a.astype(np.int16), "dtype int16"),
+    (lambda a: (a / 255).astype(">f4"), "dtype >f4"),
     (lambda a: np.ascontiguousarray(a[:, :, 0]), r"shape \(250, 300\)"),
     (lambda a: np.concatenate([a, a[:, :, :1]], axis=2), r"shape \(250, 300, 4\)"),
     (lambda a: np.asfortranarray(a), "not C-contiguous"),

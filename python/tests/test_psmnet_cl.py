@@ -123,13 +123,19 @@ def test_the_gil_is_released_while_the_device_works(sh_model):
     pair = crop_pair()
     box = {}
     t = threading.Thread(target=lambda: box.update(d=sh_model.infer(*pair)))
-    ticks = 0
-    t.start()
-    while t.is_alive():  # only runs while infer has let go of the GIL
-        ticks += 1
-    t.join()
+    # With a switch interval this long, the worker keeps the GIL until it blocks or lets go of it. So
+    # the main thread runs again after start() while the worker is alive only if infer released the GIL;
+    # holding it, the worker would run to its end first.
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1000)
+    try:
+        t.start()
+        inside_infer = t.is_alive()
+        t.join()
+    finally:
+        sys.setswitchinterval(interval)
+    assert inside_infer, "the main thread did not run while infer worked"
     assert_reference(box["d"], "sh_small")
-    assert ticks > 1000, f"the main thread ran {ticks} loop iterations during an inference"
 
 
 def test_one_model_shared_by_two_threads_is_serialised(sh_model):

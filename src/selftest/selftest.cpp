@@ -1,0 +1,320 @@
+#include "selftest/selftest.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <memory>
+#include <random>
+#include <sstream>
+
+#include "cl/runtime.hpp"
+#include "ops/avg_pool.hpp"
+#include "ops/conv2d.hpp"
+#include "ops/conv2d_winograd.hpp"
+#include "ops/conv3d.hpp"
+#include "ops/cost_volume.hpp"
+#include "ops/deconv3d.hpp"
+#include "ops/disparity_regression.hpp"
+#include "ops/preprocess.hpp"
+#include "ops/upsample_bilinear.hpp"
+#include "psmnet/error.hpp"
+#include "selftest/references.hpp"
+
+namespace psmnet::selftest {
+namespace {
+
+std::vector<float> random(std::size_t n, std::uint32_t seed, float lo = -1.f, float hi = 1.f) {
+  std::mt19937 gen(seed);
+  std::uniform_real_distribution<float> dist(lo, hi);
+  std::vector<float> v(n);
+  for (auto& x : v) x = dist(gen);
+  return v;
+}
+
+// Weights at PyTorch's init scale (1/sqrt(fan-in)), so outputs stay O(1) whatever the channel count.
+std::vector<float> weights(std::size_t n, int fan_in, std::uint32_t seed) {
+  const float s = 1.f / std::sqrt(float(fan_in));
+  return random(n, seed, -s, s);
+}
+
+// A device tensor made from host data (or zeros) and read back.
+struct Tensor {
+  cl::Buffer buffer;
+  TensorView view;
+  Tensor(ocl::Runtime& rt, const std::vector<float>& data, int c, int d, int h, int w)
+      : buffer(rt.upload(data, CL_MEM_READ_WRITE)), view{&buffer, 0, c, d, h, w} {}
+  Tensor(ocl::Runtime& rt, int c, int d, int h, int w)
+      : Tensor(rt, std::vector<float>(std::size_t(c) * d * h * w, 0.f), c, d, h, w) {}
+  Tensor(const Tensor&) = delete;
+  std::vector<float> read(ocl::Runtime& rt) const {
+    std::vector<float> out(view.elements());
+    rt.read(buffer, 0, view.bytes(), out.data());
+    return out;
+  }
+};
+
+// The first line of an error (OpenCL build errors carry the log after it) plus the log's first
+// "error" line, so a broken kernel is named with its reason on one line.
+std::string short_error(const std::string& what) {
+  std::istringstream in(what);
+  std::string first, line;
+  std::getline(in, first);
+  while (std::getline(in, line))
+    if (line.find("error") != std::string::npos) return first + " | " + line;
+  return first;
+}
+
+// Compares got against the reference: max |got - want| <= rel * (1 + max |want|); NaN fails. The bounds
+// (1e-5 for direct sums of float products, 1e-4 for Winograd) are those of the kernel tests: a few
+// hundred float ulps, far below what a wrong index, sign or tap gives.
+void compare(CheckResult& r, const std::vector<float>& got, const std::vector<float>& want, double rel) {
+  double max_ref = 0;
+  for (float v : want) max_ref = std::max(max_ref, double(std::fabs(v)));
+  r.tolerance = rel * (1 + max_ref);
+  if (got.size() != want.size()) {
+    r.problem = "produced " + std::to_string(got.size()) + " values, expected " + std::to_string(want.size());
+    return;
+  }
+  std::size_t worst = 0;
+  double max_err = 0;
+  for (std::size_t i = 0; i < got.size(); ++i) {
+    double e = std::fabs(double(got[i]) - double(want[i]));
+    if (std::isnan(e)) e = INFINITY;
+    if (e > max_err) max_err = e, worst = i;
+  }
+  r.max_error = max_err;
+  r.pass = max_err <= r.tolerance;
+  if (!r.pass) {
+    std::ostringstream s;
+    s << "max error " << max_err << " > tolerance " << r.tolerance << " at element " << worst << " (device "
+      << got[worst] << ", reference " << want[worst] << ")";
+    r.problem = s.str();
+  }
+}
+
+using Check = std::function<void(ocl::Runtime&, CheckResult&)>;
+
+struct Case {
+  std::string name;
+  Check run;
+};
+
+Case conv2d_case(const std::string& variant, ops::Conv2dSpec s, int h, int w, bool residual, std::uint32_t seed) {
+  return {"conv2d.cl conv2d " + variant, [=](ocl::Runtime& rt, CheckResult& r) {
+            auto in = random(std::size_t(s.cin) * h * w, seed);
+            auto wt = weights(std::size_t(s.cout) * s.cin * s.kernel * s.kernel, s.cin * s.kernel * s.kernel, seed + 1);
+            auto b = random(std::size_t(s.cout), seed + 2);
+            ops::Conv2d conv(rt, s, wt, b);
+            const int oh = conv.out_size(h), ow = conv.out_size(w);
+            auto res = random(std::size_t(s.cout) * oh * ow, seed + 3);
+            int rh = 0, rw = 0;
+            auto want = conv2d(in, s.cin, h, w, wt, b, s.cout, s.kernel, s.stride, s.pad, s.dilation,
+                               residual ? &res : nullptr, s.relu, rh, rw);
+            Tensor din(rt, in, s.cin, 1, h, w), dres(rt, res, s.cout, 1, oh, ow), dout(rt, s.cout, 1, oh, ow);
+            conv.run(rt, din.view, dout.view, residual ? &dres.view : nullptr, "selftest conv2d");
+            compare(r, dout.read(rt), want, 1e-5);
+          }};
+}
+
+Case winograd_case(int dilation, std::uint32_t seed) {
+  return {"conv2d_winograd.cl wino_input/wino_gemm/wino_output dilation " + std::to_string(dilation),
+          [=](ocl::Runtime& rt, CheckResult& r) {
+            ops::Conv2dSpec s{16, 16, 3, 1, dilation, dilation, true};
+            const int h = 13, w = 21;
+            auto in = random(std::size_t(s.cin) * h * w, seed);
+            auto wt = weights(std::size_t(s.cout) * s.cin * 9, s.cin * 9, seed + 1);
+            auto b = random(std::size_t(s.cout), seed + 2);
+            ops::Conv2dWinograd conv(rt, s, wt, b);
+            const int oh = conv.out_size(h), ow = conv.out_size(w);
+            auto res = random(std::size_t(s.cout) * oh * ow, seed + 3);
+            int rh = 0, rw = 0;
+            auto want = conv2d(in, s.cin, h, w, wt, b, s.cout, 3, 1, s.pad, s.dilation, &res, true, rh, rw);
+            Tensor din(rt, in, s.cin, 1, h, w), dres(rt, res, s.cout, 1, oh, ow), dout(rt, s.cout, 1, oh, ow);
+            Tensor ws(rt, 1, 1, 1, int(conv.workspace_floats(oh, ow)));
+            conv.run(rt, din.view, dout.view, &dres.view, ws.view, "selftest winograd");
+            compare(r, dout.read(rt), want, 1e-4);  // F(4x4, 3x3) rounds more than the direct sum
+          }};
+}
+
+Case conv3d_case(const std::string& variant, int cin, int cout, int stride, int d, int h, int w, bool residual,
+                 std::uint32_t seed) {
+  return {"conv3d.cl " + variant, [=](ocl::Runtime& rt, CheckResult& r) {
+            auto in = random(std::size_t(cin) * d * h * w, seed);
+            auto wt = weights(std::size_t(cout) * cin * 27, cin * 27, seed + 1);
+            auto b = random(std::size_t(cout), seed + 2);
+            ops::Conv3d conv(rt, {cin, cout, stride, true}, wt, b);
+            const int od = conv.out_size(d), oh = conv.out_size(h), ow = conv.out_size(w);
+            auto res = random(std::size_t(cout) * od * oh * ow, seed + 3);
+            auto want = conv3d(in, cin, d, h, w, wt, b, cout, stride, residual ? &res : nullptr, true);
+            Tensor din(rt, in, cin, d, h, w), dres(rt, res, cout, od, oh, ow), dout(rt, cout, od, oh, ow);
+            conv.run(rt, din.view, dout.view, residual ? &dres.view : nullptr, "selftest conv3d");
+            compare(r, dout.read(rt), want, 1e-5);
+          }};
+}
+
+std::vector<Case> cases() {
+  std::vector<Case> c;
+  c.push_back({"preprocess.cl preprocess", [](ocl::Runtime& rt, CheckResult& r) {
+                 const int h = 21, w = 35;
+                 const ops::PaddedSize p = ops::Preprocess::padded_size(h, w);
+                 std::vector<std::uint8_t> bgr(std::size_t(h) * w * 3);
+                 std::mt19937 gen(7);
+                 for (auto& v : bgr) v = std::uint8_t(gen() & 255);
+                 bgr[0] = 0, bgr[1] = 255;
+                 ops::Preprocess pre(rt);
+                 cl::Buffer img = rt.upload(bgr);
+                 Tensor out(rt, 3, 1, p.hp, p.wp);
+                 pre.run(rt, img, h, w, out.view, "selftest preprocess");
+                 compare(r, out.read(rt), preprocess(bgr, h, w, p.hp, p.wp), 1e-5);
+               }});
+  // The feature net's shapes: 3x3 stride 1 (+ residual, ReLU), stride 2, 1x1, dilation 2.
+  c.push_back(conv2d_case("3x3 stride 1", {3, 16, 3, 1, 1, 1, true}, 11, 19, true, 10));
+  c.push_back(conv2d_case("3x3 stride 2", {8, 8, 3, 2, 1, 1, true}, 12, 17, false, 20));
+  c.push_back(conv2d_case("1x1", {16, 8, 1, 1, 1, 0, false}, 9, 13, false, 30));
+  c.push_back(conv2d_case("3x3 dilation 2", {8, 8, 3, 1, 2, 2, true}, 10, 14, true, 40));
+  c.push_back(winograd_case(1, 50));
+  c.push_back(winograd_case(2, 60));
+  c.push_back({"pool.cl avg_pool2d k 8", [](ocl::Runtime& rt, CheckResult& r) {
+                 const int ch = 2, h = 20, w = 36, k = 8;
+                 auto in = random(std::size_t(ch) * h * w, 70);
+                 ops::AvgPool2d pool(rt, k);
+                 Tensor din(rt, in, ch, 1, h, w), dout(rt, ch, 1, h / k, w / k);
+                 pool.run(rt, din.view, dout.view, "selftest avg_pool");
+                 compare(r, dout.read(rt), avg_pool(in, ch, h, w, k), 1e-5);
+               }});
+  for (bool align : {false, true})
+    c.push_back({std::string("upsample.cl upsample_bilinear align_corners ") + (align ? "true" : "false"),
+                 [align](ocl::Runtime& rt, CheckResult& r) {
+                   const int ch = 3, h = 5, w = 7, oh = 12, ow = 17;
+                   auto in = random(std::size_t(ch) * h * w, 80);
+                   ops::UpsampleBilinear up(rt, align);
+                   Tensor din(rt, in, ch, 1, h, w), dout(rt, ch, 1, oh, ow);
+                   up.run(rt, din.view, dout.view, "selftest upsample");
+                   compare(r, dout.read(rt), upsample_bilinear(in, ch, h, w, oh, ow, align), 1e-5);
+                 }});
+  c.push_back({"cost_volume.cl cost_volume", [](ocl::Runtime& rt, CheckResult& r) {
+                 const int ch = 4, disp = 6, h = 5, w = 19;
+                 auto left = random(std::size_t(ch) * h * w, 90), right = random(std::size_t(ch) * h * w, 91);
+                 ops::CostVolume cv(rt);
+                 Tensor dl(rt, left, ch, 1, h, w), dr(rt, right, ch, 1, h, w), dout(rt, 2 * ch, disp, h, w);
+                 cv.run(rt, dl.view, dr.view, dout.view, "selftest cost_volume");
+                 compare(r, dout.read(rt), cost_volume(left, right, ch, disp, h, w), 0.0);  // a copy: exact
+               }});
+  // The 3D net: channel-vector tiles at stride 1 and 2, the W-vector kernel (cout <= 4), and dres0 reading
+  // the cost volume implicitly from the features.
+  c.push_back(conv3d_case("conv3d stride 1", 8, 16, 1, 4, 5, 9, true, 100));
+  c.push_back(conv3d_case("conv3d stride 2", 8, 16, 2, 5, 6, 7, false, 110));
+  c.push_back(conv3d_case("conv3d_xvec (cout 1)", 8, 1, 1, 3, 4, 20, true, 120));
+  c.push_back({"conv3d.cl conv3d from the features (implicit cost volume)", [](ocl::Runtime& rt, CheckResult& r) {
+                 const int ch = 4, disp = 6, h = 4, w = 15, cout = 8;
+                 auto left = random(std::size_t(ch) * h * w, 130), right = random(std::size_t(ch) * h * w, 131);
+                 auto wt = weights(std::size_t(cout) * 2 * ch * 27, 2 * ch * 27, 132);
+                 auto b = random(std::size_t(cout), 133);
+                 ops::Conv3d conv(rt, {2 * ch, cout, 1, true}, wt, b);
+                 auto want = conv3d(cost_volume(left, right, ch, disp, h, w), 2 * ch, disp, h, w, wt, b, cout, 1, nullptr, true);
+                 Tensor dl(rt, left, ch, 1, h, w), dr(rt, right, ch, 1, h, w), dout(rt, cout, disp, h, w);
+                 conv.run_cost_volume(rt, dl.view, dr.view, disp, dout.view, "selftest conv3d cost volume");
+                 compare(r, dout.read(rt), want, 1e-5);
+               }});
+  for (bool residual : {true, false})
+    // The hourglass's deconvs: with the fused residual + ReLU, and plain.
+    c.push_back({std::string("deconv3d.cl deconv3d") + (residual ? " + residual, ReLU" : ""),
+                 [residual](ocl::Runtime& rt, CheckResult& r) {
+                   const int cin = 8, cout = 4, d = 3, h = 4, w = 5;
+                   auto in = random(std::size_t(cin) * d * h * w, 140);
+                   auto wt = weights(std::size_t(cin) * cout * 27, cin * 27, 141);
+                   auto b = random(std::size_t(cout), 142);
+                   auto res = random(std::size_t(cout) * 8 * d * h * w, 143);
+                   ops::Deconv3d deconv(rt, {cin, cout, residual}, wt, b);
+                   auto want = deconv3d(in, cin, d, h, w, wt, b, cout, residual ? &res : nullptr, residual);
+                   Tensor din(rt, in, cin, d, h, w), dres(rt, res, cout, 2 * d, 2 * h, 2 * w),
+                       dout(rt, cout, 2 * d, 2 * h, 2 * w);
+                   deconv.run(rt, din.view, dout.view, residual ? &dres.view : nullptr, "selftest deconv3d");
+                   compare(r, dout.read(rt), want, 1e-5);
+                 }});
+  for (bool align : {false, true})
+    c.push_back({std::string("regression.cl disparity_regression(_conf) align_corners ") + (align ? "true" : "false"),
+                 [align](ocl::Runtime& rt, CheckResult& r) {
+                   const int d4 = 4, h4 = 3, w4 = 5, top_pad = 2, out_h = 10, out_w = 18;
+                   auto cost = random(std::size_t(d4) * h4 * w4, 150, -4.f, 4.f);
+                   std::vector<float> want_disp, want_conf;
+                   disparity_regression(cost, d4, h4, w4, align, top_pad, out_h, out_w, want_disp, want_conf);
+                   ops::DisparityRegression head(rt, align);
+                   Tensor dc(rt, cost, 1, d4, h4, w4), disp(rt, 1, 1, out_h, out_w), conf(rt, 1, 1, out_h, out_w),
+                       disp_only(rt, 1, 1, out_h, out_w);
+                   head.run(rt, dc.view, 4 * d4, top_pad, disp.view, &conf.view, "selftest regression");
+                   head.run(rt, dc.view, 4 * d4, top_pad, disp_only.view, nullptr, "selftest regression");
+                   // disparities below 16 px: 1.6e-4 px is a few float ulps of a 16-term weighted mean
+                   compare(r, disp.read(rt), want_disp, 1e-5);
+                   if (!r.pass) return;
+                   std::vector<float> both = disp_only.read(rt), conf_got = conf.read(rt);
+                   both.insert(both.end(), conf_got.begin(), conf_got.end());
+                   std::vector<float> want = want_disp;
+                   want.insert(want.end(), want_conf.begin(), want_conf.end());
+                   compare(r, both, want, 1e-5);
+                 }});
+  c.push_back({"peak.cl fma_peak", [](ocl::Runtime& rt, CheckResult& r) {
+                 const int items = 4, iters = 200, nacc = 8;
+                 const float a = 0.999f, b = 1e-3f;
+                 cl::Kernel k = rt.kernel("peak", "fma_peak", "-DNACC=" + std::to_string(nacc));
+                 cl::Buffer out = rt.alloc(items * sizeof(float));
+                 ocl::set_args(k, "fma_peak", out, cl_int(iters), a, b);
+                 rt.enqueue(k, cl::NDRange(items), cl::NullRange, "selftest fma_peak");
+                 std::vector<float> got(items), want(items);
+                 rt.read(out, 0, items * sizeof(float), got.data());
+                 for (int i = 0; i < items; ++i) want[std::size_t(i)] = fma_peak(i, iters, a, b, nacc);
+                 compare(r, got, want, 1e-5);
+               }});
+  return c;
+}
+
+}  // namespace
+
+bool DeviceReport::pass() const {
+  return problem.empty() && std::all_of(checks.begin(), checks.end(), [](const CheckResult& c) { return c.pass; });
+}
+
+std::vector<DeviceReport> run(const std::string& selector,
+                              const std::function<void(const DeviceReport&, const CheckResult&)>& progress) {
+  std::vector<std::string> selectors;
+  if (selector == "all") {
+    for (const auto& d : ocl::list_devices()) selectors.push_back(std::to_string(d.index));
+    if (selectors.empty()) throw Error(ErrorCode::Device, "no OpenCL device found (is pocl-opencl-icd installed?)");
+  } else {
+    selectors.push_back(selector);
+  }
+  std::vector<DeviceReport> reports;
+  for (const std::string& sel : selectors) {
+    DeviceReport rep;
+    std::unique_ptr<ocl::Runtime> rt;
+    try {
+      rt = std::make_unique<ocl::Runtime>(sel);
+      rep.device = std::to_string(rt->info().index) + ": " + rt->info().platform + " / " + rt->info().name;
+    } catch (const Error& e) {
+      if (selector != "all") throw;  // a selector that names no device is the user's error
+      rep.device = sel;
+      rep.problem = short_error(e.what());
+      reports.push_back(rep);
+      continue;
+    }
+    for (const Case& c : cases()) {
+      CheckResult r;
+      r.name = c.name;
+      try {
+        c.run(*rt, r);
+      } catch (const Error& e) {
+        r.pass = false;
+        r.problem = short_error(e.what());
+      } catch (const std::exception& e) {
+        r.pass = false;
+        r.problem = short_error(e.what());
+      }
+      rep.checks.push_back(r);
+      if (progress) progress(rep, r);
+    }
+    reports.push_back(rep);
+  }
+  return reports;
+}
+
+}  // namespace psmnet::selftest

@@ -103,7 +103,14 @@ std::vector<Sample> list_middlebury(const fs::path& root) {
       s.gt_noc = (d / "mask0nocc.png").string();
       s.noc_is_mask = true;
     }
-    if (is_file(d / "calib.txt")) s.calib = read_middlebury_calib((d / "calib.txt").string());
+    if (is_file(d / "calib.txt")) {
+      try {
+        s.calib = read_middlebury_calib((d / "calib.txt").string());
+      } catch (const Error& e) {
+        if (e.code() != ErrorCode::InvalidArgument && e.code() != ErrorCode::Io) throw;
+        s.unusable = e.what();
+      }
+    }
     out.push_back(std::move(s));
   }
   if (out.empty()) throw Error(ErrorCode::Io, "no Middlebury scene (a folder with im0.png) in '" + root.string() + "'");

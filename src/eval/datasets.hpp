@@ -38,11 +38,12 @@ struct Sample {
   bool noc_is_mask = false;         // gt_noc is a Middlebury mask (255 = non-occluded), not a disparity
   std::optional<MiddleburyCalib> calib;
   std::vector<std::string> missing;  // "right image 'path'" etc.: such a sample is reported and skipped
+  std::string unusable;              // why it cannot be evaluated (a bad calib.txt); "" when fine: also skipped
 };
 
 // Every sample under root in name order. root may be the dataset folder or its "training" folder (KITTI).
-// Throws Error(Io) when root is not a folder of that layout, and read_middlebury_calib's errors, so a
-// broken dataset fails before any inference.
+// Throws Error(Io) when root is not a folder of that layout. A Middlebury scene whose calib.txt cannot be
+// read keeps read_middlebury_calib's message in `unusable`, so one bad scene is skipped, not the run.
 std::vector<Sample> list_samples(Dataset dataset, const std::string& root);
 
 struct GroundTruth {

@@ -1,6 +1,8 @@
 #include "io/array_io.hpp"
 
+#include <cerrno>
 #include <cstdint>
+#include <cstdlib>
 #include <cstdio>
 #include <cstring>
 #include <fstream>
@@ -34,6 +36,12 @@ std::size_t element_count(const std::vector<int>& shape, const std::string& path
   return n;
 }
 
+// PSMNET_INJECT_ENOSPC=<part of a path>: writes of paths containing it fail as on a full disk (tests).
+bool injected_write_failure(const std::string& path) {
+  const char* inject = std::getenv("PSMNET_INJECT_ENOSPC");
+  return inject && *inject && path.find(inject) != std::string::npos;
+}
+
 }  // namespace
 
 void write_file_atomic(const std::string& path, const std::string& bytes) {
@@ -42,12 +50,16 @@ void write_file_atomic(const std::string& path, const std::string& bytes) {
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     if (!out) throw Error(ErrorCode::Io, "cannot write '" + path + "'");
+    errno = 0;
     out.write(bytes.data(), std::streamsize(bytes.size()));
     out.flush();
-    if (!out) {
+    const bool injected = injected_write_failure(path);
+    if (!out || injected) {
+      const int err = injected ? ENOSPC : errno;
       out.close();
       std::remove(tmp.c_str());
-      throw Error(ErrorCode::Io, "failed writing '" + path + "' (disk full?)");
+      // strerror names the cause ("No space left on device"), which batch runs stop on.
+      throw Error(ErrorCode::Io, "failed writing '" + path + "': " + (err ? std::strerror(err) : "write error"));
     }
   }
   if (std::rename(tmp.c_str(), path.c_str()) != 0) {

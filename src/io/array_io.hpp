@@ -25,7 +25,9 @@ void write_pfm(const std::string& path, int height, int width, const float* data
 FloatArray parse_npy(const std::string& bytes, const std::string& name);
 FloatArray parse_pfm(const std::string& bytes, const std::string& name);
 
-// Writes `bytes` to path atomically: path.tmp-XXXX then rename. Throws psmnet::Error(Io).
+// Writes `bytes` to path atomically: path.tmp-XXXX then rename. Throws psmnet::Error(Io) whose message ends
+// in strerror's text ("No space left on device"). PSMNET_INJECT_ENOSPC=<part of a path> makes writes of
+// matching paths fail with ENOSPC (tests of disk-full handling).
 void write_file_atomic(const std::string& path, const std::string& bytes);
 
 }  // namespace psmnet::io

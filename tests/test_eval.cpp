@@ -524,3 +524,125 @@ TEST_CASE("eval middlebury layout: mask0nocc.png noc, and the Motorcycle crop wi
   CHECK(std::abs(std::stod(m[1]) - e.pooled_noc.epe()) <= 0.5e-4 + 1e-9);
   WARN("Motorcycle crop, test checkpoint, D=64: EPE " << ref.epe() << " bad-2 " << 100 * ref.frac(ref.b2) << "%");
 }
+
+// A full disk while writing error maps (PSMNET_INJECT_ENOSPC makes every error_maps/ write fail with
+// ENOSPC; a test cannot fill a real disk without privileges): the evaluation goes on, the summary,
+// eval.csv and JSON hold every sample, the failure is named, exit 3.
+TEST_CASE("eval with a full output folder keeps its summary, CSV and JSON", "[eval]") {
+  TempDir t;
+  Expected e = make_kitti(t.path / "training", "image_2", "image_3", "disp_occ_0", "disp_noc_0");
+  Result r = psmnet::test::run_cli(eval_args("kitti2015", t.path.string(), t / "out", t / "summary.json"),
+                                   "PSMNET_INJECT_ENOSPC=error_maps/");
+  INFO("stdout:\n" << r.out << "\nstderr:\n" << r.err);
+  CHECK(r.code == 3);
+  CHECK(lines(r.err) == 1);
+  CHECK(r.err.find("2 error map(s) not written") != std::string::npos);
+  CHECK(r.err.find("No space left on device") != std::string::npos);
+  CHECK(r.out.find("[2/2] 000001_10 300x250 all: EPE") != std::string::npos);  // evaluated after the failure
+  CHECK(r.out.find("Summary: kitti2015, 2 evaluated, 0 skipped") != std::string::npos);
+  auto rows = read_csv(t.path / "out" / "eval.csv");
+  REQUIRE(rows.size() == 2);
+  for (auto& [name, ref] : e.all) {
+    INFO(name);
+    check_ref(rows[name], 4, ref);
+    check_ref(rows[name], 10, e.noc.at(name));
+  }
+  auto j = nlohmann::json::parse(slurp(t / "summary.json"));
+  check_ref(j.at("all"), e.pooled_all);
+  check_ref(j.at("noc"), e.pooled_noc);
+  CHECK(fs::is_empty(t.path / "out" / "error_maps"));  // no map, no temporary
+}
+
+// One Middlebury scene with a bad calib.txt is skipped (named, listed at the end, exit 3); the others are
+// evaluated.
+TEST_CASE("eval middlebury: one scene with a bad calib.txt is skipped, not the run", "[eval]") {
+  TempDir t;
+  fs::path root = t.path / "mb";
+  write_pair(root / "Bad/im0.png", root / "Bad/im1.png");
+  write_pfm(root / "Bad/disp0GT.pfm", ramp(false, 0.f));
+  write_calib(root / "Bad/calib.txt", "baseline=abc");
+  write_pair(root / "Good/im0.png", root / "Good/im1.png");
+  std::vector<float> g = ramp(true, kInf);
+  write_pfm(root / "Good/disp0GT.pfm", g);
+  write_calib(root / "Good/calib.txt");
+  Expected e;
+  e.add("Good", g);
+  Result r = run(eval_args("middlebury", root.string(), t / "out", t / "summary.json"));
+  INFO("stdout:\n" << r.out << "\nstderr:\n" << r.err);
+  CHECK(r.code == 3);
+  CHECK(lines(r.err) == 1);
+  CHECK(r.err.find("1 of 2 samples skipped") != std::string::npos);
+  CHECK(r.err.find("Bad") != std::string::npos);
+  const std::string why = "[1/2] Bad: skipped: calibration '" + (root / "Bad" / "calib.txt").string() + "'";
+  CHECK(r.out.find(why) != std::string::npos);
+  CHECK(r.out.find("'baseline' is not a number") != std::string::npos);
+  std::size_t listed = r.out.find("Skipped (1):");
+  REQUIRE(listed != std::string::npos);
+  CHECK(r.out.find("  Bad: calibration", listed) != std::string::npos);
+  auto rows = read_csv(t.path / "out" / "eval.csv");
+  REQUIRE(rows.size() == 1);
+  check_ref(rows["Good"], 4, e.all["Good"]);
+  auto j = nlohmann::json::parse(slurp(t / "summary.json"));
+  check_ref(j.at("all"), e.pooled_all);
+  CHECK(j.at("skipped")[0].at("name") == "Bad");
+}
+
+// Shards of a 3-frame KITTI set (0/2 = frames 0 and 2, 1/2 = frame 1) merged by eval-merge give one
+// unsharded run's counts exactly and its EPE and rates within 1e-9 relative.
+TEST_CASE("eval --shard and eval-merge equal the unsharded eval", "[eval][shard]") {
+  TempDir t;
+  fs::path base = t.path / "training";
+  Expected e = make_kitti(base, "image_2", "image_3", "disp_occ_0", "disp_noc_0");
+  write_pair(base / "image_2/000002_10.png", base / "image_3/000002_10.png");
+  write_kitti_png(base / "disp_occ_0/000002_10.png", constant(9.f, false, 0.f));
+  write_kitti_png(base / "disp_noc_0/000002_10.png", constant(9.f, false, 0.f));
+  const std::string root = t.path.string();
+  Result whole = run(eval_args("kitti2015", root, "", t / "whole.json"));
+  Result s0 = run(eval_args("kitti2015", root, "", t / "s0.json") + " --shard 0/2");
+  Result s1 = psmnet::test::run_cli(eval_args("kitti2015", root, "", t / "s1.json") + " --shard auto --shard-count 2",
+                                    "JOB_COMPLETION_INDEX=1");
+  INFO("whole:\n" << whole.out << whole.err << "\ns0:\n" << s0.out << s0.err << "\ns1:\n" << s1.out << s1.err);
+  REQUIRE(whole.code == 0);
+  REQUIRE(s0.code == 0);
+  REQUIRE(s1.code == 0);
+  CHECK(s0.out.find("shard 0/2: 2 of 3") != std::string::npos);
+  auto j0 = nlohmann::json::parse(slurp(t / "s0.json")), j1 = nlohmann::json::parse(slurp(t / "s1.json"));
+  CHECK(j0.at("images").size() == 2);
+  CHECK(j0.at("images")[1].at("name") == "000002_10");
+  CHECK(j1.at("images").size() == 1);
+  CHECK(j1.at("images")[0].at("name") == "000001_10");
+
+  Result m = run("eval-merge '" + (t / "s1.json") + "' '" + (t / "s0.json") + "' --json '" + (t / "merged.json") + "'");
+  INFO("merge:\n" << m.out << m.err);
+  REQUIRE(m.code == 0);
+  auto w = nlohmann::json::parse(slurp(t / "whole.json")), g = nlohmann::json::parse(slurp(t / "merged.json"));
+  for (const char* part : {"all", "noc"}) {
+    INFO(part);
+    CHECK(g.at(part).at("count") == w.at(part).at("count"));
+    for (const char* k : {"epe", "d1", "bad1", "bad2", "bad3"}) {
+      INFO(k);
+      const double a = g.at(part).at(k).get<double>(), b = w.at(part).at(k).get<double>();
+      CHECK(std::abs(a - b) <= 1e-9 * std::abs(b));
+    }
+    for (const char* k : {"count", "d1", "bad1", "bad2", "bad3"}) CHECK(g.at("sums").at(part).at(k) == w.at("sums").at(part).at(k));
+  }
+  CHECK(g.at("evaluated") == 3);
+  CHECK(g.at("images").size() == 3);
+  // and both equal the test's own pooled metrics over the three frames
+  Expected all3 = e;
+  all3.add("000002_10", constant(9.f, false, 0.f), nullptr);
+  std::vector<float> c9 = constant(9.f, false, 0.f);
+  all3.pooled_noc.add(net_disparity(), c9);
+  check_ref(g.at("all"), all3.pooled_all);
+  check_ref(g.at("noc"), all3.pooled_noc);
+  CHECK(m.out.find("Summary: kitti2015, 3 evaluated, 0 skipped") != std::string::npos);
+
+  // A shard given twice, or shards of different runs, are refused naming the file.
+  Result twice = run("eval-merge '" + (t / "s0.json") + "' '" + (t / "s0.json") + "'");
+  CHECK(twice.code == 3);
+  CHECK(lines(twice.err) == 1);
+  CHECK(twice.err.find("shard 0/2 is given twice") != std::string::npos);
+  Result mixed = run("eval-merge '" + (t / "s0.json") + "' '" + (t / "whole.json") + "'");
+  CHECK(mixed.code == 3);
+  CHECK(mixed.err.find("whole.json") != std::string::npos);
+}

@@ -1,6 +1,9 @@
 #include "cli/batch_infer.hpp"
 
 #include <algorithm>
+#include <cerrno>
+#include <cstdlib>
+#include <cstring>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -65,6 +68,20 @@ std::vector<Pair> from_list(const BatchInputs& b) {
   return pairs;
 }
 
+// A full disk (or quota): every later output would fail the same way.
+bool no_space_left(const Error& e) {
+  const std::string m = e.what();
+  return e.code() == ErrorCode::Io &&
+         (m.find(std::strerror(ENOSPC)) != std::string::npos || m.find(std::strerror(EDQUOT)) != std::string::npos);
+}
+
+void report_skipped(const std::vector<std::string>& skipped) {
+  if (skipped.empty()) return;
+  std::printf("Skipped (%zu):\n", skipped.size());
+  for (const auto& s : skipped) std::printf("  %s\n", s.c_str());
+  std::fflush(stdout);
+}
+
 }  // namespace
 
 void add_batch_options(CLI::App& infer, BatchInputs& b) {
@@ -73,6 +90,16 @@ void add_batch_options(CLI::App& infer, BatchInputs& b) {
   infer.add_option("--list", b.list, "Many pairs: a text file of 'left right' lines (relative to the file's folder; # comments)");
   infer.add_option("--out-dir", b.out_dir, "Many pairs: folder for <left name>.<format> disparities (created if missing)");
   infer.add_option("--format", b.format, "Many pairs: pfm, png or npy")->check(CLI::IsMember({"pfm", "png", "npy"}))->capture_default_str();
+  add_shard_options(infer, b.shard);
+  infer.add_flag("--skip-existing", b.skip_existing,
+                 "Many pairs: leave outputs that already exist alone (not checked: which weights or D made them)");
+}
+
+std::vector<Pair> select_batch_shard(const BatchInputs& b, const std::vector<Pair>& pairs) {
+  const Shard s = resolve_shard(b.shard, [](const char* n) { return std::getenv(n); });
+  std::vector<Pair> mine = select_shard(pairs, s);
+  if (const std::string note = shard_note(s, mine.size(), pairs.size()); !note.empty()) std::printf("%s pairs\n", note.c_str());
+  return mine;
 }
 
 std::vector<Pair> collect_pairs(const BatchInputs& b) {
@@ -100,12 +127,20 @@ void run_batch(Model& model, const InferOptions& options, const BatchInputs& b, 
   if (!fs::is_directory(b.out_dir, ec)) throw Error(ErrorCode::Io, "cannot create --out-dir '" + b.out_dir + "'");
   Progress progress(pairs.size());
   std::vector<std::string> skipped;
+  std::string stopped;  // a full disk: every later pair would fail the same way
   for (std::size_t i = 0; i < pairs.size(); ++i) {
     const Pair& p = pairs[i];
     progress.draw(i);
     const std::string out = (fs::path(b.out_dir) / (p.name + "." + b.format)).string();
     std::string line = "[" + std::to_string(i + 1) + "/" + std::to_string(pairs.size()) + "] " + p.name + ": ";
     auto t0 = std::chrono::steady_clock::now();
+    std::error_code exists_ec;
+    if (b.skip_existing && fs::exists(out, exists_ec)) {
+      progress.clear();
+      std::printf("%sexists, left alone -> %s\n", line.c_str(), out.c_str());
+      std::fflush(stdout);
+      continue;
+    }
     try {
       if (p.right.empty()) throw Error(ErrorCode::Io, "no right image named like '" + p.left + "' in '" + b.right_dir + "'");
       cv::Mat left = read_image(p.left);
@@ -113,7 +148,14 @@ void run_batch(Model& model, const InferOptions& options, const BatchInputs& b, 
       if (left.size() != right.size())
         throw Error(ErrorCode::InvalidArgument, "left and right images differ in size");
       cv::Mat disp = model.infer(left, right, options);
-      write_disparity(out, disp);
+      try {
+        write_disparity(out, disp);
+      } catch (const Error& e) {
+        if (!no_space_left(e)) throw;
+        stopped = std::string(e.what()) + ": stopped at pair " + std::to_string(i + 1) + " of " +
+                  std::to_string(pairs.size()) + ", the rest not run (rerun with --skip-existing)";
+        break;  // leaves the try too: a full disk is not a skip
+      }
       char buf[96];
       std::snprintf(buf, sizeof buf, "%dx%d %.2f s -> ", left.cols, left.rows,
                     std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
@@ -129,9 +171,12 @@ void run_batch(Model& model, const InferOptions& options, const BatchInputs& b, 
     std::fflush(stdout);
   }
   progress.clear();
+  if (!stopped.empty()) {
+    report_skipped(skipped);
+    throw Error(ErrorCode::Io, stopped);
+  }
   if (!skipped.empty()) {
-    std::printf("Skipped (%zu):\n", skipped.size());
-    for (const auto& s : skipped) std::printf("  %s\n", s.c_str());
+    report_skipped(skipped);
     throw Error(ErrorCode::Io, std::to_string(skipped.size()) + " of " + std::to_string(pairs.size()) +
                                    " pairs skipped (listed above)");
   }

@@ -5,12 +5,15 @@
 #include <string>
 #include <vector>
 
+#include "cli/shard.hpp"
 #include "psmnet/psmnet.hpp"
 
 namespace psmnet::cli {
 
 struct BatchInputs {
   std::string left_dir, right_dir, list, out_dir, format = "pfm";
+  ShardOptions shard;
+  bool skip_existing = false;  // leave outputs that exist alone (whatever weights or D made them)
   bool active() const { return !left_dir.empty() || !right_dir.empty() || !list.empty() || !out_dir.empty(); }
 };
 
@@ -27,10 +30,16 @@ void add_batch_options(CLI::App& infer, BatchInputs& b);
 // no right image of the same name in --right-dir is kept with right = "" (reported and skipped later).
 std::vector<Pair> collect_pairs(const BatchInputs& b);
 
+// The pairs of this shard (--shard K/N or auto): pairs K, K+N, ... of the sorted list; all when not
+// sharded. Apply after collect_pairs, whose collision check covers the whole list.
+std::vector<Pair> select_batch_shard(const BatchInputs& b, const std::vector<Pair>& pairs);
+
 // Infers every pair with one model, writing <out-dir>/<name>.<format>; a pair whose images are missing
 // or unreadable, or of different sizes, is named on its line and skipped. A progress bar with ETA on a
 // terminal, one line per pair otherwise. Throws psmnet::Error(Io) at the end when any pair was skipped
-// (after the others are written); device and checkpoint errors stop the run.
+// (after the others are written); device and checkpoint errors stop the run, and so does an output that
+// fails with "No space left on device" (the rest would fail the same way). --skip-existing leaves a pair
+// whose output exists alone.
 void run_batch(Model& model, const InferOptions& options, const BatchInputs& b, const std::vector<Pair>& pairs);
 
 }  // namespace psmnet::cli

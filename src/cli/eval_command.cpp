@@ -6,7 +6,9 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -103,6 +105,67 @@ std::string file_safe(const std::string& name) {
   return s;
 }
 
+
+// An eval --json file (a regular file, capped: it holds one entry per image).
+std::string read_eval_json(const std::string& path) {
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) throw Error(ErrorCode::Io, "'" + path + "' is not a regular file");
+  if (fs::file_size(path, ec) > (std::uintmax_t(1) << 30)) throw Error(ErrorCode::Io, "'" + path + "' is over 1 GiB");
+  std::ifstream in(path, std::ios::binary);
+  std::ostringstream s;
+  s << in.rdbuf();
+  if (!in && !in.eof()) throw Error(ErrorCode::Io, "cannot read '" + path + "'");
+  return s.str();
+}
+
+nlohmann::json json_sums(const eval::MetricsAccumulator& a) {
+  return {{"abs_sum", a.abs_sum}, {"count", a.count}, {"d1", a.d1}, {"bad1", a.bad1}, {"bad2", a.bad2}, {"bad3", a.bad3}};
+}
+
+eval::MetricsAccumulator sums_from_json(const nlohmann::json& j) {
+  eval::MetricsAccumulator a;
+  a.abs_sum = j.at("abs_sum").get<double>();
+  a.count = j.at("count").get<std::size_t>();
+  a.d1 = j.at("d1").get<std::size_t>();
+  a.bad1 = j.at("bad1").get<std::size_t>();
+  a.bad2 = j.at("bad2").get<std::size_t>();
+  a.bad3 = j.at("bad3").get<std::size_t>();
+  return a;
+}
+
+void print_summary(const std::string& dataset, std::size_t evaluated,
+                   const std::vector<std::pair<std::string, std::string>>& skipped, const eval::Metrics& sum_all,
+                   const eval::Metrics& sum_noc, bool with_noc) {
+  auto row = [](const char* label, const eval::Metrics& m) {
+    char buf[256];
+    std::snprintf(buf, sizeof buf, "  %-4s %10s %9s %9s %9s %9s %12zu\n", label, fmt("%.4f", m.epe).c_str(),
+                  pct(m.d1).c_str(), pct(m.bad1).c_str(), pct(m.bad2).c_str(), pct(m.bad3).c_str(), m.count);
+    return std::string(buf);
+  };
+  std::cout << "\nSummary: " << dataset << ", " << evaluated << " evaluated, " << skipped.size()
+            << " skipped; pooled over the valid ground-truth pixels of all images\n";
+  char head[256];
+  std::snprintf(head, sizeof head, "  %-4s %10s %9s %9s %9s %9s %12s\n", "", "EPE", "D1", "bad-1", "bad-2", "bad-3", "pixels");
+  std::cout << head << row("all", sum_all);
+  if (with_noc)
+    std::cout << row("noc", sum_noc);
+  else
+    std::cout << "  noc  n/a (no non-occluded ground truth in these samples)\n";
+  if (!skipped.empty()) {
+    std::cout << "Skipped (" << skipped.size() << "):\n";
+    for (auto& [name, why] : skipped) std::cout << "  " << name << ": " << why << "\n";
+  }
+  std::cout << std::flush;
+}
+
+// "3 of 7 samples skipped (listed above): a, b, c"
+std::string skipped_message(const std::vector<std::pair<std::string, std::string>>& skipped, std::size_t of) {
+  std::string names;
+  for (std::size_t k = 0; k < skipped.size() && k < 5; ++k) names += (k ? ", " : "") + skipped[k].first;
+  if (skipped.size() > 5) names += ", ...";
+  return std::to_string(skipped.size()) + " of " + std::to_string(of) + " samples skipped (listed above): " + names;
+}
+
 }  // namespace
 
 void add_eval_command(CLI::App& app, EvalOptions& o) {
@@ -121,18 +184,25 @@ void add_eval_command(CLI::App& app, EvalOptions& o) {
   ev->add_option("--out-dir", o.out_dir, "Write eval.csv (per image) and error_maps/<name>.png (|err| 0..8 px as JET, invalid GT black) here; created if missing");
   ev->add_option("--json", o.json, "Write the summary and per-image metrics as JSON to this file");
   ev->add_option("--limit", o.limit, "Evaluate only the first N samples (in name order)")->check(CLI::PositiveNumber);
+  add_shard_options(*ev, o.shard);
   ev->footer(
       "Example: psmnet-cl eval --dataset kitti2015 --root data_scene_flow --weights pretrained_model_KITTI2015.tar "
       "--align-corners --out-dir eval_kitti --json eval_kitti.json\n"
       "Metrics are over valid ground truth (finite, > 0), pooled over all pixels of all images; D1 = |err| > 3 px "
-      "and > 5 %. Exit 3 when a sample was skipped (missing or unreadable file), after the others are written.");
+      "and > 5 %. Exit 3 when a sample was skipped (missing or unreadable file, a Middlebury scene with a bad calib.txt), "
+      "after the others are written. When an error map cannot be written (disk full), the error maps stop, the "
+      "evaluation goes on, and the summary, eval.csv and JSON are still written (exit 3).\n"
+      "Shards (--shard K/N, after --limit): each --json carries its sums; psmnet-cl eval-merge pools them.");
 }
 
 void run_eval_command(const EvalOptions& o) {
   eval::Dataset dataset = eval::parse_dataset(o.dataset);
+  const Shard shard = resolve_shard(o.shard, [](const char* n) { return std::getenv(n); });
   std::vector<eval::Sample> samples = eval::list_samples(dataset, o.root);
   std::size_t listed = samples.size();
   if (o.limit > 0 && std::size_t(o.limit) < samples.size()) samples.resize(std::size_t(o.limit));
+  const std::size_t before_shard = samples.size();
+  samples = select_shard(samples, shard);
 
   std::error_code ec;
   if (!o.json.empty()) {
@@ -140,6 +210,17 @@ void run_eval_command(const EvalOptions& o) {
     if (!dir.empty() && !fs::is_directory(dir, ec))
       throw Error(ErrorCode::Io, "--json folder '" + dir.string() + "' does not exist");
   }
+  auto unusable = [](const eval::Sample& s) {
+    if (!s.unusable.empty()) return s.unusable;
+    if (s.missing.empty()) return std::string();
+    std::string why = "missing";
+    for (std::size_t k = 0; k < s.missing.size(); ++k) why += (k ? ", " : " ") + s.missing[k];
+    return why;
+  };
+  // Nothing to evaluate: say why before loading the model (a one-scene root with a bad calib.txt).
+  if (!samples.empty() && std::all_of(samples.begin(), samples.end(), [&](auto& s) { return !unusable(s).empty(); }))
+    throw Error(ErrorCode::Io, "no sample can be evaluated: " + samples[0].name + ": " + unusable(samples[0]) +
+                                   (samples.size() > 1 ? " (and " + std::to_string(samples.size() - 1) + " more)" : ""));
   fs::path maps_dir;
   if (!o.out_dir.empty()) {
     maps_dir = fs::path(o.out_dir) / "error_maps";
@@ -159,9 +240,11 @@ void run_eval_command(const EvalOptions& o) {
   go.max_disparity = o.max_disparity;
   model::validate_size(model.architecture() == Architecture::Basic ? model::Arch::Basic : model::Arch::StackHourglass, go);
 
+  const std::string note = shard_note(shard, samples.size(), before_shard);
   std::cout << "eval " << o.dataset << ": " << samples.size() << " of " << listed << " samples under '" << o.root
-            << "', " << architecture_name(model.architecture()) << " model on " << model.device().name
-            << ", max disparity " << o.max_disparity << (o.align_corners ? ", align corners" : "") << "\n"
+            << "'" << (note.empty() ? "" : " (" + note + ")") << ", " << architecture_name(model.architecture())
+            << " model on " << model.device().name << ", max disparity " << o.max_disparity
+            << (o.align_corners ? ", align corners" : "") << "\n"
             << std::flush;
   // Middlebury's calib.txt bounds the scene's disparities; the network cannot output more than D.
   int above = 0, max_ndisp = 0;
@@ -175,7 +258,8 @@ void run_eval_command(const EvalOptions& o) {
   nlohmann::json per_image = nlohmann::json::array(), skipped_json = nlohmann::json::array();
   std::vector<std::pair<std::string, std::string>> skipped;
   eval::MetricsAccumulator total_all, total_noc;
-  std::size_t evaluated = 0, with_noc = 0;
+  std::size_t evaluated = 0, with_noc = 0, maps_not_written = 0;
+  std::string maps_failure;  // the first failed error map's error: later maps are not attempted
   Progress progress(samples.size());
   progress.draw(0);
 
@@ -189,9 +273,7 @@ void run_eval_command(const EvalOptions& o) {
       std::cout << tag << ": skipped: " << why << "\n" << std::flush;
       progress.draw(i + 1);
     };
-    if (!s.missing.empty()) {
-      std::string why = "missing";
-      for (std::size_t k = 0; k < s.missing.size(); ++k) why += (k ? ", " : " ") + s.missing[k];
+    if (std::string why = unusable(s); !why.empty()) {
       skip(why);
       continue;
     }
@@ -237,34 +319,44 @@ void run_eval_command(const EvalOptions& o) {
     nlohmann::json img{{"name", s.name}, {"width", left.cols}, {"height", left.rows}, {"seconds", seconds},
                        {"all", json_metrics(m_all)}, {"noc", has_noc ? json_metrics(m_noc) : nlohmann::json(nullptr)}};
     per_image.push_back(img);
-    if (!maps_dir.empty()) write_error_map((maps_dir / (file_safe(s.name) + ".png")).string(), disp, gt.all);
+    if (!maps_dir.empty()) {
+      // A full disk must not cost the metrics: the maps stop, the evaluation goes on.
+      if (!maps_failure.empty()) {
+        ++maps_not_written;
+      } else {
+        try {
+          write_error_map((maps_dir / (file_safe(s.name) + ".png")).string(), disp, gt.all);
+        } catch (const Error& e) {
+          if (e.code() != ErrorCode::Io) throw;
+          maps_failure = e.what();
+          ++maps_not_written;
+          progress.clear();
+          std::cout << tag << ": error map not written: " << e.what() << "; no more error maps, the evaluation goes on\n"
+                    << std::flush;
+        }
+      }
+    }
     progress.draw(i + 1);
   }
   progress.clear();
 
   eval::Metrics sum_all = total_all.finish(), sum_noc = total_noc.finish();
-  auto row = [](const char* label, const eval::Metrics& m) {
-    char buf[256];
-    std::snprintf(buf, sizeof buf, "  %-4s %10s %9s %9s %9s %9s %12zu\n", label, fmt("%.4f", m.epe).c_str(),
-                  pct(m.d1).c_str(), pct(m.bad1).c_str(), pct(m.bad2).c_str(), pct(m.bad3).c_str(), m.count);
-    return std::string(buf);
-  };
-  std::cout << "\nSummary: " << o.dataset << ", " << evaluated << " evaluated, " << skipped.size()
-            << " skipped; pooled over the valid ground-truth pixels of all images\n";
-  char head[256];
-  std::snprintf(head, sizeof head, "  %-4s %10s %9s %9s %9s %9s %12s\n", "", "EPE", "D1", "bad-1", "bad-2", "bad-3", "pixels");
-  std::cout << head << row("all", sum_all);
-  if (with_noc)
-    std::cout << row("noc", sum_noc);
-  else
-    std::cout << "  noc  n/a (no non-occluded ground truth in these samples)\n";
-  if (!skipped.empty()) {
-    std::cout << "Skipped (" << skipped.size() << "):\n";
-    for (auto& [name, why] : skipped) std::cout << "  " << name << ": " << why << "\n";
-  }
-  std::cout << std::flush;
+  print_summary(o.dataset, evaluated, skipped, sum_all, sum_noc, with_noc > 0);
 
-  if (!o.out_dir.empty()) io::write_file_atomic((fs::path(o.out_dir) / "eval.csv").string(), csv);
+  // Each file is tried even when another failed (the JSON may be on another disk than --out-dir).
+  std::vector<std::string> failures;
+  if (!maps_failure.empty())
+    failures.push_back(std::to_string(maps_not_written) + " error map(s) not written: " + maps_failure);
+  auto write = [&](const std::string& path, const std::string& bytes) {
+    try {
+      io::write_file_atomic(path, bytes);
+    } catch (const Error& e) {
+      if (e.code() != ErrorCode::Io) throw;
+      failures.push_back(e.what());
+      std::cout << "not written: " << e.what() << "\n" << std::flush;
+    }
+  };
+  if (!o.out_dir.empty()) write((fs::path(o.out_dir) / "eval.csv").string(), csv);
   if (!o.json.empty()) {
     nlohmann::json j{{"dataset", o.dataset},
                      {"root", o.root},
@@ -272,21 +364,107 @@ void run_eval_command(const EvalOptions& o) {
                      {"max_disparity", o.max_disparity},
                      {"align_corners", o.align_corners},
                      {"device", model.device().name},
+                     {"shard", {{"index", shard.index}, {"count", shard.count}}},
                      {"samples", samples.size()},
                      {"evaluated", evaluated},
                      {"all", json_metrics(sum_all)},
                      {"noc", with_noc ? json_metrics(sum_noc) : nlohmann::json(nullptr)},
+                     {"sums", {{"all", json_sums(total_all)}, {"noc", json_sums(total_noc)}, {"with_noc", with_noc}}},
                      {"skipped", skipped_json},
                      {"images", per_image}};
+    write(o.json, j.dump(2) + "\n");
+  }
+  if (!skipped.empty()) failures.insert(failures.begin(), skipped_message(skipped, samples.size()));
+  if (!failures.empty()) {
+    std::string all;
+    for (auto& f : failures) all += (all.empty() ? "" : "; ") + f;
+    throw Error(ErrorCode::Io, all);
+  }
+}
+
+void add_eval_merge_command(CLI::App& app, EvalMergeOptions& o) {
+  auto* m = app.add_subcommand("eval-merge", "Pool the metrics of eval shards (their --json files) into one result");
+  m->add_option("inputs", o.inputs, "eval --json files, one per shard")->required()->check(CLI::ExistingFile);
+  m->add_option("--json", o.json, "Write the pooled summary (and every shard's per-image metrics) as JSON here");
+  m->footer(
+      "Example: psmnet-cl eval-merge shard-0.json shard-1.json shard-2.json --json eval.json\n"
+      "Counts are exactly those of one unsharded run; EPE and rates equal it up to the order of a floating-point "
+      "sum. The shards must come from one dataset, weights, max disparity and shard count.");
+}
+
+void run_eval_merge_command(const EvalMergeOptions& o) {
+  eval::MetricsAccumulator total_all, total_noc;
+  std::size_t with_noc = 0, samples = 0, evaluated = 0;
+  nlohmann::json images = nlohmann::json::array(), skipped_json = nlohmann::json::array(), first;
+  std::vector<std::pair<std::string, std::string>> skipped;
+  std::vector<bool> seen;
+  std::string first_path;
+  for (const std::string& path : o.inputs) {
+    nlohmann::json j;
+    try {
+      j = nlohmann::json::parse(read_eval_json(path));
+      const nlohmann::json& sums = j.at("sums");
+      eval::MetricsAccumulator a = sums_from_json(sums.at("all")), n = sums_from_json(sums.at("noc"));
+      const int index = j.at("shard").at("index").get<int>(), count = j.at("shard").at("count").get<int>();
+      if (count < 1 || index < 0 || index >= count) throw Error(ErrorCode::InvalidArgument, "shard index out of range");
+      if (first.is_null()) {
+        first = j, first_path = path;
+        seen.assign(std::size_t(count), false);
+      }
+      for (const char* key : {"dataset", "root", "weights", "max_disparity", "align_corners"})
+        if (j.at(key) != first.at(key))
+          throw Error(ErrorCode::InvalidArgument, std::string("its '") + key + "' " + j.at(key).dump() + " differs from " +
+                                                      first.at(key).dump() + " in '" + first_path + "'");
+      if (std::size_t(count) != seen.size())
+        throw Error(ErrorCode::InvalidArgument, "it is shard " + std::to_string(index) + "/" + std::to_string(count) +
+                                                    ", '" + first_path + "' one of " + std::to_string(seen.size()));
+      if (seen[std::size_t(index)])
+        throw Error(ErrorCode::InvalidArgument, "shard " + std::to_string(index) + "/" + std::to_string(count) + " is given twice");
+      seen[std::size_t(index)] = true;
+      total_all.add(a);
+      total_noc.add(n);
+      with_noc += sums.at("with_noc").get<std::size_t>();
+      samples += j.at("samples").get<std::size_t>();
+      evaluated += j.at("evaluated").get<std::size_t>();
+      for (auto& s : j.at("skipped")) {
+        skipped.emplace_back(s.at("name").get<std::string>(), s.at("reason").get<std::string>());
+        skipped_json.push_back(s);
+      }
+      for (auto& img : j.at("images")) images.push_back(img);
+    } catch (const nlohmann::json::exception& e) {
+      throw Error(ErrorCode::InvalidArgument, "'" + path + "' is not an eval --json file with sums: " + e.what());
+    } catch (const Error& e) {
+      if (e.code() != ErrorCode::InvalidArgument) throw;
+      throw Error(ErrorCode::InvalidArgument, "cannot merge '" + path + "': " + e.what());
+    }
+  }
+  std::sort(images.begin(), images.end(), [](const nlohmann::json& a, const nlohmann::json& b) {
+    return a.at("name").get<std::string>() < b.at("name").get<std::string>();
+  });
+  std::string missing;
+  for (std::size_t k = 0; k < seen.size(); ++k)
+    if (!seen[k]) missing += (missing.empty() ? "" : ", ") + std::to_string(k);
+  std::cout << "eval-merge " << first.at("dataset").get<std::string>() << ": " << o.inputs.size() << " of " << seen.size()
+            << " shards, " << samples << " samples\n";
+  if (!missing.empty())
+    std::cout << "note: shard(s) " << missing << " of " << seen.size() << " not given: the metrics cover only the given shards\n";
+  eval::Metrics sum_all = total_all.finish(), sum_noc = total_noc.finish();
+  print_summary(first.at("dataset").get<std::string>(), evaluated, skipped, sum_all, sum_noc, with_noc > 0);
+  if (!o.json.empty()) {
+    nlohmann::json j = first;
+    j.erase("device");  // shards may run on different machines
+    j["shard"] = {{"index", 0}, {"count", 1}};
+    j["merged_from"] = o.inputs;
+    j["samples"] = samples;
+    j["evaluated"] = evaluated;
+    j["all"] = json_metrics(sum_all);
+    j["noc"] = with_noc ? json_metrics(sum_noc) : nlohmann::json(nullptr);
+    j["sums"] = {{"all", json_sums(total_all)}, {"noc", json_sums(total_noc)}, {"with_noc", with_noc}};
+    j["skipped"] = skipped_json;
+    j["images"] = images;
     io::write_file_atomic(o.json, j.dump(2) + "\n");
   }
-  if (!skipped.empty()) {
-    std::string names;
-    for (std::size_t k = 0; k < skipped.size() && k < 5; ++k) names += (k ? ", " : "") + skipped[k].first;
-    if (skipped.size() > 5) names += ", ...";
-    throw Error(ErrorCode::Io, std::to_string(skipped.size()) + " of " + std::to_string(samples.size()) +
-                                   " samples skipped (listed above): " + names);
-  }
+  if (!skipped.empty()) throw Error(ErrorCode::Io, skipped_message(skipped, samples));
 }
 
 }  // namespace psmnet::cli

@@ -3,6 +3,9 @@
 #pragma once
 #include <CLI/CLI.hpp>
 #include <string>
+#include <vector>
+
+#include "cli/shard.hpp"
 
 namespace psmnet::cli {
 
@@ -11,14 +14,26 @@ struct EvalOptions {
   int max_disparity = 192;
   bool align_corners = false;
   int limit = 0;
+  ShardOptions shard;
+};
+
+struct EvalMergeOptions {
+  std::vector<std::string> inputs;  // eval --json files of the shards
+  std::string json;                 // merged JSON ("" = none)
 };
 
 // Registers the "eval" subcommand on app; its options are parsed into o (which must outlive parsing).
 void add_eval_command(CLI::App& app, EvalOptions& o);
 
 // Runs it (call when app.got_subcommand("eval")). Every failure is a psmnet::Error; samples whose files
-// are missing or unreadable are skipped, listed at the end, and then reported as an Error(Io) (exit 3)
-// after the CSV and JSON of the others are written.
+// are missing or unreadable (or a Middlebury scene with a bad calib.txt) are skipped, listed at the end,
+// and then reported as an Error(Io) (exit 3) after the CSV and JSON of the others are written. A failed
+// error map (disk full) stops the error maps, not the evaluation: the summary, eval.csv and JSON are
+// still written, then Error(Io).
 void run_eval_command(const EvalOptions& o);
+
+// "eval-merge A.json B.json ... [--json OUT]": the pooled metrics of shards from their sums.
+void add_eval_merge_command(CLI::App& app, EvalMergeOptions& o);
+void run_eval_merge_command(const EvalMergeOptions& o);
 
 }  // namespace psmnet::cli

@@ -21,6 +21,7 @@
 #include "cli/infer_outputs.hpp"
 #include "io/array_io.hpp"
 #include "psmnet/psmnet.hpp"
+#include "selftest/selftest.hpp"
 
 namespace fs = std::filesystem;
 using psmnet::Error;
@@ -42,6 +43,51 @@ int exit_code(ErrorCode c) {
     case ErrorCode::OpenCL: return kDevice;
   }
   return kInternal;
+}
+
+// An OpenCL failure may be a broken driver or kernel cache: point at the check, after the first line
+// (build errors carry their log below it).
+std::string with_hint(const Error& e) {
+  std::string m = e.what();
+  if (e.code() != ErrorCode::OpenCL) return m;
+  const std::string hint = " (to check this device's kernels: psmnet-cl selftest)";
+  const auto nl = m.find('\n');
+  return nl == std::string::npos ? m + hint : m.substr(0, nl) + hint + m.substr(nl);
+}
+
+int run_selftest(const std::string& device) {
+  std::string current;
+  auto reports = psmnet::selftest::run(device, [&](const psmnet::selftest::DeviceReport& d, const psmnet::selftest::CheckResult& c) {
+    if (d.device != current) std::cout << "selftest on " << (current = d.device) << "\n";
+    char err[96];
+    std::snprintf(err, sizeof err, "max error %.3g, tolerance %.3g", c.max_error, c.tolerance);
+    std::cout << (c.pass ? "  PASS  " : "  FAIL  ") << c.name << (c.pass ? " (" + std::string(err) + ")" : ": " + c.problem)
+              << "\n" << std::flush;
+  });
+  std::string failed;
+  for (const auto& d : reports) {
+    if (!d.problem.empty()) {
+      std::cout << "device " << d.device << ": FAIL: " << d.problem << "\n";
+      failed += (failed.empty() ? "" : "; ") + d.device + ": " + d.problem;
+      continue;
+    }
+    std::string names;
+    std::size_t bad = 0;
+    for (const auto& c : d.checks)
+      if (!c.pass) names += (bad++ ? ", " : "") + c.name;
+    if (bad) {
+      std::cout << "device " << d.device << ": FAIL (" << bad << " of " << d.checks.size() << " checks)\n";
+      failed += (failed.empty() ? "" : "; ") + d.device + ": " + names;
+    } else {
+      std::cout << "device " << d.device << ": PASS (" << d.checks.size() << " checks)\n";
+    }
+  }
+  std::cout << std::flush;
+  if (!failed.empty()) {
+    std::cerr << "psmnet-cl: selftest failed on " << failed << "\n";
+    return kDevice;
+  }
+  return kOk;
 }
 
 // what() of an exception that is not ours (cv::Exception ends in a newline) as one line.
@@ -114,6 +160,8 @@ int main(int argc, char** argv) {
 
   psmnet::cli::EvalOptions eval_options;
   psmnet::cli::add_eval_command(app, eval_options);
+  psmnet::cli::EvalMergeOptions eval_merge_options;
+  psmnet::cli::add_eval_merge_command(app, eval_merge_options);
   psmnet::cli::BenchOptions bench_options;
   psmnet::cli::add_bench_command(app, bench_options);
 
@@ -132,6 +180,14 @@ int main(int argc, char** argv) {
                    "Tile cache file (default: $PSMNET_TILE_CACHE, else ~/.cache/psmnet-cl/tiles.json); infer, eval and bench read it");
   tune->add_option("--only", tune_options.only, "Tune only the layer classes whose name contains this, e.g. 'deconv3d'");
   tune->footer("Example: psmnet-cl tune --height 384 --width 1248 --max-disparity 192");
+
+  // selftest
+  std::string selftest_device;
+  auto* selftest = app.add_subcommand("selftest", "Run every kernel on built-in inputs against host references (a new driver, a suspect result)");
+  selftest->add_option("--device", selftest_device, "Device index, name substring, or 'all' (default: first CPU device)");
+  selftest->footer("Example: psmnet-cl selftest --device all\n"
+                   "Prints PASS or, per kernel variant, what is wrong (the kernel file, the error or the max error). "
+                   "Exit 0 when every check passes on every device, 5 otherwise.");
 
   try {
     app.parse(argc, argv);
@@ -191,7 +247,7 @@ int main(int argc, char** argv) {
           throw Error(ErrorCode::InvalidArgument, "give one pair (--left, --right, --out) or many (--left-dir/--list, --out-dir), not both");
         if (extra.wants_any())
           throw Error(ErrorCode::InvalidArgument, "--color, --confidence, --depth and --ply name one file: use them with a single pair");
-        std::vector<Pair> pairs = collect_pairs(batch);
+        std::vector<Pair> pairs = select_batch_shard(batch, collect_pairs(batch));
         psmnet::Model model(weights, mo);
         run_batch(model, io, batch, pairs);
         return kOk;
@@ -242,9 +298,13 @@ int main(int argc, char** argv) {
       psmnet::cli::run_bench_command(bench_options);
     } else if (app.got_subcommand("eval")) {
       psmnet::cli::run_eval_command(eval_options);
+    } else if (*selftest) {
+      return run_selftest(selftest_device);
+    } else if (app.got_subcommand("eval-merge")) {
+      psmnet::cli::run_eval_merge_command(eval_merge_options);
     }
   } catch (const Error& e) {
-    std::cerr << "psmnet-cl: " << e.what() << "\n";
+    std::cerr << "psmnet-cl: " << with_hint(e) << "\n";
     return exit_code(e.code());
   } catch (const std::bad_alloc&) {
     std::cerr << "psmnet-cl: out of host memory\n";

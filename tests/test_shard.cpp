@@ -132,6 +132,11 @@ TEST_CASE("--shard is checked before the model loads, one line naming the proble
     CHECK(r.err.find(c.phrase) != std::string::npos);
     CHECK_FALSE(fs::exists(out));
   }
+  // Sharding is for many pairs: with one pair it is refused, not ignored.
+  test::CliResult one = test::run_cli("infer --weights '" + kSh + "' --left a.png --right b.png --out '" + (t / "d.pfm") +
+                                      "' --shard 0/2");
+  CHECK(one.code == 3);
+  CHECK(one.err.find("give one pair") != std::string::npos);
 }
 
 TEST_CASE("batch infer stops at the first No space left on device", "[cli][shard]") {

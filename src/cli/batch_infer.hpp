@@ -14,7 +14,10 @@ struct BatchInputs {
   std::string left_dir, right_dir, list, out_dir, format = "pfm";
   ShardOptions shard;
   bool skip_existing = false;  // leave outputs that exist alone (whatever weights or D made them)
-  bool active() const { return !left_dir.empty() || !right_dir.empty() || !list.empty() || !out_dir.empty(); }
+  bool active() const {
+    return !left_dir.empty() || !right_dir.empty() || !list.empty() || !out_dir.empty() || !shard.spec.empty() ||
+           shard.shard_count > 0 || skip_existing;
+  }
 };
 
 struct Pair {

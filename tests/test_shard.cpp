@@ -104,7 +104,7 @@ TEST_CASE("three shards of a 7-pair list write each pair exactly once; --skip-ex
   CHECK(stamp(t / "out/p1.pfm") == before.at("p1.pfm"));
 }
 
-TEST_CASE("--shard is checked before the model loads, one line naming the problem", "[cli][shard]") {
+TEST_CASE("shard options are checked before the model loads, one line naming the problem", "[cli][shard]") {
   test::TempDir t;
   const std::string list = make_list(t.path, 2), out = t / "out";
   const std::string missing_weights = "infer --weights '" + (t / "none.tar") + "' --max-disparity 64 --list '" + list +

@@ -33,10 +33,11 @@ add_test(NAME install.consumer
 set_tests_properties(install.consumer PROPERTIES LABELS install TIMEOUT 900)
 
 # CTest's test list is a CMake list: a '[' or ']' in a Catch test name would merge several tests into
-# one entry (and they would silently not run one by one). Refuse such names at configure time.
+# one entry, a ';' splits one into two that match nothing (and Catch passes a run that matched no test):
+# either way they would silently not run. Refuse such names at configure time.
 foreach(src IN LISTS PSMNET_TEST_SOURCES)
-  file(STRINGS "${src}" bad_names REGEX "TEST_CASE\\(\"[^\"]*[][]")
+  file(STRINGS "${src}" bad_names REGEX "TEST_CASE\\(\"[^\"]*[][;]")
   if(bad_names)
-    message(FATAL_ERROR "Catch test names must not contain '[' or ']' (${src}): ${bad_names}")
+    message(FATAL_ERROR "Catch test names must not contain '[', ']' or ';' (${src}): ${bad_names}")
   endif()
 endforeach()

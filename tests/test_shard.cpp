@@ -57,7 +57,7 @@ Stamp stamp(const fs::path& p) {
 
 }  // namespace
 
-TEST_CASE("three shards of a 7-pair list write each pair exactly once; --skip-existing rewrites nothing", "[cli][shard]") {
+TEST_CASE("three shards of a 7-pair list write each pair exactly once, and skip-existing rewrites nothing", "[cli][shard]") {
   test::TempDir t;
   const std::string list = make_list(t.path, 7), out = t / "out";
   // Shard 0 by K/N, shard 1 from Slurm's variables (ids 4..6), shard 2 from a Kubernetes index.

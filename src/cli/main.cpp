@@ -79,7 +79,9 @@ int run_selftest(const std::string& device) {
       std::cout << "device " << d.device << ": FAIL (" << bad << " of " << d.checks.size() << " checks)\n";
       failed += (failed.empty() ? "" : "; ") + d.device + ": " + names;
     } else {
-      std::cout << "device " << d.device << ": PASS (" << d.checks.size() << " checks)\n";
+      char builds[64];
+      std::snprintf(builds, sizeof builds, ", kernel builds %.1f s", d.build_seconds);
+      std::cout << "device " << d.device << ": PASS (" << d.checks.size() << " checks" << builds << ")\n";
     }
   }
   std::cout << std::flush;
@@ -187,7 +189,8 @@ int main(int argc, char** argv) {
   selftest->add_option("--device", selftest_device, "Device index, name substring, or 'all' (default: first CPU device)");
   selftest->footer("Example: psmnet-cl selftest --device all\n"
                    "Prints PASS or, per kernel variant, what is wrong (the kernel file, the error or the max error). "
-                   "Exit 0 when every check passes on every device, 5 otherwise.");
+                   "Exit 0 when every check passes on every device, 5 otherwise. The first run on a device compiles ~20 "
+                   "kernel programs (PoCL caches them: later runs take seconds).");
 
   try {
     app.parse(argc, argv);

@@ -312,6 +312,7 @@ std::vector<DeviceReport> run(const std::string& selector,
       rep.checks.push_back(r);
       if (progress) progress(rep, r);
     }
+    rep.build_seconds = rt->build_seconds();
     reports.push_back(rep);
   }
   return reports;

@@ -20,6 +20,7 @@ struct DeviceReport {
   std::string device;     // "0: Portable Computing Language / cpu-..."
   std::string problem;    // the device could not be opened ("" when it could)
   std::vector<CheckResult> checks;
+  double build_seconds = 0;  // OpenCL program builds (most of a first run's time: PoCL compiles, then caches)
   bool pass() const;
 };
 

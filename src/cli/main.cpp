@@ -19,9 +19,9 @@
 #include "cli/batch_infer.hpp"
 #include "cli/cli_io.hpp"
 #include "cli/infer_outputs.hpp"
+#include "cli/selftest_command.hpp"
 #include "io/array_io.hpp"
 #include "psmnet/psmnet.hpp"
-#include "selftest/selftest.hpp"
 
 namespace fs = std::filesystem;
 using psmnet::Error;
@@ -53,43 +53,6 @@ std::string with_hint(const Error& e) {
   const std::string hint = " (to check this device's kernels: psmnet-cl selftest)";
   const auto nl = m.find('\n');
   return nl == std::string::npos ? m + hint : m.substr(0, nl) + hint + m.substr(nl);
-}
-
-int run_selftest(const std::string& device) {
-  std::string current;
-  auto reports = psmnet::selftest::run(device, [&](const psmnet::selftest::DeviceReport& d, const psmnet::selftest::CheckResult& c) {
-    if (d.device != current) std::cout << "selftest on " << (current = d.device) << "\n";
-    char err[96];
-    std::snprintf(err, sizeof err, "max error %.3g, tolerance %.3g", c.max_error, c.tolerance);
-    std::cout << (c.pass ? "  PASS  " : "  FAIL  ") << c.name << (c.pass ? " (" + std::string(err) + ")" : ": " + c.problem)
-              << "\n" << std::flush;
-  });
-  std::string failed;
-  for (const auto& d : reports) {
-    if (!d.problem.empty()) {
-      std::cout << "device " << d.device << ": FAIL: " << d.problem << "\n";
-      failed += (failed.empty() ? "" : "; ") + d.device + ": " + d.problem;
-      continue;
-    }
-    std::string names;
-    std::size_t bad = 0;
-    for (const auto& c : d.checks)
-      if (!c.pass) names += (bad++ ? ", " : "") + c.name;
-    if (bad) {
-      std::cout << "device " << d.device << ": FAIL (" << bad << " of " << d.checks.size() << " checks)\n";
-      failed += (failed.empty() ? "" : "; ") + d.device + ": " + names;
-    } else {
-      char builds[64];
-      std::snprintf(builds, sizeof builds, ", kernel builds %.1f s", d.build_seconds);
-      std::cout << "device " << d.device << ": PASS (" << d.checks.size() << " checks" << builds << ")\n";
-    }
-  }
-  std::cout << std::flush;
-  if (!failed.empty()) {
-    std::cerr << "psmnet-cl: selftest failed on " << failed << "\n";
-    return kDevice;
-  }
-  return kOk;
 }
 
 // what() of an exception that is not ours (cv::Exception ends in a newline) as one line.
@@ -183,14 +146,8 @@ int main(int argc, char** argv) {
   tune->add_option("--only", tune_options.only, "Tune only the layer classes whose name contains this, e.g. 'deconv3d'");
   tune->footer("Example: psmnet-cl tune --height 384 --width 1248 --max-disparity 192");
 
-  // selftest
-  std::string selftest_device;
-  auto* selftest = app.add_subcommand("selftest", "Run every kernel on built-in inputs against host references (a new driver, a suspect result)");
-  selftest->add_option("--device", selftest_device, "Device index, name substring, or 'all' (default: first CPU device)");
-  selftest->footer("Example: psmnet-cl selftest --device all\n"
-                   "Prints PASS or, per kernel variant, what is wrong (the kernel file, the error or the max error). "
-                   "Exit 0 when every check passes on every device, 5 otherwise. The first run on a device compiles ~20 "
-                   "kernel programs (PoCL caches them: later runs take seconds).");
+  psmnet::cli::SelftestOptions selftest_options;
+  auto* selftest = psmnet::cli::add_selftest_command(app, selftest_options);
 
   try {
     app.parse(argc, argv);
@@ -302,7 +259,7 @@ int main(int argc, char** argv) {
     } else if (app.got_subcommand("eval")) {
       psmnet::cli::run_eval_command(eval_options);
     } else if (*selftest) {
-      return run_selftest(selftest_device);
+      return psmnet::cli::run_selftest_command(selftest_options);
     } else if (app.got_subcommand("eval-merge")) {
       psmnet::cli::run_eval_merge_command(eval_merge_options);
     }

@@ -5,13 +5,19 @@
 #include <string>
 #include <vector>
 
+#include "cli/shard.hpp"
 #include "psmnet/psmnet.hpp"
 
 namespace psmnet::cli {
 
 struct BatchInputs {
   std::string left_dir, right_dir, list, out_dir, format = "pfm";
-  bool active() const { return !left_dir.empty() || !right_dir.empty() || !list.empty() || !out_dir.empty(); }
+  ShardOptions shard;
+  bool skip_existing = false;  // leave outputs that exist alone (whatever weights or D made them)
+  bool active() const {
+    return !left_dir.empty() || !right_dir.empty() || !list.empty() || !out_dir.empty() || !shard.spec.empty() ||
+           shard.shard_count > 0 || skip_existing;
+  }
 };
 
 struct Pair {
@@ -38,10 +44,16 @@ std::string output_path(const BatchInputs& b, const Pair& p);
 // files (an image, the list, the weights) or another output, and an --out-dir that is an existing file.
 void check_batch_paths(const BatchInputs& b, const std::vector<Pair>& pairs, const std::string& weights);
 
+// The pairs of this shard (--shard K/N or auto): pairs K, K+N, ... of the sorted list; all when not
+// sharded. Apply after collect_pairs, whose collision check covers the whole list.
+std::vector<Pair> select_batch_shard(const BatchInputs& b, const std::vector<Pair>& pairs);
+
 // Infers every pair with one model, writing <out-dir>/<name>.<format> (sub-folders made as needed); a pair whose images are missing
 // or unreadable, or of different sizes, is named on its line and skipped. A progress bar with ETA on a
 // terminal, one line per pair otherwise. Throws psmnet::Error(Io) at the end when any pair was skipped
-// (after the others are written); device and checkpoint errors stop the run.
+// (after the others are written); device and checkpoint errors stop the run, and so does an output that
+// fails with "No space left on device" (the rest would fail the same way). --skip-existing leaves a pair
+// whose output exists alone.
 void run_batch(Model& model, const InferOptions& options, const BatchInputs& b, const std::vector<Pair>& pairs);
 
 }  // namespace psmnet::cli

@@ -20,6 +20,7 @@
 #include "cli/cli_io.hpp"
 #include "cli/infer_outputs.hpp"
 #include "cli/path_guard.hpp"
+#include "cli/selftest_command.hpp"
 #include "io/array_io.hpp"
 #include "psmnet/psmnet.hpp"
 
@@ -43,6 +44,16 @@ int exit_code(ErrorCode c) {
     case ErrorCode::OpenCL: return kDevice;
   }
   return kInternal;
+}
+
+// An OpenCL failure may be a broken driver or kernel cache: point at the check, after the first line
+// (build errors carry their log below it).
+std::string with_hint(const Error& e) {
+  std::string m = e.what();
+  if (e.code() != ErrorCode::OpenCL) return m;
+  const std::string hint = " (to check this device's kernels: psmnet-cl selftest)";
+  const auto nl = m.find('\n');
+  return nl == std::string::npos ? m + hint : m.substr(0, nl) + hint + m.substr(nl);
 }
 
 // what() of an exception that is not ours (cv::Exception ends in a newline) as one line.
@@ -116,6 +127,8 @@ int main(int argc, char** argv) {
 
   psmnet::cli::EvalOptions eval_options;
   psmnet::cli::add_eval_command(app, eval_options);
+  psmnet::cli::EvalMergeOptions eval_merge_options;
+  psmnet::cli::add_eval_merge_command(app, eval_merge_options);
   psmnet::cli::BenchOptions bench_options;
   psmnet::cli::add_bench_command(app, bench_options);
 
@@ -134,6 +147,9 @@ int main(int argc, char** argv) {
                    "Tile cache file (default: $PSMNET_TILE_CACHE, else ~/.cache/psmnet-cl/tiles.json); infer, eval and bench read it");
   tune->add_option("--only", tune_options.only, "Tune only the layer classes whose name contains this, e.g. 'deconv3d'");
   tune->footer("Example: psmnet-cl tune --height 384 --width 1248 --max-disparity 192");
+
+  psmnet::cli::SelftestOptions selftest_options;
+  auto* selftest = psmnet::cli::add_selftest_command(app, selftest_options);
 
   try {
     app.parse(argc, argv);
@@ -200,8 +216,9 @@ int main(int argc, char** argv) {
           throw Error(ErrorCode::InvalidArgument, "--color, --confidence, --depth and --ply name one file: use them with a single pair");
         // Everything that needs no weights is checked before the checkpoint is read.
         check_size_and_disparity(mo.architecture, 0, 0, max_disp);
-        std::vector<Pair> pairs = collect_pairs(batch);
-        check_batch_paths(batch, pairs, weights);
+        std::vector<Pair> all_pairs = collect_pairs(batch);
+        check_batch_paths(batch, all_pairs, weights);
+        std::vector<Pair> pairs = select_batch_shard(batch, all_pairs);
         psmnet::Model model(weights, mo);
         run_batch(model, io, batch, pairs);
         return kOk;
@@ -267,9 +284,13 @@ int main(int argc, char** argv) {
       psmnet::cli::run_bench_command(bench_options);
     } else if (app.got_subcommand("eval")) {
       psmnet::cli::run_eval_command(eval_options);
+    } else if (*selftest) {
+      return psmnet::cli::run_selftest_command(selftest_options);
+    } else if (app.got_subcommand("eval-merge")) {
+      psmnet::cli::run_eval_merge_command(eval_merge_options);
     }
   } catch (const Error& e) {
-    std::cerr << "psmnet-cl: " << e.what() << "\n";
+    std::cerr << "psmnet-cl: " << with_hint(e) << "\n";
     return exit_code(e.code());
   } catch (const std::bad_alloc&) {
     std::cerr << "psmnet-cl: out of host memory\n";

@@ -29,7 +29,10 @@ void PathGuard::input(const std::string& flag, const std::string& path) {
 }
 
 void PathGuard::output(const std::string& flag, const std::string& path) {
-  if (path.empty()) return;
+  if (path.empty() || path == "-") return;  // "-": standard output
+  // A device or FIFO (/dev/null, /dev/stdout) is written through, never replaced: two outputs may share it.
+  struct stat st {};
+  if (::stat(path.c_str(), &st) == 0 && !S_ISREG(st.st_mode) && !S_ISDIR(st.st_mode)) return;
   auto [it, fresh] = seen_.emplace(file_identity(path), Named{flag, path, true});
   if (fresh) return;
   const Named& first = it->second;

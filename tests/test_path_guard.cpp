@@ -89,3 +89,12 @@ TEST_CASE("path guard: one file under any spelling is refused, naming both flags
   CHECK(file_identity(t / "nope.png").rfind("path:", 0) == 0);
   CHECK(file_identity(t / "left.png").rfind("path:", 0) == std::string::npos);
 }
+
+TEST_CASE("path guard: devices and standard output are written through, so outputs may share them", "[cli][path_guard]") {
+  CHECK(refusal("--out", "/dev/null", true, "--color", "/dev/null").empty());
+  CHECK(refusal("--json", "-", true, "--out", "-").empty());
+  // A regular file is still one file for two outputs.
+  psmnet::test::TempDir t;
+  { std::ofstream(t / "d.png") << "old"; }
+  CHECK_FALSE(refusal("--out", t / "d.png", true, "--color", t / "d.png").empty());
+}

@@ -92,7 +92,7 @@ TEST_CASE("StereoPSMNet: CV_16S x16 and CV_32F equal Model::infer and the refere
   CHECK(diff(grey, 1.0, grey_model).max_abs <= 1e-5);
 }
 
-TEST_CASE("StereoPSMNet: setters without meaning keep their value; bad options throw", "[stereo_matcher]") {
+TEST_CASE("StereoPSMNet: setters without meaning keep their value, bad options throw", "[stereo_matcher]") {
   cv::Ptr<StereoPSMNet> m = StereoPSMNet::create(kCheckpoint);
   CHECK(m->getNumDisparities() == 192);
   CHECK_FALSE(m->getAlignCorners());

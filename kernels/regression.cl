@@ -73,7 +73,9 @@ inline void linear_source_v(intV dst, float scale, int in_size, int align_corner
                             floatV* l1) {
   const floatV xf = convert_floatV(dst);
   const floatV src = align_corners ? scale * xf : fmax(scale * (xf + 0.5f) - 0.5f, 0.0f);
-  const intV f = min(convert_intV(floor(src)), in_size - 1);
+  // (intV)(...): the scalar splatted explicitly, because Oclgrind 21.10 gets integer min/max/clamp with a
+  // scalar argument wrong (tests/test_oclgrind_splat.cpp); the language allows either form.
+  const intV f = min(convert_intV(floor(src)), (intV)(in_size - 1));
   const floatV lambda = fmin(fmax(src - convert_floatV(f), 0.0f), 1.0f);
   *i0 = f;
   *i1 = select(f, f + 1, f < in_size - 1);
@@ -140,7 +142,7 @@ inline void regress(__global const float* cost, int cost_off, int d4, int h4, in
   // Lanes past the right edge of the output compute its last pixel and are not stored.
   intV x0, x1;
   floatV lx0, lx1;
-  linear_source_v(min(ox0 + LANES, out_w - 1), scale_w, w4, align_corners, &x0, &x1, &lx0, &lx1);
+  linear_source_v(min(ox0 + LANES, (intV)(out_w - 1)), scale_w, w4, align_corners, &x0, &x1, &lx0, &lx1);
   // x0 is non-decreasing over the lanes and x1 <= x0.s0 + NCOL - 1 (x scale <= 1/4), so every tap is one of
   // NCOL columns from cbase.
   const int cbase = max(0, min(x0.s0, w4 - NCOL));

@@ -3,6 +3,9 @@
 # (PSMNET_SANITIZE=ON: -fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all) in
 # build-asan/, and runs the test cases that need no OpenCL JIT: the checkpoint reader, the planner, the
 # weight mapping, the fuzz regressions and the tile cache file parser. Leak checking is on; any sanitizer report fails the run.
+# Then the CTest label "oclgrind" of the same build: each op's kernel test at small sizes with Oclgrind as
+# the only OpenCL device (tests/oclgrind/run.sh: API, memory and data-race checks), the OpenCL host code
+# under ASan+UBSan (no JIT to native code in the process). Skipped where oclgrind is not installed.
 #   scripts/sanitize.sh          CXX=clang++-14 scripts/sanitize.sh to use clang instead of g++
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -19,3 +22,6 @@ export UBSAN_OPTIONS="print_stacktrace=1:halt_on_error=1${UBSAN_OPTIONS:+:$UBSAN
 start=$(date +%s)
 "$B/tests/psmnet_tests" "$TAGS" --durations no
 echo "sanitize: $TAGS clean under ASan+UBSan+LSan in $(( $(date +%s) - start )) s"
+start=$(date +%s)
+ctest --test-dir "$B" -L oclgrind --output-on-failure
+echo "sanitize: the oclgrind label in $(( $(date +%s) - start )) s"

@@ -30,7 +30,7 @@ std::vector<float> ref_avg_pool(const std::vector<float>& in, int c, int h, int 
 
 }  // namespace
 
-TEST_CASE("avg pool matches a naive reference on sizes that do not divide", "[misc][kernel][avg_pool]") {
+TEST_CASE("avg pool matches a naive reference on sizes that do not divide", "[misc][kernel][avg_pool][oclgrind]") {
   auto& rt = test::runtime();
   struct Case {
     int c, h, w, k;

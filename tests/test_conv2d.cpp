@@ -167,7 +167,7 @@ TEST_CASE("conv2d with a single output channel", "[conv2d][kernel]") {
   check_case({spec(32, 1, ksd.k, ksd.s, ksd.d, ksd.k == 3 ? 1 : 0, true), hw.first, hw.second, residual}, 5);
 }
 
-TEST_CASE("conv2d is correct for every register tile", "[conv2d][kernel]") {
+TEST_CASE("conv2d is correct for every register tile", "[conv2d][kernel][oclgrind]") {
   // Every channel-vector width the kernel accepts, with pixel tiles of 1, 2, 3, 5 and 16 (vector and
   // scalar epilogues, tiles wider than the map).
   const Conv2dTiles t = GENERATE(values<Conv2dTiles>({{1, 3}, {2, 1}, {4, 16}, {8, 5}, {16, 2}, {32, 3}}));
@@ -285,7 +285,7 @@ TEST_CASE("conv2d rejects bad sizes and shapes with InvalidArgument", "[conv2d]"
 // Not run by default (hidden tag): GFLOP/s of the default tiles at PSMNet shapes, from profiling events.
 // ./build/tests/psmnet_tests "[conv2d_bench]"
 TEST_CASE("conv2d throughput at PSMNet shapes", "[.][conv2d_bench]") {
-  ocl::Runtime rt("", true);
+  ocl::Runtime rt(test::device_selector(), true);
   struct Shape {
     Conv2dSpec spec;
     int h, w;

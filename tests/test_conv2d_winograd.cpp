@@ -154,7 +154,7 @@ TEST_CASE("conv2d_winograd: single pixels and single channels", "[conv2d_winogra
   check_case({spec(1, 9, 2, 2, false), 2, 9, true}, 4);
 }
 
-TEST_CASE("conv2d_winograd is correct for every GEMM register tile", "[conv2d_winograd][kernel]") {
+TEST_CASE("conv2d_winograd is correct for every GEMM register tile", "[conv2d_winograd][kernel][oclgrind]") {
   // nt 3: the tile count (a multiple of 16) is not always a multiple of 48, so the partial last block runs.
   const WinogradTiles t = GENERATE(values<WinogradTiles>({{1, 1}, {4, 3}, {8, 1}, {8, 3}, {16, 2}, {32, 1}}));
   check_case({spec(9, 33, 1, 1, true), 13, 37, true, t}, 11);
@@ -258,7 +258,7 @@ TEST_CASE("conv2d_winograd rejects bad specs, shapes and workspaces with Invalid
 // from profiling events (best undisturbed run, see bench_util.hpp).
 // ./build/tests/psmnet_tests "[conv2d_winograd_bench]"
 TEST_CASE("conv2d_winograd vs direct conv2d at PSMNet shapes", "[.][conv2d_winograd_bench]") {
-  ocl::Runtime rt("", true);
+  ocl::Runtime rt(test::device_selector(), true);
   struct Shape {
     Conv2dSpec spec;
     int h, w;

@@ -98,7 +98,7 @@ std::string describe(const ops::Conv3dSpec& s, int d, int h, int w, bool residua
 
 }  // namespace
 
-TEST_CASE("conv3d matches a naive reference", "[conv3d][kernel]") {
+TEST_CASE("conv3d matches a naive reference", "[conv3d][kernel][oclgrind]") {
   auto& rt = test::runtime();
   // Most cases fuse residual + ReLU; each kernel variant also runs once without. Cases share build
   // options where they can: every distinct option set is a PoCL build (~0.8 s), which dominates the time.
@@ -206,7 +206,7 @@ TEST_CASE("conv3d reads and writes channel slices of bigger buffers and leaves t
   CHECK(diff.max_abs <= kTol * (1 + diff.max_ref));
 }
 
-TEST_CASE("conv3d on the implicit cost volume matches cost volume construction + conv", "[conv3d][kernel]") {
+TEST_CASE("conv3d on the implicit cost volume matches cost volume construction + conv", "[conv3d][kernel][oclgrind]") {
   auto& rt = test::runtime();
   struct CvCase {
     int c, cout, disp, h, w;
@@ -317,7 +317,7 @@ TEST_CASE("conv3d rejects bad shapes, weights and tiles with InvalidArgument", "
 // ---- Benchmark (hidden: run with psmnet_tests "[bench]") -------------------------------------------------
 
 TEST_CASE("conv3d throughput at PSMNet shapes (256x512, D=192)", "[.bench][.conv3d_bench]") {
-  ocl::Runtime rt("", true);
+  ocl::Runtime rt(test::device_selector(), true);
   const int reps = 5;
   struct Shape {
     const char* name;
@@ -360,7 +360,7 @@ TEST_CASE("conv3d throughput at PSMNet shapes (256x512, D=192)", "[.bench][.conv
 
 // Times candidate tiles at PSMNet shapes; how the defaults in Conv3d::default_tiles were chosen.
 TEST_CASE("conv3d tile sweep (tuning aid)", "[.tune]") {
-  ocl::Runtime rt("", true);
+  ocl::Runtime rt(test::device_selector(), true);
   struct Shape {
     const char* name;
     int cin, cout, stride, d, h, w;  // input dims

@@ -34,7 +34,7 @@ std::vector<float> ref_cost_volume(const std::vector<float>& left, const std::ve
 
 }  // namespace
 
-TEST_CASE("cost volume matches the reference loop, zeros where x < d", "[misc][kernel][cost_volume]") {
+TEST_CASE("cost volume matches the reference loop, zeros where x < d", "[misc][kernel][cost_volume][oclgrind]") {
   auto& rt = test::runtime();
   struct Case {
     int c, d, h, w;

@@ -63,7 +63,7 @@ std::vector<float> naive_deconv3d(const std::vector<float>& in, int cin, int d, 
 
 }  // namespace
 
-TEST_CASE("deconv3d matches a naive scatter ConvTranspose3d", "[deconv3d][kernel]") {
+TEST_CASE("deconv3d matches a naive scatter ConvTranspose3d", "[deconv3d][kernel][oclgrind]") {
   auto& rt = test::runtime();
   struct Case {
     int cin, cout, d, h, w;
@@ -171,7 +171,7 @@ TEST_CASE("deconv3d rejects bad shapes, weights and tiles with InvalidArgument",
 }
 
 TEST_CASE("deconv3d throughput at PSMNet shapes (256x512, D=192)", "[.bench][.deconv3d_bench]") {
-  ocl::Runtime rt("", true);
+  ocl::Runtime rt(test::device_selector(), true);
   struct Shape {
     const char* name;
     int cin, cout, d, h, w;  // input dims
@@ -191,7 +191,7 @@ TEST_CASE("deconv3d throughput at PSMNet shapes (256x512, D=192)", "[.bench][.de
 
 // Times candidate tiles at PSMNet shapes; how Deconv3d::default_tiles was chosen.
 TEST_CASE("deconv3d tile sweep (tuning aid)", "[.tune_deconv]") {
-  ocl::Runtime rt("", true);
+  ocl::Runtime rt(test::device_selector(), true);
   struct Shape {
     const char* name;
     int cin, cout, d, h, w;

@@ -117,6 +117,32 @@ TEST_CASE("disparity regression matches the materialised trilinear + softmax ref
   CHECK(worst_disp <= 1e-4);
 }
 
+// The same check for Oclgrind (the simulator runs the full case list above in ~5 min): every work-item
+// layout and both align modes on the small maps: both coarse-row load paths (W4 < and >= NCOL), a
+// partial last vector, D4 = 1.
+TEST_CASE("disparity regression: every layout on small maps", "[misc][kernel][regression][oclgrind]") {
+  auto& rt = test::runtime();
+  struct Case {
+    int d4, h4, w4, top_pad, out_h, out_w;
+  };
+  const Case cases[] = {{3, 4, 5, 3, 12, 17}, {4, 2, 13, 2, 5, 50}, {1, 3, 4, 0, 12, 16}};
+  for (int vec : {0, 1, 4, 8})
+    for (bool align : {false, true}) {
+      ops::DisparityRegression head(rt, align, vec);
+      for (const Case& t : cases) {
+        CAPTURE(vec, align, t.d4, t.h4, t.w4, t.top_pad, t.out_h, t.out_w);
+        auto data = test::random_vector(std::size_t(t.d4) * t.h4 * t.w4, 5 + t.d4 * 7 + t.w4, -10.f, 10.f);
+        auto cost = test::to_device(data, 1, t.d4, t.h4, t.w4);
+        auto disp = test::device_zeros(1, 1, t.out_h, t.out_w);
+        auto conf = test::device_zeros(1, 1, t.out_h, t.out_w);
+        head.run(rt, cost.view, 4 * t.d4, t.top_pad, disp.view, &conf.view, "head");
+        RefOut want = ref_head(data, t.d4, t.h4, t.w4, align, t.top_pad, t.out_h, t.out_w);
+        CHECK(test::compare(test::from_device(disp.view), want.disparity).max_abs <= 1e-4);
+        CHECK(test::compare(test::from_device(conf.view), want.confidence).max_abs <= 1e-6);
+      }
+    }
+}
+
 TEST_CASE("disparity regression honours view offsets", "[misc][kernel][regression]") {
   auto& rt = test::runtime();
   const int d4 = 8, h4 = 3, w4 = 4, out_h = 10, out_w = 13, top_pad = 2, n = d4 * h4 * w4, m = out_h * out_w;

@@ -39,6 +39,7 @@ void check_intermediate(const std::string& what, const std::vector<float>& got, 
 
 void run_case(const std::string& dir, const std::string& ckpt_dir, const Case& c) {
   ModelOptions mo;
+  mo.device = test::device_selector();
   Model model(ckpt_dir + "/" + c.checkpoint, mo);
   cv::Mat left = cv::imread(dir + "/" + c.left, cv::IMREAD_COLOR);
   cv::Mat right = cv::imread(dir + "/" + c.right, cv::IMREAD_COLOR);

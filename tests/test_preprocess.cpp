@@ -54,7 +54,7 @@ TEST_CASE("preprocess pads to multiples of 16 at the top and the right", "[misc]
   CHECK((r.hp == 16 && r.wp == 32 && r.top_pad == 15 && r.right_pad == 15));
 }
 
-TEST_CASE("preprocess matches ToTensor + Normalize + pad exactly", "[misc][kernel][preprocess]") {
+TEST_CASE("preprocess matches ToTensor + Normalize + pad exactly", "[misc][kernel][preprocess][oclgrind]") {
   auto& rt = test::runtime();
   ops::Preprocess pre(rt);
   const struct {

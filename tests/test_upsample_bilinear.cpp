@@ -55,7 +55,7 @@ TEST_CASE("bilinear upsample reproduces PyTorch on a 2x2 example", "[misc][kerne
   }
 }
 
-TEST_CASE("bilinear upsample matches a naive reference", "[misc][kernel][upsample]") {
+TEST_CASE("bilinear upsample matches a naive reference", "[misc][kernel][upsample][oclgrind]") {
   auto& rt = test::runtime();
   struct Case {
     int c, h, w, oh, ow;

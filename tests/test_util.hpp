@@ -1,11 +1,13 @@
-// Helpers shared by the tests: one runtime on the default (PoCL CPU) device, random data, device
-// round trips and an error summary.
+// Helpers shared by the tests: one runtime on the test device (PSMNET_TEST_DEVICE, else the default PoCL
+// CPU device), random data, device round trips and an error summary.
 #pragma once
 #include <algorithm>
 #include <catch2/catch.hpp>
 #include <cmath>
 #include <cstdint>
+#include <cstdlib>
 #include <functional>
+#include <memory>
 #include <random>
 #include <string>
 #include <vector>
@@ -18,10 +20,26 @@
 
 namespace psmnet::test {
 
-// One runtime for the whole test binary, so kernel builds are shared between test cases.
-inline ocl::Runtime& runtime() {
-  static ocl::Runtime rt("");
+// The device the OpenCL tests run on: PSMNET_TEST_DEVICE (a --device selector such as "Intel(R) OpenCL"; CTest's
+// per-device runs set it), else "" = the default device.
+inline std::string device_selector() {
+  const char* s = std::getenv("PSMNET_TEST_DEVICE");
+  return s ? s : "";
+}
+
+// Where the one shared runtime lives. tests/main.cpp empties it before main returns: a runtime released
+// during static destruction, after the ICD's own teardown (Oclgrind's), corrupted the heap.
+inline std::unique_ptr<ocl::Runtime>& runtime_slot() {
+  static std::unique_ptr<ocl::Runtime> rt;
   return rt;
+}
+
+// One runtime for the whole test binary on device_selector(), so kernel builds are shared between test
+// cases.
+inline ocl::Runtime& runtime() {
+  auto& rt = runtime_slot();
+  if (!rt) rt = std::make_unique<ocl::Runtime>(device_selector());
+  return *rt;
 }
 
 inline std::vector<float> random_vector(std::size_t n, std::uint32_t seed, float lo = -1.f, float hi = 1.f) {

@@ -116,6 +116,7 @@ std::vector<Found> all_devices() {
       i.name = trim(d.getInfo<CL_DEVICE_NAME>());
       i.vendor = trim(d.getInfo<CL_DEVICE_VENDOR>());
       i.version = trim(d.getInfo<CL_DEVICE_VERSION>());
+      i.driver_version = trim(d.getInfo<CL_DRIVER_VERSION>());
       cl_device_type t = d.getInfo<CL_DEVICE_TYPE>();
       i.type = type_name(t);
       i.is_cpu = (t & CL_DEVICE_TYPE_CPU) != 0;
@@ -193,6 +194,7 @@ Runtime::Runtime(const std::string& selector, bool profiling) : profiling_(profi
   check(err, "clCreateContext");
   queue_ = cl::CommandQueue(context_, device_, profiling ? CL_QUEUE_PROFILING_ENABLE : 0, &err);
   check(err, "clCreateCommandQueue");
+  if (ProgramCache::wanted_for(info_)) program_cache_ = ProgramCache(ProgramCache::default_dir());
 }
 
 cl::Kernel Runtime::kernel(const std::string& program, const std::string& kernel_name, const std::string& options) {
@@ -200,16 +202,11 @@ cl::Kernel Runtime::kernel(const std::string& program, const std::string& kernel
   auto it = programs_.find(key);
   if (it == programs_.end()) {
     auto t0 = std::chrono::steady_clock::now();
-    cl_int err = CL_SUCCESS;
-    cl::Program prog(context_, expand_includes(kernel_source(program)), false, &err);
-    check(err, "clCreateProgramWithSource(" + program + ")");
-    std::string opts = "-cl-std=CL1.2 " + options;
-    err = prog.build(std::vector<cl::Device>{device_}, opts.c_str());
-    if (err != CL_SUCCESS) {
-      std::string log = prog.getBuildInfo<CL_PROGRAM_BUILD_LOG>(device_);
-      throw Error(ErrorCode::OpenCL, "clBuildProgram(" + program + ".cl, '" + opts + "') failed: " + error_name(err) +
-                                         " (" + std::to_string(err) + ")\nbuild log:\n" + log);
-    }
+    const std::string opts = "-cl-std=CL1.2 " + options;
+    bool from_cache = false;
+    cl::Program prog = build_program(context_, device_, info_, program, expand_includes(kernel_source(program)), opts,
+                                     program_cache_, &from_cache);
+    program_cache_hits_ += from_cache ? 1 : 0;
     build_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (std::getenv("PSMNET_BUILD_LOG")) {  // kernel development: show warnings of successful builds
       std::string log = prog.getBuildInfo<CL_PROGRAM_BUILD_LOG>(device_);

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "cl/opencl.hpp"
+#include "cl/program_cache.hpp"
 
 namespace psmnet::ocl {
 
@@ -24,6 +25,7 @@ struct DeviceInfo {
   std::string vendor;
   std::string type;         // "CPU", "GPU", "ACCELERATOR", "OTHER"
   std::string version;
+  std::string driver_version;  // CL_DRIVER_VERSION
   std::size_t global_mem_bytes = 0;
   std::size_t max_alloc_bytes = 0;
   std::size_t base_addr_align_bytes = 0;
@@ -53,7 +55,9 @@ class Runtime {
   const cl::CommandQueue& queue() const { return queue_; }
   bool profiling() const { return profiling_; }
 
-  // A kernel from kernels/<program>.cl built with `options` (e.g. "-DTILE_CO=8"). Builds are cached.
+  // A kernel from kernels/<program>.cl built with `options` (e.g. "-DTILE_CO=8"). Builds are cached in
+  // this object, and across processes in the program binary cache where the driver keeps none
+  // (cl/program_cache.hpp).
   cl::Kernel kernel(const std::string& program, const std::string& kernel_name,
                     const std::string& options = "");
 
@@ -86,8 +90,11 @@ class Runtime {
   // Profiling: the kernels enqueued since the last take, with their events (empty unless profiling).
   std::vector<ProfiledKernel> take_profile();
 
-  // Seconds spent building programs so far (cold or warm, depending on the PoCL cache).
+  // Seconds spent building programs so far (cold or warm, depending on the PoCL or the binary cache), and
+  // how many of the builds came from the binary cache.
   double build_seconds() const { return build_seconds_; }
+  int program_cache_hits() const { return program_cache_hits_; }
+  const ProgramCache& program_cache() const { return program_cache_; }
 
  private:
   DeviceInfo info_;
@@ -98,6 +105,8 @@ class Runtime {
   std::map<std::pair<std::string, std::string>, cl::Program> programs_;
   std::vector<ProfiledKernel> profile_;
   double build_seconds_ = 0.0;
+  ProgramCache program_cache_;
+  int program_cache_hits_ = 0;
   std::string inject_;  // PSMNET_INJECT_CL_ERROR at construction ("" = none)
 };
 

@@ -80,8 +80,10 @@ struct DeviceResult {
 };
 
 // --startup: this program again, in a new process (`bench --startup-probe`), wall time from spawn to
-// exit. cache_dir non-empty: PoCL's kernel cache pointed at it (an empty folder = a cold start).
-double spawn_probe(const BenchOptions& o, int device_index, const std::string& cache_dir, nlohmann::json& reply) {
+// exit. cache_dir non-empty: the kernel cache pointed at it (an empty folder = a cold start): PoCL's own, or
+// psmnet-cl's program binary cache for other drivers.
+double spawn_probe(const BenchOptions& o, int device_index, bool is_pocl, const std::string& cache_dir,
+                   nlohmann::json& reply) {
   std::vector<std::string> args = {"psmnet-cl", "bench", "--startup-probe", "--weights", o.weights,
                                    "--height", std::to_string(o.height), "--width", std::to_string(o.width),
                                    "--max-disparity", std::to_string(o.max_disparity), "--model", o.model,
@@ -91,9 +93,10 @@ double spawn_probe(const BenchOptions& o, int device_index, const std::string& c
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
   std::vector<std::string> env_strings;
+  const std::string var = is_pocl ? "POCL_CACHE_DIR=" : "PSMNET_PROGRAM_CACHE=";
   for (char** e = environ; *e; ++e)
-    if (cache_dir.empty() || std::strncmp(*e, "POCL_CACHE_DIR=", 15) != 0) env_strings.emplace_back(*e);
-  if (!cache_dir.empty()) env_strings.push_back("POCL_CACHE_DIR=" + cache_dir);
+    if (cache_dir.empty() || std::strncmp(*e, var.c_str(), var.size()) != 0) env_strings.emplace_back(*e);
+  if (!cache_dir.empty()) env_strings.push_back(var + cache_dir);
   std::vector<char*> envp;
   for (auto& e : env_strings) envp.push_back(e.data());
   envp.push_back(nullptr);
@@ -128,18 +131,19 @@ double spawn_probe(const BenchOptions& o, int device_index, const std::string& c
 nlohmann::json measure_startup(const BenchOptions& o, int device_index, bool is_pocl) {
   nlohmann::json j;
   nlohmann::json reply;
-  if (is_pocl) {
-    // Cold: PoCL's kernel cache in a fresh empty folder (removed afterwards).
+  {
+    // Cold: the kernel cache (PoCL's, or the program binary cache) in a fresh empty folder (removed
+    // afterwards); then warm with the user's cache, which the cold run does not fill.
     char tmpl[] = "/tmp/psmnet-bench-cold-XXXXXX";
     if (!::mkdtemp(tmpl)) throw Error(ErrorCode::Io, "bench --startup: cannot create a temporary folder");
-    const double cold = spawn_probe(o, device_index, tmpl, reply);
+    const double cold = spawn_probe(o, device_index, is_pocl, tmpl, reply);
     std::error_code ec;
     fs::remove_all(tmpl, ec);
     j["cold_start_s"] = cold;
     j["cold_build_s"] = reply.value("build_s", 0.0);
     j["cold_first_infer_s"] = reply.value("first_infer_s", 0.0);
   }
-  const double warm = spawn_probe(o, device_index, "", reply);
+  const double warm = spawn_probe(o, device_index, is_pocl, "", reply);
   j["warm_start_s"] = warm;
   j["warm_build_s"] = reply.value("build_s", 0.0);
   j["warm_load_s"] = reply.value("load_s", 0.0);

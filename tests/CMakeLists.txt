@@ -22,6 +22,29 @@ add_test(NAME long.golden_sh_full
          COMMAND sh -c "test -f '${PSMNET_FIXTURES_DIR}/sh_full_disp.npy' || { echo 'SKIPPED: ${PSMNET_FIXTURES_DIR} not found'; exit 77; }; exec \"$1\" '[long]'" sh $<TARGET_FILE:psmnet_tests>)
 set_tests_properties(long.golden_sh_full PROPERTIES LABELS long TIMEOUT 1800 SKIP_RETURN_CODE 77)
 
+# The [kernel] and [golden] tests again on Intel's CPU OpenCL runtime (scripts/install-deps.sh installs it
+# into build-deps/ with a vendors folder for the ICD loader), label "intel"; skipped (not passed) where that
+# runtime lists no device. One process per label: that runtime keeps no kernel cache of its own, so its
+# builds go to the program binary cache, here in the build tree.
+set(PSMNET_INTEL_VENDORS "${PROJECT_SOURCE_DIR}/build-deps/ocl-vendors")
+foreach(tag kernel golden)
+  add_test(NAME intel.${tag}
+           COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/device/run_on_device.sh ${PSMNET_INTEL_VENDORS}
+                   ${PROJECT_SOURCE_DIR}/build-deps/ocl-libs "Intel(R) OpenCL"
+                   $<TARGET_FILE:psmnet-cl> $<TARGET_FILE:psmnet_tests> "[${tag}]" --durations no)
+  set_tests_properties(intel.${tag} PROPERTIES LABELS intel TIMEOUT 1200 SKIP_RETURN_CODE 77
+                       ENVIRONMENT "PSMNET_PROGRAM_CACHE=${PROJECT_BINARY_DIR}/program-cache")
+endforeach()
+
+# Oclgrind on every kernel (the [oclgrind] cases: each op's kernel test at small sizes, kernels/peak.cl
+# and the Oclgrind splat case), in one process, host code under ASan+UBSan: only in the sanitized build,
+# run by scripts/sanitize.sh.
+if(PSMNET_SANITIZE)
+  add_test(NAME oclgrind.kernels
+           COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/oclgrind/run.sh $<TARGET_FILE:psmnet_tests> "[oclgrind]")
+  set_tests_properties(oclgrind.kernels PROPERTIES LABELS oclgrind TIMEOUT 1200 SKIP_RETURN_CODE 77)
+endif()
+
 # install: cmake --install into a temporary prefix, build examples/consumer against it with
 # find_package(psmnet_cl) and check its mean disparity on the crop pair against the reference.
 add_executable(psmnet_npy_mean install/npy_mean.cpp)

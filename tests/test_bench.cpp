@@ -2,7 +2,9 @@
 // Model's per-op profile (one entry per graph node, FLOPs and bytes from the graph), and `psmnet-cl
 // bench` (its JSON totals consistent with its layers and with `plan`, its bad input refused).
 #include <catch2/catch.hpp>
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
@@ -10,6 +12,7 @@
 #include "cli_util.hpp"
 #include "model/architecture.hpp"
 #include "psmnet/psmnet.hpp"
+#include "test_util.hpp"
 
 using namespace psmnet;
 using test::TempDir;
@@ -19,8 +22,8 @@ const std::string kData = PSMNET_TEST_DATA;
 const std::string kSh = kData + "/psmnet_stackhourglass_seed1.tar";
 }  // namespace
 
-TEST_CASE("peak: the FMA kernel computes the chains it claims", "[bench]") {
-  ocl::Runtime rt("");
+TEST_CASE("peak: the FMA kernel computes the chains it claims", "[bench][oclgrind]") {
+  ocl::Runtime rt(test::device_selector());
   const int items = 4, iters = 1000, chains = 8;
   const float a = 0.999999f, b = 1e-6f;
   cl::Kernel k = rt.kernel("peak", "fma_peak", "-DNACC=8");
@@ -45,7 +48,7 @@ TEST_CASE("peak: the FMA kernel computes the chains it claims", "[bench]") {
 }
 
 TEST_CASE("peak: measure_fma_peak reports FLOPs / seconds of its best launch", "[bench]") {
-  ocl::Runtime rt("", /*profiling=*/true);
+  ocl::Runtime rt(test::device_selector(), /*profiling=*/true);
   ocl::PeakMeasurement m = ocl::measure_fma_peak(rt, 2);
   REQUIRE(m.seconds > 0.0);
   CHECK(m.seconds >= 0.01);  // sized to ~50 ms, so the event resolution does not matter
@@ -53,6 +56,25 @@ TEST_CASE("peak: measure_fma_peak reports FLOPs / seconds of its best launch", "
   CHECK(m.gflops > 1.0);
   ocl::Runtime plain("");
   CHECK_THROWS_AS(ocl::measure_fma_peak(plain), Error);
+}
+
+// A benchmark, not a test (no timed assertions): `psmnet_tests "[.peak_reference]"` prints the probe's
+// peak beside a plain float16 FMA loop (kernels/peak.cl, 8 independent chains, 1024 work-items per
+// compute unit, the runtime's own work-group size) and a few other launch shapes, in alternating rounds
+// on PSMNET_TEST_DEVICE. `devices --peak` is meant to be within 10% of the plain loop.
+TEST_CASE("peak: the probe beside a plain FMA loop and other launch shapes", "[.peak_reference]") {
+  ocl::Runtime rt(test::device_selector(), /*profiling=*/true);
+  const std::size_t units = std::max(1u, rt.info().compute_units);
+  const ocl::PeakShape probe = ocl::peak_shape(rt.info());
+  const std::vector<ocl::PeakShape> others{{8 * units, 1}, {64 * units, 1}, {64 * units, 16}, {64 * units, 64},
+                                           {256 * units, 16}, {1024 * units, 64}};
+  for (int round = 0; round < 3; ++round) {
+    const double p = ocl::measure_fma_peak(rt).gflops, plain = ocl::measure_fma(rt, 1024 * units, 0).gflops;
+    std::printf("%s: probe (%zu x %zu) %.1f GFLOP/s, plain FMA loop (%zu x runtime's) %.1f GFLOP/s: %.1f%%\n",
+                rt.info().name.c_str(), probe.global, probe.local, p, 1024 * units, plain, 100.0 * p / plain);
+    for (const auto& s : others)
+      std::printf("    %zu x %zu: %.1f GFLOP/s\n", s.global, s.local, ocl::measure_fma(rt, s.global, s.local).gflops);
+  }
 }
 
 TEST_CASE("profile: one entry per graph node with the graph's FLOPs and bytes", "[bench]") {

@@ -93,6 +93,7 @@ struct LayerProfile {
 // The FMA throughput of a device, from a microbenchmark kernel (float16 vectors of independent FMA
 // chains, enough work-items for every compute unit): the "peak" that benchmarks compare against.
 struct PeakReport {
+  int device_index = 0;    // in list_devices()
   std::string device_name;
   double gflops = 0;       // best of the timed launches
   double seconds = 0;      // device time of that launch

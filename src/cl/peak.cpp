@@ -9,23 +9,32 @@ namespace psmnet::ocl {
 namespace {
 constexpr int kChains = 8;      // NACC in peak.cl
 constexpr int kLanes = 16;      // float16
+constexpr std::size_t kOtherCpuItemsPerUnit = 64, kOtherCpuLocal = 16;
 
 }  // namespace
 
-PeakMeasurement measure_fma_peak(Runtime& rt, int launches) {
-  if (!rt.profiling()) throw Error(ErrorCode::InvalidArgument, "measure_fma_peak needs a profiling runtime");
-  const DeviceInfo& info = rt.info();
+PeakShape peak_shape(const DeviceInfo& info) {
   const std::size_t units = std::max(1u, info.compute_units);
-  // CPU: a few single-item work-groups per core (each item already fills the SIMD lanes); GPU: many
-  // full work-groups per compute unit so every lane of every unit is busy.
-  const std::size_t local = info.is_cpu ? 1 : std::min<std::size_t>(256, std::max<std::size_t>(1, info.max_work_group_size));
-  const std::size_t global = info.is_cpu ? units * 8 : units * local * 16;
+  if (!info.is_cpu) {
+    // GPU: many full work-groups per compute unit so every lane of every unit is busy.
+    const std::size_t local = std::min<std::size_t>(256, std::max<std::size_t>(1, info.max_work_group_size));
+    return {units * local * 16, local};
+  }
+  // PoCL: a few single-item work-groups per core (each item already fills the SIMD lanes; PoCL runs a
+  // work-group per task). Other CPU runtimes (Intel's) vectorise across the work-items of a group and
+  // schedule groups as tasks: 64 work-items per core in groups of SHAPE_LOCAL, measured best there.
+  if (info.platform.find("Portable Computing Language") != std::string::npos) return {units * 8, 1};
+  return {units * kOtherCpuItemsPerUnit, kOtherCpuLocal};
+}
+
+PeakMeasurement measure_fma(Runtime& rt, std::size_t global, std::size_t local, int launches) {
+  if (!rt.profiling()) throw Error(ErrorCode::InvalidArgument, "measure_fma_peak needs a profiling runtime");
   cl::Kernel k = rt.kernel("peak", "fma_peak", "-DNACC=" + std::to_string(kChains));
   cl::Buffer out = rt.alloc(global * sizeof(float));
   auto launch = [&](int iters) {
     set_args(k, "fma_peak", out, cl_int(iters), 0.999999f, 1e-6f);
     rt.take_profile();
-    rt.enqueue(k, cl::NDRange(global), cl::NDRange(local), "fma_peak");
+    rt.enqueue(k, cl::NDRange(global), local ? cl::NDRange(local) : cl::NullRange, "fma_peak");
     rt.finish();
     auto p = rt.take_profile();
     return p.at(0).seconds();
@@ -46,6 +55,11 @@ PeakMeasurement measure_fma_peak(Runtime& rt, int launches) {
   return m;
 }
 
+PeakMeasurement measure_fma_peak(Runtime& rt, int launches) {
+  const PeakShape shape = peak_shape(rt.info());
+  return measure_fma(rt, shape.global, shape.local, launches);
+}
+
 }  // namespace psmnet::ocl
 
 namespace psmnet {
@@ -53,7 +67,7 @@ namespace psmnet {
 PeakReport measure_peak(const std::string& device) {
   ocl::Runtime rt(device, /*profiling=*/true);
   ocl::PeakMeasurement m = ocl::measure_fma_peak(rt);
-  return PeakReport{rt.info().name, m.gflops, m.seconds};
+  return PeakReport{rt.info().index, rt.info().name, m.gflops, m.seconds};
 }
 
 }  // namespace psmnet

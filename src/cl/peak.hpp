@@ -10,7 +10,17 @@ struct PeakMeasurement {
   double flops = 0;    // FLOPs of one launch (FMA = 2)
 };
 
-// Needs a profiling runtime (device time from events). Sizes the launch to ~50 ms, best of `launches`.
+// The launch the probe uses on a device: global work-items and work-group size (0 = the runtime's choice),
+// right for the device type and the runtime.
+struct PeakShape {
+  std::size_t global = 0, local = 0;
+};
+PeakShape peak_shape(const DeviceInfo& info);
+
+// kernels/peak.cl launched as global x local (local 0 = cl::NullRange). Needs a profiling runtime (device
+// time from events). Sizes the launch to ~50 ms, best of `launches`.
+PeakMeasurement measure_fma(Runtime& rt, std::size_t global, std::size_t local, int launches = 5);
+// measure_fma with peak_shape(rt.info()): what `devices --peak` and bench quote.
 PeakMeasurement measure_fma_peak(Runtime& rt, int launches = 5);
 
 }  // namespace psmnet::ocl

@@ -1,5 +1,6 @@
 // psmnet-cl: the command line. Every failure inside the library is a psmnet::Error; it is caught once
 // here, printed as one line, and turned into a non-zero exit code.
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
@@ -7,6 +8,7 @@
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
+#include <cerrno>
 #include <cstring>
 #include <filesystem>
 #include <iomanip>
@@ -58,6 +60,24 @@ std::string mib(std::size_t bytes) {
   return buf;
 }
 
+// Runs this executable again with `args` (stdout and stderr shared) and returns its exit status.
+int run_self(const std::vector<std::string>& args) {
+  std::vector<char*> argv{const_cast<char*>("/proc/self/exe")};
+  for (auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  std::cout << std::flush;
+  const pid_t pid = fork();
+  if (pid < 0) throw Error(ErrorCode::Device, "fork failed: " + std::string(std::strerror(errno)));
+  if (pid == 0) {
+    execv("/proc/self/exe", argv.data());
+    _exit(127);
+  }
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  return WIFEXITED(status) ? WEXITSTATUS(status) : kInternal;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -69,8 +89,10 @@ int main(int argc, char** argv) {
   // devices
   auto* devices = app.add_subcommand("devices", "List OpenCL devices with the index --device takes");
   bool devices_peak = false;
-  devices->add_flag("--peak", devices_peak, "Also measure each device's FMA peak GFLOP/s (a microbenchmark kernel, ~1 s per device)");
-  devices->footer("Example: psmnet-cl devices --peak");
+  std::string devices_device;
+  auto* peak_flag = devices->add_flag("--peak", devices_peak, "Also measure each device's FMA peak GFLOP/s (a microbenchmark kernel, ~1 s per device, each in a process of its own)");
+  devices->add_option("--device", devices_device, "With --peak: only this device (index or name substring)")->needs(peak_flag);
+  devices->footer("Example: psmnet-cl devices --peak --device 0");
 
   // plan
   int plan_h = 0, plan_w = 0, plan_d = 192;
@@ -150,15 +172,24 @@ int main(int argc, char** argv) {
     if (*devices) {
       auto list = psmnet::list_devices();
       if (list.empty()) throw Error(ErrorCode::Device, "no OpenCL device found (is pocl-opencl-icd installed?)");
-      for (auto& d : list) {
+      auto describe = [&](const psmnet::DeviceDescription& d) {
         std::cout << d.index << ": " << d.platform << " / " << d.name << " [" << d.type << ", "
                   << mib(d.global_mem_bytes) << "]";
-        if (devices_peak) {
-          psmnet::PeakReport p = psmnet::measure_peak(std::to_string(d.index));
-          std::cout << " FMA peak " << std::fixed << std::setprecision(1) << p.gflops << " GFLOP/s"
-                    << std::defaultfloat;
+      };
+      if (!devices_device.empty()) {  // --peak --device: this device, measured in this process
+        psmnet::PeakReport p = psmnet::measure_peak(devices_device);
+        describe(list.at(std::size_t(p.device_index)));
+        std::cout << " FMA peak " << std::fixed << std::setprecision(1) << p.gflops << " GFLOP/s\n" << std::flush;
+      } else if (devices_peak) {
+        // Each device in a process of its own: with two runtimes loaded in one process, the other one's
+        // worker threads took up to half of a CPU device's measured peak.
+        for (auto& d : list)
+          if (int rc = run_self({"devices", "--peak", "--device", std::to_string(d.index)}); rc != 0) return rc;
+      } else {
+        for (auto& d : list) {
+          describe(d);
+          std::cout << "\n";
         }
-        std::cout << "\n" << std::flush;
       }
     } else if (*plan) {
       auto r = psmnet::plan_memory(parse_arch(plan_model), plan_h, plan_w, plan_d, plan_device);

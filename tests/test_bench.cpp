@@ -169,3 +169,13 @@ TEST_CASE("cli: devices --peak prints a peak per device", "[cli][bench]") {
   CHECK(r.out.find("FMA peak") != std::string::npos);
   CHECK(r.out.find("GFLOP/s") != std::string::npos);
 }
+
+TEST_CASE("cli: devices --peak --device measures that one device", "[cli][bench]") {
+  test::CliResult r = test::run_cli("devices --peak --device 0");
+  REQUIRE(r.code == 0);
+  CHECK(r.out.rfind("0: ", 0) == 0);
+  CHECK(std::count(r.out.begin(), r.out.end(), '\n') == 1);
+  CHECK(r.out.find("FMA peak") != std::string::npos);
+  test::expect_cli_error("devices --device 0", 2, "--peak");
+  test::expect_cli_error("devices --peak --device nosuchdevice", 5, "nosuchdevice");
+}

@@ -22,7 +22,7 @@ PeakShape peak_shape(const DeviceInfo& info) {
   }
   // PoCL: a few single-item work-groups per core (each item already fills the SIMD lanes; PoCL runs a
   // work-group per task). Other CPU runtimes (Intel's) vectorise across the work-items of a group and
-  // schedule groups as tasks: 64 work-items per core in groups of SHAPE_LOCAL, measured best there.
+  // schedule groups as tasks: 64 work-items per core in groups of 16, so every core has several groups.
   if (info.platform.find("Portable Computing Language") != std::string::npos) return {units * 8, 1};
   return {units * kOtherCpuItemsPerUnit, kOtherCpuLocal};
 }

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# THE test command of psmnet-cl (README.md, .ci/run): the Release build and its CTest suite, then the
-# ASan+UBSan run of the tests that need no OpenCL JIT (scripts/sanitize.sh), then every libFuzzer target
+# THE test command of psmnet-cl (README.md, .ci/run): the Release build and its CTest suite (with the label
+# "intel": the kernel and golden tests on Intel's CPU runtime when install-deps put it in build-deps/),
+# then the ASan+UBSan run of the tests that need no OpenCL JIT and the "oclgrind" label
+# (scripts/sanitize.sh), then every libFuzzer target
 # for PSMNET_FUZZ_SECONDS seconds each (scripts/fuzz.sh, default 30: CI must stay under 20 minutes). Stops at the first failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -26,7 +26,7 @@ __kernel void splat(__global int4* out, int n) {
 )CL";
 }  // namespace
 
-TEST_CASE("integer min, max and clamp with a scalar argument splat it; Oclgrind 21.10 does not",
+TEST_CASE("integer min, max and clamp with a scalar argument splat it, Oclgrind 21.10 does not",
           "[kernel][oclgrind][runtime]") {
   auto& rt = test::runtime();
   cl_int err = CL_SUCCESS;

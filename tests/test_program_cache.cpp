@@ -88,7 +88,7 @@ TEST_CASE("program cache: a corrupt or truncated entry is ignored and rebuilt", 
   }
 }
 
-TEST_CASE("program cache: disabled keeps nothing; never on PoCL or Oclgrind", "[program_cache]") {
+TEST_CASE("program cache: disabled keeps nothing, never on PoCL or Oclgrind", "[program_cache]") {
   ocl::ProgramCache off("");
   CHECK_FALSE(off.load("k"));
   off.store("k", {1, 2, 3});

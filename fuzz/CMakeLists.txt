@@ -15,7 +15,8 @@ add_library(psmnet_fuzz_core STATIC
   ${PROJECT_SOURCE_DIR}/src/checkpoint/checkpoint.cpp
   ${PROJECT_SOURCE_DIR}/src/checkpoint/unpickler.cpp
   ${PROJECT_SOURCE_DIR}/src/io/array_io.cpp
-  ${PROJECT_SOURCE_DIR}/src/io/calib.cpp)
+  ${PROJECT_SOURCE_DIR}/src/io/calib.cpp
+  ${PROJECT_SOURCE_DIR}/src/io/files.cpp)
 target_include_directories(psmnet_fuzz_core
   PUBLIC ${PROJECT_SOURCE_DIR}/include ${PROJECT_SOURCE_DIR}/src)
 target_compile_options(psmnet_fuzz_core PUBLIC ${PSMNET_FUZZ_FLAGS}

@@ -11,6 +11,17 @@ target_compile_definitions(psmnet_tests PRIVATE
   PSMNET_CLI_PATH="$<TARGET_FILE:psmnet-cl>")
 add_dependencies(psmnet_tests psmnet-cl)
 
+# A rename() that waits for ever once a temporary is written (LD_PRELOAD, tests/test_files.cpp): psmnet-cl
+# can be signalled while a write is in flight.
+add_library(psmnet_hold_rename MODULE shim/hold_rename.cpp)
+target_link_libraries(psmnet_hold_rename PRIVATE ${CMAKE_DL_LIBS})
+if(PSMNET_SANITIZE)  # a preloaded library must not bring its own sanitizer runtime
+  target_compile_options(psmnet_hold_rename PRIVATE -fno-sanitize=all)
+  target_link_options(psmnet_hold_rename PRIVATE -fno-sanitize=all)
+endif()
+add_dependencies(psmnet_tests psmnet_hold_rename)
+target_compile_definitions(psmnet_tests PRIVATE PSMNET_HOLD_RENAME_SHIM="$<TARGET_FILE:psmnet_hold_rename>")
+
 # "~[.]": a spec made only of exclusions also matches Catch2's hidden tests, so "~[long]" alone ran the
 # [.bench]/[.tune] benchmarks and tile sweeps (minutes each) as CTest cases.
 catch_discover_tests(psmnet_tests TEST_SPEC "~[long]~[.]" PROPERTIES TIMEOUT 900)

@@ -62,6 +62,7 @@ std::string mib(std::size_t bytes) {
 
 int main(int argc, char** argv) {
   enforce_decode_cap(argv);
+  psmnet::io::remove_temporaries_on_signal();
   CLI::App app{"psmnet-cl: PSMNet stereo disparity on OpenCL devices"};
   app.require_subcommand(1);
   app.set_version_flag("--version", std::string("psmnet-cl ") + PSMNET_VERSION);

@@ -6,15 +6,16 @@
 #include <fstream>
 #include <iterator>
 #include <limits>
-#include <random>
 #include <sstream>
 
+#include "io/files.hpp"
 #include "psmnet/error.hpp"
 
 namespace psmnet::io {
 namespace {
 
 std::string read_all(const std::string& path) {
+  check_input_file(path, "input");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error(ErrorCode::Io, "cannot open '" + path + "'");
   return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
@@ -35,26 +36,6 @@ std::size_t element_count(const std::vector<int>& shape, const std::string& path
 }
 
 }  // namespace
-
-void write_file_atomic(const std::string& path, const std::string& bytes) {
-  std::random_device rd;
-  std::string tmp = path + ".tmp-" + std::to_string(rd() % 1000000);
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw Error(ErrorCode::Io, "cannot write '" + path + "'");
-    out.write(bytes.data(), std::streamsize(bytes.size()));
-    out.flush();
-    if (!out) {
-      out.close();
-      std::remove(tmp.c_str());
-      throw Error(ErrorCode::Io, "failed writing '" + path + "' (disk full?)");
-    }
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    throw Error(ErrorCode::Io, "cannot write '" + path + "' (rename failed)");
-  }
-}
 
 FloatArray read_npy(const std::string& path) { return parse_npy(read_all(path), path); }
 

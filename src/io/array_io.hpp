@@ -1,9 +1,12 @@
 // Float32 array files: NumPy .npy (version 1.0, '<f4', C order) and PFM (the disparity format of
 // Middlebury/Scene Flow: bottom row first, negative scale = little endian). Writers go through a
-// temporary file that is renamed at the end, so a failure never leaves a truncated output.
+// temporary file that is renamed at the end (io::write_file_atomic, io/files.hpp), so a failure never
+// leaves a truncated output.
 #pragma once
 #include <string>
 #include <vector>
+
+#include "io/files.hpp"
 
 namespace psmnet::io {
 
@@ -24,8 +27,5 @@ void write_pfm(const std::string& path, int height, int width, const float* data
 // path in messages. Same errors (InvalidArgument) for malformed contents. Used by the fuzz targets.
 FloatArray parse_npy(const std::string& bytes, const std::string& name);
 FloatArray parse_pfm(const std::string& bytes, const std::string& name);
-
-// Writes `bytes` to path atomically: path.tmp-XXXX then rename. Throws psmnet::Error(Io).
-void write_file_atomic(const std::string& path, const std::string& bytes);
 
 }  // namespace psmnet::io

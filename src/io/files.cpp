@@ -1,0 +1,275 @@
+#include "io/files.hpp"
+
+#include <dirent.h>
+#include <fcntl.h>
+#include <sys/file.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cerrno>
+#include <climits>
+#include <csignal>
+#include <cstdio>
+#include <cstring>
+#include <random>
+
+#include "psmnet/error.hpp"
+
+namespace psmnet::io {
+namespace {
+
+std::string quoted(const std::string& path) { return "'" + path + "'"; }
+
+const char* kind_of(mode_t mode) {
+  if (S_ISDIR(mode)) return "a folder";
+  if (S_ISFIFO(mode)) return "a FIFO";
+  if (S_ISCHR(mode)) return "a character device";
+  if (S_ISBLK(mode)) return "a block device";
+  if (S_ISSOCK(mode)) return "a socket";
+  return "a special file";
+}
+
+// ---- the registry of temporaries in flight (see files.hpp: the one piece of global state) ----------
+
+constexpr int kSlots = 64;
+constexpr std::size_t kSlotPathBytes = 4096;
+enum SlotState : int { kFree = 0, kFilling = 1, kInFlight = 2, kTakenByHandler = 3 };
+
+struct Slot {
+  std::atomic<int> state{kFree};
+  char path[kSlotPathBytes];
+};
+static_assert(std::atomic<int>::is_always_lock_free, "the signal handler reads the slots' state");
+
+Slot g_in_flight[kSlots];
+
+// Lists tmp before it is created, so that a signal at any later moment finds it. -1 when the registry is
+// full or the path too long: that temporary is then only removed by the next write of its target.
+int register_temporary(const std::string& tmp) {
+  if (tmp.size() >= kSlotPathBytes) return -1;
+  for (int i = 0; i < kSlots; ++i) {
+    int expected = kFree;
+    if (!g_in_flight[i].state.compare_exchange_strong(expected, kFilling)) continue;
+    std::memcpy(g_in_flight[i].path, tmp.c_str(), tmp.size() + 1);
+    g_in_flight[i].state.store(kInFlight);
+    return i;
+  }
+  return -1;
+}
+
+void unregister_temporary(int slot) {
+  if (slot < 0) return;
+  int expected = kInFlight;
+  // kTakenByHandler: a handler on another thread is unlinking it and is about to end the process.
+  while (!g_in_flight[slot].state.compare_exchange_strong(expected, kFree)) {
+    expected = kInFlight;
+    ::pause();
+  }
+}
+
+extern "C" void remove_temporaries_and_reraise(int sig) {
+  const int saved_errno = errno;
+  for (Slot& s : g_in_flight) {
+    int expected = kInFlight;
+    if (s.state.compare_exchange_strong(expected, kTakenByHandler)) ::unlink(s.path);
+  }
+  errno = saved_errno;
+  // Default action, delivered when this handler returns and the signal is unblocked: the process ends
+  // of `sig`, as it would have without the handler.
+  struct sigaction dfl {};
+  dfl.sa_handler = SIG_DFL;
+  sigemptyset(&dfl.sa_mask);
+  ::sigaction(sig, &dfl, nullptr);
+  ::raise(sig);
+}
+
+// ---- writing ---------------------------------------------------------------------------------------
+
+// The descriptor a /dev/stdout-like path stands for, or -1. Such paths are links into /proc whose target
+// ("pipe:[1234]", a terminal) cannot be replaced: they are written through the open descriptor.
+int descriptor_of(const std::string& p) {
+  if (p == "/dev/stdin") return 0;
+  if (p == "/dev/stdout") return 1;
+  if (p == "/dev/stderr") return 2;
+  for (const char* prefix : {"/dev/fd/", "/proc/self/fd/"}) {
+    const std::size_t n = std::strlen(prefix);
+    if (p.size() > n && p.compare(0, n, prefix) == 0 && p.find_first_not_of("0123456789", n) == std::string::npos &&
+        p.size() - n < 9)
+      return std::stoi(p.substr(n));
+  }
+  return -1;
+}
+
+std::string parent_of(const std::string& p) {
+  const std::size_t slash = p.find_last_of('/');
+  if (slash == std::string::npos) return "";
+  return slash == 0 ? "/" : p.substr(0, slash);
+}
+
+std::string name_of(const std::string& p) {
+  const std::size_t slash = p.find_last_of('/');
+  return slash == std::string::npos ? p : p.substr(slash + 1);
+}
+
+std::string join(const std::string& dir, const std::string& name) {
+  if (dir.empty()) return name;
+  return dir.back() == '/' ? dir + name : dir + "/" + name;
+}
+
+// Follows symlinks of the last component: the file a write to `path` must replace. Stops at a
+// descriptor path (/dev/stdout) and at a name that does not exist yet (a dangling link creates it).
+std::string resolve_links(const std::string& path) {
+  std::string p = path;
+  for (int depth = 0; depth < 40; ++depth) {
+    struct stat st {};
+    if (descriptor_of(p) >= 0 || ::lstat(p.c_str(), &st) != 0 || !S_ISLNK(st.st_mode)) return p;
+    char buf[PATH_MAX];
+    const ssize_t n = ::readlink(p.c_str(), buf, sizeof buf - 1);
+    if (n <= 0) return p;
+    std::string target(buf, std::size_t(n));
+    p = target[0] == '/' ? target : join(parent_of(p), target);
+  }
+  throw Error(ErrorCode::Io, "cannot write " + quoted(path) + ": too many levels of symbolic links");
+}
+
+void write_all(int fd, const std::string& bytes, const std::string& path) {
+  std::size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0)
+      throw Error(ErrorCode::Io, "failed writing " + quoted(path) + " (" + std::strerror(n < 0 ? errno : EIO) + ")");
+    done += std::size_t(n);
+  }
+}
+
+std::string random_suffix() {
+  static constexpr char kAlphabet[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789";
+  std::random_device rd;
+  std::uint64_t r = (std::uint64_t(rd()) << 32) ^ rd();
+  std::string s(6, 'x');
+  for (char& c : s) c = kAlphabet[r % 62], r /= 62;
+  return s;
+}
+
+// Temporaries of `name` in `dir` whose writer is gone: nobody holds their flock (a live writer keeps it
+// until its rename). Anything that is not exactly our pattern, or not a regular file, is left alone.
+void remove_stale_temporaries(const std::string& dir, const std::string& name) {
+  DIR* d = ::opendir(dir.empty() ? "." : dir.c_str());
+  if (!d) return;
+  while (const dirent* e = ::readdir(d)) {
+    if (!is_temporary_of(e->d_name, name)) continue;
+    const std::string p = join(dir, e->d_name);
+    const int fd = ::open(p.c_str(), O_RDONLY | O_NOFOLLOW | O_NONBLOCK | O_NOCTTY | O_CLOEXEC);
+    if (fd < 0) continue;
+    struct stat st {};
+    if (::fstat(fd, &st) == 0 && S_ISREG(st.st_mode) && ::flock(fd, LOCK_EX | LOCK_NB) == 0) ::unlink(p.c_str());
+    ::close(fd);
+  }
+  ::closedir(d);
+}
+
+void write_replacing(const std::string& target, const std::string& bytes, const std::string& path) {
+  remove_stale_temporaries(parent_of(target), name_of(target));
+  int fd = -1, slot = -1;
+  std::string tmp;
+  for (int attempt = 0; fd < 0; ++attempt) {
+    if (attempt == 100) throw Error(ErrorCode::Io, "cannot write " + quoted(path) + " (no free temporary name)");
+    tmp = target + ".tmp-" + random_suffix();
+    slot = register_temporary(tmp);
+    fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_NOCTTY | O_CLOEXEC, 0666);
+    if (fd < 0) {
+      const int err = errno;
+      unregister_temporary(slot);
+      if (err == EEXIST) continue;
+      throw Error(ErrorCode::Io, "cannot write " + quoted(path) + " (" + std::strerror(err) + ")");
+    }
+    // Held until the rename: it tells remove_stale_temporaries of other writers that this one is alive.
+    // A stale-temporary sweep that came between open and flock has unlinked it: take another name.
+    struct stat st {};
+    if (::flock(fd, LOCK_EX) == 0 && ::fstat(fd, &st) == 0 && st.st_nlink == 0) {
+      ::close(fd), fd = -1;
+      unregister_temporary(slot);
+    }
+  }
+  auto discard = [&] {
+    ::unlink(tmp.c_str());
+    ::close(fd);
+    unregister_temporary(slot);
+  };
+  try {
+    write_all(fd, bytes, path);
+  } catch (...) {
+    discard();
+    throw;
+  }
+  if (::rename(tmp.c_str(), target.c_str()) != 0) {
+    const int err = errno;
+    discard();
+    throw Error(ErrorCode::Io, "cannot write " + quoted(path) + " (rename failed: " + std::strerror(err) + ")");
+  }
+  ::close(fd);
+  unregister_temporary(slot);
+}
+
+}  // namespace
+
+bool is_temporary_of(const std::string& name, const std::string& target_name) {
+  const std::string prefix = target_name + ".tmp-";
+  if (name.size() != prefix.size() + 6 || name.compare(0, prefix.size(), prefix) != 0) return false;
+  for (std::size_t i = prefix.size(); i < name.size(); ++i) {
+    const char c = name[i];
+    if (!((c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9'))) return false;
+  }
+  return true;
+}
+
+void check_input_file(const std::string& path, const std::string& what, std::uintmax_t max_bytes) {
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) return;
+  if (!S_ISREG(st.st_mode))
+    throw Error(ErrorCode::Io, what + " " + quoted(path) + " is " + kind_of(st.st_mode) + ", not a regular file");
+  if (max_bytes > 0 && std::uintmax_t(st.st_size) > max_bytes)
+    throw Error(ErrorCode::Io, what + " " + quoted(path) + " is " + std::to_string(st.st_size) + " bytes, more than the " +
+                                   std::to_string(max_bytes >> 20) + " MiB a " + what + " may be");
+}
+
+void write_file_atomic(const std::string& path, const std::string& bytes) {
+  const std::string target = resolve_links(path);
+  if (const int fd = descriptor_of(target); fd >= 0) {
+    std::fflush(nullptr);  // what the program printed before goes first
+    write_all(fd, bytes, path);
+    return;
+  }
+  struct stat st {};
+  if (::stat(target.c_str(), &st) == 0 && !S_ISREG(st.st_mode)) {
+    if (!S_ISCHR(st.st_mode) && !S_ISFIFO(st.st_mode))
+      throw Error(ErrorCode::Io, "cannot write " + quoted(path) + ": it is " + kind_of(st.st_mode));
+    // A device or a FIFO: written in place (opening a FIFO waits for its reader, as a shell's > would).
+    const int fd = ::open(target.c_str(), O_WRONLY | O_NOCTTY | O_CLOEXEC);
+    if (fd < 0) throw Error(ErrorCode::Io, "cannot write " + quoted(path) + " (" + std::strerror(errno) + ")");
+    try {
+      write_all(fd, bytes, path);
+    } catch (...) {
+      ::close(fd);
+      throw;
+    }
+    ::close(fd);
+    return;
+  }
+  write_replacing(target, bytes, path);
+}
+
+void remove_temporaries_on_signal() {
+  for (int sig : {SIGINT, SIGTERM, SIGHUP}) {
+    struct sigaction old {};
+    if (::sigaction(sig, nullptr, &old) != 0 || old.sa_handler == SIG_IGN) continue;
+    struct sigaction sa {};
+    sa.sa_handler = remove_temporaries_and_reraise;
+    sigfillset(&sa.sa_mask);  // one handler at a time
+    ::sigaction(sig, &sa, nullptr);
+  }
+}
+
+}  // namespace psmnet::io

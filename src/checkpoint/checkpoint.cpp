@@ -48,7 +48,9 @@ constexpr std::int64_t kLegacyProtocol = 1001;
 }
 
 std::vector<std::uint8_t> read_file(const std::string& path, const std::string& prefix) {
-  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  // O_NONBLOCK: opening a FIFO with no writer returns at once (and is refused below) instead of waiting
+  // for ever; it changes nothing for a regular file.
+  const int fd = ::open(path.c_str(), O_RDONLY | O_NONBLOCK | O_NOCTTY | O_CLOEXEC);
   if (fd < 0) throw Error(ErrorCode::Io, prefix + "cannot open (" + std::strerror(errno) + ")");
   struct FdCloser {
     int fd;
@@ -56,7 +58,8 @@ std::vector<std::uint8_t> read_file(const std::string& path, const std::string& 
   } closer{fd};
   struct stat st {};
   if (::fstat(fd, &st) != 0) throw Error(ErrorCode::Io, prefix + "cannot stat (" + std::strerror(errno) + ")");
-  if (!S_ISREG(st.st_mode)) throw Error(ErrorCode::Io, prefix + "is not a regular file");
+  if (!S_ISREG(st.st_mode))
+    throw Error(ErrorCode::Io, prefix + "is not a regular file" + (S_ISFIFO(st.st_mode) ? " (a FIFO)" : ""));
   std::vector<std::uint8_t> data(static_cast<std::size_t>(st.st_size));
   std::size_t got = 0;
   while (got < data.size()) {

@@ -10,6 +10,7 @@
 
 #include "cli/cli_io.hpp"
 #include "cli/progress.hpp"
+#include "io/files.hpp"
 #include "model/architecture.hpp"
 
 namespace fs = std::filesystem;
@@ -43,6 +44,7 @@ std::vector<Pair> from_folders(const BatchInputs& b) {
 }
 
 std::vector<Pair> from_list(const BatchInputs& b) {
+  io::check_input_file(b.list, "--list", io::kMaxTextInputBytes);  // not a FIFO, nor /dev/zero
   std::ifstream in(b.list);
   if (!in) throw Error(ErrorCode::Io, "cannot open list file '" + b.list + "'");
   const fs::path base = fs::path(b.list).parent_path();

@@ -102,6 +102,7 @@ void enforce_decode_cap(char** argv) {
 }
 
 cv::Mat read_image(const std::string& path) {
+  io::check_input_file(path, "image");  // a FIFO would block imread
   std::error_code ec;
   if (!fs::is_regular_file(path, ec)) throw Error(ErrorCode::Io, "cannot open image '" + path + "'");
   if (fs::file_size(path, ec) == 0) throw Error(ErrorCode::BadImage, "'" + path + "' is empty (0 bytes), not an image");

@@ -28,6 +28,7 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 cv::Mat read_bgr(const std::string& path) {
+  io::check_input_file(path, "image");  // a FIFO would block imread
   cv::Mat m;
   try {
     m = cv::imread(path, cv::IMREAD_COLOR);

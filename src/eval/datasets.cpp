@@ -232,6 +232,7 @@ GroundTruth load_ground_truth(Dataset dataset, const Sample& s) {
     return g;
   }
   cv::Mat mask;
+  io::check_input_file(s.gt_noc, "mask");
   try {
     mask = cv::imread(s.gt_noc, cv::IMREAD_GRAYSCALE);
   } catch (const cv::Exception&) {

@@ -8,6 +8,7 @@
 #include <system_error>
 #include <vector>
 
+#include "io/files.hpp"
 #include "psmnet/error.hpp"
 
 namespace psmnet::io {
@@ -146,6 +147,7 @@ MiddleburyCalib parse_middlebury_calib(const std::string& text, const std::strin
 }
 
 MiddleburyCalib read_middlebury_calib_file(const std::string& path) {
+  check_input_file(path, "calibration");  // a FIFO would block; the size is capped below
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error(ErrorCode::Io, "cannot open calibration '" + path + "'");
   std::string text;

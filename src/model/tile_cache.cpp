@@ -60,6 +60,7 @@ namespace {
 }
 
 nlohmann::json read_json(const std::string& path) {
+  io::check_input_file(path, "tile cache", io::kMaxTextInputBytes);  // not a FIFO, nor /dev/zero
   std::ifstream in(path, std::ios::binary);
   if (!in) bad(path, "cannot be read");
   std::stringstream s;

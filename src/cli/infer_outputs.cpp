@@ -73,10 +73,20 @@ void InferOutputs::validate() {
   geometry.cx = cx, geometry.cy = cy;
 }
 
-void InferOutputs::set_image_size(int width, int height) {
-  if (!calib.empty()) return;
-  if (!cx_opt->count()) geometry.cx = (width - 1) / 2.0;
-  if (!cy_opt->count()) geometry.cy = (height - 1) / 2.0;
+void InferOutputs::set_image_size(int width, int height, int max_disparity) {
+  if (depth.empty() && ply.empty()) return;
+  if (calib.empty()) {
+    if (!cx_opt->count()) geometry.cx = (width - 1) / 2.0;
+    if (!cy_opt->count()) geometry.cy = (height - 1) / 2.0;
+  }
+  const auto problem = io::geometry_problem(geometry, width, height, max_disparity);
+  if (!problem) return;
+  if (calib.empty()) throw Error(ErrorCode::InvalidArgument, "--" + problem->key + " " + problem->why);
+  // In calib.txt, f, cx and cy are entries of cam0; the baseline there is in millimetres.
+  const bool in_cam0 = problem->key == "focal" || problem->key == "cx" || problem->key == "cy";
+  io::throw_calib_error(calib, in_cam0 ? "cam0" : problem->key,
+                        (in_cam0 ? "(" + std::string(problem->key == "focal" ? "f" : problem->key) + ") " : "") +
+                            problem->why + (problem->key == "baseline" ? " (after mm -> m)" : ""));
 }
 
 void InferOutputs::write(const cv::Mat& left_bgr, const cv::Mat& disparity, const cv::Mat& confidence_map,

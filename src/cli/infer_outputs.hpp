@@ -24,8 +24,10 @@ struct InferOutputs {
   bool wants_any() const { return !color.empty() || !confidence.empty() || !depth.empty() || !ply.empty(); }
   // Throws psmnet::Error(InvalidArgument / Io) with a one-line reason. Reads --calib.
   void validate();
-  // Image size known: fills the default principal point (the image centre) when not given.
-  void set_image_size(int width, int height);
+  // Image size known: fills the default principal point (the image centre) when not given, then refuses
+  // (Error(InvalidArgument) naming the flag or the calib.txt key) a geometry with no finite depth or
+  // point for this image and disparities 0..max_disparity (io::geometry_problem).
+  void set_image_size(int width, int height, int max_disparity);
   void write(const cv::Mat& left_bgr, const cv::Mat& disparity, const cv::Mat& confidence_map, int max_disparity) const;
 };
 

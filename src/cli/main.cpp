@@ -207,7 +207,7 @@ int main(int argc, char** argv) {
         throw Error(ErrorCode::InvalidArgument, "left and right images differ in size: " + std::to_string(left.cols) +
                                                     "x" + std::to_string(left.rows) + " vs " +
                                                     std::to_string(right.cols) + "x" + std::to_string(right.rows));
-      extra.set_image_size(left.cols, left.rows);
+      extra.set_image_size(left.cols, left.rows, max_disp);
       auto t0 = std::chrono::steady_clock::now();
       psmnet::Model model(weights, mo);
       auto t1 = std::chrono::steady_clock::now();

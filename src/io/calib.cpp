@@ -125,11 +125,14 @@ MiddleburyCalib parse_middlebury_calib(const std::string& text, const std::strin
       }
       if (rows != 3 || n != 9) throw_calib_error(name, key, shape);
       if (!(m[0] > 0)) throw_calib_error(name, key, "focal length must be positive: " + quote(value));
+      // A subnormal focal length (1e-320) gives depths of 0 or inf in float for any baseline.
+      if (!std::isnormal(m[0])) throw_calib_error(name, key, "focal length is too small to use: " + quote(value));
       c.focal = m[0], c.cx = m[2], c.cy = m[5];
       have_cam0 = true;
     } else if (key == "baseline") {
       c.baseline_mm = number();
       if (!(c.baseline_mm > 0)) throw_calib_error(name, key, "is not positive: " + quote(value));
+      if (!std::isnormal(c.baseline_mm)) throw_calib_error(name, key, "is too small to use: " + quote(value));
       have_baseline = true;
     } else if (key == "doffs") {
       c.doffs = number();

@@ -8,6 +8,7 @@
 #include <fstream>
 #include <limits>
 #include <sstream>
+#include <tuple>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -28,6 +29,45 @@ StereoCalibration stereo_calibration(const MiddleburyCalib& m) {
 
 StereoCalibration read_middlebury_calib(const std::string& path) {
   return stereo_calibration(read_middlebury_calib_file(path));
+}
+
+std::optional<GeometryProblem> geometry_problem(const StereoCalibration& c, int width, int height,
+                                                int max_disparity) {
+  auto num = [](double v) {
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%.6g", v);
+    return std::string(buf);
+  };
+  const std::pair<const char*, double> values[] = {
+      {"focal", c.focal}, {"baseline", c.baseline}, {"cx", c.cx}, {"cy", c.cy}, {"doffs", c.doffs}};
+  for (const auto& [key, v] : values)
+    if (!std::isfinite(v)) return GeometryProblem{key, "is not a finite number"};
+  if (!(c.focal > 0) || !std::isnormal(c.focal))
+    return GeometryProblem{"focal", "must be a positive number of pixels, not " + num(c.focal)};
+  if (!(c.baseline > 0) || !std::isnormal(c.baseline))
+    return GeometryProblem{"baseline", "must be a positive number of metres, not " + num(c.baseline)};
+  if (max_disparity < 1 || width < 1 || height < 1) return std::nullopt;  // refused elsewhere
+  const double d_near = double(max_disparity) + c.doffs;
+  if (!(d_near > 0))
+    return GeometryProblem{"doffs", "= " + num(c.doffs) + " px makes d + doffs <= 0 for every disparity 0.." +
+                                        std::to_string(max_disparity) + ": every depth would be +inf"};
+  const double z_near = c.focal * c.baseline / d_near;
+  if (!(z_near >= std::numeric_limits<float>::min() && z_near <= std::numeric_limits<float>::max()))
+    return GeometryProblem{"focal", "= " + num(c.focal) + " px with baseline " + num(c.baseline) +
+                                        " m gives depths (" + num(z_near) + " m at d = " +
+                                        std::to_string(max_disparity) + ") that float cannot hold"};
+  // X = (x - cx) Z / f = (x - cx) B / (d + doffs) at the nearest depth; farther points are farther out.
+  const double along_x = std::max(std::fabs(c.cx), std::fabs(double(width - 1) - c.cx));
+  const double along_y = std::max(std::fabs(c.cy), std::fabs(double(height - 1) - c.cy));
+  const double float_max = std::numeric_limits<float>::max();
+  for (const auto& [key, along, v] : {std::tuple{"cx", along_x, c.cx}, std::tuple{"cy", along_y, c.cy}}) {
+    const double reach = along * c.baseline / d_near;
+    if (!(reach <= float_max))
+      return GeometryProblem{key, "= " + num(v) + " px puts the points of this " + std::to_string(width) + "x" +
+                                      std::to_string(height) + " image at " + num(reach) +
+                                      " m from the axis, beyond float"};
+  }
+  return std::nullopt;
 }
 
 cv::Mat colorize_disparity(const cv::Mat& disparity, double max_disparity) {
@@ -122,6 +162,7 @@ std::size_t write_ply(const std::string& path, const cv::Mat& depth, const cv::M
       const float z = depth.at<float>(y, x);
       if (!std::isfinite(z) || !(z > 0)) continue;
       const float px = float((x - c.cx) * z / c.focal), py = float((y - c.cy) * z / c.focal);
+      if (!std::isfinite(px) || !std::isfinite(py)) continue;
       const cv::Vec3b bgr = left_bgr.at<cv::Vec3b>(y, x);
       const unsigned char rgb[3] = {bgr[2], bgr[1], bgr[0]};
       if (binary) {

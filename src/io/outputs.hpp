@@ -2,6 +2,7 @@
 // disparity formats, metric depth and a coloured point cloud (PLY). Everything is written through
 // write_file_atomic: a failure never leaves a partial file.
 #pragma once
+#include <optional>
 #include <string>
 
 #include <opencv2/core.hpp>
@@ -24,6 +25,17 @@ struct StereoCalibration {
 StereoCalibration stereo_calibration(const MiddleburyCalib& calib);
 StereoCalibration read_middlebury_calib(const std::string& path);
 
+// Why calib gives no finite geometry for a width x height image whose disparities lie in
+// 0..max_disparity, or nothing when it does. Finite geometry: focal and baseline positive normal numbers,
+// d + doffs > 0 for the largest disparity, the depth there (the nearest a point can be) a positive normal
+// float, and X, Y of every pixel at that depth finite floats. key: "focal", "baseline", "cx", "cy" or
+// "doffs", the value to blame; why: a phrase with the numbers and units ("gives ...").
+struct GeometryProblem {
+  std::string key, why;
+};
+std::optional<GeometryProblem> geometry_problem(const StereoCalibration& calib, int width, int height,
+                                                int max_disparity);
+
 // Colour-coded disparity: COLORMAP_TURBO on the fixed scale 0..max_disparity (values outside are
 // clamped), with a colour bar and tick labels to the right of the image. CV_8UC3 BGR, the image's height
 // (at least kMinColorHeight) and the image's width + kColorBarWidth columns.
@@ -41,7 +53,8 @@ void write_float_map(const std::string& path, const cv::Mat& map, double png_sca
 // Metric depth Z = f * B / (d + doffs), CV_32F; +inf where d + doffs <= 0 or d is not finite.
 cv::Mat depth_from_disparity(const cv::Mat& disparity, const StereoCalibration& calib);
 
-// Points X = (x - cx) Z / f, Y = (y - cy) Z / f, Z for every pixel with a finite Z > 0, coloured from
+// Points X = (x - cx) Z / f, Y = (y - cy) Z / f, Z for every pixel with a finite Z > 0 (and finite X,
+// Y: a disparity near 0 can put a point beyond float even with a sane calibration), coloured from
 // left_bgr (CV_8UC3, the depth's size). Binary little-endian or ASCII PLY with float x y z and uchar
 // red green blue. Returns the number of points written.
 std::size_t write_ply(const std::string& path, const cv::Mat& depth, const cv::Mat& left_bgr,

@@ -297,7 +297,7 @@ void add_bench_command(CLI::App& app, BenchOptions& o) {
   c->add_option("--warmup", o.warmup, "Untimed inferences first (the first one also builds the size's plan)")
       ->check(CLI::Range(1, 100))
       ->capture_default_str();
-  c->add_option("--json", o.json, "Write the results as JSON to this file");
+  c->add_option("--json", o.json, "Write the results as JSON to this file ('-': standard output, and the tables go to stderr)");
   c->add_flag("--startup", o.startup,
               "Also time a second process to its first disparity, with PoCL's kernel cache empty (cold) and present (warm)");
   c->add_flag("!--no-layers", o.layers, "Do not print the per-layer table");
@@ -307,6 +307,7 @@ void add_bench_command(CLI::App& app, BenchOptions& o) {
 
 void run_bench_command(const BenchOptions& o) {
   if (o.startup_probe) return run_startup_probe(o);
+  const JsonOutput json(o.json);  // "-": the tables go to stderr, stdout holds the JSON alone
   if (!o.json.empty()) {
     const fs::path parent = fs::path(o.json).parent_path();
     if (!parent.empty() && !fs::is_directory(parent))
@@ -338,7 +339,7 @@ void run_bench_command(const BenchOptions& o) {
                 d["percent_of_peak"].get<double>());
   for (const char* k : {"median_s", "min_s", "gflop", "gflops", "peak_gflops", "arena_bytes"}) out[k] = devices[0][k];
   out["devices"] = devices;
-  if (!o.json.empty()) io::write_file_atomic(o.json, out.dump(2) + "\n");
+  if (!o.json.empty()) json.write(out.dump(2) + "\n");
 }
 
 }  // namespace psmnet::cli

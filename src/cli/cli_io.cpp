@@ -3,10 +3,12 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <utility>
 #include <opencv2/imgcodecs.hpp>
 #include <vector>
 
@@ -136,6 +138,35 @@ void check_output_path(const std::string& path) {
   if (!dir.empty() && !fs::is_directory(dir, ec))
     throw Error(ErrorCode::Io, "--out folder '" + dir.string() + "' does not exist");
   if (fs::is_directory(path, ec)) throw Error(ErrorCode::Io, "--out '" + path + "' is a directory");
+}
+
+JsonOutput::JsonOutput(std::string path) : path_(std::move(path)) {
+  if (path_ != "-") return;
+  std::fflush(stdout);
+  stdout_fd_ = ::dup(STDOUT_FILENO);
+  if (stdout_fd_ < 0 || ::dup2(STDERR_FILENO, STDOUT_FILENO) < 0)
+    throw Error(ErrorCode::Io, std::string("--json -: cannot set standard output aside (") + std::strerror(errno) + ")");
+}
+
+JsonOutput::~JsonOutput() {
+  if (stdout_fd_ < 0) return;
+  std::fflush(stdout);
+  ::dup2(stdout_fd_, STDOUT_FILENO);
+  ::close(stdout_fd_);
+}
+
+void JsonOutput::write(const std::string& text) const {
+  if (stdout_fd_ < 0) {
+    psmnet::io::write_file_atomic(path_, text);
+    return;
+  }
+  std::fflush(stdout);
+  for (std::size_t done = 0; done < text.size();) {
+    const ssize_t n = ::write(stdout_fd_, text.data() + done, text.size() - done);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) throw Error(ErrorCode::Io, std::string("--json -: cannot write standard output (") + std::strerror(errno) + ")");
+    done += std::size_t(n);
+  }
 }
 
 // Writes through a temporary file that is renamed at the end: a failure never leaves a partial file.

@@ -23,6 +23,24 @@ cv::Mat read_image(const std::string& path);
 // --out must end in .pfm, .png or .npy, in an existing folder, and not be a folder.
 void check_output_path(const std::string& path);
 
+// Where a command's --json goes: a file (written atomically at the end) or, for "-", standard output.
+// With "-", standard output is kept for the JSON alone: from construction on, file descriptor 1 is sent to
+// standard error, so everything else the command prints (tables, progress, notes) appears there.
+class JsonOutput {
+ public:
+  explicit JsonOutput(std::string path);
+  ~JsonOutput();
+  JsonOutput(const JsonOutput&) = delete;
+  JsonOutput& operator=(const JsonOutput&) = delete;
+  bool to_stdout() const { return stdout_fd_ >= 0; }
+  // Writes text (a JSON document) to the file or to the original standard output.
+  void write(const std::string& text) const;
+
+ private:
+  std::string path_;
+  int stdout_fd_ = -1;  // the original standard output while diverted
+};
+
 // .pfm (float32), .npy (float32) or .png (KITTI uint16 = d * 256), through a temporary file + rename.
 void write_disparity(const std::string& path, const cv::Mat& disparity);
 

@@ -13,6 +13,7 @@
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 
+#include "cli/cli_io.hpp"
 #include "cli/progress.hpp"
 #include "eval/datasets.hpp"
 #include "eval/metrics.hpp"
@@ -120,7 +121,7 @@ void add_eval_command(CLI::App& app, EvalOptions& o) {
   ev->add_flag("--align-corners", o.align_corners, "Upsample with align_corners=True (PyTorch 0.4.0 checkpoints)");
   ev->add_option("--device", o.device, "Device index or name substring (default: first CPU device)");
   ev->add_option("--out-dir", o.out_dir, "Write eval.csv (per image) and error_maps/<name>.png (|err| 0..8 px as JET, invalid GT black) here; created if missing");
-  ev->add_option("--json", o.json, "Write the summary and per-image metrics as JSON to this file");
+  ev->add_option("--json", o.json, "Write the summary and per-image metrics as JSON to this file ('-': standard output, and the per-image lines go to stderr)");
   ev->add_option("--limit", o.limit, "Evaluate only the first N samples (in name order)")->check(CLI::PositiveNumber);
   ev->footer(
       "Example: psmnet-cl eval --dataset kitti2015 --root data_scene_flow --weights pretrained_model_KITTI2015.tar "
@@ -135,6 +136,7 @@ void run_eval_command(const EvalOptions& o) {
   std::size_t listed = samples.size();
   if (o.limit > 0 && std::size_t(o.limit) < samples.size()) samples.resize(std::size_t(o.limit));
 
+  const JsonOutput json(o.json);  // "-": the per-sample lines go to stderr, stdout holds the JSON alone
   std::error_code ec;
   if (!o.json.empty()) {
     fs::path dir = fs::path(o.json).parent_path();
@@ -279,7 +281,7 @@ void run_eval_command(const EvalOptions& o) {
                      {"noc", with_noc ? json_metrics(sum_noc) : nlohmann::json(nullptr)},
                      {"skipped", skipped_json},
                      {"images", per_image}};
-    io::write_file_atomic(o.json, j.dump(2) + "\n");
+    json.write(j.dump(2) + "\n");
   }
   if (!skipped.empty()) {
     std::string names;

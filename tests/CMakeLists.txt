@@ -43,6 +43,13 @@ add_test(NAME install.consumer
                  ${PROJECT_SOURCE_DIR} $<TARGET_FILE:psmnet_npy_mean> ${CMAKE_CURRENT_SOURCE_DIR}/data)
 set_tests_properties(install.consumer PROPERTIES LABELS install TIMEOUT 900)
 
+# docs/API.md's example is examples/consumer/main.cpp, the program install.consumer builds and runs.
+add_test(NAME docs.api_example
+         COMMAND ${CMAKE_COMMAND} -DAPI_MD=${PROJECT_SOURCE_DIR}/docs/API.md
+                 -DEXAMPLE=${PROJECT_SOURCE_DIR}/examples/consumer/main.cpp
+                 -P ${CMAKE_CURRENT_SOURCE_DIR}/docs/check_api_example.cmake)
+set_tests_properties(docs.api_example PROPERTIES LABELS docs)
+
 # CTest's test list is a CMake list: a '[' or ']' in a Catch test name would merge several tests into
 # one entry (and they would silently not run one by one). Refuse such names at configure time.
 foreach(src IN LISTS PSMNET_TEST_SOURCES)

@@ -10,20 +10,33 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "usage: %s CHECKPOINT LEFT RIGHT [MAX_DISPARITY]\n", argv[0]);
     return 2;
   }
-  try {
-    psmnet::Model model(argv[1]);
-    cv::Mat left = cv::imread(argv[2], cv::IMREAD_COLOR), right = cv::imread(argv[3], cv::IMREAD_COLOR);
-    if (left.empty() || right.empty()) {
-      std::fprintf(stderr, "cannot read the images\n");
+  psmnet::InferOptions options;  // max_disparity 192: a multiple of 16 for stackhourglass
+  if (argc == 5) {
+    char* end = nullptr;
+    const long d = std::strtol(argv[4], &end, 10);
+    if (*argv[4] == '\0' || *end != '\0' || d <= 0 || d > 4096) {
+      std::fprintf(stderr, "MAX_DISPARITY must be a positive integer, not '%s'\n", argv[4]);
+      return 2;
+    }
+    options.max_disparity = int(d);
+  }
+  // 8-bit BGR; cv::imread gives an empty Mat (it does not throw) for a missing or unreadable file.
+  const cv::Mat left = cv::imread(argv[2], cv::IMREAD_COLOR);
+  const cv::Mat right = cv::imread(argv[3], cv::IMREAD_COLOR);
+  for (int i : {2, 3})
+    if ((i == 2 ? left : right).empty()) {
+      std::fprintf(stderr, "cannot read %s image '%s'\n", i == 2 ? "left" : "right", argv[i]);
       return 3;
     }
-    psmnet::InferOptions options;
-    if (argc == 5) options.max_disparity = std::atoi(argv[4]);
+  try {
+    psmnet::Model model(argv[1]);  // checkpoint *.tar; device "" = the first CPU device
     psmnet::InferResult r = model.infer_full(left, right, options);
+    // r.disparity: CV_32F pixels; r.confidence: CV_32F peak softmax probability in (0, 1]
     std::printf("mean disparity %.6f\nmean confidence %.6f\n", cv::mean(r.disparity)[0], cv::mean(r.confidence)[0]);
   } catch (const psmnet::Error& e) {
-    std::fprintf(stderr, "error: %s\n", e.what());
-    return 1;
+    // e.code(): InvalidArgument, Io, BadImage, BadCheckpoint, Device or OpenCL
+    std::fprintf(stderr, "%s error: %s\n", psmnet::to_string(e.code()), e.what());
+    return psmnet::exit_code(e.code());  // 3, 4 or 5, as psmnet-cl exits for the same error
   }
   return 0;
 }

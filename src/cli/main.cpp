@@ -30,19 +30,8 @@ using namespace psmnet::cli;
 
 namespace {
 
-enum ExitCode { kOk = 0, kUsage = 2, kInput = 3, kCheckpoint = 4, kDevice = 5, kInternal = 6 };
-
-int exit_code(ErrorCode c) {
-  switch (c) {
-    case ErrorCode::InvalidArgument:
-    case ErrorCode::Io:
-    case ErrorCode::BadImage: return kInput;
-    case ErrorCode::BadCheckpoint: return kCheckpoint;
-    case ErrorCode::Device:
-    case ErrorCode::OpenCL: return kDevice;
-  }
-  return kInternal;
-}
+// An Error exits with psmnet::exit_code(e.code()) (3, 4 or 5: include/psmnet/error.hpp).
+enum ExitCode { kOk = 0, kUsage = 2, kInternal = 6 };
 
 // what() of an exception that is not ours (cv::Exception ends in a newline) as one line.
 std::string one_line(std::string s) {
@@ -246,7 +235,7 @@ int main(int argc, char** argv) {
     }
   } catch (const Error& e) {
     std::cerr << "psmnet-cl: " << e.what() << "\n";
-    return exit_code(e.code());
+    return psmnet::exit_code(e.code());
   } catch (const std::bad_alloc&) {
     std::cerr << "psmnet-cl: out of host memory\n";
     return kInternal;

@@ -342,7 +342,11 @@ struct Model::Impl {
 
   static void check_pair(const cv::Mat& left, const cv::Mat& right) {
     for (const cv::Mat* m : {&left, &right})
-      if (m->empty() || (m->type() != CV_8UC3 && m->type() != CV_32FC3))
+      if (m->empty())
+        throw Error(ErrorCode::InvalidArgument, std::string(m == &left ? "left" : "right") +
+                                                    " image is empty (cv::imread gives an empty Mat for a missing or unreadable file)");
+    for (const cv::Mat* m : {&left, &right})
+      if (m->type() != CV_8UC3 && m->type() != CV_32FC3)
         throw Error(ErrorCode::InvalidArgument,
                     "images must be 8-bit 3-channel BGR (as cv::imread gives) or float 3-channel RGB in [0, 1]");
     if (left.type() != right.type())

@@ -524,3 +524,16 @@ TEST_CASE("eval middlebury layout: mask0nocc.png noc, and the Motorcycle crop wi
   CHECK(std::abs(std::stod(m[1]) - e.pooled_noc.epe()) <= 0.5e-4 + 1e-9);
   WARN("Motorcycle crop, test checkpoint, D=64: EPE " << ref.epe() << " bad-2 " << 100 * ref.frac(ref.b2) << "%");
 }
+
+TEST_CASE("eval --json - prints the JSON alone on stdout, the per-image lines on stderr", "[eval]") {
+  TempDir t;
+  Expected e = make_kitti(t.path / "training", "image_2", "image_3", "disp_occ_0", "disp_noc_0");
+  Result r = run(eval_args("kitti2015", t.path.string(), "", "-") + " --limit 1");
+  INFO("stdout:\n" << r.out << "\nstderr:\n" << r.err);
+  REQUIRE(r.code == 0);
+  const auto j = nlohmann::json::parse(r.out);  // throws unless stdout is exactly one JSON document
+  CHECK(j.at("evaluated").get<int>() == 1);
+  check_ref(j.at("all"), e.all["000000_10"]);
+  CHECK(r.err.find("Summary: ") != std::string::npos);
+  CHECK_FALSE(fs::exists("-"));
+}

@@ -421,3 +421,21 @@ TEST_CASE("cli: --cx 1e308, --focal 1e-320 or calib.txt doffs=-1e9 are refused b
   expect_error(infer_args(t / "none.tar", kLeft, out, geo + "--focal 1000 --baseline 0.1 --cx 1e308"), "--cx", out);
   CHECK_FALSE(fs::exists(z));
 }
+
+TEST_CASE("cli: eval with a FIFO as a scene's image or calib.txt skips the scene, no hang", "[files][cli]") {
+  TempDir t;
+  const fs::path scene = t.path / "Scene";
+  fs::create_directories(scene);
+  make_fifo((scene / "im0.png").string());
+  make_fifo((scene / "calib.txt").string());
+  fs::copy_file(kRight, scene / "im1.png");
+  const std::vector<float> gt(300 * 250, 10.f);
+  io::write_pfm((scene / "disp0GT.pfm").string(), 250, 300, gt.data());
+  test::CliResult r = test::run_cli("eval --dataset middlebury --root '" + t.path.string() + "' --weights '" + kBasic +
+                                        "' --max-disparity 64",
+                                    kTimeout);
+  INFO(r.out << r.err);
+  CHECK(r.code == 3);
+  CHECK(r.out.find("Scene: skipped: missing left image '" + (scene / "im0.png").string() + "'") != std::string::npos);
+  CHECK(S_ISFIFO(lstat_mode((scene / "im0.png").string())));
+}

@@ -176,26 +176,31 @@ TEST_CASE("write_file_atomic: devices, FIFOs and /dev/fd/N are written in place,
 
 TEST_CASE("write_file_atomic: a stale temporary of our pattern is removed, nothing else", "[files]") {
   TempDir t;
-  CHECK(io::is_temporary_of("d.pfm.tmp-aZ09xY", "d.pfm"));
-  CHECK_FALSE(io::is_temporary_of("d.pfm.tmp-aZ09x", "d.pfm"));    // 5 characters
-  CHECK_FALSE(io::is_temporary_of("d.pfm.tmp-aZ09xYz", "d.pfm"));  // 7
-  CHECK_FALSE(io::is_temporary_of("d.pfm.tmp-aZ0_xY", "d.pfm"));
-  CHECK_FALSE(io::is_temporary_of("e.pfm.tmp-aZ09xY", "d.pfm"));
+  CHECK(io::is_temporary_of("d.pfm.tmp-000000", "d.pfm"));
+  CHECK(io::is_temporary_of("d.pfm.tmp-000063", "d.pfm"));
+  CHECK_FALSE(io::is_temporary_of("d.pfm.tmp-000064", "d.pfm"));
+  CHECK_FALSE(io::is_temporary_of("d.pfm.tmp-00001", "d.pfm"));
+  CHECK_FALSE(io::is_temporary_of("d.pfm.tmp-aZ09xY", "d.pfm"));
+  CHECK_FALSE(io::is_temporary_of("e.pfm.tmp-000001", "d.pfm"));
   CHECK_FALSE(io::is_temporary_of("d.pfm", "d.pfm"));
 
-  for (const char* name : {"d.pfm.tmp-Stale1", "d.pfm.tmp-Stale2", "d.pfm.tmp-abc", "d.pfm.tmp-Stale12",
-                           "x.pfm.tmp-Stale1", "d.pfm.tmp-Held01"})
+  for (const char* name : {"d.pfm.tmp-000001", "d.pfm.tmp-000002", "d.pfm.tmp-000063", "d.pfm.tmp-000064",
+                           "d.pfm.tmp-00001", "d.pfm.tmp-Stale1", "x.pfm.tmp-000001", "d.pfm.tmp-000005"})
     std::ofstream(t / name) << "left over";
-  fs::create_directories(t.path / "d.pfm.tmp-Folder");  // our pattern, but a folder: not ours
+  fs::create_directories(t.path / "d.pfm.tmp-000003");  // our name, but a folder: not ours
+  std::ofstream(t / "keep.txt") << "precious";
+  fs::create_symlink("keep.txt", t.path / "d.pfm.tmp-000004");  // our name, but a link: not ours
   // A live writer holds the flock on its temporary: it must survive.
-  const int held = ::open((t / "d.pfm.tmp-Held01").c_str(), O_RDONLY);
+  const int held = ::open((t / "d.pfm.tmp-000005").c_str(), O_RDONLY);
   REQUIRE(held >= 0);
   REQUIRE(::flock(held, LOCK_EX) == 0);
   io::write_file_atomic(t / "d.pfm", "fresh");
   ::close(held);
   CHECK(slurp(t / "d.pfm") == "fresh");
-  CHECK(names_in(t.path) == std::vector<std::string>{"d.pfm", "d.pfm.tmp-Folder", "d.pfm.tmp-Held01",
-                                                     "d.pfm.tmp-Stale12", "d.pfm.tmp-abc", "x.pfm.tmp-Stale1"});
+  CHECK(slurp(t / "keep.txt") == "precious");
+  CHECK(names_in(t.path) == std::vector<std::string>{"d.pfm", "d.pfm.tmp-000003", "d.pfm.tmp-000004",
+                                                     "d.pfm.tmp-000005", "d.pfm.tmp-00001", "d.pfm.tmp-000064",
+                                                     "d.pfm.tmp-Stale1", "keep.txt", "x.pfm.tmp-000001"});
 }
 
 namespace {

@@ -2,6 +2,7 @@
 
 #include <dirent.h>
 #include <fcntl.h>
+#include <pthread.h>
 #include <sys/file.h>
 #include <sys/stat.h>
 #include <unistd.h>
@@ -12,7 +13,6 @@
 #include <csignal>
 #include <cstdio>
 #include <cstring>
-#include <random>
 
 #include "psmnet/error.hpp"
 
@@ -44,8 +44,8 @@ static_assert(std::atomic<int>::is_always_lock_free, "the signal handler reads t
 
 Slot g_in_flight[kSlots];
 
-// Lists tmp before it is created, so that a signal at any later moment finds it. -1 when the registry is
-// full or the path too long: that temporary is then only removed by the next write of its target.
+// Lists tmp (just created, signals blocked: see create_temporary) for the handler. -1 when the registry
+// is full or the path too long: that temporary is then only removed by the next write of its target.
 int register_temporary(const std::string& tmp) {
   if (tmp.size() >= kSlotPathBytes) return -1;
   for (int i = 0; i < kSlots; ++i) {
@@ -107,11 +107,6 @@ std::string parent_of(const std::string& p) {
   return slash == 0 ? "/" : p.substr(0, slash);
 }
 
-std::string name_of(const std::string& p) {
-  const std::size_t slash = p.find_last_of('/');
-  return slash == std::string::npos ? p : p.substr(slash + 1);
-}
-
 std::string join(const std::string& dir, const std::string& name) {
   if (dir.empty()) return name;
   return dir.back() == '/' ? dir + name : dir + "/" + name;
@@ -144,49 +139,62 @@ void write_all(int fd, const std::string& bytes, const std::string& path) {
   }
 }
 
-std::string random_suffix() {
-  static constexpr char kAlphabet[] = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789";
-  std::random_device rd;
-  std::uint64_t r = (std::uint64_t(rd()) << 32) ^ rd();
-  std::string s(6, 'x');
-  for (char& c : s) c = kAlphabet[r % 62], r /= 62;
-  return s;
+// NAME.tmp-000000 .. NAME.tmp-000063: a fixed set, so that the stale ones of NAME are found by trying
+// these names (microseconds) instead of listing the folder (tens of milliseconds per write in a folder
+// of 10,000 outputs). Concurrent writers of one NAME take different candidates (O_EXCL).
+constexpr int kCandidates = 64;
+
+std::string candidate(const std::string& target, int k) {
+  char suffix[16];
+  std::snprintf(suffix, sizeof suffix, ".tmp-%06d", k);
+  return target + suffix;
 }
 
-// Temporaries of `name` in `dir` whose writer is gone: nobody holds their flock (a live writer keeps it
-// until its rename). Anything that is not exactly our pattern, or not a regular file, is left alone.
-void remove_stale_temporaries(const std::string& dir, const std::string& name) {
-  DIR* d = ::opendir(dir.empty() ? "." : dir.c_str());
-  if (!d) return;
-  while (const dirent* e = ::readdir(d)) {
-    if (!is_temporary_of(e->d_name, name)) continue;
-    const std::string p = join(dir, e->d_name);
+// Candidates of target whose writer is gone: nobody holds their flock (a live writer keeps it until its
+// rename). Anything that is not a regular file is left alone.
+void remove_stale_temporaries(const std::string& target) {
+  for (int k = 0; k < kCandidates; ++k) {
+    const std::string p = candidate(target, k);
     const int fd = ::open(p.c_str(), O_RDONLY | O_NOFOLLOW | O_NONBLOCK | O_NOCTTY | O_CLOEXEC);
     if (fd < 0) continue;
-    struct stat st {};
-    if (::fstat(fd, &st) == 0 && S_ISREG(st.st_mode) && ::flock(fd, LOCK_EX | LOCK_NB) == 0) ::unlink(p.c_str());
+    struct stat held {}, named {};
+    // Still the file that was opened (not a new writer's file of the same name) when it is unlinked.
+    if (::fstat(fd, &held) == 0 && S_ISREG(held.st_mode) && ::flock(fd, LOCK_EX | LOCK_NB) == 0 &&
+        ::lstat(p.c_str(), &named) == 0 && named.st_ino == held.st_ino && named.st_dev == held.st_dev)
+      ::unlink(p.c_str());
     ::close(fd);
   }
-  ::closedir(d);
+}
+
+// Creates and registers a free candidate with SIGINT/SIGTERM/SIGHUP blocked in this thread, so a
+// handler here either finds it registered or finds nothing of ours. (A handler running on another
+// thread in that instant misses it; it is then stale, and the next write of target removes it.)
+int create_temporary(const std::string& target, const std::string& path, std::string& tmp, int& slot) {
+  sigset_t block, old;
+  sigemptyset(&block);
+  for (int sig : {SIGINT, SIGTERM, SIGHUP}) sigaddset(&block, sig);
+  for (int k = 0; k < kCandidates; ++k) {
+    tmp = candidate(target, k);
+    ::pthread_sigmask(SIG_BLOCK, &block, &old);
+    const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_NOCTTY | O_CLOEXEC, 0666);
+    const int err = errno;
+    if (fd >= 0) slot = register_temporary(tmp);
+    ::pthread_sigmask(SIG_SETMASK, &old, nullptr);
+    if (fd >= 0) return fd;
+    if (err != EEXIST) throw Error(ErrorCode::Io, "cannot write " + quoted(path) + " (" + std::strerror(err) + ")");
+  }
+  throw Error(ErrorCode::Io, "cannot write " + quoted(path) + ": " + std::to_string(kCandidates) +
+                                 " other writes of it are in flight");
 }
 
 void write_replacing(const std::string& target, const std::string& bytes, const std::string& path) {
-  remove_stale_temporaries(parent_of(target), name_of(target));
+  remove_stale_temporaries(target);
   int fd = -1, slot = -1;
   std::string tmp;
-  for (int attempt = 0; fd < 0; ++attempt) {
-    if (attempt == 100) throw Error(ErrorCode::Io, "cannot write " + quoted(path) + " (no free temporary name)");
-    tmp = target + ".tmp-" + random_suffix();
-    slot = register_temporary(tmp);
-    fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_NOCTTY | O_CLOEXEC, 0666);
-    if (fd < 0) {
-      const int err = errno;
-      unregister_temporary(slot);
-      if (err == EEXIST) continue;
-      throw Error(ErrorCode::Io, "cannot write " + quoted(path) + " (" + std::strerror(err) + ")");
-    }
+  while (fd < 0) {
+    fd = create_temporary(target, path, tmp, slot);
     // Held until the rename: it tells remove_stale_temporaries of other writers that this one is alive.
-    // A stale-temporary sweep that came between open and flock has unlinked it: take another name.
+    // Another writer's sweep that came between open and flock has unlinked it: take another name.
     struct stat st {};
     if (::flock(fd, LOCK_EX) == 0 && ::fstat(fd, &st) == 0 && st.st_nlink == 0) {
       ::close(fd), fd = -1;
@@ -216,13 +224,9 @@ void write_replacing(const std::string& target, const std::string& bytes, const 
 }  // namespace
 
 bool is_temporary_of(const std::string& name, const std::string& target_name) {
-  const std::string prefix = target_name + ".tmp-";
-  if (name.size() != prefix.size() + 6 || name.compare(0, prefix.size(), prefix) != 0) return false;
-  for (std::size_t i = prefix.size(); i < name.size(); ++i) {
-    const char c = name[i];
-    if (!((c >= 'A' && c <= 'Z') || (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9'))) return false;
-  }
-  return true;
+  for (int k = 0; k < kCandidates; ++k)
+    if (name == candidate(target_name, k)) return true;
+  return false;
 }
 
 void check_input_file(const std::string& path, const std::string& what, std::uintmax_t max_bytes) {

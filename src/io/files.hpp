@@ -3,7 +3,7 @@
 // Inputs: check_input_file refuses anything but a regular file before it is opened (a FIFO with no
 // writer would block open() for ever, /dev/zero would be read until memory runs out) and caps text inputs.
 //
-// Outputs: write_file_atomic writes a regular file (or a new name) through NAME.tmp-XXXXXX in the same
+// Outputs: write_file_atomic writes a regular file (or a new name) through NAME.tmp-NNNNNN in the same
 // folder, renamed over NAME at the end, so a failure never leaves a truncated file. It never renames over
 // anything that is not a regular file: a symlink has its final target replaced (the link stays a link),
 // and character devices, FIFOs and /dev/stdout, /dev/stderr, /dev/fd/N, /proc/self/fd/N are written
@@ -13,9 +13,9 @@
 // remove_temporaries_on_signal() (psmnet-cl calls it once at start) installs SIGINT/SIGTERM/SIGHUP
 // handlers that unlink them and then die of the same signal. That registry is the library's one piece of
 // global state: a signal handler gets no context argument, so what it must clean up has to be where it
-// can find it. Temporaries left by a process that died another way (SIGKILL, power loss) are found by
-// name and removed by the next write of the same NAME: only entries of exactly our pattern that no live
-// writer holds (each writer keeps an flock on its temporary until the rename).
+// can find it. Temporaries left by a process that died another way (SIGKILL, power loss) are removed by
+// the next write of the same NAME: only our own names (NAME.tmp-000000 .. 000063), only regular files,
+// only when no live writer holds them (each writer keeps an flock on its temporary until the rename).
 #pragma once
 #include <cstddef>
 #include <cstdint>
@@ -35,8 +35,9 @@ void check_input_file(const std::string& path, const std::string& what, std::uin
 // file is left as it was and no temporary remains.
 void write_file_atomic(const std::string& path, const std::string& bytes);
 
-// The temporaries of `target` that write_file_atomic would create: target + ".tmp-" + 6 characters
-// of [A-Za-z0-9]. True when `name` (a file name, no folder) is one of them.
+// The temporaries of `target` that write_file_atomic creates: target + ".tmp-000000" .. ".tmp-000063"
+// (a fixed set, so a write finds the stale ones without listing the folder). True when `name` (a file
+// name, no folder) is one of them.
 bool is_temporary_of(const std::string& name, const std::string& target_name);
 
 // Installs the SIGINT, SIGTERM and SIGHUP handlers that remove in-flight temporaries and then re-raise

@@ -1,6 +1,5 @@
 #include "io/files.hpp"
 
-#include <dirent.h>
 #include <fcntl.h>
 #include <pthread.h>
 #include <sys/file.h>

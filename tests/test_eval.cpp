@@ -645,4 +645,16 @@ TEST_CASE("eval --shard and eval-merge equal the unsharded eval", "[eval][shard]
   Result mixed = run("eval-merge '" + (t / "s0.json") + "' '" + (t / "whole.json") + "'");
   CHECK(mixed.code == 3);
   CHECK(mixed.err.find("whole.json") != std::string::npos);
+
+TEST_CASE("eval --json - prints the JSON alone on stdout, the per-image lines on stderr", "[eval]") {
+  TempDir t;
+  Expected e = make_kitti(t.path / "training", "image_2", "image_3", "disp_occ_0", "disp_noc_0");
+  Result r = run(eval_args("kitti2015", t.path.string(), "", "-") + " --limit 1");
+  INFO("stdout:\n" << r.out << "\nstderr:\n" << r.err);
+  REQUIRE(r.code == 0);
+  const auto j = nlohmann::json::parse(r.out);  // throws unless stdout is exactly one JSON document
+  CHECK(j.at("evaluated").get<int>() == 1);
+  check_ref(j.at("all"), e.all["000000_10"]);
+  CHECK(r.err.find("Summary: ") != std::string::npos);
+  CHECK_FALSE(fs::exists("-"));
 }

@@ -14,6 +14,7 @@
 #include "cli/cli_io.hpp"
 #include "cli/path_guard.hpp"
 #include "cli/progress.hpp"
+#include "io/files.hpp"
 #include "model/architecture.hpp"
 
 namespace fs = std::filesystem;
@@ -78,6 +79,7 @@ void name_by_relative_path(std::vector<Pair>& pairs, const fs::path& list_folder
 }
 
 std::vector<Pair> from_list(const BatchInputs& b) {
+  io::check_input_file(b.list, "--list", io::kMaxTextInputBytes);  // not a FIFO, nor /dev/zero
   std::ifstream in(b.list);
   if (!in) throw Error(ErrorCode::Io, "cannot open list file '" + b.list + "'");
   const fs::path base = fs::path(b.list).parent_path();

@@ -32,6 +32,7 @@ namespace {
 using Clock = std::chrono::steady_clock;
 
 cv::Mat read_bgr(const std::string& path) {
+  io::check_input_file(path, "image");  // a FIFO would block imread
   cv::Mat m;
   try {
     m = cv::imread(path, cv::IMREAD_COLOR);
@@ -202,7 +203,7 @@ void add_eval_command(CLI::App& app, EvalOptions& o) {
   ev->add_flag("--align-corners", o.align_corners, "Upsample with align_corners=True (PyTorch 0.4.0 checkpoints)");
   ev->add_option("--device", o.device, "Device index or name substring (default: first CPU device)");
   ev->add_option("--out-dir", o.out_dir, "Write eval.csv (per image) and error_maps/<name>.png (|err| 0..8 px as JET, invalid GT black) here; created if missing");
-  ev->add_option("--json", o.json, "Write the summary and per-image metrics as JSON to this file");
+  ev->add_option("--json", o.json, "Write the summary and per-image metrics as JSON to this file ('-': standard output, and the per-image lines go to stderr)");
   ev->add_option("--limit", o.limit, "Evaluate only the first N samples (in name order)")->check(CLI::PositiveNumber);
   add_shard_options(*ev, o.shard);
   ev->footer(
@@ -227,6 +228,7 @@ void run_eval_command(const EvalOptions& o) {
   // Everything that needs no weights is checked before the checkpoint is read.
   check_size_and_disparity(Architecture::Auto, 0, 0, o.max_disparity);
   check_output_paths(o, samples);
+  const JsonOutput json(o.json);  // "-": the per-sample lines go to stderr, stdout holds the JSON alone
   std::error_code ec;
   if (!o.json.empty()) {
     fs::path dir = fs::path(o.json).parent_path();
@@ -395,7 +397,7 @@ void run_eval_command(const EvalOptions& o) {
                      {"sums", {{"all", json_sums(total_all)}, {"noc", json_sums(total_noc)}, {"with_noc", with_noc}}},
                      {"skipped", skipped_json},
                      {"images", per_image}};
-    write(o.json, j.dump(2) + "\n");
+    json.write(j.dump(2) + "\n");
   }
   if (!skipped.empty()) failures.insert(failures.begin(), skipped_message(skipped, samples.size()));
   if (!failures.empty()) {
@@ -408,7 +410,7 @@ void run_eval_command(const EvalOptions& o) {
 void add_eval_merge_command(CLI::App& app, EvalMergeOptions& o) {
   auto* m = app.add_subcommand("eval-merge", "Pool the metrics of eval shards (their --json files) into one result");
   m->add_option("inputs", o.inputs, "eval --json files, one per shard")->required()->check(CLI::ExistingFile);
-  m->add_option("--json", o.json, "Write the pooled summary (and every shard's per-image metrics) as JSON here");
+  m->add_option("--json", o.json, "Write the pooled summary (and every shard's per-image metrics) as JSON here ('-': standard output)");
   m->footer(
       "Example: psmnet-cl eval-merge shard-0.json shard-1.json shard-2.json --json eval.json\n"
       "Counts are exactly those of one unsharded run; EPE and rates equal it up to the order of a floating-point "
@@ -421,6 +423,7 @@ void run_eval_merge_command(const EvalMergeOptions& o) {
     for (const std::string& path : o.inputs) guard.input("an input", path);
     guard.output("--json", o.json);
   }
+  const JsonOutput json(o.json);  // "-": the summary goes to stderr, stdout holds the JSON alone
   eval::MetricsAccumulator total_all, total_noc;
   std::size_t with_noc = 0, samples = 0, evaluated = 0;
   nlohmann::json images = nlohmann::json::array(), skipped_json = nlohmann::json::array(), first;
@@ -490,7 +493,7 @@ void run_eval_merge_command(const EvalMergeOptions& o) {
     j["sums"] = {{"all", json_sums(total_all)}, {"noc", json_sums(total_noc)}, {"with_noc", with_noc}};
     j["skipped"] = skipped_json;
     j["images"] = images;
-    io::write_file_atomic(o.json, j.dump(2) + "\n");
+    json.write(j.dump(2) + "\n");
   }
   if (!skipped.empty()) throw Error(ErrorCode::Io, skipped_message(skipped, samples));
 }

@@ -34,19 +34,8 @@ using namespace psmnet::cli;
 
 namespace {
 
-enum ExitCode { kOk = 0, kUsage = 2, kInput = 3, kCheckpoint = 4, kDevice = 5, kInternal = 6 };
-
-int exit_code(ErrorCode c) {
-  switch (c) {
-    case ErrorCode::InvalidArgument:
-    case ErrorCode::Io:
-    case ErrorCode::BadImage: return kInput;
-    case ErrorCode::BadCheckpoint: return kCheckpoint;
-    case ErrorCode::Device:
-    case ErrorCode::OpenCL: return kDevice;
-  }
-  return kInternal;
-}
+// An Error exits with psmnet::exit_code(e.code()) (3, 4 or 5: include/psmnet/error.hpp).
+enum ExitCode { kOk = 0, kUsage = 2, kInternal = 6 };
 
 // An OpenCL failure may be a broken driver or kernel cache: point at the check, after the first line
 // (build errors carry their log below it).
@@ -94,6 +83,7 @@ int run_self(const std::vector<std::string>& args) {
 
 int main(int argc, char** argv) {
   enforce_decode_cap(argv);
+  psmnet::io::remove_temporaries_on_signal();
   CLI::App app{"psmnet-cl: PSMNet stereo disparity on OpenCL devices"};
   app.require_subcommand(1);
   app.set_version_flag("--version", std::string("psmnet-cl ") + PSMNET_VERSION);
@@ -279,7 +269,7 @@ int main(int argc, char** argv) {
                                                     "x" + std::to_string(left.rows) + " vs " +
                                                     std::to_string(right.cols) + "x" + std::to_string(right.rows));
       check_size_and_disparity(mo.architecture, left.rows, left.cols, max_disp);
-      extra.set_image_size(left.cols, left.rows);
+      extra.set_image_size(left.cols, left.rows, max_disp);
       auto t0 = std::chrono::steady_clock::now();
       psmnet::Model model(weights, mo);
       auto t1 = std::chrono::steady_clock::now();
@@ -322,7 +312,7 @@ int main(int argc, char** argv) {
     }
   } catch (const Error& e) {
     std::cerr << "psmnet-cl: " << with_hint(e) << "\n";
-    return exit_code(e.code());
+    return psmnet::exit_code(e.code());
   } catch (const std::bad_alloc&) {
     std::cerr << "psmnet-cl: out of host memory\n";
     return kInternal;

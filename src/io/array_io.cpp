@@ -8,15 +8,16 @@
 #include <fstream>
 #include <iterator>
 #include <limits>
-#include <random>
 #include <sstream>
 
+#include "io/files.hpp"
 #include "psmnet/error.hpp"
 
 namespace psmnet::io {
 namespace {
 
 std::string read_all(const std::string& path) {
+  check_input_file(path, "input");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw Error(ErrorCode::Io, "cannot open '" + path + "'");
   return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
@@ -36,37 +37,7 @@ std::size_t element_count(const std::vector<int>& shape, const std::string& path
   return n;
 }
 
-// PSMNET_INJECT_ENOSPC=<part of a path>: writes of paths containing it fail as on a full disk (tests).
-bool injected_write_failure(const std::string& path) {
-  const char* inject = std::getenv("PSMNET_INJECT_ENOSPC");
-  return inject && *inject && path.find(inject) != std::string::npos;
-}
-
 }  // namespace
-
-void write_file_atomic(const std::string& path, const std::string& bytes) {
-  std::random_device rd;
-  std::string tmp = path + ".tmp-" + std::to_string(rd() % 1000000);
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) throw Error(ErrorCode::Io, "cannot write '" + path + "'");
-    errno = 0;
-    out.write(bytes.data(), std::streamsize(bytes.size()));
-    out.flush();
-    const bool injected = injected_write_failure(path);
-    if (!out || injected) {
-      const int err = injected ? ENOSPC : errno;
-      out.close();
-      std::remove(tmp.c_str());
-      // strerror names the cause ("No space left on device"), which batch runs stop on.
-      throw Error(ErrorCode::Io, "failed writing '" + path + "': " + (err ? std::strerror(err) : "write error"));
-    }
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    throw Error(ErrorCode::Io, "cannot write '" + path + "' (rename failed)");
-  }
-}
 
 FloatArray read_npy(const std::string& path) { return parse_npy(read_all(path), path); }
 

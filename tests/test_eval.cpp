@@ -645,6 +645,7 @@ TEST_CASE("eval --shard and eval-merge equal the unsharded eval", "[eval][shard]
   Result mixed = run("eval-merge '" + (t / "s0.json") + "' '" + (t / "whole.json") + "'");
   CHECK(mixed.code == 3);
   CHECK(mixed.err.find("whole.json") != std::string::npos);
+}
 
 TEST_CASE("eval --json - prints the JSON alone on stdout, the per-image lines on stderr", "[eval]") {
   TempDir t;

@@ -18,34 +18,11 @@
 //   cost[ci][d][y][x] = x >= d ? right[ci - C][y][x - d] : 0   for ci >= C
 // where `in` holds left (C x H x W), `in2` holds right, and ID is the number of disparities.
 //
-// Options (-D): TCO in {1, 2, 4, 8, 16}, NV >= 1, TW >= 1, STRIDE in {1, 2}, RELU, RESIDUAL, COST_VOLUME.
+// Options (-D, all always given by the host, see ops::Conv3d::schema): TCO in {1, 2, 4, 8, 16}, NV >= 1,
+// TW >= 1, STRIDE in {1, 2}, RELU, RESIDUAL, COST_VOLUME, XVEC; TH and TZ for conv3d_xvec.
 // XVEC=1 builds the conv3d_xvec kernel below instead (each build holds one kernel: building both made
 // every PoCL build ~40% slower).
 
-#ifndef TCO
-#define TCO 16
-#endif
-#ifndef NV
-#define NV 1
-#endif
-#ifndef TW
-#define TW 8
-#endif
-#ifndef STRIDE
-#define STRIDE 1
-#endif
-#ifndef RELU
-#define RELU 0
-#endif
-#ifndef RESIDUAL
-#define RESIDUAL 0
-#endif
-#ifndef COST_VOLUME
-#define COST_VOLUME 0
-#endif
-#ifndef XVEC
-#define XVEC 0
-#endif
 #define GCO (NV * TCO)
 
 #include "channel_vector.cl"
@@ -162,12 +139,6 @@ __kernel void conv3d(__global const float* restrict in, int in_off,
 // NDRange: global = (ceil(OW / 16), ceil(OH / TH), ceil(OD / TZ) * ceil(cout / TCO)): each work-item walks
 // TZ output planes. Same weight layout with GCO = TCO.
 // Options: TCO (any >= 1), TH >= 1, TZ >= 1, RELU, RESIDUAL.
-#ifndef TH
-#define TH 4
-#endif
-#ifndef TZ
-#define TZ 1
-#endif
 
 // Loads the three shifted vectors xl[i] = x[ox0 + i - 1], xc[i] = x[ox0 + i], xr[i] = x[ox0 + i + 1] of
 // row s (zero outside [0, IW)). MODE 0: interior; 1: ox0 == 0 (left edge); 2: ox0 + 16 == IW (right

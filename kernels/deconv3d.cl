@@ -16,23 +16,9 @@
 // NDRange: global = (ceil(IW / TX), OH, OD * ceil(cout / GCO)); gid2 = cog * OD + oz. Work-items beyond
 // the tensor exit.
 //
-// Options (-D): TCO in {1, 2, 4, 8, 16}, NV >= 1, TX >= 1, RELU, RESIDUAL (0/1).
+// Options (-D, all always given by the host, see ops::Deconv3d::schema): TCO in {1, 2, 4, 8, 16}, NV >= 1,
+// TX >= 1, RELU, RESIDUAL (0/1).
 
-#ifndef TCO
-#define TCO 16
-#endif
-#ifndef NV
-#define NV 1
-#endif
-#ifndef TX
-#define TX 8
-#endif
-#ifndef RELU
-#define RELU 0
-#endif
-#ifndef RESIDUAL
-#define RESIDUAL 0
-#endif
 #define GCO (NV * TCO)
 
 #include "channel_vector.cl"

@@ -153,7 +153,7 @@ TEST_CASE("planner places the confidence output beside the disparity, alive to t
 }
 
 TEST_CASE("graph has the reference's FLOP count", "[planner]") {
-  // DESIGN.md: 1350 GFLOP at 384x1248, D = 192, and 369 GFLOP at 256x512 (both images).
+  // 1350 GFLOP at 384x1248, D = 192, and 369 GFLOP at 256x512 (both images).
   model::GraphOptions o;
   o.height = 384, o.width = 1248, o.max_disparity = 192;
   CHECK(model::build_graph(model::Arch::StackHourglass, o).total_flops() / 1e9 == Approx(1350).epsilon(0.01));

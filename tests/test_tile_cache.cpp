@@ -3,6 +3,7 @@
 #include <catch2/catch.hpp>
 #include <filesystem>
 #include <fstream>
+#include <set>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
@@ -22,6 +23,13 @@ const std::string kSh = kData + "/psmnet_stackhourglass_seed1.tar";
 
 void write_text(const std::string& path, const std::string& text) { std::ofstream(path) << text; }
 
+// The tiles of `best` (without tune's "ms" and "default_ms") are `tiles`.
+bool describe_json_equal(nlohmann::json best, const nlohmann::json& tiles) {
+  best.erase("ms");
+  best.erase("default_ms");
+  return best == tiles;
+}
+
 ocl::DeviceInfo fake_device(const std::string& name) {
   ocl::DeviceInfo d;
   d.platform = "P", d.name = name, d.version = "1";
@@ -39,13 +47,60 @@ TEST_CASE("tile cache: round trip per device, other devices kept", "[tiles][tile
   const auto ca = model::TileCache::load(path, a), cb = model::TileCache::load(path, b);
   REQUIRE(ca.size() == 1);
   REQUIRE(cb.size() == 1);
-  const ops::Conv3dTiles t3 = ca.conv3d("conv3d 32->32 s1", {});
+  ops::Conv3dTiles t3;
+  REQUIRE(ca.find("conv3d 32->32 s1"));
+  CHECK(model::tiles_from_json(ops::Conv3d::schema(), *ca.find("conv3d 32->32 s1"), t3).empty());
   CHECK((!t3.along_w && t3.co == 8 && t3.vectors == 2 && t3.w == 6));
-  const ops::Deconv3dTiles td = cb.deconv3d("deconv3d 64->32", {});
+  ops::Deconv3dTiles td;
+  REQUIRE(cb.find("deconv3d 64->32"));
+  CHECK(model::tiles_from_json(ops::Deconv3d::schema(), *cb.find("deconv3d 64->32"), td).empty());
   CHECK((td.co == 16 && td.vectors == 2 && td.x == 4));
   CHECK(ca.find("deconv3d 64->32") == nullptr);  // b's entry is not a's
-  const ops::Conv2dTiles fallback{16, 4};
-  CHECK(ca.conv2d("conv2d 64->64 k3 s1 d1", fallback).px == 4);
+  CHECK(ca.find("conv2d 64->64 k3 s1 d1") == nullptr);
+  CHECK(ca.note().empty());
+}
+
+TEST_CASE("tile cache: the same device under another driver version falls back and says so", "[tiles][tile_cache_file]") {
+  TempDir t;
+  const std::string path = t / "tiles.json";
+  ocl::DeviceInfo old_driver = fake_device("a"), new_driver = fake_device("a"), other = fake_device("b");
+  new_driver.version = "2";
+  model::TileCache::store(path, old_driver, {{"deconv3d 64->32", model::to_json(ops::Deconv3dTiles{8, 2, 4})}});
+  const auto c = model::TileCache::load(path, new_driver);
+  REQUIRE(c.find("deconv3d 64->32"));
+  CHECK((*c.find("deconv3d 64->32"))["co"] == 8);
+  CHECK_THAT(c.note(), Catch::Contains("P / a / 1") && Catch::Contains("P / a / 2") && Catch::Contains("tune"));
+  CHECK(model::TileCache::load(path, other).empty());  // another chip: no fallback
+}
+
+TEST_CASE("tile cache: tile values outside the op's schema are refused", "[tiles][tile_cache_file]") {
+  // Negative, zero, past INT_MAX (which would wrap to a small int), not in the allowed set, unknown fields.
+  const std::pair<const char*, const char*> bad[] = {
+      {R"({"co": -16})", "'co' is -16"},
+      {R"({"co": 0})", "'co' is 0"},
+      {R"({"x": 2147483648})", "'x' is 2147483648"},
+      {R"({"x": 4294967304})", "'x' is 4294967304"},
+      {R"({"co": 3})", "'co' is 3"},
+      {R"({"wg_x": 0})", "'wg_x' is 0"},
+      {R"({"wg_y": 3})", "'wg_y' is 3"},
+      {R"({"co": 16.5})", "not an integer"},
+      {R"({"tile": 4})", "unknown tile field 'tile'"},
+      {R"(5)", "is not an object"},
+  };
+  for (const auto& [text, phrase] : bad) {
+    INFO(text);
+    ops::Deconv3dTiles td;
+    CHECK_THAT(model::tiles_from_json(ops::Deconv3d::schema(), nlohmann::json::parse(text), td), Catch::Contains(phrase));
+  }
+  ops::Deconv3dTiles td;
+  CHECK(model::tiles_from_json(ops::Deconv3d::schema(), nlohmann::json::parse(R"({"co": 4, "wg_x": 16, "ms": 1.5})"), td).empty());
+  CHECK((td.co == 4 && td.wg_x == 16 && td.x == 8));
+  // The format before the work-group fields (along_w as true/false) still reads.
+  ops::Conv3dTiles t3;
+  CHECK(model::tiles_from_json(ops::Conv3d::schema(),
+                               nlohmann::json::parse(R"({"along_w": true, "co": 1, "rows": 2, "planes": 8})"), t3)
+            .empty());
+  CHECK((t3.along_w == 1 && t3.co == 1 && t3.rows == 2 && t3.planes == 8 && t3.wg_x == 0));
 }
 
 TEST_CASE("tile cache: a file that is not one is refused naming it", "[tiles][tile_cache_file]") {
@@ -55,15 +110,15 @@ TEST_CASE("tile cache: a file that is not one is refused naming it", "[tiles][ti
       {"not json {", "is not JSON"},
       {"[1, 2]", "version 1"},
       {R"({"version": 2, "devices": {}})", "version 1"},
+      {R"({"version": "1"})", "'version' is \"1\""},
+      {R"({"version": 1})", "no 'devices'"},
       {R"({"version": 1, "devices": {"P / a / 1": {"conv3d 32->32 s1": 5}}})", "is not an object"},
-      {R"({"version": 1, "devices": {"P / a / 1": {"conv3d 32->32 s1": {"co": "x"}}}})", "not an integer"},
   };
   for (const auto& [text, phrase] : bad) {
     INFO(text);
     write_text(t / "tiles.json", text);
     try {
       auto c = model::TileCache::load(t / "tiles.json", d);
-      (void)c.conv3d("conv3d 32->32 s1", {});
       FAIL("accepted");
     } catch (const Error& e) {
       CHECK(e.code() == ErrorCode::InvalidArgument);
@@ -116,7 +171,8 @@ TEST_CASE("tile cache: a tile the op refuses names the cache and the layer", "[t
     FAIL("accepted");
   } catch (const Error& e) {
     CHECK(e.code() == ErrorCode::InvalidArgument);
-    CHECK_THAT(e.what(), Catch::Contains(path) && Catch::Contains("deconv3d 64->32") && Catch::Contains("co 3"));
+    CHECK_THAT(e.what(), Catch::Contains(path) && Catch::Contains("deconv3d 64->32") && Catch::Contains("'co' is 3") &&
+                            Catch::Contains("tune"));
   }
 }
 
@@ -129,8 +185,19 @@ TEST_CASE("tune: times the candidates and keeps the fastest", "[tiles]") {
   CHECK(r[0].key == "deconv3d 64->32");
   CHECK(r[0].example.find("conv6") != std::string::npos);  // the larger of the class's layers
   CHECK(r[0].candidates >= 3);
-  CHECK(r[0].best_ms > 0.0);
-  CHECK(r[0].best_ms <= r[0].default_ms);
+  REQUIRE(r[0].timed.size() == std::size_t(r[0].candidates));
+  // The default is tried first; the kept tile is the fastest of all tried; the work-group shapes were tried.
+  CHECK(r[0].timed[0].first == r[0].default_tiles);
+  CHECK(r[0].default_tiles == model::to_json(ops::Deconv3dTiles{16, 1, 8, 4, 4}));  // PoCL CPU: 4 x 4
+  auto fastest = r[0].timed[0];
+  std::set<std::pair<int, int>> shapes;
+  for (const auto& [tiles, ms] : r[0].timed) {
+    if (ms < fastest.second) fastest = {tiles, ms};
+    shapes.insert({tiles["wg_x"].get<int>(), tiles["wg_y"].get<int>()});
+  }
+  CHECK(r[0].best_ms == fastest.second);
+  CHECK(describe_json_equal(r[0].best, fastest.first));
+  CHECK(shapes.size() >= 4);
   CHECK(r[0].best["ms"].get<double>() == r[0].best_ms);
   CHECK_THROWS_AS(model::tune_tiles(rt, model::Arch::StackHourglass, go, {}, "no such class"), Error);
 }
@@ -172,4 +239,56 @@ TEST_CASE("cli: tune writes the cache that infer then reads", "[cli][tiles]") {
   test::expect_cli_error("infer --weights '" + kSh + "' --left '" + kData + "/crop_left.png' --right '" + kData +
                              "/crop_right.png' --max-disparity 64 --out '" + (t / "e.npy") + "'",
                          3, "is not JSON", t / "e.npy", "PSMNET_TILE_CACHE='" + cache + "'");
+}
+
+namespace {
+// A copy of the kernel sources in t / "kernels" (PSMNET_KERNEL_DIR), without `drop`, with `replace`'s text.
+std::string kernel_dir(const TempDir& t, const std::string& drop, const std::string& replace = "") {
+  namespace fs = std::filesystem;
+  const std::string dir = t / "kernels";
+  fs::create_directories(dir);
+  for (const auto& e : fs::directory_iterator(kData + "/../../kernels")) {
+    const std::string name = e.path().filename().string();
+    if (name == drop) {
+      if (!replace.empty()) write_text(dir + "/" + name, replace);
+      continue;
+    }
+    fs::copy_file(e.path(), dir + "/" + name);
+  }
+  return dir;
+}
+
+std::string infer_cmd(const std::string& out) {
+  return "infer --weights '" + kSh + "' --left '" + kData + "/crop_left.png' --right '" + kData +
+         "/crop_right.png' --out '" + out + "' --max-disparity 64";
+}
+}  // namespace
+
+TEST_CASE("cli: a conv2d kernel that does not build is an OpenCL error naming the kernel, not the tile cache",
+          "[cli][tiles]") {
+  TempDir t;
+  const std::string out = t / "d.npy";
+  const std::string missing = kernel_dir(t, "conv2d.cl");
+  test::CliResult r = test::expect_cli_error(infer_cmd(out), 5, "conv2d.cl", out, "PSMNET_KERNEL_DIR='" + missing + "'");
+  CHECK(r.err.find("tile cache") == std::string::npos);
+
+  TempDir u;
+  const std::string broken = kernel_dir(u, "conv2d.cl", "__kernel void conv2d(__global float* x) { this is not C }\n");
+  // A build failure carries the build log (several lines), so it is checked by content here.
+  r = test::run_cli(infer_cmd(out), "PSMNET_KERNEL_DIR='" + broken + "'");
+  INFO(r.err);
+  CHECK(r.code == 5);
+  CHECK(r.err.find("clBuildProgram(conv2d.cl") != std::string::npos);
+  CHECK(r.err.find("-DCO_TILE=") != std::string::npos);  // the options it was built with
+  test::check_no_output(out);
+  CHECK(r.err.find("tile cache") == std::string::npos);
+}
+
+TEST_CASE("cli: a tile cache with a wrong version type is one line naming the file", "[cli][tiles]") {
+  TempDir t;
+  const std::string out = t / "d.npy", cache = t / "tiles.json";
+  write_text(cache, R"({"version":"1"})");
+  test::CliResult r = test::expect_cli_error(infer_cmd(out), 3, cache, out, "PSMNET_TILE_CACHE='" + cache + "'");
+  CHECK_THAT(r.err, Catch::Contains("'version' is \"1\"") && Catch::Contains("tune"));
+  CHECK(r.err.find("json.exception") == std::string::npos);
 }

@@ -83,7 +83,7 @@ struct MemoryReport {
 
 // One op of an inference, as ModelOptions::profiling records it (Model::last_profile).
 struct LayerProfile {
-  std::string label;        // unique op name, e.g. "left.feature_extraction.layer2.3.conv1", "cost_volume"
+  std::string label;        // unique op name, e.g. "left.feature_extraction.layer2.3.conv1", "dres0.0"
   std::string op;           // conv2d, conv3d, costvolume_conv3d, deconv3d, avgpool, upsample, regression, preprocess
   double seconds = 0;       // device time between the kernel's OpenCL START and END events
   double flops = 0;         // direct-convolution FLOPs (multiply-add = 2); 0 for ops without MACs
@@ -163,6 +163,9 @@ class Model {
   // built-in defaults only).
   std::string tile_cache_path() const;
   int tuned_layer_classes() const;
+  // "" or one line when the tiles are those of the same device under another driver version
+  // (CL_DEVICE_VERSION): they still apply, and re-running `psmnet-cl tune` retunes them.
+  std::string tile_cache_note() const;
 
  private:
   struct Impl;

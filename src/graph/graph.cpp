@@ -19,7 +19,8 @@ const char* op_name(OpType t) {
 
 std::vector<long long> LayerSpec::weight_shape() const {
   switch (type) {
-    case OpType::Conv2d: return {cout, cin, kernel, kernel};
+    case OpType::Conv2d:
+    case OpType::Conv2dWinograd: return {cout, cin, kernel, kernel};
     case OpType::Deconv3d: return {cin, cout, 3, 3, 3};
     default: return {cout, cin, 3, 3, 3};
   }

@@ -29,7 +29,7 @@ struct LayerSpec {
   std::string bn_prefix;   // e.g. "feature_extraction.layer1.0.conv1.0.1" ("" when the conv has no BatchNorm)
   int cin = 0, cout = 0, kernel = 3, stride = 1, dilation = 1, pad = 1;
   bool relu = false;
-  bool winograd = false;  // Conv2d layers run as OpType::Conv2dWinograd (weights transformed at load)
+  bool winograd = false;  // a 3x3 conv run as Winograd: type is then Conv2dWinograd (weights transformed at load)
   std::vector<long long> weight_shape() const;  // the PyTorch shape of weight_key
 };
 
@@ -69,6 +69,9 @@ struct Graph {
   // Disparity and confidence are then channels 0 and 1 of one 2 x 1 x height x width root ("head"), so the
   // planner places and keeps them together with no special case; else -1.
   int confidence = -1;
+  // Further outputs read back by name (GraphOptions::keep_intermediates: "feat_left", "feat_right",
+  // "cost_final"), each also marked TensorInfo::is_output.
+  std::map<std::string, int> named_outputs;
 
   double total_flops() const;
 };

@@ -3,6 +3,7 @@
 #include <climits>
 #include <stdexcept>
 
+#include "model/layer_ops.hpp"
 #include "ops/conv2d_winograd.hpp"
 #include "psmnet/error.hpp"
 
@@ -95,13 +96,14 @@ class Builder {
     std::vector<int> ins{in};
     if (residual >= 0) ins.push_back(residual);
     double flops = 2.0 * x.c * kernel * kernel * cout * oh * ow;
-    ops::Conv2dSpec s;
-    s.cin = x.c, s.cout = cout, s.kernel = kernel, s.stride = stride, s.dilation = dilation, s.pad = pad;
-    if (!winograd_ || !ops::Conv2dWinograd::preferred(s)) return add(OpType::Conv2d, side + path, path, ins, out, flops);
-    g_.layers.at(path).winograd = true;
+    LayerSpec& spec = g_.layers.at(path);
+    if (!winograd_ || !ops::Conv2dWinograd::preferred(conv2d_spec(spec)))
+      return add(OpType::Conv2d, side + path, path, ins, out, flops);
+    spec.type = OpType::Conv2dWinograd;
+    spec.winograd = true;
     add(OpType::Conv2dWinograd, side + path, path, ins, out, flops);
     // Scratch for V and M, alive during this node only: the planner puts it where memory is free then.
-    const std::size_t ws = ops::Conv2dWinograd::workspace_floats(s, oh, ow);
+    const std::size_t ws = op_entry(OpType::Conv2dWinograd).workspace_floats(spec, oh, ow);
     if (ws > std::size_t(INT_MAX)) throw Error(ErrorCode::InvalidArgument, side + path + ": Winograd workspace too large");
     g_.nodes.back().workspace = tensor(side + path + ".workspace", int(ws), 1, 1, 1);
     g_.nodes.back().bytes += 2 * ws * sizeof(float);  // V and M, each written once and read once
@@ -261,17 +263,23 @@ graph::Graph build_graph(Arch a, const GraphOptions& o) {
   g.tensors[g.disparity].is_output = true;
   b.add(OpType::Regression, "regression", "", {cost3}, g.disparity,
         4.0 * o.max_disparity * o.height * o.width, o.max_disparity);
-  if (o.keep_intermediates)
-    for (int t : {feats[0], feats[1], cost3}) g.tensors[t].is_output = true;
+  if (o.keep_intermediates) {
+    g.named_outputs = {{"feat_left", feats[0]}, {"feat_right", feats[1]}, {"cost_final", cost3}};
+    for (const auto& [name, t] : g.named_outputs) g.tensors[t].is_output = true;
+  }
   return g;
 }
 
-std::vector<std::pair<std::string, std::vector<long long>>> expected_tensors(Arch a) {
+std::map<std::string, LayerSpec> architecture_layers(Arch a) {
+  // Channels and kernels do not depend on the size: the smallest graph has every layer.
   GraphOptions o;
   o.height = 256, o.width = 256, o.max_disparity = 64;
-  Graph g = build_graph(a, o);
+  return build_graph(a, o).layers;
+}
+
+std::vector<std::pair<std::string, std::vector<long long>>> expected_tensors(Arch a) {
   std::vector<std::pair<std::string, std::vector<long long>>> out;
-  for (const auto& [path, s] : g.layers) {
+  for (const auto& [path, s] : architecture_layers(a)) {
     out.push_back({s.weight_key, s.weight_shape()});
     if (!s.bn_prefix.empty())
       for (const char* p : {".weight", ".bias", ".running_mean", ".running_var"})

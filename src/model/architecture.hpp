@@ -1,6 +1,7 @@
 // PSMNet's two architectures (stackhourglass, basic) as graphs for one input size, and the checkpoint
-// keys and shapes they expect. Mirrors the upstream PyTorch modules layer by layer (see DESIGN.md).
+// keys and shapes they expect. Mirrors the upstream PyTorch modules layer by layer.
 #pragma once
+#include <map>
 #include <string>
 #include <utility>
 #include <vector>
@@ -26,6 +27,9 @@ struct GraphOptions {
 // Throws psmnet::Error(InvalidArgument) with a one-line reason for sizes the network cannot run.
 void validate_size(Arch a, const GraphOptions& o);
 graph::Graph build_graph(Arch a, const GraphOptions& o);
+
+// The layers with weights of an architecture, by module path; they do not depend on the input size.
+std::map<std::string, graph::LayerSpec> architecture_layers(Arch a);
 
 // Every tensor the checkpoint must hold for this architecture: (key without 'module.', shape).
 std::vector<std::pair<std::string, std::vector<long long>>> expected_tensors(Arch a);

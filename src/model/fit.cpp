@@ -48,6 +48,8 @@ std::string gib(std::size_t bytes) {
   return buf;
 }
 
+std::size_t images_bytes(int height, int width) { return 2 * std::size_t(height) * std::size_t(width) * 3; }
+
 std::size_t max_arena_bytes(const DeviceLimits& limits) { return std::min(limits.max_alloc_bytes, kIndexLimitBytes); }
 
 bool fits(const MemoryNeed& need, const DeviceLimits& limits) {
@@ -60,7 +62,7 @@ MemoryNeed memory_need(Arch a, const GraphOptions& o, std::size_t weights_bytes,
   MemoryNeed n;
   n.arena_bytes = graph::plan_memory(build_graph(a, p), alignment).arena_bytes;
   n.weights_bytes = weights_bytes;
-  n.images_bytes = 2 * std::size_t(o.height) * std::size_t(o.width) * 3;
+  n.images_bytes = images_bytes(o.height, o.width);
   return n;
 }
 

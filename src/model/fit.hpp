@@ -28,6 +28,9 @@ struct MemoryNeed {
   std::size_t total() const { return arena_bytes + weights_bytes + images_bytes; }
 };
 
+// The two raw 8-bit BGR input images of an h x w inference.
+std::size_t images_bytes(int height, int width);
+
 // The most bytes the arena may have on this device: min(max alloc, the kernels' int index limit).
 std::size_t max_arena_bytes(const DeviceLimits& limits);
 bool fits(const MemoryNeed& need, const DeviceLimits& limits);

@@ -21,25 +21,9 @@ std::string default_tile_cache_path() {
   return "";
 }
 
-std::string layer_tile_key(const graph::LayerSpec& s) {
-  const std::string io = std::to_string(s.cin) + "->" + std::to_string(s.cout);
-  switch (s.type) {
-    case graph::OpType::Conv2d:
-      return "conv2d " + io + " k" + std::to_string(s.kernel) + " s" + std::to_string(s.stride) + " d" +
-             std::to_string(s.dilation);
-    case graph::OpType::Conv3d: return "conv3d " + io + " s" + std::to_string(s.stride);
-    case graph::OpType::CostVolumeConv3d: return "costvolume " + io;
-    case graph::OpType::Deconv3d: return "deconv3d " + io;
-    default: return "";
-  }
-}
-
-nlohmann::json to_json(const ops::Conv2dTiles& t) { return {{"co", t.co}, {"px", t.px}}; }
-nlohmann::json to_json(const ops::Conv3dTiles& t) {
-  if (t.along_w) return {{"along_w", true}, {"co", t.co}, {"rows", t.rows}, {"planes", t.planes}};
-  return {{"along_w", false}, {"co", t.co}, {"vectors", t.vectors}, {"w", t.w}};
-}
-nlohmann::json to_json(const ops::Deconv3dTiles& t) { return {{"co", t.co}, {"vectors", t.vectors}, {"x", t.x}}; }
+nlohmann::json to_json(const ops::Conv2dTiles& t) { return tiles_to_json(ops::Conv2d::schema(), t); }
+nlohmann::json to_json(const ops::Conv3dTiles& t) { return tiles_to_json(ops::Conv3d::schema(), t); }
+nlohmann::json to_json(const ops::Deconv3dTiles& t) { return tiles_to_json(ops::Deconv3d::schema(), t); }
 
 std::string describe_tiles(const nlohmann::json& t) {
   std::ostringstream o;
@@ -66,15 +50,11 @@ nlohmann::json read_json(const std::string& path) {
   s << in.rdbuf();
   nlohmann::json j = nlohmann::json::parse(s.str(), nullptr, false);
   if (j.is_discarded()) bad(path, "is not JSON");
-  if (!j.is_object() || j.value("version", 0) != 1 || !j.contains("devices") || !j["devices"].is_object())
-    bad(path, "is not a version 1 tile cache");
+  if (!j.is_object()) bad(path, "is not a version 1 tile cache (not a JSON object)");
+  if (!j.contains("version") || !j["version"].is_number_integer() || j["version"].get<long long>() != 1)
+    bad(path, "is not a version 1 tile cache ('version' is " + (j.contains("version") ? j["version"].dump() : "missing") + ")");
+  if (!j.contains("devices") || !j["devices"].is_object()) bad(path, "is not a version 1 tile cache (no 'devices' object)");
   return j;
-}
-
-int get_int(const nlohmann::json& t, const char* key, int fallback, const std::string& path, const std::string& layer) {
-  if (!t.contains(key)) return fallback;
-  if (!t[key].is_number_integer()) bad(path, "layer '" + layer + "': '" + key + "' is not an integer");
-  return t[key].get<int>();
 }
 
 }  // namespace
@@ -85,8 +65,18 @@ TileCache TileCache::load(const std::string& path, const ocl::DeviceInfo& device
   std::error_code ec;
   if (path.empty() || !fs::exists(path, ec)) return c;
   nlohmann::json j = read_json(path);
-  const std::string key = device_key(device);
-  if (!j["devices"].contains(key)) return c;
+  std::string key = device_key(device);
+  if (!j["devices"].contains(key)) {
+    // A driver update changes CL_DEVICE_VERSION, not the chip: the same platform and name still fit.
+    const std::string same_chip = device.platform + " / " + device.name + " / ";
+    std::string found;
+    for (auto it = j["devices"].begin(); it != j["devices"].end(); ++it)
+      if (it.key().compare(0, same_chip.size(), same_chip) == 0) found = it.key();
+    if (found.empty()) return c;
+    c.note_ = "tile cache '" + path + "': no tiles for '" + key + "'; using those tuned under '" + found +
+              "' (another driver version; run 'psmnet-cl tune' to retune)";
+    key = found;
+  }
   const auto& d = j["devices"][key];
   if (!d.is_object()) bad(path, "the entry of device '" + key + "' is not an object");
   for (auto it = d.begin(); it != d.end(); ++it) {
@@ -99,35 +89,6 @@ TileCache TileCache::load(const std::string& path, const ocl::DeviceInfo& device
 const nlohmann::json* TileCache::find(const std::string& key) const {
   auto it = entries_.find(key);
   return it == entries_.end() ? nullptr : &it->second;
-}
-
-ops::Conv2dTiles TileCache::conv2d(const std::string& key, const ops::Conv2dTiles& fallback) const {
-  const nlohmann::json* t = find(key);
-  if (!t) return fallback;
-  return {get_int(*t, "co", fallback.co, path_, key), get_int(*t, "px", fallback.px, path_, key)};
-}
-
-ops::Conv3dTiles TileCache::conv3d(const std::string& key, const ops::Conv3dTiles& fallback) const {
-  const nlohmann::json* t = find(key);
-  if (!t) return fallback;
-  ops::Conv3dTiles r = fallback;
-  if (t->contains("along_w")) {
-    if (!(*t)["along_w"].is_boolean()) bad(path_, "layer '" + key + "': 'along_w' is not true/false");
-    r.along_w = (*t)["along_w"].get<bool>();
-  }
-  r.co = get_int(*t, "co", r.co, path_, key);
-  r.vectors = get_int(*t, "vectors", r.vectors, path_, key);
-  r.w = get_int(*t, "w", r.w, path_, key);
-  r.rows = get_int(*t, "rows", r.rows, path_, key);
-  r.planes = get_int(*t, "planes", r.planes, path_, key);
-  return r;
-}
-
-ops::Deconv3dTiles TileCache::deconv3d(const std::string& key, const ops::Deconv3dTiles& fallback) const {
-  const nlohmann::json* t = find(key);
-  if (!t) return fallback;
-  return {get_int(*t, "co", fallback.co, path_, key), get_int(*t, "vectors", fallback.vectors, path_, key),
-          get_int(*t, "x", fallback.x, path_, key)};
 }
 
 void TileCache::store(const std::string& path, const ocl::DeviceInfo& device,

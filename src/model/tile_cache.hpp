@@ -1,18 +1,22 @@
 // Per-device register tiles: the ops' built-in defaults (their default_tiles), overridden by what
-// `psmnet-cl tune` measured and stored in a JSON cache file, keyed by device and layer class.
+// `psmnet-cl tune` measured and stored in a JSON cache file, keyed by device and layer class. A tile's
+// JSON fields are its op's tile schema (ops::TileSchema): the same names, values checked against it.
 //
 // File: {"version": 1, "devices": {"<platform> / <device> / <version>": {"<layer key>": {tiles...}}}}
-// Layer keys: "conv2d 64->64 k3 s1 d1", "conv3d 32->32 s1", "costvolume 64->32", "deconv3d 64->32".
+// Layer keys (model::layer_tile_key): "conv2d 64->64 k3 s1 d1", "conv3d 32->32 s1", "costvolume 64->32",
+// "deconv3d 64->32". Files written before the work-group fields existed are read as they are (the
+// missing fields keep their defaults).
 #pragma once
+#include <climits>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <string>
 
 #include "cl/runtime.hpp"
-#include "graph/graph.hpp"
 #include "ops/conv2d.hpp"
 #include "ops/conv3d.hpp"
 #include "ops/deconv3d.hpp"
+#include "ops/tile_schema.hpp"
 
 namespace psmnet::model {
 
@@ -22,8 +26,48 @@ std::string device_key(const ocl::DeviceInfo& d);
 // ("" when none of these variables is set).
 std::string default_tile_cache_path();
 
-// The tile class of a layer: layers with the same key share tuned tiles.
-std::string layer_tile_key(const graph::LayerSpec& spec);
+// Fields left 0 where 0 is not allowed (the tile structs' "the op picks") are not written.
+template <typename Tiles>
+nlohmann::json tiles_to_json(const ops::TileSchema<Tiles>& schema, const Tiles& t) {
+  nlohmann::json j = nlohmann::json::object();
+  for (const auto& f : schema) {
+    if (t.*f.member == 0 && !ops::allowed_value(f.allowed, 0)) continue;  // 0: unset, the op's default
+    if (f.allowed == std::vector<int>{0, 1})
+      j[f.name] = t.*f.member != 0;  // a flag: true/false, as the file has always held it
+    else
+      j[f.name] = t.*f.member;
+  }
+  return j;
+}
+
+// Reads the fields present in j over t; "" or why j is refused (not an object, an unknown field, a value
+// that is not an integer or not one the schema allows). "ms" and "default_ms" (tune's timings) are skipped;
+// true/false are read as 1/0.
+template <typename Tiles>
+std::string tiles_from_json(const ops::TileSchema<Tiles>& schema, const nlohmann::json& j, Tiles& t) {
+  if (!j.is_object()) return "is not an object";
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    if (it.key() == "ms" || it.key() == "default_ms") continue;
+    const ops::TileField<Tiles>* field = nullptr;
+    for (const auto& f : schema)
+      if (it.key() == f.name) field = &f;
+    if (!field) return "unknown tile field '" + it.key() + "'";
+    const nlohmann::json& v = it.value();
+    long long x = 0;
+    if (v.is_boolean())
+      x = v.get<bool>() ? 1 : 0;
+    else if (v.is_number_unsigned())
+      x = v.get<unsigned long long>() > (unsigned long long)INT_MAX ? -1 : (long long)v.get<unsigned long long>();
+    else if (v.is_number_integer())
+      x = v.get<long long>();
+    else
+      return "'" + it.key() + "' is not an integer";
+    if (!ops::allowed_value(field->allowed, x))
+      return "'" + it.key() + "' is " + v.dump() + " (allowed: " + ops::list_values(field->allowed) + ")";
+    t.*field->member = int(x);
+  }
+  return "";
+}
 
 nlohmann::json to_json(const ops::Conv2dTiles& t);
 nlohmann::json to_json(const ops::Conv3dTiles& t);
@@ -34,24 +78,27 @@ class TileCache {
  public:
   TileCache() = default;
   // A missing file is an empty cache; a file that is not a tile cache throws Error(InvalidArgument)
-  // naming it (delete it or run `psmnet-cl tune` again).
+  // naming it (delete it or run `psmnet-cl tune` again). With no entry for this exact device but one for
+  // the same platform and device name under another CL_DEVICE_VERSION (a driver update), that one is used
+  // and note() says so.
   static TileCache load(const std::string& path, const ocl::DeviceInfo& device);
 
   bool empty() const { return entries_.empty(); }
   std::size_t size() const { return entries_.size(); }
-  // The stored tiles of a layer key, or nullptr. Values are checked by the ops' set_tiles.
+  const std::string& path() const { return path_; }
+  // "" or one line saying the tiles are another driver version's.
+  const std::string& note() const { return note_; }
+  // The stored tiles of a layer key, or nullptr. Values are checked against the op's schema when the op
+  // is made (model::op_entry(...).make_layer).
   const nlohmann::json* find(const std::string& key) const;
   const std::map<std::string, nlohmann::json>& entries() const { return entries_; }
-  ops::Conv2dTiles conv2d(const std::string& key, const ops::Conv2dTiles& fallback) const;
-  ops::Conv3dTiles conv3d(const std::string& key, const ops::Conv3dTiles& fallback) const;
-  ops::Deconv3dTiles deconv3d(const std::string& key, const ops::Deconv3dTiles& fallback) const;
 
   // Replaces this device's entries in `path` (other devices' entries are kept), atomically.
   static void store(const std::string& path, const ocl::DeviceInfo& device,
                     const std::map<std::string, nlohmann::json>& entries);
 
  private:
-  std::string path_;
+  std::string path_, note_;
   std::map<std::string, nlohmann::json> entries_;
 };
 

@@ -1,6 +1,7 @@
 // `psmnet-cl tune`: for every layer class (model::layer_tile_key) of the network at one input size,
-// time the candidate register tiles of its op on the device (device time from profiling events, best of
-// 3 after a warm-up that also compiles) and keep the fastest; the built-in default is always a candidate.
+// time the candidate register tiles of its op (op table: tile_candidates) on the device, then the
+// work-group shapes around the fastest of them (device time from profiling events, best of 3 after a
+// warm-up that also compiles), and keep the fastest; the built-in default is always the first candidate.
 #pragma once
 #include <functional>
 #include <map>
@@ -20,6 +21,7 @@ struct TunedTiles {
   nlohmann::json default_tiles;
   double best_ms = 0, default_ms = 0;
   int candidates = 0;
+  std::vector<std::pair<nlohmann::json, double>> timed;  // every candidate tried (the default first) and its ms
 };
 
 // rt must be a profiling runtime. on_done is called after each layer class (progress). only: tune just

@@ -53,12 +53,51 @@ Conv2dTiles Conv2d::default_tiles(const ocl::DeviceInfo& device, const Conv2dSpe
     // Fastest of co 16/32/64 x px 4..16 on PSMNet's shapes, measured on the 2-core Zen 5 under PoCL.
     t.co = std::min(32, pow2_ceil(spec.cout));
     t.px = 8;
+    // A fixed work-group size (global sizes rounded up; the extra work-items exit at once): PoCL compiles
+    // one work-group function per local size, so NullRange would recompile for every new map size, and
+    // its own choice for sizes like 39 tiles is poor.
+    t.wg_x = 8, t.wg_y = 1;
   } else {
     // GPUs: smaller per-work-item tile so more work-items are in flight (not tuned on hardware).
     t.co = std::min(16, pow2_ceil(spec.cout));
     t.px = 4;
+    t.wg_x = 16, t.wg_y = 4;
   }
   return t;
+}
+
+const TileSchema<Conv2dTiles>& Conv2d::schema() {
+  static const TileSchema<Conv2dTiles> s{
+      {"co", "CO_TILE", &Conv2dTiles::co, {1, 2, 4, 8, 16, 32}},
+      {"px", "PX_TILE", &Conv2dTiles::px, {1,  2,  3,  4,  5,  6,  7,  8,  9,  10, 11, 12, 13, 14, 15, 16,
+                                           17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32}},
+      {"wg_x", nullptr, &Conv2dTiles::wg_x, work_group_sizes()},
+      {"wg_y", nullptr, &Conv2dTiles::wg_y, work_group_sizes()},
+  };
+  return s;
+}
+
+Conv2dTiles Conv2d::resolve(const ocl::DeviceInfo& device, const Conv2dSpec& spec, const Conv2dTiles& tiles) {
+  const Conv2dTiles def = default_tiles(device, spec);
+  Conv2dTiles t;
+  t.co = tiles.co > 0 ? tiles.co : def.co;
+  t.px = tiles.px > 0 ? tiles.px : def.px;
+  t.wg_x = tiles.wg_x > 0 ? tiles.wg_x : def.wg_x;
+  t.wg_y = tiles.wg_y > 0 ? tiles.wg_y : def.wg_y;
+  return t;
+}
+
+std::string Conv2d::tile_problem(const ocl::DeviceInfo& device, const Conv2dTiles& t) {
+  if (std::string why = ops::tile_problem(schema(), t); !why.empty()) return why;
+  if (std::size_t(t.wg_x) * std::size_t(t.wg_y) > device.max_work_group_size)
+    return "work-group " + std::to_string(t.wg_x) + "x" + std::to_string(t.wg_y) + " is above the device's " +
+           std::to_string(device.max_work_group_size) + " work-items";
+  return "";
+}
+
+std::size_t Conv2d::weight_bytes(const Conv2dSpec& s, const Conv2dTiles& t) {
+  const std::size_t padded = std::size_t((s.cout + t.co - 1) / t.co) * t.co;
+  return (padded * s.cin * s.kernel * s.kernel + padded) * sizeof(float);
 }
 
 Conv2d::Conv2d(ocl::Runtime& rt, const Conv2dSpec& spec, const std::vector<float>& weights,
@@ -75,14 +114,9 @@ Conv2d::Conv2d(ocl::Runtime& rt, const Conv2dSpec& spec, const std::vector<float
   if (bias.size() != std::size_t(s.cout))
     invalid(spec_string(s) + ": expected " + std::to_string(s.cout) + " biases, got " + std::to_string(bias.size()));
 
-  Conv2dTiles def = default_tiles(rt.info(), s);
-  tiles_.co = tiles.co > 0 ? tiles.co : def.co;
-  tiles_.px = tiles.px > 0 ? tiles.px : def.px;
+  tiles_ = resolve(rt.info(), s, tiles);
   const int co = tiles_.co;
-  if (co != 1 && co != 2 && co != 4 && co != 8 && co != 16 && co != 32)
-    invalid(spec_string(s) + ": output-channel tile must be 1, 2, 4, 8, 16 or 32, got " + std::to_string(co));
-  if (tiles_.px < 1 || tiles_.px > 32)
-    invalid(spec_string(s) + ": pixel tile must be 1..32, got " + std::to_string(tiles_.px));
+  if (std::string why = tile_problem(rt.info(), tiles_); !why.empty()) invalid(spec_string(s) + ": bad tile: " + why);
 
   co_blocks_ = (s.cout + co - 1) / co;
   const std::size_t padded_w = std::size_t(co_blocks_) * co * s.cin * kk;
@@ -103,13 +137,10 @@ Conv2d::Conv2d(ocl::Runtime& rt, const Conv2dSpec& spec, const std::vector<float
   weight_bytes_ = (wt.size() + b.size()) * sizeof(float);
 
   std::ostringstream opts;
-  opts << "-DCO_TILE=" << co << " -DPX_TILE=" << tiles_.px << " -DKSIZE=" << s.kernel << " -DSTRIDE=" << s.stride
+  opts << tile_defines(schema(), tiles_).substr(1) << " -DKSIZE=" << s.kernel << " -DSTRIDE=" << s.stride
        << " -DDIL=" << s.dilation;
   kernel_ = rt.kernel("conv2d", "conv2d", opts.str());
-  // A fixed work-group size (global sizes rounded up; the extra work-items exit at once): PoCL compiles
-  // one work-group function per local size, so NullRange would recompile for every new map size, and
-  // its own choice for sizes like 39 tiles is poor.
-  local_ = rt.info().is_cpu ? cl::NDRange(8, 1, 1) : cl::NDRange(16, 4, 1);
+  local_ = cl::NDRange(tiles_.wg_x, tiles_.wg_y, 1);
 }
 
 int Conv2d::out_size(int in) const {

@@ -9,6 +9,7 @@
 
 #include "cl/runtime.hpp"
 #include "ops/tensor.hpp"
+#include "ops/tile_schema.hpp"
 
 namespace psmnet::ops {
 
@@ -19,9 +20,11 @@ struct Conv2dSpec {
 };
 
 // Register tile of one work-item: co output channels (1, 2, 4, 8, 16: one OpenCL vector; 32: two) x px output
-// pixels along W. 0 = let the host pick (see Conv2d::default_tiles). Passed as -DCO_TILE / -DPX_TILE.
+// pixels along W, and the work-group shape wg_x x wg_y (tile columns x output rows). 0 = let the host pick
+// (see Conv2d::default_tiles). The fields and their -D options: Conv2d::schema().
 struct Conv2dTiles {
   int co = 0, px = 0;
+  int wg_x = 0, wg_y = 0;
 };
 
 namespace detail {
@@ -55,9 +58,16 @@ class Conv2d {
 
   double flops(int out_h, int out_w) const;  // 2*cin*k*k*cout*out_h*out_w (direct-conv FLOPs)
   std::size_t weight_bytes() const;          // device bytes of weights+bias (padded layout)
+  // The same for a spec and a (resolved, see tile_problem) tile, without building the op.
+  static std::size_t weight_bytes(const Conv2dSpec& spec, const Conv2dTiles& tiles);
+  // `tiles` with its 0 fields set to the defaults of this device and spec.
+  static Conv2dTiles resolve(const ocl::DeviceInfo& device, const Conv2dSpec& spec, const Conv2dTiles& tiles);
+  // "" when a (resolved) tile can run on the device, else why not.
+  static std::string tile_problem(const ocl::DeviceInfo& device, const Conv2dTiles& tiles);
 
   // The tile the host picks for this spec on this device.
   static Conv2dTiles default_tiles(const ocl::DeviceInfo& device, const Conv2dSpec& spec);
+  static const TileSchema<Conv2dTiles>& schema();
 
  private:
   Conv2dSpec spec_;

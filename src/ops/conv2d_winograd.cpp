@@ -79,6 +79,11 @@ std::size_t Conv2dWinograd::workspace_floats(const Conv2dSpec& spec, int out_h, 
   return l.v_floats + l.m_floats;
 }
 
+std::size_t Conv2dWinograd::weight_bytes(const Conv2dSpec& s) {
+  const std::size_t co_blocks = std::size_t(ceil_div(s.cout, kDefault.co));
+  return (std::size_t(kPositions) * co_blocks * kDefault.co * s.cin + std::size_t(s.cout)) * sizeof(float);
+}
+
 std::size_t Conv2dWinograd::workspace_floats(int out_h, int out_w) const {
   const Layout l = layout(spec_, tiles_.co, out_h, out_w);
   return l.v_floats + l.m_floats;
@@ -163,8 +168,8 @@ void Conv2dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
     if (v && overlap(*v, workspace)) fail("workspace overlaps a tensor");
 
   const cl_int v_off = workspace.offset, m_off = cl_int(workspace.offset + l.v_floats);
-  // One work-group of 8 along the channels: PoCL compiles one work-group function per local size, so a
-  // fixed one avoids rebuilds per map size; PSMNet's channel counts are multiples of 8.
+  // One work-group of 32 along the channels: PoCL compiles one work-group function per local size, so a
+  // fixed one avoids rebuilds per map size; PSMNet's channel counts are multiples of 32.
   const cl::NDRange local(1, 1, 32);
   {
     ocl::set_args(input_, "wino_input " + label, *in.buffer, cl_int(in.offset), *workspace.buffer, v_off, cl_int(s.cin),

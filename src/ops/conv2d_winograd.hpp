@@ -50,6 +50,8 @@ class Conv2dWinograd {
 
   double flops(int out_h, int out_w) const;  // direct-convolution FLOPs (2*cin*9*cout*out_h*out_w)
   std::size_t weight_bytes() const { return weight_bytes_; }
+  // The same for a spec with the default tiles, without building the op.
+  static std::size_t weight_bytes(const Conv2dSpec& spec);
 
  private:
   struct Layout {

@@ -75,12 +75,17 @@ void check_int_range(const std::string& label, double n) {
                                                 " floats exceeds the int indexing of the kernels");
 }
 
+void enqueue_3d(ocl::Runtime& rt, const cl::Kernel& k, std::size_t gx, std::size_t gy, std::size_t gz, int wg_x,
+                int wg_y, const std::string& label) {
+  rt.enqueue(k, cl::NDRange(ocl::round_up(gx, wg_x), ocl::round_up(gy, wg_y), gz), cl::NDRange(wg_x, wg_y, 1), label);
+}
+
 }  // namespace detail
 
 using detail::check_view;
 
 Conv3d::Conv3d(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float>& weights,
-               const std::vector<float>& bias)
+               const std::vector<float>& bias, const Conv3dTiles* tiles)
     : spec_(spec), weights_(weights), bias_(bias) {
   if (spec.cin <= 0 || spec.cout <= 0 || (spec.stride != 1 && spec.stride != 2))
     throw Error(ErrorCode::InvalidArgument, "Conv3d: bad spec cin " + std::to_string(spec.cin) + ", cout " +
@@ -92,11 +97,11 @@ Conv3d::Conv3d(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float
                                                 ": got " + std::to_string(weights.size()) + " weights and " +
                                                 std::to_string(bias.size()) + " biases, expected " +
                                                 std::to_string(nw) + " and " + std::to_string(spec.cout));
-  set_tiles(rt, default_tiles(spec));
+  set_tiles(rt, tiles ? *tiles : default_tiles(spec));
 }
 
 Conv3dTiles Conv3d::default_tiles(const Conv3dSpec& spec) {
-  // Measured on PoCL's AVX-512 CPU device (test "[tune]"), see the report in the commit log:
+  // Measured on PoCL's AVX-512 CPU device (test "[.tune]"), see the report in the commit log:
   // - stride 1: 2 float16 of output channels x 8 voxels along W = 16 accumulator registers; each broadcast
   //   input feeds 6 FMAs, each weight vector 8. 20+ accumulators spill and halve the speed.
   // - stride 2, cout > 32: 4 float16 x 4 voxels (stride 2 reuses each input along W less, so reuse it
@@ -119,16 +124,52 @@ Conv3dTiles Conv3d::default_tiles(const Conv3dSpec& spec) {
   return t;
 }
 
-void Conv3d::set_tiles(ocl::Runtime& rt, const Conv3dTiles& t) {
-  const bool ok = t.along_w ? (t.co >= 1 && t.co <= 4 && t.rows >= 1 && t.rows <= 8 && t.planes >= 1 && t.planes <= 64)
-                            : ((t.co == 1 || t.co == 2 || t.co == 4 || t.co == 8 || t.co == 16) && t.w >= 1 &&
-                               t.w <= 16 && t.vectors >= 1 && t.vectors <= 4);
-  if (!ok || (t.along_w && spec_.stride != 1))
-    throw Error(ErrorCode::InvalidArgument,
-                "Conv3d: bad tiles " + std::string(t.along_w ? "along W, " : "") + "co " + std::to_string(t.co) +
-                    " vectors " + std::to_string(t.vectors) + " w " + std::to_string(t.w) + " rows " +
-                    std::to_string(t.rows) +
-                    " (channel vectors: co 1/2/4/8/16, vectors 1..4, w 1..16; along W: stride 1, co 1..4, rows 1..8)");
+const TileSchema<Conv3dTiles>& Conv3d::schema() {
+  static const TileSchema<Conv3dTiles> s{
+      {"along_w", "XVEC", &Conv3dTiles::along_w, {0, 1}},
+      {"co", "TCO", &Conv3dTiles::co, {1, 2, 3, 4, 8, 16}},
+      {"vectors", "NV", &Conv3dTiles::vectors, {1, 2, 3, 4}},
+      {"w", "TW", &Conv3dTiles::w, {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16}},
+      {"rows", "TH", &Conv3dTiles::rows, {1, 2, 3, 4, 5, 6, 7, 8}},
+      {"planes", "TZ", &Conv3dTiles::planes, {1,  2,  3,  4,  5,  6,  7,  8,  9,  10, 11, 12, 13, 14, 15, 16,
+                                              17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32,
+                                              33, 34, 35, 36, 37, 38, 39, 40, 41, 42, 43, 44, 45, 46, 47, 48,
+                                              49, 50, 51, 52, 53, 54, 55, 56, 57, 58, 59, 60, 61, 62, 63, 64}},
+      {"wg_x", nullptr, &Conv3dTiles::wg_x, work_group_sizes()},
+      {"wg_y", nullptr, &Conv3dTiles::wg_y, work_group_sizes()},
+  };
+  return s;
+}
+
+namespace detail {
+
+void default_work_group(const ocl::DeviceInfo& device, int& wg_x, int& wg_y) {
+  // The 3D shape enqueue_fixed used before the work-group became a tile: CPU 4 x 4, GPU 8 x 8.
+  if (wg_x <= 0) wg_x = device.is_cpu ? 4 : 8;
+  if (wg_y <= 0) wg_y = device.is_cpu ? 4 : 8;
+}
+
+std::string work_group_problem(const ocl::DeviceInfo& device, int wg_x, int wg_y) {
+  if (std::size_t(wg_x) * std::size_t(wg_y) <= device.max_work_group_size) return "";
+  return "work-group " + std::to_string(wg_x) + "x" + std::to_string(wg_y) + " is above the device's " +
+         std::to_string(device.max_work_group_size) + " work-items";
+}
+
+}  // namespace detail
+
+std::string Conv3d::tile_problem(const ocl::DeviceInfo& device, const Conv3dSpec& spec, Conv3dTiles t) {
+  detail::default_work_group(device, t.wg_x, t.wg_y);
+  if (std::string why = ops::tile_problem(schema(), t); !why.empty()) return why;
+  if (t.along_w ? t.co > 4 : t.co == 3) return "'co' is " + std::to_string(t.co) + " (along W: 1..4, else 1, 2, 4, 8, 16)";
+  if (t.along_w && spec.stride != 1) return "along W needs stride 1";
+  return detail::work_group_problem(device, t.wg_x, t.wg_y);
+}
+
+void Conv3d::set_tiles(ocl::Runtime& rt, const Conv3dTiles& tiles) {
+  Conv3dTiles t = tiles;
+  detail::default_work_group(rt.info(), t.wg_x, t.wg_y);
+  if (std::string why = tile_problem(rt.info(), spec_, t); !why.empty())
+    throw Error(ErrorCode::InvalidArgument, "Conv3d: bad tiles " + tile_string(schema(), t) + ": " + why);
   tiles_ = t;
   const int g = t.along_w ? t.co : t.co * t.vectors;
   wt_buf_ = rt.upload(detail::relayout_weights(weights_, spec_.cin, spec_.cout, g, std::size_t(spec_.cin) * 27, 27));
@@ -137,23 +178,19 @@ void Conv3d::set_tiles(ocl::Runtime& rt, const Conv3dTiles& t) {
   kernels_.clear();
 }
 
-std::size_t Conv3d::weight_bytes() const {
-  const std::size_t g = tiles_.along_w ? tiles_.co : tiles_.co * tiles_.vectors;
-  const std::size_t padded = (spec_.cout + g - 1) / g * g;
-  return (padded * spec_.cin * 27 + padded) * sizeof(float);
+std::size_t Conv3d::weight_bytes(const Conv3dSpec& spec, const Conv3dTiles& t) {
+  const std::size_t g = t.along_w ? t.co : t.co * t.vectors;
+  const std::size_t padded = (spec.cout + g - 1) / g * g;
+  return (padded * spec.cin * 27 + padded) * sizeof(float);
 }
 
 void Conv3d::enqueue(ocl::Runtime& rt, const Conv3dTiles& t, const cl::Buffer& wt, const cl::Buffer& bias,
                      bool cost_volume, const TensorView& in, const TensorView& in2, int id, int ih, int iw,
                      const TensorView* residual, const TensorView& out, const std::string& label) {
   const char* name = t.along_w ? "conv3d_xvec" : "conv3d";
-  std::string opts = "-DTCO=" + std::to_string(t.co) + " -DRELU=" + (spec_.relu ? "1" : "0") +
-                     " -DRESIDUAL=" + (residual ? "1" : "0");
-  if (t.along_w)
-    opts += " -DXVEC=1 -DTH=" + std::to_string(t.rows) + " -DTZ=" + std::to_string(t.planes);
-  else
-    opts += " -DNV=" + std::to_string(t.vectors) + " -DTW=" + std::to_string(t.w) +
-            " -DSTRIDE=" + std::to_string(spec_.stride) + " -DCOST_VOLUME=" + (cost_volume ? "1" : "0");
+  const std::string opts = tile_defines(schema(), t).substr(1) + " -DSTRIDE=" + std::to_string(spec_.stride) +
+                           " -DCOST_VOLUME=" + (cost_volume ? "1" : "0") + " -DRELU=" + (spec_.relu ? "1" : "0") +
+                           " -DRESIDUAL=" + (residual ? "1" : "0");
   const std::string key = std::string(name) + " " + opts;
   auto it = kernels_.find(key);
   if (it == kernels_.end()) it = kernels_.emplace(key, rt.kernel("conv3d", name, opts)).first;
@@ -165,10 +202,10 @@ void Conv3d::enqueue(ocl::Runtime& rt, const Conv3dTiles& t, const cl::Buffer& w
   if (t.along_w) {
     const std::size_t groups = (spec_.cout + t.co - 1) / t.co;
     const std::size_t zchunks = (out.d + t.planes - 1) / t.planes;
-    rt.enqueue_fixed(k, cl::NDRange((out.w + 15) / 16, (out.h + t.rows - 1) / t.rows, zchunks * groups), label);
+    detail::enqueue_3d(rt, k, (out.w + 15) / 16, (out.h + t.rows - 1) / t.rows, zchunks * groups, t.wg_x, t.wg_y, label);
   } else {
     const std::size_t g = t.co * t.vectors, groups = (spec_.cout + g - 1) / g;
-    rt.enqueue_fixed(k, cl::NDRange((out.w + t.w - 1) / t.w, out.h, out.d * groups), label);
+    detail::enqueue_3d(rt, k, (out.w + t.w - 1) / t.w, out.h, out.d * groups, t.wg_x, t.wg_y, label);
   }
 }
 
@@ -209,6 +246,7 @@ void Conv3d::run_cost_volume(ocl::Runtime& rt, const TensorView& left, const Ten
   // The W-vector kernel has no cost-volume variant: use the channel-vector one with its own weight layout.
   if (!cv_wt_buf_()) {
     cv_tiles_ = default_tiles({spec_.cin, spec_.cout, 2, spec_.relu});  // stride 2 never picks along_w
+    detail::default_work_group(rt.info(), cv_tiles_.wg_x, cv_tiles_.wg_y);
     const int g = cv_tiles_.co * cv_tiles_.vectors;
     cv_wt_buf_ = rt.upload(detail::relayout_weights(weights_, spec_.cin, spec_.cout, g, std::size_t(spec_.cin) * 27, 27));
     cv_bias_buf_ = rt.upload(detail::pad_bias(bias_, spec_.cout, g));

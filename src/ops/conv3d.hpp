@@ -9,6 +9,7 @@
 
 #include "cl/runtime.hpp"
 #include "ops/tensor.hpp"
+#include "ops/tile_schema.hpp"
 
 namespace psmnet::ops {
 
@@ -18,25 +19,28 @@ struct Conv3dSpec {
   bool relu = false;
 };
 
-// A work-item's register tile (the kernels' -D options).
+// A work-item's register tile (the kernels' -D options, Conv3d::schema()) and the work-group shape.
 struct Conv3dTiles {
   // false: kernel conv3d, vectors over output channels: `vectors` (1..4) vectors of `co` (1, 2, 4, 8, 16)
   //        output channels x `w` (1..16) voxels along W.
   // true:  kernel conv3d_xvec (stride 1, no cost volume), a float16 along W x `rows` (1..8) output rows x
   //        `co` (1..4) output channels; for cout <= 4, where channel vectors would be mostly padding.
-  bool along_w = false;
+  int along_w = 0;  // 0 or 1
   int co = 16;
   int vectors = 1;
   int w = 8;
   int rows = 4;
   int planes = 1;  // along_w only: output planes (1..64) one work-item walks, so their inputs stay in cache
+  int wg_x = 0, wg_y = 0;  // work-group shape over the first two NDRange axes; 0 = the device's default
 };
 
 class Conv3d {
  public:
   // weights [cout][cin][3][3][3] (PyTorch order, BatchNorm folded), bias [cout].
   // Throws InvalidArgument for a bad spec or wrongly sized weights/bias.
-  Conv3d(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float>& weights, const std::vector<float>& bias);
+  // `tiles` (nullptr: default_tiles) is checked as set_tiles does; the weights are uploaded once.
+  Conv3d(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float>& weights, const std::vector<float>& bias,
+         const Conv3dTiles* tiles = nullptr);
 
   const Conv3dSpec& spec() const { return spec_; }
   int out_size(int in) const { return (in + 2 - 3) / spec_.stride + 1; }
@@ -56,13 +60,17 @@ class Conv3d {
     return 2.0 * spec_.cin * 27.0 * spec_.cout * od * oh * ow;
   }
   // Device bytes of the re-laid (zero-padded to the channel tile) weights and bias.
-  std::size_t weight_bytes() const;
+  std::size_t weight_bytes() const { return weight_bytes(spec_, tiles_); }
+  static std::size_t weight_bytes(const Conv3dSpec& spec, const Conv3dTiles& tiles);
 
   // The constructor picks tiles for the spec (default_tiles); set_tiles overrides them (tests, tuning)
   // and re-lays the weights out. Throws InvalidArgument for values outside the ranges above. The
   // cost-volume entry point always uses the channel-vector kernel: with along_w tiles it keeps a second
   // copy of the weights for it (made on first use).
   static Conv3dTiles default_tiles(const Conv3dSpec& spec);
+  static const TileSchema<Conv3dTiles>& schema();
+  // "" when this op can run `tiles` (wg 0 taken as the device default), else why not.
+  static std::string tile_problem(const ocl::DeviceInfo& device, const Conv3dSpec& spec, Conv3dTiles tiles);
   void set_tiles(ocl::Runtime& rt, const Conv3dTiles& tiles);
   const Conv3dTiles& tiles() const { return tiles_; }
 
@@ -102,6 +110,13 @@ void check_disjoint(const std::string& label, const char* what_a, const TensorVi
 void check_residual(const std::string& label, const TensorView& residual, const TensorView& out);
 // Throws InvalidArgument when n exceeds the int range that the kernels index with.
 void check_int_range(const std::string& label, double n);
+
+// Work-group shape of Conv3d and Deconv3d: 0 becomes the device default; the problem ("" if none) of a shape.
+void default_work_group(const ocl::DeviceInfo& device, int& wg_x, int& wg_y);
+std::string work_group_problem(const ocl::DeviceInfo& device, int wg_x, int wg_y);
+// Enqueues k over gx x gy x gz rounded up to a wg_x x wg_y x 1 work-group (extra work-items exit).
+void enqueue_3d(ocl::Runtime& rt, const cl::Kernel& k, std::size_t gx, std::size_t gy, std::size_t gz, int wg_x,
+                int wg_y, const std::string& label);
 
 }  // namespace detail
 }  // namespace psmnet::ops

@@ -6,7 +6,7 @@
 namespace psmnet::ops {
 
 Deconv3d::Deconv3d(ocl::Runtime& rt, const Deconv3dSpec& spec, const std::vector<float>& weights,
-                   const std::vector<float>& bias)
+                   const std::vector<float>& bias, const Deconv3dTiles* tiles)
     : spec_(spec), weights_(weights), bias_(bias) {
   if (spec.cin <= 0 || spec.cout <= 0)
     throw Error(ErrorCode::InvalidArgument, "Deconv3d: bad spec cin " + std::to_string(spec.cin) + ", cout " +
@@ -17,7 +17,7 @@ Deconv3d::Deconv3d(ocl::Runtime& rt, const Deconv3dSpec& spec, const std::vector
                                                 std::to_string(spec.cout) + ": got " + std::to_string(weights.size()) +
                                                 " weights and " + std::to_string(bias.size()) + " biases, expected " +
                                                 std::to_string(nw) + " and " + std::to_string(spec.cout));
-  set_tiles(rt, default_tiles(spec));
+  set_tiles(rt, tiles ? *tiles : default_tiles(spec));
 }
 
 Deconv3dTiles Deconv3d::default_tiles(const Deconv3dSpec& spec) {
@@ -30,12 +30,28 @@ Deconv3dTiles Deconv3d::default_tiles(const Deconv3dSpec& spec) {
   return t;
 }
 
-void Deconv3d::set_tiles(ocl::Runtime& rt, const Deconv3dTiles& t) {
-  if ((t.co != 1 && t.co != 2 && t.co != 4 && t.co != 8 && t.co != 16) || t.x < 1 || t.x > 16 || t.vectors < 1 ||
-      t.vectors > 4)
-    throw Error(ErrorCode::InvalidArgument, "Deconv3d: bad tiles co " + std::to_string(t.co) + " vectors " +
-                                                std::to_string(t.vectors) + " x " + std::to_string(t.x) +
-                                                " (co 1/2/4/8/16, vectors 1..4, x 1..16)");
+const TileSchema<Deconv3dTiles>& Deconv3d::schema() {
+  static const TileSchema<Deconv3dTiles> s{
+      {"co", "TCO", &Deconv3dTiles::co, {1, 2, 4, 8, 16}},
+      {"vectors", "NV", &Deconv3dTiles::vectors, {1, 2, 3, 4}},
+      {"x", "TX", &Deconv3dTiles::x, {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16}},
+      {"wg_x", nullptr, &Deconv3dTiles::wg_x, work_group_sizes()},
+      {"wg_y", nullptr, &Deconv3dTiles::wg_y, work_group_sizes()},
+  };
+  return s;
+}
+
+std::string Deconv3d::tile_problem(const ocl::DeviceInfo& device, Deconv3dTiles t) {
+  detail::default_work_group(device, t.wg_x, t.wg_y);
+  if (std::string why = ops::tile_problem(schema(), t); !why.empty()) return why;
+  return detail::work_group_problem(device, t.wg_x, t.wg_y);
+}
+
+void Deconv3d::set_tiles(ocl::Runtime& rt, const Deconv3dTiles& tiles) {
+  Deconv3dTiles t = tiles;
+  detail::default_work_group(rt.info(), t.wg_x, t.wg_y);
+  if (std::string why = tile_problem(rt.info(), t); !why.empty())
+    throw Error(ErrorCode::InvalidArgument, "Deconv3d: bad tiles " + tile_string(schema(), t) + ": " + why);
   tiles_ = t;
   const int g = t.co * t.vectors;
   // PyTorch order is [cin][cout][27]: output channel co is 27 floats apart, input channel ci cout * 27.
@@ -44,16 +60,15 @@ void Deconv3d::set_tiles(ocl::Runtime& rt, const Deconv3dTiles& t) {
   kernels_.clear();
 }
 
-std::size_t Deconv3d::weight_bytes() const {
-  const std::size_t g = std::size_t(tiles_.co) * tiles_.vectors;
-  const std::size_t padded = (spec_.cout + g - 1) / g * g;
-  return (padded * spec_.cin * 27 + padded) * sizeof(float);
+std::size_t Deconv3d::weight_bytes(const Deconv3dSpec& spec, const Deconv3dTiles& t) {
+  const std::size_t g = std::size_t(t.co) * t.vectors;
+  const std::size_t padded = (spec.cout + g - 1) / g * g;
+  return (padded * spec.cin * 27 + padded) * sizeof(float);
 }
 
 cl::Kernel& Deconv3d::kernel(ocl::Runtime& rt, bool residual) {
-  const std::string opts = "-DTCO=" + std::to_string(tiles_.co) + " -DTX=" + std::to_string(tiles_.x) +
-                           " -DNV=" + std::to_string(tiles_.vectors) +
-                           " -DRELU=" + (spec_.relu ? "1" : "0") + " -DRESIDUAL=" + (residual ? "1" : "0");
+  const std::string opts = tile_defines(schema(), tiles_).substr(1) + " -DRELU=" + (spec_.relu ? "1" : "0") +
+                           " -DRESIDUAL=" + (residual ? "1" : "0");
   auto it = kernels_.find(opts);
   if (it == kernels_.end()) it = kernels_.emplace(opts, rt.kernel("deconv3d", "deconv3d", opts)).first;
   return it->second;
@@ -75,7 +90,8 @@ void Deconv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out
                 residual ? *residual->buffer : *out.buffer, cl_int(residual ? residual->offset : 0), *out.buffer,
                 cl_int(out.offset), cl_int(spec_.cin), cl_int(spec_.cout), cl_int(in.d), cl_int(in.h), cl_int(in.w));
   const int g = tiles_.co * tiles_.vectors, groups = (spec_.cout + g - 1) / g;
-  rt.enqueue_fixed(k, cl::NDRange((in.w + tiles_.x - 1) / tiles_.x, out.h, std::size_t(out.d) * groups), label);
+  detail::enqueue_3d(rt, k, (in.w + tiles_.x - 1) / tiles_.x, out.h, std::size_t(out.d) * groups, tiles_.wg_x,
+                     tiles_.wg_y, label);
 }
 
 }  // namespace psmnet::ops

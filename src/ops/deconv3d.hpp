@@ -9,6 +9,7 @@
 
 #include "cl/runtime.hpp"
 #include "ops/tensor.hpp"
+#include "ops/tile_schema.hpp"
 
 namespace psmnet::ops {
 
@@ -19,18 +20,21 @@ struct Deconv3dSpec {
 
 // A work-item's register tile (the kernel's -D options): `vectors` (1..4) vectors of `co` (1, 2, 4, 8, 16)
 // output channels x 2 * `x` (x in 1..16) outputs along W, both x parities of x input positions.
+// The fields and their -D options: Deconv3d::schema(). wg_x x wg_y: the work-group shape (0 = device default).
 struct Deconv3dTiles {
   int co = 16;
   int vectors = 1;
   int x = 8;
+  int wg_x = 0, wg_y = 0;
 };
 
 class Deconv3d {
  public:
   // weights [cin][cout][3][3][3] (PyTorch ConvTranspose3d order, BatchNorm folded per cout), bias [cout].
   // Throws InvalidArgument for a bad spec or wrongly sized weights/bias.
+  // `tiles` (nullptr: default_tiles) is checked as set_tiles does; the weights are uploaded once.
   Deconv3d(ocl::Runtime& rt, const Deconv3dSpec& spec, const std::vector<float>& weights,
-           const std::vector<float>& bias);
+           const std::vector<float>& bias, const Deconv3dTiles* tiles = nullptr);
 
   const Deconv3dSpec& spec() const { return spec_; }
 
@@ -43,11 +47,15 @@ class Deconv3d {
     return 2.0 * spec_.cin * spec_.cout * 27.0 * in_d * in_h * in_w;
   }
   // Device bytes of the re-laid (zero-padded to the channel tile) weights and bias.
-  std::size_t weight_bytes() const;
+  std::size_t weight_bytes() const { return weight_bytes(spec_, tiles_); }
+  static std::size_t weight_bytes(const Deconv3dSpec& spec, const Deconv3dTiles& tiles);
 
   // The constructor picks tiles for the spec (default_tiles); set_tiles overrides them (tests, tuning)
   // and re-lays the weights out. Throws InvalidArgument for values outside the ranges above.
   static Deconv3dTiles default_tiles(const Deconv3dSpec& spec);
+  static const TileSchema<Deconv3dTiles>& schema();
+  // "" when this op can run `tiles` (wg 0 taken as the device default), else why not.
+  static std::string tile_problem(const ocl::DeviceInfo& device, Deconv3dTiles tiles);
   void set_tiles(ocl::Runtime& rt, const Deconv3dTiles& tiles);
   const Deconv3dTiles& tiles() const { return tiles_; }
 

@@ -53,4 +53,20 @@ void Preprocess::run(ocl::Runtime& rt, const cl::Buffer& bgr8, int h, int w, con
   rt.enqueue_fixed(kernel_, cl::NDRange(p.wp, p.hp), label);
 }
 
+void Preprocess::upload_float_rgb(ocl::Runtime& rt, const float* rgb, std::size_t row_stride, int h, int w,
+                                  const TensorView& out) {
+  const PaddedSize p = padded_size(h, w);
+  if (out.c != 3 || out.d != 1 || out.h != p.hp || out.w != p.wp || !out.buffer)
+    invalid("preprocess: output is " + out.shape_string() + ", expected 3x1x" + std::to_string(p.hp) + "x" +
+            std::to_string(p.wp));
+  std::vector<float> t(std::size_t(3) * p.hp * p.wp, 0.0f);
+  for (int y = 0; y < h; ++y) {
+    const float* row = rgb + std::size_t(y) * row_stride;
+    for (int x = 0; x < w; ++x)
+      for (int c = 0; c < 3; ++c)
+        t[(std::size_t(c) * p.hp + y + p.top_pad) * p.wp + x] = (row[3 * x + c] - kMean[c]) / kStd[c];
+  }
+  rt.write(*out.buffer, std::size_t(out.offset) * sizeof(float), t.size() * sizeof(float), t.data());
+}
+
 }  // namespace psmnet::ops

@@ -31,6 +31,12 @@ class Preprocess {
   // written. Validates sizes (InvalidArgument naming label and the shapes). Enqueues only.
   void run(ocl::Runtime& rt, const cl::Buffer& bgr8, int h, int w, const TensorView& out, const std::string& label);
 
+  // Float RGB input (h rows of w x 3 floats, `row_stride` floats apart, already x / 255): the same tensor
+  // computed on the host with the same float operations as the device table ((x - mean[c]) / std[c], zero
+  // padding at the top and the right), written into out (3 x 1 x Hp x Wp).
+  static void upload_float_rgb(ocl::Runtime& rt, const float* rgb, std::size_t row_stride, int h, int w,
+                               const TensorView& out);
+
  private:
   cl::Buffer lut_;
   cl::Kernel kernel_;

@@ -1,0 +1,318 @@
+#include "model/layer_ops.hpp"
+
+#include <algorithm>
+#include <stdexcept>
+
+#include "model/tile_cache.hpp"
+#include "ops/avg_pool.hpp"
+#include "ops/conv2d_winograd.hpp"
+#include "ops/conv3d.hpp"
+#include "ops/deconv3d.hpp"
+#include "ops/disparity_regression.hpp"
+#include "ops/preprocess.hpp"
+#include "ops/upsample_bilinear.hpp"
+#include "psmnet/error.hpp"
+
+namespace psmnet::model {
+
+using graph::Graph;
+using graph::LayerSpec;
+using graph::Node;
+using graph::OpType;
+
+ops::Conv2dSpec conv2d_spec(const LayerSpec& l) {
+  ops::Conv2dSpec s;
+  s.cin = l.cin, s.cout = l.cout, s.kernel = l.kernel, s.stride = l.stride;
+  s.dilation = l.dilation, s.pad = l.pad, s.relu = l.relu;
+  return s;
+}
+
+namespace {
+
+ops::Conv3dSpec conv3d_spec(const LayerSpec& l) { return {l.cin, l.cout, l.stride, l.relu}; }
+ops::Deconv3dSpec deconv3d_spec(const LayerSpec& l) { return {l.cin, l.cout, l.relu}; }
+
+int pow2_ceil(int n) {
+  int p = 1;
+  while (p < n) p *= 2;
+  return p;
+}
+
+[[noreturn]] void refuse(const TileSource& src, const std::string& why) {
+  if (src.cache_path.empty()) throw Error(ErrorCode::InvalidArgument, "tile of '" + src.key + "': " + why);
+  throw Error(ErrorCode::InvalidArgument, "tile cache '" + src.cache_path + "', layer '" + src.key + "': " + why +
+                                              " (delete it or run 'psmnet-cl tune' again)");
+}
+
+// The default tile `t` with the source's fields read over it, checked by the op's rules.
+template <typename Tiles, typename Problem>
+Tiles pick_tiles(const ops::TileSchema<Tiles>& schema, Tiles t, const TileSource& src, Problem problem) {
+  if (src.tiles)
+    if (std::string why = tiles_from_json(schema, *src.tiles, t); !why.empty()) refuse(src, why);
+  if (std::string why = problem(t); !why.empty()) refuse(src, why);
+  return t;
+}
+
+template <typename Tiles>
+std::vector<nlohmann::json> as_json(const ops::TileSchema<Tiles>& schema, const std::vector<Tiles>& v) {
+  std::vector<nlohmann::json> out;
+  for (const auto& t : v) out.push_back(tiles_to_json(schema, t));
+  return out;
+}
+
+// --- the ops -------------------------------------------------------------------------------------------
+
+struct PreprocessOp : LayerOp {
+  ops::Preprocess op;
+  explicit PreprocessOp(ocl::Runtime& rt) : op(rt) {}
+  void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
+    const Graph& g = io.graph;
+    const int side = io.node.param;
+    if (io.float_images)
+      ops::Preprocess::upload_float_rgb(rt, io.float_images[side], io.float_row_stride, g.height, g.width, io.out());
+    else
+      op.run(rt, io.images[side], g.height, g.width, io.out(), io.node.label);
+  }
+};
+
+struct Conv2dOp : LayerOp {
+  ops::Conv2d op;
+  Conv2dOp(ocl::Runtime& rt, const ops::Conv2dSpec& s, const FoldedLayer& f, const ops::Conv2dTiles& t)
+      : op(rt, s, f.weights, f.bias, t) {}
+  void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
+    op.run(rt, io.in(0), io.out(), io.second_input(), io.node.label);
+  }
+  std::size_t weight_bytes() const override { return op.weight_bytes(); }
+};
+
+struct WinogradOp : LayerOp {
+  ops::Conv2dWinograd op;
+  WinogradOp(ocl::Runtime& rt, const ops::Conv2dSpec& s, const FoldedLayer& f) : op(rt, s, f.weights, f.bias) {}
+  void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
+    op.run(rt, io.in(0), io.out(), io.second_input(), io.views.at(io.node.workspace), io.node.label);
+  }
+  std::size_t weight_bytes() const override { return op.weight_bytes(); }
+};
+
+struct AvgPoolOp : LayerOp {
+  ops::AvgPool2d op;
+  AvgPoolOp(ocl::Runtime& rt, int k) : op(rt, k) {}
+  void enqueue(ocl::Runtime& rt, const NodeIo& io) override { op.run(rt, io.in(0), io.out(), io.node.label); }
+};
+
+struct UpsampleOp : LayerOp {
+  ops::UpsampleBilinear op;
+  UpsampleOp(ocl::Runtime& rt, bool align_corners) : op(rt, align_corners) {}
+  void enqueue(ocl::Runtime& rt, const NodeIo& io) override { op.run(rt, io.in(0), io.out(), io.node.label); }
+};
+
+struct Conv3dOp : LayerOp {
+  ops::Conv3d op;
+  bool cost_volume;
+  Conv3dOp(ocl::Runtime& rt, const ops::Conv3dSpec& s, const FoldedLayer& f, const ops::Conv3dTiles& t, bool cv)
+      : op(rt, s, f.weights, f.bias, &t), cost_volume(cv) {}
+  void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
+    if (cost_volume)
+      op.run_cost_volume(rt, io.in(0), io.in(1), io.node.param, io.out(), io.node.label);
+    else
+      op.run(rt, io.in(0), io.out(), io.second_input(), io.node.label);
+  }
+  std::size_t weight_bytes() const override { return op.weight_bytes(); }
+};
+
+struct Deconv3dOp : LayerOp {
+  ops::Deconv3d op;
+  Deconv3dOp(ocl::Runtime& rt, const ops::Deconv3dSpec& s, const FoldedLayer& f, const ops::Deconv3dTiles& t)
+      : op(rt, s, f.weights, f.bias, &t) {}
+  void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
+    op.run(rt, io.in(0), io.out(), io.second_input(), io.node.label);
+  }
+  std::size_t weight_bytes() const override { return op.weight_bytes(); }
+};
+
+struct RegressionOp : LayerOp {
+  ops::DisparityRegression op;
+  RegressionOp(ocl::Runtime& rt, bool align_corners) : op(rt, align_corners) {}
+  void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
+    const Graph& g = io.graph;
+    op.run(rt, io.in(0), io.node.param, g.top_pad, io.out(), g.confidence >= 0 ? &io.views[g.confidence] : nullptr,
+           io.node.label);
+  }
+};
+
+// --- tiles per op ----------------------------------------------------------------------------------------
+
+ops::Conv3dTiles conv3d_default(const ocl::DeviceInfo& d, const ops::Conv3dSpec& s, bool cost_volume) {
+  // The cost-volume entry point has no W-vector kernel: its default is the channel-vector tile.
+  ops::Conv3dTiles t = ops::Conv3d::default_tiles(cost_volume ? ops::Conv3dSpec{s.cin, s.cout, 2, s.relu} : s);
+  ops::detail::default_work_group(d, t.wg_x, t.wg_y);
+  return t;
+}
+
+ops::Deconv3dTiles deconv3d_default(const ocl::DeviceInfo& d, const ops::Deconv3dSpec& s) {
+  ops::Deconv3dTiles t = ops::Deconv3d::default_tiles(s);
+  ops::detail::default_work_group(d, t.wg_x, t.wg_y);
+  return t;
+}
+
+std::vector<ops::Conv2dTiles> conv2d_candidates(const ocl::DeviceInfo& d, const ops::Conv2dSpec& s) {
+  const ops::Conv2dTiles def = ops::Conv2d::resolve(d, s, {});
+  std::vector<ops::Conv2dTiles> c{def};
+  const int cmax = std::min(32, pow2_ceil(s.cout));
+  for (int co : {8, 16, 32})
+    for (int px : d.is_cpu ? std::vector<int>{4, 8, 12, 16} : std::vector<int>{1, 2, 4, 8})
+      if (co <= cmax) c.push_back({co, px, def.wg_x, def.wg_y});
+  return c;
+}
+
+std::vector<ops::Conv3dTiles> conv3d_candidates(const ocl::DeviceInfo& d, const ops::Conv3dSpec& s, bool cost_volume) {
+  const ops::Conv3dTiles def = conv3d_default(d, s, cost_volume);
+  std::vector<ops::Conv3dTiles> c{def};
+  if (s.cout <= 4 && s.stride == 1 && !cost_volume) {
+    for (int rows : {2, 4, 8})
+      for (int planes : {1, 4, 8, 16}) c.push_back({1, s.cout, 1, 8, rows, planes, def.wg_x, def.wg_y});
+    return c;
+  }
+  const int co = std::min(16, pow2_ceil(s.cout));
+  const int tiles[][2] = {{1, 8}, {1, 16}, {2, 4}, {2, 6}, {2, 8}, {4, 4}};  // {vectors, w}
+  for (const auto& t : tiles)
+    if (co * t[0] <= std::max(16, 2 * s.cout)) c.push_back({0, co, t[0], t[1], 4, 1, def.wg_x, def.wg_y});
+  return c;
+}
+
+std::vector<ops::Deconv3dTiles> deconv3d_candidates(const ocl::DeviceInfo& d, const ops::Deconv3dSpec& s) {
+  const ops::Deconv3dTiles def = deconv3d_default(d, s);
+  std::vector<ops::Deconv3dTiles> c{def};
+  const int co = std::min(16, pow2_ceil(s.cout));
+  const int tiles[][2] = {{1, 4}, {1, 6}, {1, 8}, {2, 4}, {2, 5}};  // {vectors, x}
+  for (const auto& t : tiles) c.push_back({co, t[0], t[1], def.wg_x, def.wg_y});
+  return c;
+}
+
+std::string io_string(const LayerSpec& s) { return std::to_string(s.cin) + "->" + std::to_string(s.cout); }
+
+// --- the table ---------------------------------------------------------------------------------------------
+
+std::unique_ptr<LayerOp> make_conv2d(ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource& src) {
+  const ops::Conv2dSpec s = conv2d_spec(l);
+  const ops::Conv2dTiles t = pick_tiles(ops::Conv2d::schema(), ops::Conv2d::resolve(rt.info(), s, {}), src,
+                                        [&](const ops::Conv2dTiles& x) { return ops::Conv2d::tile_problem(rt.info(), x); });
+  return std::make_unique<Conv2dOp>(rt, s, f, t);
+}
+
+std::unique_ptr<LayerOp> make_conv3d_op(ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f,
+                                        const TileSource& src, bool cv) {
+  const ops::Conv3dSpec s = conv3d_spec(l);
+  const ops::Conv3dTiles t = pick_tiles(ops::Conv3d::schema(), conv3d_default(rt.info(), s, cv), src,
+                                        [&](const ops::Conv3dTiles& x) {
+                                          if (cv && x.along_w) return std::string("the cost-volume conv has no along-W form");
+                                          return ops::Conv3d::tile_problem(rt.info(), s, x);
+                                        });
+  return std::make_unique<Conv3dOp>(rt, s, f, t, cv);
+}
+
+const OpEntry kTable[] = {
+    {OpType::Preprocess, nullptr,
+     [](ocl::Runtime& rt, const Graph&, const Node&) -> std::unique_ptr<LayerOp> { return std::make_unique<PreprocessOp>(rt); },
+     [](const Graph&, const Node&) { return std::string(); }, nullptr, nullptr, nullptr, nullptr, 0},
+    {OpType::Conv2d, make_conv2d, nullptr, nullptr,
+     [](const ocl::DeviceInfo& d, const LayerSpec& l) {
+       return ops::Conv2d::weight_bytes(conv2d_spec(l), ops::Conv2d::resolve(d, conv2d_spec(l), {}));
+     },
+     [](const LayerSpec& l) {
+       return "conv2d " + io_string(l) + " k" + std::to_string(l.kernel) + " s" + std::to_string(l.stride) + " d" +
+              std::to_string(l.dilation);
+     },
+     [](const ocl::DeviceInfo& d, const LayerSpec& l) {
+       return as_json(ops::Conv2d::schema(), conv2d_candidates(d, conv2d_spec(l)));
+     },
+     nullptr, 0},
+    {OpType::Conv2dWinograd,
+     [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource&) -> std::unique_ptr<LayerOp> {
+       return std::make_unique<WinogradOp>(rt, conv2d_spec(l), f);
+     },
+     nullptr, nullptr,
+     [](const ocl::DeviceInfo&, const LayerSpec& l) { return ops::Conv2dWinograd::weight_bytes(conv2d_spec(l)); },
+     nullptr, nullptr,
+     [](const LayerSpec& l, int oh, int ow) { return ops::Conv2dWinograd::workspace_floats(conv2d_spec(l), oh, ow); }, 0},
+    {OpType::AvgPool, nullptr,
+     [](ocl::Runtime& rt, const Graph&, const Node& n) -> std::unique_ptr<LayerOp> {
+       return std::make_unique<AvgPoolOp>(rt, n.param);
+     },
+     [](const Graph&, const Node& n) { return std::to_string(n.param); }, nullptr, nullptr, nullptr, nullptr, 0},
+    {OpType::Upsample, nullptr,
+     [](ocl::Runtime& rt, const Graph& g, const Node&) -> std::unique_ptr<LayerOp> {
+       return std::make_unique<UpsampleOp>(rt, g.align_corners);
+     },
+     [](const Graph& g, const Node&) { return std::to_string(int(g.align_corners)); }, nullptr, nullptr, nullptr,
+     nullptr, 0},
+    {OpType::CostVolumeConv3d,
+     [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource& src) {
+       return make_conv3d_op(rt, l, f, src, true);
+     },
+     nullptr, nullptr,
+     [](const ocl::DeviceInfo& d, const LayerSpec& l) {
+       return ops::Conv3d::weight_bytes(conv3d_spec(l), conv3d_default(d, conv3d_spec(l), true));
+     },
+     [](const LayerSpec& l) { return "costvolume " + io_string(l); },
+     [](const ocl::DeviceInfo& d, const LayerSpec& l) {
+       return as_json(ops::Conv3d::schema(), conv3d_candidates(d, conv3d_spec(l), true));
+     },
+     nullptr, 0},
+    {OpType::Conv3d,
+     [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource& src) {
+       return make_conv3d_op(rt, l, f, src, false);
+     },
+     nullptr, nullptr,
+     [](const ocl::DeviceInfo& d, const LayerSpec& l) {
+       return ops::Conv3d::weight_bytes(conv3d_spec(l), conv3d_default(d, conv3d_spec(l), false));
+     },
+     [](const LayerSpec& l) { return "conv3d " + io_string(l) + " s" + std::to_string(l.stride); },
+     [](const ocl::DeviceInfo& d, const LayerSpec& l) {
+       return as_json(ops::Conv3d::schema(), conv3d_candidates(d, conv3d_spec(l), false));
+     },
+     nullptr, 0},
+    {OpType::Deconv3d,
+     [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource& src) -> std::unique_ptr<LayerOp> {
+       const ops::Deconv3dSpec s = deconv3d_spec(l);
+       const ops::Deconv3dTiles t =
+           pick_tiles(ops::Deconv3d::schema(), deconv3d_default(rt.info(), s), src,
+                      [&](const ops::Deconv3dTiles& x) { return ops::Deconv3d::tile_problem(rt.info(), x); });
+       return std::make_unique<Deconv3dOp>(rt, s, f, t);
+     },
+     nullptr, nullptr,
+     [](const ocl::DeviceInfo& d, const LayerSpec& l) {
+       return ops::Deconv3d::weight_bytes(deconv3d_spec(l), deconv3d_default(d, deconv3d_spec(l)));
+     },
+     [](const LayerSpec& l) { return "deconv3d " + io_string(l); },
+     [](const ocl::DeviceInfo& d, const LayerSpec& l) {
+       return as_json(ops::Deconv3d::schema(), deconv3d_candidates(d, deconv3d_spec(l)));
+     },
+     nullptr, 1},
+    {OpType::Regression, nullptr,
+     [](ocl::Runtime& rt, const Graph& g, const Node&) -> std::unique_ptr<LayerOp> {
+       return std::make_unique<RegressionOp>(rt, g.align_corners);
+     },
+     [](const Graph& g, const Node&) { return std::to_string(int(g.align_corners)); }, nullptr, nullptr, nullptr,
+     nullptr, 0},
+};
+
+}  // namespace
+
+const OpEntry& op_entry(OpType type) {
+  for (const OpEntry& e : kTable)
+    if (e.type == type) return e;
+  throw std::logic_error(std::string("op table: no entry for ") + graph::op_name(type));
+}
+
+std::string layer_tile_key(const LayerSpec& spec) {
+  const OpEntry& e = op_entry(spec.type);
+  return e.tile_key ? e.tile_key(spec) : "";
+}
+
+std::vector<std::pair<int, int>> work_group_candidates(const ocl::DeviceInfo& device) {
+  if (device.is_cpu) return {{4, 4}, {8, 1}, {8, 2}, {16, 1}, {2, 8}};
+  return {{8, 8}, {16, 4}, {16, 8}, {32, 2}, {32, 4}};
+}
+
+}  // namespace psmnet::model

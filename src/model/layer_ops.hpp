@@ -1,0 +1,80 @@
+// The op table: for every graph::OpType, what the engine needs of its op. How to make it (a weighted op
+// from its layer spec, the checkpoint's folded tensors and a tile; the others from the node), how to
+// enqueue it on a node's bound views, its weight bytes, its tile class and the tiles `tune` tries, its
+// workspace. A new op is its kernel, its ops/ files, one entry here and one builder call.
+#pragma once
+#include <cstddef>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "cl/runtime.hpp"
+#include "graph/graph.hpp"
+#include "model/weights.hpp"
+#include "ops/conv2d.hpp"
+#include "ops/tensor.hpp"
+
+namespace psmnet::model {
+
+// What one node's op reads and writes in one inference.
+struct NodeIo {
+  const graph::Graph& graph;
+  const graph::Node& node;
+  const std::vector<TensorView>& views;  // every tensor of the graph, bound to the plan's arena
+  const cl::Buffer* images = nullptr;    // [2]: the raw 8-bit BGR images (left, right)
+  // [2]: float RGB images (h rows of w x 3 floats, row_stride apart) instead of the 8-bit ones, or nullptr
+  const float* const* float_images = nullptr;
+  std::size_t float_row_stride = 0;
+
+  const TensorView& in(std::size_t i) const { return views[node.inputs.at(i)]; }
+  const TensorView& out() const { return views[node.output]; }
+  const TensorView* second_input() const { return node.inputs.size() > 1 ? &views[node.inputs[1]] : nullptr; }
+};
+
+class LayerOp {
+ public:
+  virtual ~LayerOp() = default;
+  virtual void enqueue(ocl::Runtime& rt, const NodeIo& io) = 0;
+  virtual std::size_t weight_bytes() const { return 0; }
+};
+
+// Where a tile comes from, so that a tile the op refuses is blamed on the right thing.
+struct TileSource {
+  const nlohmann::json* tiles = nullptr;  // nullptr: the op's defaults
+  std::string cache_path;                 // "" when the tiles are not from a cache file (tune's candidates)
+  std::string key;                        // the layer class
+};
+
+struct OpEntry {
+  graph::OpType type;
+  // Ops with weights (LayerSpec of this type): made once per layer at load. Throws InvalidArgument naming
+  // the cache and the layer for a tile the op refuses; a kernel that fails to build stays Error(OpenCL).
+  std::unique_ptr<LayerOp> (*make_layer)(ocl::Runtime& rt, const graph::LayerSpec& spec, const FoldedLayer& weights,
+                                         const TileSource& tiles);
+  // Ops without weights: made per distinct instance_key (one kernel build per variant).
+  std::unique_ptr<LayerOp> (*make_node)(ocl::Runtime& rt, const graph::Graph& g, const graph::Node& n);
+  std::string (*instance_key)(const graph::Graph& g, const graph::Node& n);
+  // Device bytes of the layer's weights with this device's default tiles (plan_memory without a model).
+  std::size_t (*weight_bytes)(const ocl::DeviceInfo& device, const graph::LayerSpec& spec);
+  // Tunable ops: the tile class ("" if not tunable), the JSON of the default tile and of the tiles to try.
+  std::string (*tile_key)(const graph::LayerSpec& spec);
+  std::vector<nlohmann::json> (*tile_candidates)(const ocl::DeviceInfo& device, const graph::LayerSpec& spec);
+  // Floats of scratch a node needs for an out_h x out_w output (0: none).
+  std::size_t (*workspace_floats)(const graph::LayerSpec& spec, int out_h, int out_w);
+  // Axis of the output channel in the PyTorch weight (1 for transposed convs): where BatchNorm folds in.
+  int out_channel_axis;
+};
+
+const OpEntry& op_entry(graph::OpType type);
+
+// The layer's op spec (one conversion from a LayerSpec, used by the table and the builder).
+ops::Conv2dSpec conv2d_spec(const graph::LayerSpec& spec);
+
+// The tile class of a layer ("" when its op is not tunable): layers with the same key share tuned tiles.
+std::string layer_tile_key(const graph::LayerSpec& spec);
+
+// Work-group shapes `tune` tries on the best register tile of a class.
+std::vector<std::pair<int, int>> work_group_candidates(const ocl::DeviceInfo& device);
+
+}  // namespace psmnet::model

@@ -1,0 +1,35 @@
+#include "model/loader.hpp"
+
+#include <set>
+
+#include "checkpoint/checkpoint.hpp"
+#include "model/tile_cache.hpp"
+#include "model/weights.hpp"
+
+namespace psmnet::model {
+
+LoadedModel load_model(ocl::Runtime& rt, const std::string& path, const Arch* requested, const std::string& tile_cache) {
+  Checkpoint ckpt = load_checkpoint(path);
+  LoadedModel m;
+  m.arch = check_checkpoint(ckpt, path, requested);
+  const std::string cache_path = tile_cache == "none" ? "" : tile_cache.empty() ? default_tile_cache_path() : tile_cache;
+  const TileCache tiles = TileCache::load(cache_path, rt.info());
+  if (!tiles.empty()) m.tile_cache_path = cache_path, m.tile_cache_note = tiles.note();
+  std::set<std::string> tuned;
+  for (const auto& [key, spec] : architecture_layers(m.arch)) {
+    FoldedLayer f = fold_batchnorm(ckpt, spec);
+    check_folded(f, spec, path);
+    TileSource src;
+    src.key = layer_tile_key(spec);
+    src.cache_path = cache_path;
+    if (!src.key.empty()) src.tiles = tiles.find(src.key);
+    if (src.tiles) tuned.insert(src.key);
+    auto op = op_entry(spec.type).make_layer(rt, spec, f, src);
+    m.weights_bytes += op->weight_bytes();
+    m.layers[key] = std::move(op);
+  }
+  m.tuned_classes = int(tuned.size());
+  return m;
+}
+
+}  // namespace psmnet::model

@@ -1,0 +1,27 @@
+// Loading a Model: the checkpoint checked and folded into one op per layer (op table), each built once
+// with its tile (the tile cache's, else the op's default).
+#pragma once
+#include <map>
+#include <memory>
+#include <string>
+
+#include "cl/runtime.hpp"
+#include "model/architecture.hpp"
+#include "model/layer_ops.hpp"
+
+namespace psmnet::model {
+
+struct LoadedModel {
+  Arch arch = Arch::StackHourglass;
+  std::map<std::string, std::unique_ptr<LayerOp>> layers;  // by graph::Node::layer
+  std::size_t weights_bytes = 0;                          // device bytes of every layer's weights
+  std::string tile_cache_path;                            // "" when no tile cache applied
+  std::string tile_cache_note;                            // "" or TileCache::note()
+  int tuned_classes = 0;                                  // layer classes whose tiles came from the cache
+};
+
+// requested: nullptr = whatever the checkpoint holds. tile_cache: "" = the default path, "none" = none.
+LoadedModel load_model(ocl::Runtime& rt, const std::string& checkpoint_path, const Arch* requested,
+                       const std::string& tile_cache);
+
+}  // namespace psmnet::model

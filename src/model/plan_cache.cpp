@@ -1,0 +1,59 @@
+#include "model/plan_cache.hpp"
+
+#include <algorithm>
+
+namespace psmnet::model {
+
+std::size_t plan_alignment(const ocl::DeviceInfo& info) { return std::max<std::size_t>(info.base_addr_align_bytes, 128); }
+
+DeviceLimits limits_of(const ocl::DeviceInfo& info) {
+  DeviceLimits l;
+  l.name = info.name, l.global_mem_bytes = info.global_mem_bytes, l.max_alloc_bytes = info.max_alloc_bytes;
+  l.alignment = plan_alignment(info);
+  return l;
+}
+
+std::unique_ptr<Plan> PlanCache::make_unallocated(ocl::Runtime& rt, Arch arch, const GraphOptions& o,
+                                                  std::size_t weights_bytes) {
+  auto p = std::make_unique<Plan>();
+  p->graph = build_graph(arch, o);
+  p->memory = graph::plan_memory(p->graph, plan_alignment(rt.info()));
+  // Before any allocation: does it fit the device at all (one line with what would fit if not)?
+  const MemoryNeed need{p->memory.arena_bytes, weights_bytes, images_bytes(o.height, o.width)};
+  require_fit(arch, o, need, limits_of(rt.info()));
+  return p;
+}
+
+LayerOp* PlanCache::op_for(ocl::Runtime& rt, const graph::Graph& g, const graph::Node& n,
+                           const std::map<std::string, std::unique_ptr<LayerOp>>& layers) {
+  if (!n.layer.empty()) return layers.at(n.layer).get();
+  const OpEntry& e = op_entry(n.type);
+  const std::string key = std::string(graph::op_name(n.type)) + " " + e.instance_key(g, n);
+  auto it = node_ops_.find(key);
+  if (it == node_ops_.end()) it = node_ops_.emplace(key, e.make_node(rt, g, n)).first;
+  return it->second.get();
+}
+
+Plan& PlanCache::get(ocl::Runtime& rt, Arch arch, const GraphOptions& o, std::size_t weights_bytes,
+                     const std::map<std::string, std::unique_ptr<LayerOp>>& layers) {
+  auto key = std::make_tuple(o.height, o.width, o.max_disparity, o.align_corners, o.keep_intermediates, o.confidence);
+  auto it = plans_.find(key);
+  if (it != plans_.end()) return *it->second;
+  std::unique_ptr<Plan> p = make_unallocated(rt, arch, o, weights_bytes);
+  // Plans of other sizes keep their arenas; drop them when they and this one do not fit together, and
+  // keep at most kMaxCachedPlans (on a CPU device "device memory" is the host's RAM).
+  const std::size_t need = p->memory.arena_bytes + weights_bytes + images_bytes(o.height, o.width);
+  std::size_t cached = 0;
+  for (const auto& [k, q] : plans_) cached += q->memory.arena_bytes + images_bytes(q->graph.height, q->graph.width);
+  if (need + cached > rt.info().global_mem_bytes || plans_.size() >= kMaxCachedPlans) plans_.clear();
+  p->arena = rt.alloc(p->memory.arena_bytes);
+  for (auto& img : p->images) img = rt.alloc(std::size_t(o.height) * o.width * 3, CL_MEM_READ_ONLY);
+  for (std::size_t t = 0; t < p->graph.tensors.size(); ++t) {
+    const auto& ti = p->graph.tensors[t];
+    p->views.push_back(TensorView{&p->arena, int(p->memory.offsets[t] / sizeof(float)), ti.c, ti.d, ti.h, ti.w});
+  }
+  for (const graph::Node& n : p->graph.nodes) p->ops.push_back(op_for(rt, p->graph, n, layers));
+  return *plans_.emplace(key, std::move(p)).first->second;
+}
+
+}  // namespace psmnet::model

@@ -1,0 +1,53 @@
+// The plan cache: per input size (and options) the graph, its memory plan, the arena and input buffers,
+// every tensor's view into the arena, and each node's op. Plans are checked against the device before
+// anything is allocated and evicted when they would not fit beside the new one.
+#pragma once
+#include <map>
+#include <memory>
+#include <string>
+#include <tuple>
+#include <vector>
+
+#include "cl/runtime.hpp"
+#include "graph/planner.hpp"
+#include "model/architecture.hpp"
+#include "model/fit.hpp"
+#include "model/layer_ops.hpp"
+
+namespace psmnet::model {
+
+std::size_t plan_alignment(const ocl::DeviceInfo& info);
+DeviceLimits limits_of(const ocl::DeviceInfo& info);
+
+struct Plan {
+  graph::Graph graph;
+  graph::MemoryPlan memory;
+  cl::Buffer arena;
+  cl::Buffer images[2];              // raw 8-bit BGR input images
+  std::vector<TensorView> views;     // of every tensor, into the arena
+  std::vector<LayerOp*> ops;         // of every node
+};
+
+class PlanCache {
+ public:
+  static constexpr std::size_t kMaxCachedPlans = 2;
+
+  // The graph and memory plan of these options, checked against the device (Error(Device) naming what
+  // would fit otherwise); nothing is allocated and no cached plan is touched.
+  static std::unique_ptr<Plan> make_unallocated(ocl::Runtime& rt, Arch arch, const GraphOptions& o,
+                                                std::size_t weights_bytes);
+
+  // The plan of these options, made (and allocated) on first use. Ops without weights are made here,
+  // once per variant; ops with weights come from `layers` (by node layer key).
+  Plan& get(ocl::Runtime& rt, Arch arch, const GraphOptions& o, std::size_t weights_bytes,
+            const std::map<std::string, std::unique_ptr<LayerOp>>& layers);
+
+ private:
+  LayerOp* op_for(ocl::Runtime& rt, const graph::Graph& g, const graph::Node& n,
+                  const std::map<std::string, std::unique_ptr<LayerOp>>& layers);
+
+  std::map<std::tuple<int, int, int, bool, bool, bool>, std::unique_ptr<Plan>> plans_;
+  std::map<std::string, std::unique_ptr<LayerOp>> node_ops_;  // weightless ops, by op name + variant
+};
+
+}  // namespace psmnet::model

@@ -1,0 +1,63 @@
+// A tunable op's register tile, declared once: every field with its name (the tile cache's JSON key),
+// its -D build option (nullptr for launch-only fields such as the work-group size) and the values it
+// may take. That one declaration gives the ops their build options and tile checks, the tile cache its
+// JSON reading and writing, and `tune` the values to try.
+#pragma once
+#include <string>
+#include <vector>
+
+namespace psmnet::ops {
+
+template <typename Tiles>
+struct TileField {
+  const char* name;    // JSON key in the tile cache, e.g. "co"
+  const char* define;  // build option, e.g. "TCO" for -DTCO=16; nullptr: not a build option
+  int Tiles::*member;
+  std::vector<int> allowed;  // every value the op accepts
+};
+
+template <typename Tiles>
+using TileSchema = std::vector<TileField<Tiles>>;
+
+inline std::string list_values(const std::vector<int>& v) {
+  std::string s;
+  for (std::size_t i = 0; i < v.size(); ++i) s += (i ? ", " : "") + std::to_string(v[i]);
+  return s;
+}
+
+inline bool allowed_value(const std::vector<int>& allowed, long long v) {
+  for (int a : allowed)
+    if (a == v) return true;
+  return false;
+}
+
+// "" when every field holds an allowed value, else "'co' is 3 (allowed: 1, 2, 4, 8, 16)".
+template <typename Tiles>
+std::string tile_problem(const TileSchema<Tiles>& schema, const Tiles& t) {
+  for (const auto& f : schema)
+    if (!allowed_value(f.allowed, t.*f.member))
+      return std::string("'") + f.name + "' is " + std::to_string(t.*f.member) + " (allowed: " + list_values(f.allowed) + ")";
+  return "";
+}
+
+// The fields' build options: " -DTCO=16 -DNV=1 ...".
+template <typename Tiles>
+std::string tile_defines(const TileSchema<Tiles>& schema, const Tiles& t) {
+  std::string s;
+  for (const auto& f : schema)
+    if (f.define) s += std::string(" -D") + f.define + "=" + std::to_string(t.*f.member);
+  return s;
+}
+
+// "co=16 vectors=1 w=8 wg_x=4 wg_y=4": a tile in one line (errors, logs).
+template <typename Tiles>
+std::string tile_string(const TileSchema<Tiles>& schema, const Tiles& t) {
+  std::string s;
+  for (const auto& f : schema) s += (s.empty() ? "" : " ") + std::string(f.name) + "=" + std::to_string(t.*f.member);
+  return s;
+}
+
+// Work-group sizes along one axis that every tunable op accepts.
+inline std::vector<int> work_group_sizes() { return {1, 2, 4, 8, 16, 32, 64}; }
+
+}  // namespace psmnet::ops

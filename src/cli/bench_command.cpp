@@ -70,6 +70,7 @@ struct DeviceResult {
   psmnet::DeviceDescription device;
   psmnet::Architecture architecture = psmnet::Architecture::Auto;
   std::string tile_cache;  // the tile cache file used ("" = built-in tiles)
+  std::string tile_cache_note;  // "" or why the tiles are those of another driver version
   int tuned_classes = 0;
   std::vector<double> times;
   double load_s = 0, build_s = 0, first_infer_s = 0;
@@ -158,6 +159,7 @@ DeviceResult bench_device(const BenchOptions& o, const std::string& selector, co
   r.architecture = model.architecture();
   r.tile_cache = model.tile_cache_path();
   r.tuned_classes = model.tuned_layer_classes();
+  r.tile_cache_note = model.tile_cache_note();
   t0 = Clock::now();
   (void)model.infer(left, right, io);
   r.first_infer_s = since(t0);
@@ -205,6 +207,7 @@ nlohmann::json to_json(const DeviceResult& r) {
                    {"unshared_bytes", r.memory.unshared_bytes}, {"weights_bytes", r.memory.weights_bytes},
                    {"load_s", r.load_s}, {"build_s", r.build_s}, {"first_infer_s", r.first_infer_s},
                    {"tile_cache", r.tile_cache}, {"tuned_layer_classes", r.tuned_classes},
+                   {"tile_cache_note", r.tile_cache_note},
                    {"layers", layers}};
   if (!r.startup.is_null()) {
     j["startup"] = r.startup;
@@ -253,6 +256,8 @@ void print_report(const BenchOptions& o, const nlohmann::json& d) {
   else
     std::printf("  tiles: %d layer classes from %s\n", d["tuned_layer_classes"].get<int>(),
                 d["tile_cache"].get<std::string>().c_str());
+  if (d.contains("tile_cache_note") && !d["tile_cache_note"].get<std::string>().empty())
+    std::printf("  tiles: %s\n", d["tile_cache_note"].get<std::string>().c_str());
   std::printf("  start: load %.2f s (kernel builds %.2f s), first inference %.2f s\n", d["load_s"].get<double>(),
               d["build_s"].get<double>(), d["first_infer_s"].get<double>());
   if (d.contains("startup")) {

@@ -29,6 +29,7 @@
 #include "ops/avg_pool.hpp"
 #include "ops/conv2d.hpp"
 #include "ops/conv2d_winograd.hpp"
+#include "ops/cost_volume.hpp"
 #include "ops/conv3d.hpp"
 #include "ops/deconv3d.hpp"
 #include "ops/disparity_regression.hpp"
@@ -174,6 +175,29 @@ struct CostVolumeConv3dBench : Bench {
   }
   void enqueue(ocl::Runtime& rt) override {
     conv.run_cost_volume(rt, left.view, right.view, out.view.d, out.view, "cost volume conv3d");
+  }
+};
+
+// The same conv the way PyTorch runs it: the 64 x D/4 x H/4 x W/4 cost volume built explicitly
+// (kernels/cost_volume.cl), then an ordinary 3D conv over it: what the implicit read above saves.
+struct ExplicitCostVolumeConv3dBench : Bench {
+  ops::CostVolume volume;
+  ops::Conv3d conv;
+  Tensor left, right, cost, out;
+  ExplicitCostVolumeConv3dBench(ocl::Runtime& rt, int c, int cout, int disparities, int h, int w)
+      : volume(rt),
+        conv(rt, {2 * c, cout, 1, true}, conv3d_weights(cout, 2 * c, 1), random_vector(cout, 2)),
+        left(rt, c, 1, h, w, 3),
+        right(rt, c, 1, h, w, 4),
+        cost(rt, 2 * c, disparities, h, w, 0),
+        out(rt, cout, disparities, h, w, 0) {
+    flops = conv.flops(disparities, h, w);
+    bytes = left.bytes() + right.bytes() + 2 * cost.bytes() + out.bytes() + weight_bytes(double(cout) * 2 * c * 27, cout);
+    label = "explicit volume + " + conv3d_label(conv.tiles());
+  }
+  void enqueue(ocl::Runtime& rt) override {
+    volume.run(rt, left.view, right.view, cost.view, "cost volume");
+    conv.run(rt, cost.view, out.view, nullptr, "conv3d");
   }
 };
 
@@ -343,6 +367,7 @@ void register_all() {
 
   // conv3d: name conv3d/<cin>x<cout>/<s stride | cost_volume>/<input DxHxW>.
   add<CostVolumeConv3dBench>("conv3d/64x32/cost_volume/" + dims(kD4, kH4, kW4), 32, 32, kD4, kH4, kW4);  // dres0.0
+  add<ExplicitCostVolumeConv3dBench>("conv3d/64x32/explicit_cost_volume/" + dims(kD4, kH4, kW4), 32, 32, kD4, kH4, kW4);
   struct C3 {
     int cin, cout, stride;
     bool relu;

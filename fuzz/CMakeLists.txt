@@ -14,6 +14,7 @@ set(PSMNET_FUZZ_FLAGS -g -O1 -fno-omit-frame-pointer -fno-sanitize-recover=all)
 add_library(psmnet_fuzz_core STATIC
   ${PROJECT_SOURCE_DIR}/src/checkpoint/checkpoint.cpp
   ${PROJECT_SOURCE_DIR}/src/checkpoint/unpickler.cpp
+  ${PROJECT_SOURCE_DIR}/src/checkpoint/pickle_names.cpp
   ${PROJECT_SOURCE_DIR}/src/io/array_io.cpp
   ${PROJECT_SOURCE_DIR}/src/io/calib.cpp)
 target_include_directories(psmnet_fuzz_core

@@ -1,13 +1,28 @@
 #include <catch2/catch.hpp>
 
+#include <vector>
+
+#include "cl/runtime.hpp"
 #include "psmnet/error.hpp"
 #include "test_util.hpp"
 
 using namespace psmnet;
 
-TEST_CASE("runtime selects the PoCL CPU device by default", "[runtime]") {
-  auto& rt = test::runtime();
-  CHECK(rt.info().is_cpu);
+TEST_CASE("runtime selects the first CPU device of the device list by default", "[runtime]") {
+  // The documented rule ("" = the first CPU device, else the first device), worked out from the list here.
+  const std::vector<ocl::DeviceInfo> devices = ocl::list_devices();
+  REQUIRE(!devices.empty());
+  const ocl::DeviceInfo* want = &devices[0];
+  for (const auto& d : devices)
+    if (d.is_cpu) {
+      want = &d;
+      break;
+    }
+  ocl::Runtime rt("");
+  CHECK(rt.info().index == want->index);
+  CHECK(rt.info().platform == want->platform);
+  CHECK(rt.info().name == want->name);
+  CHECK(rt.info().is_cpu == want->is_cpu);
   CHECK(rt.info().global_mem_bytes > 0);
   CHECK(rt.info().base_addr_align_bytes > 0);
 }

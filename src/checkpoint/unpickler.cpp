@@ -14,206 +14,7 @@ constexpr std::size_t kMaxIndexedKey = 256;
 constexpr std::size_t kMaxGlobalName = 256;
 constexpr std::size_t kMaxDims = 64;
 
-struct OpInfo {
-  const char* name;
-  bool supported;
-};
-
-// Names of all pickle opcodes (protocols 0..5), for messages; `supported` marks the ones implemented.
-OpInfo op_info(std::uint8_t op) {
-  switch (op) {
-    case '(': return {"MARK", true};
-    case '.': return {"STOP", true};
-    case '0': return {"POP", true};
-    case '1': return {"POP_MARK", true};
-    case '2': return {"DUP", true};
-    case 'F': return {"FLOAT", false};
-    case 'I': return {"INT", false};
-    case 'J': return {"BININT", true};
-    case 'K': return {"BININT1", true};
-    case 'L': return {"LONG", false};
-    case 'M': return {"BININT2", true};
-    case 'N': return {"NONE", true};
-    case 'P': return {"PERSID", false};
-    case 'Q': return {"BINPERSID", true};
-    case 'R': return {"REDUCE", true};
-    case 'S': return {"STRING", false};
-    case 'T': return {"BINSTRING", true};
-    case 'U': return {"SHORT_BINSTRING", true};
-    case 'V': return {"UNICODE", false};
-    case 'X': return {"BINUNICODE", true};
-    case 'a': return {"APPEND", true};
-    case 'b': return {"BUILD", true};
-    case 'c': return {"GLOBAL", true};
-    case 'd': return {"DICT", true};
-    case '}': return {"EMPTY_DICT", true};
-    case 'e': return {"APPENDS", true};
-    case 'g': return {"GET", false};
-    case 'h': return {"BINGET", true};
-    case 'i': return {"INST", false};
-    case 'j': return {"LONG_BINGET", true};
-    case 'l': return {"LIST", true};
-    case ']': return {"EMPTY_LIST", true};
-    case 'o': return {"OBJ", false};
-    case 'p': return {"PUT", false};
-    case 'q': return {"BINPUT", true};
-    case 'r': return {"LONG_BINPUT", true};
-    case 's': return {"SETITEM", true};
-    case 't': return {"TUPLE", true};
-    case ')': return {"EMPTY_TUPLE", true};
-    case 'u': return {"SETITEMS", true};
-    case 'G': return {"BINFLOAT", true};
-    case 0x80: return {"PROTO", true};
-    case 0x81: return {"NEWOBJ", true};
-    case 0x82: return {"EXT1", false};
-    case 0x83: return {"EXT2", false};
-    case 0x84: return {"EXT4", false};
-    case 0x85: return {"TUPLE1", true};
-    case 0x86: return {"TUPLE2", true};
-    case 0x87: return {"TUPLE3", true};
-    case 0x88: return {"NEWTRUE", true};
-    case 0x89: return {"NEWFALSE", true};
-    case 0x8a: return {"LONG1", true};
-    case 0x8b: return {"LONG4", true};
-    case 'B': return {"BINBYTES", true};
-    case 'C': return {"SHORT_BINBYTES", true};
-    case 0x8c: return {"SHORT_BINUNICODE", true};
-    case 0x8d: return {"BINUNICODE8", true};
-    case 0x8e: return {"BINBYTES8", true};
-    case 0x8f: return {"EMPTY_SET", false};
-    case 0x90: return {"ADDITEMS", false};
-    case 0x91: return {"FROZENSET", false};
-    case 0x92: return {"NEWOBJ_EX", false};
-    case 0x93: return {"STACK_GLOBAL", true};
-    case 0x94: return {"MEMOIZE", true};
-    case 0x95: return {"FRAME", true};
-    case 0x96: return {"BYTEARRAY8", false};
-    case 0x97: return {"NEXT_BUFFER", false};
-    case 0x98: return {"READONLY_BUFFER", false};
-    default: return {nullptr, false};
-  }
-}
-
-struct GlobalEntry {
-  const char* module;
-  const char* name;
-  GlobalId id;
-};
-
-constexpr GlobalEntry kAllowedGlobals[] = {
-    {"collections", "OrderedDict", GlobalId::OrderedDict},
-    {"torch._utils", "_rebuild_tensor_v2", GlobalId::RebuildTensorV2},
-    {"torch._utils", "_rebuild_tensor", GlobalId::RebuildTensor},
-    {"torch._utils", "_rebuild_parameter", GlobalId::RebuildParameter},
-    {"torch", "FloatStorage", GlobalId::FloatStorage},
-    {"torch", "DoubleStorage", GlobalId::DoubleStorage},
-    {"torch", "HalfStorage", GlobalId::HalfStorage},
-    {"torch", "LongStorage", GlobalId::LongStorage},
-    {"torch", "IntStorage", GlobalId::IntStorage},
-    {"torch", "ShortStorage", GlobalId::ShortStorage},
-    {"torch", "CharStorage", GlobalId::CharStorage},
-    {"torch", "ByteStorage", GlobalId::ByteStorage},
-    {"torch", "BoolStorage", GlobalId::BoolStorage},
-    // Checkpoints saved from a GPU (the published PSMNet releases) name the CUDA storage types; the
-    // bytes are the same, and the location ('cuda:0') is ignored.
-    {"torch.cuda", "FloatStorage", GlobalId::FloatStorage},
-    {"torch.cuda", "DoubleStorage", GlobalId::DoubleStorage},
-    {"torch.cuda", "HalfStorage", GlobalId::HalfStorage},
-    {"torch.cuda", "LongStorage", GlobalId::LongStorage},
-    {"torch.cuda", "IntStorage", GlobalId::IntStorage},
-    {"torch.cuda", "ShortStorage", GlobalId::ShortStorage},
-    {"torch.cuda", "CharStorage", GlobalId::CharStorage},
-    {"torch.cuda", "ByteStorage", GlobalId::ByteStorage},
-    {"torch.cuda", "BoolStorage", GlobalId::BoolStorage},
-};
-
-std::string hex_byte(std::uint8_t b) {
-  static const char* digits = "0123456789abcdef";
-  std::string s = "0x";
-  s += digits[b >> 4];
-  s += digits[b & 15];
-  return s;
-}
-
 }  // namespace
-
-const char* kind_name(Kind k) {
-  switch (k) {
-    case Kind::None: return "None";
-    case Kind::Bool: return "bool";
-    case Kind::Int: return "int";
-    case Kind::BigInt: return "int";
-    case Kind::Float: return "float";
-    case Kind::String: return "str";
-    case Kind::Bytes: return "bytes";
-    case Kind::List: return "list";
-    case Kind::Tuple: return "tuple";
-    case Kind::Dict: return "dict";
-    case Kind::Global: return "global";
-    case Kind::Storage: return "storage";
-    case Kind::Tensor: return "tensor";
-  }
-  return "?";
-}
-
-const char* global_name(GlobalId g) {
-  switch (g) {
-    case GlobalId::OrderedDict: return "collections.OrderedDict";
-    case GlobalId::RebuildTensorV2: return "torch._utils._rebuild_tensor_v2";
-    case GlobalId::RebuildTensor: return "torch._utils._rebuild_tensor";
-    case GlobalId::RebuildParameter: return "torch._utils._rebuild_parameter";
-    case GlobalId::FloatStorage: return "torch.FloatStorage";
-    case GlobalId::DoubleStorage: return "torch.DoubleStorage";
-    case GlobalId::HalfStorage: return "torch.HalfStorage";
-    case GlobalId::LongStorage: return "torch.LongStorage";
-    case GlobalId::IntStorage: return "torch.IntStorage";
-    case GlobalId::ShortStorage: return "torch.ShortStorage";
-    case GlobalId::CharStorage: return "torch.CharStorage";
-    case GlobalId::ByteStorage: return "torch.ByteStorage";
-    case GlobalId::BoolStorage: return "torch.BoolStorage";
-  }
-  return "?";
-}
-
-bool is_storage_type(GlobalId g) {
-  return g != GlobalId::OrderedDict && g != GlobalId::RebuildTensorV2 && g != GlobalId::RebuildTensor &&
-         g != GlobalId::RebuildParameter;
-}
-
-std::size_t element_size(GlobalId g) {
-  switch (g) {
-    case GlobalId::FloatStorage: return 4;
-    case GlobalId::DoubleStorage: return 8;
-    case GlobalId::HalfStorage: return 2;
-    case GlobalId::LongStorage: return 8;
-    case GlobalId::IntStorage: return 4;
-    case GlobalId::ShortStorage: return 2;
-    case GlobalId::CharStorage: return 1;
-    case GlobalId::ByteStorage: return 1;
-    case GlobalId::BoolStorage: return 1;
-    default: return 0;
-  }
-}
-
-std::string quote(std::string_view s) {
-  constexpr std::size_t kMax = 120;
-  std::string out = "'";
-  for (std::size_t i = 0; i < s.size() && i < kMax; ++i) {
-    auto c = static_cast<unsigned char>(s[i]);
-    if (c == '\\' || c == '\'') {
-      out += '\\';
-      out += char(c);
-    } else if (c >= 0x20 && c < 0x7f) {
-      out += char(c);
-    } else {
-      out += "\\x";
-      out += hex_byte(c).substr(2);
-    }
-  }
-  if (s.size() > kMax) out += "...";
-  out += "'";
-  return out;
-}
 
 Unpickler::Unpickler(const std::uint8_t* data, std::size_t size, std::string error_prefix, std::string section)
     : data_(data), size_(size), prefix_(std::move(error_prefix)), section_(std::move(section)) {}
@@ -393,9 +194,7 @@ Value Unpickler::add_storage(StorageRef s) {
 }
 
 Value Unpickler::resolve_global(const std::string& module, const std::string& name) {
-  for (const GlobalEntry& g : kAllowedGlobals) {
-    if (module == g.module && name == g.name) return Value{Kind::Global, std::int64_t(g.id)};
-  }
+  if (const GlobalId* id = allowed_global(module, name)) return Value{Kind::Global, std::int64_t(*id)};
   std::string full = module.size() <= kMaxGlobalName && name.size() <= kMaxGlobalName
                          ? module + "." + name
                          : module.substr(0, kMaxGlobalName) + "." + name.substr(0, kMaxGlobalName);
@@ -481,6 +280,20 @@ Value Unpickler::load() {
   stack_.clear();
   marks_.clear();
   memo_.clear();
+  // The operand of a length-prefixed opcode (its bytes and their count).
+  auto counted = [&](std::uint8_t op) -> std::pair<const std::uint8_t*, std::size_t> {
+    std::uint64_t n = 0;
+    if (op == 'U' || op == 'C' || op == 0x8c || op == 0x8a)
+      n = u8();
+    else if (op == 0x8d || op == 0x8e)
+      n = u64();
+    else
+      n = u32();
+    if ((op == 'T' || op == 0x8b) && n > 0x7fffffffu)  // BINSTRING and LONG4 have a signed length
+      fail(std::string(op == 'T' ? "BINSTRING" : "LONG4") + " with negative length");
+    const std::uint8_t* p = read(n);
+    return {p, std::size_t(n)};
+  };
   for (;;) {
     op_pos_ = pos_;
     if (pos_ >= size_) fail("truncated: pickle ends without STOP");
@@ -526,19 +339,6 @@ Value Unpickler::load() {
       }
       case 'K': push(Value{Kind::Int, u8()}); break;
       case 'M': push(Value{Kind::Int, u16()}); break;
-      case 0x8a: {  // LONG1
-        const std::size_t n = u8();
-        const std::uint8_t* p = read(n);
-        push(make_int_from_le(p, n));
-        break;
-      }
-      case 0x8b: {  // LONG4
-        const std::uint32_t u = u32();
-        if (u > 0x7fffffffu) fail("LONG4 with negative length");
-        const std::uint8_t* p = read(u);
-        push(make_int_from_le(p, u));
-        break;
-      }
       case 'G': {  // BINFLOAT: big-endian IEEE double
         const std::uint8_t* p = read(8);
         std::uint64_t u = 0;
@@ -546,45 +346,16 @@ Value Unpickler::load() {
         push(Value{Kind::Float, std::int64_t(u)});  // the double's bits; see Value::as_float
         break;
       }
-      case 'X': {  // BINUNICODE
-        const std::size_t n = u32();
-        push(make_string(Kind::String, read(n), n));
+      // Length-prefixed operands: 1-, 4- or 8-byte little-endian length, then the bytes.
+      case 'U': case 0x8c: case 'T': case 'X': case 0x8d: case 'C': case 'B': case 0x8e: {
+        const auto [p, n] = counted(op);
+        const bool bytes = op == 'C' || op == 'B' || op == 0x8e;
+        push(make_string(bytes ? Kind::Bytes : Kind::String, p, n));
         break;
       }
-      case 0x8c: {  // SHORT_BINUNICODE
-        const std::size_t n = u8();
-        push(make_string(Kind::String, read(n), n));
-        break;
-      }
-      case 0x8d: {  // BINUNICODE8
-        const std::uint64_t n = u64();
-        push(make_string(Kind::String, read(n), std::size_t(n)));
-        break;
-      }
-      case 'T': {  // BINSTRING (signed 4-byte length)
-        const std::uint32_t u = u32();
-        if (u > 0x7fffffffu) fail("BINSTRING with negative length");
-        push(make_string(Kind::String, read(u), u));
-        break;
-      }
-      case 'U': {  // SHORT_BINSTRING
-        const std::size_t n = u8();
-        push(make_string(Kind::String, read(n), n));
-        break;
-      }
-      case 'B': {  // BINBYTES
-        const std::size_t n = u32();
-        push(make_string(Kind::Bytes, read(n), n));
-        break;
-      }
-      case 'C': {  // SHORT_BINBYTES
-        const std::size_t n = u8();
-        push(make_string(Kind::Bytes, read(n), n));
-        break;
-      }
-      case 0x8e: {  // BINBYTES8
-        const std::uint64_t n = u64();
-        push(make_string(Kind::Bytes, read(n), std::size_t(n)));
+      case 0x8a: case 0x8b: {  // LONG1, LONG4
+        const auto [p, n] = counted(op);
+        push(make_int_from_le(p, n));
         break;
       }
       case '}': push(make_dict()); break;

@@ -195,4 +195,13 @@ class Unpickler {
 // Printable, single-line, length-limited rendering of untrusted text for messages: 'os.system'.
 std::string quote(std::string_view s);
 
+// Internal to the unpickler (pickle_names.cpp).
+struct OpInfo {
+  const char* name;  // nullptr for bytes that are no opcode
+  bool supported;
+};
+OpInfo op_info(std::uint8_t op);                                                // names of protocols 0..5
+const GlobalId* allowed_global(const std::string& module, const std::string& name);  // nullptr: refused
+std::string hex_byte(std::uint8_t b);                                           // "0x8c"
+
 }  // namespace psmnet::pickle

@@ -32,12 +32,6 @@ namespace {
 ops::Conv3dSpec conv3d_spec(const LayerSpec& l) { return {l.cin, l.cout, l.stride, l.relu}; }
 ops::Deconv3dSpec deconv3d_spec(const LayerSpec& l) { return {l.cin, l.cout, l.relu}; }
 
-int pow2_ceil(int n) {
-  int p = 1;
-  while (p < n) p *= 2;
-  return p;
-}
-
 [[noreturn]] void refuse(const TileSource& src, const std::string& why) {
   if (src.cache_path.empty()) throw Error(ErrorCode::InvalidArgument, "tile of '" + src.key + "': " + why);
   throw Error(ErrorCode::InvalidArgument, "tile cache '" + src.cache_path + "', layer '" + src.key + "': " + why +
@@ -158,7 +152,7 @@ ops::Deconv3dTiles deconv3d_default(const ocl::DeviceInfo& d, const ops::Deconv3
 std::vector<ops::Conv2dTiles> conv2d_candidates(const ocl::DeviceInfo& d, const ops::Conv2dSpec& s) {
   const ops::Conv2dTiles def = ops::Conv2d::resolve(d, s, {});
   std::vector<ops::Conv2dTiles> c{def};
-  const int cmax = std::min(32, pow2_ceil(s.cout));
+  const int cmax = std::min(32, ops::pow2_ceil(s.cout));
   for (int co : {8, 16, 32})
     for (int px : d.is_cpu ? std::vector<int>{4, 8, 12, 16} : std::vector<int>{1, 2, 4, 8})
       if (co <= cmax) c.push_back({co, px, def.wg_x, def.wg_y});
@@ -173,7 +167,7 @@ std::vector<ops::Conv3dTiles> conv3d_candidates(const ocl::DeviceInfo& d, const 
       for (int planes : {1, 4, 8, 16}) c.push_back({1, s.cout, 1, 8, rows, planes, def.wg_x, def.wg_y});
     return c;
   }
-  const int co = std::min(16, pow2_ceil(s.cout));
+  const int co = std::min(16, ops::pow2_ceil(s.cout));
   const int tiles[][2] = {{1, 8}, {1, 16}, {2, 4}, {2, 6}, {2, 8}, {4, 4}};  // {vectors, w}
   for (const auto& t : tiles)
     if (co * t[0] <= std::max(16, 2 * s.cout)) c.push_back({0, co, t[0], t[1], 4, 1, def.wg_x, def.wg_y});
@@ -183,7 +177,7 @@ std::vector<ops::Conv3dTiles> conv3d_candidates(const ocl::DeviceInfo& d, const 
 std::vector<ops::Deconv3dTiles> deconv3d_candidates(const ocl::DeviceInfo& d, const ops::Deconv3dSpec& s) {
   const ops::Deconv3dTiles def = deconv3d_default(d, s);
   std::vector<ops::Deconv3dTiles> c{def};
-  const int co = std::min(16, pow2_ceil(s.cout));
+  const int co = std::min(16, ops::pow2_ceil(s.cout));
   const int tiles[][2] = {{1, 4}, {1, 6}, {1, 8}, {2, 4}, {2, 5}};  // {vectors, x}
   for (const auto& t : tiles) c.push_back({co, t[0], t[1], def.wg_x, def.wg_y});
   return c;

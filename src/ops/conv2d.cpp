@@ -11,12 +11,6 @@ namespace psmnet::ops {
 
 namespace {
 
-int pow2_ceil(int n) {
-  int p = 1;
-  while (p < n) p *= 2;
-  return p;
-}
-
 std::string spec_string(const Conv2dSpec& s) {
   std::ostringstream o;
   o << "conv2d(cin=" << s.cin << ", cout=" << s.cout << ", kernel=" << s.kernel << ", stride=" << s.stride

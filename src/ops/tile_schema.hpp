@@ -57,6 +57,13 @@ std::string tile_string(const TileSchema<Tiles>& schema, const Tiles& t) {
   return s;
 }
 
+// The smallest power of two >= n (n >= 1): channel tiles that cover a layer's channels.
+inline int pow2_ceil(int n) {
+  int p = 1;
+  while (p < n) p *= 2;
+  return p;
+}
+
 // Work-group sizes along one axis that every tunable op accepts.
 inline std::vector<int> work_group_sizes() { return {1, 2, 4, 8, 16, 32, 64}; }
 

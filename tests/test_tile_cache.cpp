@@ -132,11 +132,12 @@ TEST_CASE("tile cache: a Model with non-default tiles gives the reference dispar
   const std::string path = t / "tiles.json";
   ocl::Runtime rt("");
   model::TileCache::store(path, rt.info(),
-                          {{"conv2d 32->32 k3 s1 d1", model::to_json(ops::Conv2dTiles{16, 5})},  // 64->64 is Winograd
-                           {"conv3d 32->32 s1", model::to_json(ops::Conv3dTiles{false, 8, 1, 3})},
-                           {"conv3d 32->1 s1", model::to_json(ops::Conv3dTiles{true, 1, 1, 8, 2, 3})},
-                           {"costvolume 64->32", model::to_json(ops::Conv3dTiles{false, 16, 1, 5})},
-                           {"deconv3d 64->32", model::to_json(ops::Deconv3dTiles{16, 2, 4})}});
+                          // Register tiles and work-group shapes other than the defaults (64->64 is Winograd).
+                          {{"conv2d 32->32 k3 s1 d1", model::to_json(ops::Conv2dTiles{16, 5, 4, 2})},
+                           {"conv3d 32->32 s1", model::to_json(ops::Conv3dTiles{false, 8, 1, 3, 4, 1, 8, 2})},
+                           {"conv3d 32->1 s1", model::to_json(ops::Conv3dTiles{true, 1, 1, 8, 2, 3, 2, 8})},
+                           {"costvolume 64->32", model::to_json(ops::Conv3dTiles{false, 16, 1, 5, 4, 1, 16, 1})},
+                           {"deconv3d 64->32", model::to_json(ops::Deconv3dTiles{16, 2, 4, 1, 16})}});
   cv::Mat left = cv::imread(kData + "/crop_left.png"), right = cv::imread(kData + "/crop_right.png");
   InferOptions io;
   io.max_disparity = 64;

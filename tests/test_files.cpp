@@ -441,6 +441,8 @@ TEST_CASE("cli: eval with a FIFO as a scene's image or calib.txt skips the scene
                                     kTimeout);
   INFO(r.out << r.err);
   CHECK(r.code == 3);
-  CHECK(r.out.find("Scene: skipped: missing left image '" + (scene / "im0.png").string() + "'") != std::string::npos);
+  // The only scene is unusable, so eval stops before loading the model, naming it.
+  CHECK(r.err.find("no sample can be evaluated: Scene: missing left image '" + (scene / "im0.png").string() + "'") !=
+        std::string::npos);
   CHECK(S_ISFIFO(lstat_mode((scene / "im0.png").string())));
 }

@@ -8,7 +8,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
 cmake --build build -j2
-ctest --test-dir build --output-on-failure
+ctest --test-dir build --output-on-failure -j2
 ./scripts/test-python.sh
 ./scripts/sanitize.sh
 ./scripts/fuzz.sh "${PSMNET_FUZZ_SECONDS:-30}"

@@ -66,6 +66,8 @@ TEST_CASE("selftest passes on the default device and covers every kernel program
     CHECK(r.out.find("  PASS  " + e.path().filename().string() + " ") != std::string::npos);
   }
   CHECK(programs >= 10);
+  CHECK(r.out.find("  PASS  end-to-end (preprocess -> conv2d -> cost volume conv3d -> conv3d -> deconv3d -> head -> "
+                   "regression) (") != std::string::npos);
   test::CliResult all = test::run_cli("selftest --device all");
   CHECK(all.code == 0);
   test::CliResult bad = test::run_cli("selftest --device no-such-device");
@@ -100,6 +102,21 @@ TEST_CASE("selftest names a kernel with wrong maths and its error", "[selftest]"
   auto f = failures(r.out);
   REQUIRE(f.size() == 1);
   CHECK(f[0].rfind("pool.cl avg_pool2d k 8: max error ", 0) == 0);
+}
+
+TEST_CASE("selftest's end-to-end chain fails at the stage of a kernel with wrong maths", "[selftest]") {
+  test::TempDir t;
+  // Odd output depths take the kz = 0 tap where kz = 2 belongs: a wrong transposed conv.
+  broken_copy(t.path / "k", "deconv3d.cl", "const int kz = pz ? 2 * a : 1;", "const int kz = pz ? 2 - 2 * a : 1;");
+  test::CliResult r = test::run_cli("selftest", "PSMNET_KERNEL_DIR='" + (t / "k") + "'");
+  INFO("stdout:\n" << r.out << "\nstderr:\n" << r.err);
+  CHECK(r.code == 5);
+  auto f = failures(r.out);
+  REQUIRE(f.size() == 3);  // the two deconv3d checks and the chain, which names deconv3d as its first stage off
+  CHECK(f[0].rfind("deconv3d.cl deconv3d + residual, ReLU: max error ", 0) == 0);
+  CHECK(f[1].rfind("deconv3d.cl deconv3d: max error ", 0) == 0);
+  CHECK(f[2].rfind("end-to-end (preprocess -> ", 0) == 0);
+  CHECK(f[2].find("): stage deconv3d + residual: max error ") != std::string::npos);
 }
 
 TEST_CASE("an OpenCL failure's message points at selftest", "[selftest]") {

@@ -67,10 +67,17 @@ std::string short_error(const std::string& what) {
 // Compares got against the reference: max |got - want| <= rel * (1 + max |want|); NaN fails. The bounds
 // (1e-5 for direct sums of float products, 1e-4 for Winograd) are those of the kernel tests: a few
 // hundred float ulps, far below what a wrong index, sign or tap gives.
+void compare_within(CheckResult& r, const std::vector<float>& got, const std::vector<float>& want, double tolerance);
+
 void compare(CheckResult& r, const std::vector<float>& got, const std::vector<float>& want, double rel) {
   double max_ref = 0;
   for (float v : want) max_ref = std::max(max_ref, double(std::fabs(v)));
-  r.tolerance = rel * (1 + max_ref);
+  compare_within(r, got, want, rel * (1 + max_ref));
+}
+
+// max |got - want| <= tolerance (an absolute bound); NaN fails.
+void compare_within(CheckResult& r, const std::vector<float>& got, const std::vector<float>& want, double tolerance) {
+  r.tolerance = tolerance;
   if (got.size() != want.size()) {
     r.problem = "produced " + std::to_string(got.size()) + " values, expected " + std::to_string(want.size());
     return;
@@ -149,6 +156,94 @@ Case conv3d_case(const std::string& variant, int cin, int cout, int stride, int 
             Tensor din(rt, in, cin, d, h, w), dres(rt, res, cout, od, oh, ow), dout(rt, cout, od, oh, ow);
             conv.run(rt, din.view, dout.view, residual ? &dres.view : nullptr, "selftest conv3d");
             compare(r, dout.read(rt), want, 1e-5);
+          }};
+}
+
+// One tiny PSMNet-shaped chain on the device, every intermediate tensor staying there, against the same
+// chain through the host references: two 13x30 BGR images -> preprocess (padded to 16x32) -> a shared 3x3
+// stride-4 conv2d + ReLU (4 features at 4x8) -> conv3d reading the cost volume implicitly (D4 = 4) ->
+// conv3d stride 2 -> deconv3d + residual -> the cout-1 conv3d head -> regression (16 px, confidence).
+// Each stage is read back only after the whole chain ran; the first one off is named, so a kernel that is
+// right alone but wrong in a chain (a view, an offset, a shape handed on) shows up here.
+Case end_to_end_case() {
+  return {"end-to-end (preprocess -> conv2d -> cost volume conv3d -> conv3d -> deconv3d -> head -> regression)",
+          [](ocl::Runtime& rt, CheckResult& r) {
+            const int h = 13, w = 30, c = 4, f = 8, d4 = 4;
+            const ops::PaddedSize p = ops::Preprocess::padded_size(h, w);
+            std::vector<std::uint8_t> bgr_l(std::size_t(h) * w * 3), bgr_r(bgr_l.size());
+            std::mt19937 gen(200);
+            for (auto& v : bgr_l) v = std::uint8_t(gen() & 255);
+            for (auto& v : bgr_r) v = std::uint8_t(gen() & 255);
+            const ops::Conv2dSpec fs{3, c, 3, 4, 1, 1, true};
+            auto w2 = weights(std::size_t(c) * 3 * 9, 3 * 9, 201), b2 = random(std::size_t(c), 202);
+            auto wcv = weights(std::size_t(f) * 2 * c * 27, 2 * c * 27, 203), bcv = random(std::size_t(f), 204);
+            auto wdn = weights(std::size_t(f) * f * 27, f * 27, 205), bdn = random(std::size_t(f), 206);
+            auto wup = weights(std::size_t(f) * f * 27, f * 27, 207), bup = random(std::size_t(f), 208);
+            // The head's weights 7x the init scale, so the cost spans several units and the softmax is peaked
+            // (a flat one would give ~7.5 px whatever the cost).
+            auto whd = random(std::size_t(f) * 27, 209, -0.5f, 0.5f), bhd = random(1, 210);
+
+            // The device chain.
+            ops::Preprocess pre(rt);
+            ops::Conv2d feature(rt, fs, w2, b2);
+            ops::Conv3d cv_conv(rt, {2 * c, f, 1, true}, wcv, bcv), down(rt, {f, f, 2, true}, wdn, bdn),
+                head(rt, {f, 1, 1, false}, whd, bhd);
+            ops::Deconv3d up(rt, {f, f, true}, wup, bup);
+            ops::DisparityRegression regression(rt, false);
+            const int h4 = feature.out_size(p.hp), w4 = feature.out_size(p.wp);
+            const int dd = down.out_size(d4), hd = down.out_size(h4), wd = down.out_size(w4);
+            cl::Buffer img_l = rt.upload(bgr_l), img_r = rt.upload(bgr_r);
+            Tensor in_l(rt, 3, 1, p.hp, p.wp), in_r(rt, 3, 1, p.hp, p.wp), feat_l(rt, c, 1, h4, w4),
+                feat_r(rt, c, 1, h4, w4), vol(rt, f, d4, h4, w4), low(rt, f, dd, hd, wd), vol2(rt, f, d4, h4, w4),
+                cost(rt, 1, d4, h4, w4), disp(rt, 1, 1, h, w), conf(rt, 1, 1, h, w);
+            pre.run(rt, img_l, h, w, in_l.view, "selftest end-to-end preprocess");
+            pre.run(rt, img_r, h, w, in_r.view, "selftest end-to-end preprocess");
+            feature.run(rt, in_l.view, feat_l.view, nullptr, "selftest end-to-end conv2d");
+            feature.run(rt, in_r.view, feat_r.view, nullptr, "selftest end-to-end conv2d");
+            cv_conv.run_cost_volume(rt, feat_l.view, feat_r.view, d4, vol.view, "selftest end-to-end cost volume");
+            down.run(rt, vol.view, low.view, nullptr, "selftest end-to-end conv3d");
+            up.run(rt, low.view, vol2.view, &vol.view, "selftest end-to-end deconv3d");
+            head.run(rt, vol2.view, cost.view, nullptr, "selftest end-to-end head");
+            regression.run(rt, cost.view, 4 * d4, p.top_pad, disp.view, &conf.view, "selftest end-to-end regression");
+
+            // The host chain, each stage from the previous host result.
+            auto pre_l = preprocess(bgr_l, h, w, p.hp, p.wp), pre_r = preprocess(bgr_r, h, w, p.hp, p.wp);
+            int rh = 0, rw = 0;
+            auto fl = conv2d(pre_l, 3, p.hp, p.wp, w2, b2, c, 3, 4, 1, 1, nullptr, true, rh, rw);
+            auto fr = conv2d(pre_r, 3, p.hp, p.wp, w2, b2, c, 3, 4, 1, 1, nullptr, true, rh, rw);
+            auto v1 = conv3d(cost_volume(fl, fr, c, d4, rh, rw), 2 * c, d4, rh, rw, wcv, bcv, f, 1, nullptr, true);
+            auto v2 = conv3d(v1, f, d4, rh, rw, wdn, bdn, f, 2, nullptr, true);
+            auto v3 = deconv3d(v2, f, dd, hd, wd, wup, bup, f, &v1, true);
+            auto c4 = conv3d(v3, f, d4, rh, rw, whd, bhd, 1, 1, nullptr, false);
+            std::vector<float> want_disp, want_conf;
+            disparity_regression(c4, d4, rh, rw, false, p.top_pad, h, w, want_disp, want_conf);
+
+            // Stages in chain order: the first whose device output is off is the one named. Direct float
+            // sums stay within the kernel checks' 1e-5 (relative to the stage's magnitude) over this short
+            // chain; the disparity within 1e-3 px.
+            struct Stage {
+              const char* name;
+              const Tensor& got;
+              std::vector<float> want;
+            };
+            const Stage stages[] = {{"preprocess (left)", in_l, pre_l},
+                                    {"preprocess (right)", in_r, pre_r},
+                                    {"conv2d (left)", feat_l, fl},
+                                    {"conv2d (right)", feat_r, fr},
+                                    {"cost volume conv3d", vol, v1},
+                                    {"conv3d stride 2", low, v2},
+                                    {"deconv3d + residual", vol2, v3},
+                                    {"head conv3d (cout 1)", cost, c4},
+                                    {"regression confidence", conf, want_conf}};
+            for (const Stage& s : stages) {
+              compare(r, s.got.read(rt), s.want, 1e-5);
+              if (!r.pass) {
+                r.problem = std::string("stage ") + s.name + ": " + r.problem;
+                return;
+              }
+            }
+            compare_within(r, disp.read(rt), want_disp, 1e-3);
+            if (!r.pass) r.problem = "stage regression disparity (px): " + r.problem;
           }};
 }
 
@@ -265,6 +360,7 @@ std::vector<Case> cases() {
                  for (int i = 0; i < items; ++i) want[std::size_t(i)] = fma_peak(i, iters, a, b, nacc);
                  compare(r, got, want, 1e-5);
                }});
+  c.push_back(end_to_end_case());
   return c;
 }
 

@@ -1,5 +1,6 @@
 // psmnet-cl selftest: every kernel program (kernels/*.cl but the two shared snippets), in the variants
-// PSMNet runs, on small built-in inputs, against the host references in selftest/references.hpp. What a
+// PSMNet runs, on small built-in inputs, and one tiny chain of them from preprocess to regression (tensors
+// staying on the device), against the host references in selftest/references.hpp. What a
 // user runs first on a new OpenCL driver, or when a result looks wrong (a corrupted kernel cache).
 #pragma once
 #include <functional>

@@ -57,13 +57,6 @@ py::array_t<float> to_numpy(const cv::Mat& m) {
   return out;
 }
 
-psmnet::Architecture parse_architecture(const std::string& name) {
-  if (name == "auto") return psmnet::Architecture::Auto;
-  if (name == "stackhourglass") return psmnet::Architecture::StackHourglass;
-  if (name == "basic") return psmnet::Architecture::Basic;
-  throw invalid("architecture must be \"auto\", \"stackhourglass\" or \"basic\", got \"" + name + "\"");
-}
-
 // device=None: the library's default; an int: an index; a str: an index or a name substring.
 std::string device_selector(const py::object& device) {
   if (device.is_none()) return "";
@@ -99,7 +92,7 @@ class PyModel {
           const std::string& architecture, const py::object& tile_cache) {
     psmnet::ModelOptions mo;
     mo.device = device_selector(device);
-    mo.architecture = parse_architecture(architecture);
+    mo.architecture = psmnet::parse_architecture(architecture);
     mo.tile_cache = tile_cache.is_none() ? "" : path_string(tile_cache, "tile_cache");
     defaults_.max_disparity = max_disparity;
     defaults_.align_corners = align_corners;

@@ -89,7 +89,7 @@ TEST_CASE("profile: one entry per graph node with the graph's FLOPs and bytes", 
   const auto prof = model.last_profile();
   model::GraphOptions go;
   go.height = left.rows, go.width = left.cols, go.max_disparity = 64;
-  const graph::Graph g = model::build_graph(model::Arch::StackHourglass, go);
+  const graph::Graph g = model::build_graph(psmnet::Architecture::StackHourglass, go);
   REQUIRE(prof.size() == g.nodes.size());
   double flops = 0;
   for (std::size_t i = 0; i < prof.size(); ++i) {
@@ -134,7 +134,7 @@ TEST_CASE("cli: bench --json totals agree with its layers and with plan", "[cli]
   }
   model::GraphOptions go;
   go.height = 250, go.width = 300, go.max_disparity = 64;
-  CHECK(gflop == Approx(model::build_graph(model::Arch::StackHourglass, go).total_flops() * 1e-9));
+  CHECK(gflop == Approx(model::build_graph(psmnet::Architecture::StackHourglass, go).total_flops() * 1e-9));
   CHECK(double(d["gflop"]) == Approx(gflop));
   CHECK(double(d["kernel_seconds"]) == Approx(ms * 1e-3));
   CHECK(double(d["bytes"]) == Approx(bytes));

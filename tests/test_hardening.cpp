@@ -38,13 +38,13 @@ model::GraphOptions size(int h, int w, int d) {
   return o;
 }
 
-bool fits_at(model::Arch a, model::GraphOptions o, std::size_t weights, const model::DeviceLimits& l) {
+bool fits_at(psmnet::Architecture a, model::GraphOptions o, std::size_t weights, const model::DeviceLimits& l) {
   return model::fits(model::memory_need(a, o, weights, l.alignment), l);
 }
 
 // The search result fits; the next candidate of the same aspect ratio (16 px more on the longer side)
 // and 16 px more on both sides do not.
-void check_largest(model::Arch a, const model::GraphOptions& o, std::size_t weights, const model::DeviceLimits& l) {
+void check_largest(psmnet::Architecture a, const model::GraphOptions& o, std::size_t weights, const model::DeviceLimits& l) {
   REQUIRE_FALSE(fits_at(a, o, weights, l));
   model::InputSize s = model::largest_fitting_size(a, o, weights, l);
   INFO(o.width << "x" << o.height << " -> " << s.width << "x" << s.height);
@@ -94,7 +94,7 @@ struct ScopedEnv {
 
 TEST_CASE("fit: the largest fitting size search agrees with the planner", "[hardening][fit]") {
   const std::size_t weights = 20876812;  // stackhourglass, as psmnet-cl plan reports
-  const model::Arch sh = model::Arch::StackHourglass;
+  const psmnet::Architecture sh = psmnet::Architecture::StackHourglass;
 
   // This device: 4000x3000 at D=192 needs a 15.3 GiB arena, above the 8 GiB one buffer may have.
   model::DeviceLimits dev = device_limits();
@@ -105,7 +105,7 @@ TEST_CASE("fit: the largest fitting size search agrees with the planner", "[hard
   // Bound by global memory, not by the buffer size: 1 GiB in all, any buffer size.
   model::DeviceLimits small{"small", std::size_t(1) << 30, std::size_t(64) << 30, 128};
   check_largest(sh, size(1080, 1920, 192), weights, small);
-  check_largest(model::Arch::Basic, size(1080, 1920, 192), 13000000, small);
+  check_largest(psmnet::Architecture::Basic, size(1080, 1920, 192), 13000000, small);
   // Bound by the buffer size: 256 MiB per buffer.
   model::DeviceLimits narrow{"narrow", std::size_t(64) << 30, std::size_t(256) << 20, 128};
   check_largest(sh, size(1080, 1920, 192), weights, narrow);
@@ -126,7 +126,7 @@ TEST_CASE("fit: the largest fitting size search agrees with the planner", "[hard
 }
 
 TEST_CASE("fit: the message says what is needed, what the device has and what fits", "[hardening][fit]") {
-  const model::Arch sh = model::Arch::StackHourglass;
+  const psmnet::Architecture sh = psmnet::Architecture::StackHourglass;
   model::DeviceLimits l{"Test GPU", std::size_t(4) << 30, std::size_t(1) << 30, 128};
   model::GraphOptions o = size(1080, 1920, 192);
   model::MemoryNeed need = model::memory_need(sh, o, 20876812, 128);
@@ -151,27 +151,47 @@ TEST_CASE("fit: the message says what is needed, what the device has and what fi
   CHECK(plan_memory(Architecture::StackHourglass, 250, 300, 64).fits_device);
 }
 
+TEST_CASE("architecture names: one table both ways, auto refused where a graph is built", "[hardening][arch]") {
+  CHECK(architecture_names() == std::vector<std::string>{"auto", "stackhourglass", "basic"});
+  CHECK(architecture_names(false) == std::vector<std::string>{"stackhourglass", "basic"});
+  CHECK(parse_architecture("auto") == Architecture::Auto);
+  CHECK(parse_architecture("stackhourglass") == Architecture::StackHourglass);
+  CHECK(parse_architecture("basic") == Architecture::Basic);
+  CHECK(std::string(architecture_name(Architecture::Basic)) == "basic");
+  try {
+    parse_architecture("Basic");
+    FAIL("parse_architecture accepted 'Basic'");
+  } catch (const Error& e) {
+    CHECK(e.code() == ErrorCode::InvalidArgument);
+    CHECK(std::string(e.what()) == "architecture must be \"auto\", \"stackhourglass\" or \"basic\", got \"Basic\"");
+  }
+  model::GraphOptions go;
+  go.height = go.width = 256;
+  go.max_disparity = 64;
+  CHECK_THROWS_AS(model::build_graph(Architecture::Auto, go), Error);
+}
+
 TEST_CASE("weights: NaN, Inf and negative running_var are refused naming the tensor", "[hardening][weights]") {
   const float nan = std::numeric_limits<float>::quiet_NaN(), inf = std::numeric_limits<float>::infinity();
-  Checkpoint c = test::complete_checkpoint(model::Arch::StackHourglass);
+  Checkpoint c = test::complete_checkpoint(psmnet::Architecture::StackHourglass);
   c.tensors["dres0.0.1.running_var"].data[5] = nan;
   CHECK(check_message(c) == "checkpoint 'x.tar': tensor 'dres0.0.1.running_var' holds NaN (at element 5)");
 
-  c = test::complete_checkpoint(model::Arch::StackHourglass);
+  c = test::complete_checkpoint(psmnet::Architecture::StackHourglass);
   c.tensors["feature_extraction.layer3.1.conv2.0.weight"].data.back() = inf;
   CHECK_THAT(check_message(c), Catch::Contains("tensor 'feature_extraction.layer3.1.conv2.0.weight' holds +Inf"));
 
-  c = test::complete_checkpoint(model::Arch::Basic);
+  c = test::complete_checkpoint(psmnet::Architecture::Basic);
   c.tensors["classify.2.weight"].data[0] = -inf;
   CHECK_THAT(check_message(c), Catch::Contains("tensor 'classify.2.weight' holds -Inf (at element 0)"));
 
-  c = test::complete_checkpoint(model::Arch::StackHourglass);
+  c = test::complete_checkpoint(psmnet::Architecture::StackHourglass);
   c.tensors["dres0.0.1.running_var"].data[3] = -0.5f;
   CHECK(check_message(c) ==
         "checkpoint 'x.tar': tensor 'dres0.0.1.running_var' holds a negative running_var (-0.500000 at element 3)");
 
   // Negative values are fine elsewhere; a zero variance is legal (eps keeps the sqrt positive).
-  c = test::complete_checkpoint(model::Arch::StackHourglass);
+  c = test::complete_checkpoint(psmnet::Architecture::StackHourglass);
   c.tensors["dres0.0.1.running_mean"].data[0] = -3.f;
   c.tensors["dres0.0.1.running_var"].data[0] = 0.f;
   CHECK(check_message(c).empty());

@@ -81,16 +81,16 @@ TEST_CASE("planner shares memory between tensors whose lifetimes do not overlap"
 
 TEST_CASE("planner keeps the PSMNet arena within 5% of the lower bound", "[planner]") {
   struct Case {
-    model::Arch arch;
+    psmnet::Architecture arch;
     int h, w, d;
   };
-  for (Case c : {Case{model::Arch::StackHourglass, 384, 1248, 192}, Case{model::Arch::StackHourglass, 250, 300, 64},
-                 Case{model::Arch::Basic, 500, 741, 192}, Case{model::Arch::StackHourglass, 500, 741, 192}}) {
+  for (Case c : {Case{psmnet::Architecture::StackHourglass, 384, 1248, 192}, Case{psmnet::Architecture::StackHourglass, 250, 300, 64},
+                 Case{psmnet::Architecture::Basic, 500, 741, 192}, Case{psmnet::Architecture::StackHourglass, 500, 741, 192}}) {
     model::GraphOptions o;
     o.height = c.h, o.width = c.w, o.max_disparity = c.d;
     Graph g = model::build_graph(c.arch, o);
     MemoryPlan plan = plan_memory(g, 128);
-    INFO(model::arch_name(c.arch) << " " << c.h << "x" << c.w << " D=" << c.d << ": arena " << plan.arena_bytes
+    INFO(psmnet::architecture_name(c.arch) << " " << c.h << "x" << c.w << " D=" << c.d << ": arena " << plan.arena_bytes
                                   << " lower bound " << plan.lower_bound_bytes);
     check_no_overlap(g, plan, 128);
     CHECK(plan.arena_bytes >= plan.lower_bound_bytes);
@@ -102,7 +102,7 @@ TEST_CASE("planner keeps the PSMNet arena within 5% of the lower bound", "[plann
 TEST_CASE("planner gives each Winograd conv a workspace alive during that node only", "[planner]") {
   model::GraphOptions o;
   o.height = 256, o.width = 512, o.max_disparity = 192;
-  Graph g = model::build_graph(model::Arch::StackHourglass, o);
+  Graph g = model::build_graph(psmnet::Architecture::StackHourglass, o);
   const std::vector<Lifetime> life = root_lifetimes(g);
   int winograd = 0;
   for (int i = 0; i < int(g.nodes.size()); ++i) {
@@ -124,13 +124,13 @@ TEST_CASE("planner gives each Winograd conv a workspace alive during that node o
   // The whole feature net is far below the 3D peak: the workspaces cost no arena.
   model::GraphOptions direct = o;
   direct.winograd = false;
-  Graph gd = model::build_graph(model::Arch::StackHourglass, direct);
+  Graph gd = model::build_graph(psmnet::Architecture::StackHourglass, direct);
   for (const Node& n : gd.nodes) CHECK(n.type != OpType::Conv2dWinograd);
   CHECK(plan_memory(g, 128).arena_bytes == plan_memory(gd, 128).arena_bytes);
 }
 
 TEST_CASE("planner places the confidence output beside the disparity, alive to the end", "[planner]") {
-  for (model::Arch a : {model::Arch::StackHourglass, model::Arch::Basic}) {
+  for (psmnet::Architecture a : {psmnet::Architecture::StackHourglass, psmnet::Architecture::Basic}) {
     model::GraphOptions o;
     o.height = 250, o.width = 300, o.max_disparity = 64;
     Graph plain = model::build_graph(a, o);
@@ -156,28 +156,28 @@ TEST_CASE("graph has the reference's FLOP count", "[planner]") {
   // 1350 GFLOP at 384x1248, D = 192, and 369 GFLOP at 256x512 (both images).
   model::GraphOptions o;
   o.height = 384, o.width = 1248, o.max_disparity = 192;
-  CHECK(model::build_graph(model::Arch::StackHourglass, o).total_flops() / 1e9 == Approx(1350).epsilon(0.01));
+  CHECK(model::build_graph(psmnet::Architecture::StackHourglass, o).total_flops() / 1e9 == Approx(1350).epsilon(0.01));
   o.height = 256, o.width = 512;
-  CHECK(model::build_graph(model::Arch::StackHourglass, o).total_flops() / 1e9 == Approx(369).epsilon(0.01));
+  CHECK(model::build_graph(psmnet::Architecture::StackHourglass, o).total_flops() / 1e9 == Approx(369).epsilon(0.01));
 }
 
 TEST_CASE("graph rejects sizes the network cannot run", "[planner]") {
   model::GraphOptions o;
   o.height = 200, o.width = 300, o.max_disparity = 192;
-  CHECK_THROWS_WITH(model::build_graph(model::Arch::StackHourglass, o), Catch::Contains("below 256x256"));
+  CHECK_THROWS_WITH(model::build_graph(psmnet::Architecture::StackHourglass, o), Catch::Contains("below 256x256"));
   o.height = 256, o.max_disparity = 190;
-  CHECK_THROWS_WITH(model::build_graph(model::Arch::StackHourglass, o), Catch::Contains("positive multiple of 4"));
+  CHECK_THROWS_WITH(model::build_graph(psmnet::Architecture::StackHourglass, o), Catch::Contains("positive multiple of 4"));
   o.max_disparity = 0;
-  CHECK_THROWS_WITH(model::build_graph(model::Arch::Basic, o), Catch::Contains("positive multiple of 4"));
+  CHECK_THROWS_WITH(model::build_graph(psmnet::Architecture::Basic, o), Catch::Contains("positive multiple of 4"));
   o.max_disparity = 36;
-  CHECK_THROWS_WITH(model::build_graph(model::Arch::StackHourglass, o), Catch::Contains("multiple of 16"));
-  CHECK_NOTHROW(model::build_graph(model::Arch::Basic, o));
+  CHECK_THROWS_WITH(model::build_graph(psmnet::Architecture::StackHourglass, o), Catch::Contains("multiple of 16"));
+  CHECK_NOTHROW(model::build_graph(psmnet::Architecture::Basic, o));
 }
 
 TEST_CASE("expected checkpoint tensors match the published parameter counts", "[planner]") {
   // 514 / 428 tensors in the checkpoints include one num_batches_tracked per BatchNorm.
-  for (auto [arch, tensors, params] : {std::tuple{model::Arch::StackHourglass, 514, 5224768LL},
-                                       std::tuple{model::Arch::Basic, 428, 3672896LL}}) {
+  for (auto [arch, tensors, params] : {std::tuple{psmnet::Architecture::StackHourglass, 514, 5224768LL},
+                                       std::tuple{psmnet::Architecture::Basic, 428, 3672896LL}}) {
     auto expected = model::expected_tensors(arch);
     int bn = 0;
     long long count = 0;

@@ -181,7 +181,7 @@ TEST_CASE("tune: times the candidates and keeps the fastest", "[tiles]") {
   ocl::Runtime rt("", /*profiling=*/true);
   model::GraphOptions go;
   go.height = 256, go.width = 256, go.max_disparity = 64;
-  const auto r = model::tune_tiles(rt, model::Arch::StackHourglass, go, {}, "deconv3d 64->32");
+  const auto r = model::tune_tiles(rt, psmnet::Architecture::StackHourglass, go, {}, "deconv3d 64->32");
   REQUIRE(r.size() == 1);
   CHECK(r[0].key == "deconv3d 64->32");
   CHECK(r[0].example.find("conv6") != std::string::npos);  // the larger of the class's layers
@@ -200,7 +200,7 @@ TEST_CASE("tune: times the candidates and keeps the fastest", "[tiles]") {
   CHECK(describe_json_equal(r[0].best, fastest.first));
   CHECK(shapes.size() >= 4);
   CHECK(r[0].best["ms"].get<double>() == r[0].best_ms);
-  CHECK_THROWS_AS(model::tune_tiles(rt, model::Arch::StackHourglass, go, {}, "no such class"), Error);
+  CHECK_THROWS_AS(model::tune_tiles(rt, psmnet::Architecture::StackHourglass, go, {}, "no such class"), Error);
 }
 
 TEST_CASE("cli: tune writes the cache that infer then reads", "[cli][tiles]") {

@@ -108,7 +108,7 @@ inline Diff compare(const std::vector<float>& got, const std::vector<float>& wan
 
 // A checkpoint with every tensor the architecture expects, filled with a simple pattern (running_var 2,
 // everything else 0.5), for tests of the checks made at load.
-inline Checkpoint complete_checkpoint(model::Arch arch) {
+inline Checkpoint complete_checkpoint(psmnet::Architecture arch) {
   Checkpoint c;
   for (auto& [key, shape] : model::expected_tensors(arch)) {
     HostTensor t;

@@ -11,7 +11,7 @@ using namespace psmnet;
 
 namespace {
 
-std::string message_of(const Checkpoint& c, const model::Arch* requested = nullptr) {
+std::string message_of(const Checkpoint& c, const psmnet::Architecture* requested = nullptr) {
   try {
     model::check_checkpoint(c, "x.tar", requested);
   } catch (const Error& e) {
@@ -23,22 +23,22 @@ std::string message_of(const Checkpoint& c, const model::Arch* requested = nullp
 }  // namespace
 
 TEST_CASE("architecture is detected from the keys", "[weights]") {
-  CHECK(model::check_checkpoint(test::complete_checkpoint(model::Arch::StackHourglass), "x.tar", nullptr) == model::Arch::StackHourglass);
-  CHECK(model::check_checkpoint(test::complete_checkpoint(model::Arch::Basic), "x.tar", nullptr) == model::Arch::Basic);
-  model::Arch sh = model::Arch::StackHourglass;
-  CHECK_THAT(message_of(test::complete_checkpoint(model::Arch::Basic), &sh), Catch::Contains("holds a basic model, not the requested stackhourglass"));
+  CHECK(model::check_checkpoint(test::complete_checkpoint(psmnet::Architecture::StackHourglass), "x.tar", nullptr) == psmnet::Architecture::StackHourglass);
+  CHECK(model::check_checkpoint(test::complete_checkpoint(psmnet::Architecture::Basic), "x.tar", nullptr) == psmnet::Architecture::Basic);
+  psmnet::Architecture sh = psmnet::Architecture::StackHourglass;
+  CHECK_THAT(message_of(test::complete_checkpoint(psmnet::Architecture::Basic), &sh), Catch::Contains("holds a basic model, not the requested stackhourglass"));
 }
 
 TEST_CASE("key and shape problems are named", "[weights]") {
-  Checkpoint c = test::complete_checkpoint(model::Arch::StackHourglass);
+  Checkpoint c = test::complete_checkpoint(psmnet::Architecture::StackHourglass);
   c.tensors.erase("dres3.conv5.1.running_mean");
   CHECK_THAT(message_of(c), Catch::Contains("missing key 'dres3.conv5.1.running_mean'"));
 
-  c = test::complete_checkpoint(model::Arch::StackHourglass);
+  c = test::complete_checkpoint(psmnet::Architecture::StackHourglass);
   c.tensors["feature_extraction.layer3.1.conv2.0.weight"].shape = {128, 128, 3, 1};
   CHECK_THAT(message_of(c), Catch::Contains("'feature_extraction.layer3.1.conv2.0.weight' has shape [128, 128, 3, 1], expected [128, 128, 3, 3]"));
 
-  c = test::complete_checkpoint(model::Arch::Basic);
+  c = test::complete_checkpoint(psmnet::Architecture::Basic);
   c.tensors["extra.weight"] = HostTensor{{1}, {0.f}};
   CHECK_THAT(message_of(c), Catch::Contains("unexpected key 'extra.weight'"));
 

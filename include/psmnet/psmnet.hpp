@@ -112,7 +112,12 @@ std::vector<DeviceDescription> list_devices();
 MemoryReport plan_memory(Architecture architecture, int height, int width, int max_disparity,
                          const std::string& device = "");
 
+// The one name table of the architectures: "auto", "stackhourglass", "basic".
 const char* architecture_name(Architecture a);
+// The inverse of architecture_name; throws Error(InvalidArgument) for any other name.
+Architecture parse_architecture(const std::string& name);
+// The names in the table's order, without "auto" when with_auto is false (where a concrete network is needed).
+std::vector<std::string> architecture_names(bool with_auto = true);
 
 class Model {
  public:

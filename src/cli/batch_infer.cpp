@@ -178,7 +178,7 @@ void run_batch(Model& model, const InferOptions& options, const BatchInputs& b, 
   model::GraphOptions go;
   go.height = go.width = 256;
   go.max_disparity = options.max_disparity;
-  model::validate_size(model.architecture() == Architecture::Basic ? model::Arch::Basic : model::Arch::StackHourglass, go);
+  model::validate_size(model.architecture(), go);
   std::error_code ec;
   fs::create_directories(b.out_dir, ec);
   if (!fs::is_directory(b.out_dir, ec)) throw Error(ErrorCode::Io, "cannot create --out-dir '" + b.out_dir + "'");

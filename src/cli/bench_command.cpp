@@ -299,7 +299,7 @@ void add_bench_command(CLI::App& app, BenchOptions& o) {
   c->add_option("--width", o.width, "Image width in pixels")->capture_default_str();
   c->add_option("--max-disparity", o.max_disparity, "Maximum disparity D (multiple of 4; of 16 for stackhourglass; at most 1024)")->capture_default_str();
   c->add_option("--model", o.model, "auto, stackhourglass or basic")
-      ->check(CLI::IsMember({"auto", "stackhourglass", "basic"}))
+      ->check(CLI::IsMember(psmnet::architecture_names()))
       ->capture_default_str();
   c->add_flag("--align-corners", o.align_corners, "Upsample with align_corners=True");
   c->add_option("--device", o.device, "Device index, name substring, or 'all' (default: first CPU device)");

@@ -80,9 +80,7 @@ std::string first_line(const std::string& s) {
 }  // namespace
 
 psmnet::Architecture parse_arch(const std::string& s) {
-  if (s == "stackhourglass") return psmnet::Architecture::StackHourglass;
-  if (s == "basic") return psmnet::Architecture::Basic;
-  return psmnet::Architecture::Auto;
+  return psmnet::parse_architecture(s);
 }
 
 std::string lower_extension(const std::string& path) {
@@ -135,7 +133,7 @@ void check_size_and_disparity(psmnet::Architecture requested, int height, int wi
   go.height = height > 0 ? height : 256;
   go.width = width > 0 ? width : 256;
   go.max_disparity = max_disparity;
-  model::validate_size(requested == psmnet::Architecture::StackHourglass ? model::Arch::StackHourglass : model::Arch::Basic, go);
+  model::validate_size(requested == psmnet::Architecture::Auto ? psmnet::Architecture::Basic : requested, go);
 }
 
 void check_output_path(const std::string& path) {

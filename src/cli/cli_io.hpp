@@ -13,7 +13,7 @@ void enforce_decode_cap(char** argv);
 
 std::string lower_extension(const std::string& path);
 
-// --model's value ("stackhourglass", "basic", anything else: auto; CLI11 checks the set).
+// --model's value by the library's name table (psmnet::parse_architecture; CLI11 has checked the set).
 psmnet::Architecture parse_arch(const std::string& s);
 
 // 8-bit BGR whatever the file holds. Throws psmnet::Error (Io: missing; BadImage: empty, over the decode

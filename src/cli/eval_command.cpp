@@ -263,7 +263,7 @@ void run_eval_command(const EvalOptions& o) {
   model::GraphOptions go;
   go.height = go.width = 256;
   go.max_disparity = o.max_disparity;
-  model::validate_size(model.architecture() == Architecture::Basic ? model::Arch::Basic : model::Arch::StackHourglass, go);
+  model::validate_size(model.architecture(), go);
 
   const std::string note = shard_note(shard, samples.size(), before_shard);
   std::cout << "eval " << o.dataset << ": " << samples.size() << " of " << listed << " samples under '" << o.root

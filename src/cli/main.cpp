@@ -106,7 +106,7 @@ int main(int argc, char** argv) {
   plan->add_option("--max-disparity", plan_d, "Maximum disparity D (multiple of 4; of 16 for stackhourglass; at most 1024)")
       ->capture_default_str();
   plan->add_option("--model", plan_model, "stackhourglass or basic")
-      ->check(CLI::IsMember({"stackhourglass", "basic"}))
+      ->check(CLI::IsMember(psmnet::architecture_names(/*with_auto=*/false)))
       ->capture_default_str();
   plan->add_option("--device", plan_device, "Device index or name substring (default: first CPU device)");
   plan->add_flag("--json", plan_json,
@@ -127,7 +127,7 @@ int main(int argc, char** argv) {
   infer->add_flag("--align-corners", align_corners,
                   "Upsample with align_corners=True (checkpoints trained under PyTorch 0.4.0, e.g. the original KITTI release)");
   infer->add_option("--model", model_name, "auto, stackhourglass or basic")
-      ->check(CLI::IsMember({"auto", "stackhourglass", "basic"}))
+      ->check(CLI::IsMember(psmnet::architecture_names()))
       ->capture_default_str();
   infer->add_option("--device", device, "Device index or name substring (default: first CPU device)");
   psmnet::cli::InferOutputs extra;
@@ -152,7 +152,7 @@ int main(int argc, char** argv) {
   tune->add_option("--width", tune_options.width, "Image width whose layer shapes are timed")->capture_default_str();
   tune->add_option("--max-disparity", tune_options.max_disparity, "Maximum disparity D")->capture_default_str();
   tune->add_option("--model", tune_model, "stackhourglass or basic")
-      ->check(CLI::IsMember({"stackhourglass", "basic"}))
+      ->check(CLI::IsMember(psmnet::architecture_names(/*with_auto=*/false)))
       ->capture_default_str();
   tune->add_option("--device", tune_options.device, "Device index or name substring (default: first CPU device)");
   tune->add_option("--cache", tune_options.cache_path,

@@ -15,10 +15,10 @@ using graph::Node;
 using graph::OpType;
 using graph::TensorInfo;
 
-const char* arch_name(Arch a) { return a == Arch::StackHourglass ? "stackhourglass" : "basic"; }
-
-void validate_size(Arch a, const GraphOptions& o) {
+void validate_size(Architecture a, const GraphOptions& o) {
   auto fail = [](const std::string& m) { throw Error(ErrorCode::InvalidArgument, m); };
+  if (a != Architecture::StackHourglass && a != Architecture::Basic)
+    fail(std::string("a graph needs a concrete network (stackhourglass or basic), not ") + architecture_name(a));
   if (o.height <= 0 || o.width <= 0) fail("image size must be positive, got " + std::to_string(o.width) + "x" + std::to_string(o.height));
   if (o.height > 32768 || o.width > 32768) fail("image size " + std::to_string(o.width) + "x" + std::to_string(o.height) + " is larger than 32768 on a side");
   ops::PaddedSize p = ops::Preprocess::padded_size(o.height, o.width);
@@ -28,7 +28,7 @@ void validate_size(Arch a, const GraphOptions& o) {
   if (o.max_disparity <= 0 || o.max_disparity % 4 != 0)
     fail("max disparity must be a positive multiple of 4, got " + std::to_string(o.max_disparity));
   // The hourglass halves D/4 twice and doubles it back, so D/4 must be divisible by 4.
-  if (a == Arch::StackHourglass && o.max_disparity % 16 != 0)
+  if (a == Architecture::StackHourglass && o.max_disparity % 16 != 0)
     fail("max disparity must be a multiple of 16 for the stackhourglass model, got " + std::to_string(o.max_disparity));
   if (o.max_disparity > 1024) fail("max disparity " + std::to_string(o.max_disparity) + " is above the supported 1024");
 }
@@ -206,10 +206,10 @@ int classifier(Builder& b, const std::string& p, int x, int residual) {
 
 }  // namespace
 
-graph::Graph build_graph(Arch a, const GraphOptions& o) {
+graph::Graph build_graph(Architecture a, const GraphOptions& o) {
   validate_size(a, o);
   Graph g;
-  g.architecture = arch_name(a);
+  g.architecture = architecture_name(a);
   g.height = o.height, g.width = o.width;
   ops::PaddedSize p = ops::Preprocess::padded_size(o.height, o.width);
   g.padded_height = p.hp, g.padded_width = p.wp, g.top_pad = p.top_pad, g.right_pad = p.right_pad;
@@ -236,7 +236,7 @@ graph::Graph build_graph(Arch a, const GraphOptions& o) {
   int cost0 = b.conv3d("dres1.2", true, x, 32, 1, false, c);
 
   int cost3;
-  if (a == Arch::StackHourglass) {
+  if (a == Architecture::StackHourglass) {
     // Each classifier runs as soon as its hourglass output exists, so that output dies early.
     HourglassOut h1 = hourglass(b, "dres2", cost0, -1, -1, cost0);
     int cost1 = classifier(b, "classif1", h1.out, -1);
@@ -270,14 +270,14 @@ graph::Graph build_graph(Arch a, const GraphOptions& o) {
   return g;
 }
 
-std::map<std::string, LayerSpec> architecture_layers(Arch a) {
+std::map<std::string, LayerSpec> architecture_layers(Architecture a) {
   // Channels and kernels do not depend on the size: the smallest graph has every layer.
   GraphOptions o;
   o.height = 256, o.width = 256, o.max_disparity = 64;
   return build_graph(a, o).layers;
 }
 
-std::vector<std::pair<std::string, std::vector<long long>>> expected_tensors(Arch a) {
+std::vector<std::pair<std::string, std::vector<long long>>> expected_tensors(Architecture a) {
   std::vector<std::pair<std::string, std::vector<long long>>> out;
   for (const auto& [path, s] : architecture_layers(a)) {
     out.push_back({s.weight_key, s.weight_shape()});

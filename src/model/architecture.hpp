@@ -8,11 +8,9 @@
 
 #include "graph/graph.hpp"
 #include "ops/preprocess.hpp"
+#include "psmnet/psmnet.hpp"
 
 namespace psmnet::model {
-
-enum class Arch { StackHourglass, Basic };
-const char* arch_name(Arch a);
 
 struct GraphOptions {
   int height = 0, width = 0;  // the user's image size
@@ -24,14 +22,16 @@ struct GraphOptions {
   bool winograd = true;
 };
 
+// The functions here take a concrete network: Architecture::Auto (known only from a checkpoint) is refused
+// by validate_size, which build_graph and so everything else calls first.
 // Throws psmnet::Error(InvalidArgument) with a one-line reason for sizes the network cannot run.
-void validate_size(Arch a, const GraphOptions& o);
-graph::Graph build_graph(Arch a, const GraphOptions& o);
+void validate_size(Architecture a, const GraphOptions& o);
+graph::Graph build_graph(Architecture a, const GraphOptions& o);
 
 // The layers with weights of an architecture, by module path; they do not depend on the input size.
-std::map<std::string, graph::LayerSpec> architecture_layers(Arch a);
+std::map<std::string, graph::LayerSpec> architecture_layers(Architecture a);
 
 // Every tensor the checkpoint must hold for this architecture: (key without 'module.', shape).
-std::vector<std::pair<std::string, std::vector<long long>>> expected_tensors(Arch a);
+std::vector<std::pair<std::string, std::vector<long long>>> expected_tensors(Architecture a);
 
 }  // namespace psmnet::model

@@ -16,7 +16,7 @@ constexpr std::size_t kIndexLimitBytes = std::size_t(INT32_MAX) * sizeof(float);
 
 std::string size_str(int w, int h) { return std::to_string(w) + "x" + std::to_string(h); }
 
-bool plan_fits(Arch a, GraphOptions o, std::size_t weights_bytes, const DeviceLimits& limits) {
+bool plan_fits(Architecture a, GraphOptions o, std::size_t weights_bytes, const DeviceLimits& limits) {
   try {
     return fits(memory_need(a, o, weights_bytes, limits.alignment), limits);
   } catch (const Error& e) {
@@ -56,7 +56,7 @@ bool fits(const MemoryNeed& need, const DeviceLimits& limits) {
   return need.arena_bytes <= max_arena_bytes(limits) && need.total() <= limits.global_mem_bytes;
 }
 
-MemoryNeed memory_need(Arch a, const GraphOptions& o, std::size_t weights_bytes, std::size_t alignment) {
+MemoryNeed memory_need(Architecture a, const GraphOptions& o, std::size_t weights_bytes, std::size_t alignment) {
   GraphOptions p = o;
   p.keep_intermediates = false;
   MemoryNeed n;
@@ -74,7 +74,7 @@ InputSize aspect_candidate(int height, int width, int n) {
   return landscape ? InputSize{s, l} : InputSize{l, s};
 }
 
-InputSize largest_fitting_size(Arch a, const GraphOptions& o, std::size_t weights_bytes, const DeviceLimits& limits) {
+InputSize largest_fitting_size(Architecture a, const GraphOptions& o, std::size_t weights_bytes, const DeviceLimits& limits) {
   if (o.height <= 0 || o.width <= 0) return {};
   const int longer = std::max(o.height, o.width);
   const int hi = std::min(longer, 32768) / 16;
@@ -96,8 +96,8 @@ InputSize largest_fitting_size(Arch a, const GraphOptions& o, std::size_t weight
   return aspect_candidate(o.height, o.width, n);
 }
 
-int largest_fitting_disparity(Arch a, const GraphOptions& o, std::size_t weights_bytes, const DeviceLimits& limits) {
-  const int step = a == Arch::StackHourglass ? 16 : 4;
+int largest_fitting_disparity(Architecture a, const GraphOptions& o, std::size_t weights_bytes, const DeviceLimits& limits) {
+  const int step = a == Architecture::StackHourglass ? 16 : 4;
   const int hi = std::min(o.max_disparity - 1, 1024) / step;  // strictly below o's
   auto ok = [&](int k) {
     GraphOptions g = o;
@@ -108,7 +108,7 @@ int largest_fitting_disparity(Arch a, const GraphOptions& o, std::size_t weights
   return k < 1 ? 0 : k * step;
 }
 
-std::string fit_problem(Arch a, const GraphOptions& o, const MemoryNeed& need, const DeviceLimits& limits) {
+std::string fit_problem(Architecture a, const GraphOptions& o, const MemoryNeed& need, const DeviceLimits& limits) {
   if (fits(need, limits)) return "";
   std::string m = "a " + size_str(o.width, o.height) + " input at max disparity " + std::to_string(o.max_disparity) +
                   " needs " + gib(need.total()) + " of device memory (arena " + gib(need.arena_bytes) +
@@ -130,7 +130,7 @@ std::string fit_problem(Arch a, const GraphOptions& o, const MemoryNeed& need, c
   return m;
 }
 
-void require_fit(Arch a, const GraphOptions& o, const MemoryNeed& need, const DeviceLimits& limits) {
+void require_fit(Architecture a, const GraphOptions& o, const MemoryNeed& need, const DeviceLimits& limits) {
   std::string problem = fit_problem(a, o, need, limits);
   if (!problem.empty()) throw Error(ErrorCode::Device, problem);
 }

@@ -37,7 +37,7 @@ bool fits(const MemoryNeed& need, const DeviceLimits& limits);
 
 // Plans o (its height, width, max disparity) and returns what it needs. Throws InvalidArgument for sizes
 // validate_size refuses.
-MemoryNeed memory_need(Arch a, const GraphOptions& o, std::size_t weights_bytes, std::size_t alignment);
+MemoryNeed memory_need(Architecture a, const GraphOptions& o, std::size_t weights_bytes, std::size_t alignment);
 
 struct InputSize {
   int height = 0, width = 0;  // 0 x 0: none
@@ -50,18 +50,18 @@ InputSize aspect_candidate(int height, int width, int n);
 // The largest candidate of o's aspect ratio (see aspect_candidate), its longer side no longer than o's
 // (the shorter side is rounded to a multiple of 16, so it may exceed o's by up to 8), that validate_size
 // accepts and that fits at o's max disparity; {0, 0} when none does.
-InputSize largest_fitting_size(Arch a, const GraphOptions& o, std::size_t weights_bytes, const DeviceLimits& limits);
+InputSize largest_fitting_size(Architecture a, const GraphOptions& o, std::size_t weights_bytes, const DeviceLimits& limits);
 
 // The largest max disparity below o's (a multiple of 16 for stackhourglass, of 4 for basic) at which o's
 // size fits; 0 when none does.
-int largest_fitting_disparity(Arch a, const GraphOptions& o, std::size_t weights_bytes, const DeviceLimits& limits);
+int largest_fitting_disparity(Architecture a, const GraphOptions& o, std::size_t weights_bytes, const DeviceLimits& limits);
 
 // "" when `need` (the plan of o) fits; else the one-line reason: what the input needs, what the device
 // has, and the largest input of this aspect ratio (and the largest max disparity) that fits.
-std::string fit_problem(Arch a, const GraphOptions& o, const MemoryNeed& need, const DeviceLimits& limits);
+std::string fit_problem(Architecture a, const GraphOptions& o, const MemoryNeed& need, const DeviceLimits& limits);
 
 // Throws psmnet::Error(ErrorCode::Device, fit_problem(...)) when need does not fit.
-void require_fit(Arch a, const GraphOptions& o, const MemoryNeed& need, const DeviceLimits& limits);
+void require_fit(Architecture a, const GraphOptions& o, const MemoryNeed& need, const DeviceLimits& limits);
 
 // "15.3 GiB" (digits after the point: 1, or 2 below 1 GiB).
 std::string gib(std::size_t bytes);

@@ -8,7 +8,7 @@
 
 namespace psmnet::model {
 
-LoadedModel load_model(ocl::Runtime& rt, const std::string& path, const Arch* requested, const std::string& tile_cache) {
+LoadedModel load_model(ocl::Runtime& rt, const std::string& path, const Architecture* requested, const std::string& tile_cache) {
   Checkpoint ckpt = load_checkpoint(path);
   LoadedModel m;
   m.arch = check_checkpoint(ckpt, path, requested);

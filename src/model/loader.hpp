@@ -12,7 +12,7 @@
 namespace psmnet::model {
 
 struct LoadedModel {
-  Arch arch = Arch::StackHourglass;
+  Architecture arch = Architecture::StackHourglass;
   std::map<std::string, std::unique_ptr<LayerOp>> layers;  // by graph::Node::layer
   std::size_t weights_bytes = 0;                          // device bytes of every layer's weights
   std::string tile_cache_path;                            // "" when no tile cache applied
@@ -21,7 +21,7 @@ struct LoadedModel {
 };
 
 // requested: nullptr = whatever the checkpoint holds. tile_cache: "" = the default path, "none" = none.
-LoadedModel load_model(ocl::Runtime& rt, const std::string& checkpoint_path, const Arch* requested,
+LoadedModel load_model(ocl::Runtime& rt, const std::string& checkpoint_path, const Architecture* requested,
                        const std::string& tile_cache);
 
 }  // namespace psmnet::model

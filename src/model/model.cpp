@@ -19,13 +19,6 @@ namespace psmnet {
 
 namespace {
 
-model::Arch to_arch(Architecture a) {
-  return a == Architecture::Basic ? model::Arch::Basic : model::Arch::StackHourglass;
-}
-Architecture from_arch(model::Arch a) {
-  return a == model::Arch::Basic ? Architecture::Basic : Architecture::StackHourglass;
-}
-
 DeviceDescription describe(const ocl::DeviceInfo& i) {
   DeviceDescription d;
   d.index = i.index, d.platform = i.platform, d.name = i.name, d.type = i.type;
@@ -50,6 +43,20 @@ const char* architecture_name(Architecture a) {
   return "?";
 }
 
+Architecture parse_architecture(const std::string& name) {
+  for (Architecture a : {Architecture::Auto, Architecture::StackHourglass, Architecture::Basic})
+    if (name == architecture_name(a)) return a;
+  throw Error(ErrorCode::InvalidArgument,
+              "architecture must be \"auto\", \"stackhourglass\" or \"basic\", got \"" + name + "\"");
+}
+
+std::vector<std::string> architecture_names(bool with_auto) {
+  std::vector<std::string> names;
+  for (Architecture a : {Architecture::Auto, Architecture::StackHourglass, Architecture::Basic})
+    if (with_auto || a != Architecture::Auto) names.push_back(architecture_name(a));
+  return names;
+}
+
 std::vector<DeviceDescription> list_devices() {
   std::vector<DeviceDescription> out;
   for (auto& d : ocl::list_devices()) out.push_back(describe(d));
@@ -60,7 +67,7 @@ MemoryReport plan_memory(Architecture architecture, int height, int width, int m
   if (architecture == Architecture::Auto) architecture = Architecture::StackHourglass;
   model::GraphOptions o;
   o.height = height, o.width = width, o.max_disparity = max_disparity;
-  graph::Graph g = model::build_graph(to_arch(architecture), o);
+  graph::Graph g = model::build_graph(architecture, o);
   std::unique_ptr<ocl::Runtime> rt;
   if (!device.empty() || !ocl::list_devices().empty()) rt = std::make_unique<ocl::Runtime>(device);
   // Without a device: the plan and weights of a CPU device's defaults.
@@ -74,7 +81,7 @@ MemoryReport plan_memory(Architecture architecture, int height, int width, int m
   if (rt) {
     r.device_name = info.name;
     model::MemoryNeed need{r.arena_bytes, r.weights_bytes, model::images_bytes(height, width)};
-    r.fit_problem = model::fit_problem(to_arch(architecture), o, need, model::limits_of(info));
+    r.fit_problem = model::fit_problem(architecture, o, need, model::limits_of(info));
     r.fits_device = r.fit_problem.empty();
   }
   return r;
@@ -88,7 +95,7 @@ struct Model::Impl {
   std::string broken;  // the first OpenCL failure while running; once set, the Model refuses work
 
   static model::LoadedModel load(ocl::Runtime& rt, const std::string& path, const ModelOptions& o) {
-    const model::Arch requested = to_arch(o.architecture);
+    const Architecture requested = o.architecture;
     return model::load_model(rt, path, o.architecture == Architecture::Auto ? nullptr : &requested, o.tile_cache);
   }
 
@@ -142,7 +149,7 @@ Model::~Model() = default;
 Model::Model(Model&&) noexcept = default;
 Model& Model::operator=(Model&&) noexcept = default;
 
-Architecture Model::architecture() const { return from_arch(impl_->loaded.arch); }
+Architecture Model::architecture() const { return impl_->loaded.arch; }
 DeviceDescription Model::device() const { return describe(impl_->rt.info()); }
 double Model::kernel_build_seconds() const { return impl_->rt.build_seconds(); }
 std::vector<LayerProfile> Model::last_profile() const { return impl_->profile; }
@@ -154,7 +161,7 @@ TuneReport tune(const TuneOptions& o, const std::function<void(const TunedLayerC
   ocl::Runtime rt(o.device, /*profiling=*/true);
   model::GraphOptions go;
   go.height = o.height, go.width = o.width, go.max_disparity = o.max_disparity;
-  const model::Arch arch = to_arch(o.architecture == Architecture::Auto ? Architecture::StackHourglass : o.architecture);
+  const Architecture arch = o.architecture == Architecture::Auto ? Architecture::StackHourglass : o.architecture;
   TuneReport report;
   report.device_name = rt.info().name;
   report.cache_path = o.cache_path.empty() ? model::default_tile_cache_path() : o.cache_path;

@@ -13,7 +13,7 @@ DeviceLimits limits_of(const ocl::DeviceInfo& info) {
   return l;
 }
 
-std::unique_ptr<Plan> PlanCache::make_unallocated(ocl::Runtime& rt, Arch arch, const GraphOptions& o,
+std::unique_ptr<Plan> PlanCache::make_unallocated(ocl::Runtime& rt, Architecture arch, const GraphOptions& o,
                                                   std::size_t weights_bytes) {
   auto p = std::make_unique<Plan>();
   p->graph = build_graph(arch, o);
@@ -34,7 +34,7 @@ LayerOp* PlanCache::op_for(ocl::Runtime& rt, const graph::Graph& g, const graph:
   return it->second.get();
 }
 
-Plan& PlanCache::get(ocl::Runtime& rt, Arch arch, const GraphOptions& o, std::size_t weights_bytes,
+Plan& PlanCache::get(ocl::Runtime& rt, Architecture arch, const GraphOptions& o, std::size_t weights_bytes,
                      const std::map<std::string, std::unique_ptr<LayerOp>>& layers) {
   auto key = std::make_tuple(o.height, o.width, o.max_disparity, o.align_corners, o.keep_intermediates, o.confidence);
   auto it = plans_.find(key);

@@ -34,12 +34,12 @@ class PlanCache {
 
   // The graph and memory plan of these options, checked against the device (Error(Device) naming what
   // would fit otherwise); nothing is allocated and no cached plan is touched.
-  static std::unique_ptr<Plan> make_unallocated(ocl::Runtime& rt, Arch arch, const GraphOptions& o,
+  static std::unique_ptr<Plan> make_unallocated(ocl::Runtime& rt, Architecture arch, const GraphOptions& o,
                                                 std::size_t weights_bytes);
 
   // The plan of these options, made (and allocated) on first use. Ops without weights are made here,
   // once per variant; ops with weights come from `layers` (by node layer key).
-  Plan& get(ocl::Runtime& rt, Arch arch, const GraphOptions& o, std::size_t weights_bytes,
+  Plan& get(ocl::Runtime& rt, Architecture arch, const GraphOptions& o, std::size_t weights_bytes,
             const std::map<std::string, std::unique_ptr<LayerOp>>& layers);
 
  private:

@@ -61,7 +61,7 @@ struct Scratch {
 
 }  // namespace
 
-std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Arch arch, const GraphOptions& options,
+std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const GraphOptions& options,
                                    const std::function<void(const TunedTiles&)>& on_done, const std::string& only) {
   if (!rt.profiling()) throw Error(ErrorCode::InvalidArgument, "tune_tiles needs a profiling runtime");
   validate_size(arch, options);

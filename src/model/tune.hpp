@@ -26,7 +26,7 @@ struct TunedTiles {
 
 // rt must be a profiling runtime. on_done is called after each layer class (progress). only: tune just
 // the classes whose key contains it ("" = all).
-std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Arch arch, const GraphOptions& options,
+std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const GraphOptions& options,
                                    const std::function<void(const TunedTiles&)>& on_done = {},
                                    const std::string& only = "");
 

@@ -21,31 +21,31 @@ std::string shape_str(const std::vector<long long>& s) {
 
 }  // namespace
 
-Arch check_checkpoint(const Checkpoint& ckpt, const std::string& path, const Arch* requested) {
+Architecture check_checkpoint(const Checkpoint& ckpt, const std::string& path, const Architecture* requested) {
   const auto& t = ckpt.tensors;
-  Arch arch;
+  Architecture arch;
   if (t.count("dres2.conv1.0.0.weight"))
-    arch = Arch::StackHourglass;
+    arch = Architecture::StackHourglass;
   else if (t.count("classify.0.0.weight"))
-    arch = Arch::Basic;
+    arch = Architecture::Basic;
   else if (!t.count("feature_extraction.firstconv.0.0.weight"))
     bad(path, "is not a PSMNet checkpoint (no key 'feature_extraction.firstconv.0.0.weight')");
   else
     bad(path, "is neither a stackhourglass nor a basic PSMNet (no key 'dres2.conv1.0.0.weight' or 'classify.0.0.weight')");
   if (requested && *requested != arch)
-    throw Error(ErrorCode::InvalidArgument, "checkpoint '" + path + "' holds a " + arch_name(arch) +
-                                                " model, not the requested " + arch_name(*requested));
+    throw Error(ErrorCode::InvalidArgument, "checkpoint '" + path + "' holds a " + architecture_name(arch) +
+                                                " model, not the requested " + architecture_name(*requested));
 
   std::set<std::string> expected;
   for (const auto& [key, shape] : expected_tensors(arch)) {
     expected.insert(key);
     auto it = t.find(key);
-    if (it == t.end()) bad(path, std::string("missing key '") + key + "' for the " + arch_name(arch) + " model");
+    if (it == t.end()) bad(path, std::string("missing key '") + key + "' for the " + architecture_name(arch) + " model");
     std::vector<long long> got(it->second.shape.begin(), it->second.shape.end());
     if (got != shape) bad(path, "key '" + key + "' has shape " + shape_str(got) + ", expected " + shape_str(shape));
   }
   for (const auto& [key, tensor] : t)
-    if (!expected.count(key)) bad(path, "unexpected key '" + key + "' for the " + arch_name(arch) + " model");
+    if (!expected.count(key)) bad(path, "unexpected key '" + key + "' for the " + architecture_name(arch) + " model");
   // Values: a NaN or Inf anywhere, or a negative variance (sqrt of it in the BatchNorm fold), would
   // silently turn the whole disparity map into NaN.
   for (const auto& [key, tensor] : t) {

@@ -14,7 +14,7 @@ namespace psmnet::model {
 // Architecture from the keys; throws BadCheckpoint naming the first missing, unexpected or misshapen key,
 // or the first tensor holding NaN or Inf, or a negative running_var.
 // `requested` (if not null) must agree with what the file holds.
-Arch check_checkpoint(const Checkpoint& ckpt, const std::string& path, const Arch* requested);
+Architecture check_checkpoint(const Checkpoint& ckpt, const std::string& path, const Architecture* requested);
 
 struct FoldedLayer {
   std::vector<float> weights;  // PyTorch layout of the layer's weight tensor, BatchNorm scale applied

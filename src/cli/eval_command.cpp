@@ -21,6 +21,7 @@
 #include "eval/datasets.hpp"
 #include "eval/metrics.hpp"
 #include "io/array_io.hpp"
+#include "io/files.hpp"
 #include "model/architecture.hpp"
 #include "psmnet/psmnet.hpp"
 
@@ -129,9 +130,7 @@ void check_output_paths(const EvalOptions& o, const std::vector<eval::Sample>& s
 
 // An eval --json file (a regular file, capped: it holds one entry per image).
 std::string read_eval_json(const std::string& path) {
-  std::error_code ec;
-  if (!fs::is_regular_file(path, ec)) throw Error(ErrorCode::Io, "'" + path + "' is not a regular file");
-  if (fs::file_size(path, ec) > (std::uintmax_t(1) << 30)) throw Error(ErrorCode::Io, "'" + path + "' is over 1 GiB");
+  io::check_input_file(path, "eval JSON", std::uintmax_t(1) << 30);
   std::ifstream in(path, std::ios::binary);
   std::ostringstream s;
   s << in.rdbuf();

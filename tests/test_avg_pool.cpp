@@ -82,17 +82,17 @@ TEST_CASE("avg pool rejects bad shapes", "[misc][avg_pool]") {
   auto wrong_c = test::device_zeros(1, 1, 2, 3);
   auto small = test::device_zeros(2, 1, 7, 30);
   auto vol = test::device_zeros(2, 2, 20, 30);
-  expect_invalid([&] { pool.run(rt, in.view, wrong_hw.view, "spp1"); }, "spp1");
-  expect_invalid([&] { pool.run(rt, in.view, wrong_hw.view, "spp1"); }, "2x1x3x3");
-  expect_invalid([&] { pool.run(rt, in.view, wrong_c.view, "spp2"); }, "spp2");
-  expect_invalid([&] { pool.run(rt, small.view, ok.view, "spp3"); }, "smaller than one window");
-  expect_invalid([&] { pool.run(rt, vol.view, ok.view, "spp4"); }, "d == 1");
+  expect_invalid([&] { pool.validate(in.view, wrong_hw.view, "spp1"); }, "spp1");
+  expect_invalid([&] { pool.validate(in.view, wrong_hw.view, "spp1"); }, "2x1x3x3");
+  expect_invalid([&] { pool.validate(in.view, wrong_c.view, "spp2"); }, "spp2");
+  expect_invalid([&] { pool.validate(small.view, ok.view, "spp3"); }, "smaller than one window");
+  expect_invalid([&] { pool.validate(vol.view, ok.view, "spp4"); }, "d == 1");
   TensorView past_end = ok.view;
   past_end.offset = 1;
-  expect_invalid([&] { pool.run(rt, in.view, past_end, "spp5"); }, "does not fit");
+  expect_invalid([&] { pool.validate(in.view, past_end, "spp5"); }, "does not fit");
   TensorView no_buffer = ok.view;
   no_buffer.buffer = nullptr;
-  expect_invalid([&] { pool.run(rt, in.view, no_buffer, "spp6"); }, "no buffer");
+  expect_invalid([&] { pool.validate(in.view, no_buffer, "spp6"); }, "no buffer");
   TensorView inside_in{&in.buffer, 0, 2, 1, 2, 3};
-  expect_invalid([&] { pool.run(rt, in.view, inside_in, "spp7"); }, "overlaps");
+  expect_invalid([&] { pool.validate(in.view, inside_in, "spp7"); }, "overlaps");
 }

@@ -254,31 +254,31 @@ TEST_CASE("conv2d rejects bad sizes and shapes with InvalidArgument", "[conv2d]"
   auto wrong_cin = test::device_zeros(3, 1, 5, 7);
   auto wrong_hw = test::device_zeros(6, 1, 5, 6);
   auto small = test::device_zeros(6, 1, 4, 7);
-  CHECK_NOTHROW(conv.run(rt, in.view, out.view, nullptr, "ok"));
-  CHECK_THROWS_MATCHES(conv.run(rt, wrong_cin.view, out.view, nullptr, "layer_x"), Error, Predicate<Error>(is_invalid));
-  CHECK_THROWS_WITH(conv.run(rt, wrong_cin.view, out.view, nullptr, "layer_x"),
-                    Catch::Contains("layer_x") && Catch::Contains("3x1x5x7") && Catch::Contains("6x1x5x7"));
-  CHECK_THROWS_WITH(conv.run(rt, in.view, wrong_hw.view, nullptr, "layer_y"),
-                    Catch::Contains("layer_y") && Catch::Contains("4x1x5x7") && Catch::Contains("6x1x5x6"));
-  CHECK_THROWS_MATCHES(conv.run(rt, in.view, out.view, &wrong_hw.view, "res"), Error, Predicate<Error>(is_invalid));
+  CHECK_NOTHROW(conv.validate(in.view, out.view, nullptr, "ok"));
+  CHECK_THROWS_MATCHES(conv.validate(wrong_cin.view, out.view, nullptr, "layer_x"), Error, Predicate<Error>(is_invalid));
+  CHECK_THROWS_WITH(conv.validate(wrong_cin.view, out.view, nullptr, "layer_x"),
+                    Catch::Contains("layer_x") && Catch::Contains("3x1x5x7") && Catch::Contains("4x1x5x7"));
+  CHECK_THROWS_WITH(conv.validate(in.view, wrong_hw.view, nullptr, "layer_y"),
+                    Catch::Contains("layer_y") && Catch::Contains("6x1x5x7") && Catch::Contains("6x1x5x6"));
+  CHECK_THROWS_MATCHES(conv.validate(in.view, out.view, &wrong_hw.view, "res"), Error, Predicate<Error>(is_invalid));
   // A view that runs past its buffer, and an output overlapping the input.
   TensorView past = out.view;
   past.offset = 1;
-  CHECK_THROWS_MATCHES(conv.run(rt, in.view, past, nullptr, "past"), Error, Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(conv.validate(in.view, past, nullptr, "past"), Error, Predicate<Error>(is_invalid));
   auto both = test::device_zeros(10, 1, 5, 7);
   TensorView in_part{&both.buffer, 0, 4, 1, 5, 7}, out_part{&both.buffer, 2 * 35, 6, 1, 5, 7};
-  CHECK_THROWS_MATCHES(conv.run(rt, in_part, out_part, nullptr, "overlap"), Error, Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(conv.validate(in_part, out_part, nullptr, "overlap"), Error, Predicate<Error>(is_invalid));
   TensorView out_after{&both.buffer, 4 * 35, 6, 1, 5, 7};
-  CHECK_NOTHROW(conv.run(rt, in_part, out_after, nullptr, "disjoint"));
+  CHECK_NOTHROW(conv.validate(in_part, out_after, nullptr, "disjoint"));
   // The residual may be the output itself, but not a shifted view of it.
   auto big = test::device_zeros(7, 1, 5, 7);
   TensorView out_a{&big.buffer, 0, 6, 1, 5, 7}, out_b{&big.buffer, 35, 6, 1, 5, 7};
-  CHECK_NOTHROW(conv.run(rt, in.view, out_a, &out_a, "in-place"));
-  CHECK_THROWS_MATCHES(conv.run(rt, in.view, out_a, &out_b, "shifted"), Error, Predicate<Error>(is_invalid));
+  CHECK_NOTHROW(conv.validate(in.view, out_a, &out_a, "in-place"));
+  CHECK_THROWS_MATCHES(conv.validate(in.view, out_a, &out_b, "shifted"), Error, Predicate<Error>(is_invalid));
   // Input smaller than the dilated kernel (no output pixel).
   Conv2d p0(rt, spec(4, 6, 3, 1, 2, 0, false), w, b);
   auto tiny_in = test::device_zeros(4, 1, 4, 7);
-  CHECK_THROWS_MATCHES(p0.run(rt, tiny_in.view, small.view, nullptr, "tiny"), Error, Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(p0.validate(tiny_in.view, small.view, nullptr, "tiny"), Error, Predicate<Error>(is_invalid));
   test::runtime().finish();
 }
 

@@ -231,26 +231,26 @@ TEST_CASE("conv2d_winograd rejects bad specs, shapes and workspaces with Invalid
   auto out = test::device_zeros(6, 1, 5, 7);
   const int ws = int(conv.workspace_floats(5, 7));
   auto work = test::device_zeros(ws, 1, 1, 1);
-  CHECK_NOTHROW(conv.run(rt, in.view, out.view, nullptr, work.view, "ok"));
+  CHECK_NOTHROW(conv.validate(in.view, out.view, nullptr, work.view, "ok"));
   auto wrong_cin = test::device_zeros(3, 1, 5, 7);
-  test::expect_invalid([&] { conv.run(rt, wrong_cin.view, out.view, nullptr, work.view, "layer_x"); }, "layer_x");
+  test::expect_invalid([&] { conv.validate(wrong_cin.view, out.view, nullptr, work.view, "layer_x"); }, "layer_x");
   auto wrong_hw = test::device_zeros(6, 1, 5, 6);
-  test::expect_invalid([&] { conv.run(rt, in.view, wrong_hw.view, nullptr, work.view, "layer_y"); }, "6x1x5x7");
-  test::expect_invalid([&] { conv.run(rt, in.view, out.view, &wrong_hw.view, work.view, "res"); }, "residual");
+  test::expect_invalid([&] { conv.validate(in.view, wrong_hw.view, nullptr, work.view, "layer_y"); }, "6x1x5x7");
+  test::expect_invalid([&] { conv.validate(in.view, out.view, &wrong_hw.view, work.view, "res"); }, "residual");
   auto small = test::device_zeros(ws - 1, 1, 1, 1);
-  test::expect_invalid([&] { conv.run(rt, in.view, out.view, nullptr, small.view, "ws"); }, "workspace has");
+  test::expect_invalid([&] { conv.validate(in.view, out.view, nullptr, small.view, "ws"); }, "workspace has");
   // A workspace that overlaps the output.
   auto both = test::device_zeros(224 + ws, 1, 1, 1);
   TensorView out_part{&both.buffer, 0, 6, 1, 5, 7}, ws_part{&both.buffer, 208, ws, 1, 1, 1};
-  test::expect_invalid([&] { conv.run(rt, in.view, out_part, nullptr, ws_part, "ovl"); }, "workspace overlaps");
+  test::expect_invalid([&] { conv.validate(in.view, out_part, nullptr, ws_part, "ovl"); }, "overlaps output");
   TensorView ws_odd{&both.buffer, 220, ws, 1, 1, 1};
-  test::expect_invalid([&] { conv.run(rt, in.view, out_part, nullptr, ws_odd, "odd"); }, "multiple of 16");
+  test::expect_invalid([&] { conv.validate(in.view, out_part, nullptr, ws_odd, "odd"); }, "multiple of 16");
   TensorView ws_after{&both.buffer, 224, ws, 1, 1, 1};
-  CHECK_NOTHROW(conv.run(rt, in.view, out_part, nullptr, ws_after, "disjoint"));
+  CHECK_NOTHROW(conv.validate(in.view, out_part, nullptr, ws_after, "disjoint"));
   // Input smaller than the dilated kernel.
   Conv2dWinograd p0(rt, spec(4, 6, 2, 0, false), w, b);
   auto tiny = test::device_zeros(4, 1, 4, 7);
-  test::expect_invalid([&] { p0.run(rt, tiny.view, out.view, nullptr, work.view, "tiny"); }, "smaller");
+  test::expect_invalid([&] { p0.validate(tiny.view, out.view, nullptr, work.view, "tiny"); }, "smaller");
   rt.finish();
 }
 

@@ -273,43 +273,43 @@ TEST_CASE("conv3d rejects bad shapes, weights and tiles with InvalidArgument", "
   auto out = test::device_zeros(cout, 3, 3, 4);
   auto wrong_c = test::device_zeros(cin + 1, 5, 6, 7);
   auto wrong_out = test::device_zeros(cout, 3, 3, 3);
-  CHECK_NOTHROW(conv.run(rt, in.view, out.view, nullptr, "ok"));
-  CHECK_THROWS_WITH(conv.run(rt, wrong_c.view, out.view, nullptr, "dres0.conv1"),
+  CHECK_NOTHROW(conv.validate(in.view, out.view, nullptr, "ok"));
+  CHECK_THROWS_WITH(conv.validate(wrong_c.view, out.view, nullptr, "dres0.conv1"),
                     Catch::Contains("dres0.conv1") && Catch::Contains("5x5x6x7"));
-  CHECK_THROWS_MATCHES(conv.run(rt, in.view, wrong_out.view, nullptr, "l"), Error, Catch::Predicate<Error>(is_invalid));
-  CHECK_THROWS_WITH(conv.run(rt, in.view, out.view, &wrong_out.view, "res"),
+  CHECK_THROWS_MATCHES(conv.validate(in.view, wrong_out.view, nullptr, "l"), Error, Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_WITH(conv.validate(in.view, out.view, &wrong_out.view, "res"),
                     Catch::Contains("residual") && Catch::Contains("3x3x3x3") && Catch::Contains("3x3x3x4"));
   TensorView past_end = out.view;
   past_end.offset = 1;  // one float past the end of its buffer
-  CHECK_THROWS_MATCHES(conv.run(rt, in.view, past_end, nullptr, "l"), Error, Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(conv.validate(in.view, past_end, nullptr, "l"), Error, Catch::Predicate<Error>(is_invalid));
   TensorView no_buffer = out.view;
   no_buffer.buffer = nullptr;
-  CHECK_THROWS_MATCHES(conv.run(rt, in.view, no_buffer, nullptr, "l"), Error, Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(conv.validate(in.view, no_buffer, nullptr, "l"), Error, Catch::Predicate<Error>(is_invalid));
   // A residual overlapping the output must be exactly the output (in place), not shifted.
   auto two = test::device_zeros(2 * cout, 3, 3, 4);
   TensorView lo{&two.buffer, 0, cout, 3, 3, 4}, shifted{&two.buffer, 1, cout, 3, 3, 4};
-  CHECK_NOTHROW(conv.run(rt, in.view, lo, &lo, "in place"));
-  CHECK_THROWS_WITH(conv.run(rt, in.view, lo, &shifted, "shifted"), Catch::Contains("residual") && Catch::Contains("overlap"));
+  CHECK_NOTHROW(conv.validate(in.view, lo, &lo, "in place"));
+  CHECK_THROWS_WITH(conv.validate(in.view, lo, &shifted, "shifted"), Catch::Contains("residual") && Catch::Contains("overlap"));
   // Output overlapping the input: the conv is not in-place.
   ops::Conv3d same(rt, {cin, cin, 1, false}, random_weights(cin, cin, 43), test::random_vector(cin, 44));
-  CHECK_THROWS_WITH(same.run(rt, in.view, in.view, nullptr, "inplace"), Catch::Contains("overlap"));
+  CHECK_THROWS_WITH(same.validate(in.view, in.view, nullptr, "inplace"), Catch::Contains("overlap"));
 
   // Cost-volume entry point: stride 2 and odd cin are refused, and so are mismatched features/output.
   auto feat = test::device_zeros(2, 1, 6, 7);
   auto cvout = test::device_zeros(cout, 5, 6, 7);
-  CHECK_THROWS_MATCHES(conv.run_cost_volume(rt, feat.view, feat.view, 5, cvout.view, "cv"), Error,
+  CHECK_THROWS_MATCHES(conv.validate_cost_volume(feat.view, feat.view, 5, cvout.view, "cv"), Error,
                        Catch::Predicate<Error>(is_invalid));
   ops::Conv3d cv(rt, {cin, cout, 1, false}, w, b);
-  CHECK_NOTHROW(cv.run_cost_volume(rt, feat.view, feat.view, 5, cvout.view, "cv"));
+  CHECK_NOTHROW(cv.validate_cost_volume(feat.view, feat.view, 5, cvout.view, "cv"));
   auto feat3 = test::device_zeros(3, 1, 6, 7);
   auto feat_w = test::device_zeros(2, 1, 6, 8);
-  CHECK_THROWS_MATCHES(cv.run_cost_volume(rt, feat3.view, feat3.view, 5, cvout.view, "cv"), Error,
+  CHECK_THROWS_MATCHES(cv.validate_cost_volume(feat3.view, feat3.view, 5, cvout.view, "cv"), Error,
                        Catch::Predicate<Error>(is_invalid));
-  CHECK_THROWS_WITH(cv.run_cost_volume(rt, feat.view, feat_w.view, 5, cvout.view, "cv"),
+  CHECK_THROWS_WITH(cv.validate_cost_volume(feat.view, feat_w.view, 5, cvout.view, "cv"),
                     Catch::Contains("right features"));
-  CHECK_THROWS_MATCHES(cv.run_cost_volume(rt, feat.view, feat.view, 4, cvout.view, "cv"), Error,
+  CHECK_THROWS_MATCHES(cv.validate_cost_volume(feat.view, feat.view, 4, cvout.view, "cv"), Error,
                        Catch::Predicate<Error>(is_invalid));
-  CHECK_THROWS_MATCHES(cv.run_cost_volume(rt, feat.view, feat.view, 0, cvout.view, "cv"), Error,
+  CHECK_THROWS_MATCHES(cv.validate_cost_volume(feat.view, feat.view, 0, cvout.view, "cv"), Error,
                        Catch::Predicate<Error>(is_invalid));
   rt.finish();
 }

@@ -86,14 +86,14 @@ TEST_CASE("cost volume rejects bad shapes", "[misc][cost_volume]") {
   auto out_c = test::device_zeros(2, 3, 3, 5);
   auto out_w = test::device_zeros(4, 3, 3, 4);
   auto l3d = test::device_zeros(2, 2, 3, 5);
-  expect_invalid([&] { cv.run(rt, l.view, r_wrong.view, out.view, "cv1"); }, "cv1");
-  expect_invalid([&] { cv.run(rt, l.view, r_wrong.view, out.view, "cv1"); }, "2x1x3x6");
-  expect_invalid([&] { cv.run(rt, l.view, l.view, out_c.view, "cv2"); }, "must be 4xDx3x5");
-  expect_invalid([&] { cv.run(rt, l.view, l.view, out_w.view, "cv3"); }, "must be 4xDx3x5");
-  expect_invalid([&] { cv.run(rt, l3d.view, l3d.view, out.view, "cv4"); }, "C x 1 x H x W");
+  expect_invalid([&] { cv.validate(l.view, r_wrong.view, out.view, "cv1"); }, "cv1");
+  expect_invalid([&] { cv.validate(l.view, r_wrong.view, out.view, "cv1"); }, "2x1x3x6");
+  expect_invalid([&] { cv.validate(l.view, l.view, out_c.view, "cv2"); }, "must be 4xDx3x5");
+  expect_invalid([&] { cv.validate(l.view, l.view, out_w.view, "cv3"); }, "must be 4xDx3x5");
+  expect_invalid([&] { cv.validate(l3d.view, l3d.view, out.view, "cv4"); }, "C x 1 x H x W");
   TensorView overlapping{&out.buffer, 0, 2, 1, 3, 5};
   expect_invalid([&] { ops::CostVolume(rt, -1); }, "chunks");
-  expect_invalid([&] { cv.run(rt, overlapping, l.view, out.view, "cv5"); }, "overlaps");
+  expect_invalid([&] { cv.validate(overlapping, l.view, out.view, "cv5"); }, "overlaps");
 }
 
 // Not part of [misc]: times the full-size PSMNet volume (C = 32, D = 48, 96 x 312) on the test device.

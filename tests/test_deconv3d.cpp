@@ -155,18 +155,18 @@ TEST_CASE("deconv3d rejects bad shapes, weights and tiles with InvalidArgument",
 
   auto in = test::device_zeros(cin, 2, 3, 4);
   auto out = test::device_zeros(cout, 4, 6, 8);
-  CHECK_NOTHROW(deconv.run(rt, in.view, out.view, nullptr, "ok"));
+  CHECK_NOTHROW(deconv.validate(in.view, out.view, nullptr, "ok"));
   auto wrong_c = test::device_zeros(cin - 1, 2, 3, 4);
-  CHECK_THROWS_WITH(deconv.run(rt, wrong_c.view, out.view, nullptr, "hg2.deconv1"),
+  CHECK_THROWS_WITH(deconv.validate(wrong_c.view, out.view, nullptr, "hg2.deconv1"),
                     Catch::Contains("hg2.deconv1") && Catch::Contains("3x2x3x4"));
   auto odd_out = test::device_zeros(cout, 4, 6, 7);  // output_padding 1 means exactly 2x
-  CHECK_THROWS_WITH(deconv.run(rt, in.view, odd_out.view, nullptr, "d"),
+  CHECK_THROWS_WITH(deconv.validate(in.view, odd_out.view, nullptr, "d"),
                     Catch::Contains("3x4x6x7") && Catch::Contains("3x4x6x8"));
-  CHECK_THROWS_MATCHES(deconv.run(rt, in.view, out.view, &odd_out.view, "d"), Error,
+  CHECK_THROWS_MATCHES(deconv.validate(in.view, out.view, &odd_out.view, "d"), Error,
                        Catch::Predicate<Error>(is_invalid));
   TensorView small = out.view;
   small.offset = -1;
-  CHECK_THROWS_MATCHES(deconv.run(rt, in.view, small, nullptr, "d"), Error, Catch::Predicate<Error>(is_invalid));
+  CHECK_THROWS_MATCHES(deconv.validate(in.view, small, nullptr, "d"), Error, Catch::Predicate<Error>(is_invalid));
   rt.finish();
 }
 

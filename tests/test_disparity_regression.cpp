@@ -207,16 +207,16 @@ TEST_CASE("disparity regression rejects bad shapes", "[misc][regression]") {
   auto two_c = test::device_zeros(2, 12, 4, 5);
   auto deep = test::device_zeros(1, 257, 2, 2);
   auto deep_out = test::device_zeros(1, 1, 8, 8);
-  expect_invalid([&] { head.run(rt, cost.view, 47, 0, disp.view, nullptr, "head1"); }, "head1");
-  expect_invalid([&] { head.run(rt, cost.view, 47, 0, disp.view, nullptr, "head1"); }, "1x12x4x5");
-  expect_invalid([&] { head.run(rt, cost.view, 48, 3, disp.view, nullptr, "h2"); }, "out_h + top_pad <= H");
-  expect_invalid([&] { head.run(rt, cost.view, 48, -1, disp.view, nullptr, "h3"); }, "crop");
-  expect_invalid([&] { head.run(rt, cost.view, 48, 0, too_wide.view, nullptr, "h4"); }, "out_w <= W");
-  expect_invalid([&] { head.run(rt, cost.view, 48, 0, disp.view, &conf_wrong.view, "h5"); }, "confidence");
-  expect_invalid([&] { head.run(rt, two_c.view, 48, 0, disp.view, nullptr, "h6"); }, "1 x D4");
-  expect_invalid([&] { head.run(rt, deep.view, 1028, 0, deep_out.view, nullptr, "h7"); }, "at most 256");
-  expect_invalid([&] { head.run(rt, cost.view, 48, 0, disp.view, &disp.view, "h8"); }, "overlap");
-  expect_invalid([&] { head.run(rt, cost.view, 48, 0, cost.view, nullptr, "h9"); }, "disparity must be");
+  expect_invalid([&] { head.validate(cost.view, 47, 0, disp.view, nullptr, "head1"); }, "head1");
+  expect_invalid([&] { head.validate(cost.view, 47, 0, disp.view, nullptr, "head1"); }, "1x12x4x5");
+  expect_invalid([&] { head.validate(cost.view, 48, 3, disp.view, nullptr, "h2"); }, "out_h + top_pad <= H");
+  expect_invalid([&] { head.validate(cost.view, 48, -1, disp.view, nullptr, "h3"); }, "crop");
+  expect_invalid([&] { head.validate(cost.view, 48, 0, too_wide.view, nullptr, "h4"); }, "out_w <= W");
+  expect_invalid([&] { head.validate(cost.view, 48, 0, disp.view, &conf_wrong.view, "h5"); }, "confidence");
+  expect_invalid([&] { head.validate(two_c.view, 48, 0, disp.view, nullptr, "h6"); }, "1 x D4");
+  expect_invalid([&] { head.validate(deep.view, 1028, 0, deep_out.view, nullptr, "h7"); }, "at most 256");
+  expect_invalid([&] { head.validate(cost.view, 48, 0, disp.view, &disp.view, "h8"); }, "overlap");
+  expect_invalid([&] { head.validate(cost.view, 48, 0, cost.view, nullptr, "h9"); }, "disparity must be");
   expect_invalid([&] { ops::DisparityRegression(rt, false, 3); }, "pixels per work-item");
 }
 

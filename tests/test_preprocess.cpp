@@ -107,11 +107,11 @@ TEST_CASE("preprocess rejects bad sizes", "[misc][preprocess]") {
   auto out_unpadded = test::device_zeros(3, 1, 37, 50);
   auto out_c = test::device_zeros(1, 1, 48, 64);
   expect_invalid([&] { ops::Preprocess::padded_size(0, 5); }, "must be positive");
-  expect_invalid([&] { pre.run(rt, bytes, 37, 50, out_unpadded.view, "left image"); }, "left image");
-  expect_invalid([&] { pre.run(rt, bytes, 37, 50, out_unpadded.view, "left image"); }, "3x1x48x64");
-  expect_invalid([&] { pre.run(rt, bytes, 37, 50, out_c.view, "p2"); }, "1x1x48x64");
-  expect_invalid([&] { pre.run(rt, bytes, 38, 50, out.view, "p3"); }, "needs 5700");
-  expect_invalid([&] { pre.run(rt, bytes, -1, 50, out.view, "p4"); }, "must be positive");
-  expect_invalid([&] { pre.run(rt, out.buffer, 8, 8, TensorView{&out.buffer, 0, 3, 1, 16, 16}, "p5"); },
+  expect_invalid([&] { pre.validate(bytes, 37, 50, out_unpadded.view, "left image"); }, "left image");
+  expect_invalid([&] { pre.validate(bytes, 37, 50, out_unpadded.view, "left image"); }, "3x1x48x64");
+  expect_invalid([&] { pre.validate(bytes, 37, 50, out_c.view, "p2"); }, "1x1x48x64");
+  expect_invalid([&] { pre.validate(bytes, 38, 50, out.view, "p3"); }, "needs 5700");
+  expect_invalid([&] { pre.validate(bytes, -1, 50, out.view, "p4"); }, "must be positive");
+  expect_invalid([&] { pre.validate(out.buffer, 8, 8, TensorView{&out.buffer, 0, 3, 1, 16, 16}, "p5"); },
                  "overlaps");
 }

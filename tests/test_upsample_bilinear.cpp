@@ -110,15 +110,15 @@ TEST_CASE("bilinear upsample rejects bad shapes", "[misc][upsample]") {
   auto out = test::device_zeros(4, 1, 12, 20);
   auto wrong_c = test::device_zeros(3, 1, 12, 20);
   auto vol = test::device_zeros(4, 2, 3, 5);
-  expect_invalid([&] { up.run(rt, in.view, wrong_c.view, "spp_up"); }, "spp_up");
-  expect_invalid([&] { up.run(rt, in.view, wrong_c.view, "spp_up"); }, "3x1x12x20");
-  expect_invalid([&] { up.run(rt, vol.view, out.view, "u2"); }, "d == 1");
+  expect_invalid([&] { up.validate(in.view, wrong_c.view, "spp_up"); }, "spp_up");
+  expect_invalid([&] { up.validate(in.view, wrong_c.view, "spp_up"); }, "3x1x12x20");
+  expect_invalid([&] { up.validate(vol.view, out.view, "u2"); }, "d == 1");
   TensorView past_end = out.view;
   past_end.offset = 4;
-  expect_invalid([&] { up.run(rt, in.view, past_end, "u3"); }, "does not fit");
+  expect_invalid([&] { up.validate(in.view, past_end, "u3"); }, "does not fit");
   TensorView zero_w = out.view;
   zero_w.w = 0;
-  expect_invalid([&] { up.run(rt, in.view, zero_w, "u4"); }, "positive dims");
+  expect_invalid([&] { up.validate(in.view, zero_w, "u4"); }, "positive dims");
   TensorView into_input{&in.buffer, 0, 4, 1, 2, 2};
-  expect_invalid([&] { up.run(rt, in.view, into_input, "u5"); }, "overlaps");
+  expect_invalid([&] { up.validate(in.view, into_input, "u5"); }, "overlaps");
 }

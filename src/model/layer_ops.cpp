@@ -59,6 +59,9 @@ std::vector<nlohmann::json> as_json(const ops::TileSchema<Tiles>& schema, const 
 struct PreprocessOp : LayerOp {
   ops::Preprocess op;
   explicit PreprocessOp(ocl::Runtime& rt) : op(rt) {}
+  void validate(const NodeIo& io) const override {
+    op.validate(io.images[io.node.param], io.graph.height, io.graph.width, io.out(), io.node.label);
+  }
   void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
     const Graph& g = io.graph;
     const int side = io.node.param;
@@ -73,6 +76,7 @@ struct Conv2dOp : LayerOp {
   ops::Conv2d op;
   Conv2dOp(ocl::Runtime& rt, const ops::Conv2dSpec& s, const FoldedLayer& f, const ops::Conv2dTiles& t)
       : op(rt, s, f.weights, f.bias, t) {}
+  void validate(const NodeIo& io) const override { op.validate(io.in(0), io.out(), io.second_input(), io.node.label); }
   void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
     op.run(rt, io.in(0), io.out(), io.second_input(), io.node.label);
   }
@@ -82,6 +86,9 @@ struct Conv2dOp : LayerOp {
 struct WinogradOp : LayerOp {
   ops::Conv2dWinograd op;
   WinogradOp(ocl::Runtime& rt, const ops::Conv2dSpec& s, const FoldedLayer& f) : op(rt, s, f.weights, f.bias) {}
+  void validate(const NodeIo& io) const override {
+    op.validate(io.in(0), io.out(), io.second_input(), io.views.at(io.node.workspace), io.node.label);
+  }
   void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
     op.run(rt, io.in(0), io.out(), io.second_input(), io.views.at(io.node.workspace), io.node.label);
   }
@@ -91,12 +98,14 @@ struct WinogradOp : LayerOp {
 struct AvgPoolOp : LayerOp {
   ops::AvgPool2d op;
   AvgPoolOp(ocl::Runtime& rt, int k) : op(rt, k) {}
+  void validate(const NodeIo& io) const override { op.validate(io.in(0), io.out(), io.node.label); }
   void enqueue(ocl::Runtime& rt, const NodeIo& io) override { op.run(rt, io.in(0), io.out(), io.node.label); }
 };
 
 struct UpsampleOp : LayerOp {
   ops::UpsampleBilinear op;
   UpsampleOp(ocl::Runtime& rt, bool align_corners) : op(rt, align_corners) {}
+  void validate(const NodeIo& io) const override { op.validate(io.in(0), io.out(), io.node.label); }
   void enqueue(ocl::Runtime& rt, const NodeIo& io) override { op.run(rt, io.in(0), io.out(), io.node.label); }
 };
 
@@ -105,6 +114,12 @@ struct Conv3dOp : LayerOp {
   bool cost_volume;
   Conv3dOp(ocl::Runtime& rt, const ops::Conv3dSpec& s, const FoldedLayer& f, const ops::Conv3dTiles& t, bool cv)
       : op(rt, s, f.weights, f.bias, &t), cost_volume(cv) {}
+  void validate(const NodeIo& io) const override {
+    if (cost_volume)
+      op.validate_cost_volume(io.in(0), io.in(1), io.node.param, io.out(), io.node.label);
+    else
+      op.validate(io.in(0), io.out(), io.second_input(), io.node.label);
+  }
   void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
     if (cost_volume)
       op.run_cost_volume(rt, io.in(0), io.in(1), io.node.param, io.out(), io.node.label);
@@ -118,6 +133,7 @@ struct Deconv3dOp : LayerOp {
   ops::Deconv3d op;
   Deconv3dOp(ocl::Runtime& rt, const ops::Deconv3dSpec& s, const FoldedLayer& f, const ops::Deconv3dTiles& t)
       : op(rt, s, f.weights, f.bias, &t) {}
+  void validate(const NodeIo& io) const override { op.validate(io.in(0), io.out(), io.second_input(), io.node.label); }
   void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
     op.run(rt, io.in(0), io.out(), io.second_input(), io.node.label);
   }
@@ -127,6 +143,11 @@ struct Deconv3dOp : LayerOp {
 struct RegressionOp : LayerOp {
   ops::DisparityRegression op;
   RegressionOp(ocl::Runtime& rt, bool align_corners) : op(rt, align_corners) {}
+  void validate(const NodeIo& io) const override {
+    const Graph& g = io.graph;
+    op.validate(io.in(0), io.node.param, g.top_pad, io.out(), g.confidence >= 0 ? &io.views[g.confidence] : nullptr,
+                io.node.label);
+  }
   void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
     const Graph& g = io.graph;
     op.run(rt, io.in(0), io.node.param, g.top_pad, io.out(), g.confidence >= 0 ? &io.views[g.confidence] : nullptr,

@@ -35,6 +35,9 @@ struct NodeIo {
 class LayerOp {
  public:
   virtual ~LayerOp() = default;
+  // The op's shape and view checks on the node's bound views (InvalidArgument naming the node's label);
+  // the plan cache calls it once per node when it makes a plan, so enqueue only sets arguments and enqueues.
+  virtual void validate(const NodeIo& io) const = 0;
   virtual void enqueue(ocl::Runtime& rt, const NodeIo& io) = 0;
   virtual std::size_t weight_bytes() const { return 0; }
 };

@@ -34,6 +34,11 @@ LayerOp* PlanCache::op_for(ocl::Runtime& rt, const graph::Graph& g, const graph:
   return it->second.get();
 }
 
+void validate_plan(const Plan& p) {
+  const graph::Graph& g = p.graph;
+  for (std::size_t i = 0; i < g.nodes.size(); ++i) p.ops[i]->validate(NodeIo{g, g.nodes[i], p.views, p.images});
+}
+
 Plan& PlanCache::get(ocl::Runtime& rt, Architecture arch, const GraphOptions& o, std::size_t weights_bytes,
                      const std::map<std::string, std::unique_ptr<LayerOp>>& layers) {
   auto key = std::make_tuple(o.height, o.width, o.max_disparity, o.align_corners, o.keep_intermediates, o.confidence);
@@ -53,6 +58,7 @@ Plan& PlanCache::get(ocl::Runtime& rt, Architecture arch, const GraphOptions& o,
     p->views.push_back(TensorView{&p->arena, int(p->memory.offsets[t] / sizeof(float)), ti.c, ti.d, ti.h, ti.w});
   }
   for (const graph::Node& n : p->graph.nodes) p->ops.push_back(op_for(rt, p->graph, n, layers));
+  validate_plan(*p);
   return *plans_.emplace(key, std::move(p)).first->second;
 }
 

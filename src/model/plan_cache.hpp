@@ -28,6 +28,10 @@ struct Plan {
   std::vector<LayerOp*> ops;         // of every node
 };
 
+// Every node's op validated against its bound views (LayerOp::validate): throws InvalidArgument naming the
+// node's label for the first wrong shape. PlanCache::get calls it once per plan; the executor does not check.
+void validate_plan(const Plan& p);
+
 class PlanCache {
  public:
   static constexpr std::size_t kMaxCachedPlans = 2;
@@ -38,7 +42,8 @@ class PlanCache {
                                                 std::size_t weights_bytes);
 
   // The plan of these options, made (and allocated) on first use. Ops without weights are made here,
-  // once per variant; ops with weights come from `layers` (by node layer key).
+  // once per variant; ops with weights come from `layers` (by node layer key). Validated (validate_plan)
+  // before it is kept.
   Plan& get(ocl::Runtime& rt, Architecture arch, const GraphOptions& o, std::size_t weights_bytes,
             const std::map<std::string, std::unique_ptr<LayerOp>>& layers);
 

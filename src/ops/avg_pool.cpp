@@ -12,9 +12,9 @@ AvgPool2d::AvgPool2d(ocl::Runtime& rt, int k) : k_(k) {
   kernel_ = rt.kernel("pool", "avg_pool2d", "-DPOOL_K=" + std::to_string(k));
 }
 
-void AvgPool2d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const std::string& label) {
-  check_view(in, "input", label);
-  check_view(out, "output", label);
+void AvgPool2d::validate(const TensorView& in, const TensorView& out, const std::string& label) const {
+  check_view(label, "input", in);
+  check_view(label, "output", out);
   const std::string shapes = " (input " + in.shape_string() + ", output " + out.shape_string() + ", k " +
                              std::to_string(k_) + ")";
   if (in.d != 1 || out.d != 1) invalid(label + ": avg pool needs 2D tensors (d == 1)" + shapes);
@@ -23,6 +23,9 @@ void AvgPool2d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& ou
     invalid(label + ": output must be " + std::to_string(in.c) + "x1x" + std::to_string(out_size(in.h)) + "x" +
             std::to_string(out_size(in.w)) + shapes);
   if (overlap(in, out)) invalid(label + ": output overlaps the input" + shapes);
+}
+
+void AvgPool2d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const std::string& label) {
   ocl::set_args(kernel_, "avg_pool2d " + label, *in.buffer, cl_int(in.offset), cl_int(in.h), cl_int(in.w), *out.buffer,
                 cl_int(out.offset), cl_int(out.h), cl_int(out.w));
   rt.enqueue_fixed(kernel_, cl::NDRange(out.w, out.h, out.c), label);

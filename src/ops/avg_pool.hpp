@@ -19,6 +19,8 @@ class AvgPool2d {
 
   // in: C x 1 x H x W; out: C x 1 x floor(H/k) x floor(W/k), both at least 1 x 1. out may be a channel slice
   // of a larger tensor. Validates shapes (InvalidArgument naming label and the shapes). Enqueues only.
+  // validate throws InvalidArgument naming label unless the views fit (ops/validate.hpp); run only enqueues.
+  void validate(const TensorView& in, const TensorView& out, const std::string& label) const;
   void run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const std::string& label);
 
  private:

@@ -20,25 +20,6 @@ std::string spec_string(const Conv2dSpec& s) {
 
 }  // namespace
 
-namespace detail {
-
-std::pair<int, int> check_conv2d_shapes(const Conv2dSpec& s, const TensorView& in, const TensorView& out,
-                                        const TensorView* residual, const std::function<int(int)>& out_size,
-                                        const std::function<void(const std::string&)>& fail) {
-  if (!in.buffer || !out.buffer || (residual && !residual->buffer)) fail("a tensor has no buffer");
-  if (in.c != s.cin || in.d != 1 || in.h < 1 || in.w < 1)
-    fail("input must be " + std::to_string(s.cin) + "x1xHxW with H, W >= 1");
-  const int ho = out_size(in.h), wo = out_size(in.w);
-  if (ho < 1 || wo < 1) fail("input is smaller than the dilated kernel");
-  if (out.c != s.cout || out.d != 1 || out.h != ho || out.w != wo)
-    fail("output must be " + std::to_string(s.cout) + "x1x" + std::to_string(ho) + "x" + std::to_string(wo));
-  if (residual && (residual->c != out.c || residual->d != out.d || residual->h != out.h || residual->w != out.w))
-    fail("residual must have the output's shape");
-  return {ho, wo};
-}
-
-}  // namespace detail
-
 Conv2dTiles Conv2d::default_tiles(const ocl::DeviceInfo& device, const Conv2dSpec& spec) {
   Conv2dTiles t;
   if (device.is_cpu) {
@@ -137,12 +118,25 @@ Conv2d::Conv2d(ocl::Runtime& rt, const Conv2dSpec& spec, const std::vector<float
   local_ = cl::NDRange(tiles_.wg_x, tiles_.wg_y, 1);
 }
 
-int Conv2d::out_size(int in) const {
-  const Conv2dSpec& s = spec_;
+int Conv2d::out_size(const Conv2dSpec& s, int in) {
   const int span = in + 2 * s.pad - s.dilation * (s.kernel - 1) - 1;
   // PyTorch floors; C++ division truncates toward zero, so treat a negative span separately.
   if (span < 0) return 0;
   return span / s.stride + 1;
+}
+
+void Conv2d::validate(const Conv2dSpec& s, const TensorView& in, const TensorView& out, const TensorView* residual,
+                      const std::string& label) {
+  check_view(label, "input", in);
+  check_shape(label, "input", in, s.cin, 1, in.h, in.w);
+  const int ho = out_size(s, in.h), wo = out_size(s, in.w);
+  if (ho < 1 || wo < 1) invalid(label + ": input " + in.shape_string() + " is smaller than the dilated kernel of " + spec_string(s));
+  check_shape(label, "output", out, s.cout, 1, ho, wo);
+  if (residual) {
+    check_shape(label, "residual", *residual, s.cout, 1, ho, wo);
+    check_residual(label, *residual, out);
+  }
+  check_disjoint(label, "output", out, "input", in);
 }
 
 double Conv2d::flops(int out_h, int out_w) const {
@@ -155,31 +149,7 @@ std::size_t Conv2d::weight_bytes() const { return weight_bytes_; }
 void Conv2d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
                  const std::string& label) {
   const Conv2dSpec& s = spec_;
-  auto fail = [&](const std::string& why) {
-    invalid("conv2d '" + label + "' " + spec_string(s) + ": input " + in.shape_string() + ", output " +
-            out.shape_string() + (residual ? ", residual " + residual->shape_string() : std::string()) + ": " + why);
-  };
-  const auto [ho, wo] = detail::check_conv2d_shapes(s, in, out, residual, [this](int n) { return out_size(n); }, fail);
-
-  auto check_fits = [&](const TensorView& v, const char* what) {
-    const std::size_t cap = v.buffer->getInfo<CL_MEM_SIZE>() / sizeof(float);
-    if (v.offset < 0 || std::size_t(v.offset) + v.elements() > cap)
-      fail(std::string(what) + " (offset " + std::to_string(v.offset) + ") runs past its buffer of " +
-           std::to_string(cap) + " floats");
-    if (std::size_t(v.offset) + v.elements() > std::size_t(INT_MAX)) fail(std::string(what) + " is too large for int indexing");
-  };
-  check_fits(in, "input");
-  check_fits(out, "output");
-  if (residual) check_fits(*residual, "residual");
-  auto overlap = [](const TensorView& a, const TensorView& b) {
-    return (*a.buffer)() == (*b.buffer)() && a.offset < b.offset + int(b.elements()) &&
-           b.offset < a.offset + int(a.elements());
-  };
-  if (overlap(in, out)) fail("output overlaps the input");
-  // The residual may be the output itself (in-place add: each element is read before it is written by
-  // the same work-item), but not a shifted view of it.
-  if (residual && overlap(*residual, out) && residual->offset != out.offset) fail("residual partly overlaps the output");
-
+  const int ho = out.h, wo = out.w;
   const TensorView& res = residual ? *residual : out;  // unused (has_res = 0) without a residual
   ocl::set_args(kernel_, "conv2d " + label, *in.buffer, cl_int(in.offset), weights_, bias_, *out.buffer,
                 cl_int(out.offset), *res.buffer, cl_int(res.offset), cl_int(residual ? 1 : 0), cl_int(s.cin),

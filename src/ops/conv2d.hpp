@@ -2,8 +2,6 @@
 // register-tiled OpenCL kernel (kernels/conv2d.cl). Used by PSMNet's feature extractor and SPP.
 #pragma once
 #include <cstddef>
-#include <functional>
-#include <utility>
 #include <string>
 #include <vector>
 
@@ -27,15 +25,6 @@ struct Conv2dTiles {
   int wg_x = 0, wg_y = 0;
 };
 
-namespace detail {
-// The shape rules of Conv2d::run and Conv2dWinograd::run: buffers present, input cin x 1 x H x W, output
-// cout x 1 x out_size(H) x out_size(W), a residual of the output's shape. Calls fail (which must throw)
-// with the reason; returns the output size (height, width).
-std::pair<int, int> check_conv2d_shapes(const Conv2dSpec& s, const TensorView& in, const TensorView& out,
-                                        const TensorView* residual, const std::function<int(int)>& out_size,
-                                        const std::function<void(const std::string&)>& fail);
-}  // namespace detail
-
 class Conv2d {
  public:
   // weights: [cout][cin][kernel][kernel] (PyTorch order, BatchNorm already folded in); bias: [cout].
@@ -47,12 +36,19 @@ class Conv2d {
   const Conv2dSpec& spec() const { return spec_; }
   const Conv2dTiles& tiles() const { return tiles_; }  // the tile actually used
   // PyTorch: (in + 2*pad - dilation*(kernel-1) - 1)/stride + 1 (may be <= 0 for too small inputs).
-  int out_size(int in) const;
+  int out_size(int in) const { return out_size(spec_, in); }
+  static int out_size(const Conv2dSpec& spec, int in);
 
   // out = act(conv(in) + bias [+ residual]); act = ReLU if spec.relu (applied AFTER the residual add).
   // in: cin x 1 x H x W; out: cout x 1 x out_size(H) x out_size(W); residual (may be nullptr): same shape
-  // as out. out may be a channel slice of a larger tensor (its offset points into it). Validates shapes
-  // (InvalidArgument naming label and both shapes). Enqueues only (no finish).
+  // as out. out may be a channel slice of a larger tensor (its offset points into it). validate throws
+  // InvalidArgument naming label and the shape unless the views are so (ops/validate.hpp; the static form
+  // is also Conv2dWinograd's); run only enqueues (no finish), on views validate accepted.
+  void validate(const TensorView& in, const TensorView& out, const TensorView* residual, const std::string& label) const {
+    validate(spec_, in, out, residual, label);
+  }
+  static void validate(const Conv2dSpec& spec, const TensorView& in, const TensorView& out, const TensorView* residual,
+                       const std::string& label);
   void run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
            const std::string& label);
 

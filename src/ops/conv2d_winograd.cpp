@@ -141,32 +141,27 @@ Conv2dWinograd::Conv2dWinograd(ocl::Runtime& rt, const Conv2dSpec& spec, const s
   output_ = rt.kernel("conv2d_winograd", "wino_output", opts.str());
 }
 
+void Conv2dWinograd::validate(const TensorView& in, const TensorView& out, const TensorView* residual,
+                              const TensorView& workspace, const std::string& label) const {
+  Conv2d::validate(spec_, in, out, residual, label);
+  check_view(label, "workspace", workspace);
+  const Layout l = layout(spec_, tiles_.co, out.h, out.w);
+  if (workspace.elements() < l.v_floats + l.m_floats)
+    invalid(label + ": workspace has " + std::to_string(workspace.elements()) + " floats, needs " +
+            std::to_string(l.v_floats + l.m_floats));
+  check_int_range(label, double(workspace.offset) + double(l.v_floats + l.m_floats));
+  // The kernels store whole aligned float16 vectors into V and M.
+  if (workspace.offset % 16 != 0) invalid(label + ": workspace offset must be a multiple of 16 floats (64 bytes)");
+  check_disjoint(label, "workspace", workspace, "input", in);
+  check_disjoint(label, "workspace", workspace, "output", out);
+  if (residual) check_disjoint(label, "workspace", workspace, "residual", *residual);
+}
+
 void Conv2dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
                          const TensorView& workspace, const std::string& label) {
   const Conv2dSpec& s = spec_;
-  auto fail = [&](const std::string& why) {
-    invalid("conv2d_winograd '" + label + "' " + spec_string(s) + ": input " + in.shape_string() + ", output " +
-            out.shape_string() + (residual ? ", residual " + residual->shape_string() : std::string()) + ": " + why);
-  };
-  if (!workspace.buffer) fail("the workspace has no buffer");
-  const auto [ho, wo] = detail::check_conv2d_shapes(s, in, out, residual, [this](int n) { return out_size(n); }, fail);
-  check_view(in, "input", label);
-  check_view(out, "output", label);
-  if (residual) check_view(*residual, "residual", label);
-  check_view(workspace, "workspace", label);
+  const int ho = out.h, wo = out.w;
   const Layout l = layout(s, tiles_.co, ho, wo);
-  if (workspace.elements() < l.v_floats + l.m_floats)
-    fail("workspace has " + std::to_string(workspace.elements()) + " floats, needs " +
-         std::to_string(l.v_floats + l.m_floats));
-  if (std::size_t(workspace.offset) + l.v_floats + l.m_floats > std::size_t(INT_MAX))
-    fail("workspace is too large for int indexing");
-  // The kernels store whole aligned float16 vectors into V and M.
-  if (workspace.offset % 16 != 0) fail("workspace offset must be a multiple of 16 floats (64 bytes)");
-  if (overlap(in, out)) fail("output overlaps the input");
-  if (residual && overlap(*residual, out) && residual->offset != out.offset) fail("residual partly overlaps the output");
-  for (const TensorView* v : {&in, &out, residual})
-    if (v && overlap(*v, workspace)) fail("workspace overlaps a tensor");
-
   const cl_int v_off = workspace.offset, m_off = cl_int(workspace.offset + l.v_floats);
   // One work-group of 32 along the channels: PoCL compiles one work-group function per local size, so a
   // fixed one avoids rebuilds per map size; PSMNet's channel counts are multiples of 32.

@@ -43,8 +43,10 @@ class Conv2dWinograd {
   std::size_t workspace_floats(int out_h, int out_w) const;
   static std::size_t workspace_floats(const Conv2dSpec& spec, int out_h, int out_w);
 
-  // As Conv2d::run; workspace: a view of at least workspace_floats(out_h, out_w) elements, disjoint
-  // from in, out and residual. Enqueues three kernels under `label`.
+  // As Conv2d::validate and run; workspace: a view of at least workspace_floats(out_h, out_w) elements, disjoint
+  // from in, out and residual. run enqueues three kernels under `label`, on views validate accepted.
+  void validate(const TensorView& in, const TensorView& out, const TensorView* residual, const TensorView& workspace,
+                const std::string& label) const;
   void run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
            const TensorView& workspace, const std::string& label);
 

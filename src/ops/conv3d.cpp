@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <climits>
 
+#include "ops/validate.hpp"
 #include "psmnet/error.hpp"
 
 namespace psmnet::ops {
@@ -35,54 +36,12 @@ std::vector<float> pad_bias(const std::vector<float>& b, int cout, int g) {
   return out;
 }
 
-namespace {
-std::string dims(int c, int d, int h, int w) {
-  return std::to_string(c) + "x" + std::to_string(d) + "x" + std::to_string(h) + "x" + std::to_string(w);
-}
-}  // namespace
-
-void check_view(const std::string& label, const char* what, const TensorView& v, int c, int d, int h, int w) {
-  if (v.c != c || v.d != d || v.h != h || v.w != w)
-    throw Error(ErrorCode::InvalidArgument,
-                label + ": " + what + " is " + v.shape_string() + ", expected " + dims(c, d, h, w));
-  if (!v.buffer || !(*v.buffer)())
-    throw Error(ErrorCode::InvalidArgument, label + ": " + what + " (" + v.shape_string() + ") has no buffer");
-  const std::size_t size = v.buffer->getInfo<CL_MEM_SIZE>() / sizeof(float);
-  if (v.offset < 0 || std::size_t(v.offset) + v.elements() > size)
-    throw Error(ErrorCode::InvalidArgument, label + ": " + what + " (" + v.shape_string() + " at offset " +
-                                                std::to_string(v.offset) + ") does not fit in its buffer of " +
-                                                std::to_string(size) + " floats");
-  check_int_range(label, double(v.offset) + double(v.elements()));
-}
-
-void check_disjoint(const std::string& label, const char* what_a, const TensorView& a, const char* what_b,
-                    const TensorView& b) {
-  if ((*a.buffer)() != (*b.buffer)()) return;
-  const std::size_t a0 = a.offset, a1 = a0 + a.elements(), b0 = b.offset, b1 = b0 + b.elements();
-  if (a0 < b1 && b0 < a1)
-    throw Error(ErrorCode::InvalidArgument, label + ": " + what_a + " (" + a.shape_string() + ") and " + what_b +
-                                                " (" + b.shape_string() + ") overlap in the same buffer");
-}
-
-void check_residual(const std::string& label, const TensorView& residual, const TensorView& out) {
-  if ((*residual.buffer)() == (*out.buffer)() && residual.offset == out.offset) return;  // in place: fine
-  check_disjoint(label, "residual", residual, "output", out);
-}
-
-void check_int_range(const std::string& label, double n) {
-  if (n > double(INT_MAX))
-    throw Error(ErrorCode::InvalidArgument, label + ": a tensor of " + std::to_string(n) +
-                                                " floats exceeds the int indexing of the kernels");
-}
-
 void enqueue_3d(ocl::Runtime& rt, const cl::Kernel& k, std::size_t gx, std::size_t gy, std::size_t gz, int wg_x,
                 int wg_y, const std::string& label) {
   rt.enqueue(k, cl::NDRange(ocl::round_up(gx, wg_x), ocl::round_up(gy, wg_y), gz), cl::NDRange(wg_x, wg_y, 1), label);
 }
 
 }  // namespace detail
-
-using detail::check_view;
 
 Conv3d::Conv3d(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float>& weights,
                const std::vector<float>& bias, const Conv3dTiles* tiles)
@@ -209,36 +168,44 @@ void Conv3d::enqueue(ocl::Runtime& rt, const Conv3dTiles& t, const cl::Buffer& w
   }
 }
 
+void Conv3d::validate(const TensorView& in, const TensorView& out, const TensorView* residual,
+                      const std::string& label) const {
+  check_view(label, "input", in);
+  const int od = out_size(in.d), oh = out_size(in.h), ow = out_size(in.w);
+  check_shape(label, "input", in, spec_.cin, in.d, in.h, in.w);
+  check_shape(label, "output", out, spec_.cout, od, oh, ow);
+  if (residual) {
+    check_shape(label, "residual", *residual, spec_.cout, od, oh, ow);
+    check_residual(label, *residual, out);
+  }
+  check_disjoint(label, "input", in, "output", out);
+}
+
 void Conv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
                  const std::string& label) {
-  if (in.d < 1 || in.h < 1 || in.w < 1)
-    throw Error(ErrorCode::InvalidArgument, label + ": input is " + in.shape_string() + ", expected non-empty");
-  const int od = out_size(in.d), oh = out_size(in.h), ow = out_size(in.w);
-  check_view(label, "input", in, spec_.cin, in.d, in.h, in.w);
-  check_view(label, "output", out, spec_.cout, od, oh, ow);
-  if (residual) {
-    check_view(label, "residual", *residual, spec_.cout, od, oh, ow);
-    detail::check_residual(label, *residual, out);
-  }
-  detail::check_disjoint(label, "input", in, "output", out);
   enqueue(rt, tiles_, wt_buf_, bias_buf_, false, in, in, in.d, in.h, in.w, residual, out, label);
+}
+
+void Conv3d::validate_cost_volume(const TensorView& left, const TensorView& right, int disparities,
+                                  const TensorView& out, const std::string& label) const {
+  if (spec_.stride != 1 || spec_.cin % 2 != 0)
+    invalid(label + ": the cost-volume conv needs stride 1 and an even cin, got stride " + std::to_string(spec_.stride) +
+            ", cin " + std::to_string(spec_.cin));
+  check_view(label, "left features", left);
+  if (disparities < 1)
+    invalid(label + ": cost volume of " + std::to_string(disparities) + " disparities over " + left.shape_string() +
+            " features is empty");
+  const int c = spec_.cin / 2;
+  check_shape(label, "left features", left, c, 1, left.h, left.w);
+  check_shape(label, "right features", right, c, 1, left.h, left.w);
+  check_shape(label, "output", out, spec_.cout, disparities, left.h, left.w);
+  check_int_range(label, double(spec_.cin) * disparities * left.h * left.w);
+  check_disjoint(label, "left features", left, "output", out);
+  check_disjoint(label, "right features", right, "output", out);
 }
 
 void Conv3d::run_cost_volume(ocl::Runtime& rt, const TensorView& left, const TensorView& right, int disparities,
                              const TensorView& out, const std::string& label) {
-  if (spec_.stride != 1 || spec_.cin % 2 != 0)
-    throw Error(ErrorCode::InvalidArgument, label + ": the cost-volume conv needs stride 1 and an even cin, got stride " +
-                                                std::to_string(spec_.stride) + ", cin " + std::to_string(spec_.cin));
-  if (disparities < 1 || left.h < 1 || left.w < 1)
-    throw Error(ErrorCode::InvalidArgument, label + ": cost volume of " + std::to_string(disparities) +
-                                                " disparities over " + left.shape_string() + " features is empty");
-  const int c = spec_.cin / 2;
-  check_view(label, "left features", left, c, 1, left.h, left.w);
-  check_view(label, "right features", right, c, 1, left.h, left.w);
-  check_view(label, "output", out, spec_.cout, disparities, left.h, left.w);
-  detail::check_int_range(label, double(spec_.cin) * disparities * left.h * left.w);
-  detail::check_disjoint(label, "left features", left, "output", out);
-  detail::check_disjoint(label, "right features", right, "output", out);
   if (!tiles_.along_w) {
     enqueue(rt, tiles_, wt_buf_, bias_buf_, true, left, right, disparities, left.h, left.w, nullptr, out, label);
     return;

@@ -47,12 +47,17 @@ class Conv3d {
 
   // out = act(conv(in) + bias [+ residual]), ReLU after the residual add. in: cin x D x H x W,
   // out and residual: cout x out_size(D) x out_size(H) x out_size(W). residual may be out itself.
+  // validate throws InvalidArgument naming label unless the views are so (ops/validate.hpp); run only
+  // enqueues, on views validate accepted.
+  void validate(const TensorView& in, const TensorView& out, const TensorView* residual, const std::string& label) const;
   void run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
            const std::string& label);
 
   // The conv whose input is the cost volume, never materialised (stride must be 1, cin = 2 * C):
   //   cost[ci][d][y][x] = x >= d ? left[ci][y][x] : 0 (ci < C), x >= d ? right[ci - C][y][x - d] : 0 (ci >= C)
   // left/right: C x 1 x H x W; out: cout x disparities x H x W.
+  void validate_cost_volume(const TensorView& left, const TensorView& right, int disparities, const TensorView& out,
+                            const std::string& label) const;
   void run_cost_volume(ocl::Runtime& rt, const TensorView& left, const TensorView& right, int disparities,
                        const TensorView& out, const std::string& label);
 
@@ -99,17 +104,6 @@ int default_tile_co(int cout);
 std::vector<float> relayout_weights(const std::vector<float>& w, int cin, int cout, int g, std::size_t co_stride,
                                     std::size_t ci_stride);
 std::vector<float> pad_bias(const std::vector<float>& b, int cout, int g);
-
-// Throws InvalidArgument "<label>: <what> is <shape>, expected <want>" unless v is c x d x h x w, and
-// when the view has no buffer, a negative offset, or does not fit in its buffer.
-void check_view(const std::string& label, const char* what, const TensorView& v, int c, int d, int h, int w);
-// Throws InvalidArgument when a and b share a buffer and their element ranges overlap.
-void check_disjoint(const std::string& label, const char* what_a, const TensorView& a, const char* what_b,
-                    const TensorView& b);
-// Throws InvalidArgument when the residual overlaps the output without being exactly it (in place).
-void check_residual(const std::string& label, const TensorView& residual, const TensorView& out);
-// Throws InvalidArgument when n exceeds the int range that the kernels index with.
-void check_int_range(const std::string& label, double n);
 
 // Work-group shape of Conv3d and Deconv3d: 0 becomes the device default; the problem ("" if none) of a shape.
 void default_work_group(const ocl::DeviceInfo& device, int& wg_x, int& wg_y);

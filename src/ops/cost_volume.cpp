@@ -13,11 +13,11 @@ CostVolume::CostVolume(ocl::Runtime& rt, int chunks) : chunks_(chunks) {
   kernel_ = rt.kernel("cost_volume", "cost_volume");
 }
 
-void CostVolume::run(ocl::Runtime& rt, const TensorView& left, const TensorView& right, const TensorView& out,
-                     const std::string& label) {
-  check_view(left, "left features", label);
-  check_view(right, "right features", label);
-  check_view(out, "cost volume", label);
+void CostVolume::validate(const TensorView& left, const TensorView& right, const TensorView& out,
+                          const std::string& label) const {
+  check_view(label, "left features", left);
+  check_view(label, "right features", right);
+  check_view(label, "cost volume", out);
   const std::string shapes = " (left " + left.shape_string() + ", right " + right.shape_string() + ", output " +
                              out.shape_string() + ")";
   if (left.d != 1 || right.d != 1) invalid(label + ": features must be C x 1 x H x W" + shapes);
@@ -27,6 +27,10 @@ void CostVolume::run(ocl::Runtime& rt, const TensorView& left, const TensorView&
     invalid(label + ": cost volume must be " + std::to_string(2 * left.c) + "xDx" + std::to_string(left.h) + "x" +
             std::to_string(left.w) + shapes);
   if (overlap(out, left) || overlap(out, right)) invalid(label + ": cost volume overlaps the features" + shapes);
+}
+
+void CostVolume::run(ocl::Runtime& rt, const TensorView& left, const TensorView& right, const TensorView& out,
+                     const std::string& label) {
   // Chunks of 16 x per work-item: a whole row on CPUs, one chunk on GPUs (see kernels/cost_volume.cl).
   const int row_chunks = (out.w + 15) / 16;
   const int chunks = std::min(row_chunks, chunks_ > 0 ? chunks_ : rt.info().is_cpu ? row_chunks : 1);

@@ -16,7 +16,8 @@ class CostVolume {
 
   // left, right: C x 1 x H x W; out: 2C x D x H x W with D = out.d (PSMNet: maxdisp / 4) the number of
   // disparities, D >= 1 (D > W is allowed: those slices are all zero). Every output element is written.
-  // Validates shapes (InvalidArgument naming label and the shapes). Enqueues only.
+  // validate throws InvalidArgument naming label and the shapes unless they are so; run only enqueues.
+  void validate(const TensorView& left, const TensorView& right, const TensorView& out, const std::string& label) const;
   void run(ocl::Runtime& rt, const TensorView& left, const TensorView& right, const TensorView& out,
            const std::string& label);
 

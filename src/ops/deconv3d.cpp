@@ -1,6 +1,7 @@
 #include "ops/deconv3d.hpp"
 
 #include "ops/conv3d.hpp"
+#include "ops/validate.hpp"
 #include "psmnet/error.hpp"
 
 namespace psmnet::ops {
@@ -74,17 +75,20 @@ cl::Kernel& Deconv3d::kernel(ocl::Runtime& rt, bool residual) {
   return it->second;
 }
 
+void Deconv3d::validate(const TensorView& in, const TensorView& out, const TensorView* residual,
+                        const std::string& label) const {
+  check_view(label, "input", in);
+  check_shape(label, "input", in, spec_.cin, in.d, in.h, in.w);
+  check_shape(label, "output", out, spec_.cout, 2 * in.d, 2 * in.h, 2 * in.w);
+  if (residual) {
+    check_shape(label, "residual", *residual, spec_.cout, 2 * in.d, 2 * in.h, 2 * in.w);
+    check_residual(label, *residual, out);
+  }
+  check_disjoint(label, "input", in, "output", out);
+}
+
 void Deconv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
                    const std::string& label) {
-  if (in.d < 1 || in.h < 1 || in.w < 1)
-    throw Error(ErrorCode::InvalidArgument, label + ": input is " + in.shape_string() + ", expected non-empty");
-  detail::check_view(label, "input", in, spec_.cin, in.d, in.h, in.w);
-  detail::check_view(label, "output", out, spec_.cout, 2 * in.d, 2 * in.h, 2 * in.w);
-  if (residual) {
-    detail::check_view(label, "residual", *residual, spec_.cout, 2 * in.d, 2 * in.h, 2 * in.w);
-    detail::check_residual(label, *residual, out);
-  }
-  detail::check_disjoint(label, "input", in, "output", out);
   cl::Kernel& k = kernel(rt, residual != nullptr);
   ocl::set_args(k, "deconv3d " + label, *in.buffer, cl_int(in.offset), wt_buf_, bias_buf_,
                 residual ? *residual->buffer : *out.buffer, cl_int(residual ? residual->offset : 0), *out.buffer,

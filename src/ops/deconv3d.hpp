@@ -40,6 +40,8 @@ class Deconv3d {
 
   // out = act(deconv(in) + bias [+ residual]), ReLU after the residual add. in: cin x D x H x W,
   // out and residual: cout x 2D x 2H x 2W. residual may be out itself.
+  // validate throws InvalidArgument naming label unless the views fit (ops/validate.hpp); run only enqueues.
+  void validate(const TensorView& in, const TensorView& out, const TensorView* residual, const std::string& label) const;
   void run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
            const std::string& label);
 

@@ -23,11 +23,11 @@ void DisparityRegression::build(ocl::Runtime& rt, int levels) {
   levels_ = levels;
 }
 
-void DisparityRegression::run(ocl::Runtime& rt, const TensorView& cost, int maxdisp, int top_pad,
-                              const TensorView& disparity, const TensorView* confidence, const std::string& label) {
-  check_view(cost, "cost", label);
-  check_view(disparity, "disparity", label);
-  if (confidence) check_view(*confidence, "confidence", label);
+void DisparityRegression::validate(const TensorView& cost, int maxdisp, int top_pad, const TensorView& disparity,
+                                   const TensorView* confidence, const std::string& label) const {
+  check_view(label, "cost", cost);
+  check_view(label, "disparity", disparity);
+  if (confidence) check_view(label, "confidence", *confidence);
   const std::string shapes = " (cost " + cost.shape_string() + ", maxdisp " + std::to_string(maxdisp) +
                              ", top_pad " + std::to_string(top_pad) + ", disparity " + disparity.shape_string() +
                              (confidence ? ", confidence " + confidence->shape_string() : std::string()) + ")";
@@ -47,6 +47,11 @@ void DisparityRegression::run(ocl::Runtime& rt, const TensorView& cost, int maxd
     invalid(label + ": outputs overlap the cost or each other" + shapes);
   if (std::size_t(4) * cost.h * 4 * cost.w > std::size_t(INT_MAX))
     invalid(label + ": full-resolution map too large for int indexing" + shapes);
+}
+
+void DisparityRegression::run(ocl::Runtime& rt, const TensorView& cost, int maxdisp, int top_pad,
+                              const TensorView& disparity, const TensorView* confidence, const std::string& label) {
+  (void)maxdisp;  // validate checked it is 4 x the cost's depth
   // Deeper than the kernels hold: the next multiple of 64 levels (a program of its own, cached by the runtime).
   if (cost.d > levels_) build(rt, (cost.d + kLevelsStep - 1) / kLevelsStep * kLevelsStep);
 

@@ -31,7 +31,10 @@ class DisparityRegression {
   // The full-resolution map is H x W = 4*H4 x 4*W4; output pixel (oy, ox) of disparity (1 x 1 x out_h x out_w)
   // is full-resolution pixel (oy + top_pad, ox), so out_h + top_pad <= H and out_w <= W (PSMNet crops its
   // top padding and the columns right of out_w). confidence (same shape, or nullptr) gets max_d p_d.
-  // Validates shapes (InvalidArgument naming label and the shapes). Enqueues only.
+  // validate throws InvalidArgument naming label and the shapes unless they are so; run only enqueues (it
+  // builds the deeper program first when the cost has more levels than the kernels hold).
+  void validate(const TensorView& cost, int maxdisp, int top_pad, const TensorView& disparity,
+                const TensorView* confidence, const std::string& label) const;
   void run(ocl::Runtime& rt, const TensorView& cost, int maxdisp, int top_pad, const TensorView& disparity,
            const TensorView* confidence, const std::string& label);
 

@@ -31,12 +31,11 @@ PaddedSize Preprocess::padded_size(int h, int w) {
   return p;
 }
 
-void Preprocess::run(ocl::Runtime& rt, const cl::Buffer& bgr8, int h, int w, const TensorView& out,
-                     const std::string& label) {
+void Preprocess::validate(const cl::Buffer& bgr8, int h, int w, const TensorView& out, const std::string& label) const {
   const std::string img = std::to_string(h) + "x" + std::to_string(w) + "x3";
   if (h < 1 || w < 1) invalid(label + ": image size " + img + " must be positive");
   const PaddedSize p = padded_size(h, w);
-  check_view(out, "output", label);
+  check_view(label, "output", out);
   const std::string shapes = " (image " + img + ", output " + out.shape_string() + ")";
   if (bgr8() == nullptr) invalid(label + ": the image has no buffer" + shapes);
   const std::size_t need = std::size_t(h) * w * 3;
@@ -48,6 +47,11 @@ void Preprocess::run(ocl::Runtime& rt, const cl::Buffer& bgr8, int h, int w, con
     invalid(label + ": output must be 3x1x" + std::to_string(p.hp) + "x" + std::to_string(p.wp) +
             " (padded to multiples of 16)" + shapes);
   if (bgr8() == (*out.buffer)()) invalid(label + ": output overlaps the image" + shapes);
+}
+
+void Preprocess::run(ocl::Runtime& rt, const cl::Buffer& bgr8, int h, int w, const TensorView& out,
+                     const std::string& label) {
+  const PaddedSize p = padded_size(h, w);
   ocl::set_args(kernel_, "preprocess " + label, bgr8, cl_int(h), cl_int(w), lut_, *out.buffer, cl_int(out.offset),
                 cl_int(p.hp), cl_int(p.wp), cl_int(p.top_pad));
   rt.enqueue_fixed(kernel_, cl::NDRange(p.wp, p.hp), label);
@@ -56,9 +60,6 @@ void Preprocess::run(ocl::Runtime& rt, const cl::Buffer& bgr8, int h, int w, con
 void Preprocess::upload_float_rgb(ocl::Runtime& rt, const float* rgb, std::size_t row_stride, int h, int w,
                                   const TensorView& out) {
   const PaddedSize p = padded_size(h, w);
-  if (out.c != 3 || out.d != 1 || out.h != p.hp || out.w != p.wp || !out.buffer)
-    invalid("preprocess: output is " + out.shape_string() + ", expected 3x1x" + std::to_string(p.hp) + "x" +
-            std::to_string(p.wp));
   std::vector<float> t(std::size_t(3) * p.hp * p.wp, 0.0f);
   for (int y = 0; y < h; ++y) {
     const float* row = rgb + std::size_t(y) * row_stride;

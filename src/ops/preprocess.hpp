@@ -28,12 +28,14 @@ class Preprocess {
 
   // bgr8: at least h * w * 3 bytes, row-major H x W x 3 (B, G, R), from byte 0 (cv::Mat::data of a
   // continuous CV_8UC3 image). out: 3 x 1 x Hp x Wp with {Hp, Wp} = padded_size(h, w); every element is
-  // written. Validates sizes (InvalidArgument naming label and the shapes). Enqueues only.
+  // written. validate throws InvalidArgument naming label and the shapes unless they are so; run only
+  // enqueues.
+  void validate(const cl::Buffer& bgr8, int h, int w, const TensorView& out, const std::string& label) const;
   void run(ocl::Runtime& rt, const cl::Buffer& bgr8, int h, int w, const TensorView& out, const std::string& label);
 
   // Float RGB input (h rows of w x 3 floats, `row_stride` floats apart, already x / 255): the same tensor
   // computed on the host with the same float operations as the device table ((x - mean[c]) / std[c], zero
-  // padding at the top and the right), written into out (3 x 1 x Hp x Wp).
+  // padding at the top and the right), written into out (3 x 1 x Hp x Wp, as validate accepts it).
   static void upload_float_rgb(ocl::Runtime& rt, const float* rgb, std::size_t row_stride, int h, int w,
                                const TensorView& out);
 

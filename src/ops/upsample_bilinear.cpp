@@ -16,13 +16,16 @@ UpsampleBilinear::UpsampleBilinear(ocl::Runtime& rt, bool align_corners) : align
   kernel_ = rt.kernel("upsample", "upsample_bilinear");
 }
 
-void UpsampleBilinear::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const std::string& label) {
-  check_view(in, "input", label);
-  check_view(out, "output", label);
+void UpsampleBilinear::validate(const TensorView& in, const TensorView& out, const std::string& label) const {
+  check_view(label, "input", in);
+  check_view(label, "output", out);
   const std::string shapes = " (input " + in.shape_string() + ", output " + out.shape_string() + ")";
   if (in.d != 1 || out.d != 1) invalid(label + ": bilinear upsample needs 2D tensors (d == 1)" + shapes);
   if (out.c != in.c) invalid(label + ": input and output channel counts differ" + shapes);
   if (overlap(in, out)) invalid(label + ": output overlaps the input" + shapes);
+}
+
+void UpsampleBilinear::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const std::string& label) {
   ocl::set_args(kernel_, "upsample_bilinear " + label, *in.buffer, cl_int(in.offset), cl_int(in.h), cl_int(in.w),
                 *out.buffer, cl_int(out.offset), cl_int(out.h), cl_int(out.w),
                 cl_float(linear_scale(in.h, out.h, align_corners_)), cl_float(linear_scale(in.w, out.w, align_corners_)),

@@ -22,6 +22,8 @@ class UpsampleBilinear {
   // in: C x 1 x h x w; out: C x 1 x H x W (any H, W >= 1, also smaller than h, w: PyTorch's formula is
   // used as is). out may be a channel slice of a larger tensor: only its C x H x W elements are written.
   // Validates shapes (InvalidArgument naming label and the shapes). Enqueues only.
+  // validate throws InvalidArgument naming label unless the views fit (ops/validate.hpp); run only enqueues.
+  void validate(const TensorView& in, const TensorView& out, const std::string& label) const;
   void run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const std::string& label);
 
  private:

@@ -8,7 +8,7 @@ namespace psmnet::ops {
 
 void invalid(const std::string& msg) { throw Error(ErrorCode::InvalidArgument, msg); }
 
-void check_view(const TensorView& v, const std::string& what, const std::string& label) {
+void check_view(const std::string& label, const char* what, const TensorView& v) {
   if (v.buffer == nullptr || (*v.buffer)() == nullptr) invalid(label + ": " + what + " has no buffer");
   if (v.c < 1 || v.d < 1 || v.h < 1 || v.w < 1 || v.offset < 0)
     invalid(label + ": " + what + " " + v.shape_string() + " (offset " + std::to_string(v.offset) +
@@ -20,9 +20,32 @@ void check_view(const TensorView& v, const std::string& what, const std::string&
             " does not fit its buffer of " + std::to_string(cap) + " floats");
 }
 
+void check_shape(const std::string& label, const char* what, const TensorView& v, int c, int d, int h, int w) {
+  if (v.c != c || v.d != d || v.h != h || v.w != w)
+    invalid(label + ": " + what + " is " + v.shape_string() + ", expected " + TensorView{nullptr, 0, c, d, h, w}.shape_string());
+  check_view(label, what, v);
+}
+
 bool overlap(const TensorView& a, const TensorView& b) {
   return (*a.buffer)() == (*b.buffer)() && a.offset < b.offset + int(b.elements()) &&
          b.offset < a.offset + int(a.elements());
+}
+
+void check_disjoint(const std::string& label, const char* what_a, const TensorView& a, const char* what_b,
+                    const TensorView& b) {
+  if (overlap(a, b))
+    invalid(label + ": " + what_a + " (" + a.shape_string() + ") overlaps " + what_b + " (" + b.shape_string() +
+            ") in the same buffer");
+}
+
+void check_residual(const std::string& label, const TensorView& residual, const TensorView& out) {
+  if ((*residual.buffer)() == (*out.buffer)() && residual.offset == out.offset) return;  // in place: fine
+  check_disjoint(label, "residual", residual, "output", out);
+}
+
+void check_int_range(const std::string& label, double n) {
+  if (n > double(INT_MAX))
+    invalid(label + ": a tensor of " + std::to_string(n) + " floats exceeds the int indexing of the kernels");
 }
 
 }  // namespace psmnet::ops

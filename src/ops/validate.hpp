@@ -1,5 +1,7 @@
-// Shape and view checks shared by the ops' host code. Every failure is psmnet::Error(InvalidArgument)
-// with the op's label in the message.
+// The one vocabulary of shape and view checks of the ops' host code: the label of the layer first, then
+// what the view is, then the view(s). Every failure is psmnet::Error(InvalidArgument) naming the label.
+// The ops' validate() functions use these; the plan cache calls validate() once per node when it makes a
+// plan, so an op's run() only sets arguments and enqueues.
 #pragma once
 #include <string>
 
@@ -10,9 +12,19 @@ namespace psmnet::ops {
 [[noreturn]] void invalid(const std::string& msg);
 
 // A view must name a buffer, have positive dims and lie inside its buffer with int-addressable elements.
-void check_view(const TensorView& v, const std::string& what, const std::string& label);
+void check_view(const std::string& label, const char* what, const TensorView& v);
+// check_view, and the view must be exactly c x d x h x w ("<label>: <what> is <shape>, expected <want>").
+void check_shape(const std::string& label, const char* what, const TensorView& v, int c, int d, int h, int w);
 
 // Whether two views share any element of the same buffer.
 bool overlap(const TensorView& a, const TensorView& b);
+// Throws "<label>: <what_a> (<shape>) overlaps <what_b> (<shape>)" when a and b overlap.
+void check_disjoint(const std::string& label, const char* what_a, const TensorView& a, const char* what_b,
+                    const TensorView& b);
+// The residual may be the output itself (in place: each element is read before the same work-item writes
+// it), but not overlap it otherwise.
+void check_residual(const std::string& label, const TensorView& residual, const TensorView& out);
+// Throws when n (elements of something the kernels index) exceeds the int range.
+void check_int_range(const std::string& label, double n);
 
 }  // namespace psmnet::ops

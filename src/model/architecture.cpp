@@ -35,25 +35,29 @@ void validate_size(Architecture a, const GraphOptions& o) {
 
 namespace {
 
+Extent times(Extent e, int f) { return {e.base, e.div * f}; }
+Extent halved(Extent e, int f) { return {e.base, e.div / f}; }
+
+// Records the size-free network: tensors with channels and extents, layers, nodes (no FLOPs or bytes yet).
 class Builder {
  public:
-  Builder(Graph& g, bool winograd) : g_(g), winograd_(winograd) {}
+  Builder(Network& n, bool winograd) : n_(n), winograd_(winograd) {}
 
-  int tensor(const std::string& name, int c, int d, int h, int w) {
-    TensorInfo t;
+  int tensor(const std::string& name, int c, Extent d, Extent h, Extent w) {
+    NetTensor t;
     t.name = name;
     t.c = c, t.d = d, t.h = h, t.w = w;
-    g_.tensors.push_back(t);
-    return int(g_.tensors.size()) - 1;
+    n_.tensors.push_back(t);
+    return int(n_.tensors.size()) - 1;
   }
   int slice(const std::string& name, int parent, int channel_offset, int c) {
-    const TensorInfo& p = g_.tensors[parent];
+    const NetTensor p = n_.tensors[parent];
     int t = tensor(name, c, p.d, p.h, p.w);
-    g_.tensors[t].parent = parent;
-    g_.tensors[t].channel_offset = channel_offset;
+    n_.tensors[t].parent = parent;
+    n_.tensors[t].channel_offset = channel_offset;
     return t;
   }
-  const TensorInfo& info(int t) const { return g_.tensors[t]; }
+  const NetTensor& info(int t) const { return n_.tensors[t]; }
 
   // Registers a layer (once per key; the feature net is shared by both images).
   void layer(const std::string& path, OpType type, bool batchnorm, int cin, int cout, int kernel, int stride,
@@ -64,72 +68,59 @@ class Builder {
     s.bn_prefix = batchnorm ? path + ".1" : "";
     s.cin = cin, s.cout = cout, s.kernel = kernel, s.stride = stride, s.dilation = dilation, s.pad = pad;
     s.relu = relu;
-    g_.layers.emplace(path, s);
+    n_.layers.emplace(path, s);
   }
 
   int add(OpType type, const std::string& label, const std::string& layer, std::vector<int> inputs, int output,
-          double flops, int param = 0) {
-    Node n;
+          int param = 0, Extent sized_param = {}) {
+    NetNode n;
     n.type = type, n.label = label, n.layer = layer, n.inputs = std::move(inputs), n.output = output;
-    n.flops = flops, n.param = param;
-    for (int t : n.inputs) n.bytes += g_.tensors[t].bytes();
-    n.bytes += g_.tensors[output].bytes();
-    if (!layer.empty()) {
-      const LayerSpec& s = g_.layers.at(layer);
-      std::size_t w = 1;
-      for (long long d : s.weight_shape()) w *= std::size_t(d);
-      n.bytes += (w + s.cout) * sizeof(float);
-    }
-    g_.nodes.push_back(std::move(n));
+    n.param = param, n.sized_param = sized_param;
+    n_.nodes.push_back(std::move(n));
     return output;
   }
 
-  // conv2d with BatchNorm at module path `path` (Sequential(Conv2d, BatchNorm2d)), or a plain conv.
+  // conv2d with BatchNorm at module path `path` (Sequential(Conv2d, BatchNorm2d)), or a plain conv. The
+  // output extent is the input's / stride: PSMNet's padded sizes are multiples of 16, so every stride-2
+  // conv halves an even size (and a plan refuses any other shape, naming the layer).
   int conv2d(const std::string& side, const std::string& path, bool bn, int in, int cout, int kernel, int stride,
              int dilation, bool relu, int residual = -1, int out = -1) {
-    const TensorInfo x = info(in);
+    const NetTensor x = info(in);
     int pad = kernel == 1 ? 0 : dilation;
     layer(path, OpType::Conv2d, bn, x.c, cout, kernel, stride, dilation, pad, relu);
-    int oh = (x.h + 2 * pad - dilation * (kernel - 1) - 1) / stride + 1;
-    int ow = (x.w + 2 * pad - dilation * (kernel - 1) - 1) / stride + 1;
-    if (out < 0) out = tensor(side + path, cout, 1, oh, ow);
+    if (out < 0) out = tensor(side + path, cout, x.d, times(x.h, stride), times(x.w, stride));
     std::vector<int> ins{in};
     if (residual >= 0) ins.push_back(residual);
-    double flops = 2.0 * x.c * kernel * kernel * cout * oh * ow;
-    LayerSpec& spec = g_.layers.at(path);
+    LayerSpec& spec = n_.layers.at(path);
     if (!winograd_ || !ops::Conv2dWinograd::preferred(conv2d_spec(spec)))
-      return add(OpType::Conv2d, side + path, path, ins, out, flops);
+      return add(OpType::Conv2d, side + path, path, ins, out);
     spec.type = OpType::Conv2dWinograd;
     spec.winograd = true;
-    add(OpType::Conv2dWinograd, side + path, path, ins, out, flops);
+    add(OpType::Conv2dWinograd, side + path, path, ins, out);
     // Scratch for V and M, alive during this node only: the planner puts it where memory is free then.
-    const std::size_t ws = op_entry(OpType::Conv2dWinograd).workspace_floats(spec, oh, ow);
-    if (ws > std::size_t(INT_MAX)) throw Error(ErrorCode::InvalidArgument, side + path + ": Winograd workspace too large");
-    g_.nodes.back().workspace = tensor(side + path + ".workspace", int(ws), 1, 1, 1);
-    g_.nodes.back().bytes += 2 * ws * sizeof(float);  // V and M, each written once and read once
+    n_.nodes.back().workspace = tensor(side + path + ".workspace", 0, {}, {}, {});
+    n_.tensors.back().workspace = true;
     return out;
   }
 
   int conv3d(const std::string& path, bool bn, int in, int cout, int stride, bool relu, int residual = -1) {
-    const TensorInfo x = info(in);
+    const NetTensor x = info(in);
     layer(path, OpType::Conv3d, bn, x.c, cout, 3, stride, 1, 1, relu);
-    int od = (x.d - 1) / stride + 1, oh = (x.h - 1) / stride + 1, ow = (x.w - 1) / stride + 1;
-    int out = tensor(path, cout, od, oh, ow);
+    int out = tensor(path, cout, times(x.d, stride), times(x.h, stride), times(x.w, stride));
     std::vector<int> ins{in};
     if (residual >= 0) ins.push_back(residual);
-    return add(OpType::Conv3d, path, path, ins, out, 2.0 * x.c * 27 * cout * od * oh * ow);
+    return add(OpType::Conv3d, path, path, ins, out);
   }
 
   int deconv3d(const std::string& path, int in, int cout, bool relu, int residual) {
-    const TensorInfo x = info(in);
+    const NetTensor x = info(in);
     layer(path, OpType::Deconv3d, true, x.c, cout, 3, 2, 1, 1, relu);
-    int out = tensor(path, cout, 2 * x.d, 2 * x.h, 2 * x.w);
-    double flops = 2.0 * x.c * cout * 27 * x.d * x.h * x.w;
-    return add(OpType::Deconv3d, path, path, {in, residual}, out, flops);
+    int out = tensor(path, cout, halved(x.d, 2), halved(x.h, 2), halved(x.w, 2));
+    return add(OpType::Deconv3d, path, path, {in, residual}, out);
   }
 
  private:
-  Graph& g_;
+  Network& n_;
   bool winograd_;
 };
 
@@ -161,9 +152,9 @@ int features(Builder& b, const std::string& side, int image) {
   x = b.conv2d(side, f + "firstconv.2", true, x, 32, 3, 1, 1, true);
   x = b.conv2d(side, f + "firstconv.4", true, x, 32, 3, 1, 1, true);
   x = layer_of_blocks(b, side, "layer1", x, 32, 3, 1, 1);
-  const int h4 = b.info(x).h / 2, w4 = b.info(x).w / 2;
+  const Extent h4 = times(b.info(x).h, 2), w4 = times(b.info(x).w, 2);
   // Concatenation without copies: layer2, layer4 and the four SPP branches write into slices.
-  int concat = b.tensor(side + f + "concat", 320, 1, h4, w4);
+  int concat = b.tensor(side + f + "concat", 320, {}, h4, w4);
   int raw = b.slice(side + f + "layer2.out", concat, 0, 64);
   int skip = b.slice(side + f + "layer4.out", concat, 64, 128);
   x = layer_of_blocks(b, side, "layer2", x, 64, 16, 2, 1, raw);
@@ -174,11 +165,11 @@ int features(Builder& b, const std::string& side, int image) {
   for (int i = 0; i < 4; ++i) {
     const std::string br = f + "branch" + std::to_string(i + 1);
     int k = pools[i];
-    int pooled = b.tensor(side + br + ".pool", 128, 1, h4 / k, w4 / k);
-    b.add(OpType::AvgPool, side + br + ".pool", "", {skip}, pooled, double(128) * h4 * w4, k);
+    int pooled = b.tensor(side + br + ".pool", 128, {}, times(h4, k), times(w4, k));
+    b.add(OpType::AvgPool, side + br + ".pool", "", {skip}, pooled, k);
     int conv = b.conv2d(side, br + ".1", true, pooled, 32, 1, 1, 1, true);
     int up = b.slice(side + br + ".up", concat, 192 + 32 * (3 - i), 32);
-    b.add(OpType::Upsample, side + br + ".up", "", {conv}, up, 0.0);
+    b.add(OpType::Upsample, side + br + ".up", "", {conv}, up);
   }
   x = b.conv2d(side, f + "lastconv.0", true, concat, 128, 3, 1, 1, true);
   int feat = b.conv2d(side, f + "lastconv.2", false, x, 32, 1, 1, 1, false);
@@ -206,31 +197,26 @@ int classifier(Builder& b, const std::string& p, int x, int residual) {
 
 }  // namespace
 
-graph::Graph build_graph(Architecture a, const GraphOptions& o) {
-  validate_size(a, o);
-  Graph g;
-  g.architecture = architecture_name(a);
-  g.height = o.height, g.width = o.width;
-  ops::PaddedSize p = ops::Preprocess::padded_size(o.height, o.width);
-  g.padded_height = p.hp, g.padded_width = p.wp, g.top_pad = p.top_pad, g.right_pad = p.right_pad;
-  g.max_disparity = o.max_disparity;
-  g.align_corners = o.align_corners;
-  Builder b(g, o.winograd);
-
+Network network(Architecture a, bool winograd, bool confidence) {
+  if (a != Architecture::StackHourglass && a != Architecture::Basic)
+    throw Error(ErrorCode::InvalidArgument,
+                std::string("a network needs a concrete architecture (stackhourglass or basic), not ") + architecture_name(a));
+  Network n;
+  n.architecture = a;
+  Builder b(n, winograd);
+  const Extent hp{Extent::PaddedHeight}, wp{Extent::PaddedWidth};
   int feats[2];
   for (int side = 0; side < 2; ++side) {
     const std::string s = side == 0 ? "left." : "right.";
-    int image = b.tensor(s + "image", 3, 1, p.hp, p.wp);
-    b.add(OpType::Preprocess, s + "preprocess", "", {}, image, 0.0, side);
+    int image = b.tensor(s + "image", 3, {}, hp, wp);
+    b.add(OpType::Preprocess, s + "preprocess", "", {}, image, side);
     feats[side] = features(b, s, image);
   }
   // The cost volume (64 x D/4 x H/4 x W/4) is never built: dres0's first conv reads the features.
-  const auto& fl = b.info(feats[0]);
-  const int d4 = o.max_disparity / 4;
+  const NetTensor fl = b.info(feats[0]);
   b.layer("dres0.0", OpType::CostVolumeConv3d, true, 64, 32, 3, 1, 1, 1, true);
-  int x = b.tensor("dres0.0", 32, d4, fl.h, fl.w);
-  b.add(OpType::CostVolumeConv3d, "dres0.0", "dres0.0", {feats[0], feats[1]}, x,
-        2.0 * 64 * 27 * 32 * d4 * fl.h * fl.w, d4);
+  int x = b.tensor("dres0.0", 32, {Extent::MaxDisparity, 4}, fl.h, fl.w);
+  b.add(OpType::CostVolumeConv3d, "dres0.0", "dres0.0", {feats[0], feats[1]}, x, 0, {Extent::MaxDisparity, 4});
   int c = b.conv3d("dres0.2", true, x, 32, 1, true);
   x = b.conv3d("dres1.0", true, c, 32, 1, true);
   int cost0 = b.conv3d("dres1.2", true, x, 32, 1, false, c);
@@ -252,30 +238,86 @@ graph::Graph build_graph(Architecture a, const GraphOptions& o) {
     }
     cost3 = classifier(b, "classify", cost0, -1);
   }
-  if (o.confidence) {
-    int head = b.tensor("head", 2, 1, o.height, o.width);
-    g.disparity = b.slice("disparity", head, 0, 1);
-    g.confidence = b.slice("confidence", head, 1, 1);
-    g.tensors[g.confidence].is_output = true;
+  const Extent h{Extent::Height}, w{Extent::Width};
+  if (confidence) {
+    int head = b.tensor("head", 2, {}, h, w);
+    n.disparity = b.slice("disparity", head, 0, 1);
+    n.confidence = b.slice("confidence", head, 1, 1);
   } else {
-    g.disparity = b.tensor("disparity", 1, 1, o.height, o.width);
+    n.disparity = b.tensor("disparity", 1, {}, h, w);
   }
+  b.add(OpType::Regression, "regression", "", {cost3}, n.disparity, 0, {Extent::MaxDisparity});
+  n.named_outputs = {{"feat_left", feats[0]}, {"feat_right", feats[1]}, {"cost_final", cost3}};
+  return n;
+}
+
+int Extent::of(const GraphOptions& o, const ops::PaddedSize& p) const {
+  switch (base) {
+    case One: return 1;
+    case MaxDisparity: return o.max_disparity / div;
+    case PaddedHeight: return p.hp / div;
+    case PaddedWidth: return p.wp / div;
+    case Height: return o.height / div;
+    case Width: return o.width / div;
+  }
+  return 1;
+}
+
+graph::Graph build_graph(Architecture a, const GraphOptions& o) {
+  validate_size(a, o);
+  return instantiate(network(a, o.winograd, o.confidence), o);
+}
+
+graph::Graph instantiate(const Network& n, const GraphOptions& o) {
+  validate_size(n.architecture, o);
+  Graph g;
+  g.architecture = architecture_name(n.architecture);
+  g.height = o.height, g.width = o.width;
+  const ops::PaddedSize p = ops::Preprocess::padded_size(o.height, o.width);
+  g.padded_height = p.hp, g.padded_width = p.wp, g.top_pad = p.top_pad, g.right_pad = p.right_pad;
+  g.max_disparity = o.max_disparity;
+  g.align_corners = o.align_corners;
+  g.layers = n.layers;
+  for (const NetTensor& t : n.tensors) {
+    TensorInfo ti;
+    ti.name = t.name;
+    ti.c = t.c, ti.d = t.d.of(o, p), ti.h = t.h.of(o, p), ti.w = t.w.of(o, p);
+    ti.parent = t.parent, ti.channel_offset = t.channel_offset;
+    g.tensors.push_back(ti);
+  }
+  for (const NetNode& net_node : n.nodes) {
+    Node node = net_node;
+    if (net_node.sized_param.base != Extent::One) node.param = net_node.sized_param.of(o, p);
+    const TensorInfo& out = g.tensors[node.output];
+    const LayerSpec* spec = node.layer.empty() ? nullptr : &g.layers.at(node.layer);
+    if (node.workspace >= 0) {
+      // Scratch for the node's output size (V and M, each written once and read once).
+      const std::size_t ws = op_entry(node.type).workspace_floats(*spec, out.h, out.w);
+      if (ws > std::size_t(INT_MAX)) throw Error(ErrorCode::InvalidArgument, node.label + ": workspace too large");
+      g.tensors[node.workspace].c = int(ws);
+      node.bytes += 2 * ws * sizeof(float);
+    }
+    for (int t : node.inputs) node.bytes += g.tensors[t].bytes();
+    node.bytes += out.bytes();
+    if (spec) {
+      std::size_t w = 1;
+      for (long long d : spec->weight_shape()) w *= std::size_t(d);
+      node.bytes += (w + spec->cout) * sizeof(float);
+    }
+    if (const auto flops = op_entry(node.type).flops) node.flops = flops(g, node);
+    g.nodes.push_back(std::move(node));
+  }
+  g.disparity = n.disparity, g.confidence = n.confidence;
   g.tensors[g.disparity].is_output = true;
-  b.add(OpType::Regression, "regression", "", {cost3}, g.disparity,
-        4.0 * o.max_disparity * o.height * o.width, o.max_disparity);
+  if (g.confidence >= 0) g.tensors[g.confidence].is_output = true;
   if (o.keep_intermediates) {
-    g.named_outputs = {{"feat_left", feats[0]}, {"feat_right", feats[1]}, {"cost_final", cost3}};
+    g.named_outputs = n.named_outputs;
     for (const auto& [name, t] : g.named_outputs) g.tensors[t].is_output = true;
   }
   return g;
 }
 
-std::map<std::string, LayerSpec> architecture_layers(Architecture a) {
-  // Channels and kernels do not depend on the size: the smallest graph has every layer.
-  GraphOptions o;
-  o.height = 256, o.width = 256, o.max_disparity = 64;
-  return build_graph(a, o).layers;
-}
+std::map<std::string, LayerSpec> architecture_layers(Architecture a) { return network(a, true, false).layers; }
 
 std::vector<std::pair<std::string, std::vector<long long>>> expected_tensors(Architecture a) {
   std::vector<std::pair<std::string, std::vector<long long>>> out;

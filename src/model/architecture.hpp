@@ -1,5 +1,6 @@
-// PSMNet's two architectures (stackhourglass, basic) as graphs for one input size, and the checkpoint
-// keys and shapes they expect. Mirrors the upstream PyTorch modules layer by layer.
+// PSMNet's two architectures (stackhourglass, basic) as size-free networks, the graphs made from them for
+// one input size, and the checkpoint keys and shapes they expect. Mirrors the upstream PyTorch modules
+// layer by layer.
 #pragma once
 #include <map>
 #include <string>
@@ -22,13 +23,51 @@ struct GraphOptions {
   bool winograd = true;
 };
 
+// The architecture as data: a size-free network (its layers, its tensors with channels and extents, its
+// nodes in execution order, its named outputs), from which the graph of any input size is made.
+
+// One spatial extent of a tensor: floor(base / div) of a size's base.
+struct Extent {
+  enum Base { One, MaxDisparity, PaddedHeight, PaddedWidth, Height, Width } base = One;
+  int div = 1;
+  int of(const GraphOptions& o, const ops::PaddedSize& p) const;
+};
+
+struct NetTensor {
+  std::string name;
+  int c = 1;  // a workspace's floats are set per size from the op table (workspace_floats)
+  Extent d, h, w;
+  int parent = -1, channel_offset = 0;
+  bool workspace = false;
+};
+
+// A node of the size-free network: FLOPs and bytes are filled in per size; a param that depends on the
+// size (the regression's max disparity, the cost volume's D/4) is sized_param's value there.
+struct NetNode : graph::Node {
+  Extent sized_param;  // base One: Node::param as it is
+};
+
+struct Network {
+  Architecture architecture = Architecture::StackHourglass;
+  std::map<std::string, graph::LayerSpec> layers;  // by module path
+  std::vector<NetTensor> tensors;
+  std::vector<NetNode> nodes;
+  int disparity = -1, confidence = -1;     // output tensors (confidence: -1 unless asked for)
+  std::map<std::string, int> named_outputs;  // "feat_left", "feat_right", "cost_final"
+};
+
+// The network of a concrete architecture; winograd and confidence as in GraphOptions.
+Network network(Architecture a, bool winograd, bool confidence);
+// The graph of that network for one size (validate_size first). keep_intermediates keeps the named outputs.
+graph::Graph instantiate(const Network& n, const GraphOptions& o);
+
 // The functions here take a concrete network: Architecture::Auto (known only from a checkpoint) is refused
 // by validate_size, which build_graph and so everything else calls first.
 // Throws psmnet::Error(InvalidArgument) with a one-line reason for sizes the network cannot run.
 void validate_size(Architecture a, const GraphOptions& o);
 graph::Graph build_graph(Architecture a, const GraphOptions& o);
 
-// The layers with weights of an architecture, by module path; they do not depend on the input size.
+// The layers with weights of an architecture, by module path (network(a, ...).layers: no graph is built).
 std::map<std::string, graph::LayerSpec> architecture_layers(Architecture a);
 
 // Every tensor the checkpoint must hold for this architecture: (key without 'module.', shape).

@@ -226,10 +226,35 @@ std::unique_ptr<LayerOp> make_conv3d_op(ocl::Runtime& rt, const LayerSpec& l, co
   return std::make_unique<Conv3dOp>(rt, s, f, t, cv);
 }
 
+double conv2d_flops(const Graph& g, const Node& n) {
+  const LayerSpec& s = g.layers.at(n.layer);
+  const graph::TensorInfo& o = g.tensors[n.output];
+  return 2.0 * s.cin * s.kernel * s.kernel * s.cout * o.h * o.w;
+}
+double conv3d_flops(const Graph& g, const Node& n) {  // the cost-volume conv too: cin = 2C inputs per voxel
+  const LayerSpec& s = g.layers.at(n.layer);
+  const graph::TensorInfo& o = g.tensors[n.output];
+  return 2.0 * s.cin * 27 * s.cout * o.d * o.h * o.w;
+}
+double deconv3d_flops(const Graph& g, const Node& n) {  // useful FLOPs: per input voxel
+  const LayerSpec& s = g.layers.at(n.layer);
+  const graph::TensorInfo& i = g.tensors[n.inputs[0]];
+  return 2.0 * s.cin * s.cout * 27 * i.d * i.h * i.w;
+}
+double avgpool_flops(const Graph& g, const Node& n) {
+  const graph::TensorInfo& i = g.tensors[n.inputs[0]];
+  return double(i.c) * i.h * i.w;
+}
+double regression_flops(const Graph& g, const Node& n) {
+  const graph::TensorInfo& o = g.tensors[n.output];
+  return 4.0 * n.param * o.h * o.w;
+}
+
 const OpEntry kTable[] = {
     {OpType::Preprocess, nullptr,
      [](ocl::Runtime& rt, const Graph&, const Node&) -> std::unique_ptr<LayerOp> { return std::make_unique<PreprocessOp>(rt); },
-     [](const Graph&, const Node&) { return std::string(); }, nullptr, nullptr, nullptr, nullptr, 0},
+     [](const Graph&, const Node&) { return std::string(); }, nullptr, nullptr, nullptr, nullptr, 0, nullptr},
+
     {OpType::Conv2d, make_conv2d, nullptr, nullptr,
      [](const ocl::DeviceInfo& d, const LayerSpec& l) {
        return ops::Conv2d::weight_bytes(conv2d_spec(l), ops::Conv2d::resolve(d, conv2d_spec(l), {}));
@@ -241,7 +266,8 @@ const OpEntry kTable[] = {
      [](const ocl::DeviceInfo& d, const LayerSpec& l) {
        return as_json(ops::Conv2d::schema(), conv2d_candidates(d, conv2d_spec(l)));
      },
-     nullptr, 0},
+     nullptr, 0, conv2d_flops},
+
     {OpType::Conv2dWinograd,
      [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource&) -> std::unique_ptr<LayerOp> {
        return std::make_unique<WinogradOp>(rt, conv2d_spec(l), f);
@@ -249,18 +275,21 @@ const OpEntry kTable[] = {
      nullptr, nullptr,
      [](const ocl::DeviceInfo&, const LayerSpec& l) { return ops::Conv2dWinograd::weight_bytes(conv2d_spec(l)); },
      nullptr, nullptr,
-     [](const LayerSpec& l, int oh, int ow) { return ops::Conv2dWinograd::workspace_floats(conv2d_spec(l), oh, ow); }, 0},
+     [](const LayerSpec& l, int oh, int ow) { return ops::Conv2dWinograd::workspace_floats(conv2d_spec(l), oh, ow); }, 0, conv2d_flops},
+
     {OpType::AvgPool, nullptr,
      [](ocl::Runtime& rt, const Graph&, const Node& n) -> std::unique_ptr<LayerOp> {
        return std::make_unique<AvgPoolOp>(rt, n.param);
      },
-     [](const Graph&, const Node& n) { return std::to_string(n.param); }, nullptr, nullptr, nullptr, nullptr, 0},
+     [](const Graph&, const Node& n) { return std::to_string(n.param); }, nullptr, nullptr, nullptr, nullptr, 0, avgpool_flops},
+
     {OpType::Upsample, nullptr,
      [](ocl::Runtime& rt, const Graph& g, const Node&) -> std::unique_ptr<LayerOp> {
        return std::make_unique<UpsampleOp>(rt, g.align_corners);
      },
      [](const Graph& g, const Node&) { return std::to_string(int(g.align_corners)); }, nullptr, nullptr, nullptr,
-     nullptr, 0},
+     nullptr, 0, nullptr},
+
     {OpType::CostVolumeConv3d,
      [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource& src) {
        return make_conv3d_op(rt, l, f, src, true);
@@ -273,7 +302,8 @@ const OpEntry kTable[] = {
      [](const ocl::DeviceInfo& d, const LayerSpec& l) {
        return as_json(ops::Conv3d::schema(), conv3d_candidates(d, conv3d_spec(l), true));
      },
-     nullptr, 0},
+     nullptr, 0, conv3d_flops},
+
     {OpType::Conv3d,
      [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource& src) {
        return make_conv3d_op(rt, l, f, src, false);
@@ -286,7 +316,8 @@ const OpEntry kTable[] = {
      [](const ocl::DeviceInfo& d, const LayerSpec& l) {
        return as_json(ops::Conv3d::schema(), conv3d_candidates(d, conv3d_spec(l), false));
      },
-     nullptr, 0},
+     nullptr, 0, conv3d_flops},
+
     {OpType::Deconv3d,
      [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource& src) -> std::unique_ptr<LayerOp> {
        const ops::Deconv3dSpec s = deconv3d_spec(l);
@@ -303,13 +334,14 @@ const OpEntry kTable[] = {
      [](const ocl::DeviceInfo& d, const LayerSpec& l) {
        return as_json(ops::Deconv3d::schema(), deconv3d_candidates(d, deconv3d_spec(l)));
      },
-     nullptr, 1},
+     nullptr, 1, deconv3d_flops},
+
     {OpType::Regression, nullptr,
      [](ocl::Runtime& rt, const Graph& g, const Node&) -> std::unique_ptr<LayerOp> {
        return std::make_unique<RegressionOp>(rt, g.align_corners);
      },
      [](const Graph& g, const Node&) { return std::to_string(int(g.align_corners)); }, nullptr, nullptr, nullptr,
-     nullptr, 0},
+     nullptr, 0, regression_flops},
 };
 
 }  // namespace

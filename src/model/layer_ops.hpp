@@ -67,6 +67,8 @@ struct OpEntry {
   std::size_t (*workspace_floats)(const graph::LayerSpec& spec, int out_h, int out_w);
   // Axis of the output channel in the PyTorch weight (1 for transposed convs): where BatchNorm folds in.
   int out_channel_axis;
+  // The node's FLOPs in a graph of one size (multiply-add = 2; nullptr: none counted).
+  double (*flops)(const graph::Graph& g, const graph::Node& n);
 };
 
 const OpEntry& op_entry(graph::OpType type);

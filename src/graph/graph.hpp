@@ -7,30 +7,31 @@
 #include <string>
 #include <vector>
 
+#include "model/op_list.hpp"
+
 namespace psmnet::graph {
 
+// The ops are the op table's (model/op_list.hpp); the graph only names them.
 enum class OpType {
-  Preprocess,         // 8-bit BGR image -> normalised, padded 3 x Hp x Wp (input: the image, not a tensor)
-  Conv2d,             // 3x3 or 1x1, fused bias (+ residual) (+ ReLU)
-  Conv2dWinograd,     // the same conv (3x3, stride 1) as Winograd F(4x4, 3x3), over a workspace tensor
-  AvgPool,            // k = stride = param
-  Upsample,           // bilinear to the output's size
-  CostVolumeConv3d,   // first 3D conv reading left/right features as the cost volume, implicitly
-  Conv3d,             // 3x3x3 pad 1, stride 1 or 2
-  Deconv3d,           // ConvTranspose3d 3x3x3, stride 2, pad 1, output_padding 1
-  Regression,         // trilinear upsample + softmax + soft argmin + crop, fused
+#define PSMNET_OP_ENUM(name, text) name,
+  PSMNET_OPS(PSMNET_OP_ENUM)
+#undef PSMNET_OP_ENUM
 };
+constexpr int kOpTypeCount = 0
+#define PSMNET_OP_COUNT(name, text) +1
+    PSMNET_OPS(PSMNET_OP_COUNT)
+#undef PSMNET_OP_COUNT
+    ;
 const char* op_name(OpType t);
 
 // A layer with weights, as the checkpoint names it.
 struct LayerSpec {
-  OpType type = OpType::Conv2d;
+  OpType type{};
   std::string weight_key;  // e.g. "feature_extraction.layer1.0.conv1.0.0.weight"
   std::string bn_prefix;   // e.g. "feature_extraction.layer1.0.conv1.0.1" ("" when the conv has no BatchNorm)
   int cin = 0, cout = 0, kernel = 3, stride = 1, dilation = 1, pad = 1;
   bool relu = false;
   bool winograd = false;  // a 3x3 conv run as Winograd: type is then Conv2dWinograd (weights transformed at load)
-  std::vector<long long> weight_shape() const;  // the PyTorch shape of weight_key
 };
 
 struct TensorInfo {
@@ -44,7 +45,7 @@ struct TensorInfo {
 };
 
 struct Node {
-  OpType type = OpType::Conv2d;
+  OpType type{};
   std::string label;        // unique, human readable: "left.layer2.3.conv1"
   std::string layer;        // key into Graph::layers for ops with weights, else ""
   std::vector<int> inputs;  // tensor ids read (Conv: [in] or [in, residual]; CostVolumeConv3d: [left, right])

@@ -301,7 +301,7 @@ graph::Graph instantiate(const Network& n, const GraphOptions& o) {
     node.bytes += out.bytes();
     if (spec) {
       std::size_t w = 1;
-      for (long long d : spec->weight_shape()) w *= std::size_t(d);
+      for (long long d : weight_shape(*spec)) w *= std::size_t(d);
       node.bytes += (w + spec->cout) * sizeof(float);
     }
     if (const auto flops = op_entry(node.type).flops) node.flops = flops(g, node);
@@ -322,7 +322,7 @@ std::map<std::string, LayerSpec> architecture_layers(Architecture a) { return ne
 std::vector<std::pair<std::string, std::vector<long long>>> expected_tensors(Architecture a) {
   std::vector<std::pair<std::string, std::vector<long long>>> out;
   for (const auto& [path, s] : architecture_layers(a)) {
-    out.push_back({s.weight_key, s.weight_shape()});
+    out.push_back({s.weight_key, weight_shape(s)});
     if (!s.bn_prefix.empty())
       for (const char* p : {".weight", ".bias", ".running_mean", ".running_var"})
         out.push_back({s.bn_prefix + p, {s.cout}});

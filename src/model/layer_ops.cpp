@@ -1,6 +1,7 @@
 #include "model/layer_ops.hpp"
 
 #include <algorithm>
+#include <iterator>
 #include <stdexcept>
 
 #include "model/tile_cache.hpp"
@@ -250,11 +251,14 @@ double regression_flops(const Graph& g, const Node& n) {
   return 4.0 * n.param * o.h * o.w;
 }
 
+std::vector<long long> conv2d_weight_shape(const LayerSpec& l) { return {l.cout, l.cin, l.kernel, l.kernel}; }
+std::vector<long long> conv3d_weight_shape(const LayerSpec& l) { return {l.cout, l.cin, 3, 3, 3}; }
+std::vector<long long> deconv3d_weight_shape(const LayerSpec& l) { return {l.cin, l.cout, 3, 3, 3}; }
+
 const OpEntry kTable[] = {
     {OpType::Preprocess, nullptr,
      [](ocl::Runtime& rt, const Graph&, const Node&) -> std::unique_ptr<LayerOp> { return std::make_unique<PreprocessOp>(rt); },
-     [](const Graph&, const Node&) { return std::string(); }, nullptr, nullptr, nullptr, nullptr, 0, nullptr},
-
+     [](const Graph&, const Node&) { return std::string(); }, nullptr, nullptr, nullptr, nullptr, 0, nullptr, nullptr},
     {OpType::Conv2d, make_conv2d, nullptr, nullptr,
      [](const ocl::DeviceInfo& d, const LayerSpec& l) {
        return ops::Conv2d::weight_bytes(conv2d_spec(l), ops::Conv2d::resolve(d, conv2d_spec(l), {}));
@@ -266,8 +270,7 @@ const OpEntry kTable[] = {
      [](const ocl::DeviceInfo& d, const LayerSpec& l) {
        return as_json(ops::Conv2d::schema(), conv2d_candidates(d, conv2d_spec(l)));
      },
-     nullptr, 0, conv2d_flops},
-
+     nullptr, 0, conv2d_flops, conv2d_weight_shape},
     {OpType::Conv2dWinograd,
      [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource&) -> std::unique_ptr<LayerOp> {
        return std::make_unique<WinogradOp>(rt, conv2d_spec(l), f);
@@ -275,21 +278,18 @@ const OpEntry kTable[] = {
      nullptr, nullptr,
      [](const ocl::DeviceInfo&, const LayerSpec& l) { return ops::Conv2dWinograd::weight_bytes(conv2d_spec(l)); },
      nullptr, nullptr,
-     [](const LayerSpec& l, int oh, int ow) { return ops::Conv2dWinograd::workspace_floats(conv2d_spec(l), oh, ow); }, 0, conv2d_flops},
-
+     [](const LayerSpec& l, int oh, int ow) { return ops::Conv2dWinograd::workspace_floats(conv2d_spec(l), oh, ow); }, 0, conv2d_flops, conv2d_weight_shape},
     {OpType::AvgPool, nullptr,
      [](ocl::Runtime& rt, const Graph&, const Node& n) -> std::unique_ptr<LayerOp> {
        return std::make_unique<AvgPoolOp>(rt, n.param);
      },
-     [](const Graph&, const Node& n) { return std::to_string(n.param); }, nullptr, nullptr, nullptr, nullptr, 0, avgpool_flops},
-
+     [](const Graph&, const Node& n) { return std::to_string(n.param); }, nullptr, nullptr, nullptr, nullptr, 0, avgpool_flops, nullptr},
     {OpType::Upsample, nullptr,
      [](ocl::Runtime& rt, const Graph& g, const Node&) -> std::unique_ptr<LayerOp> {
        return std::make_unique<UpsampleOp>(rt, g.align_corners);
      },
      [](const Graph& g, const Node&) { return std::to_string(int(g.align_corners)); }, nullptr, nullptr, nullptr,
-     nullptr, 0, nullptr},
-
+     nullptr, 0, nullptr, nullptr},
     {OpType::CostVolumeConv3d,
      [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource& src) {
        return make_conv3d_op(rt, l, f, src, true);
@@ -302,8 +302,7 @@ const OpEntry kTable[] = {
      [](const ocl::DeviceInfo& d, const LayerSpec& l) {
        return as_json(ops::Conv3d::schema(), conv3d_candidates(d, conv3d_spec(l), true));
      },
-     nullptr, 0, conv3d_flops},
-
+     nullptr, 0, conv3d_flops, conv3d_weight_shape},
     {OpType::Conv3d,
      [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource& src) {
        return make_conv3d_op(rt, l, f, src, false);
@@ -316,8 +315,7 @@ const OpEntry kTable[] = {
      [](const ocl::DeviceInfo& d, const LayerSpec& l) {
        return as_json(ops::Conv3d::schema(), conv3d_candidates(d, conv3d_spec(l), false));
      },
-     nullptr, 0, conv3d_flops},
-
+     nullptr, 0, conv3d_flops, conv3d_weight_shape},
     {OpType::Deconv3d,
      [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource& src) -> std::unique_ptr<LayerOp> {
        const ops::Deconv3dSpec s = deconv3d_spec(l);
@@ -334,15 +332,15 @@ const OpEntry kTable[] = {
      [](const ocl::DeviceInfo& d, const LayerSpec& l) {
        return as_json(ops::Deconv3d::schema(), deconv3d_candidates(d, deconv3d_spec(l)));
      },
-     nullptr, 1, deconv3d_flops},
-
+     nullptr, 1, deconv3d_flops, deconv3d_weight_shape},
     {OpType::Regression, nullptr,
      [](ocl::Runtime& rt, const Graph& g, const Node&) -> std::unique_ptr<LayerOp> {
        return std::make_unique<RegressionOp>(rt, g.align_corners);
      },
      [](const Graph& g, const Node&) { return std::to_string(int(g.align_corners)); }, nullptr, nullptr, nullptr,
-     nullptr, 0, regression_flops},
+     nullptr, 0, regression_flops, nullptr},
 };
+static_assert(std::size(kTable) == graph::kOpTypeCount, "one op table entry per line of model/op_list.hpp");
 
 }  // namespace
 
@@ -351,6 +349,8 @@ const OpEntry& op_entry(OpType type) {
     if (e.type == type) return e;
   throw std::logic_error(std::string("op table: no entry for ") + graph::op_name(type));
 }
+
+std::vector<long long> weight_shape(const LayerSpec& spec) { return op_entry(spec.type).weight_shape(spec); }
 
 std::string layer_tile_key(const LayerSpec& spec) {
   const OpEntry& e = op_entry(spec.type);

@@ -69,12 +69,17 @@ struct OpEntry {
   int out_channel_axis;
   // The node's FLOPs in a graph of one size (multiply-add = 2; nullptr: none counted).
   double (*flops)(const graph::Graph& g, const graph::Node& n);
+  // Ops with weights: the PyTorch shape of the layer's weight_key.
+  std::vector<long long> (*weight_shape)(const graph::LayerSpec& spec);
 };
 
 const OpEntry& op_entry(graph::OpType type);
 
 // The layer's op spec (one conversion from a LayerSpec, used by the table and the builder).
 ops::Conv2dSpec conv2d_spec(const graph::LayerSpec& spec);
+
+// The PyTorch shape of a layer's weight tensor (its entry's weight_shape).
+std::vector<long long> weight_shape(const graph::LayerSpec& spec);
 
 // The tile class of a layer ("" when its op is not tunable): layers with the same key share tuned tiles.
 std::string layer_tile_key(const graph::LayerSpec& spec);

@@ -88,7 +88,7 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
     r.key = key;
     r.example = n.label;
     std::size_t nw = 1;
-    for (long long d : spec.weight_shape()) nw *= std::size_t(d);
+    for (long long d : weight_shape(spec)) nw *= std::size_t(d);
     const FoldedLayer weights{random_values(nw, 3), random_values(std::size_t(spec.cout), 4)};
     Scratch x(rt, g, n);
     const NodeIo io{g, n, x.views};

@@ -9,6 +9,7 @@
 
 #include "cli_util.hpp"
 #include "io/array_io.hpp"
+#include "model/layer_ops.hpp"
 #include "model/tile_cache.hpp"
 #include "model/tune.hpp"
 #include "psmnet/psmnet.hpp"
@@ -292,4 +293,15 @@ TEST_CASE("cli: a tile cache with a wrong version type is one line naming the fi
   test::CliResult r = test::expect_cli_error(infer_cmd(out), 3, cache, out, "PSMNET_TILE_CACHE='" + cache + "'");
   CHECK_THAT(r.err, Catch::Contains("'version' is \"1\"") && Catch::Contains("tune"));
   CHECK(r.err.find("json.exception") == std::string::npos);
+}
+
+TEST_CASE("tiles: the Winograd GEMM is a tile class, its work-group a tile field with today's default", "[tile_cache]") {
+  graph::LayerSpec s;
+  s.type = graph::OpType::Conv2dWinograd, s.cin = 128, s.cout = 128, s.kernel = 3, s.dilation = 2, s.pad = 2;
+  CHECK(model::layer_tile_key(s) == "winograd 128->128 d2");
+  const auto candidates = model::op_entry(s.type).tile_candidates(test::runtime().info(), s);
+  REQUIRE(candidates.size() > 1);
+  // The default first: co 8 x nt 3, work-group 8 tile blocks x all co blocks (wg_y 0).
+  CHECK(candidates[0] == nlohmann::json({{"co", 8}, {"nt", 3}, {"wg_x", 8}, {"wg_y", 0}}));
+  for (const auto& c : candidates) CHECK(128 % c["co"].get<int>() == 0);
 }

@@ -86,7 +86,8 @@ struct Conv2dOp : LayerOp {
 
 struct WinogradOp : LayerOp {
   ops::Conv2dWinograd op;
-  WinogradOp(ocl::Runtime& rt, const ops::Conv2dSpec& s, const FoldedLayer& f) : op(rt, s, f.weights, f.bias) {}
+  WinogradOp(ocl::Runtime& rt, const ops::Conv2dSpec& s, const FoldedLayer& f, const ops::WinogradTiles& t)
+      : op(rt, s, f.weights, f.bias, t) {}
   void validate(const NodeIo& io) const override {
     op.validate(io.in(0), io.out(), io.second_input(), io.views.at(io.node.workspace), io.node.label);
   }
@@ -272,12 +273,25 @@ const OpEntry kTable[] = {
      },
      nullptr, 0, conv2d_flops, conv2d_weight_shape},
     {OpType::Conv2dWinograd,
-     [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource&) -> std::unique_ptr<LayerOp> {
-       return std::make_unique<WinogradOp>(rt, conv2d_spec(l), f);
+     [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource& src) -> std::unique_ptr<LayerOp> {
+       const ops::Conv2dSpec s = conv2d_spec(l);
+       const ops::WinogradTiles t =
+           pick_tiles(ops::Conv2dWinograd::schema(), ops::Conv2dWinograd::default_tiles(), src,
+                      [&](const ops::WinogradTiles& x) { return ops::Conv2dWinograd::tile_problem(rt.info(), s, x); });
+       return std::make_unique<WinogradOp>(rt, s, f, t);
      },
      nullptr, nullptr,
      [](const ocl::DeviceInfo&, const LayerSpec& l) { return ops::Conv2dWinograd::weight_bytes(conv2d_spec(l)); },
-     nullptr, nullptr,
+     [](const LayerSpec& l) { return "winograd " + io_string(l) + " d" + std::to_string(l.dilation); },
+     [](const ocl::DeviceInfo&, const LayerSpec& l) {
+       // GEMM register tiles whose co divides cout (the graph plans the workspace for the default's).
+       const ops::WinogradTiles def = ops::Conv2dWinograd::default_tiles();
+       std::vector<ops::WinogradTiles> c{def};
+       for (int co : {4, 8, 16})
+         for (int nt : {1, 2, 3, 4})
+           if (l.cout % co == 0) c.push_back({co, nt, def.wg_x, def.wg_y});
+       return as_json(ops::Conv2dWinograd::schema(), c);
+     },
      [](const LayerSpec& l, int oh, int ow) { return ops::Conv2dWinograd::workspace_floats(conv2d_spec(l), oh, ow); }, 0, conv2d_flops, conv2d_weight_shape},
     {OpType::AvgPool, nullptr,
      [](ocl::Runtime& rt, const Graph&, const Node& n) -> std::unique_ptr<LayerOp> {

@@ -106,6 +106,12 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
         if (e.code() != ErrorCode::InvalidArgument || timed.empty()) throw;
         return;
       }
+      try {
+        op->validate(io);  // e.g. a workspace the graph planned for other tiles
+      } catch (const Error& e) {
+        if (e.code() != ErrorCode::InvalidArgument || timed.empty()) throw;
+        return;
+      }
       timed.push_back({tiles, best_ms(rt, [&] { op->enqueue(rt, io); })});
     };
     for (const nlohmann::json& t : entry.tile_candidates(rt.info(), spec)) time(t);  // the default first

@@ -13,7 +13,15 @@ namespace {
 constexpr int kAlpha = 6;           // input tile side: m + r - 1 = 4 + 3 - 1
 constexpr int kPositions = 36;      // kAlpha * kAlpha
 constexpr int kGroup = 16;          // tiles per vector (one float16)
-constexpr WinogradTiles kDefault{8, 3};  // in the 256x512 network: Winograd total 161 ms vs 175 (8x2), 174 (16x1)
+// In the 256x512 network: Winograd total 161 ms vs 175 (8x2), 174 (16x1). The GEMM's work-group: 8 tile
+// blocks x all co blocks of one p, so each 16 * nt x cin block of V is read from memory once and then from
+// L1 by every co block (the GEMM is memory-bound otherwise), and is big enough that PoCL's per-work-group
+// cost (~1 us) stays small.
+constexpr WinogradTiles kDefault{8, 3, 8, 0};
+
+WinogradTiles resolved(const WinogradTiles& t) {
+  return {t.co > 0 ? t.co : kDefault.co, t.nt > 0 ? t.nt : kDefault.nt, t.wg_x > 0 ? t.wg_x : kDefault.wg_x, t.wg_y};
+}
 
 std::string spec_string(const Conv2dSpec& s) {
   std::ostringstream o;
@@ -79,9 +87,37 @@ std::size_t Conv2dWinograd::workspace_floats(const Conv2dSpec& spec, int out_h, 
   return l.v_floats + l.m_floats;
 }
 
-std::size_t Conv2dWinograd::weight_bytes(const Conv2dSpec& s) {
-  const std::size_t co_blocks = std::size_t(ceil_div(s.cout, kDefault.co));
-  return (std::size_t(kPositions) * co_blocks * kDefault.co * s.cin + std::size_t(s.cout)) * sizeof(float);
+std::size_t Conv2dWinograd::weight_bytes(const Conv2dSpec& s, const WinogradTiles& tiles) {
+  const int co = resolved(tiles).co;
+  const std::size_t co_blocks = std::size_t(ceil_div(s.cout, co));
+  return (std::size_t(kPositions) * co_blocks * co * s.cin + std::size_t(s.cout)) * sizeof(float);
+}
+
+WinogradTiles Conv2dWinograd::default_tiles() { return kDefault; }
+
+const TileSchema<WinogradTiles>& Conv2dWinograd::schema() {
+  static const TileSchema<WinogradTiles> s{
+      {"co", "WCO", &WinogradTiles::co, {1,  2,  3,  4,  5,  6,  7,  8,  9,  10, 11, 12, 13, 14, 15, 16,
+                                         17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32}},
+      {"nt", "WNT", &WinogradTiles::nt, {1, 2, 3, 4}},
+      {"wg_x", nullptr, &WinogradTiles::wg_x, work_group_sizes()},
+      {"wg_y", nullptr, &WinogradTiles::wg_y, [] {
+         std::vector<int> v{0};  // 0: all co blocks
+         for (int x : work_group_sizes()) v.push_back(x);
+         return v;
+       }()},
+  };
+  return s;
+}
+
+std::string Conv2dWinograd::tile_problem(const ocl::DeviceInfo& device, const Conv2dSpec& spec, WinogradTiles t) {
+  t = resolved(t);
+  if (std::string why = ops::tile_problem(schema(), t); !why.empty()) return why;
+  const std::size_t wg_y = t.wg_y > 0 ? std::size_t(t.wg_y) : std::size_t(ceil_div(spec.cout, t.co));
+  if (std::size_t(t.wg_x) * wg_y > device.max_work_group_size)
+    return "GEMM work-group " + std::to_string(t.wg_x) + "x" + std::to_string(wg_y) + " is above the device's " +
+           std::to_string(device.max_work_group_size) + " work-items";
+  return "";
 }
 
 std::size_t Conv2dWinograd::workspace_floats(int out_h, int out_w) const {
@@ -104,11 +140,9 @@ Conv2dWinograd::Conv2dWinograd(ocl::Runtime& rt, const Conv2dSpec& spec, const s
             std::to_string(weights.size()));
   if (bias.size() != std::size_t(s.cout))
     invalid(spec_string(s) + ": expected " + std::to_string(s.cout) + " biases, got " + std::to_string(bias.size()));
-  tiles_.co = tiles.co > 0 ? tiles.co : kDefault.co;
-  tiles_.nt = tiles.nt > 0 ? tiles.nt : kDefault.nt;
-  if (tiles_.co > 32 || tiles_.nt > 4)
-    invalid(spec_string(s) + ": GEMM tile must be co 1..32 x nt 1..4, got co " + std::to_string(tiles_.co) + " nt " +
-            std::to_string(tiles_.nt));
+  tiles_ = resolved(tiles);
+  if (std::string why = tile_problem(rt.info(), s, tiles_); !why.empty())
+    invalid(spec_string(s) + ": bad GEMM tile " + tile_string(schema(), tiles_) + ": " + why);
   const int co = tiles_.co;
   co_blocks_ = ceil_div(s.cout, co);
   const std::size_t u_floats = std::size_t(kPositions) * co_blocks_ * co * s.cin;
@@ -135,7 +169,7 @@ Conv2dWinograd::Conv2dWinograd(ocl::Runtime& rt, const Conv2dSpec& spec, const s
   weight_bytes_ = (u.size() + bias.size()) * sizeof(float);
 
   std::ostringstream opts;
-  opts << "-DDIL=" << s.dilation << " -DWCO=" << co << " -DWNT=" << tiles_.nt;
+  opts << "-DDIL=" << s.dilation << tile_defines(schema(), tiles_);
   input_ = rt.kernel("conv2d_winograd", "wino_input", opts.str());
   gemm_ = rt.kernel("conv2d_winograd", "wino_gemm", opts.str());
   output_ = rt.kernel("conv2d_winograd", "wino_output", opts.str());
@@ -175,10 +209,9 @@ void Conv2dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
     ocl::set_args(gemm_, "wino_gemm " + label, *workspace.buffer, v_off, u_, *workspace.buffer, m_off, cl_int(s.cin),
                   cl_int(co_blocks_), cl_int(l.tp), cl_int(l.rs), cl_int(l.vps), cl_int(l.mps));
     const std::size_t tblocks = std::size_t(ceil_div(l.tp, kGroup * tiles_.nt));
-    // A work-group runs all co blocks of 8 tile blocks of one p, so each 16 * nt x cin block of V is read
-    // from memory once and then from L1 by every co block (the GEMM is memory-bound otherwise), and is
-    // big enough that PoCL's per-work-group cost (~1 us) stays small.
-    rt.enqueue(gemm_, cl::NDRange(ocl::round_up(tblocks, 8), co_blocks_, kPositions), cl::NDRange(8, co_blocks_, 1), label);
+    const std::size_t wx = tiles_.wg_x, wy = tiles_.wg_y > 0 ? tiles_.wg_y : co_blocks_;  // see kDefault
+    rt.enqueue(gemm_, cl::NDRange(ocl::round_up(tblocks, wx), ocl::round_up(co_blocks_, wy), kPositions),
+               cl::NDRange(wx, wy, 1), label);
   }
   {
     const TensorView& res = residual ? *residual : out;  // unused (has_res = 0) without a residual

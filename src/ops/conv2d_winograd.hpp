@@ -13,12 +13,16 @@
 #include "cl/runtime.hpp"
 #include "ops/conv2d.hpp"
 #include "ops/tensor.hpp"
+#include "ops/tile_schema.hpp"
 
 namespace psmnet::ops {
 
-// GEMM register tile: co output channels x nt vectors of 16 tiles. 0 = default.
+// GEMM register tile: co output channels x nt vectors of 16 tiles, and the GEMM's work-group: wg_x tile
+// blocks x wg_y co blocks (0: all of them, so a block of V is read from memory once). 0 = default for
+// co, nt, wg_x. The fields and their -D options: Conv2dWinograd::schema().
 struct WinogradTiles {
   int co = 0, nt = 0;
+  int wg_x = 0, wg_y = 0;
 };
 
 class Conv2dWinograd {
@@ -36,6 +40,10 @@ class Conv2dWinograd {
 
   const Conv2dSpec& spec() const { return spec_; }
   const WinogradTiles& tiles() const { return tiles_; }
+  static WinogradTiles default_tiles();
+  static const TileSchema<WinogradTiles>& schema();
+  // "" when this op can run `tiles` (0 fields taken as the defaults) on the device, else why not.
+  static std::string tile_problem(const ocl::DeviceInfo& device, const Conv2dSpec& spec, WinogradTiles tiles);
   int out_size(int in) const { return in + 2 * spec_.pad - 2 * spec_.dilation; }
 
   // Floats of workspace run() needs for an out_h x out_w output (V then M), for the default tiles; the
@@ -52,8 +60,8 @@ class Conv2dWinograd {
 
   double flops(int out_h, int out_w) const;  // direct-convolution FLOPs (2*cin*9*cout*out_h*out_w)
   std::size_t weight_bytes() const { return weight_bytes_; }
-  // The same for a spec with the default tiles, without building the op.
-  static std::size_t weight_bytes(const Conv2dSpec& spec);
+  // The same for a spec and tiles (default: the default tiles), without building the op.
+  static std::size_t weight_bytes(const Conv2dSpec& spec, const WinogradTiles& tiles = {});
 
  private:
   struct Layout {

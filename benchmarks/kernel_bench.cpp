@@ -34,6 +34,7 @@
 #include "ops/deconv3d.hpp"
 #include "ops/disparity_regression.hpp"
 #include "ops/preprocess.hpp"
+#include "ops/random_vector.hpp"
 #include "ops/tensor.hpp"
 #include "ops/upsample_bilinear.hpp"
 
@@ -51,14 +52,6 @@ bool g_failed = false;  // some benchmark hit an error (SkipWithError)
 ocl::Runtime& runtime() {
   static ocl::Runtime rt("", /*profiling=*/true);
   return rt;
-}
-
-std::vector<float> random_vector(std::size_t n, std::uint32_t seed, float lo = -1.f, float hi = 1.f) {
-  std::mt19937 gen(seed);
-  std::uniform_real_distribution<float> dist(lo, hi);
-  std::vector<float> v(n);
-  for (float& x : v) x = dist(gen);
-  return v;
 }
 
 // A device tensor with random contents (or uninitialised, for outputs) and its view.

@@ -15,6 +15,7 @@
 #include "checkpoint/checkpoint.hpp"
 #include "cl/runtime.hpp"
 #include "model/architecture.hpp"
+#include "ops/random_vector.hpp"
 #include "ops/tensor.hpp"
 #include "psmnet/error.hpp"
 
@@ -42,13 +43,7 @@ inline ocl::Runtime& runtime() {
   return *rt;
 }
 
-inline std::vector<float> random_vector(std::size_t n, std::uint32_t seed, float lo = -1.f, float hi = 1.f) {
-  std::mt19937 gen(seed);
-  std::uniform_real_distribution<float> dist(lo, hi);
-  std::vector<float> v(n);
-  for (auto& x : v) x = dist(gen);
-  return v;
-}
+using psmnet::random_vector;
 
 // A device buffer holding `data` and a view of it with the given dims. The view points at this object's
 // own buffer, so moves re-point it and copies are forbidden.

@@ -8,19 +8,12 @@
 
 #include "model/layer_ops.hpp"
 #include "model/tile_cache.hpp"
+#include "ops/random_vector.hpp"
 #include "psmnet/error.hpp"
 
 namespace psmnet::model {
 
 namespace {
-
-std::vector<float> random_values(std::size_t n, unsigned seed) {
-  std::mt19937 gen(seed);
-  std::uniform_real_distribution<float> dist(-1.f, 1.f);
-  std::vector<float> v(n);
-  for (auto& x : v) x = dist(gen);
-  return v;
-}
 
 // Best device time in ms of `runs` launches of f, after one untimed launch (which compiles).
 template <typename F>
@@ -51,7 +44,7 @@ struct Scratch {
     buffers.reserve(ids.size());
     for (std::size_t i = 0; i < ids.size(); ++i) {
       const graph::TensorInfo& t = g.tensors[ids[i]];
-      buffers.push_back(rt.upload(random_values(t.elements(), unsigned(i + 1)), CL_MEM_READ_WRITE));
+      buffers.push_back(rt.upload(random_vector(t.elements(), unsigned(i + 1)), CL_MEM_READ_WRITE));
       views[ids[i]] = TensorView{&buffers.back(), 0, t.c, t.d, t.h, t.w};
     }
   }
@@ -89,7 +82,7 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
     r.example = n.label;
     std::size_t nw = 1;
     for (long long d : weight_shape(spec)) nw *= std::size_t(d);
-    const FoldedLayer weights{random_values(nw, 3), random_values(std::size_t(spec.cout), 4)};
+    const FoldedLayer weights{random_vector(nw, 3), random_vector(std::size_t(spec.cout), 4)};
     Scratch x(rt, g, n);
     const NodeIo io{g, n, x.views};
     std::vector<std::pair<nlohmann::json, double>> timed;

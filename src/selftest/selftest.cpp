@@ -16,6 +16,7 @@
 #include "ops/deconv3d.hpp"
 #include "ops/disparity_regression.hpp"
 #include "ops/preprocess.hpp"
+#include "ops/random_vector.hpp"
 #include "ops/upsample_bilinear.hpp"
 #include "psmnet/error.hpp"
 #include "selftest/references.hpp"
@@ -23,18 +24,10 @@
 namespace psmnet::selftest {
 namespace {
 
-std::vector<float> random(std::size_t n, std::uint32_t seed, float lo = -1.f, float hi = 1.f) {
-  std::mt19937 gen(seed);
-  std::uniform_real_distribution<float> dist(lo, hi);
-  std::vector<float> v(n);
-  for (auto& x : v) x = dist(gen);
-  return v;
-}
-
 // Weights at PyTorch's init scale (1/sqrt(fan-in)), so outputs stay O(1) whatever the channel count.
 std::vector<float> weights(std::size_t n, int fan_in, std::uint32_t seed) {
   const float s = 1.f / std::sqrt(float(fan_in));
-  return random(n, seed, -s, s);
+  return random_vector(n, seed, -s, s);
 }
 
 // A device tensor made from host data (or zeros) and read back.
@@ -108,12 +101,12 @@ struct Case {
 
 Case conv2d_case(const std::string& variant, ops::Conv2dSpec s, int h, int w, bool residual, std::uint32_t seed) {
   return {"conv2d.cl conv2d " + variant, [=](ocl::Runtime& rt, CheckResult& r) {
-            auto in = random(std::size_t(s.cin) * h * w, seed);
+            auto in = random_vector(std::size_t(s.cin) * h * w, seed);
             auto wt = weights(std::size_t(s.cout) * s.cin * s.kernel * s.kernel, s.cin * s.kernel * s.kernel, seed + 1);
-            auto b = random(std::size_t(s.cout), seed + 2);
+            auto b = random_vector(std::size_t(s.cout), seed + 2);
             ops::Conv2d conv(rt, s, wt, b);
             const int oh = conv.out_size(h), ow = conv.out_size(w);
-            auto res = random(std::size_t(s.cout) * oh * ow, seed + 3);
+            auto res = random_vector(std::size_t(s.cout) * oh * ow, seed + 3);
             int rh = 0, rw = 0;
             auto want = conv2d(in, s.cin, h, w, wt, b, s.cout, s.kernel, s.stride, s.pad, s.dilation,
                                residual ? &res : nullptr, s.relu, rh, rw);
@@ -128,12 +121,12 @@ Case winograd_case(int dilation, std::uint32_t seed) {
           [=](ocl::Runtime& rt, CheckResult& r) {
             ops::Conv2dSpec s{16, 16, 3, 1, dilation, dilation, true};
             const int h = 13, w = 21;
-            auto in = random(std::size_t(s.cin) * h * w, seed);
+            auto in = random_vector(std::size_t(s.cin) * h * w, seed);
             auto wt = weights(std::size_t(s.cout) * s.cin * 9, s.cin * 9, seed + 1);
-            auto b = random(std::size_t(s.cout), seed + 2);
+            auto b = random_vector(std::size_t(s.cout), seed + 2);
             ops::Conv2dWinograd conv(rt, s, wt, b);
             const int oh = conv.out_size(h), ow = conv.out_size(w);
-            auto res = random(std::size_t(s.cout) * oh * ow, seed + 3);
+            auto res = random_vector(std::size_t(s.cout) * oh * ow, seed + 3);
             int rh = 0, rw = 0;
             auto want = conv2d(in, s.cin, h, w, wt, b, s.cout, 3, 1, s.pad, s.dilation, &res, true, rh, rw);
             Tensor din(rt, in, s.cin, 1, h, w), dres(rt, res, s.cout, 1, oh, ow), dout(rt, s.cout, 1, oh, ow);
@@ -146,12 +139,12 @@ Case winograd_case(int dilation, std::uint32_t seed) {
 Case conv3d_case(const std::string& variant, int cin, int cout, int stride, int d, int h, int w, bool residual,
                  std::uint32_t seed) {
   return {"conv3d.cl " + variant, [=](ocl::Runtime& rt, CheckResult& r) {
-            auto in = random(std::size_t(cin) * d * h * w, seed);
+            auto in = random_vector(std::size_t(cin) * d * h * w, seed);
             auto wt = weights(std::size_t(cout) * cin * 27, cin * 27, seed + 1);
-            auto b = random(std::size_t(cout), seed + 2);
+            auto b = random_vector(std::size_t(cout), seed + 2);
             ops::Conv3d conv(rt, {cin, cout, stride, true}, wt, b);
             const int od = conv.out_size(d), oh = conv.out_size(h), ow = conv.out_size(w);
-            auto res = random(std::size_t(cout) * od * oh * ow, seed + 3);
+            auto res = random_vector(std::size_t(cout) * od * oh * ow, seed + 3);
             auto want = conv3d(in, cin, d, h, w, wt, b, cout, stride, residual ? &res : nullptr, true);
             Tensor din(rt, in, cin, d, h, w), dres(rt, res, cout, od, oh, ow), dout(rt, cout, od, oh, ow);
             conv.run(rt, din.view, dout.view, residual ? &dres.view : nullptr, "selftest conv3d");
@@ -175,13 +168,13 @@ Case end_to_end_case() {
             for (auto& v : bgr_l) v = std::uint8_t(gen() & 255);
             for (auto& v : bgr_r) v = std::uint8_t(gen() & 255);
             const ops::Conv2dSpec fs{3, c, 3, 4, 1, 1, true};
-            auto w2 = weights(std::size_t(c) * 3 * 9, 3 * 9, 201), b2 = random(std::size_t(c), 202);
-            auto wcv = weights(std::size_t(f) * 2 * c * 27, 2 * c * 27, 203), bcv = random(std::size_t(f), 204);
-            auto wdn = weights(std::size_t(f) * f * 27, f * 27, 205), bdn = random(std::size_t(f), 206);
-            auto wup = weights(std::size_t(f) * f * 27, f * 27, 207), bup = random(std::size_t(f), 208);
+            auto w2 = weights(std::size_t(c) * 3 * 9, 3 * 9, 201), b2 = random_vector(std::size_t(c), 202);
+            auto wcv = weights(std::size_t(f) * 2 * c * 27, 2 * c * 27, 203), bcv = random_vector(std::size_t(f), 204);
+            auto wdn = weights(std::size_t(f) * f * 27, f * 27, 205), bdn = random_vector(std::size_t(f), 206);
+            auto wup = weights(std::size_t(f) * f * 27, f * 27, 207), bup = random_vector(std::size_t(f), 208);
             // The head's weights 7x the init scale, so the cost spans several units and the softmax is peaked
             // (a flat one would give ~7.5 px whatever the cost).
-            auto whd = random(std::size_t(f) * 27, 209, -0.5f, 0.5f), bhd = random(1, 210);
+            auto whd = random_vector(std::size_t(f) * 27, 209, -0.5f, 0.5f), bhd = random_vector(1, 210);
 
             // The device chain.
             ops::Preprocess pre(rt);
@@ -271,7 +264,7 @@ std::vector<Case> cases() {
   c.push_back(winograd_case(2, 60));
   c.push_back({"pool.cl avg_pool2d k 8", [](ocl::Runtime& rt, CheckResult& r) {
                  const int ch = 2, h = 20, w = 36, k = 8;
-                 auto in = random(std::size_t(ch) * h * w, 70);
+                 auto in = random_vector(std::size_t(ch) * h * w, 70);
                  ops::AvgPool2d pool(rt, k);
                  Tensor din(rt, in, ch, 1, h, w), dout(rt, ch, 1, h / k, w / k);
                  pool.run(rt, din.view, dout.view, "selftest avg_pool");
@@ -281,7 +274,7 @@ std::vector<Case> cases() {
     c.push_back({std::string("upsample.cl upsample_bilinear align_corners ") + (align ? "true" : "false"),
                  [align](ocl::Runtime& rt, CheckResult& r) {
                    const int ch = 3, h = 5, w = 7, oh = 12, ow = 17;
-                   auto in = random(std::size_t(ch) * h * w, 80);
+                   auto in = random_vector(std::size_t(ch) * h * w, 80);
                    ops::UpsampleBilinear up(rt, align);
                    Tensor din(rt, in, ch, 1, h, w), dout(rt, ch, 1, oh, ow);
                    up.run(rt, din.view, dout.view, "selftest upsample");
@@ -289,7 +282,7 @@ std::vector<Case> cases() {
                  }});
   c.push_back({"cost_volume.cl cost_volume", [](ocl::Runtime& rt, CheckResult& r) {
                  const int ch = 4, disp = 6, h = 5, w = 19;
-                 auto left = random(std::size_t(ch) * h * w, 90), right = random(std::size_t(ch) * h * w, 91);
+                 auto left = random_vector(std::size_t(ch) * h * w, 90), right = random_vector(std::size_t(ch) * h * w, 91);
                  ops::CostVolume cv(rt);
                  Tensor dl(rt, left, ch, 1, h, w), dr(rt, right, ch, 1, h, w), dout(rt, 2 * ch, disp, h, w);
                  cv.run(rt, dl.view, dr.view, dout.view, "selftest cost_volume");
@@ -302,9 +295,9 @@ std::vector<Case> cases() {
   c.push_back(conv3d_case("conv3d_xvec (cout 1)", 8, 1, 1, 3, 4, 20, true, 120));
   c.push_back({"conv3d.cl conv3d from the features (implicit cost volume)", [](ocl::Runtime& rt, CheckResult& r) {
                  const int ch = 4, disp = 6, h = 4, w = 15, cout = 8;
-                 auto left = random(std::size_t(ch) * h * w, 130), right = random(std::size_t(ch) * h * w, 131);
+                 auto left = random_vector(std::size_t(ch) * h * w, 130), right = random_vector(std::size_t(ch) * h * w, 131);
                  auto wt = weights(std::size_t(cout) * 2 * ch * 27, 2 * ch * 27, 132);
-                 auto b = random(std::size_t(cout), 133);
+                 auto b = random_vector(std::size_t(cout), 133);
                  ops::Conv3d conv(rt, {2 * ch, cout, 1, true}, wt, b);
                  auto want = conv3d(cost_volume(left, right, ch, disp, h, w), 2 * ch, disp, h, w, wt, b, cout, 1, nullptr, true);
                  Tensor dl(rt, left, ch, 1, h, w), dr(rt, right, ch, 1, h, w), dout(rt, cout, disp, h, w);
@@ -316,10 +309,10 @@ std::vector<Case> cases() {
     c.push_back({std::string("deconv3d.cl deconv3d") + (residual ? " + residual, ReLU" : ""),
                  [residual](ocl::Runtime& rt, CheckResult& r) {
                    const int cin = 8, cout = 4, d = 3, h = 4, w = 5;
-                   auto in = random(std::size_t(cin) * d * h * w, 140);
+                   auto in = random_vector(std::size_t(cin) * d * h * w, 140);
                    auto wt = weights(std::size_t(cin) * cout * 27, cin * 27, 141);
-                   auto b = random(std::size_t(cout), 142);
-                   auto res = random(std::size_t(cout) * 8 * d * h * w, 143);
+                   auto b = random_vector(std::size_t(cout), 142);
+                   auto res = random_vector(std::size_t(cout) * 8 * d * h * w, 143);
                    ops::Deconv3d deconv(rt, {cin, cout, residual}, wt, b);
                    auto want = deconv3d(in, cin, d, h, w, wt, b, cout, residual ? &res : nullptr, residual);
                    Tensor din(rt, in, cin, d, h, w), dres(rt, res, cout, 2 * d, 2 * h, 2 * w),
@@ -331,7 +324,7 @@ std::vector<Case> cases() {
     c.push_back({std::string("regression.cl disparity_regression(_conf) align_corners ") + (align ? "true" : "false"),
                  [align](ocl::Runtime& rt, CheckResult& r) {
                    const int d4 = 4, h4 = 3, w4 = 5, top_pad = 2, out_h = 10, out_w = 18;
-                   auto cost = random(std::size_t(d4) * h4 * w4, 150, -4.f, 4.f);
+                   auto cost = random_vector(std::size_t(d4) * h4 * w4, 150, -4.f, 4.f);
                    std::vector<float> want_disp, want_conf;
                    disparity_regression(cost, d4, h4, w4, align, top_pad, out_h, out_w, want_disp, want_conf);
                    ops::DisparityRegression head(rt, align);

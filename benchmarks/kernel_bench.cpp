@@ -31,6 +31,7 @@
 #include "ops/conv2d_winograd.hpp"
 #include "ops/cost_volume.hpp"
 #include "ops/conv3d.hpp"
+#include "ops/conv3d_winograd.hpp"
 #include "ops/deconv3d.hpp"
 #include "ops/disparity_regression.hpp"
 #include "ops/preprocess.hpp"
@@ -158,6 +159,27 @@ struct Conv3dBench : Bench {
     label = conv3d_label(conv.tiles());
   }
   void enqueue(ocl::Runtime& rt) override { conv.run(rt, in.view, out.view, nullptr, "conv3d"); }
+};
+
+// The same stride-1 layers as Winograd F(4x4, 3x3) over H x W (ops::Conv3dWinograd); direct-convolution
+// FLOPs, so GFLOP/s compare with conv3d's. The workspace is a buffer of its own (the network plans it).
+struct Conv3dWinogradBench : Bench {
+  ops::Conv3dWinograd conv;
+  Tensor in, out;
+  cl::Buffer ws_buffer;
+  TensorView ws;
+  Conv3dWinogradBench(ocl::Runtime& rt, int cin, int cout, bool relu, int d, int h, int w, int chunk)
+      : conv(rt, {cin, cout, 1, relu}, conv3d_weights(cout, cin, 1), random_vector(cout, 2), chunk),
+        in(rt, cin, d, h, w, 3),
+        out(rt, cout, d, h, w, 0) {
+    const std::size_t n = conv.workspace_floats(h, w);
+    ws_buffer = rt.alloc(n * sizeof(float));
+    ws = TensorView{&ws_buffer, 0, int(n), 1, 1, 1};
+    flops = conv.flops(d, h, w);
+    bytes = in.bytes() + out.bytes() + weight_bytes(double(cout) * cin * 27, cout);
+    label = "F(4x4,3x3) depth chunk " + std::to_string(conv.depth_chunk(h, w));
+  }
+  void enqueue(ocl::Runtime& rt) override { conv.run(rt, in.view, out.view, nullptr, ws, "conv3d_winograd"); }
 };
 
 // dres0's first conv: 64 -> 32 over the (never materialised) cost volume of the 32-channel features.
@@ -384,6 +406,15 @@ void register_all() {
   for (const C3& c : c3)
     add<Conv3dBench>("conv3d/" + chans(c.cin, c.cout) + "/s" + std::to_string(c.stride) + "/" + dims(c.d, c.h, c.w),
                      c.cin, c.cout, c.stride, c.relu, c.d, c.h, c.w);
+
+  // conv3d_winograd: the stride-1 layers above as Winograd, name conv3d_winograd/<cin>x<cout>/c<depth
+  // chunk>/<input DxHxW> (c0: the default chunk the network uses).
+  for (const C3& c : c3)
+    if (c.stride == 1 && c.cout > 1)
+      for (int chunk : {0, 1, 2, 8, 16})
+        add<Conv3dWinogradBench>("conv3d_winograd/" + chans(c.cin, c.cout) + "/c" + std::to_string(chunk) + "/" +
+                                     dims(c.d, c.h, c.w),
+                                 c.cin, c.cout, c.relu, c.d, c.h, c.w, chunk);
 
   // deconv3d (stride 2, out = 2 x in): name deconv3d/<cin>x<cout>/s2/<input DxHxW>.
   add<Deconv3dBench>("deconv3d/64x64/s2/" + dims(kD4 / 4, kH4 / 4, kW4 / 4), 64, 64, true, kD4 / 4, kH4 / 4, kW4 / 4);   // conv5

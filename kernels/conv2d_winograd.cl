@@ -21,6 +21,9 @@
 // multiple of 16) padded to RS floats; the p planes are VPS (MPS) floats apart. The host pads RS, VPS and
 // MPS to an odd number of 64-byte lines: with power-of-two strides the 36 planes a work-item touches (and
 // the rows of a GEMM block) would all map to the same few L1 sets and evict each other.
+// Channel strides are arguments (CS, CSO), so that ops::Conv3dWinograd runs the same kernels on one depth
+// slice of a C x D x H x W tensor (channel stride D * H * W); the 2D op passes H * W. wino_input with H = 0
+// has every row outside the input and writes the transform of a zero slice (the 3D op's depth border).
 // Build options (-D): DIL (1 or 2), WCO (output channels per GEMM work-item), WNT (16-tile vectors per
 // GEMM work-item). All index arithmetic is int; the host checks every buffer fits in int range.
 
@@ -94,12 +97,11 @@ inline __attribute__((always_inline)) float16 load_px_edge(const __global float*
 
 // Global (TWG, TH, cin) rounded up to the work-group size; each work-item: 16 tiles x 1 input channel.
 __kernel void wino_input(__global const float* restrict in, int in_off, __global float* restrict V, int v_off,
-                         int cin, int H, int W, int pad, int TH, int TWG, int RS, int VPS) {
+                         int cin, int H, int W, int pad, int TH, int TWG, int RS, int VPS, int CS) {
   V += v_off;
   const int g = get_global_id(0), ty = get_global_id(1), ci = get_global_id(2);
   if (g >= TWG || ty >= TH || ci >= cin) return;
-  const int HW = H * W;
-  const int lo = in_off, hi = in_off + cin * HW;
+  const int lo = in_off, hi = in_off + (cin - 1) * CS + H * W;
   const int yb = (ty / DIL) * 4 * DIL + ty % DIL - pad;
   const int xb = g * 64 - pad;
   const int edge = xb < 0 || xb + 4 * DIL + 64 > W;
@@ -112,7 +114,7 @@ __kernel void wino_input(__global const float* restrict in, int in_off, __global
   for (int r = 0; r < 6; ++r) {
     const int y = yb + r * DIL;
     inside[r] = y >= 0 && y < H;
-    rows[r] = in_off + ci * HW + y * W;
+    rows[r] = in_off + ci * CS + y * W;
   }
   float16 t[6][8];
 #define COLUMNS(LOAD)                                                                                 \
@@ -247,7 +249,7 @@ inline __attribute__((always_inline)) void store_px(float16 r, __global float* o
 // the output itself: every element is read by the work-item that then writes it.
 __kernel void wino_output(__global const float* restrict M, int m_off, __global const float* restrict bias,
                           __global float* out, int out_off, __global const float* res, int res_off, int has_res,
-                          int cout, int Ho, int Wo, int TH, int TWG, int RS, int MPS, int relu) {
+                          int cout, int Ho, int Wo, int TH, int TWG, int RS, int MPS, int relu, int CSO) {
   const int g = get_global_id(0), ty = get_global_id(1), co = get_global_id(2);
   if (g >= TWG || ty >= TH || co >= cout) return;
   const int TWP = TWG * 16;
@@ -264,7 +266,6 @@ __kernel void wino_output(__global const float* restrict M, int m_off, __global 
     AT6(m0, m1, m2, m3, m4, m5, z[0][b], z[1][b], z[2][b], z[3][b]);
   }
   const float bv = bias[co];
-  const int HWo = Ho * Wo;
   const int x0 = g * 64;
   const int yb = (ty / DIL) * 4 * DIL + ty % DIL;
 #pragma unroll
@@ -274,7 +275,7 @@ __kernel void wino_output(__global const float* restrict M, int m_off, __global 
     float16 y0, y1, y2, y3;
     AT6(z[i][0], z[i][1], z[i][2], z[i][3], z[i][4], z[i][5], y0, y1, y2, y3);
     y0 += bv, y1 += bv, y2 += bv, y3 += bv;
-    const int base = co * HWo + y * Wo + x0;
+    const int base = co * CSO + y * Wo + x0;
     store_px(IL(y0, y1, y2, y3, 0, 1, 2, 3), out, out_off + base, res, res_off + base, has_res, relu, x0, Wo);
     if (x0 + 16 >= Wo) continue;
     store_px(IL(y0, y1, y2, y3, 4, 5, 6, 7), out, out_off + base + 16, res, res_off + base + 16, has_res, relu,

@@ -2,6 +2,9 @@
 // the arena, offsets are aligned, and the arena stays within 5% of the live-bytes lower bound.
 #include <catch2/catch.hpp>
 
+#include <algorithm>
+#include <utility>
+
 #include "graph/planner.hpp"
 #include "model/architecture.hpp"
 
@@ -102,6 +105,7 @@ TEST_CASE("planner keeps the PSMNet arena within 5% of the lower bound", "[plann
 TEST_CASE("planner gives each Winograd conv a workspace alive during that node only", "[planner]") {
   model::GraphOptions o;
   o.height = 256, o.width = 512, o.max_disparity = 192;
+  o.winograd3d = false;  // the 2D convs only (the 3D ones: the next test)
   Graph g = model::build_graph(psmnet::Architecture::StackHourglass, o);
   const std::vector<Lifetime> life = root_lifetimes(g);
   int winograd = 0;
@@ -127,6 +131,51 @@ TEST_CASE("planner gives each Winograd conv a workspace alive during that node o
   Graph gd = model::build_graph(psmnet::Architecture::StackHourglass, direct);
   for (const Node& n : gd.nodes) CHECK(n.type != OpType::Conv2dWinograd);
   CHECK(plan_memory(g, 128).arena_bytes == plan_memory(gd, 128).arena_bytes);
+}
+
+TEST_CASE("planner gives each 3D Winograd conv a chunked workspace alive during that node only", "[planner]") {
+  for (const auto& [h, w] : {std::pair{256, 512}, std::pair{384, 1248}}) {
+    model::GraphOptions o;
+    o.height = h, o.width = w, o.max_disparity = 192;
+    Graph g = model::build_graph(psmnet::Architecture::StackHourglass, o);
+    const std::vector<Lifetime> life = root_lifetimes(g);
+    int winograd = 0;
+    std::size_t largest_ws = 0;
+    for (int i = 0; i < int(g.nodes.size()); ++i) {
+      const Node& n = g.nodes[i];
+      if (n.type != OpType::Conv3dWinograd) continue;
+      ++winograd;
+      const LayerSpec& s = g.layers.at(n.layer);
+      CHECK((s.winograd && s.stride == 1 && s.cout >= 32));
+      REQUIRE(n.workspace >= 0);
+      CHECK(life[n.workspace].first == i);
+      CHECK(life[n.workspace].last == i);
+      largest_ws = std::max(largest_ws, g.tensors[n.workspace].bytes());
+    }
+    // A chunk of depth slices (the all-depth V would be 2.25x the input): the same at half the disparities.
+    model::GraphOptions half = o;
+    half.max_disparity = 96;
+    Graph gh = model::build_graph(psmnet::Architecture::StackHourglass, half);
+    REQUIRE(gh.nodes.size() == g.nodes.size());
+    for (std::size_t i = 0; i < g.nodes.size(); ++i)
+      if (g.nodes[i].type == OpType::Conv3dWinograd) {
+        REQUIRE(gh.nodes[i].workspace >= 0);
+        CHECK(gh.tensors[gh.nodes[i].workspace].bytes() == g.tensors[g.nodes[i].workspace].bytes());
+      }
+    // dres0.2, dres1.0, dres1.2, the three hourglasses' conv2 and conv4, the three heads' first conv.
+    CHECK(winograd == 3 + 3 * 2 + 3);
+    model::GraphOptions direct = o;
+    direct.winograd3d = false;
+    Graph gd = model::build_graph(psmnet::Architecture::StackHourglass, direct);
+    for (const Node& n : gd.nodes) CHECK(n.type != OpType::Conv3dWinograd);
+    const MemoryPlan plan = plan_memory(g, 128), plan_d = plan_memory(gd, 128);
+    INFO(h << "x" << w << ": arena " << plan.arena_bytes << " (direct " << plan_d.arena_bytes << "), lower bound "
+           << plan.lower_bound_bytes << ", largest workspace " << largest_ws);
+    check_no_overlap(g, plan, 128);
+    CHECK(double(plan.arena_bytes) <= 1.05 * double(plan.lower_bound_bytes));
+    // The workspace adds at most its own size to the arena.
+    CHECK(plan.arena_bytes <= plan_d.arena_bytes + largest_ws + 128);
+  }
 }
 
 TEST_CASE("planner places the confidence output beside the disparity, alive to the end", "[planner]") {

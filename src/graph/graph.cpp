@@ -11,6 +11,7 @@ const char* op_name(OpType t) {
     case OpType::Upsample: return "upsample";
     case OpType::CostVolumeConv3d: return "costvolume_conv3d";
     case OpType::Conv3d: return "conv3d";
+    case OpType::Conv3dWinograd: return "conv3d_winograd";
     case OpType::Deconv3d: return "deconv3d";
     case OpType::Regression: return "regression";
   }

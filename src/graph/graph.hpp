@@ -17,6 +17,7 @@ enum class OpType {
   Upsample,           // bilinear to the output's size
   CostVolumeConv3d,   // first 3D conv reading left/right features as the cost volume, implicitly
   Conv3d,             // 3x3x3 pad 1, stride 1 or 2
+  Conv3dWinograd,     // the same conv (stride 1) as Winograd F(4x4, 3x3) over H x W, over a workspace tensor
   Deconv3d,           // ConvTranspose3d 3x3x3, stride 2, pad 1, output_padding 1
   Regression,         // trilinear upsample + softmax + soft argmin + crop, fused
 };
@@ -29,7 +30,7 @@ struct LayerSpec {
   std::string bn_prefix;   // e.g. "feature_extraction.layer1.0.conv1.0.1" ("" when the conv has no BatchNorm)
   int cin = 0, cout = 0, kernel = 3, stride = 1, dilation = 1, pad = 1;
   bool relu = false;
-  bool winograd = false;  // a 3x3 conv run as Winograd: type is then Conv2dWinograd (weights transformed at load)
+  bool winograd = false;  // run as Winograd: type is then Conv2dWinograd or Conv3dWinograd (weights transformed at load)
   std::vector<long long> weight_shape() const;  // the PyTorch shape of weight_key
 };
 
@@ -49,7 +50,7 @@ struct Node {
   std::string layer;        // key into Graph::layers for ops with weights, else ""
   std::vector<int> inputs;  // tensor ids read (Conv: [in] or [in, residual]; CostVolumeConv3d: [left, right])
   int output = -1;          // tensor id written
-  int workspace = -1;       // >= 0: scratch tensor alive only during this node (Conv2dWinograd's V and M)
+  int workspace = -1;       // >= 0: scratch tensor alive only during this node (the Winograd ops' V and M)
   int param = 0;            // AvgPool: kernel; Preprocess: 0 left / 1 right; Regression: maxdisp
   double flops = 0;         // direct-convolution FLOPs (multiply-add = 2)
   std::size_t bytes = 0;    // bytes read + written, weights included, assuming no cache reuse across ops

@@ -5,6 +5,7 @@
 
 #include "model/layer_ops.hpp"
 #include "ops/conv2d_winograd.hpp"
+#include "ops/conv3d_winograd.hpp"
 #include "psmnet/error.hpp"
 
 namespace psmnet::model {
@@ -37,7 +38,7 @@ namespace {
 
 class Builder {
  public:
-  Builder(Graph& g, bool winograd) : g_(g), winograd_(winograd) {}
+  Builder(Graph& g, bool winograd, bool winograd3d) : g_(g), winograd_(winograd), winograd3d_(winograd3d) {}
 
   int tensor(const std::string& name, int c, int d, int h, int w) {
     TensorInfo t;
@@ -117,7 +118,21 @@ class Builder {
     int out = tensor(path, cout, od, oh, ow);
     std::vector<int> ins{in};
     if (residual >= 0) ins.push_back(residual);
-    return add(OpType::Conv3d, path, path, ins, out, 2.0 * x.c * 27 * cout * od * oh * ow);
+    const double flops = 2.0 * x.c * 27 * cout * od * oh * ow;
+    LayerSpec& spec = g_.layers.at(path);
+    if (!winograd3d_ || !ops::Conv3dWinograd::preferred({spec.cin, spec.cout, spec.stride, spec.relu}))
+      return add(OpType::Conv3d, path, path, ins, out, flops);
+    spec.type = OpType::Conv3dWinograd;
+    spec.winograd = true;
+    add(OpType::Conv3dWinograd, path, path, ins, out, flops);
+    // A few depth slices of V and one of M (a chunked workspace), alive during this node only.
+    const std::size_t ws = op_entry(OpType::Conv3dWinograd).workspace_floats(spec, oh, ow);
+    if (ws > std::size_t(INT_MAX)) throw Error(ErrorCode::InvalidArgument, path + ": Winograd workspace too large");
+    g_.nodes.back().workspace = tensor(path + ".workspace", int(ws), 1, 1, 1);
+    // V (6x6 per 4x4 tile) written once and read by three GEMMs, M written and read once, per slice.
+    const double tiles = double((oh + 3) / 4) * ((ow + 3) / 4) * od;
+    g_.nodes.back().bytes += std::size_t(36 * tiles * (4.0 * x.c + 2.0 * cout) * sizeof(float));
+    return out;
   }
 
   int deconv3d(const std::string& path, int in, int cout, bool relu, int residual) {
@@ -130,7 +145,7 @@ class Builder {
 
  private:
   Graph& g_;
-  bool winograd_;
+  bool winograd_, winograd3d_;
 };
 
 // BasicBlock: relu(bn(conv1(x))) -> bn(conv2(.)) + shortcut, no ReLU after the sum.
@@ -215,7 +230,7 @@ graph::Graph build_graph(Architecture a, const GraphOptions& o) {
   g.padded_height = p.hp, g.padded_width = p.wp, g.top_pad = p.top_pad, g.right_pad = p.right_pad;
   g.max_disparity = o.max_disparity;
   g.align_corners = o.align_corners;
-  Builder b(g, o.winograd);
+  Builder b(g, o.winograd, o.winograd3d);
 
   int feats[2];
   for (int side = 0; side < 2; ++side) {

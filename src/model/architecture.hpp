@@ -20,6 +20,8 @@ struct GraphOptions {
   bool confidence = false;  // also output the regression's peak softmax probability (Graph::confidence)
   // Run the 3x3 stride-1 convs that ops::Conv2dWinograd::preferred picks as Winograd (with a workspace).
   bool winograd = true;
+  // Run the 3x3x3 stride-1 convs that ops::Conv3dWinograd::preferred picks as Winograd (with a workspace).
+  bool winograd3d = true;
 };
 
 // The functions here take a concrete network: Architecture::Auto (known only from a checkpoint) is refused

@@ -7,6 +7,7 @@
 #include "ops/avg_pool.hpp"
 #include "ops/conv2d_winograd.hpp"
 #include "ops/conv3d.hpp"
+#include "ops/conv3d_winograd.hpp"
 #include "ops/deconv3d.hpp"
 #include "ops/disparity_regression.hpp"
 #include "ops/preprocess.hpp"
@@ -110,6 +111,15 @@ struct Conv3dOp : LayerOp {
       op.run_cost_volume(rt, io.in(0), io.in(1), io.node.param, io.out(), io.node.label);
     else
       op.run(rt, io.in(0), io.out(), io.second_input(), io.node.label);
+  }
+  std::size_t weight_bytes() const override { return op.weight_bytes(); }
+};
+
+struct Conv3dWinogradOp : LayerOp {
+  ops::Conv3dWinograd op;
+  Conv3dWinogradOp(ocl::Runtime& rt, const ops::Conv3dSpec& s, const FoldedLayer& f) : op(rt, s, f.weights, f.bias) {}
+  void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
+    op.run(rt, io.in(0), io.out(), io.second_input(), io.views.at(io.node.workspace), io.node.label);
   }
   std::size_t weight_bytes() const override { return op.weight_bytes(); }
 };
@@ -266,6 +276,14 @@ const OpEntry kTable[] = {
        return as_json(ops::Conv3d::schema(), conv3d_candidates(d, conv3d_spec(l), false));
      },
      nullptr, 0},
+    {OpType::Conv3dWinograd,
+     [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource&) -> std::unique_ptr<LayerOp> {
+       return std::make_unique<Conv3dWinogradOp>(rt, conv3d_spec(l), f);
+     },
+     nullptr, nullptr,
+     [](const ocl::DeviceInfo&, const LayerSpec& l) { return ops::Conv3dWinograd::weight_bytes(conv3d_spec(l)); },
+     nullptr, nullptr,
+     [](const LayerSpec& l, int oh, int ow) { return ops::Conv3dWinograd::workspace_floats(conv3d_spec(l), oh, ow); }, 0},
     {OpType::Deconv3d,
      [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource& src) -> std::unique_ptr<LayerOp> {
        const ops::Deconv3dSpec s = deconv3d_spec(l);

@@ -1,0 +1,206 @@
+#include "ops/conv3d_winograd.hpp"
+
+#include <algorithm>
+#include <climits>
+#include <sstream>
+
+#include "ops/validate.hpp"
+#include "psmnet/error.hpp"
+
+namespace psmnet::ops {
+
+namespace {
+
+constexpr int kAlpha = 6;       // input tile side: 4 + 3 - 1
+constexpr int kPositions = 36;  // kAlpha * kAlpha
+constexpr int kGroup = 16;      // tiles per vector (one float16)
+// Conv2dWinograd's default GEMM tile: the same build options, so the 2D op's program serves both.
+constexpr WinogradTiles kDefault{8, 3};
+
+std::string spec_string(const Conv3dSpec& s) {
+  std::ostringstream o;
+  o << "conv3d_winograd(cin=" << s.cin << ", cout=" << s.cout << ", stride=" << s.stride << ")";
+  return o.str();
+}
+
+// G of F(4x4, 3x3), as in conv2d_winograd.cpp (kernels/conv2d_winograd.cl holds B^T and A^T).
+constexpr double kG[kAlpha][3] = {
+    {1.0 / 4, 0, 0},
+    {-1.0 / 6, -1.0 / 6, -1.0 / 6},
+    {-1.0 / 6, 1.0 / 6, -1.0 / 6},
+    {1.0 / 24, 1.0 / 12, 1.0 / 6},
+    {1.0 / 24, -1.0 / 12, 1.0 / 6},
+    {0, 0, 1},
+};
+
+int ceil_div(int a, int b) { return (a + b - 1) / b; }
+
+// An odd number of 64-byte lines, so that strided planes do not share L1 sets (see the kernel file).
+std::size_t odd_lines(std::size_t floats) { return (floats / kGroup) % 2 == 0 ? floats + kGroup : floats; }
+
+}  // namespace
+
+bool Conv3dWinograd::supports(const Conv3dSpec& s) { return s.cin >= 1 && s.cout >= 1 && s.stride == 1; }
+
+bool Conv3dWinograd::preferred(const Conv3dSpec& s) { return supports(s) && s.cin >= 32 && s.cout >= 32; }
+
+Conv3dWinograd::Layout Conv3dWinograd::layout(const Conv3dSpec& s, int co, int chunk, int h, int w) {
+  Layout l;
+  l.th = ceil_div(h, 4);
+  l.twg = ceil_div(ceil_div(w, 4), kGroup);
+  l.tp = l.th * l.twg * kGroup;
+  const int coutp = ceil_div(s.cout, co) * co;
+  l.rs = int(odd_lines(std::size_t(l.tp)));
+  const std::size_t vps = odd_lines(std::size_t(chunk + 2) * s.cin * l.rs);
+  const std::size_t mps = odd_lines(std::size_t(coutp) * l.rs);
+  if (vps > std::size_t(INT_MAX) / kPositions || mps > std::size_t(INT_MAX) / kPositions)
+    invalid(spec_string(s) + ": " + std::to_string(h) + "x" + std::to_string(w) +
+            " slices need a workspace too large for int indexing");
+  l.vps = int(vps), l.mps = int(mps);
+  l.v_floats = kPositions * vps;
+  l.m_floats = kPositions * mps;
+  return l;
+}
+
+// At 384x1248 (32 channels, 96 x 312 slices) one V slice is 8.9 MB: chunk 4 would add 62 MB to the
+// arena's peak, chunk 2 adds 45 MB and keeps arena + weights under 0.8 GB. At 256x512 every layer gets
+// chunk 4 (measured there: chunks of 1, 2, 4, 8 and 16 within the noise for 32 channels, 4 the best for 64).
+int Conv3dWinograd::default_depth_chunk(const Conv3dSpec& spec, int h, int w) {
+  int chunk = kMaxDepthChunk;
+  while (chunk > 1) {
+    const Layout l = layout(spec, kDefault.co, chunk, h, w);
+    if ((l.v_floats + l.m_floats) * sizeof(float) <= kWorkspaceBudget) break;
+    --chunk;
+  }
+  return chunk;
+}
+
+std::size_t Conv3dWinograd::workspace_floats(const Conv3dSpec& spec, int h, int w) {
+  const Layout l = layout(spec, kDefault.co, default_depth_chunk(spec, h, w), h, w);
+  return l.v_floats + l.m_floats;
+}
+
+std::size_t Conv3dWinograd::workspace_floats(int h, int w) const {
+  const Layout l = layout(spec_, tiles_.co, depth_chunk(h, w), h, w);
+  return l.v_floats + l.m_floats;
+}
+
+std::size_t Conv3dWinograd::weight_bytes(const Conv3dSpec& s) {
+  const std::size_t co_blocks = std::size_t(ceil_div(s.cout, kDefault.co));
+  return (std::size_t(kPositions) * co_blocks * kDefault.co * 3 * s.cin + std::size_t(s.cout)) * sizeof(float);
+}
+
+Conv3dWinograd::Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float>& weights,
+                               const std::vector<float>& bias, int depth_chunk, const WinogradTiles& tiles)
+    : spec_(spec) {
+  const Conv3dSpec& s = spec_;
+  if (!supports(s)) invalid(spec_string(s) + ": needs cin, cout >= 1 and stride 1");
+  const std::size_t want_w = std::size_t(s.cout) * s.cin * 27;
+  if (weights.size() != want_w)
+    invalid(spec_string(s) + ": expected " + std::to_string(want_w) + " weights ([cout][cin][3][3][3]), got " +
+            std::to_string(weights.size()));
+  if (bias.size() != std::size_t(s.cout))
+    invalid(spec_string(s) + ": expected " + std::to_string(s.cout) + " biases, got " + std::to_string(bias.size()));
+  if (depth_chunk < 0 || depth_chunk > 64)
+    invalid(spec_string(s) + ": depth chunk must be 1..64 (0: default), got " + std::to_string(depth_chunk));
+  depth_chunk_ = depth_chunk;
+  tiles_.co = tiles.co > 0 ? tiles.co : kDefault.co;
+  tiles_.nt = tiles.nt > 0 ? tiles.nt : kDefault.nt;
+  if (tiles_.co > 32 || tiles_.nt > 4)
+    invalid(spec_string(s) + ": GEMM tile must be co 1..32 x nt 1..4, got co " + std::to_string(tiles_.co) + " nt " +
+            std::to_string(tiles_.nt));
+  const int co = tiles_.co, k = 3 * s.cin;
+  co_blocks_ = ceil_div(s.cout, co);
+  const std::size_t u_floats = std::size_t(kPositions) * co_blocks_ * co * k;
+  if (u_floats > std::size_t(INT_MAX)) invalid(spec_string(s) + ": too many weights for int indexing");
+
+  // U[p][co_block][kd * cin + ci][co_tile] = (G g[kd] G^T)[p] in double, zero past cout: K runs over the
+  // three depth taps, matching the three consecutive V slots of input slices d - 1, d, d + 1.
+  std::vector<float> u(u_floats, 0.0f);
+  for (int o = 0; o < s.cout; ++o)
+    for (int i = 0; i < s.cin; ++i)
+      for (int kd = 0; kd < 3; ++kd) {
+        const float* g = &weights[(std::size_t(o) * s.cin + i) * 27 + kd * 9];
+        double gg[kAlpha][3];  // G g
+        for (int a = 0; a < kAlpha; ++a)
+          for (int kx = 0; kx < 3; ++kx)
+            gg[a][kx] = kG[a][0] * g[kx] + kG[a][1] * g[3 + kx] + kG[a][2] * g[6 + kx];
+        for (int a = 0; a < kAlpha; ++a)
+          for (int b = 0; b < kAlpha; ++b) {
+            const double v = gg[a][0] * kG[b][0] + gg[a][1] * kG[b][1] + gg[a][2] * kG[b][2];
+            const int p = a * kAlpha + b;
+            u[((std::size_t(p) * co_blocks_ + o / co) * k + kd * s.cin + i) * co + o % co] = float(v);
+          }
+      }
+  u_ = rt.upload(u);
+  bias_ = rt.upload(bias);
+  weight_bytes_ = (u.size() + bias.size()) * sizeof(float);
+
+  std::ostringstream opts;
+  opts << "-DDIL=1 -DWCO=" << co << " -DWNT=" << tiles_.nt;
+  input_ = rt.kernel("conv2d_winograd", "wino_input", opts.str());
+  gemm_ = rt.kernel("conv2d_winograd", "wino_gemm", opts.str());
+  output_ = rt.kernel("conv2d_winograd", "wino_output", opts.str());
+}
+
+void Conv3dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
+                         const TensorView& workspace, const std::string& label) {
+  const Conv3dSpec& s = spec_;
+  auto fail = [&](const std::string& why) { invalid(label + ": " + spec_string(s) + ": " + why); };
+  if (in.d < 1 || in.h < 1 || in.w < 1) fail("input is " + in.shape_string() + ", expected non-empty");
+  const int D = in.d, H = in.h, W = in.w;
+  detail::check_view(label, "input", in, s.cin, D, H, W);
+  detail::check_view(label, "output", out, s.cout, D, H, W);
+  if (residual) {
+    detail::check_view(label, "residual", *residual, s.cout, D, H, W);
+    detail::check_residual(label, *residual, out);
+  }
+  detail::check_disjoint(label, "input", in, "output", out);
+  if (!workspace.buffer) fail("the workspace has no buffer");
+  check_view(workspace, "workspace", label);
+  const int chunk = depth_chunk(H, W);
+  const Layout l = layout(s, tiles_.co, chunk, H, W);
+  if (workspace.elements() < l.v_floats + l.m_floats)
+    fail("workspace has " + std::to_string(workspace.elements()) + " floats, needs " +
+         std::to_string(l.v_floats + l.m_floats));
+  if (std::size_t(workspace.offset) + l.v_floats + l.m_floats > std::size_t(INT_MAX))
+    fail("workspace is too large for int indexing");
+  if (workspace.offset % 16 != 0) fail("workspace offset must be a multiple of 16 floats (64 bytes)");
+  for (const TensorView* v : {&in, &out, residual})
+    if (v && overlap(*v, workspace)) fail("workspace overlaps a tensor");
+
+  const int HW = H * W;
+  const cl_int cs_in = cl_int(std::size_t(D) * HW), slot = s.cin * l.rs;
+  const cl_int v_off = workspace.offset, m_off = cl_int(workspace.offset + l.v_floats);
+  const TensorView& res = residual ? *residual : out;  // unused (has_res = 0) without a residual
+  const cl::NDRange local(1, 1, 32);  // as Conv2dWinograd: one local size, one PoCL work-group function
+  const std::size_t tblocks = std::size_t(ceil_div(l.tp, kGroup * tiles_.nt));
+  for (int d0 = 0; d0 < D; d0 += chunk) {
+    const int n = std::min(chunk, D - d0);
+    // V slots j = 0..n+1 hold input slices d0 - 1 + j; H = 0 makes a zero slice past the depth borders.
+    for (int j = 0; j < n + 2; ++j) {
+      const int z = d0 - 1 + j;
+      const bool inside = z >= 0 && z < D;
+      ocl::set_args(input_, "wino_input " + label, *in.buffer, cl_int(in.offset + (inside ? z : 0) * HW),
+                    *workspace.buffer, cl_int(v_off + j * slot), cl_int(s.cin), cl_int(inside ? H : 0), cl_int(W),
+                    cl_int(1), cl_int(l.th), cl_int(l.twg), cl_int(l.rs), cl_int(l.vps), cs_in);
+      rt.enqueue(input_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cin, 32)), local, label);
+    }
+    for (int j = 0; j < n; ++j) {
+      // K = 3 * cin: slots j, j + 1, j + 2 (slices d - 1, d, d + 1) are consecutive rows of V.
+      ocl::set_args(gemm_, "wino_gemm " + label, *workspace.buffer, cl_int(v_off + j * slot), u_, *workspace.buffer,
+                    m_off, cl_int(3 * s.cin), cl_int(co_blocks_), cl_int(l.tp), cl_int(l.rs), cl_int(l.vps),
+                    cl_int(l.mps));
+      rt.enqueue(gemm_, cl::NDRange(ocl::round_up(tblocks, 8), co_blocks_, kPositions), cl::NDRange(8, co_blocks_, 1),
+                 label);
+      const int d = d0 + j;
+      ocl::set_args(output_, "wino_output " + label, *workspace.buffer, m_off, bias_, *out.buffer,
+                    cl_int(out.offset + d * HW), *res.buffer, cl_int(res.offset + d * HW), cl_int(residual ? 1 : 0),
+                    cl_int(s.cout), cl_int(H), cl_int(W), cl_int(l.th), cl_int(l.twg), cl_int(l.rs), cl_int(l.mps),
+                    cl_int(s.relu ? 1 : 0), cl_int(std::size_t(D) * HW));
+      rt.enqueue(output_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cout, 32)), local, label);
+    }
+  }
+}
+
+}  // namespace psmnet::ops

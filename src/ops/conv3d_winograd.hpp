@@ -1,0 +1,77 @@
+// Winograd for the 3x3x3, stride-1, pad-1 3D convs: F(4x4, 3x3) over H x W and a direct sum over the three
+// depth taps, with the semantics of Conv3d::run (folded BatchNorm bias, optional residual add, ReLU after
+// the add, residual possibly the output itself). out[d] = sum_kd conv2d(in[d + kd - 1], W[:, :, kd]).
+//
+// It runs the kernels of kernels/conv2d_winograd.cl (the same program as Conv2dWinograd, no new build) on
+// depth slices: the transformed input V is laid out [36][slot][cin][tiles], so for output slice d the
+// three input slices d-1..d+1 are consecutive slots and one GEMM with K = 3 * cin per tile position does
+// the depth sum (U = G g G^T, transformed on the host in double, is [36][cout][3 * cin]). The depth is
+// processed in chunks of `depth_chunk` output slices: V holds depth_chunk + 2 transformed input slices
+// (zero slices at the depth borders), M one output slice, so the workspace stays a few slices instead of
+// 2.25x the input and output tensors (the 3D part is the arena's peak). By default the chunk is
+// kMaxDepthChunk, smaller where that workspace would pass kWorkspaceBudget bytes (large images).
+#pragma once
+#include <cstddef>
+#include <string>
+#include <vector>
+
+#include "cl/runtime.hpp"
+#include "ops/conv2d_winograd.hpp"
+#include "ops/conv3d.hpp"
+#include "ops/tensor.hpp"
+
+namespace psmnet::ops {
+
+class Conv3dWinograd {
+ public:
+  // weights [cout][cin][3][3][3] (PyTorch order, BatchNorm folded), bias [cout]; spec.stride must be 1.
+  // depth_chunk: output slices per chunk (1..64; 0: default_depth_chunk). Throws psmnet::Error(InvalidArgument).
+  Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float>& weights,
+                 const std::vector<float>& bias, int depth_chunk = 0, const WinogradTiles& tiles = {});
+
+  static constexpr int kMaxDepthChunk = 4;
+  static constexpr std::size_t kWorkspaceBudget = std::size_t(48) << 20;
+  // kMaxDepthChunk, or less (at least 1) until the default workspace fits kWorkspaceBudget bytes.
+  static int default_depth_chunk(const Conv3dSpec& spec, int h, int w);
+
+  static bool supports(const Conv3dSpec& spec);
+  // Whether PSMNet should run this layer with Winograd instead of the direct Conv3d (measured; see .cpp).
+  static bool preferred(const Conv3dSpec& spec);
+
+  const Conv3dSpec& spec() const { return spec_; }
+  // The chunk run() uses for h x w slices.
+  int depth_chunk(int h, int w) const { return depth_chunk_ > 0 ? depth_chunk_ : default_depth_chunk(spec_, h, w); }
+
+  // Floats of workspace run() needs for h x w slices (any depth); the static form is for the default
+  // chunk and tiles, what the graph builder reserves.
+  std::size_t workspace_floats(int h, int w) const;
+  static std::size_t workspace_floats(const Conv3dSpec& spec, int h, int w);
+
+  // As Conv3d::run; workspace: at least workspace_floats(in.h, in.w) floats, 64-byte aligned, disjoint
+  // from in, out and residual. Enqueues per chunk: the input transforms, then a GEMM and an output
+  // transform per output slice, all under `label`.
+  void run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
+           const TensorView& workspace, const std::string& label);
+
+  double flops(int d, int h, int w) const { return 2.0 * spec_.cin * 27.0 * spec_.cout * d * h * w; }
+  std::size_t weight_bytes() const { return weight_bytes_; }
+  static std::size_t weight_bytes(const Conv3dSpec& spec);
+
+ private:
+  struct Layout {
+    int th = 0, twg = 0, tp = 0;  // tile rows, 16-tile groups per row, padded tiles per slice
+    int rs = 0, vps = 0, mps = 0;  // row stride, V and M plane strides (floats, odd multiples of 16)
+    std::size_t v_floats = 0, m_floats = 0;
+  };
+  static Layout layout(const Conv3dSpec& s, int co, int chunk, int h, int w);
+
+  Conv3dSpec spec_;
+  int depth_chunk_ = 0;  // 0: by size
+  WinogradTiles tiles_;
+  int co_blocks_ = 0;
+  cl::Buffer u_, bias_;
+  std::size_t weight_bytes_ = 0;
+  cl::Kernel input_, gemm_, output_;
+};
+
+}  // namespace psmnet::ops

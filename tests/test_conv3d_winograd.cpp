@@ -1,0 +1,189 @@
+// Conv3dWinograd (F(4x4, 3x3) over H x W, direct sum over the depth taps) against a naive double-precision
+// 3x3x3 convolution on random data: depth borders and depth chunks that do and do not divide D, H and W
+// that are not multiples of the 4x4 tile or of the 64-pixel vector groups, odd channel counts, every GEMM
+// register tile path, residual (also in place) and ReLU, NaN around the input and in the workspace (the
+// masking and the zero border slices must never let it in), and bad input.
+#include <catch2/catch.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "ops/conv3d_winograd.hpp"
+#include "psmnet/error.hpp"
+#include "test_util.hpp"
+
+using namespace psmnet;
+using ops::Conv3dSpec;
+using ops::Conv3dWinograd;
+using ops::WinogradTiles;
+
+namespace {
+
+// As test_conv2d_winograd.cpp: F(4x4, 3x3)'s transforms make its float32 error ~10x a direct sum's; with
+// weights scaled 1 / sqrt(27 cin) the worst case measured here is ~1e-5 * (1 + max|ref|) (see the INFO
+// line); a wrong tap, slice or tile moves outputs by O(0.1).
+constexpr double kRelTol = 1e-4;
+
+// out = act(conv3x3x3(in, pad 1, stride 1) + bias [+ res]); weights [cout][cin][3][3][3].
+std::vector<float> naive_conv3d(const std::vector<float>& in, int cin, int D, int H, int W, const std::vector<float>& w,
+                                const std::vector<float>& b, int cout, const std::vector<float>* res, bool relu) {
+  std::vector<float> out(std::size_t(cout) * D * H * W);
+  for (int co = 0; co < cout; ++co)
+    for (int z = 0; z < D; ++z)
+      for (int y = 0; y < H; ++y)
+        for (int x = 0; x < W; ++x) {
+          double s = b[co];
+          for (int ci = 0; ci < cin; ++ci)
+            for (int kz = 0; kz < 3; ++kz)
+              for (int ky = 0; ky < 3; ++ky)
+                for (int kx = 0; kx < 3; ++kx) {
+                  const int iz = z - 1 + kz, iy = y - 1 + ky, ix = x - 1 + kx;
+                  if (iz < 0 || iz >= D || iy < 0 || iy >= H || ix < 0 || ix >= W) continue;
+                  s += double(in[((std::size_t(ci) * D + iz) * H + iy) * W + ix]) *
+                       w[(std::size_t(co) * cin + ci) * 27 + kz * 9 + ky * 3 + kx];
+                }
+          const std::size_t o = ((std::size_t(co) * D + z) * H + y) * W + x;
+          if (res) s += (*res)[o];
+          if (relu) s = std::max(s, 0.0);
+          out[o] = float(s);
+        }
+  return out;
+}
+
+struct Case {
+  int cin, cout, d, h, w;
+  bool relu, residual;
+  int chunk = 0;
+  WinogradTiles tiles{};
+};
+
+void check_case(const Case& c, std::uint32_t seed) {
+  auto& rt = test::runtime();
+  const Conv3dSpec s{c.cin, c.cout, 1, c.relu};
+  const float ws = 1.f / std::sqrt(float(27 * c.cin));
+  auto w = test::random_vector(std::size_t(c.cout) * c.cin * 27, seed, -ws, ws);
+  auto b = test::random_vector(c.cout, seed + 1, -0.5f, 0.5f);
+  auto x = test::random_vector(std::size_t(c.cin) * c.d * c.h * c.w, seed + 2);
+  const std::size_t n_out = std::size_t(c.cout) * c.d * c.h * c.w;
+  std::vector<float> r;
+  if (c.residual) r = test::random_vector(n_out, seed + 3);
+  Conv3dWinograd conv(rt, s, w, b, c.chunk, c.tiles);
+
+  const int guard = 100;
+  std::vector<float> in_buf(x.size() + 2 * guard, std::nanf(""));
+  std::copy(x.begin(), x.end(), in_buf.begin() + guard);
+  auto in = test::to_device(in_buf, 1, 1, 1, int(in_buf.size()));
+  TensorView in_view{&in.buffer, guard, c.cin, c.d, c.h, c.w};
+  auto out = test::to_device(std::vector<float>(n_out, std::nanf("")), c.cout, c.d, c.h, c.w);
+  test::DeviceTensor res;
+  if (c.residual) res = test::to_device(r, c.cout, c.d, c.h, c.w);
+  const std::size_t n_ws = conv.workspace_floats(c.h, c.w);
+  auto work = test::to_device(std::vector<float>(n_ws, std::nanf("")), int(n_ws), 1, 1, 1);
+  conv.run(rt, in_view, out.view, c.residual ? &res.view : nullptr, work.view, "test");
+  auto d = test::compare(test::from_device(out.view),
+                         naive_conv3d(x, c.cin, c.d, c.h, c.w, w, b, c.cout, c.residual ? &r : nullptr, c.relu));
+  INFO(c.cin << "->" << c.cout << " at " << c.d << "x" << c.h << "x" << c.w << (c.relu ? " relu" : "")
+             << (c.residual ? " +res" : "") << " chunk " << conv.depth_chunk(c.h, c.w) << " tile co" << c.tiles.co << " nt"
+             << c.tiles.nt << ": max err " << d.max_abs << " = " << d.max_abs / (1.0 + d.max_ref)
+             << " x (1 + max|ref|), max |ref| " << d.max_ref);
+  CHECK(d.max_abs <= kRelTol * (1.0 + d.max_ref));
+}
+
+}  // namespace
+
+TEST_CASE("conv3d_winograd: supports only stride-1 convs", "[conv3d_winograd]") {
+  CHECK(Conv3dWinograd::supports({32, 32, 1, true}));
+  CHECK_FALSE(Conv3dWinograd::supports({32, 64, 2, true}));
+  CHECK_FALSE(Conv3dWinograd::preferred({32, 64, 2, true}));
+  CHECK_FALSE(Conv3dWinograd::preferred({32, 1, 1, false}));  // the heads' last conv
+}
+
+TEST_CASE("conv3d_winograd keeps its default workspace within the budget by shrinking the depth chunk", "[conv3d_winograd]") {
+  const Conv3dSpec s{32, 32, 1, true};
+  CHECK(Conv3dWinograd::default_depth_chunk(s, 64, 128) == Conv3dWinograd::kMaxDepthChunk);  // 256x512
+  CHECK(Conv3dWinograd::default_depth_chunk(s, 96, 312) == 2);                               // 384x1248
+  CHECK(Conv3dWinograd::default_depth_chunk(s, 1000, 1000) == 1);  // never below one slice
+  for (const auto& [h, w] : {std::pair{64, 128}, std::pair{96, 312}})
+    CHECK(Conv3dWinograd::workspace_floats(s, h, w) * sizeof(float) <= Conv3dWinograd::kWorkspaceBudget);
+  // The V slices of the chunk, plus M: 36 tile positions x (chunk + 3) slices of 32 x tiles floats.
+  CHECK(Conv3dWinograd::workspace_floats(s, 96, 312) >= std::size_t(36) * 5 * 32 * 24 * 78);
+}
+
+TEST_CASE("conv3d_winograd matches the naive 3D conv at the depth borders and chunk edges", "[conv3d_winograd][kernel]") {
+  std::uint32_t seed = 100;
+  // D = 1 (both borders in one slice), D = 2, and chunks that divide D or leave a short last chunk.
+  for (const Case& c : {Case{4, 8, 1, 6, 9, true, false, 1}, Case{4, 8, 2, 6, 9, false, true, 4},
+                        Case{8, 8, 5, 7, 13, true, true, 2}, Case{8, 8, 5, 7, 13, true, false, 5},
+                        Case{8, 16, 7, 4, 4, false, true, 3}, Case{5, 3, 6, 5, 11, true, true, 0}})
+    check_case(c, seed += 10);
+}
+
+TEST_CASE("conv3d_winograd matches the naive 3D conv on awkward sizes and PSMNet's channel counts", "[conv3d_winograd][kernel]") {
+  std::uint32_t seed = 200;
+  // W past one 64-pixel group (70, 130), odd H, single pixels, 32 and 64 channels as in PSMNet.
+  for (const Case& c : {Case{32, 32, 4, 9, 70, true, false}, Case{64, 64, 3, 5, 130, true, true},
+                        Case{32, 32, 3, 1, 1, true, true}, Case{1, 1, 3, 3, 3, false, false},
+                        Case{3, 33, 3, 13, 17, false, true}})
+    check_case(c, seed += 10);
+}
+
+TEST_CASE("conv3d_winograd is correct for every GEMM register tile", "[conv3d_winograd][kernel]") {
+  std::uint32_t seed = 300;
+  for (WinogradTiles t : {WinogradTiles{1, 1}, WinogradTiles{4, 2}, WinogradTiles{8, 4}, WinogradTiles{16, 1}})
+    check_case({16, 24, 3, 9, 70, true, true, 2, t}, seed += 10);
+}
+
+TEST_CASE("conv3d_winograd adds the residual in place when it is the output itself", "[conv3d_winograd][kernel]") {
+  auto& rt = test::runtime();
+  const int cin = 8, cout = 16, D = 5, H = 6, W = 10;
+  const Conv3dSpec s{cin, cout, 1, true};
+  auto w = test::random_vector(std::size_t(cout) * cin * 27, 21, -0.1f, 0.1f);
+  auto b = test::random_vector(cout, 22);
+  auto x = test::random_vector(std::size_t(cin) * D * H * W, 23);
+  auto r = test::random_vector(std::size_t(cout) * D * H * W, 24);
+  Conv3dWinograd conv(rt, s, w, b, 2);
+  auto in = test::to_device(x, cin, D, H, W);
+  auto out = test::to_device(r, cout, D, H, W);
+  const std::size_t n_ws = conv.workspace_floats(H, W);
+  auto work = test::device_zeros(int(n_ws), 1, 1, 1);
+  conv.run(rt, in.view, out.view, &out.view, work.view, "in-place");
+  auto d = test::compare(test::from_device(out.view), naive_conv3d(x, cin, D, H, W, w, b, cout, &r, true));
+  INFO("max err " << d.max_abs << ", max |ref| " << d.max_ref);
+  CHECK(d.max_abs <= kRelTol * (1.0 + d.max_ref));
+}
+
+TEST_CASE("conv3d_winograd rejects bad specs, shapes and workspaces with InvalidArgument", "[conv3d_winograd]") {
+  auto& rt = test::runtime();
+  const Conv3dSpec s{4, 6, 1, false};
+  std::vector<float> w(6 * 4 * 27), b(6);
+  test::expect_invalid([&] { Conv3dWinograd(rt, s, std::vector<float>(10), b); }, "weights");
+  test::expect_invalid([&] { Conv3dWinograd(rt, s, w, std::vector<float>(5)); }, "biases");
+  test::expect_invalid([&] { Conv3dWinograd(rt, {4, 6, 2, false}, w, b); }, "stride 1");
+  test::expect_invalid([&] { Conv3dWinograd(rt, s, w, b, 65); }, "depth chunk");
+  test::expect_invalid([&] { Conv3dWinograd(rt, s, w, b, 0, WinogradTiles{64, 1}); }, "GEMM tile");
+
+  Conv3dWinograd conv(rt, s, w, b);
+  auto in = test::device_zeros(4, 3, 5, 7);
+  auto out = test::device_zeros(6, 3, 5, 7);
+  const int ws = int(conv.workspace_floats(5, 7));
+  auto work = test::device_zeros(ws, 1, 1, 1);
+  CHECK_NOTHROW(conv.run(rt, in.view, out.view, nullptr, work.view, "ok"));
+  auto wrong_cin = test::device_zeros(3, 3, 5, 7);
+  test::expect_invalid([&] { conv.run(rt, wrong_cin.view, out.view, nullptr, work.view, "layer_x"); }, "layer_x");
+  auto wrong_d = test::device_zeros(6, 2, 5, 7);
+  test::expect_invalid([&] { conv.run(rt, in.view, wrong_d.view, nullptr, work.view, "layer_y"); }, "output");
+  test::expect_invalid([&] { conv.run(rt, in.view, out.view, &wrong_d.view, work.view, "res"); }, "residual");
+  auto small = test::device_zeros(ws - 1, 1, 1, 1);
+  test::expect_invalid([&] { conv.run(rt, in.view, out.view, nullptr, small.view, "ws"); }, "workspace has");
+  auto both = test::device_zeros(640 + ws, 1, 1, 1);
+  TensorView out_part{&both.buffer, 0, 6, 3, 5, 7}, ws_part{&both.buffer, 624, ws, 1, 1, 1};
+  test::expect_invalid([&] { conv.run(rt, in.view, out_part, nullptr, ws_part, "ovl"); }, "workspace overlaps");
+  TensorView ws_odd{&both.buffer, 636, ws, 1, 1, 1};
+  test::expect_invalid([&] { conv.run(rt, in.view, out_part, nullptr, ws_odd, "odd"); }, "multiple of 16");
+  TensorView ws_after{&both.buffer, 640, ws, 1, 1, 1};
+  CHECK_NOTHROW(conv.run(rt, in.view, out_part, nullptr, ws_after, "disjoint"));
+  rt.finish();
+}

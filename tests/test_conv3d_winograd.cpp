@@ -7,6 +7,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <string>
 #include <utility>
 #include <vector>
@@ -186,4 +187,35 @@ TEST_CASE("conv3d_winograd rejects bad specs, shapes and workspaces with Invalid
   TensorView ws_after{&both.buffer, 640, ws, 1, 1, 1};
   CHECK_NOTHROW(conv.run(rt, in.view, out_part, nullptr, ws_after, "disjoint"));
   rt.finish();
+}
+
+// Not run by default (hidden tag): the Winograd variant against the direct Conv3d at PSMNet's 256x512
+// D=192 stride-1 shapes, printing each layer's error (the kernel tests above bound it at small sizes).
+// ./build/tests/psmnet_tests "[conv3d_winograd_error]" -s
+TEST_CASE("conv3d_winograd vs direct conv3d error at PSMNet shapes", "[.][conv3d_winograd_error]") {
+  auto& rt = test::runtime();
+  struct Shape {
+    const char* layers;
+    int c, d, h, w;
+  };
+  for (const Shape& sh : {Shape{"dres0.2, dres1, classif*.0", 32, 48, 64, 128}, Shape{"hourglass conv2", 64, 24, 32, 64},
+                          Shape{"hourglass conv4", 64, 12, 16, 32}}) {
+    const Conv3dSpec s{sh.c, sh.c, 1, true};
+    const float ws = 1.f / std::sqrt(float(27 * sh.c));
+    auto w = test::random_vector(std::size_t(sh.c) * sh.c * 27, 7, -ws, ws);
+    auto b = test::random_vector(sh.c, 8, -0.5f, 0.5f);
+    auto in = test::to_device(test::random_vector(std::size_t(sh.c) * sh.d * sh.h * sh.w, 9), sh.c, sh.d, sh.h, sh.w);
+    auto res = test::to_device(test::random_vector(std::size_t(sh.c) * sh.d * sh.h * sh.w, 10), sh.c, sh.d, sh.h, sh.w);
+    auto out_w = test::device_zeros(sh.c, sh.d, sh.h, sh.w), out_d = test::device_zeros(sh.c, sh.d, sh.h, sh.w);
+    Conv3dWinograd wino(rt, s, w, b);
+    ops::Conv3d direct(rt, s, w, b);
+    const std::size_t n_ws = wino.workspace_floats(sh.h, sh.w);
+    auto work = test::device_zeros(int(n_ws), 1, 1, 1);
+    wino.run(rt, in.view, out_w.view, &res.view, work.view, "winograd");
+    direct.run(rt, in.view, out_d.view, &res.view, "direct");
+    auto d = test::compare(test::from_device(out_w.view), test::from_device(out_d.view));
+    std::printf("  %dx%d at %dx%dx%d (%s): max |d| %.3g, mean |d| %.3g, max |ref| %.3g\n", sh.c, sh.c, sh.d, sh.h,
+                sh.w, sh.layers, d.max_abs, d.mean_abs, d.max_ref);
+    CHECK(d.max_abs <= kRelTol * (1.0 + d.max_ref));
+  }
 }

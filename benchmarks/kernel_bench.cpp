@@ -168,8 +168,9 @@ struct Conv3dWinogradBench : Bench {
   Tensor in, out;
   cl::Buffer ws_buffer;
   TensorView ws;
-  Conv3dWinogradBench(ocl::Runtime& rt, int cin, int cout, bool relu, int d, int h, int w, int chunk)
-      : conv(rt, {cin, cout, 1, relu}, conv3d_weights(cout, cin, 1), random_vector(cout, 2), chunk),
+  Conv3dWinogradBench(ocl::Runtime& rt, int cin, int cout, bool relu, int d, int h, int w, int chunk,
+                      ops::WinogradTiles tiles = {})
+      : conv(rt, {cin, cout, 1, relu}, conv3d_weights(cout, cin, 1), random_vector(cout, 2), chunk, tiles),
         in(rt, cin, d, h, w, 3),
         out(rt, cout, d, h, w, 0) {
     const std::size_t n = conv.workspace_floats(h, w);
@@ -177,7 +178,8 @@ struct Conv3dWinogradBench : Bench {
     ws = TensorView{&ws_buffer, 0, int(n), 1, 1, 1};
     flops = conv.flops(d, h, w);
     bytes = in.bytes() + out.bytes() + weight_bytes(double(cout) * cin * 27, cout);
-    label = "F(4x4,3x3) depth chunk " + std::to_string(conv.depth_chunk(h, w));
+    label = "F(4x4,3x3) depth chunk " + std::to_string(conv.depth_chunk(h, w)) + " co" + std::to_string(conv.tiles().co) +
+            " nt" + std::to_string(conv.tiles().nt);
   }
   void enqueue(ocl::Runtime& rt) override { conv.run(rt, in.view, out.view, nullptr, ws, "conv3d_winograd"); }
 };
@@ -415,6 +417,11 @@ void register_all() {
         add<Conv3dWinogradBench>("conv3d_winograd/" + chans(c.cin, c.cout) + "/c" + std::to_string(chunk) + "/" +
                                      dims(c.d, c.h, c.w),
                                  c.cin, c.cout, c.relu, c.d, c.h, c.w, chunk);
+  // GEMM register tiles other than the default co8 nt3 (each one more build of the program).
+  for (ops::WinogradTiles t : {ops::WinogradTiles{16, 2}, ops::WinogradTiles{8, 4}, ops::WinogradTiles{32, 1}})
+    add<Conv3dWinogradBench>("conv3d_winograd/32x32/c0/co" + std::to_string(t.co) + "nt" + std::to_string(t.nt) + "/" +
+                                 dims(kD4, kH4, kW4),
+                             32, 32, true, kD4, kH4, kW4, 0, t);
 
   // deconv3d (stride 2, out = 2 x in): name deconv3d/<cin>x<cout>/s2/<input DxHxW>.
   add<Deconv3dBench>("deconv3d/64x64/s2/" + dims(kD4 / 4, kH4 / 4, kW4 / 4), 64, 64, true, kD4 / 4, kH4 / 4, kW4 / 4);   // conv5

@@ -42,6 +42,13 @@ std::size_t odd_lines(std::size_t floats) { return (floats / kGroup) % 2 == 0 ? 
 
 bool Conv3dWinograd::supports(const Conv3dSpec& s) { return s.cin >= 1 && s.cout >= 1 && s.stride == 1; }
 
+// Measured at 256x512 D=192 on the shared 2-core Xeon (AVX-512) under PoCL 3.1, with other processes
+// keeping ~83% of the CPUs busy (so: ratios of interleaved runs). Kernel bench (device time, median of 7
+// interleaved): 64->64 at 24x32x64 177 vs 355 ms direct (2.0x), 64->64 at 12x16x32 27.9 vs 30.3 ms (1.09x),
+// 32->32 at 48x64x128 753 vs 755 ms (even). Inside the network (psmnet-cl bench, 3 interleaved rounds, per
+// layer): conv2 1.7-3.8x, conv4 0.8-2.0x, the six 32->32 layers 0.85-2.1x (median 1.4x). No layer is
+// slower on the median, so every 3x3x3 stride-1 conv with 32+ channels takes Winograd; the 32->1 heads
+// would pad cout to the 8-channel GEMM tile and stay direct.
 bool Conv3dWinograd::preferred(const Conv3dSpec& s) { return supports(s) && s.cin >= 32 && s.cout >= 32; }
 
 Conv3dWinograd::Layout Conv3dWinograd::layout(const Conv3dSpec& s, int co, int chunk, int h, int w) {

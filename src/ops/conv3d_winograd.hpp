@@ -39,6 +39,7 @@ class Conv3dWinograd {
   static bool preferred(const Conv3dSpec& spec);
 
   const Conv3dSpec& spec() const { return spec_; }
+  const WinogradTiles& tiles() const { return tiles_; }
   // The chunk run() uses for h x w slices.
   int depth_chunk(int h, int w) const { return depth_chunk_ > 0 ? depth_chunk_ : default_depth_chunk(spec_, h, w); }
 

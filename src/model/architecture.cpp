@@ -5,6 +5,7 @@
 
 #include "model/layer_ops.hpp"
 #include "ops/conv2d_winograd.hpp"
+#include "ops/conv3d_winograd.hpp"
 #include "psmnet/error.hpp"
 
 namespace psmnet::model {
@@ -41,7 +42,7 @@ Extent halved(Extent e, int f) { return {e.base, e.div / f}; }
 // Records the size-free network: tensors with channels and extents, layers, nodes (no FLOPs or bytes yet).
 class Builder {
  public:
-  Builder(Network& n, bool winograd) : n_(n), winograd_(winograd) {}
+  Builder(Network& n, bool winograd, bool winograd3d) : n_(n), winograd_(winograd), winograd3d_(winograd3d) {}
 
   int tensor(const std::string& name, int c, Extent d, Extent h, Extent w) {
     NetTensor t;
@@ -109,7 +110,16 @@ class Builder {
     int out = tensor(path, cout, times(x.d, stride), times(x.h, stride), times(x.w, stride));
     std::vector<int> ins{in};
     if (residual >= 0) ins.push_back(residual);
-    return add(OpType::Conv3d, path, path, ins, out);
+    LayerSpec& spec = n_.layers.at(path);
+    if (!winograd3d_ || !ops::Conv3dWinograd::preferred({spec.cin, spec.cout, spec.stride, spec.relu}))
+      return add(OpType::Conv3d, path, path, ins, out);
+    spec.type = OpType::Conv3dWinograd;
+    spec.winograd = true;
+    add(OpType::Conv3dWinograd, path, path, ins, out);
+    // A few depth slices of V and M (a chunked workspace), alive during this node only; sized per graph.
+    n_.nodes.back().workspace = tensor(path + ".workspace", 0, {}, {}, {});
+    n_.tensors.back().workspace = true;
+    return out;
   }
 
   int deconv3d(const std::string& path, int in, int cout, bool relu, int residual) {
@@ -121,7 +131,7 @@ class Builder {
 
  private:
   Network& n_;
-  bool winograd_;
+  bool winograd_, winograd3d_;
 };
 
 // BasicBlock: relu(bn(conv1(x))) -> bn(conv2(.)) + shortcut, no ReLU after the sum.
@@ -197,13 +207,13 @@ int classifier(Builder& b, const std::string& p, int x, int residual) {
 
 }  // namespace
 
-Network network(Architecture a, bool winograd, bool confidence) {
+Network network(Architecture a, bool winograd, bool winograd3d, bool confidence) {
   if (a != Architecture::StackHourglass && a != Architecture::Basic)
     throw Error(ErrorCode::InvalidArgument,
                 std::string("a network needs a concrete architecture (stackhourglass or basic), not ") + architecture_name(a));
   Network n;
   n.architecture = a;
-  Builder b(n, winograd);
+  Builder b(n, winograd, winograd3d);
   const Extent hp{Extent::PaddedHeight}, wp{Extent::PaddedWidth};
   int feats[2];
   for (int side = 0; side < 2; ++side) {
@@ -265,7 +275,7 @@ int Extent::of(const GraphOptions& o, const ops::PaddedSize& p) const {
 
 graph::Graph build_graph(Architecture a, const GraphOptions& o) {
   validate_size(a, o);
-  return instantiate(network(a, o.winograd, o.confidence), o);
+  return instantiate(network(a, o.winograd, o.winograd3d, o.confidence), o);
 }
 
 graph::Graph instantiate(const Network& n, const GraphOptions& o) {
@@ -317,7 +327,7 @@ graph::Graph instantiate(const Network& n, const GraphOptions& o) {
   return g;
 }
 
-std::map<std::string, LayerSpec> architecture_layers(Architecture a) { return network(a, true, false).layers; }
+std::map<std::string, LayerSpec> architecture_layers(Architecture a) { return network(a, true, true, false).layers; }
 
 std::vector<std::pair<std::string, std::vector<long long>>> expected_tensors(Architecture a) {
   std::vector<std::pair<std::string, std::vector<long long>>> out;

@@ -21,6 +21,8 @@ struct GraphOptions {
   bool confidence = false;  // also output the regression's peak softmax probability (Graph::confidence)
   // Run the 3x3 stride-1 convs that ops::Conv2dWinograd::preferred picks as Winograd (with a workspace).
   bool winograd = true;
+  // Run the 3x3x3 stride-1 convs that ops::Conv3dWinograd::preferred picks as Winograd (with a workspace).
+  bool winograd3d = true;
 };
 
 // The architecture as data: a size-free network (its layers, its tensors with channels and extents, its
@@ -57,7 +59,7 @@ struct Network {
 };
 
 // The network of a concrete architecture; winograd and confidence as in GraphOptions.
-Network network(Architecture a, bool winograd, bool confidence);
+Network network(Architecture a, bool winograd, bool winograd3d, bool confidence);
 // The graph of that network for one size (validate_size first). keep_intermediates keeps the named outputs.
 graph::Graph instantiate(const Network& n, const GraphOptions& o);
 

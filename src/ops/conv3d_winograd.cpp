@@ -1,0 +1,223 @@
+#include "ops/conv3d_winograd.hpp"
+
+#include <algorithm>
+#include <climits>
+#include <sstream>
+
+#include "ops/tile_schema.hpp"
+#include "ops/validate.hpp"
+#include "psmnet/error.hpp"
+
+namespace psmnet::ops {
+
+namespace {
+
+constexpr int kAlpha = 6;       // input tile side: 4 + 3 - 1
+constexpr int kPositions = 36;  // kAlpha * kAlpha
+constexpr int kGroup = 16;      // tiles per vector (one float16)
+// Conv2dWinograd's default GEMM tile: the same build options, so the 2D op's program serves both.
+const WinogradTiles kDefault = Conv2dWinograd::default_tiles();
+
+std::string spec_string(const Conv3dSpec& s) {
+  std::ostringstream o;
+  o << "conv3d_winograd(cin=" << s.cin << ", cout=" << s.cout << ", stride=" << s.stride << ")";
+  return o.str();
+}
+
+// G of F(4x4, 3x3), as in conv2d_winograd.cpp (kernels/conv2d_winograd.cl holds B^T and A^T).
+constexpr double kG[kAlpha][3] = {
+    {1.0 / 4, 0, 0},
+    {-1.0 / 6, -1.0 / 6, -1.0 / 6},
+    {-1.0 / 6, 1.0 / 6, -1.0 / 6},
+    {1.0 / 24, 1.0 / 12, 1.0 / 6},
+    {1.0 / 24, -1.0 / 12, 1.0 / 6},
+    {0, 0, 1},
+};
+
+int ceil_div(int a, int b) { return (a + b - 1) / b; }
+
+// An odd number of 64-byte lines, so that strided planes do not share L1 sets (see the kernel file).
+std::size_t odd_lines(std::size_t floats) { return (floats / kGroup) % 2 == 0 ? floats + kGroup : floats; }
+
+}  // namespace
+
+bool Conv3dWinograd::supports(const Conv3dSpec& s) { return s.cin >= 1 && s.cout >= 1 && s.stride == 1; }
+
+// Measured at 256x512 D=192 on the shared 2-core Xeon (AVX-512) under PoCL 3.1, with other processes
+// keeping ~83% of the CPUs busy (so: ratios of interleaved runs). Kernel bench (device time, median of 7
+// interleaved): 64->64 at 24x32x64 177 vs 355 ms direct (2.0x), 64->64 at 12x16x32 27.9 vs 30.3 ms (1.09x),
+// 32->32 at 48x64x128 753 vs 755 ms (even). Inside the network (psmnet-cl bench, 3 interleaved rounds, per
+// layer): conv2 1.7-3.8x, conv4 0.8-2.0x, the six 32->32 layers 0.85-2.1x (median 1.4x). No layer is
+// slower on the median, so every 3x3x3 stride-1 conv with 32+ channels takes Winograd; the 32->1 heads
+// would pad cout to the 8-channel GEMM tile and stay direct.
+bool Conv3dWinograd::preferred(const Conv3dSpec& s) { return supports(s) && s.cin >= 32 && s.cout >= 32; }
+
+Conv3dWinograd::Layout Conv3dWinograd::layout(const Conv3dSpec& s, int co, int chunk, int h, int w) {
+  Layout l;
+  l.th = ceil_div(h, 4);
+  l.twg = ceil_div(ceil_div(w, 4), kGroup);
+  l.tp = l.th * l.twg * kGroup;
+  const int coutp = ceil_div(s.cout, co) * co;
+  l.rs = int(odd_lines(std::size_t(l.tp)));
+  const std::size_t vps = odd_lines(std::size_t(chunk + 2) * s.cin * l.rs);
+  const std::size_t mps = odd_lines(std::size_t(coutp) * l.rs);
+  if (vps > std::size_t(INT_MAX) / kPositions || mps > std::size_t(INT_MAX) / kPositions)
+    invalid(spec_string(s) + ": " + std::to_string(h) + "x" + std::to_string(w) +
+            " slices need a workspace too large for int indexing");
+  l.vps = int(vps), l.mps = int(mps);
+  l.v_floats = kPositions * vps;
+  l.m_floats = kPositions * mps;
+  return l;
+}
+
+// At 384x1248 (32 channels, 96 x 312 slices) one V slice is 8.9 MB: chunk 4 would add 62 MB to the
+// arena's peak, chunk 2 adds 45 MB and keeps arena + weights under 0.8 GB. At 256x512 every layer gets
+// chunk 4 (measured there: chunks of 1, 2, 4, 8 and 16 within the noise for 32 channels, 4 the best for 64).
+int Conv3dWinograd::default_depth_chunk(const Conv3dSpec& spec, int h, int w) {
+  int chunk = kMaxDepthChunk;
+  while (chunk > 1) {
+    const Layout l = layout(spec, kDefault.co, chunk, h, w);
+    if ((l.v_floats + l.m_floats) * sizeof(float) <= kWorkspaceBudget) break;
+    --chunk;
+  }
+  return chunk;
+}
+
+std::size_t Conv3dWinograd::workspace_floats(const Conv3dSpec& spec, int h, int w) {
+  const Layout l = layout(spec, kDefault.co, default_depth_chunk(spec, h, w), h, w);
+  return l.v_floats + l.m_floats;
+}
+
+std::size_t Conv3dWinograd::workspace_floats(int h, int w) const {
+  const Layout l = layout(spec_, tiles_.co, depth_chunk(h, w), h, w);
+  return l.v_floats + l.m_floats;
+}
+
+std::size_t Conv3dWinograd::weight_bytes(const Conv3dSpec& s) {
+  const std::size_t co_blocks = std::size_t(ceil_div(s.cout, kDefault.co));
+  return (std::size_t(kPositions) * co_blocks * kDefault.co * 3 * s.cin + std::size_t(s.cout)) * sizeof(float);
+}
+
+Conv3dWinograd::Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float>& weights,
+                               const std::vector<float>& bias, int depth_chunk, const WinogradTiles& tiles)
+    : spec_(spec) {
+  const Conv3dSpec& s = spec_;
+  if (!supports(s)) invalid(spec_string(s) + ": needs cin, cout >= 1 and stride 1");
+  const std::size_t want_w = std::size_t(s.cout) * s.cin * 27;
+  if (weights.size() != want_w)
+    invalid(spec_string(s) + ": expected " + std::to_string(want_w) + " weights ([cout][cin][3][3][3]), got " +
+            std::to_string(weights.size()));
+  if (bias.size() != std::size_t(s.cout))
+    invalid(spec_string(s) + ": expected " + std::to_string(s.cout) + " biases, got " + std::to_string(bias.size()));
+  if (depth_chunk < 0 || depth_chunk > 64)
+    invalid(spec_string(s) + ": depth chunk must be 1..64 (0: default), got " + std::to_string(depth_chunk));
+  depth_chunk_ = depth_chunk;
+  tiles_.co = tiles.co > 0 ? tiles.co : kDefault.co;
+  tiles_.nt = tiles.nt > 0 ? tiles.nt : kDefault.nt;
+  tiles_.wg_x = tiles.wg_x > 0 ? tiles.wg_x : kDefault.wg_x;
+  tiles_.wg_y = tiles.wg_y;
+  if (std::string why = tile_problem(Conv2dWinograd::schema(), tiles_); !why.empty())
+    invalid(spec_string(s) + ": bad GEMM tile " + tile_string(Conv2dWinograd::schema(), tiles_) + ": " + why);
+  const int co = tiles_.co, k = 3 * s.cin;
+  co_blocks_ = ceil_div(s.cout, co);
+  const std::size_t u_floats = std::size_t(kPositions) * co_blocks_ * co * k;
+  if (u_floats > std::size_t(INT_MAX)) invalid(spec_string(s) + ": too many weights for int indexing");
+
+  // U[p][co_block][kd * cin + ci][co_tile] = (G g[kd] G^T)[p] in double, zero past cout: K runs over the
+  // three depth taps, matching the three consecutive V slots of input slices d - 1, d, d + 1.
+  std::vector<float> u(u_floats, 0.0f);
+  for (int o = 0; o < s.cout; ++o)
+    for (int i = 0; i < s.cin; ++i)
+      for (int kd = 0; kd < 3; ++kd) {
+        const float* g = &weights[(std::size_t(o) * s.cin + i) * 27 + kd * 9];
+        double gg[kAlpha][3];  // G g
+        for (int a = 0; a < kAlpha; ++a)
+          for (int kx = 0; kx < 3; ++kx)
+            gg[a][kx] = kG[a][0] * g[kx] + kG[a][1] * g[3 + kx] + kG[a][2] * g[6 + kx];
+        for (int a = 0; a < kAlpha; ++a)
+          for (int b = 0; b < kAlpha; ++b) {
+            const double v = gg[a][0] * kG[b][0] + gg[a][1] * kG[b][1] + gg[a][2] * kG[b][2];
+            const int p = a * kAlpha + b;
+            u[((std::size_t(p) * co_blocks_ + o / co) * k + kd * s.cin + i) * co + o % co] = float(v);
+          }
+      }
+  u_ = rt.upload(u);
+  bias_ = rt.upload(bias);
+  weight_bytes_ = (u.size() + bias.size()) * sizeof(float);
+
+  std::ostringstream opts;
+  opts << "-DDIL=1" << tile_defines(Conv2dWinograd::schema(), tiles_);
+  input_ = rt.kernel("conv2d_winograd", "wino_input", opts.str());
+  gemm_ = rt.kernel("conv2d_winograd", "wino_gemm", opts.str());
+  output_ = rt.kernel("conv2d_winograd", "wino_output", opts.str());
+}
+
+void Conv3dWinograd::validate(const TensorView& in, const TensorView& out, const TensorView* residual,
+                              const TensorView& workspace, const std::string& label) const {
+  const Conv3dSpec& s = spec_;
+  check_view(label, "input", in);
+  if (in.c != s.cin)
+    invalid(label + ": " + spec_string(s) + ": input is " + in.shape_string() + ", expected " + std::to_string(s.cin) +
+            " channels");
+  const int D = in.d, H = in.h, W = in.w;
+  check_shape(label, "output", out, s.cout, D, H, W);
+  if (residual) {
+    check_shape(label, "residual", *residual, s.cout, D, H, W);
+    check_residual(label, *residual, out);
+  }
+  check_disjoint(label, "input", in, "output", out);
+  check_view(label, "workspace", workspace);
+  const Layout l = layout(s, tiles_.co, depth_chunk(H, W), H, W);
+  if (workspace.elements() < l.v_floats + l.m_floats)
+    invalid(label + ": workspace has " + std::to_string(workspace.elements()) + " floats, needs " +
+            std::to_string(l.v_floats + l.m_floats));
+  check_int_range(label, double(workspace.offset) + double(l.v_floats + l.m_floats));
+  // The kernels store whole aligned float16 vectors into V and M.
+  if (workspace.offset % 16 != 0) invalid(label + ": workspace offset must be a multiple of 16 floats (64 bytes)");
+  check_disjoint(label, "workspace", workspace, "input", in);
+  check_disjoint(label, "workspace", workspace, "output", out);
+  if (residual) check_disjoint(label, "workspace", workspace, "residual", *residual);
+}
+
+void Conv3dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
+                         const TensorView& workspace, const std::string& label) {
+  const Conv3dSpec& s = spec_;
+  const int D = in.d, H = in.h, W = in.w;
+  const int chunk = depth_chunk(H, W);
+  const Layout l = layout(s, tiles_.co, chunk, H, W);
+  const int HW = H * W;
+  const cl_int cs_in = cl_int(std::size_t(D) * HW), slot = s.cin * l.rs;
+  const cl_int v_off = workspace.offset, m_off = cl_int(workspace.offset + l.v_floats);
+  const TensorView& res = residual ? *residual : out;  // unused (has_res = 0) without a residual
+  const cl::NDRange local(1, 1, 32);  // as Conv2dWinograd: one local size, one PoCL work-group function
+  const std::size_t tblocks = std::size_t(ceil_div(l.tp, kGroup * tiles_.nt));
+  const std::size_t wx = tiles_.wg_x, wy = tiles_.wg_y > 0 ? tiles_.wg_y : co_blocks_;  // as Conv2dWinograd
+  for (int d0 = 0; d0 < D; d0 += chunk) {
+    const int n = std::min(chunk, D - d0);
+    // V slots j = 0..n+1 hold input slices d0 - 1 + j; H = 0 makes a zero slice past the depth borders.
+    for (int j = 0; j < n + 2; ++j) {
+      const int z = d0 - 1 + j;
+      const bool inside = z >= 0 && z < D;
+      ocl::set_args(input_, "wino_input " + label, *in.buffer, cl_int(in.offset + (inside ? z : 0) * HW),
+                    *workspace.buffer, cl_int(v_off + j * slot), cl_int(s.cin), cl_int(inside ? H : 0), cl_int(W),
+                    cl_int(1), cl_int(l.th), cl_int(l.twg), cl_int(l.rs), cl_int(l.vps), cs_in);
+      rt.enqueue(input_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cin, 32)), local, label);
+    }
+    for (int j = 0; j < n; ++j) {
+      // K = 3 * cin: slots j, j + 1, j + 2 (slices d - 1, d, d + 1) are consecutive rows of V.
+      ocl::set_args(gemm_, "wino_gemm " + label, *workspace.buffer, cl_int(v_off + j * slot), u_, *workspace.buffer,
+                    m_off, cl_int(3 * s.cin), cl_int(co_blocks_), cl_int(l.tp), cl_int(l.rs), cl_int(l.vps),
+                    cl_int(l.mps));
+      rt.enqueue(gemm_, cl::NDRange(ocl::round_up(tblocks, wx), ocl::round_up(co_blocks_, wy), kPositions),
+                 cl::NDRange(wx, wy, 1), label);
+      const int d = d0 + j;
+      ocl::set_args(output_, "wino_output " + label, *workspace.buffer, m_off, bias_, *out.buffer,
+                    cl_int(out.offset + d * HW), *res.buffer, cl_int(res.offset + d * HW), cl_int(residual ? 1 : 0),
+                    cl_int(s.cout), cl_int(H), cl_int(W), cl_int(l.th), cl_int(l.twg), cl_int(l.rs), cl_int(l.mps),
+                    cl_int(s.relu ? 1 : 0), cl_int(std::size_t(D) * HW));
+      rt.enqueue(output_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cout, 32)), local, label);
+    }
+  }
+}
+
+}  // namespace psmnet::ops

@@ -9,7 +9,7 @@ namespace psmnet::ops {
 
 AvgPool2d::AvgPool2d(ocl::Runtime& rt, int k) : k_(k) {
   if (k < 1 || k > 1024) invalid("AvgPool2d: window size must be 1..1024, got " + std::to_string(k));
-  kernel_ = rt.kernel("pool", "avg_pool2d", "-DPOOL_K=" + std::to_string(k));
+  kernel_ = rt.kernel("pool", "avg_pool2d");
 }
 
 void AvgPool2d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const std::string& label) {
@@ -24,7 +24,7 @@ void AvgPool2d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& ou
             std::to_string(out_size(in.w)) + shapes);
   if (overlap(in, out)) invalid(label + ": output overlaps the input" + shapes);
   ocl::set_args(kernel_, "avg_pool2d " + label, *in.buffer, cl_int(in.offset), cl_int(in.h), cl_int(in.w), *out.buffer,
-                cl_int(out.offset), cl_int(out.h), cl_int(out.w));
+                cl_int(out.offset), cl_int(out.h), cl_int(out.w), cl_int(k_));
   rt.enqueue_fixed(kernel_, cl::NDRange(out.w, out.h, out.c), label);
 }
 

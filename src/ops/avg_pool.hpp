@@ -10,7 +10,7 @@ namespace psmnet::ops {
 
 class AvgPool2d {
  public:
-  // Builds the kernel for window k (>= 1; -DPOOL_K=k). Throws psmnet::Error(InvalidArgument) for k < 1.
+  // The kernel for window k (>= 1; one program for every k). Throws psmnet::Error(InvalidArgument) for k < 1.
   AvgPool2d(ocl::Runtime& rt, int k);
 
   int k() const { return k_; }

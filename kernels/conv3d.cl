@@ -19,13 +19,19 @@
 // where `in` holds left (C x H x W), `in2` holds right, and ID is the number of disparities.
 //
 // Options (-D, all always given by the host, see ops::Conv3d::schema): TCO in {1, 2, 4, 8, 16}, NV >= 1,
-// TW >= 1, STRIDE in {1, 2}, RELU, RESIDUAL, COST_VOLUME, XVEC; TH and TZ for conv3d_xvec.
+// TW >= 1, STRIDE in {1, 2}, COST_VOLUME, XVEC; TH and TZ for conv3d_xvec.
 // XVEC=1 builds the conv3d_xvec kernel below instead (each build holds one kernel: building both made
 // every PoCL build ~40% slower).
 
 #define GCO (NV * TCO)
 
 #include "channel_vector.cl"
+
+// RELU and RESIDUAL are the kernel arguments relu and residual (0/1), not build options: each combination
+// was a program of its own, and on PoCL every program costs a compile of ~1 s on a first run, for a
+// branch that is uniform over the launch and only in the epilogue.
+#define RELU relu
+#define RESIDUAL residual
 
 #if !XVEC
 
@@ -69,7 +75,8 @@ __kernel void conv3d(__global const float* restrict in, int in_off,
                      __global const float* restrict wt, __global const float* restrict bias,
                      __global const float* res, int res_off,
                      __global float* out, int out_off,
-                     int cin, int cout, int ID, int IH, int IW, int OD, int OH, int OW) {
+                     int cin, int cout, int ID, int IH, int IW, int OD, int OH, int OW, int relu,
+                     int residual) {
   const int ox0 = (int)get_global_id(0) * TW;
   const int oy = (int)get_global_id(1);
   const int g2 = (int)get_global_id(2);
@@ -138,7 +145,7 @@ __kernel void conv3d(__global const float* restrict in, int in_off,
 // -1, 0, +1 and feeds up to 3 of the TH output rows.
 // NDRange: global = (ceil(OW / 16), ceil(OH / TH), ceil(OD / TZ) * ceil(cout / TCO)): each work-item walks
 // TZ output planes. Same weight layout with GCO = TCO.
-// Options: TCO (any >= 1), TH >= 1, TZ >= 1, RELU, RESIDUAL.
+// Options: TCO (any >= 1), TH >= 1, TZ >= 1.
 
 // Loads the three shifted vectors xl[i] = x[ox0 + i - 1], xc[i] = x[ox0 + i], xr[i] = x[ox0 + i + 1] of
 // row s (zero outside [0, IW)). MODE 0: interior; 1: ox0 == 0 (left edge); 2: ox0 + 16 == IW (right
@@ -195,7 +202,8 @@ __kernel void conv3d_xvec(__global const float* restrict in, int in_off,
                           __global const float* restrict wt, __global const float* restrict bias,
                           __global const float* res, int res_off,
                           __global float* out, int out_off,
-                          int cin, int cout, int D, int H, int W, int OD, int OH, int OW) {
+                          int cin, int cout, int D, int H, int W, int OD, int OH, int OW, int relu,
+                          int residual) {
   const int IW = W;
   const int ox0 = (int)get_global_id(0) * 16;
   const int oy0 = (int)get_global_id(1) * TH;
@@ -251,24 +259,16 @@ __kernel void conv3d_xvec(__global const float* restrict in, int in_off,
         const int o = ((cog * TCO + g) * D + oz) * plane + (oy0 + r) * W + ox0;
         float16 v = acc[g][r];
         if (nx == 16) {
-#if RESIDUAL
-          v += vload16(0, res + res_off + o);
-#endif
-#if RELU
-          v = fmax(v, (float16)(0.0f));
-#endif
+          if (RESIDUAL) v += vload16(0, res + res_off + o);
+          if (RELU) v = fmax(v, (float16)(0.0f));
           vstore16(v, 0, out + out_off + o);
         } else {
           float e[16];
           vstore16(v, 0, e);
           for (int j = 0; j < nx; ++j) {
             float x = e[j];
-#if RESIDUAL
-            x += res[res_off + o + j];
-#endif
-#if RELU
-            x = fmax(x, 0.0f);
-#endif
+            if (RESIDUAL) x += res[res_off + o + j];
+            if (RELU) x = fmax(x, 0.0f);
             out[out_off + o + j] = x;
           }
         }

@@ -17,11 +17,14 @@
 // the tensor exit.
 //
 // Options (-D, all always given by the host, see ops::Deconv3d::schema): TCO in {1, 2, 4, 8, 16}, NV >= 1,
-// TX >= 1, RELU, RESIDUAL (0/1).
+// TX >= 1. ReLU and the residual add are the kernel arguments relu and residual (0/1), as in conv3d.cl.
 
 #define GCO (NV * TCO)
 
 #include "channel_vector.cl"
+
+#define RELU relu
+#define RESIDUAL residual
 
 // Over input channels ci < cin with rows at src + ci * vol (TX + 1 inputs ix0 ... ix0 + TX) and weights
 // at w + ci * 3 * GCO: even x = 2 * (ix0 + t) gets W[kx = 1] * in[ix0 + t], odd x = 2 * (ix0 + t) + 1 gets
@@ -47,7 +50,7 @@ __kernel void deconv3d(__global const float* restrict in, int in_off,
                        __global const float* restrict wt, __global const float* restrict bias,
                        __global const float* res, int res_off,
                        __global float* out, int out_off,
-                       int cin, int cout, int ID, int IH, int IW) {
+                       int cin, int cout, int ID, int IH, int IW, int relu, int residual) {
   const int OD = 2 * ID, OH = 2 * IH, OW = 2 * IW;
   const int ix0 = (int)get_global_id(0) * TX;
   const int oy = (int)get_global_id(1);

@@ -189,8 +189,7 @@ void Conv3d::enqueue(ocl::Runtime& rt, const Conv3dTiles& t, const cl::Buffer& w
                      const TensorView* residual, const TensorView& out, const std::string& label) {
   const char* name = t.along_w ? "conv3d_xvec" : "conv3d";
   const std::string opts = tile_defines(schema(), t).substr(1) + " -DSTRIDE=" + std::to_string(spec_.stride) +
-                           " -DCOST_VOLUME=" + (cost_volume ? "1" : "0") + " -DRELU=" + (spec_.relu ? "1" : "0") +
-                           " -DRESIDUAL=" + (residual ? "1" : "0");
+                           " -DCOST_VOLUME=" + (cost_volume ? "1" : "0");
   const std::string key = std::string(name) + " " + opts;
   auto it = kernels_.find(key);
   if (it == kernels_.end()) it = kernels_.emplace(key, rt.kernel("conv3d", name, opts)).first;
@@ -198,7 +197,7 @@ void Conv3d::enqueue(ocl::Runtime& rt, const Conv3dTiles& t, const cl::Buffer& w
   ocl::set_args(k, "conv3d " + label, *in.buffer, cl_int(in.offset), *in2.buffer, cl_int(in2.offset), wt, bias,
                 residual ? *residual->buffer : *out.buffer, cl_int(residual ? residual->offset : 0), *out.buffer,
                 cl_int(out.offset), cl_int(spec_.cin), cl_int(spec_.cout), cl_int(id), cl_int(ih), cl_int(iw),
-                cl_int(out.d), cl_int(out.h), cl_int(out.w));
+                cl_int(out.d), cl_int(out.h), cl_int(out.w), cl_int(spec_.relu ? 1 : 0), cl_int(residual ? 1 : 0));
   if (t.along_w) {
     const std::size_t groups = (spec_.cout + t.co - 1) / t.co;
     const std::size_t zchunks = (out.d + t.planes - 1) / t.planes;

@@ -66,9 +66,9 @@ std::size_t Deconv3d::weight_bytes(const Deconv3dSpec& spec, const Deconv3dTiles
   return (padded * spec.cin * 27 + padded) * sizeof(float);
 }
 
-cl::Kernel& Deconv3d::kernel(ocl::Runtime& rt, bool residual) {
-  const std::string opts = tile_defines(schema(), tiles_).substr(1) + " -DRELU=" + (spec_.relu ? "1" : "0") +
-                           " -DRESIDUAL=" + (residual ? "1" : "0");
+cl::Kernel& Deconv3d::kernel(ocl::Runtime& rt) {
+  // ReLU and the residual are kernel arguments: one program per tile, whatever the layer's epilogue.
+  const std::string opts = tile_defines(schema(), tiles_).substr(1);
   auto it = kernels_.find(opts);
   if (it == kernels_.end()) it = kernels_.emplace(opts, rt.kernel("deconv3d", "deconv3d", opts)).first;
   return it->second;
@@ -85,10 +85,11 @@ void Deconv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out
     detail::check_residual(label, *residual, out);
   }
   detail::check_disjoint(label, "input", in, "output", out);
-  cl::Kernel& k = kernel(rt, residual != nullptr);
+  cl::Kernel& k = kernel(rt);
   ocl::set_args(k, "deconv3d " + label, *in.buffer, cl_int(in.offset), wt_buf_, bias_buf_,
                 residual ? *residual->buffer : *out.buffer, cl_int(residual ? residual->offset : 0), *out.buffer,
-                cl_int(out.offset), cl_int(spec_.cin), cl_int(spec_.cout), cl_int(in.d), cl_int(in.h), cl_int(in.w));
+                cl_int(out.offset), cl_int(spec_.cin), cl_int(spec_.cout), cl_int(in.d), cl_int(in.h), cl_int(in.w),
+                cl_int(spec_.relu ? 1 : 0), cl_int(residual ? 1 : 0));
   const int g = tiles_.co * tiles_.vectors, groups = (spec_.cout + g - 1) / g;
   detail::enqueue_3d(rt, k, (in.w + tiles_.x - 1) / tiles_.x, out.h, std::size_t(out.d) * groups, tiles_.wg_x,
                      tiles_.wg_y, label);

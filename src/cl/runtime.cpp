@@ -4,6 +4,7 @@
 #include <cctype>
 #include <chrono>
 #include <mutex>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <sstream>
@@ -186,6 +187,7 @@ constexpr const char* kInjectedNote = " [injected by PSMNET_INJECT_CL_ERROR]";
 
 Runtime::Runtime(const std::string& selector, bool profiling) : profiling_(profiling) {
   if (const char* inject = std::getenv("PSMNET_INJECT_CL_ERROR")) inject_ = inject;
+  trace_ = std::getenv("PSMNET_TRACE_BUILDS") != nullptr;
   Found f = select_device(selector);
   info_ = f.info;
   device_ = f.device;
@@ -207,7 +209,19 @@ cl::Kernel Runtime::kernel(const std::string& program, const std::string& kernel
     cl::Program prog = build_program(context_, device_, info_, program, expand_includes(kernel_source(program)), opts,
                                      program_cache_, &from_cache);
     program_cache_hits_ += from_cache ? 1 : 0;
-    build_seconds_ += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    build_seconds_ += seconds;
+    if (cold_build_hook_ && seconds >= kColdBuildSeconds) {
+      auto hook = std::move(cold_build_hook_);
+      cold_build_hook_ = nullptr;
+      try {
+        hook();
+      } catch (...) {
+      }
+    }
+    if (trace_)
+      std::fprintf(stderr, "[trace] build %s.cl '%s': %.3f s\n", program.c_str(), options.c_str(),
+                   std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
     if (std::getenv("PSMNET_BUILD_LOG")) {  // kernel development: show warnings of successful builds
       std::string log = prog.getBuildInfo<CL_PROGRAM_BUILD_LOG>(device_);
       if (log.find_first_not_of(" \n\r\t") != std::string::npos)
@@ -255,11 +269,25 @@ void Runtime::fill_zero(const cl::Buffer& buf, std::size_t offset_bytes, std::si
 
 void Runtime::enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local,
                       const std::string& label) {
+  std::chrono::steady_clock::time_point t0;
+  std::string first_use;
+  if (trace_) {
+    std::string name = kernel.getInfo<CL_KERNEL_FUNCTION_NAME>();
+    first_use = name.c_str() + std::string(" ") + std::to_string(std::uintptr_t(kernel.getInfo<CL_KERNEL_PROGRAM>()()));
+    for (std::size_t i = 0; i < local.dimensions(); ++i) first_use += " " + std::to_string(local[i]);
+    if (!traced_.insert(first_use).second) first_use.clear();
+    if (!first_use.empty()) (void)queue_.finish(), t0 = std::chrono::steady_clock::now();
+  }
   cl::Event ev;
   cl_int err = queue_.enqueueNDRangeKernel(kernel, cl::NullRange, global, local, nullptr, profiling_ ? &ev : nullptr);
   if (err != CL_SUCCESS) check(err, "clEnqueueNDRangeKernel(" + label + ")");
   if (!inject_.empty() && inject_ == label) check(CL_OUT_OF_RESOURCES, "clEnqueueNDRangeKernel(" + label + ")" + kInjectedNote);
   if (profiling_) profile_.push_back({label, ev});
+  if (!first_use.empty()) {
+    (void)queue_.finish();
+    std::fprintf(stderr, "[trace] first enqueue %s (%s): %.3f s\n", first_use.c_str(), label.c_str(),
+                 std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  }
 }
 
 void Runtime::enqueue_fixed(const cl::Kernel& kernel, const cl::NDRange& global, const std::string& label) {

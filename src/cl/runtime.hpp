@@ -3,7 +3,9 @@
 // Every failed call throws psmnet::Error(ErrorCode::OpenCL) naming the call; build errors carry the log.
 #pragma once
 #include <cstddef>
+#include <functional>
 #include <map>
+#include <set>
 #include <memory>
 #include <string>
 #include <utility>
@@ -93,6 +95,12 @@ class Runtime {
   // Seconds spent building programs so far (cold or warm, depending on the PoCL or the binary cache), and
   // how many of the builds came from the binary cache.
   double build_seconds() const { return build_seconds_; }
+  // Called once, right after the first program build that took long enough (kColdBuildSeconds) to have
+  // missed the driver's own cache: the sign of a first run, when the compiles ahead will take seconds.
+  // An exception from it is swallowed (it may only print or start helpers, never fail a build).
+  void on_cold_build(std::function<void()> hook) { cold_build_hook_ = std::move(hook); }
+  // A build from PoCL's cache takes 0.05-0.1 s on a 2-core Xeon, a compile from source 0.3-2 s.
+  static constexpr double kColdBuildSeconds = 0.25;
   int program_cache_hits() const { return program_cache_hits_; }
   const ProgramCache& program_cache() const { return program_cache_; }
 
@@ -108,6 +116,9 @@ class Runtime {
   ProgramCache program_cache_;
   int program_cache_hits_ = 0;
   std::string inject_;  // PSMNET_INJECT_CL_ERROR at construction ("" = none)
+  std::function<void()> cold_build_hook_;
+  bool trace_ = false;  // PSMNET_TRACE_BUILDS: time each program build and each first enqueue on stderr
+  std::set<std::string> traced_;
 };
 
 // Sets kernel arguments first, first + 1, ... to args in order; a failure throws naming `what` (the op

@@ -30,6 +30,11 @@ struct ModelOptions {
   // "none" = the built-in defaults only; else a path. Layers the cache does not name keep the defaults.
   // A cache file that exists but is not one throws Error(InvalidArgument) naming it.
   std::string tile_cache;
+  // Called once, from the thread that builds, when a program build misses the driver's on-disk kernel
+  // cache (it took longer than a cached build does): a first run on this device, whose compiles take
+  // seconds. The CLI prints a progress line there and starts a helper process that runs
+  // Model::warm_kernel_cache beside it. An exception it throws is ignored. Empty = nothing.
+  std::function<void()> on_cold_build;
 };
 
 // psmnet::tune: the fastest register tiles of each layer class on a device, stored in a tile cache.
@@ -160,6 +165,15 @@ class Model {
 
   // Seconds spent compiling OpenCL programs so far.
   double kernel_build_seconds() const;
+
+  // For a helper process on a first run: loads the checkpoint and enqueues the ops of a height x width
+  // inference LAST TO FIRST on zero images (results discarded), so that the programs and the work-group
+  // functions the driver compiles at a kernel's first launch land in its on-disk cache (PoCL's, shared
+  // between processes) while a Model in another process, which goes first to last, compiles the rest.
+  // PoCL compiles under one lock per process, so a second process is the way to use a second core.
+  // Gains nothing where the driver keeps no cache or it is already warm. Throws as Model and infer do.
+  static void warm_kernel_cache(const std::string& checkpoint_path, const ModelOptions& options, int height,
+                                int width, const InferOptions& infer = {});
 
   // With ModelOptions::profiling: the ops of the last infer* call in execution order, with their device
   // times (an op that enqueued several kernels gets their sum). Empty without profiling.

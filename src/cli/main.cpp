@@ -17,6 +17,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "cli/bench_command.hpp"
+#include "cli/build_helper.hpp"
 #include "cli/eval_command.hpp"
 #include "cli/batch_infer.hpp"
 #include "cli/cli_io.hpp"
@@ -130,6 +131,10 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember(psmnet::architecture_names()))
       ->capture_default_str();
   infer->add_option("--device", device, "Device index or name substring (default: first CPU device)");
+  bool no_build_helper = false;
+  infer->add_flag("--no-build-helper", no_build_helper,
+                  "On a first run (empty kernel cache) compile in this process only, without the helper process "
+                  "that compiles the network from its other end");
   psmnet::cli::InferOutputs extra;
   extra.add_options(*infer);
   BatchInputs batch;
@@ -162,6 +167,8 @@ int main(int argc, char** argv) {
 
   psmnet::cli::SelftestOptions selftest_options;
   auto* selftest = psmnet::cli::add_selftest_command(app, selftest_options);
+  psmnet::cli::WarmOptions warm_options;
+  auto* warm = psmnet::cli::add_warm_command(app, warm_options);
 
   try {
     app.parse(argc, argv);
@@ -240,6 +247,7 @@ int main(int argc, char** argv) {
         std::vector<Pair> all_pairs = collect_pairs(batch);
         check_batch_paths(batch, all_pairs, weights);
         std::vector<Pair> pairs = select_batch_shard(batch, all_pairs);
+        mo.on_cold_build = psmnet::cli::cold_build_hook(nullptr, {});
         psmnet::Model model(weights, mo);
         run_batch(model, io, batch, pairs);
         return kOk;
@@ -270,6 +278,9 @@ int main(int argc, char** argv) {
                                                     std::to_string(right.cols) + "x" + std::to_string(right.rows));
       check_size_and_disparity(mo.architecture, left.rows, left.cols, max_disp);
       extra.set_image_size(left.cols, left.rows, max_disp);
+      psmnet::cli::BuildHelper helper;  // declared before the Model: stopped after it is gone
+      psmnet::cli::WarmOptions warm_for{weights, model_name, device, left.rows, left.cols, max_disp, align_corners, 0};
+      mo.on_cold_build = psmnet::cli::cold_build_hook(no_build_helper ? nullptr : &helper, warm_for);
       auto t0 = std::chrono::steady_clock::now();
       psmnet::Model model(weights, mo);
       auto t1 = std::chrono::steady_clock::now();
@@ -309,6 +320,8 @@ int main(int argc, char** argv) {
       return psmnet::cli::run_selftest_command(selftest_options);
     } else if (app.got_subcommand("eval-merge")) {
       psmnet::cli::run_eval_merge_command(eval_merge_options);
+    } else if (*warm) {
+      return psmnet::cli::run_warm_command(warm_options);
     }
   } catch (const Error& e) {
     std::cerr << "psmnet-cl: " << with_hint(e) << "\n";

@@ -51,7 +51,7 @@ void check_pair(const cv::Mat& left, const cv::Mat& right) {
   }
 }
 
-void execute(ocl::Runtime& rt, Plan& p, const cv::Mat& left, const cv::Mat& right) {
+void execute(ocl::Runtime& rt, Plan& p, const cv::Mat& left, const cv::Mat& right, bool reverse) {
   const graph::Graph& g = p.graph;
   const bool is_float = left.type() == CV_32FC3;
   const float* float_images[2] = {nullptr, nullptr};
@@ -61,7 +61,8 @@ void execute(ocl::Runtime& rt, Plan& p, const cv::Mat& left, const cv::Mat& righ
     rt.write(p.images[0], 0, std::size_t(g.height) * g.width * 3, left.data);
     rt.write(p.images[1], 0, std::size_t(g.height) * g.width * 3, right.data);
   }
-  for (std::size_t i = 0; i < g.nodes.size(); ++i) {
+  for (std::size_t n = 0; n < g.nodes.size(); ++n) {
+    const std::size_t i = reverse ? g.nodes.size() - 1 - n : n;
     NodeIo io{g, g.nodes[i], p.views, p.images, is_float ? float_images : nullptr, std::size_t(g.width) * 3};
     p.ops[i]->enqueue(rt, io);
   }

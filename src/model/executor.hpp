@@ -16,7 +16,8 @@ namespace psmnet::model {
 void check_pair(const cv::Mat& left, const cv::Mat& right);
 
 // Enqueues every node of the plan and waits for them (continuous images of the plan's size).
-void execute(ocl::Runtime& rt, Plan& p, const cv::Mat& left, const cv::Mat& right);
+// reverse: enqueue the ops last to first (for warm_kernel_cache, whose results are discarded).
+void execute(ocl::Runtime& rt, Plan& p, const cv::Mat& left, const cv::Mat& right, bool reverse = false);
 
 // After execute: the disparity map, and (if not null) the confidence map and the named outputs.
 cv::Mat read_outputs(ocl::Runtime& rt, const Plan& p, cv::Mat* confidence,

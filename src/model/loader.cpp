@@ -1,6 +1,9 @@
 #include "model/loader.hpp"
 
+#include <algorithm>
 #include <set>
+#include <utility>
+#include <vector>
 
 #include "checkpoint/checkpoint.hpp"
 #include "model/tile_cache.hpp"
@@ -8,7 +11,8 @@
 
 namespace psmnet::model {
 
-LoadedModel load_model(ocl::Runtime& rt, const std::string& path, const Architecture* requested, const std::string& tile_cache) {
+LoadedModel load_model(ocl::Runtime& rt, const std::string& path, const Architecture* requested, const std::string& tile_cache,
+                       bool reverse) {
   Checkpoint ckpt = load_checkpoint(path);
   LoadedModel m;
   m.arch = check_checkpoint(ckpt, path, requested);
@@ -16,7 +20,10 @@ LoadedModel load_model(ocl::Runtime& rt, const std::string& path, const Architec
   const TileCache tiles = TileCache::load(cache_path, rt.info());
   if (!tiles.empty()) m.tile_cache_path = cache_path, m.tile_cache_note = tiles.note();
   std::set<std::string> tuned;
-  for (const auto& [key, spec] : architecture_layers(m.arch)) {
+  const auto layers = architecture_layers(m.arch);
+  std::vector<std::pair<std::string, graph::LayerSpec>> order(layers.begin(), layers.end());
+  if (reverse) std::reverse(order.begin(), order.end());
+  for (const auto& [key, spec] : order) {
     FoldedLayer f = fold_batchnorm(ckpt, spec);
     check_folded(f, spec, path);
     TileSource src;

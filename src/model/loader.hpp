@@ -21,7 +21,8 @@ struct LoadedModel {
 };
 
 // requested: nullptr = whatever the checkpoint holds. tile_cache: "" = the default path, "none" = none.
+// reverse: construct the layers (and so build their programs) in reverse order of their keys.
 LoadedModel load_model(ocl::Runtime& rt, const std::string& checkpoint_path, const Architecture* requested,
-                       const std::string& tile_cache);
+                       const std::string& tile_cache, bool reverse = false);
 
 }  // namespace psmnet::model

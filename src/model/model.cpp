@@ -94,12 +94,21 @@ struct Model::Impl {
   std::vector<LayerProfile> profile;  // of the last run, when profiling
   std::string broken;  // the first OpenCL failure while running; once set, the Model refuses work
 
-  static model::LoadedModel load(ocl::Runtime& rt, const std::string& path, const ModelOptions& o) {
+  static model::LoadedModel load(ocl::Runtime& rt, const std::string& path, const ModelOptions& o, bool reverse) {
     const Architecture requested = o.architecture;
-    return model::load_model(rt, path, o.architecture == Architecture::Auto ? nullptr : &requested, o.tile_cache);
+    return model::load_model(rt, path, o.architecture == Architecture::Auto ? nullptr : &requested, o.tile_cache,
+                             reverse);
   }
 
-  Impl(const std::string& path, const ModelOptions& o) : rt(o.device, o.profiling), loaded(load(rt, path, o)) {}
+  // reverse: build the layers' programs last to first (warm_kernel_cache, beside a Model going forward).
+  Impl(const std::string& path, const ModelOptions& o, bool reverse = false)
+      : rt(runtime(o)), loaded(load(rt, path, o, reverse)) {}
+
+  static ocl::Runtime runtime(const ModelOptions& o) {
+    ocl::Runtime r(o.device, o.profiling);
+    if (o.on_cold_build) r.on_cold_build(o.on_cold_build);
+    return r;
+  }
 
   void check_usable() const {
     if (!broken.empty())
@@ -180,6 +189,16 @@ TuneReport tune(const TuneOptions& o, const std::function<void(const TunedLayerC
   }, o.only);
   model::TileCache::store(report.cache_path, rt.info(), entries);
   return report;
+}
+
+void Model::warm_kernel_cache(const std::string& checkpoint_path, const ModelOptions& options, int height, int width,
+                       const InferOptions& infer) {
+  Impl m(checkpoint_path, options, /*reverse=*/true);
+  model::GraphOptions go = graph_options(height, width, infer);
+  model::validate_size(m.loaded.arch, go);
+  model::Plan& p = m.plans.get(m.rt, m.loaded.arch, go, m.loaded.weights_bytes, m.loaded.layers);
+  const cv::Mat zeros(height, width, CV_8UC3, cv::Scalar::all(0));
+  model::execute(m.rt, p, zeros, zeros, /*reverse=*/true);
 }
 
 MemoryReport Model::memory(int height, int width, const InferOptions& options) {

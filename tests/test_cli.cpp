@@ -170,7 +170,7 @@ TEST_CASE("cli: bad input gets one line, a non-zero exit and no output file", "[
   expect_error("plan --height 100 --width 300", "below 256x256");
 }
 
-TEST_CASE("cli: the first-run helper runs the network last to first, and infer without it gives the reference", "[cli]") {
+TEST_CASE("cli: the first-run helper runs the network last to first, and infer with --build-helper gives the reference", "[cli]") {
   // What infer starts on a cold kernel cache: exit 0, silent (its output goes to /dev/null anyway).
   Result w = run("__warm-kernels --weights '" + kSh + "' --height 250 --width 300 --max-disparity 64");
   INFO(w.err);
@@ -181,7 +181,7 @@ TEST_CASE("cli: the first-run helper runs the network last to first, and infer w
   CHECK(run("--help").out.find("__warm-kernels") == std::string::npos);
 
   TempDir t;
-  Result r = run(infer_args(kSh, kLeft, kRight, t / "d.pfm", "--max-disparity 64 --no-build-helper"));
+  Result r = run(infer_args(kSh, kLeft, kRight, t / "d.pfm", "--max-disparity 64 --build-helper"));
   INFO(r.err);
   REQUIRE(r.code == 0);
   io::FloatArray want = io::read_npy(kData + "/sh_small_disp.npy");

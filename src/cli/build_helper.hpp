@@ -1,9 +1,9 @@
-// A fast first run: on an empty PoCL kernel cache, `infer` compiles ~20 programs and their work-group
-// functions (~1 s each on a 2-core Xeon) under PoCL's one compiler lock per process. When the first build
-// misses the cache, infer starts a helper: this binary again, with the hidden subcommand __warm-kernels,
-// which runs psmnet::Model::warm_kernel_cache (the network last to first) so that the two processes
-// compile from both ends into the shared on-disk cache. The helper is only ever an optimisation: its
-// output goes to /dev/null, its failure is ignored, and it is stopped when the run ends.
+// A fast first run: on an empty PoCL kernel cache, `infer` compiles ~15 programs and their work-group
+// functions (~1 s each on a 2-core Xeon) under PoCL's one compiler lock per process. With --build-helper,
+// when the first build misses the cache, infer starts a helper: this binary again, with the hidden
+// subcommand __warm-kernels, which runs psmnet::Model::warm_kernel_cache (the network last to first) so
+// that the two processes compile from both ends into the shared on-disk cache. The helper is only ever an
+// optimisation: its output goes to /dev/null, its failure is ignored, and it is stopped when the run ends.
 #pragma once
 #include <sys/types.h>
 

@@ -131,10 +131,10 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember(psmnet::architecture_names()))
       ->capture_default_str();
   infer->add_option("--device", device, "Device index or name substring (default: first CPU device)");
-  bool no_build_helper = false;
-  infer->add_flag("--no-build-helper", no_build_helper,
-                  "On a first run (empty kernel cache) compile in this process only, without the helper process "
-                  "that compiles the network from its other end");
+  bool build_helper = false;
+  infer->add_flag("--build-helper", build_helper,
+                  "On a first run (empty kernel cache) also compile in a helper process that goes through the "
+                  "network from its other end (uses a second core; more CPU in all)");
   psmnet::cli::InferOutputs extra;
   extra.add_options(*infer);
   BatchInputs batch;
@@ -280,7 +280,7 @@ int main(int argc, char** argv) {
       extra.set_image_size(left.cols, left.rows, max_disp);
       psmnet::cli::BuildHelper helper;  // declared before the Model: stopped after it is gone
       psmnet::cli::WarmOptions warm_for{weights, model_name, device, left.rows, left.cols, max_disp, align_corners, 0};
-      mo.on_cold_build = psmnet::cli::cold_build_hook(no_build_helper ? nullptr : &helper, warm_for);
+      mo.on_cold_build = psmnet::cli::cold_build_hook(build_helper ? &helper : nullptr, warm_for);
       auto t0 = std::chrono::steady_clock::now();
       psmnet::Model model(weights, mo);
       auto t1 = std::chrono::steady_clock::now();

@@ -138,8 +138,7 @@ def wait_child(cmd, env=None):
 
 def run_psmnet_cl(a, json_path):
     cmd = [a.psmnet_cl, "bench", "--weights", a.weights, "--height", str(a.height), "--width", str(a.width),
-           "--max-disparity", str(a.max_disparity),
-           "--repeat", str(a.repeat_torch if name == "torch" and a.repeat_torch else a.repeat), "--warmup", str(a.warmup),
+           "--max-disparity", str(a.max_disparity), "--repeat", str(a.repeat), "--warmup", str(a.warmup),
            "--no-layers", "--json", json_path]
     if a.device is not None:
         cmd += ["--device", a.device]
@@ -157,8 +156,9 @@ def run_psmnet_cl(a, json_path):
 
 def run_peer(a, name, onnx_path, ref_path):
     py = SYSTEM_PY if name == "torch" else a.venv_python
+    repeat = a.repeat_torch if name == "torch" and a.repeat_torch else a.repeat
     cmd = [py, os.path.abspath(__file__), "engine", name, "--onnx", onnx_path, "--ref", ref_path,
-           "--weights", a.weights, "--max-disparity", str(a.max_disparity), "--repeat", str(a.repeat),
+           "--weights", a.weights, "--max-disparity", str(a.max_disparity), "--repeat", str(repeat),
            "--warmup", str(a.warmup), "--threads", str(a.threads)]
     rc, out, err, rss = wait_child(cmd, dict(os.environ, OMP_NUM_THREADS=str(a.threads)))
     if rc != 0:

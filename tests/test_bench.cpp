@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
@@ -61,20 +62,40 @@ TEST_CASE("peak: measure_fma_peak reports FLOPs / seconds of its best launch", "
 // A benchmark, not a test (no timed assertions): `psmnet_tests "[.peak_reference]"` prints the probe's
 // peak beside a plain float16 FMA loop (kernels/peak.cl, 8 independent chains, 1024 work-items per
 // compute unit, the runtime's own work-group size) and a few other launch shapes, in alternating rounds
-// on PSMNET_TEST_DEVICE. `devices --peak` is meant to be within 10% of the plain loop.
+// (probe first, then loop first) on PSMNET_TEST_DEVICE; PSMNET_PEAK_ROUNDS rounds (default 7), then the
+// median of the probe/loop ratios; PSMNET_PEAK_OTHERS=0 skips the other shapes. `devices --peak` is
+// meant to be within 10% of the plain loop; benchmarks/peak_check.sh runs this on each runtime, alone.
 TEST_CASE("peak: the probe beside a plain FMA loop and other launch shapes", "[.peak_reference]") {
   ocl::Runtime rt(test::device_selector(), /*profiling=*/true);
   const std::size_t units = std::max(1u, rt.info().compute_units);
   const ocl::PeakShape probe = ocl::peak_shape(rt.info());
-  const std::vector<ocl::PeakShape> others{{8 * units, 1}, {64 * units, 1}, {64 * units, 16}, {64 * units, 64},
-                                           {256 * units, 16}, {1024 * units, 64}};
-  for (int round = 0; round < 3; ++round) {
-    const double p = ocl::measure_fma_peak(rt).gflops, plain = ocl::measure_fma(rt, 1024 * units, 0).gflops;
+  const std::vector<ocl::PeakShape> others{{8 * units, 1},     {64 * units, 1},  {1024 * units, 1}, {64 * units, 16},
+                                           {64 * units, 64},   {256 * units, 16}, {1024 * units, 64}};
+  const char* env_rounds = std::getenv("PSMNET_PEAK_ROUNDS");
+  const int rounds = env_rounds ? std::max(1, std::atoi(env_rounds)) : 7;
+  const char* env_others = std::getenv("PSMNET_PEAK_OTHERS");
+  std::vector<double> ratios;
+  for (int round = 0; round < rounds; ++round) {
+    double p = 0, plain = 0;
+    if (round % 2 == 0) {
+      p = ocl::measure_fma_peak(rt).gflops;
+      plain = ocl::measure_fma(rt, 1024 * units, 0).gflops;
+    } else {
+      plain = ocl::measure_fma(rt, 1024 * units, 0).gflops;
+      p = ocl::measure_fma_peak(rt).gflops;
+    }
+    ratios.push_back(p / plain);
     std::printf("%s: probe (%zu x %zu) %.1f GFLOP/s, plain FMA loop (%zu x runtime's) %.1f GFLOP/s: %.1f%%\n",
                 rt.info().name.c_str(), probe.global, probe.local, p, 1024 * units, plain, 100.0 * p / plain);
-    for (const auto& s : others)
-      std::printf("    %zu x %zu: %.1f GFLOP/s\n", s.global, s.local, ocl::measure_fma(rt, s.global, s.local).gflops);
+    if (!env_others || std::string(env_others) != "0")
+      for (const auto& s : others)
+        std::printf("    %zu x %zu: %.1f GFLOP/s\n", s.global, s.local, ocl::measure_fma(rt, s.global, s.local).gflops);
   }
+  std::sort(ratios.begin(), ratios.end());
+  const double median = ratios.size() % 2 ? ratios[ratios.size() / 2]
+                                          : 0.5 * (ratios[ratios.size() / 2 - 1] + ratios[ratios.size() / 2]);
+  std::printf("%s: median probe / plain loop over %d rounds: %.1f%% (min %.1f%%, max %.1f%%)\n",
+              rt.info().name.c_str(), rounds, 100.0 * median, 100.0 * ratios.front(), 100.0 * ratios.back());
 }
 
 TEST_CASE("profile: one entry per graph node with the graph's FLOPs and bytes", "[bench]") {

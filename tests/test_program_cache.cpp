@@ -53,11 +53,14 @@ TEST_CASE("program cache: a stored binary is found again and computes the same",
   CHECK(hit);
 }
 
+// Each test case builds its own -DADD values: ctest runs them in parallel processes, and two PoCL processes
+// compiling the same source and options at once into one PoCL cache can hand one of them a half-written
+// entry (PoCL 3.1 then aborts in pocl_binary_get_kernels_metadata when the binary is loaded back).
 TEST_CASE("program cache: other build options miss and get their own entry", "[kernel][program_cache]") {
   test::TempDir t;
   ocl::ProgramCache cache(t / "programs");
   bool hit = true;
-  build_and_run(cache, 0.5f, &hit);
+  build_and_run(cache, 0.25f, &hit);
   CHECK(build_and_run(cache, 2.0f, &hit) == std::vector<float>{3.f, 4.f, 5.f});
   CHECK_FALSE(hit);
   CHECK(entries(cache.dir()) == 2);

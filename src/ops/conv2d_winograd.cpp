@@ -45,6 +45,33 @@ int ceil_div(int a, int b) { return (a + b - 1) / b; }
 
 }  // namespace
 
+namespace winograd {
+
+void transform_kernel(const float* g, double u[36]) {
+  double gg[kAlpha][3];  // G g
+  for (int a = 0; a < kAlpha; ++a)
+    for (int kx = 0; kx < 3; ++kx) gg[a][kx] = kG[a][0] * g[kx] + kG[a][1] * g[3 + kx] + kG[a][2] * g[6 + kx];
+  for (int a = 0; a < kAlpha; ++a)
+    for (int b = 0; b < kAlpha; ++b) u[a * kAlpha + b] = gg[a][0] * kG[b][0] + gg[a][1] * kG[b][1] + gg[a][2] * kG[b][2];
+}
+
+std::size_t odd_lines(std::size_t floats) { return (floats / kGroup) % 2 == 0 ? floats + kGroup : floats; }
+
+void check_workspace(const std::string& label, const TensorView& workspace, std::size_t needed, const TensorView& in,
+                     const TensorView& out, const TensorView* residual) {
+  check_view(label, "workspace", workspace);
+  if (workspace.elements() < needed)
+    invalid(label + ": workspace has " + std::to_string(workspace.elements()) + " floats, needs " +
+            std::to_string(needed));
+  check_int_range(label, double(workspace.offset) + double(needed));
+  if (workspace.offset % 16 != 0) invalid(label + ": workspace offset must be a multiple of 16 floats (64 bytes)");
+  check_disjoint(label, "workspace", workspace, "input", in);
+  check_disjoint(label, "workspace", workspace, "output", out);
+  if (residual) check_disjoint(label, "workspace", workspace, "residual", *residual);
+}
+
+}  // namespace winograd
+
 bool Conv2dWinograd::supports(const Conv2dSpec& s) {
   return s.cin >= 1 && s.cout >= 1 && s.kernel == 3 && s.stride == 1 && (s.dilation == 1 || s.dilation == 2) &&
          s.pad >= 0;
@@ -68,9 +95,7 @@ Conv2dWinograd::Layout Conv2dWinograd::layout(const Conv2dSpec& s, int co, int o
   l.twg = ceil_div(tw, kGroup);
   l.tp = l.th * l.twg * kGroup;
   const int coutp = ceil_div(s.cout, co) * co;
-  // Odd numbers of 64-byte lines (16 floats) between rows and between planes, so that the 36 planes one
-  // work-item reads or writes, and the rows of one GEMM block, fall into distinct L1 sets.
-  auto odd_lines = [](std::size_t floats) { return (floats / kGroup) % 2 == 0 ? floats + kGroup : floats; };
+  using winograd::odd_lines;  // between rows and between planes
   l.rs = int(odd_lines(std::size_t(l.tp)));
   const std::size_t vps = odd_lines(std::size_t(s.cin) * l.rs), mps = odd_lines(std::size_t(coutp) * l.rs);
   if (vps > std::size_t(INT_MAX) / kPositions || mps > std::size_t(INT_MAX) / kPositions)
@@ -152,17 +177,9 @@ Conv2dWinograd::Conv2dWinograd(ocl::Runtime& rt, const Conv2dSpec& spec, const s
   std::vector<float> u(u_floats, 0.0f);
   for (int o = 0; o < s.cout; ++o)
     for (int i = 0; i < s.cin; ++i) {
-      const float* g = &weights[(std::size_t(o) * s.cin + i) * 9];
-      double gg[kAlpha][3];  // G g
-      for (int a = 0; a < kAlpha; ++a)
-        for (int kx = 0; kx < 3; ++kx)
-          gg[a][kx] = kG[a][0] * g[kx] + kG[a][1] * g[3 + kx] + kG[a][2] * g[6 + kx];
-      for (int a = 0; a < kAlpha; ++a)
-        for (int b = 0; b < kAlpha; ++b) {
-          const double v = gg[a][0] * kG[b][0] + gg[a][1] * kG[b][1] + gg[a][2] * kG[b][2];
-          const int p = a * kAlpha + b;
-          u[((std::size_t(p) * co_blocks_ + o / co) * s.cin + i) * co + o % co] = float(v);
-        }
+      double t[kPositions];
+      winograd::transform_kernel(&weights[(std::size_t(o) * s.cin + i) * 9], t);
+      for (int p = 0; p < kPositions; ++p) u[((std::size_t(p) * co_blocks_ + o / co) * s.cin + i) * co + o % co] = float(t[p]);
     }
   u_ = rt.upload(u);
   bias_ = rt.upload(bias);
@@ -178,17 +195,8 @@ Conv2dWinograd::Conv2dWinograd(ocl::Runtime& rt, const Conv2dSpec& spec, const s
 void Conv2dWinograd::validate(const TensorView& in, const TensorView& out, const TensorView* residual,
                               const TensorView& workspace, const std::string& label) const {
   Conv2d::validate(spec_, in, out, residual, label);
-  check_view(label, "workspace", workspace);
   const Layout l = layout(spec_, tiles_.co, out.h, out.w);
-  if (workspace.elements() < l.v_floats + l.m_floats)
-    invalid(label + ": workspace has " + std::to_string(workspace.elements()) + " floats, needs " +
-            std::to_string(l.v_floats + l.m_floats));
-  check_int_range(label, double(workspace.offset) + double(l.v_floats + l.m_floats));
-  // The kernels store whole aligned float16 vectors into V and M.
-  if (workspace.offset % 16 != 0) invalid(label + ": workspace offset must be a multiple of 16 floats (64 bytes)");
-  check_disjoint(label, "workspace", workspace, "input", in);
-  check_disjoint(label, "workspace", workspace, "output", out);
-  if (residual) check_disjoint(label, "workspace", workspace, "residual", *residual);
+  winograd::check_workspace(label, workspace, l.v_floats + l.m_floats, in, out, residual);
 }
 
 void Conv2dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,

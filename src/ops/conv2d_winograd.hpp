@@ -17,6 +17,19 @@
 
 namespace psmnet::ops {
 
+// What the 2D op and ops::Conv3dWinograd (the same kernels on depth slices) share.
+namespace winograd {
+// U = G g G^T of one 3x3 kernel g (row-major), in double: 36 values, position p = 6 a + b.
+void transform_kernel(const float* g, double u[36]);
+// floats rounded up to an odd number of 64-byte lines (16 floats), so that the 36 planes one work-item
+// reads or writes, and the rows of one GEMM block, fall into distinct L1 sets.
+std::size_t odd_lines(std::size_t floats);
+// The workspace checks of both ops: a valid view of at least `needed` floats, 64-byte aligned (the kernels
+// store whole float16 vectors), int-addressable, disjoint from the op's tensors.
+void check_workspace(const std::string& label, const TensorView& workspace, std::size_t needed, const TensorView& in,
+                     const TensorView& out, const TensorView* residual);
+}  // namespace winograd
+
 // GEMM register tile: co output channels x nt vectors of 16 tiles, and the GEMM's work-group: wg_x tile
 // blocks x wg_y co blocks (0: all of them, so a block of V is read from memory once). 0 = default for
 // co, nt, wg_x. The fields and their -D options: Conv2dWinograd::schema().

@@ -12,8 +12,7 @@ namespace psmnet::ops {
 
 namespace {
 
-constexpr int kAlpha = 6;       // input tile side: 4 + 3 - 1
-constexpr int kPositions = 36;  // kAlpha * kAlpha
+constexpr int kPositions = 36;  // 6 x 6 positions of the transformed tile
 constexpr int kGroup = 16;      // tiles per vector (one float16)
 // Conv2dWinograd's default GEMM tile: the same build options, so the 2D op's program serves both.
 const WinogradTiles kDefault = Conv2dWinograd::default_tiles();
@@ -24,20 +23,9 @@ std::string spec_string(const Conv3dSpec& s) {
   return o.str();
 }
 
-// G of F(4x4, 3x3), as in conv2d_winograd.cpp (kernels/conv2d_winograd.cl holds B^T and A^T).
-constexpr double kG[kAlpha][3] = {
-    {1.0 / 4, 0, 0},
-    {-1.0 / 6, -1.0 / 6, -1.0 / 6},
-    {-1.0 / 6, 1.0 / 6, -1.0 / 6},
-    {1.0 / 24, 1.0 / 12, 1.0 / 6},
-    {1.0 / 24, -1.0 / 12, 1.0 / 6},
-    {0, 0, 1},
-};
-
 int ceil_div(int a, int b) { return (a + b - 1) / b; }
 
-// An odd number of 64-byte lines, so that strided planes do not share L1 sets (see the kernel file).
-std::size_t odd_lines(std::size_t floats) { return (floats / kGroup) % 2 == 0 ? floats + kGroup : floats; }
+using winograd::odd_lines;
 
 }  // namespace
 
@@ -130,16 +118,10 @@ Conv3dWinograd::Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const s
     for (int i = 0; i < s.cin; ++i)
       for (int kd = 0; kd < 3; ++kd) {
         const float* g = &weights[(std::size_t(o) * s.cin + i) * 27 + kd * 9];
-        double gg[kAlpha][3];  // G g
-        for (int a = 0; a < kAlpha; ++a)
-          for (int kx = 0; kx < 3; ++kx)
-            gg[a][kx] = kG[a][0] * g[kx] + kG[a][1] * g[3 + kx] + kG[a][2] * g[6 + kx];
-        for (int a = 0; a < kAlpha; ++a)
-          for (int b = 0; b < kAlpha; ++b) {
-            const double v = gg[a][0] * kG[b][0] + gg[a][1] * kG[b][1] + gg[a][2] * kG[b][2];
-            const int p = a * kAlpha + b;
-            u[((std::size_t(p) * co_blocks_ + o / co) * k + kd * s.cin + i) * co + o % co] = float(v);
-          }
+        double t[kPositions];
+        winograd::transform_kernel(g, t);
+        for (int p = 0; p < kPositions; ++p)
+          u[((std::size_t(p) * co_blocks_ + o / co) * k + kd * s.cin + i) * co + o % co] = float(t[p]);
       }
   u_ = rt.upload(u);
   bias_ = rt.upload(bias);
@@ -166,17 +148,8 @@ void Conv3dWinograd::validate(const TensorView& in, const TensorView& out, const
     check_residual(label, *residual, out);
   }
   check_disjoint(label, "input", in, "output", out);
-  check_view(label, "workspace", workspace);
   const Layout l = layout(s, tiles_.co, depth_chunk(H, W), H, W);
-  if (workspace.elements() < l.v_floats + l.m_floats)
-    invalid(label + ": workspace has " + std::to_string(workspace.elements()) + " floats, needs " +
-            std::to_string(l.v_floats + l.m_floats));
-  check_int_range(label, double(workspace.offset) + double(l.v_floats + l.m_floats));
-  // The kernels store whole aligned float16 vectors into V and M.
-  if (workspace.offset % 16 != 0) invalid(label + ": workspace offset must be a multiple of 16 floats (64 bytes)");
-  check_disjoint(label, "workspace", workspace, "input", in);
-  check_disjoint(label, "workspace", workspace, "output", out);
-  if (residual) check_disjoint(label, "workspace", workspace, "residual", *residual);
+  winograd::check_workspace(label, workspace, l.v_floats + l.m_floats, in, out, residual);
 }
 
 void Conv3dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,

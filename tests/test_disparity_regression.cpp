@@ -87,7 +87,7 @@ TEST_CASE("disparity regression matches the materialised trilinear + softmax ref
   // vec 0 = the device default (16 px per work-item on the CPU); 1 = the GPU layout; 4 and 8 in between.
   for (int vec : {0, 1, 4, 8})
   for (bool align : {false, true}) {
-    ops::DisparityRegression head(rt, align, vec);
+    ops::DisparityRegression head(rt, align, {vec});
     for (const Case& t : cases)
       for (const auto& rg : ranges) {
         CAPTURE(vec, align, t.d4, t.h4, t.w4, t.top_pad, t.out_h, t.out_w, rg.lo, rg.hi);
@@ -128,7 +128,7 @@ TEST_CASE("disparity regression: every layout on small maps", "[misc][kernel][re
   const Case cases[] = {{3, 4, 5, 3, 12, 17}, {4, 2, 13, 2, 5, 50}, {1, 3, 4, 0, 12, 16}};
   for (int vec : {0, 1, 4, 8})
     for (bool align : {false, true}) {
-      ops::DisparityRegression head(rt, align, vec);
+      ops::DisparityRegression head(rt, align, {vec});
       for (const Case& t : cases) {
         CAPTURE(vec, align, t.d4, t.h4, t.w4, t.top_pad, t.out_h, t.out_w);
         auto data = test::random_vector(std::size_t(t.d4) * t.h4 * t.w4, 5 + t.d4 * 7 + t.w4, -10.f, 10.f);
@@ -153,7 +153,7 @@ TEST_CASE("disparity regression beyond 64 coarse levels matches the reference", 
   const Case cases[] = {{80, 3, 5, 2, 10, 19}, {65, 2, 9, 0, 8, 36}, {256, 2, 3, 1, 7, 12}};
   for (int vec : {0, 1})
     for (bool align : {false, true}) {
-      ops::DisparityRegression head(rt, align, vec);
+      ops::DisparityRegression head(rt, align, {vec});
       for (const Case& t : cases)
         for (float range : {1.f, 10.f, 60.f}) {
           CAPTURE(vec, align, t.d4, range);
@@ -174,6 +174,71 @@ TEST_CASE("disparity regression beyond 64 coarse levels matches the reference", 
       head.run(rt, cost.view, 64, 0, disp.view, nullptr, "shallow head");
       CHECK(test::compare(test::from_device(disp.view), ref_head(data, 16, 3, 4, align, 0, 12, 16).disparity).max_abs <= 1e-4);
     }
+}
+
+TEST_CASE("disparity regression: tiles other than the default match the reference", "[misc][kernel][regression]") {
+  // Every vector width in one-row groups narrower and wider than the defaults (8 x 1, 64 x 1), groups of
+  // several rows (out_h not a multiple of wg_y: surplus rows only fill the tap table), a group larger than
+  // D (4 * D4 = 12 taps for 64 work-items) and the largest group the op allows at each width.
+  auto& rt = test::runtime();
+  const ops::RegressionTiles tiles[] = {{1, 4, 1},  {4, 16, 1}, {8, 8, 2},  {16, 4, 1}, {16, 16, 1},
+                                        {16, 2, 8}, {1, 64, 1}, {4, 32, 8}, {16, 64, 1}, {8, 8, 16}};
+  struct Case {
+    int d4, h4, w4, top_pad, out_h, out_w;
+  };
+  // A crop with W4 < 8, a wide crop (W4 >= 8), an uncropped map with D4 = 48, and D4 = 80 (the deeper build).
+  const Case cases[] = {{3, 4, 5, 3, 12, 17}, {16, 3, 13, 2, 9, 50}, {48, 4, 6, 0, 16, 24}, {80, 3, 5, 2, 10, 19}};
+  for (const ops::RegressionTiles& tile : tiles)
+    for (bool align : {false, true}) {
+      ops::DisparityRegression head(rt, align, tile);
+      CHECK((head.tiles().vec == tile.vec && head.tiles().wg_x == tile.wg_x && head.tiles().wg_y == tile.wg_y));
+      for (const Case& t : cases)
+        for (float range : {1.f, 60.f}) {
+          CAPTURE(tile.vec, tile.wg_x, tile.wg_y, align, t.d4, t.w4, range);
+          auto data = test::random_vector(std::size_t(t.d4) * t.h4 * t.w4, 13 + t.d4 + t.w4, -range, range);
+          auto cost = test::to_device(data, 1, t.d4, t.h4, t.w4);
+          auto disp = test::device_zeros(1, 1, t.out_h, t.out_w);
+          auto conf = test::device_zeros(1, 1, t.out_h, t.out_w);
+          head.run(rt, cost.view, 4 * t.d4, t.top_pad, disp.view, &conf.view, "tiled head");
+          RefOut want = ref_head(data, t.d4, t.h4, t.w4, align, t.top_pad, t.out_h, t.out_w);
+          // The bounds of the tests above (scaled by the disparity range past 48 levels, as there).
+          CHECK(test::compare(test::from_device(disp.view), want.disparity).max_abs <= 1e-4 * std::max(1.0, t.d4 / 48.0));
+          CHECK(test::compare(test::from_device(conf.view), want.confidence).max_abs <= 1e-6);
+        }
+    }
+}
+
+TEST_CASE("disparity regression: the default tile is the fixed launch it replaced, bad tiles are refused",
+          "[misc][regression]") {
+  ocl::DeviceInfo cpu, gpu;
+  cpu.is_cpu = true, cpu.max_work_group_size = 4096;
+  gpu.is_cpu = false, gpu.max_work_group_size = 256;
+  const ops::RegressionTiles c = ops::DisparityRegression::resolve(cpu, {});
+  const ops::RegressionTiles g = ops::DisparityRegression::resolve(gpu, {});
+  CHECK((c.vec == 16 && c.wg_x == 8 && c.wg_y == 1));  // CPU: 16 px per work-item, 8 x 1 groups
+  CHECK((g.vec == 1 && g.wg_x == 64 && g.wg_y == 1));  // GPU: 1 px, 64 x 1
+  CHECK(ops::DisparityRegression::tile_problem(cpu, c).empty());
+  CHECK(ops::DisparityRegression::tile_problem(gpu, g).empty());
+  // Fields left 0 take the default, the others are kept.
+  const ops::RegressionTiles part = ops::DisparityRegression::resolve(cpu, {4, 0, 2});
+  CHECK((part.vec == 4 && part.wg_x == 8 && part.wg_y == 2));
+
+  const std::pair<ops::RegressionTiles, const char*> bad[] = {
+      {{3, 8, 1}, "'vec' is 3"},
+      {{2, 8, 1}, "'vec' is 2"},
+      {{16, 3, 1}, "'wg_x' is 3"},
+      {{16, 8, 128}, "'wg_y' is 128"},
+      {{16, 64, 2}, "covers 2048 pixels (at most 1024)"},  // PoCL's worker stacks (tile_problem)
+      {{1, 64, 32}, "covers 2048 pixels"},
+  };
+  for (const auto& [t, phrase] : bad) {
+    CAPTURE(t.vec, t.wg_x, t.wg_y);
+    CHECK_THAT(ops::DisparityRegression::tile_problem(cpu, t), Catch::Contains(phrase));
+  }
+  CHECK_THAT(ops::DisparityRegression::tile_problem(gpu, {1, 32, 16}), Catch::Contains("above the device's 256"));
+  CHECK(ops::DisparityRegression::tile_problem(cpu, {1, 32, 16}).empty());
+  auto& rt = test::runtime();
+  expect_invalid([&] { ops::DisparityRegression(rt, false, {16, 64, 2}); }, "bad tile vec=16 wg_x=64 wg_y=2");
 }
 
 TEST_CASE("disparity regression honours view offsets", "[misc][kernel][regression]") {
@@ -217,7 +282,7 @@ TEST_CASE("disparity regression rejects bad shapes", "[misc][regression]") {
   expect_invalid([&] { head.validate(deep.view, 1028, 0, deep_out.view, nullptr, "h7"); }, "at most 256");
   expect_invalid([&] { head.validate(cost.view, 48, 0, disp.view, &disp.view, "h8"); }, "overlap");
   expect_invalid([&] { head.validate(cost.view, 48, 0, cost.view, nullptr, "h9"); }, "disparity must be");
-  expect_invalid([&] { ops::DisparityRegression(rt, false, 3); }, "pixels per work-item");
+  expect_invalid([&] { ops::DisparityRegression(rt, false, {3}); }, "'vec' is 3");
 }
 
 // Not part of [misc]: the full-size head (D4 = 48, 96 x 312 -> 384 x 1248, maxdisp 192) on the test device,

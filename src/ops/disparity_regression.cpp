@@ -8,16 +8,49 @@
 
 namespace psmnet::ops {
 
-DisparityRegression::DisparityRegression(ocl::Runtime& rt, bool align_corners, int vec)
-    : align_corners_(align_corners), vec_(vec > 0 ? vec : rt.info().is_cpu ? 16 : 1) {
-  if (vec < 0 || (vec_ != 1 && vec_ != 4 && vec_ != 8 && vec_ != 16))
-    invalid("DisparityRegression: pixels per work-item must be 0 (default), 1, 4, 8 or 16, got " +
-            std::to_string(vec));
+const TileSchema<RegressionTiles>& DisparityRegression::schema() {
+  static const TileSchema<RegressionTiles> s{
+      {"vec", "VEC", &RegressionTiles::vec, {1, 4, 8, 16}},
+      {"wg_x", nullptr, &RegressionTiles::wg_x, work_group_sizes()},
+      {"wg_y", nullptr, &RegressionTiles::wg_y, work_group_sizes()},
+  };
+  return s;
+}
+
+RegressionTiles DisparityRegression::resolve(const ocl::DeviceInfo& device, const RegressionTiles& t) {
+  // The defaults are the launch this op had before its tile was tunable.
+  RegressionTiles r;
+  r.vec = t.vec != 0 ? t.vec : device.is_cpu ? 16 : 1;
+  r.wg_x = t.wg_x != 0 ? t.wg_x : device.is_cpu ? 8 : 64;
+  r.wg_y = t.wg_y != 0 ? t.wg_y : 1;
+  return r;
+}
+
+std::string DisparityRegression::tile_problem(const ocl::DeviceInfo& device, const RegressionTiles& t) {
+  if (std::string why = ops::tile_problem(schema(), t); !why.empty()) return why;
+  const std::size_t items = std::size_t(t.wg_x) * std::size_t(t.wg_y);
+  if (items > device.max_work_group_size)
+    return "work-group " + std::to_string(t.wg_x) + "x" + std::to_string(t.wg_y) + " is above the device's " +
+           std::to_string(device.max_work_group_size) + " work-items";
+  // Each work-item keeps vec x MAX_D4 floats in a private array (up to 16 KiB at vec 16, 256 levels), and
+  // PoCL's CPU driver holds a whole work-group's arrays on one worker thread's stack (8 MiB): on PoCL 3.1 a
+  // group with 4 MiB of them ran, 8 MiB segfaulted. A group's pixels are bounded so that they stay at most
+  // 1 MiB at the deepest build.
+  if (items * t.vec > std::size_t(kMaxGroupPixels))
+    return "work-group " + std::to_string(t.wg_x) + "x" + std::to_string(t.wg_y) + " at vec " + std::to_string(t.vec) +
+           " covers " + std::to_string(items * t.vec) + " pixels (at most " + std::to_string(kMaxGroupPixels) + ")";
+  return "";
+}
+
+DisparityRegression::DisparityRegression(ocl::Runtime& rt, bool align_corners, const RegressionTiles& tiles)
+    : align_corners_(align_corners), tiles_(resolve(rt.info(), tiles)) {
+  if (std::string why = tile_problem(rt.info(), tiles_); !why.empty())
+    invalid("DisparityRegression: bad tile " + tile_string(schema(), tiles_) + ": " + why);
   build(rt, kLevelsStep);
 }
 
 void DisparityRegression::build(ocl::Runtime& rt, int levels) {
-  const std::string opts = "-DMAX_D4=" + std::to_string(levels) + " -DVEC=" + std::to_string(vec_);
+  const std::string opts = "-DMAX_D4=" + std::to_string(levels) + tile_defines(schema(), tiles_);
   kernel_ = rt.kernel("regression", "disparity_regression", opts);
   kernel_conf_ = rt.kernel("regression", "disparity_regression_conf", opts);
   levels_ = levels;
@@ -63,12 +96,11 @@ void DisparityRegression::run(ocl::Runtime& rt, const TensorView& cost, int maxd
       cl_float(linear_scale(cost.h, 4 * cost.h, align_corners_)), cl_float(linear_scale(cost.w, 4 * cost.w, align_corners_)),
       cl_int(align_corners_ ? 1 : 0), *disparity.buffer, cl_int(disparity.offset));
   if (confidence) ocl::set_args_from(k, next, what, *confidence->buffer, cl_int(confidence->offset));
-  // Explicit work-groups (the kernel shares the d taps per group, so the global size is rounded up). Small
-  // groups on PoCL: with cl::NullRange it picked groups of thousands of work-items for the full-size map, and
-  // their private arrays (4 KB each at VEC = 16) overflowed its worker stacks (segfault at 96x312).
-  // 64 work-items of one row on GPUs.
-  const std::size_t lx = rt.info().is_cpu ? 8 : 64, ly = 1;
-  const std::size_t gx = ocl::round_up((disparity.w + vec_ - 1) / vec_, lx), gy = ocl::round_up(disparity.h, ly);
+  // Explicit work-groups, the tile's (the kernel shares the d taps per group, so the global size is rounded
+  // up). Never cl::NullRange: PoCL then picked groups of thousands of work-items for the full-size map, and
+  // their private arrays overflowed its worker stacks (tile_problem bounds a group's pixels).
+  const std::size_t lx = tiles_.wg_x, ly = tiles_.wg_y, vec = tiles_.vec;
+  const std::size_t gx = ocl::round_up((disparity.w + vec - 1) / vec, lx), gy = ocl::round_up(disparity.h, ly);
   rt.enqueue(k, cl::NDRange(gx, gy), cl::NDRange(lx, ly), label);
 }
 

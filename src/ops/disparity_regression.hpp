@@ -7,8 +7,18 @@
 
 #include "cl/runtime.hpp"
 #include "ops/tensor.hpp"
+#include "ops/tile_schema.hpp"
 
 namespace psmnet::ops {
+
+// A work-item's output pixels along W (`vec`: the kernel's -DVEC, one per vector lane: 1, 4, 8 or 16) and
+// the work-group shape wg_x x wg_y (work-items along W x output rows). 0 = the device default: on CPUs
+// vec 16 in groups of 8 x 1 (PoCL does not vectorise this loop-heavy kernel across work-items by itself),
+// on GPUs vec 1 in groups of 64 x 1. The fields and their -D options: DisparityRegression::schema().
+struct RegressionTiles {
+  int vec = 0;
+  int wg_x = 0, wg_y = 0;
+};
 
 class DisparityRegression {
  public:
@@ -19,13 +29,20 @@ class DisparityRegression {
   static constexpr int kMaxCoarseLevels = 256;
   static constexpr int kLevelsStep = 64;
 
-  // vec: output pixels per work-item, one per vector lane (-DVEC: 1, 4, 8 or 16); 0 = the device default
-  // (16 on CPUs, where PoCL does not vectorise this loop-heavy kernel across work-items by itself; 1 on
-  // GPUs). Other values throw InvalidArgument.
-  DisparityRegression(ocl::Runtime& rt, bool align_corners, int vec = 0);
+  // `tiles` (0 fields: the device default) is checked as tile_problem does: InvalidArgument if refused.
+  DisparityRegression(ocl::Runtime& rt, bool align_corners, const RegressionTiles& tiles = {});
 
   bool align_corners() const { return align_corners_; }
-  int vec() const { return vec_; }
+  int vec() const { return tiles_.vec; }
+  const RegressionTiles& tiles() const { return tiles_; }  // the tile actually used (0 fields resolved)
+
+  static const TileSchema<RegressionTiles>& schema();
+  // The tile with its 0 fields replaced by the device's defaults.
+  static RegressionTiles resolve(const ocl::DeviceInfo& device, const RegressionTiles& tiles);
+  // "" when this op can run a (resolved) tile on the device, else why not.
+  static std::string tile_problem(const ocl::DeviceInfo& device, const RegressionTiles& tiles);
+  // Most output pixels a work-group may cover (wg_x * wg_y * vec): see tile_problem.
+  static constexpr int kMaxGroupPixels = 1024;
 
   // cost: 1 x D4 x H4 x W4 (the final 1/4-resolution cost), D4 <= kMaxCoarseLevels; maxdisp == 4 * D4.
   // The full-resolution map is H x W = 4*H4 x 4*W4; output pixel (oy, ox) of disparity (1 x 1 x out_h x out_w)
@@ -42,7 +59,7 @@ class DisparityRegression {
   void build(ocl::Runtime& rt, int levels);
 
   bool align_corners_;
-  int vec_;
+  RegressionTiles tiles_;
   int levels_ = 0;  // the MAX_D4 the kernels were built with
   cl::Kernel kernel_, kernel_conf_;
 };

@@ -30,7 +30,7 @@ struct SmallPlan {
     g.nodes = {c, p};
     model::FoldedLayer f{test::random_vector(6 * 4 * 9, 1), test::random_vector(6, 2)};
     conv = model::op_entry(OpType::Conv2d).make_layer(rt, s, f, model::TileSource{});
-    pool = model::op_entry(OpType::AvgPool).make_node(rt, g, p);
+    pool = model::op_entry(OpType::AvgPool).make_node(rt, g, p, nlohmann::json::object());
     plan.ops = {conv.get(), pool.get()};
     plan.arena = rt.alloc((4 * 64 + 6 * 64 + 6 * 16) * sizeof(float));
     int offset = 0;

@@ -44,10 +44,11 @@ TEST_CASE("tile cache: round trip per device, other devices kept", "[tiles][tile
   const auto a = fake_device("a"), b = fake_device("b");
   CHECK(model::TileCache::load(path, a).empty());  // no file yet
   model::TileCache::store(path, a, {{"conv3d 32->32 s1", model::to_json(ops::Conv3dTiles{false, 8, 2, 6})}});
-  model::TileCache::store(path, b, {{"deconv3d 64->32", model::to_json(ops::Deconv3dTiles{16, 2, 4})}});
+  model::TileCache::store(path, b, {{"deconv3d 64->32", model::to_json(ops::Deconv3dTiles{16, 2, 4})},
+                                    {"regression", model::to_json(ops::RegressionTiles{4, 16, 2})}});
   const auto ca = model::TileCache::load(path, a), cb = model::TileCache::load(path, b);
   REQUIRE(ca.size() == 1);
-  REQUIRE(cb.size() == 1);
+  REQUIRE(cb.size() == 2);
   ops::Conv3dTiles t3;
   REQUIRE(ca.find("conv3d 32->32 s1"));
   CHECK(model::tiles_from_json(ops::Conv3d::schema(), *ca.find("conv3d 32->32 s1"), t3).empty());
@@ -56,6 +57,11 @@ TEST_CASE("tile cache: round trip per device, other devices kept", "[tiles][tile
   REQUIRE(cb.find("deconv3d 64->32"));
   CHECK(model::tiles_from_json(ops::Deconv3d::schema(), *cb.find("deconv3d 64->32"), td).empty());
   CHECK((td.co == 16 && td.vectors == 2 && td.x == 4));
+  ops::RegressionTiles tr;
+  REQUIRE(cb.find("regression"));
+  CHECK(*cb.find("regression") == nlohmann::json({{"vec", 4}, {"wg_x", 16}, {"wg_y", 2}}));
+  CHECK(model::tiles_from_json(ops::DisparityRegression::schema(), *cb.find("regression"), tr).empty());
+  CHECK((tr.vec == 4 && tr.wg_x == 16 && tr.wg_y == 2));
   CHECK(ca.find("deconv3d 64->32") == nullptr);  // b's entry is not a's
   CHECK(ca.find("conv2d 64->64 k3 s1 d1") == nullptr);
   CHECK(ca.note().empty());
@@ -139,7 +145,8 @@ TEST_CASE("tile cache: a Model with non-default tiles gives the reference dispar
                            {"conv3d 32->64 s2", model::to_json(ops::Conv3dTiles{false, 8, 1, 3, 4, 1, 8, 2})},
                            {"conv3d 32->1 s1", model::to_json(ops::Conv3dTiles{true, 1, 1, 8, 2, 3, 2, 8})},
                            {"costvolume 64->32", model::to_json(ops::Conv3dTiles{false, 16, 1, 5, 4, 1, 16, 1})},
-                           {"deconv3d 64->32", model::to_json(ops::Deconv3dTiles{16, 2, 4, 1, 16})}});
+                           {"deconv3d 64->32", model::to_json(ops::Deconv3dTiles{16, 2, 4, 1, 16})},
+                           {"regression", model::to_json(ops::RegressionTiles{4, 4, 2})}});
   cv::Mat left = cv::imread(kData + "/crop_left.png"), right = cv::imread(kData + "/crop_right.png");
   InferOptions io;
   io.max_disparity = 64;
@@ -147,7 +154,7 @@ TEST_CASE("tile cache: a Model with non-default tiles gives the reference dispar
   mo.tile_cache = path;
   Model model(kSh, mo);
   CHECK(model.tile_cache_path() == path);
-  CHECK(model.tuned_layer_classes() == 5);
+  CHECK(model.tuned_layer_classes() == 6);
   cv::Mat disp = model.infer(left, right, io);
   io::FloatArray want = io::read_npy(kData + "/sh_small_disp.npy");
   std::vector<float> got(disp.begin<float>(), disp.end<float>());
@@ -177,6 +184,56 @@ TEST_CASE("tile cache: a tile the op refuses names the cache and the layer", "[t
     CHECK_THAT(e.what(), Catch::Contains(path) && Catch::Contains("deconv3d 64->32") && Catch::Contains("'co' is 3") &&
                             Catch::Contains("tune"));
   }
+}
+
+TEST_CASE("tile cache: a regression tile the op refuses names the cache and the field", "[tiles]") {
+  TempDir t;
+  const std::string path = t / "tiles.json";
+  ocl::Runtime rt("");
+  const std::pair<nlohmann::json, const char*> bad[] = {
+      {{{"vec", 3}}, "'vec' is 3"},
+      {{{"vec", 16}, {"wg_x", 12}}, "'wg_x' is 12"},
+      {{{"wg_y", 0}}, "'wg_y' is 0"},
+      {{{"pixels", 8}}, "unknown tile field 'pixels'"},
+      {{{"vec", 16}, {"wg_x", 64}, {"wg_y", 2}}, "covers 2048 pixels"},  // beyond what PoCL's stacks hold
+  };
+  for (const auto& [tile, phrase] : bad) {
+    INFO(tile.dump());
+    model::TileCache::store(path, rt.info(), {{"regression", tile}});
+    ModelOptions mo;
+    mo.tile_cache = path;
+    try {
+      Model m(kSh, mo);  // refused at load, before any plan makes the regression
+      FAIL("accepted");
+    } catch (const Error& e) {
+      CHECK(e.code() == ErrorCode::InvalidArgument);
+      CHECK_THAT(e.what(), Catch::Contains(path) && Catch::Contains("layer 'regression'") && Catch::Contains(phrase) &&
+                               Catch::Contains("tune"));
+    }
+  }
+}
+
+TEST_CASE("tune: the regression is a tile class, its default the fixed launch it had", "[tiles]") {
+  ocl::Runtime rt("", /*profiling=*/true);
+  model::GraphOptions go;
+  go.height = 256, go.width = 256, go.max_disparity = 64;
+  const auto r = model::tune_tiles(rt, psmnet::Architecture::StackHourglass, go, {}, "regression");
+  REQUIRE(r.size() == 1);
+  CHECK(r[0].key == "regression");
+  CHECK(r[0].example == "regression");
+  CHECK(r[0].default_tiles == nlohmann::json({{"vec", 16}, {"wg_x", 8}, {"wg_y", 1}}));  // PoCL CPU
+  std::set<int> vecs;
+  std::set<std::pair<int, int>> shapes;
+  auto fastest = r[0].timed.at(0);
+  for (const auto& [tiles, ms] : r[0].timed) {
+    if (ms < fastest.second) fastest = {tiles, ms};
+    vecs.insert(tiles["vec"].get<int>());
+    shapes.insert({tiles["wg_x"].get<int>(), tiles["wg_y"].get<int>()});
+  }
+  CHECK(vecs == std::set<int>{1, 4, 8, 16});
+  CHECK(shapes.size() >= 6);
+  CHECK(r[0].best_ms == fastest.second);
+  CHECK(describe_json_equal(r[0].best, fastest.first));
 }
 
 TEST_CASE("tune: times the candidates and keeps the fastest", "[tiles]") {

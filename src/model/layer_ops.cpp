@@ -157,7 +157,7 @@ struct Deconv3dOp : LayerOp {
 
 struct RegressionOp : LayerOp {
   ops::DisparityRegression op;
-  RegressionOp(ocl::Runtime& rt, bool align_corners) : op(rt, align_corners) {}
+  RegressionOp(ocl::Runtime& rt, bool align_corners, const ops::RegressionTiles& t) : op(rt, align_corners, t) {}
   void validate(const NodeIo& io) const override {
     const Graph& g = io.graph;
     op.validate(io.in(0), io.node.param, g.top_pad, io.out(), g.confidence >= 0 ? &io.views[g.confidence] : nullptr,
@@ -219,6 +219,21 @@ std::vector<ops::Deconv3dTiles> deconv3d_candidates(const ocl::DeviceInfo& d, co
   return c;
 }
 
+ops::RegressionTiles regression_tiles(const ocl::DeviceInfo& d, const TileSource& src) {
+  return pick_tiles(ops::DisparityRegression::schema(), ops::DisparityRegression::resolve(d, {}), src,
+                    [&](const ops::RegressionTiles& x) { return ops::DisparityRegression::tile_problem(d, x); });
+}
+
+std::vector<ops::RegressionTiles> regression_candidates(const ocl::DeviceInfo& d) {
+  // Every vector width in the default group, then one-row groups of other widths (each group computes the
+  // disparity taps once, so wider groups share them more); tune then tries its 2D shapes on the best.
+  const ops::RegressionTiles def = ops::DisparityRegression::resolve(d, {});
+  std::vector<ops::RegressionTiles> c{def};
+  for (int vec : {1, 4, 8, 16}) c.push_back({vec, def.wg_x, def.wg_y});
+  for (int wx : {4, 16, 32, 64}) c.push_back({def.vec, wx, 1});
+  return c;
+}
+
 std::string io_string(const LayerSpec& s) { return std::to_string(s.cin) + "->" + std::to_string(s.cout); }
 
 // --- the table ---------------------------------------------------------------------------------------------
@@ -271,8 +286,10 @@ std::vector<long long> deconv3d_weight_shape(const LayerSpec& l) { return {l.cin
 
 const OpEntry kTable[] = {
     {OpType::Preprocess, nullptr,
-     [](ocl::Runtime& rt, const Graph&, const Node&) -> std::unique_ptr<LayerOp> { return std::make_unique<PreprocessOp>(rt); },
-     [](const Graph&, const Node&) { return std::string(); }, nullptr, nullptr, nullptr, nullptr, 0, nullptr, nullptr},
+     [](ocl::Runtime& rt, const Graph&, const Node&, const nlohmann::json&) -> std::unique_ptr<LayerOp> {
+       return std::make_unique<PreprocessOp>(rt);
+     },
+     [](const Graph&, const Node&) { return std::string(); }, nullptr, nullptr, nullptr, nullptr, 0, nullptr, nullptr, nullptr},
     {OpType::Conv2d, make_conv2d, nullptr, nullptr,
      [](const ocl::DeviceInfo& d, const LayerSpec& l) {
        return ops::Conv2d::weight_bytes(conv2d_spec(l), ops::Conv2d::resolve(d, conv2d_spec(l), {}));
@@ -284,7 +301,7 @@ const OpEntry kTable[] = {
      [](const ocl::DeviceInfo& d, const LayerSpec& l) {
        return as_json(ops::Conv2d::schema(), conv2d_candidates(d, conv2d_spec(l)));
      },
-     nullptr, 0, conv2d_flops, conv2d_weight_shape},
+     nullptr, 0, conv2d_flops, conv2d_weight_shape, nullptr},
     {OpType::Conv2dWinograd,
      [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource& src) -> std::unique_ptr<LayerOp> {
        const ops::Conv2dSpec s = conv2d_spec(l);
@@ -305,18 +322,18 @@ const OpEntry kTable[] = {
            if (l.cout % co == 0) c.push_back({co, nt, def.wg_x, def.wg_y});
        return as_json(ops::Conv2dWinograd::schema(), c);
      },
-     [](const LayerSpec& l, int oh, int ow) { return ops::Conv2dWinograd::workspace_floats(conv2d_spec(l), oh, ow); }, 0, conv2d_flops, conv2d_weight_shape},
+     [](const LayerSpec& l, int oh, int ow) { return ops::Conv2dWinograd::workspace_floats(conv2d_spec(l), oh, ow); }, 0, conv2d_flops, conv2d_weight_shape, nullptr},
     {OpType::AvgPool, nullptr,
-     [](ocl::Runtime& rt, const Graph&, const Node& n) -> std::unique_ptr<LayerOp> {
+     [](ocl::Runtime& rt, const Graph&, const Node& n, const nlohmann::json&) -> std::unique_ptr<LayerOp> {
        return std::make_unique<AvgPoolOp>(rt, n.param);
      },
-     [](const Graph&, const Node& n) { return std::to_string(n.param); }, nullptr, nullptr, nullptr, nullptr, 0, avgpool_flops, nullptr},
+     [](const Graph&, const Node& n) { return std::to_string(n.param); }, nullptr, nullptr, nullptr, nullptr, 0, avgpool_flops, nullptr, nullptr},
     {OpType::Upsample, nullptr,
-     [](ocl::Runtime& rt, const Graph& g, const Node&) -> std::unique_ptr<LayerOp> {
+     [](ocl::Runtime& rt, const Graph& g, const Node&, const nlohmann::json&) -> std::unique_ptr<LayerOp> {
        return std::make_unique<UpsampleOp>(rt, g.align_corners);
      },
      [](const Graph& g, const Node&) { return std::to_string(int(g.align_corners)); }, nullptr, nullptr, nullptr,
-     nullptr, 0, nullptr, nullptr},
+     nullptr, 0, nullptr, nullptr, nullptr},
     {OpType::CostVolumeConv3d,
      [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource& src) {
        return make_conv3d_op(rt, l, f, src, true);
@@ -329,7 +346,7 @@ const OpEntry kTable[] = {
      [](const ocl::DeviceInfo& d, const LayerSpec& l) {
        return as_json(ops::Conv3d::schema(), conv3d_candidates(d, conv3d_spec(l), true));
      },
-     nullptr, 0, conv3d_flops, conv3d_weight_shape},
+     nullptr, 0, conv3d_flops, conv3d_weight_shape, nullptr},
     {OpType::Conv3d,
      [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource& src) {
        return make_conv3d_op(rt, l, f, src, false);
@@ -342,7 +359,7 @@ const OpEntry kTable[] = {
      [](const ocl::DeviceInfo& d, const LayerSpec& l) {
        return as_json(ops::Conv3d::schema(), conv3d_candidates(d, conv3d_spec(l), false));
      },
-     nullptr, 0, conv3d_flops, conv3d_weight_shape},
+     nullptr, 0, conv3d_flops, conv3d_weight_shape, nullptr},
     {OpType::Conv3dWinograd,
      [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource&) -> std::unique_ptr<LayerOp> {
        return std::make_unique<Conv3dWinogradOp>(rt, conv3d_spec(l), f);
@@ -351,7 +368,7 @@ const OpEntry kTable[] = {
      [](const ocl::DeviceInfo&, const LayerSpec& l) { return ops::Conv3dWinograd::weight_bytes(conv3d_spec(l)); },
      nullptr, nullptr,
      [](const LayerSpec& l, int oh, int ow) { return ops::Conv3dWinograd::workspace_floats(conv3d_spec(l), oh, ow); }, 0,
-     conv3d_flops, conv3d_weight_shape},
+     conv3d_flops, conv3d_weight_shape, nullptr},
     {OpType::Deconv3d,
      [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource& src) -> std::unique_ptr<LayerOp> {
        const ops::Deconv3dSpec s = deconv3d_spec(l);
@@ -368,13 +385,22 @@ const OpEntry kTable[] = {
      [](const ocl::DeviceInfo& d, const LayerSpec& l) {
        return as_json(ops::Deconv3d::schema(), deconv3d_candidates(d, deconv3d_spec(l)));
      },
-     nullptr, 1, deconv3d_flops, deconv3d_weight_shape},
+     nullptr, 1, deconv3d_flops, deconv3d_weight_shape, nullptr},
     {OpType::Regression, nullptr,
-     [](ocl::Runtime& rt, const Graph& g, const Node&) -> std::unique_ptr<LayerOp> {
-       return std::make_unique<RegressionOp>(rt, g.align_corners);
+     [](ocl::Runtime& rt, const Graph& g, const Node&, const nlohmann::json& tiles) -> std::unique_ptr<LayerOp> {
+       TileSource src;
+       src.tiles = &tiles, src.key = "regression";
+       return std::make_unique<RegressionOp>(rt, g.align_corners, regression_tiles(rt.info(), src));
      },
-     [](const Graph& g, const Node&) { return std::to_string(int(g.align_corners)); }, nullptr, nullptr, nullptr,
-     nullptr, 0, regression_flops, nullptr},
+     [](const Graph& g, const Node&) { return std::to_string(int(g.align_corners)); }, nullptr,
+     [](const LayerSpec&) { return std::string("regression"); },
+     [](const ocl::DeviceInfo& d, const LayerSpec&) {
+       return as_json(ops::DisparityRegression::schema(), regression_candidates(d));
+     },
+     nullptr, 0, regression_flops, nullptr,
+     [](const ocl::DeviceInfo& d, const TileSource& src) {
+       return tiles_to_json(ops::DisparityRegression::schema(), regression_tiles(d, src));
+     }},
 };
 static_assert(std::size(kTable) == graph::kOpTypeCount, "one op table entry per line of model/op_list.hpp");
 
@@ -392,6 +418,14 @@ std::string layer_tile_key(const LayerSpec& spec) {
   const OpEntry& e = op_entry(spec.type);
   return e.tile_key ? e.tile_key(spec) : "";
 }
+
+LayerSpec weightless_spec(OpType type) {
+  LayerSpec s;
+  s.type = type;
+  return s;
+}
+
+LayerSpec node_spec(const Graph& g, const Node& n) { return n.layer.empty() ? weightless_spec(n.type) : g.layers.at(n.layer); }
 
 std::vector<std::pair<int, int>> work_group_candidates(const ocl::DeviceInfo& device) {
   if (device.is_cpu) return {{4, 4}, {8, 1}, {8, 2}, {16, 1}, {2, 8}};

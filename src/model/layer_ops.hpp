@@ -55,12 +55,15 @@ struct OpEntry {
   // the cache and the layer for a tile the op refuses; a kernel that fails to build stays Error(OpenCL).
   std::unique_ptr<LayerOp> (*make_layer)(ocl::Runtime& rt, const graph::LayerSpec& spec, const FoldedLayer& weights,
                                          const TileSource& tiles);
-  // Ops without weights: made per distinct instance_key (one kernel build per variant).
-  std::unique_ptr<LayerOp> (*make_node)(ocl::Runtime& rt, const graph::Graph& g, const graph::Node& n);
+  // Ops without weights: made per distinct instance_key (one kernel build per variant), with the tile
+  // resolve_node_tiles gave (an empty object for the ops that are not tunable).
+  std::unique_ptr<LayerOp> (*make_node)(ocl::Runtime& rt, const graph::Graph& g, const graph::Node& n,
+                                        const nlohmann::json& tiles);
   std::string (*instance_key)(const graph::Graph& g, const graph::Node& n);
   // Device bytes of the layer's weights with this device's default tiles (plan_memory without a model).
   std::size_t (*weight_bytes)(const ocl::DeviceInfo& device, const graph::LayerSpec& spec);
   // Tunable ops: the tile class ("" if not tunable), the JSON of the default tile and of the tiles to try.
+  // An op without weights is one tile class whatever its node: both get its weightless_spec.
   std::string (*tile_key)(const graph::LayerSpec& spec);
   std::vector<nlohmann::json> (*tile_candidates)(const ocl::DeviceInfo& device, const graph::LayerSpec& spec);
   // Floats of scratch a node needs for an out_h x out_w output (0: none).
@@ -71,6 +74,9 @@ struct OpEntry {
   double (*flops)(const graph::Graph& g, const graph::Node& n);
   // Ops with weights: the PyTorch shape of the layer's weight_key.
   std::vector<long long> (*weight_shape)(const graph::LayerSpec& spec);
+  // Tunable ops without weights: the source's tile read over the device default and checked (refused as
+  // make_layer refuses), as JSON for make_node. The loader resolves it once per model, tune per candidate.
+  nlohmann::json (*resolve_node_tiles)(const ocl::DeviceInfo& device, const TileSource& tiles);
 };
 
 const OpEntry& op_entry(graph::OpType type);
@@ -83,6 +89,11 @@ std::vector<long long> weight_shape(const graph::LayerSpec& spec);
 
 // The tile class of a layer ("" when its op is not tunable): layers with the same key share tuned tiles.
 std::string layer_tile_key(const graph::LayerSpec& spec);
+
+// What an op without weights gives its entry's tile_key and tile_candidates: a spec holding only its type.
+graph::LayerSpec weightless_spec(graph::OpType type);
+// A node's spec for those: its layer's, else its op's weightless_spec.
+graph::LayerSpec node_spec(const graph::Graph& g, const graph::Node& n);
 
 // Work-group shapes `tune` tries on the best register tile of a class.
 std::vector<std::pair<int, int>> work_group_candidates(const ocl::DeviceInfo& device);

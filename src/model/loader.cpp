@@ -35,6 +35,17 @@ LoadedModel load_model(ocl::Runtime& rt, const std::string& path, const Architec
     m.weights_bytes += op->weight_bytes();
     m.layers[key] = std::move(op);
   }
+  // Ops without weights are made per plan; their tile is checked now, so a bad entry fails the load too.
+  for (int i = 0; i < graph::kOpTypeCount; ++i) {
+    const OpEntry& e = op_entry(graph::OpType(i));
+    if (!e.resolve_node_tiles) continue;
+    TileSource src;
+    src.key = layer_tile_key(weightless_spec(e.type));
+    src.cache_path = cache_path;
+    src.tiles = tiles.find(src.key);
+    if (src.tiles) tuned.insert(src.key);
+    m.node_tiles[e.type] = e.resolve_node_tiles(rt.info(), src);
+  }
   m.tuned_classes = int(tuned.size());
   return m;
 }

@@ -1,5 +1,6 @@
 // Loading a Model: the checkpoint checked and folded into one op per layer (op table), each built once
-// with its tile (the tile cache's, else the op's default).
+// with its tile (the tile cache's, else the op's default); the tiles of the tunable ops without weights
+// (the regression) resolved and checked too, for the plan cache that makes those ops.
 #pragma once
 #include <map>
 #include <memory>
@@ -14,6 +15,8 @@ namespace psmnet::model {
 struct LoadedModel {
   Architecture arch = Architecture::StackHourglass;
   std::map<std::string, std::unique_ptr<LayerOp>> layers;  // by graph::Node::layer
+  // The tiles of the tunable ops without weights (OpEntry::resolve_node_tiles), for the plan cache's make_node.
+  std::map<graph::OpType, nlohmann::json> node_tiles;
   std::size_t weights_bytes = 0;                          // device bytes of every layer's weights
   std::string tile_cache_path;                            // "" when no tile cache applied
   std::string tile_cache_note;                            // "" or TileCache::note()

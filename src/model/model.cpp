@@ -141,7 +141,7 @@ struct Model::Impl {
     go.confidence = confidence != nullptr;
     cv::Mat left = left_in.isContinuous() ? left_in : left_in.clone();
     cv::Mat right = right_in.isContinuous() ? right_in : right_in.clone();
-    model::Plan& p = plans.get(rt, loaded.arch, go, loaded.weights_bytes, loaded.layers);
+    model::Plan& p = plans.get(rt, loaded.arch, go, loaded.weights_bytes, loaded.layers, loaded.node_tiles);
     cv::Mat disp;
     guarded([&] {
       model::execute(rt, p, left, right);
@@ -196,7 +196,7 @@ void Model::warm_kernel_cache(const std::string& checkpoint_path, const ModelOpt
   Impl m(checkpoint_path, options, /*reverse=*/true);
   model::GraphOptions go = graph_options(height, width, infer);
   model::validate_size(m.loaded.arch, go);
-  model::Plan& p = m.plans.get(m.rt, m.loaded.arch, go, m.loaded.weights_bytes, m.loaded.layers);
+  model::Plan& p = m.plans.get(m.rt, m.loaded.arch, go, m.loaded.weights_bytes, m.loaded.layers, m.loaded.node_tiles);
   const cv::Mat zeros(height, width, CV_8UC3, cv::Scalar::all(0));
   model::execute(m.rt, p, zeros, zeros, /*reverse=*/true);
 }

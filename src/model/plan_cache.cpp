@@ -25,12 +25,16 @@ std::unique_ptr<Plan> PlanCache::make_unallocated(ocl::Runtime& rt, Architecture
 }
 
 LayerOp* PlanCache::op_for(ocl::Runtime& rt, const graph::Graph& g, const graph::Node& n,
-                           const std::map<std::string, std::unique_ptr<LayerOp>>& layers) {
+                           const std::map<std::string, std::unique_ptr<LayerOp>>& layers,
+                           const std::map<graph::OpType, nlohmann::json>& node_tiles) {
   if (!n.layer.empty()) return layers.at(n.layer).get();
   const OpEntry& e = op_entry(n.type);
   const std::string key = std::string(graph::op_name(n.type)) + " " + e.instance_key(g, n);
   auto it = node_ops_.find(key);
-  if (it == node_ops_.end()) it = node_ops_.emplace(key, e.make_node(rt, g, n)).first;
+  if (it == node_ops_.end()) {
+    const auto t = node_tiles.find(n.type);
+    it = node_ops_.emplace(key, e.make_node(rt, g, n, t == node_tiles.end() ? nlohmann::json::object() : t->second)).first;
+  }
   return it->second.get();
 }
 
@@ -40,7 +44,8 @@ void validate_plan(const Plan& p) {
 }
 
 Plan& PlanCache::get(ocl::Runtime& rt, Architecture arch, const GraphOptions& o, std::size_t weights_bytes,
-                     const std::map<std::string, std::unique_ptr<LayerOp>>& layers) {
+                     const std::map<std::string, std::unique_ptr<LayerOp>>& layers,
+                     const std::map<graph::OpType, nlohmann::json>& node_tiles) {
   auto key = std::make_tuple(o.height, o.width, o.max_disparity, o.align_corners, o.keep_intermediates, o.confidence);
   auto it = plans_.find(key);
   if (it != plans_.end()) return *it->second;
@@ -57,7 +62,7 @@ Plan& PlanCache::get(ocl::Runtime& rt, Architecture arch, const GraphOptions& o,
     const auto& ti = p->graph.tensors[t];
     p->views.push_back(TensorView{&p->arena, int(p->memory.offsets[t] / sizeof(float)), ti.c, ti.d, ti.h, ti.w});
   }
-  for (const graph::Node& n : p->graph.nodes) p->ops.push_back(op_for(rt, p->graph, n, layers));
+  for (const graph::Node& n : p->graph.nodes) p->ops.push_back(op_for(rt, p->graph, n, layers, node_tiles));
   validate_plan(*p);
   return *plans_.emplace(key, std::move(p)).first->second;
 }

@@ -42,14 +42,16 @@ class PlanCache {
                                                 std::size_t weights_bytes);
 
   // The plan of these options, made (and allocated) on first use. Ops without weights are made here,
-  // once per variant; ops with weights come from `layers` (by node layer key). Validated (validate_plan)
-  // before it is kept.
+  // once per variant, with their tile from `node_tiles` (by op type; none: not tunable); ops with weights
+  // come from `layers` (by node layer key). Validated (validate_plan) before it is kept.
   Plan& get(ocl::Runtime& rt, Architecture arch, const GraphOptions& o, std::size_t weights_bytes,
-            const std::map<std::string, std::unique_ptr<LayerOp>>& layers);
+            const std::map<std::string, std::unique_ptr<LayerOp>>& layers,
+            const std::map<graph::OpType, nlohmann::json>& node_tiles);
 
  private:
   LayerOp* op_for(ocl::Runtime& rt, const graph::Graph& g, const graph::Node& n,
-                  const std::map<std::string, std::unique_ptr<LayerOp>>& layers);
+                  const std::map<std::string, std::unique_ptr<LayerOp>>& layers,
+                  const std::map<graph::OpType, nlohmann::json>& node_tiles);
 
   std::map<std::tuple<int, int, int, bool, bool, bool>, std::unique_ptr<Plan>> plans_;
   std::map<std::string, std::unique_ptr<LayerOp>> node_ops_;  // weightless ops, by op name + variant

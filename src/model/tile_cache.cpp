@@ -24,6 +24,7 @@ std::string default_tile_cache_path() {
 nlohmann::json to_json(const ops::Conv2dTiles& t) { return tiles_to_json(ops::Conv2d::schema(), t); }
 nlohmann::json to_json(const ops::Conv3dTiles& t) { return tiles_to_json(ops::Conv3d::schema(), t); }
 nlohmann::json to_json(const ops::Deconv3dTiles& t) { return tiles_to_json(ops::Deconv3d::schema(), t); }
+nlohmann::json to_json(const ops::RegressionTiles& t) { return tiles_to_json(ops::DisparityRegression::schema(), t); }
 
 std::string describe_tiles(const nlohmann::json& t) {
   std::ostringstream o;

@@ -4,8 +4,8 @@
 //
 // File: {"version": 1, "devices": {"<platform> / <device> / <version>": {"<layer key>": {tiles...}}}}
 // Layer keys (model::layer_tile_key): "conv2d 64->64 k3 s1 d1", "conv3d 32->32 s1", "costvolume 64->32",
-// "deconv3d 64->32". Files written before the work-group fields existed are read as they are (the
-// missing fields keep their defaults).
+// "deconv3d 64->32", and "regression" (the disparity regression: one class, it has no weights). Files written before the work-group fields or the regression entry existed are read as they
+// are (the missing fields and entries keep their defaults).
 #pragma once
 #include <climits>
 #include <map>
@@ -16,6 +16,7 @@
 #include "ops/conv2d.hpp"
 #include "ops/conv3d.hpp"
 #include "ops/deconv3d.hpp"
+#include "ops/disparity_regression.hpp"
 #include "ops/tile_schema.hpp"
 
 namespace psmnet::model {
@@ -72,6 +73,7 @@ std::string tiles_from_json(const ops::TileSchema<Tiles>& schema, const nlohmann
 nlohmann::json to_json(const ops::Conv2dTiles& t);
 nlohmann::json to_json(const ops::Conv3dTiles& t);
 nlohmann::json to_json(const ops::Deconv3dTiles& t);
+nlohmann::json to_json(const ops::RegressionTiles& t);
 std::string describe_tiles(const nlohmann::json& tiles);
 
 class TileCache {

@@ -64,8 +64,7 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
   std::map<std::string, const graph::Node*> largest;
   std::vector<std::string> order;
   for (const graph::Node& n : g.nodes) {
-    if (n.layer.empty()) continue;
-    const std::string key = layer_tile_key(g.layers.at(n.layer));
+    const std::string key = layer_tile_key(node_spec(g, n));
     if (key.empty() || (!only.empty() && key.find(only) == std::string::npos)) continue;
     auto [it, fresh] = largest.emplace(key, &n);
     if (fresh) order.push_back(key);
@@ -75,14 +74,17 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
   std::vector<TunedTiles> results;
   for (const std::string& key : order) {
     const graph::Node& n = *largest.at(key);
-    const graph::LayerSpec& spec = g.layers.at(n.layer);
-    const OpEntry& entry = op_entry(spec.type);
+    const graph::LayerSpec spec = node_spec(g, n);
+    const OpEntry& entry = op_entry(n.type);
     TunedTiles r;
     r.key = key;
     r.example = n.label;
-    std::size_t nw = 1;
-    for (long long d : weight_shape(spec)) nw *= std::size_t(d);
-    const FoldedLayer weights{random_vector(nw, 3), random_vector(std::size_t(spec.cout), 4)};
+    FoldedLayer weights;  // ops with weights: random ones of the layer's shape
+    if (!n.layer.empty()) {
+      std::size_t nw = 1;
+      for (long long d : weight_shape(spec)) nw *= std::size_t(d);
+      weights = FoldedLayer{random_vector(nw, 3), random_vector(std::size_t(spec.cout), 4)};
+    }
     Scratch x(rt, g, n);
     const NodeIo io{g, n, x.views};
     std::vector<std::pair<nlohmann::json, double>> timed;
@@ -94,7 +96,8 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
       src.tiles = &tiles, src.key = key;
       std::unique_ptr<LayerOp> op;
       try {
-        op = entry.make_layer(rt, spec, weights, src);
+        op = n.layer.empty() ? entry.make_node(rt, g, n, entry.resolve_node_tiles(rt.info(), src))
+                             : entry.make_layer(rt, spec, weights, src);
       } catch (const Error& e) {
         if (e.code() != ErrorCode::InvalidArgument || timed.empty()) throw;
         return;

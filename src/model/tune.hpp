@@ -1,4 +1,5 @@
-// `psmnet-cl tune`: for every layer class (model::layer_tile_key) of the network at one input size,
+// `psmnet-cl tune`: for every tile class of the network at one input size (model::layer_tile_key of each
+// node's spec: a layer class, or "regression" for the op without weights that has one),
 // time the candidate register tiles of its op (op table: tile_candidates) on the device, then the
 // work-group shapes around the fastest of them (device time from profiling events, best of 3 after a
 // warm-up that also compiles), and keep the fastest; the built-in default is always the first candidate.

@@ -119,18 +119,20 @@ TEST_CASE("disparity regression matches the materialised trilinear + softmax ref
 
 // The same check for Oclgrind (the simulator runs the full case list above in ~5 min): every work-item
 // layout and both align modes on the small maps: both coarse-row load paths (W4 < and >= NCOL), a
-// partial last vector, D4 = 1.
+// partial last vector, D4 = 1; and work-groups of several rows and more work-items than taps (its data-race
+// check on the shared tap table).
 TEST_CASE("disparity regression: every layout on small maps", "[misc][kernel][regression][oclgrind]") {
   auto& rt = test::runtime();
   struct Case {
     int d4, h4, w4, top_pad, out_h, out_w;
   };
   const Case cases[] = {{3, 4, 5, 3, 12, 17}, {4, 2, 13, 2, 5, 50}, {1, 3, 4, 0, 12, 16}};
-  for (int vec : {0, 1, 4, 8})
+  const ops::RegressionTiles tiles[] = {{0, 0, 0}, {1, 0, 0}, {4, 0, 0}, {8, 0, 0}, {16, 4, 2}, {1, 16, 4}, {8, 2, 8}};
+  for (const ops::RegressionTiles& tile : tiles)
     for (bool align : {false, true}) {
-      ops::DisparityRegression head(rt, align, {vec});
+      ops::DisparityRegression head(rt, align, tile);
       for (const Case& t : cases) {
-        CAPTURE(vec, align, t.d4, t.h4, t.w4, t.top_pad, t.out_h, t.out_w);
+        CAPTURE(tile.vec, tile.wg_x, tile.wg_y, align, t.d4, t.h4, t.w4, t.top_pad, t.out_h, t.out_w);
         auto data = test::random_vector(std::size_t(t.d4) * t.h4 * t.w4, 5 + t.d4 * 7 + t.w4, -10.f, 10.f);
         auto cost = test::to_device(data, 1, t.d4, t.h4, t.w4);
         auto disp = test::device_zeros(1, 1, t.out_h, t.out_w);

@@ -7,15 +7,16 @@
 //   wino_gemm  : M[p][co][t] = sum_ci U[p][co][ci] V[p][ci][t]   (U = G g G^T, transformed on the host)
 //   wino_output: out tile (4x4) = A^T M A + bias [+ residual], ReLU; written into NCHW
 //
-// Dilation DIL is handled by the dilated tile lattice: a tile holds 4x4 output pixels DIL apart and reads
-// a 6x6 input tile DIL apart, so DIL x DIL interleaved tiles cover a block of 4*DIL x 4*DIL pixels. Tile
-// row ty starts at output row (ty / DIL) * 4 * DIL + ty % DIL; columns the same way.
+// The dilation dil (1 or 2, a kernel argument, so one build serves both) is handled by the dilated tile
+// lattice: a tile holds 4x4 output pixels dil apart and reads a 6x6 input tile dil apart, so dil x dil
+// interleaved tiles cover a block of 4*dil x 4*dil pixels. Tile row ty starts at output row
+// (ty / dil) * 4 * dil + ty % dil; columns the same way.
 //
 // Vectorisation (PoCL's CPU device turns explicit vectors into AVX-512; it does not vectorise across
 // work-items reliably): every vector holds 16 consecutive tiles of one tile row, so one "group" of 16
-// tiles covers 64 consecutive pixels of a row (for DIL 1 and 2 alike). Gathering a tile coordinate out
-// of 64 contiguous pixels is a stride-4 deinterleave (DIL 1) or a pairwise one (DIL 2), written as
-// swizzles that clang lowers to shuffles. The tile dimension is padded per tile row to TWP = 16 * TWG.
+// tiles covers 64 consecutive pixels of a row (for dilation 1 and 2 alike). Gathering a tile coordinate
+// out of 64 contiguous pixels is a stride-4 deinterleave (dilation 1) or a pairwise one (2): permutes
+// with a mask chosen by the dilation (TAP, IL). The tile dimension is padded per tile row to TWP = 16 * TWG.
 //
 // Workspace layout (floats): V = [36][cin][RS], M = [36][COUTP][RS], rows of TP = TH * TWP tiles (a
 // multiple of 16) padded to RS floats; the p planes are VPS (MPS) floats apart. The host pads RS, VPS and
@@ -24,12 +25,9 @@
 // Channel strides are arguments (CS, CSO), so that ops::Conv3dWinograd runs the same kernels on one depth
 // slice of a C x D x H x W tensor (channel stride D * H * W); the 2D op passes H * W. wino_input with H = 0
 // has every row outside the input and writes the transform of a zero slice (the 3D op's depth border).
-// Build options (-D): DIL (1 or 2), WCO (output channels per GEMM work-item), WNT (16-tile vectors per
+// Build options (-D): WCO (output channels per GEMM work-item), WNT (16-tile vectors per
 // GEMM work-item). All index arithmetic is int; the host checks every buffer fits in int range.
 
-#ifndef DIL
-#define DIL 1
-#endif
 #ifndef WCO
 #define WCO 8
 #endif
@@ -77,34 +75,41 @@ inline __attribute__((always_inline)) float16 load_px_edge(const __global float*
   return select((float16)(0.0f), vload16(0, in + idx), (x >= 0) & (x < W));
 }
 
-// Tile coordinate c (0..5) of 16 tiles from 8 pixel vectors: S0..S3 are pixels xb + 0..63, S4..S7 pixels
-// xb + 4*DIL + 0..63 (taps 4 and 5 are taps 0 and 1 of the next tile over).
-#if DIL == 1
-#define DEI(S0, S1, S2, S3, sw) (float16)(S0.sw, S1.sw, S2.sw, S3.sw)
-#define TAP0 s048c
-#define TAP1 s159d
-#define TAP2 s26ae
-#define TAP3 s37bf
-#elif DIL == 2
-#define DEI(S0, S1, S2, S3, sw) (float16)(S0.sw, S1.sw, S2.sw, S3.sw)
-#define TAP0 s0189
-#define TAP1 s23ab
-#define TAP2 s45cd
-#define TAP3 s67ef
+// Tap c (0..3) of 16 tiles from the pixel vectors S0..S3 (64 consecutive pixels): tile l = 4j + m starts
+// at pixel 16j + f(m), f(m) = (m / dil) * 4 * dil + m % dil (the dilated lattice within 16 pixels), so lane
+// l is S_j[f(m) + c * dil]: a stride-4 deinterleave for dilation 1, a pairwise one for 2. On AVX-512 two
+// two-source permutes with a register mask (vpermi2ps) do it for either dilation: mask lanes 0..3 pick
+// S0 (S2), lanes 4..7 S1 (S3), and the low halves are joined. Elsewhere both constant swizzles are formed
+// and the dilation selects one.
+#if defined(__AVX512F__)
+// lane i: lane mask[i] of the 32 lanes of (a, b)
+inline float16 perm2(float16 a, int16 mask, float16 b) { return __builtin_ia32_vpermi2varps512(a, mask, b); }
+#define TAP(S0, S1, S2, S3, c) \
+  (float16)(perm2(S0, tap_mask + (c) * dil, S1).lo, perm2(S2, tap_mask + (c) * dil, S3).lo)
 #else
-#error "DIL must be 1 or 2"
+#define DEI(S0, S1, S2, S3, sw) (float16)(S0.sw, S1.sw, S2.sw, S3.sw)
+#define TAP_D1_0 s048c
+#define TAP_D1_1 s159d
+#define TAP_D1_2 s26ae
+#define TAP_D1_3 s37bf
+#define TAP_D2_0 s0189
+#define TAP_D2_1 s23ab
+#define TAP_D2_2 s45cd
+#define TAP_D2_3 s67ef
+#define TAP(S0, S1, S2, S3, c) \
+  (dil == 1 ? DEI(S0, S1, S2, S3, TAP_D1_##c) : DEI(S0, S1, S2, S3, TAP_D2_##c))
 #endif
 
 // Global (TWG, TH, cin) rounded up to the work-group size; each work-item: 16 tiles x 1 input channel.
 __kernel void wino_input(__global const float* restrict in, int in_off, __global float* restrict V, int v_off,
-                         int cin, int H, int W, int pad, int TH, int TWG, int RS, int VPS, int CS) {
+                         int cin, int H, int W, int pad, int dil, int TH, int TWG, int RS, int VPS, int CS) {
   V += v_off;
   const int g = get_global_id(0), ty = get_global_id(1), ci = get_global_id(2);
   if (g >= TWG || ty >= TH || ci >= cin) return;
   const int lo = in_off, hi = in_off + (cin - 1) * CS + H * W;
-  const int yb = (ty / DIL) * 4 * DIL + ty % DIL - pad;
+  const int yb = (ty / dil) * 4 * dil + ty % dil - pad;
   const int xb = g * 64 - pad;
-  const int edge = xb < 0 || xb + 4 * DIL + 64 > W;
+  const int edge = xb < 0 || xb + 4 * dil + 64 > W;
 
   // Column transform first, on whole pixel vectors, one slot s (16 pixels of the 6 rows) at a time:
   // t[k][s] = sum_r B^T[k][r] d[r][s]. Rows outside the input are zero (a uniform test per row).
@@ -112,14 +117,14 @@ __kernel void wino_input(__global const float* restrict in, int in_off, __global
   bool inside[6];
 #pragma unroll
   for (int r = 0; r < 6; ++r) {
-    const int y = yb + r * DIL;
+    const int y = yb + r * dil;
     inside[r] = y >= 0 && y < H;
     rows[r] = in_off + ci * CS + y * W;
   }
   float16 t[6][8];
 #define COLUMNS(LOAD)                                                                                 \
   _Pragma("unroll") for (int s = 0; s < 8; ++s) {                                                    \
-    const int x = xb + (s >= 4 ? 4 * DIL : 0) + (s & 3) * 16;                                        \
+    const int x = xb + (s >= 4 ? 4 * dil : 0) + (s & 3) * 16;                                        \
     float16 d[6];                                                                                     \
     _Pragma("unroll") for (int r = 0; r < 6; ++r) d[r] = inside[r] ? LOAD : (float16)(0.0f);          \
     BT6(d[0], d[1], d[2], d[3], d[4], d[5], t[0][s], t[1][s], t[2][s], t[3][s], t[4][s], t[5][s]);   \
@@ -134,14 +139,18 @@ __kernel void wino_input(__global const float* restrict in, int in_off, __global
   // Row transform on the deinterleaved tile columns, then store V[k * 6 + j][ci][tiles].
   const int TWP = TWG * 16;
   __global float* vp = V + ci * RS + ty * TWP + g * 16;
+#if defined(__AVX512F__)
+  const int16 tap_mask = dil == 1 ? (int16)(0, 4, 8, 12, 16, 20, 24, 28, 0, 4, 8, 12, 16, 20, 24, 28)
+                                  : (int16)(0, 1, 8, 9, 16, 17, 24, 25, 0, 1, 8, 9, 16, 17, 24, 25);
+#endif
 #pragma unroll
   for (int k = 0; k < 6; ++k) {
-    const float16 c0 = DEI(t[k][0], t[k][1], t[k][2], t[k][3], TAP0);
-    const float16 c1 = DEI(t[k][0], t[k][1], t[k][2], t[k][3], TAP1);
-    const float16 c2 = DEI(t[k][0], t[k][1], t[k][2], t[k][3], TAP2);
-    const float16 c3 = DEI(t[k][0], t[k][1], t[k][2], t[k][3], TAP3);
-    const float16 c4 = DEI(t[k][4], t[k][5], t[k][6], t[k][7], TAP0);
-    const float16 c5 = DEI(t[k][4], t[k][5], t[k][6], t[k][7], TAP1);
+    const float16 c0 = TAP(t[k][0], t[k][1], t[k][2], t[k][3], 0);
+    const float16 c1 = TAP(t[k][0], t[k][1], t[k][2], t[k][3], 1);
+    const float16 c2 = TAP(t[k][0], t[k][1], t[k][2], t[k][3], 2);
+    const float16 c3 = TAP(t[k][0], t[k][1], t[k][2], t[k][3], 3);
+    const float16 c4 = TAP(t[k][4], t[k][5], t[k][6], t[k][7], 0);
+    const float16 c5 = TAP(t[k][4], t[k][5], t[k][6], t[k][7], 1);
     float16 u0, u1, u2, u3, u4, u5;
     BT6(c0, c1, c2, c3, c4, c5, u0, u1, u2, u3, u4, u5);
     // Aligned vector stores (the host keeps the workspace 64-byte aligned): vstore16 is split into
@@ -214,16 +223,27 @@ __kernel void wino_gemm(__global const float* restrict V, int v_off, __global co
   }
 }
 
-// Output pixels 16k..16k+15 of a group's row from its four tile columns Y0..Y3 (lane = tile).
-#if DIL == 1
-// pixel 4l + j is tile l, column j
-#define IL(Y0, Y1, Y2, Y3, a, b, c, d)                                                                \
+// Output pixels 16q..16q+15 of a group's row from its four tile columns Y0..Y3 (lane = tile): pixel i of
+// them is column j = (i % (4 * dil)) / dil of tile 4q + (i / (4 * dil)) * dil + i % dil (the inverse of
+// TAP's lattice). On AVX-512: two permutes (columns 0/1 from Y0/Y1, 2/3 from Y2/Y3, one mask) and a
+// blend; elsewhere both constant interleaves, selected by the dilation.
+#if defined(__AVX512F__)
+#define IL(Y0, Y1, Y2, Y3, q) select(perm2(Y0, il_mask + 4 * (q), Y1), perm2(Y2, il_mask + 4 * (q), Y3), il_hi)
+#else
+// dilation 1: pixel 4l + j is tile l, column j
+#define IL1(Y0, Y1, Y2, Y3, a, b, c, d)                                                               \
   (float16)(Y0.s##a, Y1.s##a, Y2.s##a, Y3.s##a, Y0.s##b, Y1.s##b, Y2.s##b, Y3.s##b, Y0.s##c, Y1.s##c, \
             Y2.s##c, Y3.s##c, Y0.s##d, Y1.s##d, Y2.s##d, Y3.s##d)
-#else
-// pixel 8 * (l / 2) + l % 2 + 2j is tile l, column j
-#define IL(Y0, Y1, Y2, Y3, a, b, c, d) \
+// dilation 2: pixel 8 * (l / 2) + l % 2 + 2j is tile l, column j
+#define IL2(Y0, Y1, Y2, Y3, a, b, c, d) \
   (float16)(Y0.s##a##b, Y1.s##a##b, Y2.s##a##b, Y3.s##a##b, Y0.s##c##d, Y1.s##c##d, Y2.s##c##d, Y3.s##c##d)
+#define IL_0 0, 1, 2, 3
+#define IL_1 4, 5, 6, 7
+#define IL_2 8, 9, a, b
+#define IL_3 c, d, e, f
+#define IL_(F, Y0, Y1, Y2, Y3, lanes) F(Y0, Y1, Y2, Y3, lanes)
+#define IL(Y0, Y1, Y2, Y3, q) \
+  (dil == 1 ? IL_(IL1, Y0, Y1, Y2, Y3, IL_##q) : IL_(IL2, Y0, Y1, Y2, Y3, IL_##q))
 #endif
 
 // Bias, residual, ReLU and the store of 16 pixels of one output row starting at column x.
@@ -249,7 +269,8 @@ inline __attribute__((always_inline)) void store_px(float16 r, __global float* o
 // the output itself: every element is read by the work-item that then writes it.
 __kernel void wino_output(__global const float* restrict M, int m_off, __global const float* restrict bias,
                           __global float* out, int out_off, __global const float* res, int res_off, int has_res,
-                          int cout, int Ho, int Wo, int TH, int TWG, int RS, int MPS, int relu, int CSO) {
+                          int cout, int Ho, int Wo, int dil, int TH, int TWG, int RS, int MPS, int relu,
+                          int CSO) {
   const int g = get_global_id(0), ty = get_global_id(1), co = get_global_id(2);
   if (g >= TWG || ty >= TH || co >= cout) return;
   const int TWP = TWG * 16;
@@ -267,24 +288,31 @@ __kernel void wino_output(__global const float* restrict M, int m_off, __global 
   }
   const float bv = bias[co];
   const int x0 = g * 64;
-  const int yb = (ty / DIL) * 4 * DIL + ty % DIL;
+  const int yb = (ty / dil) * 4 * dil + ty % dil;
+#if defined(__AVX512F__)
+  // lane i: tile (i / (4 * dil)) * dil + i % dil of the first four, from Y0/Y2 (even column) or Y1/Y3 (odd)
+  const int16 il_mask = dil == 1 ? (int16)(0, 16, 0, 16, 1, 17, 1, 17, 2, 18, 2, 18, 3, 19, 3, 19)
+                                 : (int16)(0, 1, 16, 17, 0, 1, 16, 17, 2, 3, 18, 19, 2, 3, 18, 19);
+  const int16 il_hi = dil == 1 ? (int16)(0, 0, -1, -1, 0, 0, -1, -1, 0, 0, -1, -1, 0, 0, -1, -1)
+                               : (int16)(0, 0, 0, 0, -1, -1, -1, -1, 0, 0, 0, 0, -1, -1, -1, -1);
+#endif
 #pragma unroll
   for (int i = 0; i < 4; ++i) {
-    const int y = yb + i * DIL;
+    const int y = yb + i * dil;
     if (y >= Ho) continue;
     float16 y0, y1, y2, y3;
     AT6(z[i][0], z[i][1], z[i][2], z[i][3], z[i][4], z[i][5], y0, y1, y2, y3);
     y0 += bv, y1 += bv, y2 += bv, y3 += bv;
     const int base = co * CSO + y * Wo + x0;
-    store_px(IL(y0, y1, y2, y3, 0, 1, 2, 3), out, out_off + base, res, res_off + base, has_res, relu, x0, Wo);
+    store_px(IL(y0, y1, y2, y3, 0), out, out_off + base, res, res_off + base, has_res, relu, x0, Wo);
     if (x0 + 16 >= Wo) continue;
-    store_px(IL(y0, y1, y2, y3, 4, 5, 6, 7), out, out_off + base + 16, res, res_off + base + 16, has_res, relu,
+    store_px(IL(y0, y1, y2, y3, 1), out, out_off + base + 16, res, res_off + base + 16, has_res, relu,
              x0 + 16, Wo);
     if (x0 + 32 >= Wo) continue;
-    store_px(IL(y0, y1, y2, y3, 8, 9, a, b), out, out_off + base + 32, res, res_off + base + 32, has_res, relu,
+    store_px(IL(y0, y1, y2, y3, 2), out, out_off + base + 32, res, res_off + base + 32, has_res, relu,
              x0 + 32, Wo);
     if (x0 + 48 >= Wo) continue;
-    store_px(IL(y0, y1, y2, y3, c, d, e, f), out, out_off + base + 48, res, res_off + base + 48, has_res, relu,
+    store_px(IL(y0, y1, y2, y3, 3), out, out_off + base + 48, res, res_off + base + 48, has_res, relu,
              x0 + 48, Wo);
   }
 }

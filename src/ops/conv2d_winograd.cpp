@@ -185,11 +185,11 @@ Conv2dWinograd::Conv2dWinograd(ocl::Runtime& rt, const Conv2dSpec& spec, const s
   bias_ = rt.upload(bias);
   weight_bytes_ = (u.size() + bias.size()) * sizeof(float);
 
-  std::ostringstream opts;
-  opts << "-DDIL=" << s.dilation << tile_defines(schema(), tiles_);
-  input_ = rt.kernel("conv2d_winograd", "wino_input", opts.str());
-  gemm_ = rt.kernel("conv2d_winograd", "wino_gemm", opts.str());
-  output_ = rt.kernel("conv2d_winograd", "wino_output", opts.str());
+  // The dilation is a kernel argument: one build (per GEMM tile) serves both dilations and Conv3dWinograd.
+  const std::string opts = tile_defines(schema(), tiles_);
+  input_ = rt.kernel("conv2d_winograd", "wino_input", opts);
+  gemm_ = rt.kernel("conv2d_winograd", "wino_gemm", opts);
+  output_ = rt.kernel("conv2d_winograd", "wino_output", opts);
 }
 
 void Conv2dWinograd::validate(const TensorView& in, const TensorView& out, const TensorView* residual,
@@ -210,8 +210,8 @@ void Conv2dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
   const cl::NDRange local(1, 1, 32);
   {
     ocl::set_args(input_, "wino_input " + label, *in.buffer, cl_int(in.offset), *workspace.buffer, v_off, cl_int(s.cin),
-                  cl_int(in.h), cl_int(in.w), cl_int(s.pad), cl_int(l.th), cl_int(l.twg), cl_int(l.rs), cl_int(l.vps),
-                  cl_int(in.h * in.w));
+                  cl_int(in.h), cl_int(in.w), cl_int(s.pad), cl_int(s.dilation), cl_int(l.th), cl_int(l.twg),
+                  cl_int(l.rs), cl_int(l.vps), cl_int(in.h * in.w));
     rt.enqueue(input_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cin, 32)), local, label);
   }
   {
@@ -226,7 +226,8 @@ void Conv2dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
     const TensorView& res = residual ? *residual : out;  // unused (has_res = 0) without a residual
     ocl::set_args(output_, "wino_output " + label, *workspace.buffer, m_off, bias_, *out.buffer, cl_int(out.offset),
                   *res.buffer, cl_int(res.offset), cl_int(residual ? 1 : 0), cl_int(s.cout), cl_int(ho), cl_int(wo),
-                  cl_int(l.th), cl_int(l.twg), cl_int(l.rs), cl_int(l.mps), cl_int(s.relu ? 1 : 0), cl_int(ho * wo));
+                  cl_int(s.dilation), cl_int(l.th), cl_int(l.twg), cl_int(l.rs), cl_int(l.mps), cl_int(s.relu ? 1 : 0),
+                  cl_int(ho * wo));
     rt.enqueue(output_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cout, 32)), local, label);
   }
 }

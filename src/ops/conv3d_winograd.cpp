@@ -127,11 +127,10 @@ Conv3dWinograd::Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const s
   bias_ = rt.upload(bias);
   weight_bytes_ = (u.size() + bias.size()) * sizeof(float);
 
-  std::ostringstream opts;
-  opts << "-DDIL=1" << tile_defines(Conv2dWinograd::schema(), tiles_);
-  input_ = rt.kernel("conv2d_winograd", "wino_input", opts.str());
-  gemm_ = rt.kernel("conv2d_winograd", "wino_gemm", opts.str());
-  output_ = rt.kernel("conv2d_winograd", "wino_output", opts.str());
+  const std::string opts = tile_defines(Conv2dWinograd::schema(), tiles_);  // as Conv2dWinograd: one build
+  input_ = rt.kernel("conv2d_winograd", "wino_input", opts);
+  gemm_ = rt.kernel("conv2d_winograd", "wino_gemm", opts);
+  output_ = rt.kernel("conv2d_winograd", "wino_output", opts);
 }
 
 void Conv3dWinograd::validate(const TensorView& in, const TensorView& out, const TensorView* residual,
@@ -173,7 +172,8 @@ void Conv3dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
       const bool inside = z >= 0 && z < D;
       ocl::set_args(input_, "wino_input " + label, *in.buffer, cl_int(in.offset + (inside ? z : 0) * HW),
                     *workspace.buffer, cl_int(v_off + j * slot), cl_int(s.cin), cl_int(inside ? H : 0), cl_int(W),
-                    cl_int(1), cl_int(l.th), cl_int(l.twg), cl_int(l.rs), cl_int(l.vps), cs_in);
+                    cl_int(1), cl_int(1), cl_int(l.th), cl_int(l.twg), cl_int(l.rs), cl_int(l.vps),
+                    cs_in);  // pad 1, dilation 1
       rt.enqueue(input_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cin, 32)), local, label);
     }
     for (int j = 0; j < n; ++j) {
@@ -186,8 +186,8 @@ void Conv3dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
       const int d = d0 + j;
       ocl::set_args(output_, "wino_output " + label, *workspace.buffer, m_off, bias_, *out.buffer,
                     cl_int(out.offset + d * HW), *res.buffer, cl_int(res.offset + d * HW), cl_int(residual ? 1 : 0),
-                    cl_int(s.cout), cl_int(H), cl_int(W), cl_int(l.th), cl_int(l.twg), cl_int(l.rs), cl_int(l.mps),
-                    cl_int(s.relu ? 1 : 0), cl_int(std::size_t(D) * HW));
+                    cl_int(s.cout), cl_int(H), cl_int(W), cl_int(1), cl_int(l.th), cl_int(l.twg), cl_int(l.rs),
+                    cl_int(l.mps), cl_int(s.relu ? 1 : 0), cl_int(std::size_t(D) * HW));
       rt.enqueue(output_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cout, 32)), local, label);
     }
   }

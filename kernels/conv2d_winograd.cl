@@ -165,60 +165,65 @@ __kernel void wino_input(__global const float* restrict in, int in_off, __global
   }
 }
 
-// Global (ceil(TP / (16 * WNT)), co_blocks, 36) rounded up; each work-item: WCO output channels x
-// 16 * WNT tiles of one p. U is [36][co_blocks][cin][WCO] (zero past cout): a broadcast scalar per
-// (ci, co) times WNT tile vectors, WCO * WNT accumulators, the same register tile as conv2d.cl.
+// Global (ceil(TP / (16 * WNT)) rounded up, wg_y, 36), local (wg_x, wg_y, 1): a work-group holds every co
+// block of its tile blocks and p (each work-item loops over the co blocks wg_y apart), so V is read from
+// memory once per group, and one local size serves every cout (PoCL compiles one work-group function per
+// local size). Each step: WCO output channels x 16 * WNT tiles of one p. U is [36][co_blocks][cin][WCO]
+// (zero past cout): a broadcast scalar per (ci, co) times WNT tile vectors, WCO * WNT accumulators, the
+// same register tile as conv2d.cl.
 __kernel void wino_gemm(__global const float* restrict V, int v_off, __global const float* restrict U,
                         __global float* restrict M, int m_off, int cin, int co_blocks, int TP, int RS, int VPS,
                         int MPS) {
   V += v_off;
   M += m_off;
-  const int tb = get_global_id(0), cob = get_global_id(1), p = get_global_id(2);
+  const int tb = get_global_id(0), p = get_global_id(2);
   const int t0 = tb * WNT * 16;
-  if (t0 >= TP || cob >= co_blocks || p >= 36) return;
-  const __global float* vp = V + p * VPS + t0;
-  const __global float* up = U + (p * co_blocks + cob) * cin * WCO;
-  __global float* mp = M + p * MPS + cob * WCO * RS + t0;
-  if (t0 + WNT * 16 <= TP) {
-    float16 acc[WCO][WNT];
+  if (t0 >= TP || p >= 36) return;
+  for (int cob = get_global_id(1); cob < co_blocks; cob += get_global_size(1)) {
+    const __global float* vp = V + p * VPS + t0;
+    const __global float* up = U + (p * co_blocks + cob) * cin * WCO;
+    __global float* mp = M + p * MPS + cob * WCO * RS + t0;
+    if (t0 + WNT * 16 <= TP) {
+      float16 acc[WCO][WNT];
 #pragma unroll
-    for (int c = 0; c < WCO; ++c)
+      for (int c = 0; c < WCO; ++c)
 #pragma unroll
-      for (int n = 0; n < WNT; ++n) acc[c][n] = (float16)(0.0f);
-    for (int ci = 0; ci < cin; ++ci) {
-      float16 v[WNT];
-#pragma unroll
-      for (int n = 0; n < WNT; ++n) v[n] = vload16(n, vp);
-#pragma unroll
-      for (int c = 0; c < WCO; ++c) {
-        const float16 u = (float16)(up[c]);
-#pragma unroll
-        for (int n = 0; n < WNT; ++n) acc[c][n] = fma(u, v[n], acc[c][n]);
-      }
-      vp += RS;
-      up += WCO;
-    }
-#pragma unroll
-    for (int c = 0; c < WCO; ++c)
-#pragma unroll
-      for (int n = 0; n < WNT; ++n) ((__global float16*)(mp + c * RS))[n] = acc[c][n];
-  } else {
-    // Last, partial block: one 16-tile vector at a time.
-    for (int n = 0; t0 + n * 16 < TP; ++n) {
-      float16 acc[WCO];
-#pragma unroll
-      for (int c = 0; c < WCO; ++c) acc[c] = (float16)(0.0f);
-      const __global float* vq = vp + n * 16;
-      const __global float* uq = up;
+        for (int n = 0; n < WNT; ++n) acc[c][n] = (float16)(0.0f);
       for (int ci = 0; ci < cin; ++ci) {
-        const float16 v = vload16(0, vq);
+        float16 v[WNT];
 #pragma unroll
-        for (int c = 0; c < WCO; ++c) acc[c] = fma((float16)(uq[c]), v, acc[c]);
-        vq += RS;
-        uq += WCO;
+        for (int n = 0; n < WNT; ++n) v[n] = vload16(n, vp);
+#pragma unroll
+        for (int c = 0; c < WCO; ++c) {
+          const float16 u = (float16)(up[c]);
+#pragma unroll
+          for (int n = 0; n < WNT; ++n) acc[c][n] = fma(u, v[n], acc[c][n]);
+        }
+        vp += RS;
+        up += WCO;
       }
 #pragma unroll
-      for (int c = 0; c < WCO; ++c) *(__global float16*)(mp + c * RS + n * 16) = acc[c];
+      for (int c = 0; c < WCO; ++c)
+#pragma unroll
+        for (int n = 0; n < WNT; ++n) ((__global float16*)(mp + c * RS))[n] = acc[c][n];
+    } else {
+      // Last, partial block: one 16-tile vector at a time.
+      for (int n = 0; t0 + n * 16 < TP; ++n) {
+        float16 acc[WCO];
+#pragma unroll
+        for (int c = 0; c < WCO; ++c) acc[c] = (float16)(0.0f);
+        const __global float* vq = vp + n * 16;
+        const __global float* uq = up;
+        for (int ci = 0; ci < cin; ++ci) {
+          const float16 v = vload16(0, vq);
+#pragma unroll
+          for (int c = 0; c < WCO; ++c) acc[c] = fma((float16)(uq[c]), v, acc[c]);
+          vq += RS;
+          uq += WCO;
+        }
+#pragma unroll
+        for (int c = 0; c < WCO; ++c) *(__global float16*)(mp + c * RS + n * 16) = acc[c];
+      }
     }
   }
 }

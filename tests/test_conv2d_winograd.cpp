@@ -51,7 +51,7 @@ std::string describe(const Case& c) {
   return std::to_string(s.cin) + "->" + std::to_string(s.cout) + " d" + std::to_string(s.dilation) + " p" +
          std::to_string(s.pad) + (s.relu ? " relu" : "") + (c.residual ? " +res" : "") + " at " +
          std::to_string(c.h) + "x" + std::to_string(c.w) + " tile co" + std::to_string(c.tiles.co) + " nt" +
-         std::to_string(c.tiles.nt);
+         std::to_string(c.tiles.nt) + " wg " + std::to_string(c.tiles.wg_x) + "x" + std::to_string(c.tiles.wg_y);
 }
 
 // Runs one case with the input inside a bigger buffer surrounded by NaN, and compares.
@@ -159,6 +159,14 @@ TEST_CASE("conv2d_winograd is correct for every GEMM register tile", "[conv2d_wi
   const WinogradTiles t = GENERATE(values<WinogradTiles>({{1, 1}, {4, 3}, {8, 1}, {8, 3}, {16, 2}, {32, 1}}));
   check_case({spec(9, 33, 1, 1, true), 13, 37, true, t}, 11);
   check_case({spec(6, 13, 2, 2, false), 9, 23, false, t}, 12);
+}
+
+TEST_CASE("conv2d_winograd is correct for every GEMM work-group shape", "[conv2d_winograd][kernel]") {
+  // wg_y work-items loop over the co blocks wg_y apart: more of them than co blocks (5 here), a count that
+  // does not divide them, one, and the default.
+  const WinogradTiles t = GENERATE(values<WinogradTiles>({{8, 3, 8, 16}, {8, 3, 2, 2}, {8, 3, 16, 1}, {8, 3, 1, 0}}));
+  check_case({spec(7, 37, 1, 1, true), 11, 29, true, t}, 13);
+  check_case({spec(5, 40, 2, 2, false), 10, 19, false, t}, 14);
 }
 
 TEST_CASE("conv2d_winograd writes into a channel slice of a bigger tensor and nowhere else", "[conv2d_winograd][kernel]") {

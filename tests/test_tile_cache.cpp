@@ -302,7 +302,7 @@ TEST_CASE("tiles: the Winograd GEMM is a tile class, its work-group a tile field
   CHECK(model::layer_tile_key(s) == "winograd 128->128 d2");
   const auto candidates = model::op_entry(s.type).tile_candidates(test::runtime().info(), s);
   REQUIRE(candidates.size() > 1);
-  // The default first: co 8 x nt 3, work-group 8 tile blocks x all co blocks (wg_y 0).
-  CHECK(candidates[0] == nlohmann::json({{"co", 8}, {"nt", 3}, {"wg_x", 8}, {"wg_y", 0}}));
+  // The default first: co 8 x nt 3, work-group 8 tile blocks x 4 work-items looping over the co blocks.
+  CHECK(candidates[0] == nlohmann::json({{"co", 8}, {"nt", 3}, {"wg_x", 8}, {"wg_y", 4}}));
   for (const auto& c : candidates) CHECK(128 % c["co"].get<int>() == 0);
 }

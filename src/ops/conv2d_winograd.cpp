@@ -16,11 +16,14 @@ constexpr int kGroup = 16;          // tiles per vector (one float16)
 // In the 256x512 network: Winograd total 161 ms vs 175 (8x2), 174 (16x1). The GEMM's work-group: 8 tile
 // blocks x all co blocks of one p, so each 16 * nt x cin block of V is read from memory once and then from
 // L1 by every co block (the GEMM is memory-bound otherwise), and is big enough that PoCL's per-work-group
-// cost (~1 us) stays small.
-constexpr WinogradTiles kDefault{8, 3, 8, 0};
+// cost (~1 us) stays small. Its local size is 8 x 4 work-items, each looping over every 4th co block: one
+// PoCL work-group function for every cout (8 x co_blocks compiled one per cout, ~0.2 s each on a cold
+// start) at the same speed (kernel alone, 32..128 couts, interleaved: within +-5%).
+constexpr WinogradTiles kDefault{8, 3, 8, 4};
 
 WinogradTiles resolved(const WinogradTiles& t) {
-  return {t.co > 0 ? t.co : kDefault.co, t.nt > 0 ? t.nt : kDefault.nt, t.wg_x > 0 ? t.wg_x : kDefault.wg_x, t.wg_y};
+  return {t.co > 0 ? t.co : kDefault.co, t.nt > 0 ? t.nt : kDefault.nt, t.wg_x > 0 ? t.wg_x : kDefault.wg_x,
+          t.wg_y > 0 ? t.wg_y : kDefault.wg_y};
 }
 
 std::string spec_string(const Conv2dSpec& s) {
@@ -127,7 +130,7 @@ const TileSchema<WinogradTiles>& Conv2dWinograd::schema() {
       {"nt", "WNT", &WinogradTiles::nt, {1, 2, 3, 4}},
       {"wg_x", nullptr, &WinogradTiles::wg_x, work_group_sizes()},
       {"wg_y", nullptr, &WinogradTiles::wg_y, [] {
-         std::vector<int> v{0};  // 0: all co blocks
+         std::vector<int> v{0};  // 0: the default (tile caches written when it meant all co blocks stay valid)
          for (int x : work_group_sizes()) v.push_back(x);
          return v;
        }()},
@@ -135,12 +138,11 @@ const TileSchema<WinogradTiles>& Conv2dWinograd::schema() {
   return s;
 }
 
-std::string Conv2dWinograd::tile_problem(const ocl::DeviceInfo& device, const Conv2dSpec& spec, WinogradTiles t) {
+std::string Conv2dWinograd::tile_problem(const ocl::DeviceInfo& device, const Conv2dSpec& /*spec*/, WinogradTiles t) {
   t = resolved(t);
   if (std::string why = ops::tile_problem(schema(), t); !why.empty()) return why;
-  const std::size_t wg_y = t.wg_y > 0 ? std::size_t(t.wg_y) : std::size_t(ceil_div(spec.cout, t.co));
-  if (std::size_t(t.wg_x) * wg_y > device.max_work_group_size)
-    return "GEMM work-group " + std::to_string(t.wg_x) + "x" + std::to_string(wg_y) + " is above the device's " +
+  if (std::size_t(t.wg_x) * std::size_t(t.wg_y) > device.max_work_group_size)
+    return "GEMM work-group " + std::to_string(t.wg_x) + "x" + std::to_string(t.wg_y) + " is above the device's " +
            std::to_string(device.max_work_group_size) + " work-items";
   return "";
 }
@@ -218,9 +220,9 @@ void Conv2dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
     ocl::set_args(gemm_, "wino_gemm " + label, *workspace.buffer, v_off, u_, *workspace.buffer, m_off, cl_int(s.cin),
                   cl_int(co_blocks_), cl_int(l.tp), cl_int(l.rs), cl_int(l.vps), cl_int(l.mps));
     const std::size_t tblocks = std::size_t(ceil_div(l.tp, kGroup * tiles_.nt));
-    const std::size_t wx = tiles_.wg_x, wy = tiles_.wg_y > 0 ? tiles_.wg_y : co_blocks_;  // see kDefault
-    rt.enqueue(gemm_, cl::NDRange(ocl::round_up(tblocks, wx), ocl::round_up(co_blocks_, wy), kPositions),
-               cl::NDRange(wx, wy, 1), label);
+    // One work-group along the co blocks (see kDefault): its wy work-items loop over all of them.
+    const std::size_t wx = tiles_.wg_x, wy = tiles_.wg_y;
+    rt.enqueue(gemm_, cl::NDRange(ocl::round_up(tblocks, wx), wy, kPositions), cl::NDRange(wx, wy, 1), label);
   }
   {
     const TensorView& res = residual ? *residual : out;  // unused (has_res = 0) without a residual

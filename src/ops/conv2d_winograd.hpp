@@ -31,8 +31,9 @@ void check_workspace(const std::string& label, const TensorView& workspace, std:
 }  // namespace winograd
 
 // GEMM register tile: co output channels x nt vectors of 16 tiles, and the GEMM's work-group: wg_x tile
-// blocks x wg_y co blocks (0: all of them, so a block of V is read from memory once). 0 = default for
-// co, nt, wg_x. The fields and their -D options: Conv2dWinograd::schema().
+// blocks x wg_y work-items along the co blocks, each looping over the co blocks wg_y apart, so one group
+// covers all co blocks and a block of V is read from memory once. 0 = the default (8, 3, 8, 4). The fields
+// and their -D options: Conv2dWinograd::schema().
 struct WinogradTiles {
   int co = 0, nt = 0;
   int wg_x = 0, wg_y = 0;

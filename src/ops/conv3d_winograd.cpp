@@ -103,7 +103,7 @@ Conv3dWinograd::Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const s
   tiles_.co = tiles.co > 0 ? tiles.co : kDefault.co;
   tiles_.nt = tiles.nt > 0 ? tiles.nt : kDefault.nt;
   tiles_.wg_x = tiles.wg_x > 0 ? tiles.wg_x : kDefault.wg_x;
-  tiles_.wg_y = tiles.wg_y;
+  tiles_.wg_y = tiles.wg_y > 0 ? tiles.wg_y : kDefault.wg_y;
   if (std::string why = tile_problem(Conv2dWinograd::schema(), tiles_); !why.empty())
     invalid(spec_string(s) + ": bad GEMM tile " + tile_string(Conv2dWinograd::schema(), tiles_) + ": " + why);
   const int co = tiles_.co, k = 3 * s.cin;
@@ -163,7 +163,7 @@ void Conv3dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
   const TensorView& res = residual ? *residual : out;  // unused (has_res = 0) without a residual
   const cl::NDRange local(1, 1, 32);  // as Conv2dWinograd: one local size, one PoCL work-group function
   const std::size_t tblocks = std::size_t(ceil_div(l.tp, kGroup * tiles_.nt));
-  const std::size_t wx = tiles_.wg_x, wy = tiles_.wg_y > 0 ? tiles_.wg_y : co_blocks_;  // as Conv2dWinograd
+  const std::size_t wx = tiles_.wg_x, wy = tiles_.wg_y;  // as Conv2dWinograd: one group along the co blocks
   for (int d0 = 0; d0 < D; d0 += chunk) {
     const int n = std::min(chunk, D - d0);
     // V slots j = 0..n+1 hold input slices d0 - 1 + j; H = 0 makes a zero slice past the depth borders.
@@ -181,8 +181,7 @@ void Conv3dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
       ocl::set_args(gemm_, "wino_gemm " + label, *workspace.buffer, cl_int(v_off + j * slot), u_, *workspace.buffer,
                     m_off, cl_int(3 * s.cin), cl_int(co_blocks_), cl_int(l.tp), cl_int(l.rs), cl_int(l.vps),
                     cl_int(l.mps));
-      rt.enqueue(gemm_, cl::NDRange(ocl::round_up(tblocks, wx), ocl::round_up(co_blocks_, wy), kPositions),
-                 cl::NDRange(wx, wy, 1), label);
+      rt.enqueue(gemm_, cl::NDRange(ocl::round_up(tblocks, wx), wy, kPositions), cl::NDRange(wx, wy, 1), label);
       const int d = d0 + j;
       ocl::set_args(output_, "wino_output " + label, *workspace.buffer, m_off, bias_, *out.buffer,
                     cl_int(out.offset + d * HW), *res.buffer, cl_int(res.offset + d * HW), cl_int(residual ? 1 : 0),

@@ -58,18 +58,17 @@
     y3 = fma(8.0f, d34, d12) + m5;                  \
   }
 
-// 16 consecutive pixels starting at in[idx] (x coordinate x0 for the first), zero outside [0, W), for
-// the row groups that touch the left or right border. The lanes outside the row are masked; the load
-// itself stays inside the input tensor [lo, hi) (it may read a neighbouring row there), and only where
-// even that is impossible (first/last row of the tensor) it goes lane by lane, in a function of its own
-// so that the rare path does not bloat the inlined common one.
+// 16 consecutive pixels starting at in[idx] (x coordinate x0 for the first), zero outside [0, W). The
+// lanes outside the row are masked; the load itself stays inside the input tensor [lo, hi) (it may read a
+// neighbouring row there), and only where even that is impossible (first/last row of the tensor) it goes
+// lane by lane, in a function of its own so that the rare path does not bloat the inlined common one.
 __attribute__((noinline)) float16 load_px_lanes(const __global float* in, int idx, int x0, int W) {
   float t[16];
   for (int i = 0; i < 16; ++i) t[i] = (x0 + i >= 0 && x0 + i < W) ? in[idx + i] : 0.0f;
   return vload16(0, t);
 }
-inline __attribute__((always_inline)) float16 load_px_edge(const __global float* in, int idx, int x0, int W, int lo,
-                                                           int hi) {
+inline __attribute__((always_inline)) float16 load_px(const __global float* in, int idx, int x0, int W, int lo,
+                                                      int hi) {
   if (idx < lo || idx + 16 > hi) return load_px_lanes(in, idx, x0, W);
   const int16 x = (int16)(x0) + (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
   return select((float16)(0.0f), vload16(0, in + idx), (x >= 0) & (x < W));
@@ -109,10 +108,12 @@ __kernel void wino_input(__global const float* restrict in, int in_off, __global
   const int lo = in_off, hi = in_off + (cin - 1) * CS + H * W;
   const int yb = (ty / dil) * 4 * dil + ty % dil - pad;
   const int xb = g * 64 - pad;
-  const int edge = xb < 0 || xb + 4 * dil + 64 > W;
 
   // Column transform first, on whole pixel vectors, one slot s (16 pixels of the 6 rows) at a time:
-  // t[k][s] = sum_r B^T[k][r] d[r][s]. Rows outside the input are zero (a uniform test per row).
+  // t[k][s] = sum_r B^T[k][r] d[r][s]. Rows outside the input are zero (a uniform test per row). Every load
+  // masks the lanes outside the row, also in the groups away from the left and right borders (none at
+  // 256x512, where both groups of a 128-pixel row touch one): a second, unmasked copy of this code for them
+  // ran this kernel 10-30% faster on wide rows but took PoCL ~1.8 instead of ~0.6 s CPU to compile.
   int rows[6];
   bool inside[6];
 #pragma unroll
@@ -122,19 +123,14 @@ __kernel void wino_input(__global const float* restrict in, int in_off, __global
     rows[r] = in_off + ci * CS + y * W;
   }
   float16 t[6][8];
-#define COLUMNS(LOAD)                                                                                 \
-  _Pragma("unroll") for (int s = 0; s < 8; ++s) {                                                    \
-    const int x = xb + (s >= 4 ? 4 * dil : 0) + (s & 3) * 16;                                        \
-    float16 d[6];                                                                                     \
-    _Pragma("unroll") for (int r = 0; r < 6; ++r) d[r] = inside[r] ? LOAD : (float16)(0.0f);          \
-    BT6(d[0], d[1], d[2], d[3], d[4], d[5], t[0][s], t[1][s], t[2][s], t[3][s], t[4][s], t[5][s]);   \
+#pragma unroll
+  for (int s = 0; s < 8; ++s) {
+    const int x = xb + (s >= 4 ? 4 * dil : 0) + (s & 3) * 16;
+    float16 d[6];
+#pragma unroll
+    for (int r = 0; r < 6; ++r) d[r] = inside[r] ? load_px(in, rows[r] + x, x, W, lo, hi) : (float16)(0.0f);
+    BT6(d[0], d[1], d[2], d[3], d[4], d[5], t[0][s], t[1][s], t[2][s], t[3][s], t[4][s], t[5][s]);
   }
-  if (!edge) {
-    COLUMNS(vload16(0, in + rows[r] + x))
-  } else {
-    COLUMNS(load_px_edge(in, rows[r] + x, x, W, lo, hi))
-  }
-#undef COLUMNS
 
   // Row transform on the deinterleaved tile columns, then store V[k * 6 + j][ci][tiles].
   const int TWP = TWG * 16;

@@ -1,5 +1,7 @@
 // Included by conv3d.cl and deconv3d.cl (not a program of its own): vec_t is TCO output channels as
 // one OpenCL vector (float for TCO == 1), with matching loads and stores; and the epilogue store both use.
+// The residual and output are stored as storage.cl's out_storage_t; weights and the private tile are float.
+#include "storage.cl"
 #define CAT_(a, b) a##b
 #define CAT(a, b) CAT_(a, b)
 #if TCO == 1
@@ -20,9 +22,9 @@ typedef CAT(float, TCO) vec_t;
     const int o = obase + l * ovol;            \
     for (int t = 0; t < (N); ++t) {            \
       float r = tile[t][l];                    \
-      if (RESIDUAL) r += res[res_off + o + t]; \
+      if (RESIDUAL) r += OLOAD(res_off + o + t, res); \
       if (RELU) r = fmax(r, 0.0f);             \
-      out[out_off + o + t] = r;                \
+      OSTORE(r, out_off + o + t, out);         \
     }                                          \
   }
 
@@ -34,7 +36,7 @@ typedef CAT(float, TCO) vec_t;
     float col[N];                                             \
     _Pragma("unroll") for (int t = 0; t < (N); ++t) col[t] = tile[t][l]; \
     CAT(float, N) r = CAT(vload, N)(0, col);                  \
-    if (RESIDUAL) r += CAT(vload, N)(0, res + res_off + o);   \
+    if (RESIDUAL) r += OLOADN(N, 0, res + res_off + o);       \
     if (RELU) r = fmax(r, (CAT(float, N))(0.0f));             \
-    CAT(vstore, N)(r, 0, out + out_off + o);                  \
+    OSTOREN(N, r, 0, out + out_off + o);                      \
   }

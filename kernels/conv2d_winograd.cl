@@ -26,6 +26,10 @@
 // has every row outside the input and writes the transform of a zero slice (the 3D op's depth border).
 // Build options (-D): DIL (1 or 2), WCO (output channels per GEMM work-item), WNT (16-tile vectors per
 // GEMM work-item). All index arithmetic is int; the host checks every buffer fits in int range.
+// The input, output and residual are storage.cl tensors (half with -DSTORAGE_HALF=1); the workspace
+// (V, M) and the weights stay float either way.
+
+#include "storage.cl"
 
 #ifndef DIL
 #define DIL 1
@@ -65,16 +69,16 @@
 // itself stays inside the input tensor [lo, hi) (it may read a neighbouring row there), and only where
 // even that is impossible (first/last row of the tensor) it goes lane by lane, in a function of its own
 // so that the rare path does not bloat the inlined common one.
-__attribute__((noinline)) float16 load_px_lanes(const __global float* in, int idx, int x0, int W) {
+__attribute__((noinline)) float16 load_px_lanes(const __global storage_t* in, int idx, int x0, int W) {
   float t[16];
-  for (int i = 0; i < 16; ++i) t[i] = (x0 + i >= 0 && x0 + i < W) ? in[idx + i] : 0.0f;
+  for (int i = 0; i < 16; ++i) t[i] = (x0 + i >= 0 && x0 + i < W) ? SLOAD(idx + i, in) : 0.0f;
   return vload16(0, t);
 }
-inline __attribute__((always_inline)) float16 load_px_edge(const __global float* in, int idx, int x0, int W, int lo,
+inline __attribute__((always_inline)) float16 load_px_edge(const __global storage_t* in, int idx, int x0, int W, int lo,
                                                            int hi) {
   if (idx < lo || idx + 16 > hi) return load_px_lanes(in, idx, x0, W);
   const int16 x = (int16)(x0) + (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-  return select((float16)(0.0f), vload16(0, in + idx), (x >= 0) & (x < W));
+  return select((float16)(0.0f), SLOADN(16, 0, in + idx), (x >= 0) & (x < W));
 }
 
 // Tile coordinate c (0..5) of 16 tiles from 8 pixel vectors: S0..S3 are pixels xb + 0..63, S4..S7 pixels
@@ -96,7 +100,7 @@ inline __attribute__((always_inline)) float16 load_px_edge(const __global float*
 #endif
 
 // Global (TWG, TH, cin) rounded up to the work-group size; each work-item: 16 tiles x 1 input channel.
-__kernel void wino_input(__global const float* restrict in, int in_off, __global float* restrict V, int v_off,
+__kernel void wino_input(__global const storage_t* restrict in, int in_off, __global float* restrict V, int v_off,
                          int cin, int H, int W, int pad, int TH, int TWG, int RS, int VPS, int CS) {
   V += v_off;
   const int g = get_global_id(0), ty = get_global_id(1), ci = get_global_id(2);
@@ -125,7 +129,7 @@ __kernel void wino_input(__global const float* restrict in, int in_off, __global
     BT6(d[0], d[1], d[2], d[3], d[4], d[5], t[0][s], t[1][s], t[2][s], t[3][s], t[4][s], t[5][s]);   \
   }
   if (!edge) {
-    COLUMNS(vload16(0, in + rows[r] + x))
+    COLUMNS(SLOADN(16, 0, in + rows[r] + x))
   } else {
     COLUMNS(load_px_edge(in, rows[r] + x, x, W, lo, hi))
   }
@@ -227,28 +231,28 @@ __kernel void wino_gemm(__global const float* restrict V, int v_off, __global co
 #endif
 
 // Bias, residual, ReLU and the store of 16 pixels of one output row starting at column x.
-inline __attribute__((always_inline)) void store_px(float16 r, __global float* out, int idx, __global const float* res, int ridx, int has_res,
+inline __attribute__((always_inline)) void store_px(float16 r, __global storage_t* out, int idx, __global const storage_t* res, int ridx, int has_res,
                      int relu, int x, int Wo) {
   if (x + 16 <= Wo) {
-    if (has_res) r += vload16(0, res + ridx);
+    if (has_res) r += SLOADN(16, 0, res + ridx);
     if (relu) r = select(r, (float16)(0.0f), r < (float16)(0.0f));  // keeps NaN, like torch.relu
-    vstore16(r, 0, out + idx);
+    SSTOREN(16, r, 0, out + idx);
     return;
   }
   float t[16];
   vstore16(r, 0, t);
   for (int i = 0; i < 16 && x + i < Wo; ++i) {
     float v = t[i];
-    if (has_res) v += res[ridx + i];
+    if (has_res) v += SLOAD(ridx + i, res);
     if (relu) v = v < 0.0f ? 0.0f : v;
-    out[idx + i] = v;
+    SSTORE(v, idx + i, out);
   }
 }
 
 // Global (TWG, TH, cout) rounded up; each work-item: 16 tiles x 1 output channel. The residual may be
 // the output itself: every element is read by the work-item that then writes it.
 __kernel void wino_output(__global const float* restrict M, int m_off, __global const float* restrict bias,
-                          __global float* out, int out_off, __global const float* res, int res_off, int has_res,
+                          __global storage_t* out, int out_off, __global const storage_t* res, int res_off, int has_res,
                           int cout, int Ho, int Wo, int TH, int TWG, int RS, int MPS, int relu, int CSO) {
   const int g = get_global_id(0), ty = get_global_id(1), co = get_global_id(2);
   if (g >= TWG || ty >= TH || co >= cout) return;

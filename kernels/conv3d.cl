@@ -42,10 +42,10 @@
 // weights at w + ci * 3 * GCO: acc += the row's three kx taps. CHECKED loads zero outside [lo, IW).
 #define ROW_LOOP(CHECKED)                                                                \
   for (int ci = 0; ci < n; ++ci) {                                                       \
-    __global const float* s = src + ci * cstride + ix0;                                  \
+    __global const storage_t* s = src + ci * cstride + ix0;                              \
     float row[NIN];                                                                      \
     _Pragma("unroll") for (int j = 0; j < NIN; ++j) row[j] =                             \
-        (!(CHECKED) || (ix0 + j >= lo && ix0 + j < IW)) ? s[j] : 0.0f;                   \
+        (!(CHECKED) || (ix0 + j >= lo && ix0 + j < IW)) ? SLOAD(j, s) : 0.0f;            \
     _Pragma("unroll") for (int kx = 0; kx < 3; ++kx) {                                   \
       _Pragma("unroll") for (int v = 0; v < NV; ++v) {                                   \
         const vec_t wv = VLOAD(kx * NV + v, w);                                          \
@@ -60,7 +60,7 @@
 // inside [lo, IW), nothing when it is all below lo (cost volume: x < d), else the checked loop.
 #define ROWS(SRC, CSTRIDE, N, W, LO)                         \
   {                                                          \
-    __global const float* src = (SRC);                       \
+    __global const storage_t* src = (SRC);                   \
     const int cstride = (CSTRIDE), n = (N), lo = (LO);       \
     __global const float* w = (W);                           \
     if (ix0 >= lo && ix0 + NIN <= IW) {                      \
@@ -70,11 +70,11 @@
     }                                                        \
   }
 
-__kernel void conv3d(__global const float* restrict in, int in_off,
-                     __global const float* restrict in2, int in2_off,
+__kernel void conv3d(__global const storage_t* restrict in, int in_off,
+                     __global const storage_t* restrict in2, int in2_off,
                      __global const float* restrict wt, __global const float* restrict bias,
-                     __global const float* res, int res_off,
-                     __global float* out, int out_off,
+                     __global const out_storage_t* res, int res_off,
+                     __global out_storage_t* out, int out_off,
                      int cin, int cout, int ID, int IH, int IW, int OD, int OH, int OW, int relu,
                      int residual) {
   const int ox0 = (int)get_global_id(0) * TW;
@@ -153,24 +153,24 @@ __kernel void conv3d(__global const float* restrict in, int in_off,
 #define XROW(MODE)                                                                              \
   float16 xl, xc, xr;                                                                           \
   if ((MODE) == 0) {                                                                            \
-    xl = vload16(0, s + ox0 - 1);                                                               \
-    xc = vload16(0, s + ox0);                                                                   \
-    xr = vload16(0, s + ox0 + 1);                                                               \
+    xl = SLOADN(16, 0, s + ox0 - 1);                                                               \
+    xc = SLOADN(16, 0, s + ox0);                                                                   \
+    xr = SLOADN(16, 0, s + ox0 + 1);                                                               \
   } else if ((MODE) == 1) {                                                                     \
-    xc = vload16(0, s);                                                                         \
-    xr = vload16(0, s + 1);                                                                     \
+    xc = SLOADN(16, 0, s);                                                                         \
+    xr = SLOADN(16, 0, s + 1);                                                                     \
     xl = (float16)(0.0f, xc.s0, xc.s1, xc.s2, xc.s3, xc.s4, xc.s5, xc.s6, xc.s7, xc.s8, xc.s9,  \
                    xc.sa, xc.sb, xc.sc, xc.sd, xc.se);                                          \
   } else if ((MODE) == 2) {                                                                     \
-    xl = vload16(0, s + ox0 - 1);                                                               \
-    xc = vload16(0, s + ox0);                                                                   \
+    xl = SLOADN(16, 0, s + ox0 - 1);                                                               \
+    xc = SLOADN(16, 0, s + ox0);                                                                   \
     xr = (float16)(xc.s1, xc.s2, xc.s3, xc.s4, xc.s5, xc.s6, xc.s7, xc.s8, xc.s9, xc.sa, xc.sb, \
                    xc.sc, xc.sd, xc.se, xc.sf, 0.0f);                                           \
   } else {                                                                                      \
     float e[18];                                                                                \
     _Pragma("unroll") for (int j = 0; j < 18; ++j) {                                            \
       const int x = ox0 - 1 + j;                                                                \
-      e[j] = (x >= 0 && x < IW) ? s[x] : 0.0f;                                                  \
+      e[j] = (x >= 0 && x < IW) ? SLOAD(x, s) : 0.0f;                                                  \
     }                                                                                           \
     xl = vload16(0, e);                                                                         \
     xc = vload16(0, e + 1);                                                                     \
@@ -181,7 +181,7 @@ __kernel void conv3d(__global const float* restrict in, int in_off,
 // ky = r_in - r in [0, 3) gets the row's three taps.
 #define XROW_LOOP(MODE)                                                                         \
   for (int ci = 0; ci < cin; ++ci) {                                                            \
-    __global const float* s = src + ci * vol;                                                   \
+    __global const storage_t* s = src + ci * vol;                                               \
     XROW(MODE)                                                                                  \
     _Pragma("unroll") for (int r = 0; r < TH; ++r) {                                            \
       const int ky = r_in - r;                                                                  \
@@ -197,11 +197,11 @@ __kernel void conv3d(__global const float* restrict in, int in_off,
   }
 
 // Same arguments as conv3d (in2 is unused, the output dims equal the input dims).
-__kernel void conv3d_xvec(__global const float* restrict in, int in_off,
-                          __global const float* restrict in2, int in2_off,
+__kernel void conv3d_xvec(__global const storage_t* restrict in, int in_off,
+                          __global const storage_t* restrict in2, int in2_off,
                           __global const float* restrict wt, __global const float* restrict bias,
-                          __global const float* res, int res_off,
-                          __global float* out, int out_off,
+                          __global const out_storage_t* res, int res_off,
+                          __global out_storage_t* out, int out_off,
                           int cin, int cout, int D, int H, int W, int OD, int OH, int OW, int relu,
                           int residual) {
   const int IW = W;
@@ -235,7 +235,7 @@ __kernel void conv3d_xvec(__global const float* restrict in, int in_off,
     for (int r_in = 0; r_in < TH + 2; ++r_in) {
       const int iy = oy0 - 1 + r_in;
       if (iy >= 0 && iy < H) {
-        __global const float* src = in + in_off + iz * plane + iy * W;
+        __global const storage_t* src = in + in_off + iz * plane + iy * W;
         if (mode == 0) {
           XROW_LOOP(0)
         } else if (mode == 1) {
@@ -259,17 +259,17 @@ __kernel void conv3d_xvec(__global const float* restrict in, int in_off,
         const int o = ((cog * TCO + g) * D + oz) * plane + (oy0 + r) * W + ox0;
         float16 v = acc[g][r];
         if (nx == 16) {
-          if (RESIDUAL) v += vload16(0, res + res_off + o);
+          if (RESIDUAL) v += OLOADN(16, 0, res + res_off + o);
           if (RELU) v = fmax(v, (float16)(0.0f));
-          vstore16(v, 0, out + out_off + o);
+          OSTOREN(16, v, 0, out + out_off + o);
         } else {
           float e[16];
           vstore16(v, 0, e);
           for (int j = 0; j < nx; ++j) {
             float x = e[j];
-            if (RESIDUAL) x += res[res_off + o + j];
+            if (RESIDUAL) x += OLOAD(res_off + o + j, res);
             if (RELU) x = fmax(x, 0.0f);
-            out[out_off + o + j] = x;
+            OSTORE(x, out_off + o + j, out);
           }
         }
       }

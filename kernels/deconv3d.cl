@@ -31,9 +31,9 @@
 // W[0] * in[ix0 + t + 1] + W[2] * in[ix0 + t]. CHECKED loads zero at x >= IW.
 #define ROW_LOOP(CHECKED)                                                                         \
   for (int ci = 0; ci < cin; ++ci) {                                                              \
-    __global const float* s = src + ci * vol;                                                     \
+    __global const storage_t* s = src + ci * vol;                                                 \
     float row[TX + 1];                                                                            \
-    _Pragma("unroll") for (int j = 0; j <= TX; ++j) row[j] = (!(CHECKED) || ix0 + j < IW) ? s[j] : 0.0f; \
+    _Pragma("unroll") for (int j = 0; j <= TX; ++j) row[j] = (!(CHECKED) || ix0 + j < IW) ? SLOAD(j, s) : 0.0f; \
     _Pragma("unroll") for (int v = 0; v < NV; ++v) {                                              \
       const vec_t w0 = VLOAD(v, w), w1 = VLOAD(NV + v, w), w2 = VLOAD(2 * NV + v, w);             \
       _Pragma("unroll") for (int t = 0; t < TX; ++t) {                                            \
@@ -46,10 +46,10 @@
     w += 3 * GCO;                                                                                 \
   }
 
-__kernel void deconv3d(__global const float* restrict in, int in_off,
+__kernel void deconv3d(__global const storage_t* restrict in, int in_off,
                        __global const float* restrict wt, __global const float* restrict bias,
-                       __global const float* res, int res_off,
-                       __global float* out, int out_off,
+                       __global const out_storage_t* res, int res_off,
+                       __global out_storage_t* out, int out_off,
                        int cin, int cout, int ID, int IH, int IW, int relu, int residual) {
   const int OD = 2 * ID, OH = 2 * IH, OW = 2 * IW;
   const int ix0 = (int)get_global_id(0) * TX;
@@ -82,7 +82,7 @@ __kernel void deconv3d(__global const float* restrict in, int in_off,
       const int ky = py ? 2 * c : 1;
       const int iy = py ? my + 1 - c : my;
       if (iy >= IH) continue;
-      __global const float* src = in + in_off + (iz * IH + iy) * IW + ix0;
+      __global const storage_t* src = in + in_off + (iz * IH + iy) * IW + ix0;
       __global const float* w = wt + (cog * 9 + kz * 3 + ky) * cin * (3 * GCO);
       if (interior) {
         ROW_LOOP(0)

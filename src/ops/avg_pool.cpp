@@ -15,6 +15,8 @@ AvgPool2d::AvgPool2d(ocl::Runtime& rt, int k) : k_(k) {
 void AvgPool2d::validate(const TensorView& in, const TensorView& out, const std::string& label) const {
   check_view(label, "input", in);
   check_view(label, "output", out);
+  check_storage(label, "input", in, Storage::Float);  // the feature net stays float with fp16 storage
+  check_storage(label, "output", out, Storage::Float);
   const std::string shapes = " (input " + in.shape_string() + ", output " + out.shape_string() + ", k " +
                              std::to_string(k_) + ")";
   if (in.d != 1 || out.d != 1) invalid(label + ": avg pool needs 2D tensors (d == 1)" + shapes);

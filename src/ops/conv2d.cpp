@@ -137,6 +137,10 @@ void Conv2d::validate(const Conv2dSpec& s, const TensorView& in, const TensorVie
     check_residual(label, *residual, out);
   }
   check_disjoint(label, "output", out, "input", in);
+  // The feature net stays float with fp16 storage: the 2D kernels have no half variant.
+  check_storage(label, "input", in, Storage::Float);
+  check_storage(label, "output", out, Storage::Float);
+  if (residual) check_storage(label, "residual", *residual, Storage::Float);
 }
 
 double Conv2d::flops(int out_h, int out_w) const {

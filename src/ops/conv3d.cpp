@@ -148,7 +148,8 @@ void Conv3d::enqueue(ocl::Runtime& rt, const Conv3dTiles& t, const cl::Buffer& w
                      const TensorView* residual, const TensorView& out, const std::string& label) {
   const char* name = t.along_w ? "conv3d_xvec" : "conv3d";
   const std::string opts = tile_defines(schema(), t).substr(1) + " -DSTRIDE=" + std::to_string(spec_.stride) +
-                           " -DCOST_VOLUME=" + (cost_volume ? "1" : "0");
+                           " -DCOST_VOLUME=" + (cost_volume ? "1" : "0") + storage_define(in.storage) +
+                           (out.storage == in.storage ? "" : out.storage == Storage::Float ? " -DOUT_FLOAT=1" : " -DOUT_HALF=1");
   const std::string key = std::string(name) + " " + opts;
   auto it = kernels_.find(key);
   if (it == kernels_.end()) it = kernels_.emplace(key, rt.kernel("conv3d", name, opts)).first;
@@ -176,8 +177,11 @@ void Conv3d::validate(const TensorView& in, const TensorView& out, const TensorV
   if (residual) {
     check_shape(label, "residual", *residual, spec_.cout, od, oh, ow);
     check_residual(label, *residual, out);
+    check_storage(label, "residual", *residual, out.storage);
   }
   check_disjoint(label, "input", in, "output", out);
+  // A half input may give a float output: the costs the regression reads (kernels/storage.cl, OUT_FLOAT).
+  if (!(in.storage == Storage::Half && out.storage == Storage::Float)) check_storage(label, "output", out, in.storage);
 }
 
 void Conv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
@@ -201,6 +205,9 @@ void Conv3d::validate_cost_volume(const TensorView& left, const TensorView& righ
   check_int_range(label, double(spec_.cin) * disparities * left.h * left.w);
   check_disjoint(label, "left features", left, "output", out);
   check_disjoint(label, "right features", right, "output", out);
+  // Float features may give a half output: the first 3D layer with fp16 storage (OUT_HALF).
+  check_storage(label, "right features", right, left.storage);
+  if (left.storage == Storage::Half) check_storage(label, "output", out, Storage::Half);
 }
 
 void Conv3d::run_cost_volume(ocl::Runtime& rt, const TensorView& left, const TensorView& right, int disparities,

@@ -18,6 +18,9 @@ void CostVolume::validate(const TensorView& left, const TensorView& right, const
   check_view(label, "left features", left);
   check_view(label, "right features", right);
   check_view(label, "cost volume", out);
+  check_storage(label, "left features", left, Storage::Float);
+  check_storage(label, "right features", right, Storage::Float);
+  check_storage(label, "cost volume", out, Storage::Float);
   const std::string shapes = " (left " + left.shape_string() + ", right " + right.shape_string() + ", output " +
                              out.shape_string() + ")";
   if (left.d != 1 || right.d != 1) invalid(label + ": features must be C x 1 x H x W" + shapes);

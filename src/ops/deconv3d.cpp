@@ -67,9 +67,9 @@ std::size_t Deconv3d::weight_bytes(const Deconv3dSpec& spec, const Deconv3dTiles
   return (padded * spec.cin * 27 + padded) * sizeof(float);
 }
 
-cl::Kernel& Deconv3d::kernel(ocl::Runtime& rt) {
+cl::Kernel& Deconv3d::kernel(ocl::Runtime& rt, Storage storage) {
   // ReLU and the residual are kernel arguments: one program per tile, whatever the layer's epilogue.
-  const std::string opts = tile_defines(schema(), tiles_).substr(1);
+  const std::string opts = tile_defines(schema(), tiles_).substr(1) + storage_define(storage);
   auto it = kernels_.find(opts);
   if (it == kernels_.end()) it = kernels_.emplace(opts, rt.kernel("deconv3d", "deconv3d", opts)).first;
   return it->second;
@@ -83,13 +83,15 @@ void Deconv3d::validate(const TensorView& in, const TensorView& out, const Tenso
   if (residual) {
     check_shape(label, "residual", *residual, spec_.cout, 2 * in.d, 2 * in.h, 2 * in.w);
     check_residual(label, *residual, out);
+    check_storage(label, "residual", *residual, in.storage);
   }
   check_disjoint(label, "input", in, "output", out);
+  check_storage(label, "output", out, in.storage);
 }
 
 void Deconv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
                    const std::string& label) {
-  cl::Kernel& k = kernel(rt);
+  cl::Kernel& k = kernel(rt, in.storage);
   ocl::set_args(k, "deconv3d " + label, *in.buffer, cl_int(in.offset), wt_buf_, bias_buf_,
                 residual ? *residual->buffer : *out.buffer, cl_int(residual ? residual->offset : 0), *out.buffer,
                 cl_int(out.offset), cl_int(spec_.cin), cl_int(spec_.cout), cl_int(in.d), cl_int(in.h), cl_int(in.w),

@@ -62,7 +62,7 @@ class Deconv3d {
   const Deconv3dTiles& tiles() const { return tiles_; }
 
  private:
-  cl::Kernel& kernel(ocl::Runtime& rt);
+  cl::Kernel& kernel(ocl::Runtime& rt, Storage storage);
 
   Deconv3dSpec spec_;
   std::vector<float> weights_;  // PyTorch order, kept so set_tiles can re-lay them out

@@ -28,6 +28,10 @@ void DisparityRegression::validate(const TensorView& cost, int maxdisp, int top_
   check_view(label, "cost", cost);
   check_view(label, "disparity", disparity);
   if (confidence) check_view(label, "confidence", *confidence);
+  // The softmax input stays float with fp16 storage (its logits are O(10): half would move them ~1e-2).
+  check_storage(label, "cost", cost, Storage::Float);
+  check_storage(label, "disparity", disparity, Storage::Float);
+  if (confidence) check_storage(label, "confidence", *confidence, Storage::Float);
   const std::string shapes = " (cost " + cost.shape_string() + ", maxdisp " + std::to_string(maxdisp) +
                              ", top_pad " + std::to_string(top_pad) + ", disparity " + disparity.shape_string() +
                              (confidence ? ", confidence " + confidence->shape_string() : std::string()) + ")";

@@ -36,6 +36,7 @@ void Preprocess::validate(const cl::Buffer& bgr8, int h, int w, const TensorView
   if (h < 1 || w < 1) invalid(label + ": image size " + img + " must be positive");
   const PaddedSize p = padded_size(h, w);
   check_view(label, "output", out);
+  check_storage(label, "output", out, Storage::Float);
   const std::string shapes = " (image " + img + ", output " + out.shape_string() + ")";
   if (bgr8() == nullptr) invalid(label + ": the image has no buffer" + shapes);
   const std::size_t need = std::size_t(h) * w * 3;

@@ -19,6 +19,8 @@ UpsampleBilinear::UpsampleBilinear(ocl::Runtime& rt, bool align_corners) : align
 void UpsampleBilinear::validate(const TensorView& in, const TensorView& out, const std::string& label) const {
   check_view(label, "input", in);
   check_view(label, "output", out);
+  check_storage(label, "input", in, Storage::Float);
+  check_storage(label, "output", out, Storage::Float);
   const std::string shapes = " (input " + in.shape_string() + ", output " + out.shape_string() + ")";
   if (in.d != 1 || out.d != 1) invalid(label + ": bilinear upsample needs 2D tensors (d == 1)" + shapes);
   if (out.c != in.c) invalid(label + ": input and output channel counts differ" + shapes);

@@ -14,7 +14,7 @@ void check_view(const std::string& label, const char* what, const TensorView& v)
     invalid(label + ": " + what + " " + v.shape_string() + " (offset " + std::to_string(v.offset) +
             ") needs positive dims and a non-negative offset");
   const std::size_t end = std::size_t(v.offset) + v.elements();
-  const std::size_t cap = v.buffer->getInfo<CL_MEM_SIZE>() / sizeof(float);
+  const std::size_t cap = v.buffer->getInfo<CL_MEM_SIZE>() / element_bytes(v.storage);
   if (end > cap || end > std::size_t(INT_MAX))
     invalid(label + ": " + what + " " + v.shape_string() + " at offset " + std::to_string(v.offset) +
             " does not fit its buffer of " + std::to_string(cap) + " floats");
@@ -26,9 +26,16 @@ void check_shape(const std::string& label, const char* what, const TensorView& v
   check_view(label, what, v);
 }
 
+void check_storage(const std::string& label, const char* what, const TensorView& v, Storage storage) {
+  if (v.storage != storage)
+    invalid(label + ": " + what + " is stored as " + (v.storage == Storage::Half ? "half" : "float") + ", expected " +
+            (storage == Storage::Half ? "half" : "float"));
+}
+
 bool overlap(const TensorView& a, const TensorView& b) {
-  return (*a.buffer)() == (*b.buffer)() && a.offset < b.offset + int(b.elements()) &&
-         b.offset < a.offset + int(a.elements());
+  // In bytes: the two may hold different element types (a half cost, a float disparity).
+  const std::size_t a0 = std::size_t(a.offset) * element_bytes(a.storage), b0 = std::size_t(b.offset) * element_bytes(b.storage);
+  return (*a.buffer)() == (*b.buffer)() && a0 < b0 + b.bytes() && b0 < a0 + a.bytes();
 }
 
 void check_disjoint(const std::string& label, const char* what_a, const TensorView& a, const char* what_b,

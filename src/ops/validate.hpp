@@ -16,6 +16,9 @@ void check_view(const std::string& label, const char* what, const TensorView& v)
 // check_view, and the view must be exactly c x d x h x w ("<label>: <what> is <shape>, expected <want>").
 void check_shape(const std::string& label, const char* what, const TensorView& v, int c, int d, int h, int w);
 
+// A view must hold its elements as `storage` ("<label>: <what> is stored as half, expected float").
+void check_storage(const std::string& label, const char* what, const TensorView& v, Storage storage);
+
 // Whether two views share any element of the same buffer.
 bool overlap(const TensorView& a, const TensorView& b);
 // Throws "<label>: <what_a> (<shape>) overlaps <what_b> (<shape>)" when a and b overlap.

@@ -1,5 +1,5 @@
-// Included by every kernel that reads or writes arena tensors (not a program of its own): how a tensor
-// element is stored. The host adds -DSTORAGE_HALF=1 for fp16 storage (psmnet::Precision::Fp16Storage):
+// Included by the 3D part's kernels (conv3d.cl, deconv3d.cl via channel_vector.cl, conv2d_winograd.cl;
+// not a program of its own): how an arena tensor element is stored. The host adds -DSTORAGE_HALF=1 for fp16 storage (psmnet::Precision::Fp16Storage):
 // tensors are then `half` in memory, read with vload_half* and written with vstore_half*_rte (round to
 // nearest even), which are core OpenCL and need no cl_khr_fp16. All arithmetic stays float. Without the
 // option (fp32, the default) the macros are the plain float loads and stores the kernels used before,

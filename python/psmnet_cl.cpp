@@ -89,11 +89,12 @@ py::dict device_dict(const psmnet::DeviceDescription& d) {
 class PyModel {
  public:
   PyModel(const py::object& weights, const py::object& device, int max_disparity, bool align_corners,
-          const std::string& architecture, const py::object& tile_cache) {
+          const std::string& architecture, const py::object& tile_cache, const std::string& precision) {
     psmnet::ModelOptions mo;
     mo.device = device_selector(device);
     mo.architecture = psmnet::parse_architecture(architecture);
     mo.tile_cache = tile_cache.is_none() ? "" : path_string(tile_cache, "tile_cache");
+    mo.precision = psmnet::parse_precision(precision);
     defaults_.max_disparity = max_disparity;
     defaults_.align_corners = align_corners;
     const std::string path = path_string(weights, "weights");
@@ -199,10 +200,13 @@ PYBIND11_MODULE(psmnet_cl, m) {
 
   py::class_<PyModel>(m, "Model",
                       "Model(weights, device=None, max_disparity=192, align_corners=False, architecture='auto', "
-                      "tile_cache=None): loads a PSMNet checkpoint onto an OpenCL device.")
-      .def(py::init<const py::object&, const py::object&, int, bool, const std::string&, const py::object&>(),
+                      "tile_cache=None, precision='fp32'): loads a PSMNet checkpoint onto an OpenCL device; "
+                      "precision='fp16-storage' holds the intermediate tensors as half (arithmetic in float).")
+      .def(py::init<const py::object&, const py::object&, int, bool, const std::string&, const py::object&,
+                    const std::string&>(),
            py::arg("weights"), py::arg("device") = py::none(), py::arg("max_disparity") = 192,
-           py::arg("align_corners") = false, py::arg("architecture") = "auto", py::arg("tile_cache") = py::none())
+           py::arg("align_corners") = false, py::arg("architecture") = "auto", py::arg("tile_cache") = py::none(),
+           py::arg("precision") = "fp32")
       .def("infer", &PyModel::infer, py::arg("left"), py::arg("right"), py::arg("max_disparity") = py::none(),
            "HxWx3 uint8 BGR or float32 RGB in [0, 1] pair -> HxW float32 disparity in pixels.")
       .def("infer_full", &PyModel::infer_full, py::arg("left"), py::arg("right"),

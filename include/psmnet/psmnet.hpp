@@ -21,6 +21,16 @@ namespace psmnet {
 
 enum class Architecture { Auto, StackHourglass, Basic };
 
+// How intermediate tensors are held on the device. Fp16Storage keeps the tensors of the 3D part (from the
+// cost volume on, where the memory peak is) as IEEE half, read and written with vload_half/vstore_half
+// (core OpenCL, no cl_khr_fp16 needed): about half the arena. The feature net, the costs the regression
+// reads, the disparity and the confidence stay float, as do the weights; all arithmetic, the softmax and
+// the regression are float.
+enum class Precision { Fp32, Fp16Storage };
+// "fp32", "fp16-storage"; parse_precision throws Error(InvalidArgument) for any other name.
+const char* precision_name(Precision p);
+Precision parse_precision(const std::string& name);
+
 struct ModelOptions {
   std::string device;                        // "" = first CPU device; an index or a name substring
   Architecture architecture = Architecture::Auto;  // Auto: read from the checkpoint's keys
@@ -35,6 +45,7 @@ struct ModelOptions {
   // seconds. The CLI prints a progress line there and starts a helper process that runs
   // Model::warm_kernel_cache beside it. An exception it throws is ignored. Empty = nothing.
   std::function<void()> on_cold_build;
+  Precision precision = Precision::Fp32;  // of the intermediate tensors (see Precision)
 };
 
 // psmnet::tune: the fastest register tiles of each layer class on a device, stored in a tile cache.
@@ -115,7 +126,7 @@ std::vector<DeviceDescription> list_devices();
 // Plan only (no checkpoint, no weights): the memory an inference of this size needs, and whether it fits
 // the device.
 MemoryReport plan_memory(Architecture architecture, int height, int width, int max_disparity,
-                         const std::string& device = "");
+                         const std::string& device = "", Precision precision = Precision::Fp32);
 
 // The one name table of the architectures: "auto", "stackhourglass", "basic".
 const char* architecture_name(Architecture a);

@@ -56,6 +56,7 @@ psmnet::ModelOptions model_options(const BenchOptions& o, const std::string& dev
   mo.device = device;
   mo.architecture = parse_arch(o.model);
   mo.profiling = profiling;
+  mo.precision = psmnet::parse_precision(o.precision);
   return mo;
 }
 
@@ -89,7 +90,7 @@ double spawn_probe(const BenchOptions& o, int device_index, bool is_pocl, const 
   std::vector<std::string> args = {"psmnet-cl", "bench", "--startup-probe", "--weights", o.weights,
                                    "--height", std::to_string(o.height), "--width", std::to_string(o.width),
                                    "--max-disparity", std::to_string(o.max_disparity), "--model", o.model,
-                                   "--device", std::to_string(device_index)};
+                                   "--device", std::to_string(device_index), "--precision", o.precision};
   if (o.align_corners) args.push_back("--align-corners");
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
@@ -303,6 +304,7 @@ void add_bench_command(CLI::App& app, BenchOptions& o) {
       ->capture_default_str();
   c->add_flag("--align-corners", o.align_corners, "Upsample with align_corners=True");
   c->add_option("--device", o.device, "Device index, name substring, or 'all' (default: first CPU device)");
+  c->add_option("--precision", o.precision, "fp32 (default) or fp16-storage: the 3D part's tensors held as half, arithmetic in float (about half the arena)")->check(CLI::IsMember(std::vector<std::string>{"fp32", "fp16-storage"}))->capture_default_str();
   c->add_option("--repeat", o.repeat, "Timed inferences per device")->check(CLI::Range(1, 1000))->capture_default_str();
   c->add_option("--warmup", o.warmup, "Untimed inferences first (the first one also builds the size's plan)")
       ->check(CLI::Range(1, 100))
@@ -340,7 +342,8 @@ void run_bench_command(const BenchOptions& o) {
   cv::Mat left, right;
   synthetic_pair(o.height, o.width, left, right);
   nlohmann::json out{{"height", o.height}, {"width", o.width}, {"max_disparity", o.max_disparity},
-                     {"align_corners", o.align_corners}, {"repeat", o.repeat}, {"warmup", o.warmup}};
+                     {"align_corners", o.align_corners}, {"repeat", o.repeat}, {"warmup", o.warmup},
+                     {"precision", o.precision}};
   nlohmann::json devices = nlohmann::json::array();
   for (const auto& sel : selectors) {
     DeviceResult r = bench_device(o, sel, left, right);
@@ -349,7 +352,8 @@ void run_bench_command(const BenchOptions& o) {
     print_report(o, d);
     devices.push_back(d);
   }
-  std::printf("\n%s %dx%d D=%d\n", out["network"].get<std::string>().c_str(), o.width, o.height, o.max_disparity);
+  std::printf("\n%s %dx%d D=%d %s\n", out["network"].get<std::string>().c_str(), o.width, o.height, o.max_disparity,
+              o.precision.c_str());
   for (const auto& d : devices)
     std::printf("  %-40s median %.3f s  min %.3f s  %.1f GFLOP/s  %.1f%% of peak\n", d["name"].get<std::string>().c_str(),
                 d["median_s"].get<double>(), d["min_s"].get<double>(), d["gflops"].get<double>(),

@@ -9,7 +9,7 @@
 namespace psmnet::cli {
 
 struct BenchOptions {
-  std::string weights, device, json, model = "auto";
+  std::string weights, device, json, model = "auto", precision = "fp32";
   int height = 256, width = 512, max_disparity = 192, repeat = 3, warmup = 1;
   bool align_corners = false;
   bool startup = false;        // also time a second process, with the kernel cache empty and present

@@ -10,7 +10,7 @@
 namespace psmnet::cli {
 
 struct EvalOptions {
-  std::string dataset, root, weights, device, out_dir, json;
+  std::string dataset, root, weights, device, out_dir, json, precision = "fp32";
   int max_disparity = 192;
   bool align_corners = false;
   int limit = 0;

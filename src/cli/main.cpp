@@ -110,6 +110,8 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember(psmnet::architecture_names(/*with_auto=*/false)))
       ->capture_default_str();
   plan->add_option("--device", plan_device, "Device index or name substring (default: first CPU device)");
+  std::string plan_precision = "fp32";
+  plan->add_option("--precision", plan_precision, "fp32 (default) or fp16-storage: the 3D part's tensors held as half, arithmetic in float (about half the arena)")->check(CLI::IsMember(std::vector<std::string>{"fp32", "fp16-storage"}));
   plan->add_flag("--json", plan_json,
                  "Print JSON: arena_bytes, lower_bound_bytes, unshared_bytes, weights_bytes, device, fits_device, fit_problem");
   plan->footer("Example: psmnet-cl plan --height 384 --width 1248 --max-disparity 192 --json");
@@ -118,6 +120,7 @@ int main(int argc, char** argv) {
   std::string weights, left_path, right_path, out_path, model_name = "auto", device;
   int max_disp = 192;
   bool align_corners = false;
+  std::string precision = "fp32";
   auto* infer = app.add_subcommand("infer", "Compute the disparity of a rectified stereo pair");
   infer->add_option("--weights", weights, "PyTorch checkpoint (*.tar from torch.save, zip or legacy format)")->required();
   infer->add_option("--left", left_path, "Left image");
@@ -135,6 +138,7 @@ int main(int argc, char** argv) {
   infer->add_flag("--build-helper", build_helper,
                   "On a first run (empty kernel cache) also compile in a helper process that goes through the "
                   "network from its other end (uses a second core; more CPU in all)");
+  infer->add_option("--precision", precision, "fp32 (default) or fp16-storage: the 3D part's tensors held as half, arithmetic in float (about half the arena)")->check(CLI::IsMember(std::vector<std::string>{"fp32", "fp16-storage"}));
   psmnet::cli::InferOutputs extra;
   extra.add_options(*infer);
   BatchInputs batch;
@@ -207,9 +211,11 @@ int main(int argc, char** argv) {
         }
       }
     } else if (*plan) {
-      auto r = psmnet::plan_memory(parse_arch(plan_model), plan_h, plan_w, plan_d, plan_device);
+      auto r = psmnet::plan_memory(parse_arch(plan_model), plan_h, plan_w, plan_d, plan_device,
+                                    psmnet::parse_precision(plan_precision));
       if (plan_json) {
-        nlohmann::json j{{"arena_bytes", r.arena_bytes},
+        nlohmann::json j{{"precision", plan_precision},
+                         {"arena_bytes", r.arena_bytes},
                          {"lower_bound_bytes", r.lower_bound_bytes},
                          {"unshared_bytes", r.unshared_bytes},
                          {"weights_bytes", r.weights_bytes}};
@@ -220,7 +226,7 @@ int main(int argc, char** argv) {
         j["fit_problem"] = consulted ? nlohmann::json(r.fit_problem) : nlohmann::json(nullptr);
         std::cout << j.dump(2) << "\n";
       } else {
-        std::cout << plan_model << " " << plan_w << "x" << plan_h << " D=" << plan_d << "\n"
+        std::cout << plan_model << " " << plan_w << "x" << plan_h << " D=" << plan_d << ", " << plan_precision << "\n"
                   << "  arena:        " << r.arena_bytes << " bytes (" << mib(r.arena_bytes) << ")\n"
                   << "  lower bound:  " << r.lower_bound_bytes << " bytes (" << mib(r.lower_bound_bytes) << ")\n"
                   << "  no sharing:   " << r.unshared_bytes << " bytes (" << mib(r.unshared_bytes) << ")\n"
@@ -234,6 +240,7 @@ int main(int argc, char** argv) {
       psmnet::ModelOptions mo;
       mo.device = device;
       mo.architecture = parse_arch(model_name);
+      mo.precision = psmnet::parse_precision(precision);
       psmnet::InferOptions io;
       io.max_disparity = max_disp;
       io.align_corners = align_corners;

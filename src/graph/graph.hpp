@@ -1,5 +1,5 @@
-// The network as a static list of ops in execution order, for one input size. Tensors are float32
-// C x D x H x W; a tensor may be a channel slice of another (concatenation by writing producers into
+// The network as a static list of ops in execution order, for one input size. Tensors are float32 (or half,
+// TensorInfo::storage) C x D x H x W; a tensor may be a channel slice of another (concatenation by writing producers into
 // slices). The planner gives every root tensor an offset in one device arena.
 #pragma once
 #include <cstddef>
@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "model/op_list.hpp"
+#include "ops/storage.hpp"
 
 namespace psmnet::graph {
 
@@ -40,8 +41,9 @@ struct TensorInfo {
   int parent = -1;         // >= 0: this tensor is channels [channel_offset, channel_offset + c) of parent
   int channel_offset = 0;
   bool is_output = false;  // read back by the host after the last op (lives to the end)
+  Storage storage = Storage::Float;  // Half: the 3D part's tensors with fp16 storage (model::NetTensor::half)
   std::size_t elements() const { return std::size_t(c) * d * h * w; }
-  std::size_t bytes() const { return elements() * sizeof(float); }
+  std::size_t bytes() const { return elements() * element_bytes(storage); }
 };
 
 struct Node {

@@ -91,7 +91,8 @@ MemoryPlan plan_memory(const Graph& g, std::size_t alignment) {
     int u = t;
     while (g.tensors[u].parent >= 0) {
       const TensorInfo& parent = g.tensors[g.tensors[u].parent];
-      off += std::size_t(g.tensors[u].channel_offset) * parent.d * parent.h * parent.w * sizeof(float);
+      off += std::size_t(g.tensors[u].channel_offset) * parent.d * parent.h * parent.w *
+             element_bytes(parent.storage);
       u = g.tensors[u].parent;
     }
     plan.offsets[t] = plan.offsets[u] + off;

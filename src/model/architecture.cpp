@@ -48,6 +48,7 @@ class Builder {
     NetTensor t;
     t.name = name;
     t.c = c, t.d = d, t.h = h, t.w = w;
+    t.half = half_;
     n_.tensors.push_back(t);
     return int(n_.tensors.size()) - 1;
   }
@@ -56,9 +57,13 @@ class Builder {
     int t = tensor(name, c, p.d, p.h, p.w);
     n_.tensors[t].parent = parent;
     n_.tensors[t].channel_offset = channel_offset;
+    n_.tensors[t].half = p.half;
     return t;
   }
   const NetTensor& info(int t) const { return n_.tensors[t]; }
+  // Whether the tensors made from now on may be half (fp16 storage): from the cost volume on.
+  void set_half(bool half) { half_ = half; }
+  void set_half(int t, bool half) { n_.tensors[t].half = half; }
 
   // Registers a layer (once per key; the feature net is shared by both images).
   void layer(const std::string& path, OpType type, bool batchnorm, int cin, int cout, int kernel, int stride,
@@ -101,6 +106,7 @@ class Builder {
     // Scratch for V and M, alive during this node only: the planner puts it where memory is free then.
     n_.nodes.back().workspace = tensor(side + path + ".workspace", 0, {}, {}, {});
     n_.tensors.back().workspace = true;
+    n_.tensors.back().half = false;
     return out;
   }
 
@@ -119,6 +125,7 @@ class Builder {
     // A few depth slices of V and M (a chunked workspace), alive during this node only; sized per graph.
     n_.nodes.back().workspace = tensor(path + ".workspace", 0, {}, {}, {});
     n_.tensors.back().workspace = true;
+    n_.tensors.back().half = false;  // V and M stay float (ops::Conv3dWinograd)
     return out;
   }
 
@@ -132,6 +139,7 @@ class Builder {
  private:
   Network& n_;
   bool winograd_, winograd3d_;
+  bool half_ = false;
 };
 
 // BasicBlock: relu(bn(conv1(x))) -> bn(conv2(.)) + shortcut, no ReLU after the sum.
@@ -202,7 +210,11 @@ HourglassOut hourglass(Builder& b, const std::string& p, int x, int presqu, int 
 
 int classifier(Builder& b, const std::string& p, int x, int residual) {
   int y = b.conv3d(p + ".0", true, x, 32, 1, true);
-  return b.conv3d(p + ".2", false, y, 1, 1, false, residual);
+  // Its output, the cost the regression's softmax reads, stays float with fp16 storage: half's 11 bits move
+  // logits of O(10) by up to ~1e-2, which moves a flat softmax's expected disparity by a good part of a pixel.
+  int cost = b.conv3d(p + ".2", false, y, 1, 1, false, residual);
+  b.set_half(cost, false);
+  return cost;
 }
 
 }  // namespace
@@ -223,6 +235,11 @@ Network network(Architecture a, bool winograd, bool winograd3d, bool confidence)
     feats[side] = features(b, s, image);
   }
   // The cost volume (64 x D/4 x H/4 x W/4) is never built: dres0's first conv reads the features.
+  // fp16 storage starts here: the feature net stays float. Its ~50 layers amplify a half rounding of every
+  // tensor into ~1% feature error on the golden checkpoints (0.23 px mean, 3 px max disparity error on
+  // sh_small), against 1e-5 features and 0.009 px mean with float features; the memory peak is in the 3D
+  // part anyway.
+  b.set_half(true);
   const NetTensor fl = b.info(feats[0]);
   b.layer("dres0.0", OpType::CostVolumeConv3d, true, 64, 32, 3, 1, 1, 1, true);
   int x = b.tensor("dres0.0", 32, {Extent::MaxDisparity, 4}, fl.h, fl.w);
@@ -249,6 +266,7 @@ Network network(Architecture a, bool winograd, bool winograd3d, bool confidence)
     cost3 = classifier(b, "classify", cost0, -1);
   }
   const Extent h{Extent::Height}, w{Extent::Width};
+  b.set_half(false);  // the regression's outputs are float
   if (confidence) {
     int head = b.tensor("head", 2, {}, h, w);
     n.disparity = b.slice("disparity", head, 0, 1);
@@ -293,6 +311,7 @@ graph::Graph instantiate(const Network& n, const GraphOptions& o) {
     ti.name = t.name;
     ti.c = t.c, ti.d = t.d.of(o, p), ti.h = t.h.of(o, p), ti.w = t.w.of(o, p);
     ti.parent = t.parent, ti.channel_offset = t.channel_offset;
+    ti.storage = o.half_storage && t.half ? Storage::Half : Storage::Float;
     g.tensors.push_back(ti);
   }
   for (const NetNode& net_node : n.nodes) {

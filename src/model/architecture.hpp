@@ -23,6 +23,10 @@ struct GraphOptions {
   bool winograd = true;
   // Run the 3x3x3 stride-1 convs that ops::Conv3dWinograd::preferred picks as Winograd (with a workspace).
   bool winograd3d = true;
+  // fp16 storage (psmnet::Precision::Fp16Storage): the tensors the network marks `half` (the 3D part's, where
+  // the memory peak is) are held as half; the feature net, the costs the regression reads and the outputs
+  // stay float.
+  bool half_storage = false;
 };
 
 // The architecture as data: a size-free network (its layers, its tensors with channels and extents, its
@@ -41,6 +45,7 @@ struct NetTensor {
   Extent d, h, w;
   int parent = -1, channel_offset = 0;
   bool workspace = false;
+  bool half = false;  // held as half with GraphOptions::half_storage (a slice: as its parent)
 };
 
 // A node of the size-free network: FLOPs and bytes are filled in per size; a param that depends on the

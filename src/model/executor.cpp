@@ -2,6 +2,8 @@
 
 #include <cmath>
 
+#include "ops/half.hpp"
+
 namespace psmnet::model {
 
 namespace {
@@ -23,6 +25,11 @@ void check_finite(const cv::Mat& m, const char* which) {
 }
 
 std::vector<float> read_view(ocl::Runtime& rt, const TensorView& v) {
+  if (v.storage == Storage::Half) {
+    std::vector<std::uint16_t> h(v.elements());
+    rt.read(*v.buffer, std::size_t(v.offset) * 2, v.bytes(), h.data());
+    return ops::floats_from_halves(h);
+  }
   std::vector<float> out(v.elements());
   rt.read(*v.buffer, std::size_t(v.offset) * sizeof(float), v.bytes(), out.data());
   return out;

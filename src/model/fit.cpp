@@ -11,8 +11,6 @@
 namespace psmnet::model {
 namespace {
 
-// The kernels address the arena with int element offsets.
-constexpr std::size_t kIndexLimitBytes = std::size_t(INT32_MAX) * sizeof(float);
 
 std::string size_str(int w, int h) { return std::to_string(w) + "x" + std::to_string(h); }
 
@@ -50,10 +48,13 @@ std::string gib(std::size_t bytes) {
 
 std::size_t images_bytes(int height, int width) { return 2 * std::size_t(height) * std::size_t(width) * 3; }
 
-std::size_t max_arena_bytes(const DeviceLimits& limits) { return std::min(limits.max_alloc_bytes, kIndexLimitBytes); }
+// The kernels address the arena with int element offsets.
+std::size_t max_arena_bytes(const DeviceLimits& limits, std::size_t element_bytes) {
+  return std::min(limits.max_alloc_bytes, std::size_t(INT32_MAX) * element_bytes);
+}
 
 bool fits(const MemoryNeed& need, const DeviceLimits& limits) {
-  return need.arena_bytes <= max_arena_bytes(limits) && need.total() <= limits.global_mem_bytes;
+  return need.arena_bytes <= max_arena_bytes(limits, need.element_bytes) && need.total() <= limits.global_mem_bytes;
 }
 
 MemoryNeed memory_need(Architecture a, const GraphOptions& o, std::size_t weights_bytes, std::size_t alignment) {
@@ -63,6 +64,7 @@ MemoryNeed memory_need(Architecture a, const GraphOptions& o, std::size_t weight
   n.arena_bytes = graph::plan_memory(build_graph(a, p), alignment).arena_bytes;
   n.weights_bytes = weights_bytes;
   n.images_bytes = images_bytes(o.height, o.width);
+  n.element_bytes = o.half_storage ? 2 : 4;
   return n;
 }
 
@@ -115,8 +117,8 @@ std::string fit_problem(Architecture a, const GraphOptions& o, const MemoryNeed&
                   " in one buffer + weights " + gib(need.weights_bytes) + " + images " + gib(need.images_bytes) +
                   "); " + limits.name + " has " + gib(limits.global_mem_bytes) + " and allows " +
                   gib(limits.max_alloc_bytes) + " in one buffer";
-  if (gib(max_arena_bytes(limits)) != gib(limits.max_alloc_bytes))
-    m += " (the kernels index at most " + gib(max_arena_bytes(limits)) + ")";
+  if (gib(max_arena_bytes(limits, need.element_bytes)) != gib(limits.max_alloc_bytes))
+    m += " (the kernels index at most " + gib(max_arena_bytes(limits, need.element_bytes)) + ")";
   InputSize s = largest_fitting_size(a, o, need.weights_bytes, limits);
   int d = largest_fitting_disparity(a, o, need.weights_bytes, limits);
   if (s.width > 0)

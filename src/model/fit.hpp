@@ -25,6 +25,7 @@ struct MemoryNeed {
   std::size_t arena_bytes = 0;
   std::size_t weights_bytes = 0;
   std::size_t images_bytes = 0;  // the two raw 8-bit BGR input buffers
+  std::size_t element_bytes = 4;  // of the arena's tensors (2 with fp16 storage): the kernels index elements by int
   std::size_t total() const { return arena_bytes + weights_bytes + images_bytes; }
 };
 
@@ -32,7 +33,7 @@ struct MemoryNeed {
 std::size_t images_bytes(int height, int width);
 
 // The most bytes the arena may have on this device: min(max alloc, the kernels' int index limit).
-std::size_t max_arena_bytes(const DeviceLimits& limits);
+std::size_t max_arena_bytes(const DeviceLimits& limits, std::size_t element_bytes = 4);
 bool fits(const MemoryNeed& need, const DeviceLimits& limits);
 
 // Plans o (its height, width, max disparity) and returns what it needs. Throws InvalidArgument for sizes

@@ -26,9 +26,10 @@ DeviceDescription describe(const ocl::DeviceInfo& i) {
   return d;
 }
 
-model::GraphOptions graph_options(int h, int w, const InferOptions& o) {
+model::GraphOptions graph_options(int h, int w, const InferOptions& o, Precision precision) {
   model::GraphOptions go;
   go.height = h, go.width = w, go.max_disparity = o.max_disparity, go.align_corners = o.align_corners;
+  go.half_storage = precision == Precision::Fp16Storage;
   return go;
 }
 
@@ -57,16 +58,26 @@ std::vector<std::string> architecture_names(bool with_auto) {
   return names;
 }
 
+const char* precision_name(Precision p) { return p == Precision::Fp16Storage ? "fp16-storage" : "fp32"; }
+
+Precision parse_precision(const std::string& name) {
+  for (Precision p : {Precision::Fp32, Precision::Fp16Storage})
+    if (name == precision_name(p)) return p;
+  throw Error(ErrorCode::InvalidArgument, "precision must be \"fp32\" or \"fp16-storage\", got \"" + name + "\"");
+}
+
 std::vector<DeviceDescription> list_devices() {
   std::vector<DeviceDescription> out;
   for (auto& d : ocl::list_devices()) out.push_back(describe(d));
   return out;
 }
 
-MemoryReport plan_memory(Architecture architecture, int height, int width, int max_disparity, const std::string& device) {
+MemoryReport plan_memory(Architecture architecture, int height, int width, int max_disparity, const std::string& device,
+                         Precision precision) {
   if (architecture == Architecture::Auto) architecture = Architecture::StackHourglass;
   model::GraphOptions o;
   o.height = height, o.width = width, o.max_disparity = max_disparity;
+  o.half_storage = precision == Precision::Fp16Storage;
   graph::Graph g = model::build_graph(architecture, o);
   std::unique_ptr<ocl::Runtime> rt;
   if (!device.empty() || !ocl::list_devices().empty()) rt = std::make_unique<ocl::Runtime>(device);
@@ -80,7 +91,8 @@ MemoryReport plan_memory(Architecture architecture, int height, int width, int m
   for (const auto& [key, spec] : g.layers) r.weights_bytes += model::op_entry(spec.type).weight_bytes(info, spec);
   if (rt) {
     r.device_name = info.name;
-    model::MemoryNeed need{r.arena_bytes, r.weights_bytes, model::images_bytes(height, width)};
+    model::MemoryNeed need{r.arena_bytes, r.weights_bytes, model::images_bytes(height, width),
+                            o.half_storage ? 2u : 4u};
     r.fit_problem = model::fit_problem(architecture, o, need, model::limits_of(info));
     r.fits_device = r.fit_problem.empty();
   }
@@ -100,9 +112,10 @@ struct Model::Impl {
                              reverse);
   }
 
+  Precision precision;
   // reverse: build the layers' programs last to first (warm_kernel_cache, beside a Model going forward).
   Impl(const std::string& path, const ModelOptions& o, bool reverse = false)
-      : rt(runtime(o)), loaded(load(rt, path, o, reverse)) {}
+      : rt(runtime(o)), loaded(load(rt, path, o, reverse)), precision(o.precision) {}
 
   static ocl::Runtime runtime(const ModelOptions& o) {
     ocl::Runtime r(o.device, o.profiling);
@@ -135,7 +148,7 @@ struct Model::Impl {
                 std::map<std::string, std::vector<float>>* intermediates, cv::Mat* confidence = nullptr) {
     check_usable();
     model::check_pair(left_in, right_in);
-    model::GraphOptions go = graph_options(left_in.rows, left_in.cols, o);
+    model::GraphOptions go = graph_options(left_in.rows, left_in.cols, o, precision);
     model::validate_size(loaded.arch, go);
     go.keep_intermediates = intermediates != nullptr;
     go.confidence = confidence != nullptr;
@@ -194,7 +207,7 @@ TuneReport tune(const TuneOptions& o, const std::function<void(const TunedLayerC
 void Model::warm_kernel_cache(const std::string& checkpoint_path, const ModelOptions& options, int height, int width,
                        const InferOptions& infer) {
   Impl m(checkpoint_path, options, /*reverse=*/true);
-  model::GraphOptions go = graph_options(height, width, infer);
+  model::GraphOptions go = graph_options(height, width, infer, options.precision);
   model::validate_size(m.loaded.arch, go);
   model::Plan& p = m.plans.get(m.rt, m.loaded.arch, go, m.loaded.weights_bytes, m.loaded.layers);
   const cv::Mat zeros(height, width, CV_8UC3, cv::Scalar::all(0));
@@ -204,7 +217,7 @@ void Model::warm_kernel_cache(const std::string& checkpoint_path, const ModelOpt
 MemoryReport Model::memory(int height, int width, const InferOptions& options) {
   impl_->check_usable();
   // The planner's answer, without allocating an arena or evicting the plans inference uses.
-  const auto p = model::PlanCache::make_unallocated(impl_->rt, impl_->loaded.arch, graph_options(height, width, options),
+  const auto p = model::PlanCache::make_unallocated(impl_->rt, impl_->loaded.arch, graph_options(height, width, options, impl_->precision),
                                                     impl_->loaded.weights_bytes);
   MemoryReport r;
   r.arena_bytes = p->memory.arena_bytes, r.lower_bound_bytes = p->memory.lower_bound_bytes;

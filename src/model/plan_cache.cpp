@@ -19,7 +19,7 @@ std::unique_ptr<Plan> PlanCache::make_unallocated(ocl::Runtime& rt, Architecture
   p->graph = build_graph(arch, o);
   p->memory = graph::plan_memory(p->graph, plan_alignment(rt.info()));
   // Before any allocation: does it fit the device at all (one line with what would fit if not)?
-  const MemoryNeed need{p->memory.arena_bytes, weights_bytes, images_bytes(o.height, o.width)};
+  const MemoryNeed need{p->memory.arena_bytes, weights_bytes, images_bytes(o.height, o.width), o.half_storage ? 2u : 4u};
   require_fit(arch, o, need, limits_of(rt.info()));
   return p;
 }
@@ -41,7 +41,8 @@ void validate_plan(const Plan& p) {
 
 Plan& PlanCache::get(ocl::Runtime& rt, Architecture arch, const GraphOptions& o, std::size_t weights_bytes,
                      const std::map<std::string, std::unique_ptr<LayerOp>>& layers) {
-  auto key = std::make_tuple(o.height, o.width, o.max_disparity, o.align_corners, o.keep_intermediates, o.confidence);
+  auto key = std::make_tuple(o.height, o.width, o.max_disparity, o.align_corners, o.keep_intermediates, o.confidence,
+                             o.half_storage);
   auto it = plans_.find(key);
   if (it != plans_.end()) return *it->second;
   std::unique_ptr<Plan> p = make_unallocated(rt, arch, o, weights_bytes);
@@ -55,7 +56,8 @@ Plan& PlanCache::get(ocl::Runtime& rt, Architecture arch, const GraphOptions& o,
   for (auto& img : p->images) img = rt.alloc(std::size_t(o.height) * o.width * 3, CL_MEM_READ_ONLY);
   for (std::size_t t = 0; t < p->graph.tensors.size(); ++t) {
     const auto& ti = p->graph.tensors[t];
-    p->views.push_back(TensorView{&p->arena, int(p->memory.offsets[t] / sizeof(float)), ti.c, ti.d, ti.h, ti.w});
+    p->views.push_back(TensorView{&p->arena, int(p->memory.offsets[t] / element_bytes(ti.storage)), ti.c, ti.d, ti.h,
+                                  ti.w, ti.storage});
   }
   for (const graph::Node& n : p->graph.nodes) p->ops.push_back(op_for(rt, p->graph, n, layers));
   validate_plan(*p);

@@ -51,7 +51,7 @@ class PlanCache {
   LayerOp* op_for(ocl::Runtime& rt, const graph::Graph& g, const graph::Node& n,
                   const std::map<std::string, std::unique_ptr<LayerOp>>& layers);
 
-  std::map<std::tuple<int, int, int, bool, bool, bool>, std::unique_ptr<Plan>> plans_;
+  std::map<std::tuple<int, int, int, bool, bool, bool, bool>, std::unique_ptr<Plan>> plans_;
   std::map<std::string, std::unique_ptr<LayerOp>> node_ops_;  // weightless ops, by op name + variant
 };
 

@@ -33,6 +33,8 @@ struct LayerSpec {
   int cin = 0, cout = 0, kernel = 3, stride = 1, dilation = 1, pad = 1;
   bool relu = false;
   bool winograd = false;  // run as Winograd: type is then Conv2dWinograd or Conv3dWinograd (weights transformed at load)
+  // Of its input, and of its output and residual (Half: the 3D part with fp16 storage); weights are float.
+  Storage storage = Storage::Float, out_storage = Storage::Float;
 };
 
 struct TensorInfo {

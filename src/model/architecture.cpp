@@ -42,7 +42,8 @@ Extent halved(Extent e, int f) { return {e.base, e.div / f}; }
 // Records the size-free network: tensors with channels and extents, layers, nodes (no FLOPs or bytes yet).
 class Builder {
  public:
-  Builder(Network& n, bool winograd, bool winograd3d) : n_(n), winograd_(winograd), winograd3d_(winograd3d) {}
+  Builder(Network& n, bool winograd, bool winograd3d, bool half_storage)
+      : n_(n), winograd_(winograd), winograd3d_(winograd3d), half_storage_(half_storage) {}
 
   int tensor(const std::string& name, int c, Extent d, Extent h, Extent w) {
     NetTensor t;
@@ -64,6 +65,12 @@ class Builder {
   // Whether the tensors made from now on may be half (fp16 storage): from the cost volume on.
   void set_half(bool half) { half_ = half; }
   void set_half(int t, bool half) { n_.tensors[t].half = half; }
+  bool half_storage() const { return half_storage_; }
+  // A layer's storage: of its input, and of its output (and residual), as the graph will hold them.
+  void set_storage(LayerSpec& spec, int in, int out) const {
+    spec.storage = half_storage_ && info(in).half ? Storage::Half : Storage::Float;
+    spec.out_storage = half_storage_ && info(out).half ? Storage::Half : Storage::Float;
+  }
 
   // Registers a layer (once per key; the feature net is shared by both images).
   void layer(const std::string& path, OpType type, bool batchnorm, int cin, int cout, int kernel, int stride,
@@ -110,14 +117,21 @@ class Builder {
     return out;
   }
 
-  int conv3d(const std::string& path, bool bn, int in, int cout, int stride, bool relu, int residual = -1) {
+  // allow_winograd = false keeps the layer direct (no workspace; see classifier).
+  // in_place: write the output over the residual (the op allows it), with no tensor of its own.
+  // float_out: the output stays float with fp16 storage (see hourglass and classifier).
+  int conv3d(const std::string& path, bool bn, int in, int cout, int stride, bool relu, int residual = -1,
+             bool allow_winograd = true, bool in_place = false, bool float_out = false) {
     const NetTensor x = info(in);
     layer(path, OpType::Conv3d, bn, x.c, cout, 3, stride, 1, 1, relu);
-    int out = tensor(path, cout, times(x.d, stride), times(x.h, stride), times(x.w, stride));
+    int out = in_place ? residual : tensor(path, cout, times(x.d, stride), times(x.h, stride), times(x.w, stride));
+    if (float_out) set_half(out, false);
     std::vector<int> ins{in};
     if (residual >= 0) ins.push_back(residual);
     LayerSpec& spec = n_.layers.at(path);
-    if (!winograd3d_ || !ops::Conv3dWinograd::preferred({spec.cin, spec.cout, spec.stride, spec.relu}))
+    set_storage(spec, in, out);
+    if (!winograd3d_ || !allow_winograd ||
+        !ops::Conv3dWinograd::preferred({spec.cin, spec.cout, spec.stride, spec.relu}))
       return add(OpType::Conv3d, path, path, ins, out);
     spec.type = OpType::Conv3dWinograd;
     spec.winograd = true;
@@ -133,12 +147,13 @@ class Builder {
     const NetTensor x = info(in);
     layer(path, OpType::Deconv3d, true, x.c, cout, 3, 2, 1, 1, relu);
     int out = tensor(path, cout, halved(x.d, 2), halved(x.h, 2), halved(x.w, 2));
+    set_storage(n_.layers.at(path), in, out);
     return add(OpType::Deconv3d, path, path, {in, residual}, out);
   }
 
  private:
   Network& n_;
-  bool winograd_, winograd3d_;
+  bool winograd_, winograd3d_, half_storage_;
   bool half_ = false;
 };
 
@@ -199,33 +214,41 @@ struct HourglassOut {
   int out, pre, post;
 };
 HourglassOut hourglass(Builder& b, const std::string& p, int x, int presqu, int postsqu, int skip) {
-  int out = b.conv3d(p + ".conv1.0", true, x, 64, 2, true);
+  // With fp16 storage, conv1, conv3 and conv4 write float: 64-channel tensors at 1/8 and 1/16 of the cost
+  // volume, alive inside the hourglass only (not at the memory peak), whose half rounding moved sh_full's
+  // disparity by ~2e-3 px mean.
+  int out = b.conv3d(p + ".conv1.0", true, x, 64, 2, true, -1, true, false, /*float_out=*/true);
   int pre = b.conv3d(p + ".conv2", true, out, 64, 1, true, postsqu);  // relu(bn(conv) [+ postsqu])
-  out = b.conv3d(p + ".conv3.0", true, pre, 64, 2, true);
-  out = b.conv3d(p + ".conv4.0", true, out, 64, 1, true);
+  out = b.conv3d(p + ".conv3.0", true, pre, 64, 2, true, -1, true, false, /*float_out=*/true);
+  out = b.conv3d(p + ".conv4.0", true, out, 64, 1, true, -1, true, false, /*float_out=*/true);
   int post = b.deconv3d(p + ".conv5", out, 64, true, presqu >= 0 ? presqu : pre);
   out = b.deconv3d(p + ".conv6", post, 32, false, skip);
   return {out, pre, post};
 }
 
 int classifier(Builder& b, const std::string& p, int x, int residual) {
-  int y = b.conv3d(p + ".0", true, x, 32, 1, true);
+  // The memory peak is here (the hourglasses' outputs and cost0 are alive). With fp16 storage this conv
+  // stays direct, since a Winograd workspace (float V and M, 44.6 MB at 384x1248 D=192) would raise the
+  // arena by that much, and the cost (classif2 + cost1, classif3 + cost2) is added in place into the
+  // previous one, which nothing reads afterwards (a float cost is 5.8 MB there): arena + weights then
+  // stay within 0.4 GB.
+  const bool half = b.half_storage();
+  int y = b.conv3d(p + ".0", true, x, 32, 1, true, -1, /*allow_winograd=*/!half);
   // Its output, the cost the regression's softmax reads, stays float with fp16 storage: half's 11 bits move
   // logits of O(10) by up to ~1e-2, which moves a flat softmax's expected disparity by a good part of a pixel.
-  int cost = b.conv3d(p + ".2", false, y, 1, 1, false, residual);
-  b.set_half(cost, false);
-  return cost;
+  return b.conv3d(p + ".2", false, y, 1, 1, false, residual, true, /*in_place=*/half && residual >= 0,
+                  /*float_out=*/true);
 }
 
 }  // namespace
 
-Network network(Architecture a, bool winograd, bool winograd3d, bool confidence) {
+Network network(Architecture a, bool winograd, bool winograd3d, bool confidence, bool half_storage) {
   if (a != Architecture::StackHourglass && a != Architecture::Basic)
     throw Error(ErrorCode::InvalidArgument,
                 std::string("a network needs a concrete architecture (stackhourglass or basic), not ") + architecture_name(a));
   Network n;
   n.architecture = a;
-  Builder b(n, winograd, winograd3d);
+  Builder b(n, winograd, winograd3d, half_storage);
   const Extent hp{Extent::PaddedHeight}, wp{Extent::PaddedWidth};
   int feats[2];
   for (int side = 0; side < 2; ++side) {
@@ -243,6 +266,9 @@ Network network(Architecture a, bool winograd, bool winograd3d, bool confidence)
   const NetTensor fl = b.info(feats[0]);
   b.layer("dres0.0", OpType::CostVolumeConv3d, true, 64, 32, 3, 1, 1, 1, true);
   int x = b.tensor("dres0.0", 32, {Extent::MaxDisparity, 4}, fl.h, fl.w);
+  // Its output stays float with fp16 storage too: of all the 3D part's tensors, its half rounding moved
+  // sh_full's disparity most (1.2e-2 px mean on its own); it dies after dres0.2, before the memory peak.
+  b.set_half(x, false);
   b.add(OpType::CostVolumeConv3d, "dres0.0", "dres0.0", {feats[0], feats[1]}, x, 0, {Extent::MaxDisparity, 4});
   int c = b.conv3d("dres0.2", true, x, 32, 1, true);
   x = b.conv3d("dres1.0", true, c, 32, 1, true);
@@ -293,7 +319,7 @@ int Extent::of(const GraphOptions& o, const ops::PaddedSize& p) const {
 
 graph::Graph build_graph(Architecture a, const GraphOptions& o) {
   validate_size(a, o);
-  return instantiate(network(a, o.winograd, o.winograd3d, o.confidence), o);
+  return instantiate(network(a, o.winograd, o.winograd3d, o.confidence, o.half_storage), o);
 }
 
 graph::Graph instantiate(const Network& n, const GraphOptions& o) {
@@ -346,7 +372,9 @@ graph::Graph instantiate(const Network& n, const GraphOptions& o) {
   return g;
 }
 
-std::map<std::string, LayerSpec> architecture_layers(Architecture a) { return network(a, true, true, false).layers; }
+std::map<std::string, LayerSpec> architecture_layers(Architecture a, bool half_storage) {
+  return network(a, true, true, false, half_storage).layers;
+}
 
 std::vector<std::pair<std::string, std::vector<long long>>> expected_tensors(Architecture a) {
   std::vector<std::pair<std::string, std::vector<long long>>> out;

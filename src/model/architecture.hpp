@@ -63,8 +63,9 @@ struct Network {
   std::map<std::string, int> named_outputs;  // "feat_left", "feat_right", "cost_final"
 };
 
-// The network of a concrete architecture; winograd and confidence as in GraphOptions.
-Network network(Architecture a, bool winograd, bool winograd3d, bool confidence);
+// The network of a concrete architecture; winograd, confidence and half_storage as in GraphOptions
+// (half_storage sets the 3D layers' LayerSpec::storage and keeps the classifiers' first conv direct).
+Network network(Architecture a, bool winograd, bool winograd3d, bool confidence, bool half_storage = false);
 // The graph of that network for one size (validate_size first). keep_intermediates keeps the named outputs.
 graph::Graph instantiate(const Network& n, const GraphOptions& o);
 
@@ -75,7 +76,7 @@ void validate_size(Architecture a, const GraphOptions& o);
 graph::Graph build_graph(Architecture a, const GraphOptions& o);
 
 // The layers with weights of an architecture, by module path (network(a, ...).layers: no graph is built).
-std::map<std::string, graph::LayerSpec> architecture_layers(Architecture a);
+std::map<std::string, graph::LayerSpec> architecture_layers(Architecture a, bool half_storage = false);
 
 // Every tensor the checkpoint must hold for this architecture: (key without 'module.', shape).
 std::vector<std::pair<std::string, std::vector<long long>>> expected_tensors(Architecture a);

@@ -31,8 +31,8 @@ ops::Conv2dSpec conv2d_spec(const LayerSpec& l) {
 
 namespace {
 
-ops::Conv3dSpec conv3d_spec(const LayerSpec& l) { return {l.cin, l.cout, l.stride, l.relu}; }
-ops::Deconv3dSpec deconv3d_spec(const LayerSpec& l) { return {l.cin, l.cout, l.relu}; }
+ops::Conv3dSpec conv3d_spec(const LayerSpec& l) { return {l.cin, l.cout, l.stride, l.relu, l.storage, l.out_storage}; }
+ops::Deconv3dSpec deconv3d_spec(const LayerSpec& l) { return {l.cin, l.cout, l.relu, l.storage, l.out_storage}; }
 
 [[noreturn]] void refuse(const TileSource& src, const std::string& why) {
   if (src.cache_path.empty()) throw Error(ErrorCode::InvalidArgument, "tile of '" + src.key + "': " + why);

@@ -12,7 +12,7 @@
 namespace psmnet::model {
 
 LoadedModel load_model(ocl::Runtime& rt, const std::string& path, const Architecture* requested, const std::string& tile_cache,
-                       bool reverse) {
+                       bool reverse, bool half_storage) {
   Checkpoint ckpt = load_checkpoint(path);
   LoadedModel m;
   m.arch = check_checkpoint(ckpt, path, requested);
@@ -20,7 +20,7 @@ LoadedModel load_model(ocl::Runtime& rt, const std::string& path, const Architec
   const TileCache tiles = TileCache::load(cache_path, rt.info());
   if (!tiles.empty()) m.tile_cache_path = cache_path, m.tile_cache_note = tiles.note();
   std::set<std::string> tuned;
-  const auto layers = architecture_layers(m.arch);
+  const auto layers = architecture_layers(m.arch, half_storage);
   std::vector<std::pair<std::string, graph::LayerSpec>> order(layers.begin(), layers.end());
   if (reverse) std::reverse(order.begin(), order.end());
   for (const auto& [key, spec] : order) {

@@ -22,7 +22,8 @@ struct LoadedModel {
 
 // requested: nullptr = whatever the checkpoint holds. tile_cache: "" = the default path, "none" = none.
 // reverse: construct the layers (and so build their programs) in reverse order of their keys.
+// half_storage: the layers of fp16 storage (architecture_layers(a, true): the 3D part's weights as half).
 LoadedModel load_model(ocl::Runtime& rt, const std::string& checkpoint_path, const Architecture* requested,
-                       const std::string& tile_cache, bool reverse = false);
+                       const std::string& tile_cache, bool reverse = false, bool half_storage = false);
 
 }  // namespace psmnet::model

@@ -109,7 +109,7 @@ struct Model::Impl {
   static model::LoadedModel load(ocl::Runtime& rt, const std::string& path, const ModelOptions& o, bool reverse) {
     const Architecture requested = o.architecture;
     return model::load_model(rt, path, o.architecture == Architecture::Auto ? nullptr : &requested, o.tile_cache,
-                             reverse);
+                             reverse, o.precision == Precision::Fp16Storage);
   }
 
   Precision precision;

@@ -173,15 +173,15 @@ void Conv3d::validate(const TensorView& in, const TensorView& out, const TensorV
   check_view(label, "input", in);
   const int od = out_size(in.d), oh = out_size(in.h), ow = out_size(in.w);
   check_shape(label, "input", in, spec_.cin, in.d, in.h, in.w);
+  check_storage(label, "input", in, spec_.storage);
   check_shape(label, "output", out, spec_.cout, od, oh, ow);
   if (residual) {
     check_shape(label, "residual", *residual, spec_.cout, od, oh, ow);
     check_residual(label, *residual, out);
-    check_storage(label, "residual", *residual, out.storage);
+    check_storage(label, "residual", *residual, spec_.out_storage);
   }
   check_disjoint(label, "input", in, "output", out);
-  // A half input may give a float output: the costs the regression reads (kernels/storage.cl, OUT_FLOAT).
-  if (!(in.storage == Storage::Half && out.storage == Storage::Float)) check_storage(label, "output", out, in.storage);
+  check_storage(label, "output", out, spec_.out_storage);
 }
 
 void Conv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
@@ -201,13 +201,13 @@ void Conv3d::validate_cost_volume(const TensorView& left, const TensorView& righ
   const int c = spec_.cin / 2;
   check_shape(label, "left features", left, c, 1, left.h, left.w);
   check_shape(label, "right features", right, c, 1, left.h, left.w);
+  check_storage(label, "left features", left, spec_.storage);
+  check_storage(label, "right features", right, spec_.storage);
+  check_storage(label, "output", out, spec_.out_storage);
   check_shape(label, "output", out, spec_.cout, disparities, left.h, left.w);
   check_int_range(label, double(spec_.cin) * disparities * left.h * left.w);
   check_disjoint(label, "left features", left, "output", out);
   check_disjoint(label, "right features", right, "output", out);
-  // Float features may give a half output: the first 3D layer with fp16 storage (OUT_HALF).
-  check_storage(label, "right features", right, left.storage);
-  if (left.storage == Storage::Half) check_storage(label, "output", out, Storage::Half);
 }
 
 void Conv3d::run_cost_volume(ocl::Runtime& rt, const TensorView& left, const TensorView& right, int disparities,

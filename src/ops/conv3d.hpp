@@ -17,6 +17,10 @@ struct Conv3dSpec {
   int cin = 0, cout = 0;
   int stride = 1;
   bool relu = false;
+  // Of the input tensors, and of the output and residual (Half: fp16 storage's 3D part; kernels/storage.cl,
+  // OUT_FLOAT and OUT_HALF for a mix). Weights and bias are float either way: half weights moved sh_full's
+  // disparity by 0.142 px mean, 3.03 px max from the reference (float weights: 0.0230, 0.486).
+  Storage storage = Storage::Float, out_storage = Storage::Float;
 };
 
 // A work-item's register tile (the kernels' -D options, Conv3d::schema()) and the work-group shape.

@@ -129,20 +129,19 @@ Conv3dWinograd::Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const s
 
   std::ostringstream opts;
   opts << "-DDIL=1" << tile_defines(Conv2dWinograd::schema(), tiles_);
-  options_ = opts.str();
-  kernels_[0] = build(rt, Storage::Float);
-}
-
-Conv3dWinograd::Kernels Conv3dWinograd::build(ocl::Runtime& rt, Storage storage) const {
-  const std::string opts = options_ + storage_define(storage);
-  return {rt.kernel("conv2d_winograd", "wino_input", opts), rt.kernel("conv2d_winograd", "wino_gemm", opts),
-          rt.kernel("conv2d_winograd", "wino_output", opts)};
+  // Float: the 2D op's program. Half (fp16 storage): its half variant (half tensors; U, V, M float). The
+  // input transform reads the input, the output transform writes the output and reads the residual, and
+  // the GEMM touches neither: each takes the program of its tensors' storage, so a mix needs no new one.
+  input_ = rt.kernel("conv2d_winograd", "wino_input", opts.str() + storage_define(s.storage));
+  gemm_ = rt.kernel("conv2d_winograd", "wino_gemm", opts.str() + storage_define(s.out_storage));
+  output_ = rt.kernel("conv2d_winograd", "wino_output", opts.str() + storage_define(s.out_storage));
 }
 
 void Conv3dWinograd::validate(const TensorView& in, const TensorView& out, const TensorView* residual,
                               const TensorView& workspace, const std::string& label) const {
   const Conv3dSpec& s = spec_;
   check_view(label, "input", in);
+  check_storage(label, "input", in, s.storage);  // the program was built for it
   if (in.c != s.cin)
     invalid(label + ": " + spec_string(s) + ": input is " + in.shape_string() + ", expected " + std::to_string(s.cin) +
             " channels");
@@ -151,10 +150,10 @@ void Conv3dWinograd::validate(const TensorView& in, const TensorView& out, const
   if (residual) {
     check_shape(label, "residual", *residual, s.cout, D, H, W);
     check_residual(label, *residual, out);
-    check_storage(label, "residual", *residual, in.storage);
+    check_storage(label, "residual", *residual, s.out_storage);
   }
   check_disjoint(label, "input", in, "output", out);
-  check_storage(label, "output", out, in.storage);
+  check_storage(label, "output", out, s.out_storage);
   check_storage(label, "workspace", workspace, Storage::Float);  // V and M stay float with half tensors
   const Layout l = layout(s, tiles_.co, depth_chunk(H, W), H, W);
   winograd::check_workspace(label, workspace, l.v_floats + l.m_floats, in, out, residual);
@@ -173,33 +172,30 @@ void Conv3dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
   const cl::NDRange local(1, 1, 32);  // as Conv2dWinograd: one local size, one PoCL work-group function
   const std::size_t tblocks = std::size_t(ceil_div(l.tp, kGroup * tiles_.nt));
   const std::size_t wx = tiles_.wg_x, wy = tiles_.wg_y > 0 ? tiles_.wg_y : co_blocks_;  // as Conv2dWinograd
-  // The float program is built at construction; the half one (fp16 storage) on the first half run.
-  Kernels& k = kernels_[in.storage == Storage::Half ? 1 : 0];
-  if (!k.input()) k = build(rt, in.storage);
   for (int d0 = 0; d0 < D; d0 += chunk) {
     const int n = std::min(chunk, D - d0);
     // V slots j = 0..n+1 hold input slices d0 - 1 + j; H = 0 makes a zero slice past the depth borders.
     for (int j = 0; j < n + 2; ++j) {
       const int z = d0 - 1 + j;
       const bool inside = z >= 0 && z < D;
-      ocl::set_args(k.input, "wino_input " + label, *in.buffer, cl_int(in.offset + (inside ? z : 0) * HW),
+      ocl::set_args(input_, "wino_input " + label, *in.buffer, cl_int(in.offset + (inside ? z : 0) * HW),
                     *workspace.buffer, cl_int(v_off + j * slot), cl_int(s.cin), cl_int(inside ? H : 0), cl_int(W),
                     cl_int(1), cl_int(l.th), cl_int(l.twg), cl_int(l.rs), cl_int(l.vps), cs_in);
-      rt.enqueue(k.input, cl::NDRange(l.twg, l.th, ocl::round_up(s.cin, 32)), local, label);
+      rt.enqueue(input_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cin, 32)), local, label);
     }
     for (int j = 0; j < n; ++j) {
       // K = 3 * cin: slots j, j + 1, j + 2 (slices d - 1, d, d + 1) are consecutive rows of V.
-      ocl::set_args(k.gemm, "wino_gemm " + label, *workspace.buffer, cl_int(v_off + j * slot), u_, *workspace.buffer,
+      ocl::set_args(gemm_, "wino_gemm " + label, *workspace.buffer, cl_int(v_off + j * slot), u_, *workspace.buffer,
                     m_off, cl_int(3 * s.cin), cl_int(co_blocks_), cl_int(l.tp), cl_int(l.rs), cl_int(l.vps),
                     cl_int(l.mps));
-      rt.enqueue(k.gemm, cl::NDRange(ocl::round_up(tblocks, wx), ocl::round_up(co_blocks_, wy), kPositions),
+      rt.enqueue(gemm_, cl::NDRange(ocl::round_up(tblocks, wx), ocl::round_up(co_blocks_, wy), kPositions),
                  cl::NDRange(wx, wy, 1), label);
       const int d = d0 + j;
-      ocl::set_args(k.output, "wino_output " + label, *workspace.buffer, m_off, bias_, *out.buffer,
+      ocl::set_args(output_, "wino_output " + label, *workspace.buffer, m_off, bias_, *out.buffer,
                     cl_int(out.offset + d * HW), *res.buffer, cl_int(res.offset + d * HW), cl_int(residual ? 1 : 0),
                     cl_int(s.cout), cl_int(H), cl_int(W), cl_int(l.th), cl_int(l.twg), cl_int(l.rs), cl_int(l.mps),
                     cl_int(s.relu ? 1 : 0), cl_int(std::size_t(D) * HW));
-      rt.enqueue(k.output, cl::NDRange(l.twg, l.th, ocl::round_up(s.cout, 32)), local, label);
+      rt.enqueue(output_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cout, 32)), local, label);
     }
   }
 }

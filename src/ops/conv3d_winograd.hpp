@@ -75,12 +75,7 @@ class Conv3dWinograd {
   int co_blocks_ = 0;
   cl::Buffer u_, bias_;
   std::size_t weight_bytes_ = 0;
-  struct Kernels {
-    cl::Kernel input, gemm, output;
-  };
-  Kernels build(ocl::Runtime& rt, Storage storage) const;
-  std::string options_;  // build options of the float program (storage_define adds the half one's)
-  Kernels kernels_[2];   // float tensors, half tensors (kernels/storage.cl)
+  cl::Kernel input_, gemm_, output_;
 };
 
 }  // namespace psmnet::ops

@@ -69,7 +69,8 @@ std::size_t Deconv3d::weight_bytes(const Deconv3dSpec& spec, const Deconv3dTiles
 
 cl::Kernel& Deconv3d::kernel(ocl::Runtime& rt, Storage storage) {
   // ReLU and the residual are kernel arguments: one program per tile, whatever the layer's epilogue.
-  const std::string opts = tile_defines(schema(), tiles_).substr(1) + storage_define(storage);
+  const std::string opts = tile_defines(schema(), tiles_).substr(1) + storage_define(storage) +
+                           (spec_.out_storage == storage ? "" : spec_.out_storage == Storage::Float ? " -DOUT_FLOAT=1" : " -DOUT_HALF=1");
   auto it = kernels_.find(opts);
   if (it == kernels_.end()) it = kernels_.emplace(opts, rt.kernel("deconv3d", "deconv3d", opts)).first;
   return it->second;
@@ -79,14 +80,15 @@ void Deconv3d::validate(const TensorView& in, const TensorView& out, const Tenso
                         const std::string& label) const {
   check_view(label, "input", in);
   check_shape(label, "input", in, spec_.cin, in.d, in.h, in.w);
+  check_storage(label, "input", in, spec_.storage);
   check_shape(label, "output", out, spec_.cout, 2 * in.d, 2 * in.h, 2 * in.w);
   if (residual) {
     check_shape(label, "residual", *residual, spec_.cout, 2 * in.d, 2 * in.h, 2 * in.w);
     check_residual(label, *residual, out);
-    check_storage(label, "residual", *residual, in.storage);
+    check_storage(label, "residual", *residual, spec_.out_storage);
   }
   check_disjoint(label, "input", in, "output", out);
-  check_storage(label, "output", out, in.storage);
+  check_storage(label, "output", out, spec_.out_storage);
 }
 
 void Deconv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,

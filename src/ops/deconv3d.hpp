@@ -16,6 +16,7 @@ namespace psmnet::ops {
 struct Deconv3dSpec {
   int cin = 0, cout = 0;
   bool relu = false;
+  Storage storage = Storage::Float, out_storage = Storage::Float;  // as Conv3dSpec's; weights and bias float
 };
 
 // A work-item's register tile (the kernel's -D options): `vectors` (1..4) vectors of `co` (1, 2, 4, 8, 16)

@@ -246,6 +246,113 @@ TEST_CASE("conv3d on the implicit cost volume matches cost volume construction +
   }
 }
 
+// fp16 storage: input, residual and output held as half. The reference gets the same half-rounded input
+// and residual (weights stay float); the output's own rounding is test::half_output_ratio's bound.
+static void check_half_case(ocl::Runtime& rt, const Case& k) {
+  ops::Conv3dSpec spec{k.cin, k.cout, k.stride, k.relu, Storage::Half, Storage::Half};
+  auto w = random_weights(k.cout, k.cin, 11 + k.cin);
+  auto b = test::random_vector(k.cout, 12 + k.cout);
+  ops::Conv3d conv(rt, spec, w, b);
+  INFO(describe(spec, k.d, k.h, k.w, k.residual, conv.tiles()));
+  const Vol iv{k.cin, k.d, k.h, k.w};
+  auto in = test::rounded_to_half(test::random_vector(iv.size(), 13 + k.d));
+  const int od = conv.out_size(k.d), oh = conv.out_size(k.h), ow = conv.out_size(k.w);
+  auto res = test::rounded_to_half(test::random_vector(std::size_t(k.cout) * od * oh * ow, 14));
+  Vol ov{};
+  auto want = naive_conv3d(in, iv, w, b, k.cout, k.stride, k.residual ? &res : nullptr, k.relu, &ov);
+  auto din = test::to_device_half(in, k.cin, k.d, k.h, k.w);
+  auto dres = test::to_device_half(res, k.cout, od, oh, ow);
+  auto dout = test::device_zeros_half(k.cout, od, oh, ow);
+  conv.validate(din.view, dout.view, k.residual ? &dres.view : nullptr, "conv3d fp16 test");
+  conv.run(rt, din.view, dout.view, k.residual ? &dres.view : nullptr, "conv3d fp16 test");
+  const auto got = test::from_device(dout.view);
+  const double ratio = test::half_output_ratio(got, want, kTol * (1 + test::compare(got, want).max_ref));
+  INFO("worst |d| / tolerance " << ratio);
+  CHECK(ratio <= 1.0);
+}
+
+TEST_CASE("conv3d with fp16 storage under the checker: one small case", "[conv3d][kernel][fp16][oclgrind]") {
+  check_half_case(test::runtime(), {3, 13, 3, 4, 9, 1, true, true});
+}
+
+TEST_CASE("conv3d with fp16 storage matches the naive reference on half-rounded inputs", "[conv3d][kernel][fp16]") {
+  auto& rt = test::runtime();
+  const Case cases[] = {
+      {3, 13, 5, 7, 9, 1, true, true},    // channel vectors, stride 1, residual + ReLU
+      {5, 20, 3, 4, 37, 2, false, false}, // stride 2, no epilogue extras
+      {32, 1, 3, 5, 48, 1, true, true},   // the W-vector kernel: left edge, interior, right edge
+      {3, 2, 2, 3, 20, 1, true, true},    // W-vector, partial block
+  };
+  for (const Case& k : cases) check_half_case(rt, k);
+  // The implicit cost volume reads half features.
+  const int c = 5, cout = 13, disp = 7, h = 4, wd = 6, cin = 2 * c;
+  auto w = random_weights(cout, cin, 36);
+  auto b = test::random_vector(cout, 32);
+  ops::Conv3d conv(rt, {cin, cout, 1, true, Storage::Half, Storage::Half}, w, b);
+  const int fs = c * h * wd;
+  auto feats = test::rounded_to_half(test::random_vector(std::size_t(2 * fs), 40));
+  std::vector<float> left(feats.begin(), feats.begin() + fs), right(feats.begin() + fs, feats.end());
+  auto want = naive_conv3d(naive_cost_volume(left, right, c, disp, h, wd), {cin, disp, h, wd}, w, b, cout, 1, nullptr, true);
+  auto dfeat = test::to_device_half(feats, 2 * c, 1, h, wd);
+  TensorView lv{&dfeat.buffer, 0, c, 1, h, wd, Storage::Half}, rv{&dfeat.buffer, fs, c, 1, h, wd, Storage::Half};
+  auto dout = test::device_zeros_half(cout, disp, h, wd);
+  conv.validate_cost_volume(lv, rv, disp, dout.view, "cost volume conv fp16");
+  conv.run_cost_volume(rt, lv, rv, disp, dout.view, "cost volume conv fp16");
+  const auto got = test::from_device(dout.view);
+  const double ratio = test::half_output_ratio(got, want, kTol * (1 + test::compare(got, want).max_ref));
+  INFO("cost volume: worst |d| / tolerance " << ratio);
+  CHECK(ratio <= 1.0);
+}
+
+TEST_CASE("conv3d refuses views stored otherwise than its spec says", "[conv3d][fp16]") {
+  auto& rt = test::runtime();
+  ops::Conv3d conv(rt, {3, 4, 1, false}, random_weights(4, 3, 1), test::random_vector(4, 2));
+  auto in = test::device_zeros(3, 2, 3, 4);
+  auto out = test::device_zeros_half(4, 2, 3, 4);
+  test::expect_invalid([&] { conv.validate(in.view, out.view, nullptr, "mixed"); }, "output is stored as half, expected float");
+  // A classifier's last conv: half input, float output and residual.
+  ops::Conv3d head(rt, {3, 4, 1, false, Storage::Half, Storage::Float}, random_weights(4, 3, 1), test::random_vector(4, 2));
+  auto in_half = test::device_zeros_half(3, 2, 3, 4);
+  auto out_float = test::device_zeros(4, 2, 3, 4);
+  auto res_half = test::device_zeros_half(4, 2, 3, 4);
+  CHECK_NOTHROW(head.validate(in_half.view, out_float.view, &out_float.view, "in place"));
+  test::expect_invalid([&] { head.validate(in_half.view, out_float.view, &res_half.view, "mixed"); },
+                       "residual is stored as half, expected float");
+  test::expect_invalid([&] { head.validate(in.view, out_float.view, nullptr, "mixed"); },
+                       "input is stored as float, expected half");
+}
+
+// The classifiers' last conv with fp16 storage: half input, float output and residual (the costs the
+// regression reads), on both kernels (32 -> 1 takes the W-vector one, 5 -> 20 the channel-vector one).
+TEST_CASE("conv3d with a half input writes a float output: only the input is rounded", "[conv3d][kernel][fp16]") {
+  auto& rt = test::runtime();
+  const Case cases[] = {{32, 1, 3, 5, 20, 1, true, false}, {5, 20, 3, 4, 9, 1, true, true}};
+  for (const Case& k : cases) {
+    ops::Conv3dSpec spec{k.cin, k.cout, k.stride, k.relu, Storage::Half, Storage::Float};
+    auto w = random_weights(k.cout, k.cin, 11 + k.cin);
+    auto b = test::random_vector(k.cout, 12 + k.cout);
+    ops::Conv3d conv(rt, spec, w, b);
+    INFO(describe(spec, k.d, k.h, k.w, k.residual, conv.tiles()));
+    const Vol iv{k.cin, k.d, k.h, k.w};
+    auto in = test::rounded_to_half(test::random_vector(iv.size(), 13 + k.d));
+    auto res = test::random_vector(std::size_t(k.cout) * k.d * k.h * k.w, 14);
+    auto want = naive_conv3d(in, iv, w, b, k.cout, 1, &res, k.relu);
+    // Input and output in one buffer, as in the arena: the float output after the half input.
+    const std::size_t in_halves = (iv.size() + 63) / 64 * 64;
+    cl::Buffer arena = rt.alloc(in_halves * 2 + want.size() * 4);
+    const auto h = ops::halves_from_floats(in);
+    rt.write(arena, 0, h.size() * 2, h.data());
+    TensorView vin{&arena, 0, k.cin, k.d, k.h, k.w, Storage::Half};
+    TensorView vout{&arena, int(in_halves / 2), k.cout, k.d, k.h, k.w, Storage::Float};
+    auto dres = test::to_device(res, k.cout, k.d, k.h, k.w);
+    conv.validate(vin, vout, &dres.view, "conv3d half -> float");
+    conv.run(rt, vin, vout, &dres.view, "conv3d half -> float");
+    auto diff = test::compare(test::from_device(vout), want);
+    INFO("max abs " << diff.max_abs << " max |ref| " << diff.max_ref);
+    CHECK(diff.max_abs <= kTol * (1 + diff.max_ref));
+  }
+}
+
 TEST_CASE("conv3d rejects bad shapes, weights and tiles with InvalidArgument", "[conv3d]") {
   auto& rt = test::runtime();
   auto is_invalid = [](const Error& e) { return e.code() == ErrorCode::InvalidArgument; };

@@ -94,7 +94,75 @@ void check_case(const Case& c, std::uint32_t seed) {
   CHECK(d.max_abs <= kRelTol * (1.0 + d.max_ref));
 }
 
+// fp16 storage: the input (and the output and residual) as half, V and M float. The reference is fed the
+// same half-rounded input and residual; a half output may further move by its own rounding
+// (test::half_output_ratio), a float one keeps the float32 tolerance.
+void check_case_storage(const Case& c, std::uint32_t seed, Storage in_storage, Storage out_storage) {
+  auto& rt = test::runtime();
+  const Conv3dSpec s{c.cin, c.cout, 1, c.relu, in_storage, out_storage};
+  const float ws = 1.f / std::sqrt(float(27 * c.cin));
+  auto w = test::random_vector(std::size_t(c.cout) * c.cin * 27, seed, -ws, ws);
+  auto b = test::random_vector(c.cout, seed + 1, -0.5f, 0.5f);
+  auto x = test::random_vector(std::size_t(c.cin) * c.d * c.h * c.w, seed + 2);
+  if (in_storage == Storage::Half) x = test::rounded_to_half(x);
+  const std::size_t n_out = std::size_t(c.cout) * c.d * c.h * c.w;
+  std::vector<float> r;
+  if (c.residual) r = test::random_vector(n_out, seed + 3);
+  if (c.residual && out_storage == Storage::Half) r = test::rounded_to_half(r);
+  auto put = [](const std::vector<float>& v, Storage st, int ch, int d, int h, int wd) {
+    return st == Storage::Half ? test::to_device_half(v, ch, d, h, wd) : test::to_device(v, ch, d, h, wd);
+  };
+  Conv3dWinograd conv(rt, s, w, b, c.chunk, c.tiles);
+  auto in = put(x, in_storage, c.cin, c.d, c.h, c.w);
+  auto out = put(std::vector<float>(n_out, std::nanf("")), out_storage, c.cout, c.d, c.h, c.w);
+  test::DeviceTensor res;
+  if (c.residual) res = put(r, out_storage, c.cout, c.d, c.h, c.w);
+  const std::size_t n_ws = conv.workspace_floats(c.h, c.w);
+  auto work = test::to_device(std::vector<float>(n_ws, std::nanf("")), int(n_ws), 1, 1, 1);
+  conv.validate(in.view, out.view, c.residual ? &res.view : nullptr, work.view, "test fp16");
+  conv.run(rt, in.view, out.view, c.residual ? &res.view : nullptr, work.view, "test fp16");
+  const auto got = test::from_device(out.view);
+  const auto want = naive_conv3d(x, c.cin, c.d, c.h, c.w, w, b, c.cout, c.residual ? &r : nullptr, c.relu);
+  const test::Diff d = test::compare(got, want);
+  const double fp32_tol = kRelTol * (1.0 + d.max_ref);
+  INFO(c.cin << "->" << c.cout << " at " << c.d << "x" << c.h << "x" << c.w << " in "
+             << (in_storage == Storage::Half ? "half" : "float") << ", out " << (out_storage == Storage::Half ? "half" : "float")
+             << ": max err " << d.max_abs << ", max |ref| " << d.max_ref);
+  if (out_storage == Storage::Half)
+    CHECK(test::half_output_ratio(got, want, fp32_tol) <= 1.0);
+  else
+    CHECK(d.max_abs <= fp32_tol);
+}
+
 }  // namespace
+
+TEST_CASE("conv3d_winograd with fp16 storage: half and mixed tensors match the naive conv on half-rounded inputs",
+          "[conv3d_winograd][kernel][fp16]") {
+  check_case_storage({32, 32, 5, 9, 70, true, true, 2}, 61, Storage::Half, Storage::Half);   // dres1.2-like
+  check_case_storage({64, 64, 3, 6, 20, true, true}, 62, Storage::Float, Storage::Half);     // hourglass conv2
+  check_case_storage({64, 64, 4, 5, 17, true, false}, 63, Storage::Float, Storage::Float);   // conv4: fp32 program
+  check_case_storage({13, 9, 3, 4, 7, false, true}, 64, Storage::Half, Storage::Float);
+}
+
+TEST_CASE("conv3d_winograd refuses views stored otherwise than its spec says", "[conv3d_winograd][fp16]") {
+  auto& rt = test::runtime();
+  const Conv3dSpec s{32, 32, 1, true, Storage::Half, Storage::Half};
+  Conv3dWinograd conv(rt, s, test::random_vector(32 * 32 * 27, 70), test::random_vector(32, 71));
+  auto in_f = test::device_zeros(32, 2, 4, 8);
+  auto in_h = test::device_zeros_half(32, 2, 4, 8);
+  auto out_f = test::device_zeros(32, 2, 4, 8);
+  auto out_h = test::device_zeros_half(32, 2, 4, 8);
+  const std::size_t n_ws = conv.workspace_floats(4, 8);
+  auto work = test::device_zeros(int(n_ws), 1, 1, 1);
+  auto work_h = test::device_zeros_half(int(n_ws), 1, 1, 1);
+  CHECK_NOTHROW(conv.validate(in_h.view, out_h.view, nullptr, work.view, "ok"));
+  test::expect_invalid([&] { conv.validate(in_f.view, out_h.view, nullptr, work.view, "bad"); },
+                       "input is stored as float, expected half");
+  test::expect_invalid([&] { conv.validate(in_h.view, out_f.view, nullptr, work.view, "bad"); },
+                       "output is stored as float, expected half");
+  test::expect_invalid([&] { conv.validate(in_h.view, out_h.view, nullptr, work_h.view, "bad"); },
+                       "workspace is stored as half, expected float");
+}
 
 TEST_CASE("conv3d_winograd: supports only stride-1 convs", "[conv3d_winograd]") {
   CHECK(Conv3dWinograd::supports({32, 32, 1, true}));

@@ -110,6 +110,41 @@ TEST_CASE("deconv3d matches a naive scatter ConvTranspose3d", "[deconv3d][kernel
   }
 }
 
+// fp16 storage: residual and output held as half, the input half or float (the hourglass's conv5 reads the
+// float conv4); the reference gets the same half-rounded input and residual (weights stay float), and the
+// output's own rounding is test::half_output_ratio's bound.
+TEST_CASE("deconv3d with fp16 storage matches the naive reference on half-rounded inputs", "[deconv3d][kernel][fp16]") {
+  auto& rt = test::runtime();
+  struct Case {
+    int cin, cout, d, h, w;
+    bool residual, relu;
+  };
+  const Case cases[] = {{3, 13, 3, 5, 7, true, true}, {5, 20, 2, 3, 19, false, false}, {32, 1, 1, 2, 3, true, true}};
+  for (const Case& k : cases)
+  for (Storage in_storage : {Storage::Half, Storage::Float}) {
+    INFO("cin " << k.cin << " cout " << k.cout << " in " << k.d << "x" << k.h << "x" << k.w << " input "
+                << (in_storage == Storage::Half ? "half" : "float"));
+    auto w = random_weights(k.cin, k.cout, 51 + k.cin);
+    auto b = test::random_vector(k.cout, 52 + k.cout);
+    ops::Deconv3d deconv(rt, {k.cin, k.cout, k.relu, in_storage, Storage::Half}, w, b);
+    auto in = test::random_vector(std::size_t(k.cin) * k.d * k.h * k.w, 53 + k.w);
+    if (in_storage == Storage::Half) in = test::rounded_to_half(in);
+    const int od = 2 * k.d, oh = 2 * k.h, ow = 2 * k.w;
+    auto res = test::rounded_to_half(test::random_vector(std::size_t(k.cout) * od * oh * ow, 54));
+    auto want = naive_deconv3d(in, k.cin, k.d, k.h, k.w, w, b, k.cout, k.residual ? &res : nullptr, k.relu);
+    auto din = in_storage == Storage::Half ? test::to_device_half(in, k.cin, k.d, k.h, k.w)
+                                           : test::to_device(in, k.cin, k.d, k.h, k.w);
+    auto dres = test::to_device_half(res, k.cout, od, oh, ow);
+    auto dout = test::device_zeros_half(k.cout, od, oh, ow);
+    deconv.validate(din.view, dout.view, k.residual ? &dres.view : nullptr, "deconv3d fp16 test");
+    deconv.run(rt, din.view, dout.view, k.residual ? &dres.view : nullptr, "deconv3d fp16 test");
+    const auto got = test::from_device(dout.view);
+    const double ratio = test::half_output_ratio(got, want, kTol * (1 + test::compare(got, want).max_ref));
+    INFO("worst |d| / tolerance " << ratio);
+    CHECK(ratio <= 1.0);
+  }
+}
+
 TEST_CASE("deconv3d writes a channel slice of a bigger buffer and leaves the rest alone", "[deconv3d][kernel]") {
   auto& rt = test::runtime();
   const int cin = 4, cout = 5, d = 2, h = 3, w = 4;

@@ -64,6 +64,38 @@ void run_case(const std::string& dir, const std::string& ckpt_dir, const Case& c
   std::printf("%s (%s): disparity max |d| %.3g px, mean |d| %.3g px\n", c.name, c.checkpoint, d.max_abs, d.mean_abs);
 }
 
+// fp16 storage (the 3D part's tensors rounded to half, arithmetic in float) against the same float32
+// reference: the bounds, mean |d| <= 2e-2 px and max |d| <= 0.5 px (half keeps 11 significant
+// bits, so each stored value moves by up to 2^-12 of itself).
+void run_case_fp16(const std::string& dir, const std::string& ckpt_dir, const Case& c) {
+  ModelOptions mo;
+  mo.device = test::device_selector();
+  mo.precision = Precision::Fp16Storage;
+  Model model(ckpt_dir + "/" + c.checkpoint, mo);
+  cv::Mat left = cv::imread(dir + "/" + c.left, cv::IMREAD_COLOR);
+  cv::Mat right = cv::imread(dir + "/" + c.right, cv::IMREAD_COLOR);
+  REQUIRE(!left.empty());
+  InferOptions io;
+  io.max_disparity = c.max_disparity;
+  io.align_corners = c.align_corners;
+  std::map<std::string, std::vector<float>> inter;
+  cv::Mat disp = model.infer_with_intermediates(left, right, io, inter);
+  for (const char* what : {"feat_left", "feat_right", "cost_final"}) {
+    test::Diff d = test::compare(inter.at(what), io::read_npy(dir + "/" + c.name + "_" + what + ".npy").data);
+    std::printf("  %s fp16-storage: max |d| %.3g, mean |d| %.3g (max |ref| %.3g)\n", what, d.max_abs, d.mean_abs, d.max_ref);
+  }
+  io::FloatArray want = io::read_npy(dir + "/" + c.name + "_disp.npy");
+  REQUIRE(want.shape == std::vector<int>{disp.rows, disp.cols});
+  std::vector<float> got(disp.ptr<float>(), disp.ptr<float>() + disp.total());
+  test::Diff d = test::compare(got, want.data);
+  INFO(c.name << " (" << c.checkpoint << ") fp16-storage: disparity max |d| " << d.max_abs << " px, mean |d| "
+              << d.mean_abs << " px");
+  CHECK(d.mean_abs <= 2e-2);
+  CHECK(d.max_abs <= 0.5);
+  std::printf("%s (%s) fp16-storage: disparity max |d| %.3g px, mean |d| %.3g px\n", c.name, c.checkpoint,
+              d.max_abs, d.mean_abs);
+}
+
 }  // namespace
 
 TEST_CASE("sh_small: stackhourglass equals the reference (zip checkpoint)", "[golden]") {
@@ -87,4 +119,20 @@ TEST_CASE("sh_full: the whole Middlebury pair equals the reference", "[long]") {
   const std::string dir = PSMNET_SHARED_FIXTURES;
   REQUIRE(fs::exists(dir + "/sh_full_disp.npy"));
   run_case(dir, dir, {"sh_full", "psmnet_stackhourglass_seed1.tar", "motorcycle_left.png", "motorcycle_right.png", 192, false});
+}
+
+TEST_CASE("fp16-storage: the small cases stay within 2e-2 px mean and 0.5 px max of the reference", "[golden][fp16]") {
+  run_case_fp16(PSMNET_TEST_DATA, PSMNET_TEST_DATA,
+                {"sh_small", "psmnet_stackhourglass_seed1.tar", "crop_left.png", "crop_right.png", 64, false});
+  run_case_fp16(PSMNET_TEST_DATA, PSMNET_TEST_DATA,
+                {"sh_small_ac", "psmnet_stackhourglass_seed1.tar", "crop_left.png", "crop_right.png", 64, true});
+  run_case_fp16(PSMNET_TEST_DATA, PSMNET_TEST_DATA,
+                {"basic_small", "psmnet_basic_seed1.tar", "crop_left.png", "crop_right.png", 64, false});
+}
+
+// With the long test of the whole pair (label "long"): D = 192, where the 3D part is deepest.
+TEST_CASE("sh_full fp16-storage: the whole Middlebury pair within 2e-2 px mean and 0.5 px max", "[long][fp16]") {
+  const std::string dir = PSMNET_SHARED_FIXTURES;
+  REQUIRE(fs::exists(dir + "/sh_full_disp.npy"));
+  run_case_fp16(dir, dir, {"sh_full", "psmnet_stackhourglass_seed1.tar", "motorcycle_left.png", "motorcycle_right.png", 192, false});
 }

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <utility>
+#include "psmnet/psmnet.hpp"
 
 #include "graph/planner.hpp"
 #include "model/architecture.hpp"
@@ -52,7 +53,7 @@ void check_no_overlap(const Graph& g, const MemoryPlan& plan, std::size_t align)
     const TensorInfo& s = g.tensors[t];
     if (s.parent < 0) continue;
     const TensorInfo& p = g.tensors[s.parent];
-    REQUIRE(plan.offsets[t] == plan.offsets[s.parent] + std::size_t(s.channel_offset) * p.d * p.h * p.w * 4);
+    REQUIRE(plan.offsets[t] == plan.offsets[s.parent] + std::size_t(s.channel_offset) * p.d * p.h * p.w * psmnet::element_bytes(p.storage));
   }
 }
 
@@ -100,6 +101,57 @@ TEST_CASE("planner keeps the PSMNet arena within 5% of the lower bound", "[plann
     CHECK(double(plan.arena_bytes) <= 1.05 * double(plan.lower_bound_bytes));
     CHECK(plan.unshared_bytes > plan.arena_bytes);
   }
+}
+
+// fp16 storage: the 3D part's tensors are half, except the ones model::network keeps float for precision
+// (the cost-volume conv's output, the hourglasses' conv1/conv3/conv4) and the classifiers' costs (the
+// regression's float input); the feature net ("left." / "right."), every workspace and the disparity stay
+// float. The costs after the first are added in place (no tensor of their own), and the classifiers'
+// first conv is direct (no workspace at the memory peak).
+TEST_CASE("planner with fp16 storage: which tensors are half, and the arena at the issue's size", "[planner][fp16]") {
+  struct Case {
+    psmnet::Architecture arch;
+    int h, w, d;
+  };
+  auto ends_with = [](const std::string& s, const std::string& t) {
+    return s.size() >= t.size() && s.compare(s.size() - t.size(), t.size(), t) == 0;
+  };
+  for (Case c : {Case{psmnet::Architecture::StackHourglass, 384, 1248, 192}, Case{psmnet::Architecture::StackHourglass, 250, 300, 64},
+                 Case{psmnet::Architecture::Basic, 500, 741, 192}}) {
+    model::GraphOptions o;
+    o.height = c.h, o.width = c.w, o.max_disparity = c.d;
+    o.half_storage = true;
+    const Graph half = model::build_graph(c.arch, o);
+    int costs = 0, half_tensors = 0;
+    for (std::size_t t = 0; t < half.tensors.size(); ++t) {
+      const std::string& name = half.tensors[t].name;
+      INFO(name);
+      const bool cost = ends_with(name, ".2") && name.find("classif") != std::string::npos;
+      const bool is_float = int(t) == half.disparity || cost || name.rfind("left.", 0) == 0 ||
+                            name.rfind("right.", 0) == 0 || ends_with(name, ".workspace") || name == "dres0.0" ||
+                            ends_with(name, ".conv1.0") || ends_with(name, ".conv3.0") || ends_with(name, ".conv4.0");
+      costs += cost;
+      half_tensors += !is_float;
+      CHECK(half.tensors[t].storage == (is_float ? psmnet::Storage::Float : psmnet::Storage::Half));
+      CHECK(half.tensors[t].bytes() == half.tensors[t].elements() * (is_float ? 4 : 2));
+    }
+    CHECK(costs == 1);  // the later costs are written in place over the first
+    CHECK(half_tensors >= 10);  // basic: dres0.2, dres1.x, dres2-4, classify.0
+    for (const Node& n : half.nodes)
+      if (n.label.rfind("classif", 0) == 0) CHECK(n.type == OpType::Conv3d);
+    const MemoryPlan ph = plan_memory(half, 128);
+    check_no_overlap(half, ph, 128);
+    CHECK(ph.arena_bytes >= ph.lower_bound_bytes);
+  }
+  // The issue's size: arena + weights within 0.4 GB, about half the fp32 arena.
+  model::GraphOptions o;
+  o.height = 384, o.width = 1248, o.max_disparity = 192;
+  const std::size_t fp32 = plan_memory(model::build_graph(psmnet::Architecture::StackHourglass, o), 128).arena_bytes;
+  const psmnet::MemoryReport r = psmnet::plan_memory(psmnet::Architecture::StackHourglass, 384, 1248, 192, "",
+                                                     psmnet::Precision::Fp16Storage);
+  INFO("fp32 arena " << fp32 << ", fp16 arena " << r.arena_bytes << ", weights " << r.weights_bytes);
+  CHECK(r.arena_bytes + r.weights_bytes <= 400000000u);
+  CHECK(double(r.arena_bytes) <= 0.5 * double(fp32));
 }
 
 TEST_CASE("planner gives each Winograd conv a workspace alive during that node only", "[planner]") {

@@ -16,6 +16,7 @@
 #include "cl/runtime.hpp"
 #include "model/architecture.hpp"
 #include "ops/random_vector.hpp"
+#include "ops/half.hpp"
 #include "ops/tensor.hpp"
 #include "psmnet/error.hpp"
 
@@ -74,7 +75,45 @@ inline DeviceTensor device_zeros(int c, int d, int h, int w) {
   return to_device(std::vector<float>(std::size_t(c) * d * h * w, 0.f), c, d, h, w);
 }
 
+// fp16 storage: `data` rounded to half (round to nearest even) in a half buffer, and a Storage::Half view.
+inline DeviceTensor to_device_half(const std::vector<float>& data, int c, int d, int h, int w) {
+  DeviceTensor t;
+  t.buffer = runtime().upload(ops::halves_from_floats(data), CL_MEM_READ_WRITE);
+  t.view = TensorView{&t.buffer, 0, c, d, h, w, Storage::Half};
+  return t;
+}
+inline DeviceTensor device_zeros_half(int c, int d, int h, int w) {
+  return to_device_half(std::vector<float>(std::size_t(c) * d * h * w, 0.f), c, d, h, w);
+}
+
+// What fp16 storage keeps of each value: the inputs a reference must be fed to match a half-storage op.
+inline std::vector<float> rounded_to_half(std::vector<float> v) {
+  for (float& x : v) x = ops::round_to_half(x);
+  return v;
+}
+
+// The worst ratio |got - want| / tol over the elements, for an op whose output is stored as half and whose
+// reference `want` was fed the same half-rounded inputs. The kernel computes y in float (|y - want| <=
+// fp32_tol, the op's float32 tolerance) and stores half(y); round to nearest even moves y by at most
+// 2^-11 |y| (half keeps 11 significant bits), or 2^-25 below the normal range. So
+// tol = 2^-11 * (|want| + fp32_tol) + fp32_tol + 2^-25; the check is ratio <= 1.
+inline double half_output_ratio(const std::vector<float>& got, const std::vector<float>& want, double fp32_tol) {
+  if (got.size() != want.size() || got.empty()) return INFINITY;
+  double worst = 0;
+  for (std::size_t i = 0; i < got.size(); ++i) {
+    const double tol = std::ldexp(std::fabs(double(want[i])) + fp32_tol, -11) + fp32_tol + std::ldexp(1.0, -25);
+    const double r = std::fabs(double(got[i]) - double(want[i])) / tol;
+    if (!(r <= worst)) worst = std::isnan(r) ? INFINITY : r;
+  }
+  return worst;
+}
+
 inline std::vector<float> from_device(const TensorView& v) {
+  if (v.storage == Storage::Half) {
+    std::vector<std::uint16_t> h(v.elements());
+    runtime().read(*v.buffer, std::size_t(v.offset) * 2, v.bytes(), h.data());
+    return ops::floats_from_halves(h);
+  }
   std::vector<float> out(v.elements());
   runtime().read(*v.buffer, std::size_t(v.offset) * sizeof(float), v.bytes(), out.data());
   return out;

@@ -80,6 +80,18 @@ def test_basic_model_equals_reference():
     assert_reference(model.infer(*crop_pair()), "basic_small")
 
 
+def test_fp16_storage_stays_within_its_bounds_and_halves_the_arena():
+    fp32 = psmnet_cl.Model(SH, max_disparity=64, tile_cache="none")
+    half = psmnet_cl.Model(SH, max_disparity=64, tile_cache="none", precision="fp16-storage")
+    want = np.load(DATA / "sh_small_disp.npy")
+    err = np.abs(half.infer(*crop_pair()) - want)
+    assert err.mean() <= 2e-2 and err.max() <= 0.5  # the bounds for fp16 storage
+    # The 3D part, where the peak is, is half; the float costs beside it keep it a little above half.
+    assert 0.5 < half.memory(256, 320)["arena_bytes"] / fp32.memory(256, 320)["arena_bytes"] < 0.55
+    with pytest.raises(psmnet_cl.InvalidArgumentError, match="precision"):
+        psmnet_cl.Model(SH, precision="fp8")
+
+
 def test_infer_full_gives_disparity_and_confidence(sh_model):
     disparity, confidence = sh_model.infer_full(*crop_pair())
     assert_reference(disparity, "sh_small")

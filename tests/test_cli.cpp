@@ -90,7 +90,8 @@ TEST_CASE("cli: plan prints the memory plan as JSON", "[cli]") {
   Result r = run("plan --height 384 --width 1248 --max-disparity 192 --json");
   REQUIRE(r.code == 0);
   auto j = nlohmann::json::parse(r.out);
-  CHECK(j.size() == 7);
+  CHECK(j.size() == 8);
+  CHECK(j["precision"] == "fp32");
   for (const char* k : {"arena_bytes", "lower_bound_bytes", "unshared_bytes", "weights_bytes", "device", "fits_device",
                         "fit_problem"})
     CHECK(j.contains(k));
@@ -103,6 +104,14 @@ TEST_CASE("cli: plan prints the memory plan as JSON", "[cli]") {
   const double floats = 5224768.0 + 3 * 3207168.0 + 3 * 829440.0;
   CHECK(weights > floats * 4 * 0.99);
   CHECK(weights < floats * 4 * 1.01);
+  // fp16 storage: most of the 3D part in half, arena + weights at most 0.4 GB at this size.
+  Result h = run("plan --height 384 --width 1248 --max-disparity 192 --precision fp16-storage --json");
+  REQUIRE(h.code == 0);
+  auto jh = nlohmann::json::parse(h.out);
+  CHECK(jh["precision"] == "fp16-storage");
+  CHECK(2 * double(jh["arena_bytes"]) < 1.02 * arena);
+  CHECK(double(jh["arena_bytes"]) + double(jh["weights_bytes"]) <= 0.4e9);
+  CHECK(run("plan --height 384 --width 1248 --precision fp8").code == 2);
 }
 
 TEST_CASE("cli: every subcommand has --help with an example", "[cli]") {

@@ -86,8 +86,9 @@ def test_fp16_storage_stays_within_its_bounds_and_halves_the_arena():
     want = np.load(DATA / "sh_small_disp.npy")
     err = np.abs(half.infer(*crop_pair()) - want)
     assert err.mean() <= 2e-2 and err.max() <= 0.5  # the issue's bounds for fp16 storage
-    # The 3D part, where the peak is, is half; the float costs beside it keep it a little above half.
-    assert 0.5 < half.memory(256, 320)["arena_bytes"] / fp32.memory(256, 320)["arena_bytes"] < 0.55
+    # At D = 192 the peak is in the 3D part, mostly half (and without the classifiers' Winograd workspace).
+    ratio = half.memory(256, 320, max_disparity=192)["arena_bytes"] / fp32.memory(256, 320, max_disparity=192)["arena_bytes"]
+    assert 0.4 < ratio < 0.55
     with pytest.raises(psmnet_cl.InvalidArgumentError, match="precision"):
         psmnet_cl.Model(SH, precision="fp8")
 

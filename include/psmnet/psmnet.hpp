@@ -21,11 +21,11 @@ namespace psmnet {
 
 enum class Architecture { Auto, StackHourglass, Basic };
 
-// How intermediate tensors are held on the device. Fp16Storage keeps the tensors of the 3D part (from the
-// cost volume on, where the memory peak is) as IEEE half, read and written with vload_half/vstore_half
-// (core OpenCL, no cl_khr_fp16 needed): about half the arena. The feature net, the costs the regression
-// reads, the disparity and the confidence stay float, as do the weights; all arithmetic, the softmax and
-// the regression are float.
+// How intermediate tensors are held on the device. Fp16Storage keeps most tensors of the 3D part (where
+// the memory peak is) as IEEE half, read and written with vload_half/vstore_half (core OpenCL, no
+// cl_khr_fp16 needed): about half the arena. The feature net, the few 3D tensors whose rounding matters
+// most (docs/ARCHITECTURE.md, "fp16 storage"), the costs the regression reads, the disparity and the
+// confidence stay float, as do the weights; all arithmetic, the softmax and the regression are float.
 enum class Precision { Fp32, Fp16Storage };
 // "fp32", "fp16-storage"; parse_precision throws Error(InvalidArgument) for any other name.
 const char* precision_name(Precision p);

@@ -23,6 +23,10 @@ struct GraphOptions {
   bool winograd = true;
   // Run the 3x3x3 stride-1 convs that ops::Conv3dWinograd::preferred picks as Winograd (with a workspace).
   bool winograd3d = true;
+  // fp16 storage (psmnet::Precision::Fp16Storage): the tensors the network marks `half` (the 3D part's, where
+  // the memory peak is) are held as half; the feature net, the costs the regression reads and the outputs
+  // stay float.
+  bool half_storage = false;
 };
 
 // The architecture as data: a size-free network (its layers, its tensors with channels and extents, its
@@ -41,6 +45,7 @@ struct NetTensor {
   Extent d, h, w;
   int parent = -1, channel_offset = 0;
   bool workspace = false;
+  bool half = false;  // held as half with GraphOptions::half_storage (a slice: as its parent)
 };
 
 // A node of the size-free network: FLOPs and bytes are filled in per size; a param that depends on the
@@ -58,8 +63,9 @@ struct Network {
   std::map<std::string, int> named_outputs;  // "feat_left", "feat_right", "cost_final"
 };
 
-// The network of a concrete architecture; winograd and confidence as in GraphOptions.
-Network network(Architecture a, bool winograd, bool winograd3d, bool confidence);
+// The network of a concrete architecture; winograd, confidence and half_storage as in GraphOptions
+// (half_storage sets the 3D layers' LayerSpec::storage and keeps the classifiers' first conv direct).
+Network network(Architecture a, bool winograd, bool winograd3d, bool confidence, bool half_storage = false);
 // The graph of that network for one size (validate_size first). keep_intermediates keeps the named outputs.
 graph::Graph instantiate(const Network& n, const GraphOptions& o);
 
@@ -70,7 +76,7 @@ void validate_size(Architecture a, const GraphOptions& o);
 graph::Graph build_graph(Architecture a, const GraphOptions& o);
 
 // The layers with weights of an architecture, by module path (network(a, ...).layers: no graph is built).
-std::map<std::string, graph::LayerSpec> architecture_layers(Architecture a);
+std::map<std::string, graph::LayerSpec> architecture_layers(Architecture a, bool half_storage = false);
 
 // Every tensor the checkpoint must hold for this architecture: (key without 'module.', shape).
 std::vector<std::pair<std::string, std::vector<long long>>> expected_tensors(Architecture a);

@@ -53,7 +53,7 @@ class PlanCache {
                   const std::map<std::string, std::unique_ptr<LayerOp>>& layers,
                   const std::map<graph::OpType, nlohmann::json>& node_tiles);
 
-  std::map<std::tuple<int, int, int, bool, bool, bool>, std::unique_ptr<Plan>> plans_;
+  std::map<std::tuple<int, int, int, bool, bool, bool, bool>, std::unique_ptr<Plan>> plans_;
   std::map<std::string, std::unique_ptr<LayerOp>> node_ops_;  // weightless ops, by op name + variant
 };
 

@@ -148,7 +148,8 @@ void Conv3d::enqueue(ocl::Runtime& rt, const Conv3dTiles& t, const cl::Buffer& w
                      const TensorView* residual, const TensorView& out, const std::string& label) {
   const char* name = t.along_w ? "conv3d_xvec" : "conv3d";
   const std::string opts = tile_defines(schema(), t).substr(1) + " -DSTRIDE=" + std::to_string(spec_.stride) +
-                           " -DCOST_VOLUME=" + (cost_volume ? "1" : "0");
+                           " -DCOST_VOLUME=" + (cost_volume ? "1" : "0") + storage_define(in.storage) +
+                           (out.storage == in.storage ? "" : out.storage == Storage::Float ? " -DOUT_FLOAT=1" : " -DOUT_HALF=1");
   const std::string key = std::string(name) + " " + opts;
   auto it = kernels_.find(key);
   if (it == kernels_.end()) it = kernels_.emplace(key, rt.kernel("conv3d", name, opts)).first;
@@ -172,12 +173,15 @@ void Conv3d::validate(const TensorView& in, const TensorView& out, const TensorV
   check_view(label, "input", in);
   const int od = out_size(in.d), oh = out_size(in.h), ow = out_size(in.w);
   check_shape(label, "input", in, spec_.cin, in.d, in.h, in.w);
+  check_storage(label, "input", in, spec_.storage);
   check_shape(label, "output", out, spec_.cout, od, oh, ow);
   if (residual) {
     check_shape(label, "residual", *residual, spec_.cout, od, oh, ow);
     check_residual(label, *residual, out);
+    check_storage(label, "residual", *residual, spec_.out_storage);
   }
   check_disjoint(label, "input", in, "output", out);
+  check_storage(label, "output", out, spec_.out_storage);
 }
 
 void Conv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
@@ -197,6 +201,9 @@ void Conv3d::validate_cost_volume(const TensorView& left, const TensorView& righ
   const int c = spec_.cin / 2;
   check_shape(label, "left features", left, c, 1, left.h, left.w);
   check_shape(label, "right features", right, c, 1, left.h, left.w);
+  check_storage(label, "left features", left, spec_.storage);
+  check_storage(label, "right features", right, spec_.storage);
+  check_storage(label, "output", out, spec_.out_storage);
   check_shape(label, "output", out, spec_.cout, disparities, left.h, left.w);
   check_int_range(label, double(spec_.cin) * disparities * left.h * left.w);
   check_disjoint(label, "left features", left, "output", out);

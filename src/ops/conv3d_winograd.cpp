@@ -128,15 +128,19 @@ Conv3dWinograd::Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const s
   weight_bytes_ = (u.size() + bias.size()) * sizeof(float);
 
   const std::string opts = tile_defines(Conv2dWinograd::schema(), tiles_);  // as Conv2dWinograd: one build
-  input_ = rt.kernel("conv2d_winograd", "wino_input", opts);
-  gemm_ = rt.kernel("conv2d_winograd", "wino_gemm", opts);
-  output_ = rt.kernel("conv2d_winograd", "wino_output", opts);
+  // Float: the 2D op's program. Half (fp16 storage): its half variant (half tensors; U, V, M float). The
+  // input transform reads the input, the output transform writes the output and reads the residual, and
+  // the GEMM touches neither: each takes the program of its tensors' storage, so a mix needs no new one.
+  input_ = rt.kernel("conv2d_winograd", "wino_input", opts + storage_define(s.storage));
+  gemm_ = rt.kernel("conv2d_winograd", "wino_gemm", opts + storage_define(s.out_storage));
+  output_ = rt.kernel("conv2d_winograd", "wino_output", opts + storage_define(s.out_storage));
 }
 
 void Conv3dWinograd::validate(const TensorView& in, const TensorView& out, const TensorView* residual,
                               const TensorView& workspace, const std::string& label) const {
   const Conv3dSpec& s = spec_;
   check_view(label, "input", in);
+  check_storage(label, "input", in, s.storage);  // the program was built for it
   if (in.c != s.cin)
     invalid(label + ": " + spec_string(s) + ": input is " + in.shape_string() + ", expected " + std::to_string(s.cin) +
             " channels");
@@ -145,8 +149,11 @@ void Conv3dWinograd::validate(const TensorView& in, const TensorView& out, const
   if (residual) {
     check_shape(label, "residual", *residual, s.cout, D, H, W);
     check_residual(label, *residual, out);
+    check_storage(label, "residual", *residual, s.out_storage);
   }
   check_disjoint(label, "input", in, "output", out);
+  check_storage(label, "output", out, s.out_storage);
+  check_storage(label, "workspace", workspace, Storage::Float);  // V and M stay float with half tensors
   const Layout l = layout(s, tiles_.co, depth_chunk(H, W), H, W);
   winograd::check_workspace(label, workspace, l.v_floats + l.m_floats, in, out, residual);
 }

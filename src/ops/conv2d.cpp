@@ -112,8 +112,7 @@ Conv2d::Conv2d(ocl::Runtime& rt, const Conv2dSpec& spec, const std::vector<float
   weight_bytes_ = (wt.size() + b.size()) * sizeof(float);
 
   std::ostringstream opts;
-  opts << tile_defines(schema(), tiles_).substr(1) << " -DKSIZE=" << s.kernel << " -DSTRIDE=" << s.stride
-       << " -DDIL=" << s.dilation;
+  opts << tile_defines(schema(), tiles_).substr(1) << " -DKSIZE=" << s.kernel << " -DDIL=" << s.dilation;
   kernel_ = rt.kernel("conv2d", "conv2d", opts.str());
   local_ = cl::NDRange(tiles_.wg_x, tiles_.wg_y, 1);
 }
@@ -154,7 +153,7 @@ void Conv2d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, 
   ocl::set_args(kernel_, "conv2d " + label, *in.buffer, cl_int(in.offset), weights_, bias_, *out.buffer,
                 cl_int(out.offset), *res.buffer, cl_int(res.offset), cl_int(residual ? 1 : 0), cl_int(s.cin),
                 cl_int(s.cout), cl_int(in.h), cl_int(in.w), cl_int(ho), cl_int(wo), cl_int(s.pad),
-                cl_int(s.relu ? 1 : 0));
+                cl_int(s.relu ? 1 : 0), cl_int(s.stride));
 
   const std::size_t tiles_w = std::size_t((wo + tiles_.px - 1) / tiles_.px);
   rt.enqueue(kernel_, cl::NDRange(ocl::round_up(tiles_w, local_[0]), ocl::round_up(ho, local_[1]), co_blocks_), local_,

@@ -2,8 +2,9 @@ find_package(Catch2 2 REQUIRED)
 include(Catch)
 
 file(GLOB PSMNET_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/*.cpp")
-# path_guard is CLI code (not in the library) with a unit test of its own.
-add_executable(psmnet_tests ${PSMNET_TEST_SOURCES} ${PROJECT_SOURCE_DIR}/src/cli/path_guard.cpp)
+# path_guard and build_helper are CLI code (not in the library) with unit tests of their own.
+add_executable(psmnet_tests ${PSMNET_TEST_SOURCES} ${PROJECT_SOURCE_DIR}/src/cli/path_guard.cpp
+               ${PROJECT_SOURCE_DIR}/src/cli/build_helper.cpp)
 target_include_directories(psmnet_tests PRIVATE ${PROJECT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(psmnet_tests PRIVATE psmnet OpenCL::OpenCL Catch2::Catch2 nlohmann_json::nlohmann_json)
 target_compile_definitions(psmnet_tests PRIVATE

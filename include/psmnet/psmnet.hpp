@@ -32,8 +32,8 @@ struct ModelOptions {
   std::string tile_cache;
   // Called once, from the thread that builds, when a program build misses the driver's on-disk kernel
   // cache (it took longer than a cached build does): a first run on this device, whose compiles take
-  // seconds. The CLI prints a progress line there and starts a helper process that runs
-  // Model::warm_kernel_cache beside it. An exception it throws is ignored. Empty = nothing.
+  // seconds. The CLI prints a progress line there and, when an idle CPU can take it, starts a helper
+  // process that runs Model::warm_kernel_cache beside it. An exception it throws is ignored. Empty = nothing.
   std::function<void()> on_cold_build;
 };
 

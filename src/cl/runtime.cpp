@@ -181,6 +181,8 @@ std::vector<DeviceInfo> list_devices() {
   return out;
 }
 
+DeviceInfo find_device(const std::string& selector) { return select_device(selector).info; }
+
 namespace {
 constexpr const char* kInjectedNote = " [injected by PSMNET_INJECT_CL_ERROR]";
 }

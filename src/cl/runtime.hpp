@@ -38,6 +38,8 @@ struct DeviceInfo {
 
 // Every device of every platform, in a stable order; empty when no OpenCL platform is installed.
 std::vector<DeviceInfo> list_devices();
+// The device Runtime(selector) would take (same rule, same errors), without making a context.
+DeviceInfo find_device(const std::string& selector);
 
 // One kernel enqueue recorded while profiling is on.
 struct ProfiledKernel {

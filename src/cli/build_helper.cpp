@@ -1,15 +1,25 @@
 #include "cli/build_helper.hpp"
 
 #include <fcntl.h>
+#include <sched.h>
 #include <signal.h>
 #include <spawn.h>
 #include <sys/prctl.h>
+#include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <cerrno>
+#include <cstdint>
 #include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
 #include <vector>
+
+#include "cl/program_cache.hpp"
+#include "cl/runtime.hpp"
 
 namespace psmnet::cli {
 
@@ -52,9 +62,11 @@ BuildHelper::~BuildHelper() {
   }
 }
 
-bool BuildHelper::start(const WarmOptions& o) {
-  if (pid_ > 0) return true;
-  std::vector<std::string> args{"/proc/self/exe", "__warm-kernels", "--weights", o.weights, "--model", o.model,
+std::string BuildHelper::start(const WarmOptions& o) {
+  if (pid_ > 0) return "";
+  // Tests: a program that does not exist, so that the spawn itself fails.
+  const char* exe = std::getenv("PSMNET_INJECT_HELPER_FAILURE") ? "/nonexistent/psmnet-cl" : "/proc/self/exe";
+  std::vector<std::string> args{exe, "__warm-kernels", "--weights", o.weights, "--model", o.model,
                                 "--height", std::to_string(o.height), "--width", std::to_string(o.width),
                                 "--max-disparity", std::to_string(o.max_disparity), "--parent",
                                 std::to_string(getpid())};
@@ -64,24 +76,140 @@ bool BuildHelper::start(const WarmOptions& o) {
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
   posix_spawn_file_actions_t fa;
-  if (posix_spawn_file_actions_init(&fa) != 0) return false;
+  if (int err = posix_spawn_file_actions_init(&fa); err != 0) return std::strerror(err);
   for (int fd : {0, 1, 2}) posix_spawn_file_actions_addopen(&fa, fd, "/dev/null", fd == 0 ? O_RDONLY : O_WRONLY, 0);
   pid_t pid = 0;
-  const int err = posix_spawn(&pid, "/proc/self/exe", &fa, nullptr, argv.data(), environ);
+  const int err = posix_spawn(&pid, exe, &fa, nullptr, argv.data(), environ);
   posix_spawn_file_actions_destroy(&fa);
-  if (err != 0) return false;
+  if (err != 0) return std::strerror(err);
   pid_ = pid;
-  return true;
+  return "";
 }
 
-std::function<void()> cold_build_hook(BuildHelper* helper, const WarmOptions& o) {
-  return [helper, o] {
+HelperChoice choose_helper(HelperMode mode, bool built_before, int usable_cpus, int online_cpus, int runnable) {
+  if (mode == HelperMode::Off) return {false, "--no-build-helper"};
+  if (mode == HelperMode::On) return {true, "--build-helper"};
+  if (built_before) return {false, "a run on this device built its kernels before"};
+  if (usable_cpus >= 0 && usable_cpus < 2) return {false, "one CPU"};
+  if (online_cpus > 0 && runnable >= online_cpus)
+    return {false, "no idle CPU (" + std::to_string(runnable) + " threads ready on " + std::to_string(online_cpus) +
+                       " CPUs)"};
+  return {true, "first run on this device, an idle CPU"};
+}
+
+namespace {
+
+std::uint64_t fnv1a(const std::string& s) {
+  std::uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
+  return h;
+}
+
+std::string cache_home() {
+  if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x) return x;
+  if (const char* h = std::getenv("HOME"); h && *h) return std::string(h) + "/.cache";
+  return "";
+}
+
+// "device:inode" of a file or folder, "" when it does not exist.
+std::string identity(const std::string& path, bool with_time = false) {
+  struct stat st {};
+  if (path.empty() || ::stat(path.c_str(), &st) != 0) return "";
+  std::string id = std::to_string(st.st_dev) + ":" + std::to_string(st.st_ino);
+  if (with_time)
+    id += ":" + std::to_string(st.st_size) + ":" + std::to_string(st.st_mtim.tv_sec) + "." +
+          std::to_string(st.st_mtim.tv_nsec);
+  return id;
+}
+
+// The on-disk kernel cache the driver or psmnet-cl keeps for this device, "" for none known.
+std::string kernel_cache_dir(const ocl::DeviceInfo& d) {
+  if (d.platform.find("Portable Computing Language") != std::string::npos) {  // PoCL's own rule
+    if (const char* p = std::getenv("POCL_CACHE_DIR"); p && *p) return p;
+    const std::string home = cache_home();
+    return home.empty() ? "" : home + "/pocl/kcache";
+  }
+  return ocl::ProgramCache::wanted_for(d) ? ocl::ProgramCache::default_dir() : "";
+}
+
+int usable_cpus() {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  return sched_getaffinity(0, sizeof set, &set) == 0 ? CPU_COUNT(&set) : -1;
+}
+
+int runnable_threads() {
+  std::ifstream in("/proc/stat");
+  std::string key;
+  long n = -1;
+  while (in >> key) {
+    if (key == "procs_running") {
+      in >> n;
+      break;
+    }
+    in.ignore(1 << 20, '\n');
+  }
+  return int(n);
+}
+
+bool tracing() { return std::getenv("PSMNET_TRACE_BUILDS") != nullptr; }
+
+}  // namespace
+
+std::string kernels_built_stamp(const std::string& device) {
+  const std::string home = cache_home();
+  if (home.empty()) return "";
+  ocl::DeviceInfo d;
+  try {
+    d = ocl::find_device(device);
+  } catch (...) {  // no such device: the Model says so in its own words
+    return "";
+  }
+  const std::string cache = kernel_cache_dir(d), cache_id = identity(cache);
+  if (!cache.empty() && cache_id.empty()) return "";  // the cache folder is gone: nothing was built there
+  const std::string exe = identity("/proc/self/exe", /*with_time=*/true);
+  const std::string key = d.platform + '\n' + d.name + '\n' + d.version + '\n' + d.driver_version + '\n' + exe +
+                          '\n' + cache + '\n' + cache_id;
+  char name[32];
+  std::snprintf(name, sizeof name, "%016llx", static_cast<unsigned long long>(fnv1a(key)));
+  return home + "/psmnet-cl/kernels-built/" + name;
+}
+
+std::function<void()> FirstRun::hook() {
+  return [this] {
+    compiled_ = true;
     if (isatty(2)) {
       std::fprintf(stderr, "psmnet-cl: compiling OpenCL kernels for this device (first run only, ~10-30 s)...\n");
       std::fflush(stderr);
     }
-    if (helper && o.height > 0) helper->start(o);
+    if (o_.height <= 0) return;
+    const bool built_before = mode_ == HelperMode::Auto && [&] {
+      const std::string stamp = kernels_built_stamp(o_.device);
+      return !stamp.empty() && ::access(stamp.c_str(), F_OK) == 0;
+    }();
+    const HelperChoice c = choose_helper(mode_, built_before, usable_cpus(), int(sysconf(_SC_NPROCESSORS_ONLN)),
+                                         mode_ == HelperMode::Auto ? runnable_threads() : -1);
+    if (!c.start) {
+      if (tracing()) std::fprintf(stderr, "[trace] build helper: not started: %s\n", c.why.c_str());
+      return;
+    }
+    const std::string failed = helper_.start(o_);
+    if (!failed.empty())
+      std::fprintf(stderr, "psmnet-cl: could not start the build helper (%s); compiling in this process only\n",
+                   failed.c_str());
+    else if (tracing())
+      std::fprintf(stderr, "[trace] build helper: started: %s\n", c.why.c_str());
   };
+}
+
+void FirstRun::succeeded() {
+  if (!compiled_) return;
+  const std::string stamp = kernels_built_stamp(o_.device);
+  if (stamp.empty()) return;
+  std::error_code ec;
+  std::filesystem::create_directories(std::filesystem::path(stamp).parent_path(), ec);
+  // Its existence is the record; the text is for whoever looks.
+  std::ofstream(stamp) << "every kernel of a psmnet-cl infer run was built on this device\n";
 }
 
 }  // namespace psmnet::cli

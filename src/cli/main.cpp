@@ -131,10 +131,12 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember(psmnet::architecture_names()))
       ->capture_default_str();
   infer->add_option("--device", device, "Device index or name substring (default: first CPU device)");
-  bool build_helper = false;
-  infer->add_flag("--build-helper", build_helper,
-                  "On a first run (empty kernel cache) also compile in a helper process that goes through the "
-                  "network from its other end (uses a second core; more CPU in all)");
+  bool build_helper = false, no_build_helper = false;
+  auto* helper_on = infer->add_flag("--build-helper", build_helper,
+                                    "On a first run (empty kernel cache) always also compile in a helper process that "
+                                    "goes through the network from its other end (default: only when no earlier run "
+                                    "built this device's kernels and a second CPU is idle; more CPU in all)");
+  infer->add_flag("--no-build-helper", no_build_helper, "Never start the first-run helper process")->excludes(helper_on);
   psmnet::cli::InferOutputs extra;
   extra.add_options(*infer);
   BatchInputs batch;
@@ -247,7 +249,8 @@ int main(int argc, char** argv) {
         std::vector<Pair> all_pairs = collect_pairs(batch);
         check_batch_paths(batch, all_pairs, weights);
         std::vector<Pair> pairs = select_batch_shard(batch, all_pairs);
-        mo.on_cold_build = psmnet::cli::cold_build_hook(nullptr, {});
+        psmnet::cli::FirstRun first_run(psmnet::cli::HelperMode::Off, {});  // progress line only
+        mo.on_cold_build = first_run.hook();
         psmnet::Model model(weights, mo);
         run_batch(model, io, batch, pairs);
         return kOk;
@@ -278,9 +281,11 @@ int main(int argc, char** argv) {
                                                     std::to_string(right.cols) + "x" + std::to_string(right.rows));
       check_size_and_disparity(mo.architecture, left.rows, left.cols, max_disp);
       extra.set_image_size(left.cols, left.rows, max_disp);
-      psmnet::cli::BuildHelper helper;  // declared before the Model: stopped after it is gone
-      psmnet::cli::WarmOptions warm_for{weights, model_name, device, left.rows, left.cols, max_disp, align_corners, 0};
-      mo.on_cold_build = psmnet::cli::cold_build_hook(build_helper ? &helper : nullptr, warm_for);
+      using psmnet::cli::HelperMode;
+      // Declared before the Model: its helper is stopped after the Model is gone.
+      psmnet::cli::FirstRun first_run(build_helper ? HelperMode::On : no_build_helper ? HelperMode::Off : HelperMode::Auto,
+                                      {weights, model_name, device, left.rows, left.cols, max_disp, align_corners, 0});
+      mo.on_cold_build = first_run.hook();
       auto t0 = std::chrono::steady_clock::now();
       psmnet::Model model(weights, mo);
       auto t1 = std::chrono::steady_clock::now();
@@ -293,6 +298,7 @@ int main(int argc, char** argv) {
       auto t2 = std::chrono::steady_clock::now();
       write_disparity(out_path, disp);
       extra.write(left, disp, res.confidence, max_disp);
+      first_run.succeeded();
       double mn, mx;
       cv::minMaxLoc(disp, &mn, &mx);
       std::fprintf(stderr, "%s: %dx%d, %s model on %s, load %.2f s (kernel builds %.2f s), infer %.2f s, disparity %.2f..%.2f\n",

@@ -1,0 +1,185 @@
+// The first-run build helper of `psmnet-cl infer` (src/cli/build_helper): when the default starts it, the
+// stamp that says a device's kernels were built, that a failed start changes nothing but one stderr line,
+// and that the helper never outlives infer. The runs here use a PoCL cache of their own (cold).
+#include <signal.h>
+#include <sys/prctl.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <catch2/catch.hpp>
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <thread>
+
+#include "cli/build_helper.hpp"
+#include "cli_util.hpp"
+#include "io/array_io.hpp"
+#include "test_util.hpp"
+
+namespace fs = std::filesystem;
+using namespace psmnet;
+using cli::HelperMode;
+
+namespace {
+
+const std::string kData = PSMNET_TEST_DATA;
+const std::string kSh = kData + "/psmnet_stackhourglass_seed1.tar";
+
+std::string infer_args(const std::string& out, const std::string& extra) {
+  return "infer --weights '" + kSh + "' --left '" + kData + "/crop_left.png' --right '" + kData +
+         "/crop_right.png' --max-disparity 64 --out '" + out + "' " + extra;
+}
+
+// Empty PoCL and psmnet-cl caches in `dir` (PoCL's own folder made, as a user's would be).
+std::string cold_env(const test::TempDir& dir) {
+  fs::create_directories(dir / "pocl");
+  return "POCL_CACHE_DIR='" + (dir / "pocl") + "' XDG_CACHE_HOME='" + dir.path.string() + "' PSMNET_TRACE_BUILDS=1";
+}
+
+void check_reference(const std::string& pfm_path) {
+  io::FloatArray want = io::read_npy(kData + "/sh_small_disp.npy");
+  io::FloatArray got = io::read_pfm(pfm_path);
+  REQUIRE(got.shape == want.shape);
+  test::Diff d = test::compare(got.data, want.data);
+  CHECK(d.mean_abs <= 1e-3);
+  CHECK(d.max_abs <= 2e-2);
+}
+
+std::size_t stamps(const test::TempDir& dir) {
+  const fs::path p = dir.path / "psmnet-cl" / "kernels-built";
+  if (!fs::exists(p)) return 0;
+  return std::size_t(std::distance(fs::directory_iterator(p), fs::directory_iterator()));
+}
+
+// psmnet-cl started in the background (stderr to err_file); its pid.
+pid_t spawn_cli(const std::string& args, const std::string& env, const std::string& err_file) {
+  const std::string cmd = "exec env " + env + " '" + PSMNET_CLI_PATH + "' " + args + " >/dev/null 2>'" + err_file + "'";
+  pid_t pid = fork();
+  if (pid == 0) {
+    execl("/bin/sh", "sh", "-c", cmd.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  return pid;
+}
+
+// Waits up to `seconds` for `phrase` in the file; false if it never came.
+bool wait_for_text(const std::string& file, const std::string& phrase, double seconds) {
+  const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+  while (std::chrono::steady_clock::now() < end) {
+    if (test::slurp(file).find(phrase) != std::string::npos) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return false;
+}
+
+// The children of `parent` (from /proc/*/stat: the field after the command name in parentheses).
+std::vector<pid_t> children_of(pid_t parent) {
+  std::vector<pid_t> out;
+  for (auto& e : fs::directory_iterator("/proc")) {
+    const std::string name = e.path().filename().string();
+    if (name.find_first_not_of("0123456789") != std::string::npos) continue;
+    const std::string stat = test::slurp(e.path() / "stat");
+    const std::size_t close = stat.rfind(')');
+    if (close == std::string::npos) continue;
+    std::istringstream rest(stat.substr(close + 1));
+    std::string state;
+    long ppid = 0;
+    rest >> state >> ppid;
+    if (ppid == parent) out.push_back(pid_t(std::stol(name)));
+  }
+  return out;
+}
+
+// waitpid with a deadline; false when `pid` was still running at the end.
+bool wait_exit(pid_t pid, int& status, double seconds) {
+  const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+  while (std::chrono::steady_clock::now() < end) {
+    if (waitpid(pid, &status, WNOHANG) == pid) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return false;
+}
+
+}  // namespace
+
+TEST_CASE("build helper: the default starts it only on a first run with an idle second CPU", "[build_helper]") {
+  // (mode, built before, usable CPUs, online CPUs, threads ready to run host-wide incl. the compiling one)
+  CHECK(cli::choose_helper(HelperMode::Auto, false, 2, 2, 1).start);
+  CHECK(cli::choose_helper(HelperMode::Auto, false, 16, 16, 15).start);
+  CHECK(cli::choose_helper(HelperMode::Auto, false, -1, -1, -1).start);  // nothing known: try
+  CHECK_FALSE(cli::choose_helper(HelperMode::Auto, true, 2, 2, 1).start);  // warm: a stamp
+  CHECK_FALSE(cli::choose_helper(HelperMode::Auto, false, 1, 2, 1).start);  // one CPU is ours
+  CHECK_FALSE(cli::choose_helper(HelperMode::Auto, false, 2, 2, 2).start);  // the other CPU is busy
+  CHECK_FALSE(cli::choose_helper(HelperMode::Auto, false, 2, 2, 9).start);
+  CHECK(cli::choose_helper(HelperMode::Auto, false, 2, 2, 2).why.find("no idle CPU (2 threads ready on 2 CPUs)") !=
+        std::string::npos);
+  // --build-helper: whenever a build misses the cache; --no-build-helper: never.
+  CHECK(cli::choose_helper(HelperMode::On, true, 1, 2, 9).start);
+  CHECK_FALSE(cli::choose_helper(HelperMode::Off, false, 2, 2, 1).start);
+}
+
+TEST_CASE("build helper: a cold run writes the stamp, and with it a later cold build starts no helper", "[build_helper]") {
+  test::TempDir dir;
+  const std::string env = cold_env(dir);
+  test::CliResult r = test::run_cli(infer_args(dir / "a.pfm", ""), env);
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  check_reference(dir / "a.pfm");
+  // The default's choice was made (an idle CPU or not, the host decides) and was not "built before".
+  CHECK(r.err.find("[trace] build helper: ") != std::string::npos);
+  CHECK(r.err.find("built its kernels before") == std::string::npos);
+  CHECK(stamps(dir) == 1);
+
+  // PoCL's cache emptied in place (its folder kept, so the stamp still names it): builds miss again, but the
+  // stamp says this device's kernels were built, so no helper; the run is stopped once that is said.
+  for (auto& e : fs::directory_iterator(dir / "pocl")) fs::remove_all(e.path());
+  const pid_t pid = spawn_cli(infer_args(dir / "b.pfm", ""), env, dir / "b.err");
+  const bool said = wait_for_text(dir / "b.err", "[trace] build helper: not started: a run on this device built its kernels before", 120);
+  kill(pid, SIGKILL);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  INFO(test::slurp(dir / "b.err"));
+  CHECK(said);
+
+  // The two flags exclude each other.
+  test::expect_cli_error(infer_args(dir / "c.pfm", "--build-helper --no-build-helper"), 2, "excludes", dir / "c.pfm");
+}
+
+TEST_CASE("build helper: when it cannot start, infer says so once and gives the reference", "[build_helper]") {
+  test::TempDir dir;
+  test::CliResult r =
+      test::run_cli(infer_args(dir / "d.pfm", "--build-helper"), cold_env(dir) + " PSMNET_INJECT_HELPER_FAILURE=1");
+  INFO(r.err);
+  REQUIRE(r.code == 0);
+  std::size_t n = 0;
+  for (std::size_t at = 0; (at = r.err.find("could not start the build helper", at)) != std::string::npos; ++at) ++n;
+  CHECK(n == 1);
+  CHECK(r.err.find("psmnet-cl: could not start the build helper (No such file or directory); compiling in this process only\n") !=
+        std::string::npos);
+  check_reference(dir / "d.pfm");
+}
+
+TEST_CASE("build helper: the helper dies with infer, also when infer is killed", "[build_helper]") {
+  // As the subreaper, this process inherits the helper once infer is gone, so it can wait for it.
+  REQUIRE(prctl(PR_SET_CHILD_SUBREAPER, 1) == 0);
+  test::TempDir dir;
+  const pid_t infer = spawn_cli(infer_args(dir / "e.pfm", "--build-helper"), cold_env(dir), dir / "e.err");
+  const bool started = wait_for_text(dir / "e.err", "[trace] build helper: started", 120);
+  INFO(test::slurp(dir / "e.err"));
+  std::this_thread::sleep_for(std::chrono::seconds(1));  // the helper has loaded and set its death signal
+  std::vector<pid_t> helpers = children_of(infer);
+  kill(infer, SIGKILL);
+  int status = 0;
+  waitpid(infer, &status, 0);
+  REQUIRE(started);
+  REQUIRE(helpers.size() == 1);
+  // The helper gets SIGTERM when its parent dies (PR_SET_PDEATHSIG) and ends at once, mid-compile (had it
+  // not set that yet, it finds its parent gone and exits 1).
+  const bool ended = wait_exit(helpers[0], status, 30);
+  if (!ended) kill(helpers[0], SIGKILL), waitpid(helpers[0], &status, 0);
+  prctl(PR_SET_CHILD_SUBREAPER, 0);
+  REQUIRE(ended);
+  CHECK(((WIFSIGNALED(status) && WTERMSIG(status) == SIGTERM) || (WIFEXITED(status) && WEXITSTATUS(status) == 1)));
+}

@@ -11,10 +11,11 @@
 // zeros up to a multiple of CO_TILE), so each (ci, ky, kx) step is NVEC aligned vector loads and a
 // work-item streams its weights contiguously. Bias is padded the same way: [co_block][CO_TILE].
 //
-// Build options (-D): CO_TILE (1, 2, 4, 8, 16 or 32), PX_TILE (>= 1), KSIZE (kernel size), DIL.
-// KSIZE/DIL are compile-time so the unrolled tap offsets fold into addressing immediates. The stride is
-// an argument: each stride was a program of its own, ~1 s of PoCL compiling on a first run, and the
-// per-pixel stride offsets are loop-invariant (hoisted out of the channel loop).
+// Build options (-D): CO_TILE (1, 2, 4, 8, 16 or 32), PX_TILE (>= 1), KSIZE (kernel size), DIL, and STRIDE
+// for KSIZE 3. KSIZE/STRIDE/DIL are compile-time so the unrolled tap offsets fold into addressing
+// immediates: a run-time stride made the 3x3 stride-1 layers ~1.7x slower. Without -DSTRIDE (the 1x1
+// convs, a small share of the time) the stride is the argument `stride`: one program for both strides,
+// one PoCL work-group function (~0.7 s) less to compile on a first run.
 // NDRange: (ceil(Wo / PX_TILE), Ho, ceil(cout / CO_TILE)), rounded up to the work-group size; the extra
 // work-items exit at once. All index arithmetic is int; the host checks every tensor fits in int range.
 
@@ -26,6 +27,9 @@
 #endif
 #ifndef KSIZE
 #define KSIZE 3
+#endif
+#ifndef STRIDE
+#define STRIDE stride
 #endif
 #ifndef DIL
 #define DIL 1
@@ -78,8 +82,8 @@ __kernel void conv2d(__global const float* restrict in, int in_off,
   const int ox0 = tx * PX_TILE;
   if (ox0 >= Wo || oy >= Ho || cob * CO_TILE >= cout) return;
 
-  const int iy0 = oy * stride - pad;
-  const int ix0 = ox0 * stride - pad;
+  const int iy0 = oy * STRIDE - pad;
+  const int ix0 = ox0 * STRIDE - pad;
   const int HW = H * W;
   const __global float* ip = in + in_off;
   const __global vec_t* wp = wt + cob * cin * KK * NVEC;
@@ -97,14 +101,14 @@ __kernel void conv2d(__global const float* restrict in, int in_off,
   int ky_lo = 0, ky_hi = KSIZE;
   while (ky_lo < KSIZE && iy0 + ky_lo * DIL < 0) ++ky_lo;
   while (ky_hi > ky_lo && iy0 + (ky_hi - 1) * DIL >= H) --ky_hi;
-  const bool cols_inside = ix0 >= 0 && ix0 + (PX_TILE - 1) * stride + (KSIZE - 1) * DIL < W;
+  const bool cols_inside = ix0 >= 0 && ix0 + (PX_TILE - 1) * STRIDE + (KSIZE - 1) * DIL < W;
   if (cols_inside) {
     for (int ci = 0; ci < cin; ++ci) {
 #pragma unroll
       for (int ky = 0; ky < KSIZE; ++ky) {
         if (ky >= ky_lo && ky < ky_hi) {
           const __global float* row = ip + (iy0 + ky * DIL) * W + ix0;
-          ROW(row[kx * DIL + p * stride])
+          ROW(row[kx * DIL + p * STRIDE])
         }
       }
       ip += HW;
@@ -118,8 +122,8 @@ __kernel void conv2d(__global const float* restrict in, int in_off,
       for (int ky = 0; ky < KSIZE; ++ky) {
         if (ky >= ky_lo && ky < ky_hi) {
           const __global float* row = ip + (iy0 + ky * DIL) * W;
-          ROW((ix0 + kx * DIL + p * stride >= 0 && ix0 + kx * DIL + p * stride < W)
-                  ? row[clamp(ix0 + kx * DIL + p * stride, 0, W - 1)] : 0.0f)
+          ROW((ix0 + kx * DIL + p * STRIDE >= 0 && ix0 + kx * DIL + p * STRIDE < W)
+                  ? row[clamp(ix0 + kx * DIL + p * STRIDE, 0, W - 1)] : 0.0f)
         }
       }
       ip += HW;

@@ -113,6 +113,7 @@ Conv2d::Conv2d(ocl::Runtime& rt, const Conv2dSpec& spec, const std::vector<float
 
   std::ostringstream opts;
   opts << tile_defines(schema(), tiles_).substr(1) << " -DKSIZE=" << s.kernel << " -DDIL=" << s.dilation;
+  if (s.kernel != 1) opts << " -DSTRIDE=" << s.stride;  // 1x1: the stride is an argument (kernels/conv2d.cl)
   kernel_ = rt.kernel("conv2d", "conv2d", opts.str());
   local_ = cl::NDRange(tiles_.wg_x, tiles_.wg_y, 1);
 }

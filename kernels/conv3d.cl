@@ -231,7 +231,10 @@ __kernel void conv3d_xvec(__global const float* restrict in, int in_off,
   for (int kz = kz0; kz < kz1; ++kz) {
     const int iz = oz - 1 + kz;
     __global const float* wk = wt + (cog * 9 + kz * 3) * cin * (3 * TCO);
-#pragma unroll
+    // Not unrolled: TH + 2 copies of the four row loops below took PoCL ~3.2 s of CPU to compile on a
+    // first run, one copy ~1.6 s, and the 32 -> 1 heads ran no slower (kernel_bench conv3d/32x1, ~10%
+    // faster by the minimum of 12): the row loop over cin is the work, its ky tests are uniform.
+#pragma unroll 1
     for (int r_in = 0; r_in < TH + 2; ++r_in) {
       const int iy = oy0 - 1 + r_in;
       if (iy >= 0 && iy < H) {

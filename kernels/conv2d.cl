@@ -11,8 +11,11 @@
 // zeros up to a multiple of CO_TILE), so each (ci, ky, kx) step is NVEC aligned vector loads and a
 // work-item streams its weights contiguously. Bias is padded the same way: [co_block][CO_TILE].
 //
-// Build options (-D): CO_TILE (1, 2, 4, 8, 16 or 32), PX_TILE (>= 1), KSIZE (kernel size), STRIDE, DIL.
-// KSIZE/STRIDE/DIL are compile-time so the unrolled tap offsets fold into addressing immediates.
+// Build options (-D): CO_TILE (1, 2, 4, 8, 16 or 32), PX_TILE (>= 1), KSIZE (kernel size), DIL, and STRIDE
+// for KSIZE 3. KSIZE/STRIDE/DIL are compile-time so the unrolled tap offsets fold into addressing
+// immediates: a run-time stride made the 3x3 stride-1 layers ~1.7x slower. Without -DSTRIDE (the 1x1
+// convs, a small share of the time) the stride is the argument `stride`: one program for both strides,
+// one PoCL work-group function (~0.7 s) less to compile on a first run.
 // NDRange: (ceil(Wo / PX_TILE), Ho, ceil(cout / CO_TILE)), rounded up to the work-group size; the extra
 // work-items exit at once. All index arithmetic is int; the host checks every tensor fits in int range.
 
@@ -26,7 +29,7 @@
 #define KSIZE 3
 #endif
 #ifndef STRIDE
-#define STRIDE 1
+#define STRIDE stride
 #endif
 #ifndef DIL
 #define DIL 1
@@ -72,7 +75,7 @@ __kernel void conv2d(__global const float* restrict in, int in_off,
                      __global const vec_t* restrict bias,  // [co_blocks][NVEC] vectors
                      __global float* out, int out_off,               // may be res (in-place add)
                      __global const float* res, int res_off, int has_res,
-                     int cin, int cout, int H, int W, int Ho, int Wo, int pad, int relu) {
+                     int cin, int cout, int H, int W, int Ho, int Wo, int pad, int relu, int stride) {
   const int tx = get_global_id(0);
   const int oy = get_global_id(1);
   const int cob = get_global_id(2);

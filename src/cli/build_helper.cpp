@@ -34,6 +34,7 @@ CLI::App* add_warm_command(CLI::App& app, WarmOptions& o) {
   c->add_option("--max-disparity", o.max_disparity);
   c->add_flag("--align-corners", o.align_corners);
   c->add_option("--parent", o.parent);
+  c->add_option("--precision", o.precision);
   return c;
 }
 
@@ -47,6 +48,7 @@ int run_warm_command(const WarmOptions& o) {
   ModelOptions mo;
   mo.device = o.device;
   mo.architecture = parse_architecture(o.model);
+  mo.precision = parse_precision(o.precision);
   InferOptions io;
   io.max_disparity = o.max_disparity;
   io.align_corners = o.align_corners;
@@ -72,6 +74,7 @@ std::string BuildHelper::start(const WarmOptions& o) {
                                 std::to_string(getpid())};
   if (!o.device.empty()) args.insert(args.end(), {"--device", o.device});
   if (o.align_corners) args.push_back("--align-corners");
+  if (o.precision != "fp32") args.insert(args.end(), {"--precision", o.precision});
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);

@@ -23,6 +23,7 @@ struct WarmOptions {
   int height = 0, width = 0, max_disparity = 192;
   bool align_corners = false;
   long parent = 0;  // the infer process; the helper stops when it is gone
+  std::string precision = "fp32";  // the run's storage precision: the helper warms the same programs
 };
 
 // The hidden subcommand (not in --help): psmnet-cl __warm-kernels --weights ... --height H --width W ...

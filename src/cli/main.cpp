@@ -111,7 +111,7 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   plan->add_option("--device", plan_device, "Device index or name substring (default: first CPU device)");
   std::string plan_precision = "fp32";
-  plan->add_option("--precision", plan_precision, "fp32 (default) or fp16-storage: the 3D part's tensors held as half, arithmetic in float (about half the arena)")->check(CLI::IsMember(std::vector<std::string>{"fp32", "fp16-storage"}));
+  plan->add_option("--precision", plan_precision, "fp32 (default) or fp16-storage: most of the 3D part's tensors held as half, arithmetic in float (about half the arena)")->check(CLI::IsMember(std::vector<std::string>{"fp32", "fp16-storage"}));
   plan->add_flag("--json", plan_json,
                  "Print JSON: arena_bytes, lower_bound_bytes, unshared_bytes, weights_bytes, device, fits_device, fit_problem");
   plan->footer("Example: psmnet-cl plan --height 384 --width 1248 --max-disparity 192 --json");
@@ -291,7 +291,7 @@ int main(int argc, char** argv) {
       using psmnet::cli::HelperMode;
       // Declared before the Model: its helper is stopped after the Model is gone.
       psmnet::cli::FirstRun first_run(build_helper ? HelperMode::On : no_build_helper ? HelperMode::Off : HelperMode::Auto,
-                                      {weights, model_name, device, left.rows, left.cols, max_disp, align_corners, 0});
+                                      {weights, model_name, device, left.rows, left.cols, max_disp, align_corners, 0, precision});
       mo.on_cold_build = first_run.hook();
       auto t0 = std::chrono::steady_clock::now();
       psmnet::Model model(weights, mo);

@@ -37,9 +37,12 @@ void check_intermediate(const std::string& what, const std::vector<float>& got, 
   std::printf("  %s: max |d| %.3g, mean |d| %.3g (max |ref| %.3g)\n", what.c_str(), d.max_abs, d.mean_abs, d.max_ref);
 }
 
-void run_case(const std::string& dir, const std::string& ckpt_dir, const Case& c) {
+// The case's pair through a Model of the given storage precision; its intermediates in `inter`.
+cv::Mat infer_case(const std::string& dir, const std::string& ckpt_dir, const Case& c, Precision precision,
+                   std::map<std::string, std::vector<float>>& inter) {
   ModelOptions mo;
   mo.device = test::device_selector();
+  mo.precision = precision;
   Model model(ckpt_dir + "/" + c.checkpoint, mo);
   cv::Mat left = cv::imread(dir + "/" + c.left, cv::IMREAD_COLOR);
   cv::Mat right = cv::imread(dir + "/" + c.right, cv::IMREAD_COLOR);
@@ -47,8 +50,12 @@ void run_case(const std::string& dir, const std::string& ckpt_dir, const Case& c
   InferOptions io;
   io.max_disparity = c.max_disparity;
   io.align_corners = c.align_corners;
+  return model.infer_with_intermediates(left, right, io, inter);
+}
+
+void run_case(const std::string& dir, const std::string& ckpt_dir, const Case& c) {
   std::map<std::string, std::vector<float>> inter;
-  cv::Mat disp = model.infer_with_intermediates(left, right, io, inter);
+  cv::Mat disp = infer_case(dir, ckpt_dir, c, Precision::Fp32, inter);
 
   const std::string base = dir + "/" + c.name;
   io::FloatArray want = io::read_npy(base + "_disp.npy");
@@ -68,18 +75,8 @@ void run_case(const std::string& dir, const std::string& ckpt_dir, const Case& c
 // reference: the bounds, mean |d| <= 2e-2 px and max |d| <= 0.5 px (half keeps 11 significant
 // bits, so each stored value moves by up to 2^-12 of itself).
 void run_case_fp16(const std::string& dir, const std::string& ckpt_dir, const Case& c) {
-  ModelOptions mo;
-  mo.device = test::device_selector();
-  mo.precision = Precision::Fp16Storage;
-  Model model(ckpt_dir + "/" + c.checkpoint, mo);
-  cv::Mat left = cv::imread(dir + "/" + c.left, cv::IMREAD_COLOR);
-  cv::Mat right = cv::imread(dir + "/" + c.right, cv::IMREAD_COLOR);
-  REQUIRE(!left.empty());
-  InferOptions io;
-  io.max_disparity = c.max_disparity;
-  io.align_corners = c.align_corners;
   std::map<std::string, std::vector<float>> inter;
-  cv::Mat disp = model.infer_with_intermediates(left, right, io, inter);
+  cv::Mat disp = infer_case(dir, ckpt_dir, c, Precision::Fp16Storage, inter);
   for (const char* what : {"feat_left", "feat_right", "cost_final"}) {
     test::Diff d = test::compare(inter.at(what), io::read_npy(dir + "/" + c.name + "_" + what + ".npy").data);
     std::printf("  %s fp16-storage: max |d| %.3g, mean |d| %.3g (max |ref| %.3g)\n", what, d.max_abs, d.mean_abs, d.max_ref);

@@ -12,6 +12,9 @@
 #include <sstream>
 #include <string>
 
+#include "io/array_io.hpp"
+#include "test_util.hpp"
+
 namespace psmnet::test {
 
 inline std::string slurp(const std::filesystem::path& p) {
@@ -87,6 +90,18 @@ inline CliResult expect_cli_error(const std::string& args, int code, const std::
   CHECK(r.err.find(phrase) != std::string::npos);
   if (!out_file.empty()) check_no_output(out_file);
   return r;
+}
+
+// The disparity PFM of the sample pair (crop_left/right.png, the stackhourglass test checkpoint, D = 64)
+// against its PyTorch reference at the golden tolerances; the file's contents, for further checks.
+inline io::FloatArray check_sample_disparity(const std::string& pfm_path) {
+  const io::FloatArray want = io::read_npy(std::string(PSMNET_TEST_DATA) + "/sh_small_disp.npy");
+  io::FloatArray got = io::read_pfm(pfm_path);
+  REQUIRE(got.shape == want.shape);
+  const Diff d = compare(got.data, want.data);
+  CHECK(d.mean_abs <= 1e-3);
+  CHECK(d.max_abs <= 2e-2);
+  return got;
 }
 
 }  // namespace psmnet::test

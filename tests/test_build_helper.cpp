@@ -38,15 +38,6 @@ std::string cold_env(const test::TempDir& dir) {
   return "POCL_CACHE_DIR='" + (dir / "pocl") + "' XDG_CACHE_HOME='" + dir.path.string() + "' PSMNET_TRACE_BUILDS=1";
 }
 
-void check_reference(const std::string& pfm_path) {
-  io::FloatArray want = io::read_npy(kData + "/sh_small_disp.npy");
-  io::FloatArray got = io::read_pfm(pfm_path);
-  REQUIRE(got.shape == want.shape);
-  test::Diff d = test::compare(got.data, want.data);
-  CHECK(d.mean_abs <= 1e-3);
-  CHECK(d.max_abs <= 2e-2);
-}
-
 std::size_t stamps(const test::TempDir& dir) {
   const fs::path p = dir.path / "psmnet-cl" / "kernels-built";
   if (!fs::exists(p)) return 0;
@@ -126,7 +117,7 @@ TEST_CASE("build helper: a cold run writes the stamp, and with it a later cold b
   test::CliResult r = test::run_cli(infer_args(dir / "a.pfm", ""), env);
   INFO(r.err);
   REQUIRE(r.code == 0);
-  check_reference(dir / "a.pfm");
+  test::check_sample_disparity(dir / "a.pfm");
   // The default's choice was made (an idle CPU or not, the host decides) and was not "built before".
   CHECK(r.err.find("[trace] build helper: ") != std::string::npos);
   CHECK(r.err.find("built its kernels before") == std::string::npos);
@@ -158,7 +149,7 @@ TEST_CASE("build helper: when it cannot start, infer says so once and gives the 
   CHECK(n == 1);
   CHECK(r.err.find("psmnet-cl: could not start the build helper (No such file or directory); compiling in this process only\n") !=
         std::string::npos);
-  check_reference(dir / "d.pfm");
+  test::check_sample_disparity(dir / "d.pfm");
 }
 
 TEST_CASE("build helper: the helper dies with infer, also when infer is killed", "[build_helper]") {

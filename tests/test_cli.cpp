@@ -51,12 +51,7 @@ TEST_CASE("cli: infer writes pfm, png and npy equal to the reference", "[cli]") 
   Result r = run(infer_args(kSh, kLeft, kRight, t / "d.pfm", "--max-disparity 64"));
   INFO(r.err);
   REQUIRE(r.code == 0);
-  io::FloatArray want = io::read_npy(kData + "/sh_small_disp.npy");
-  io::FloatArray pfm = io::read_pfm(t / "d.pfm");
-  REQUIRE(pfm.shape == want.shape);
-  test::Diff d = test::compare(pfm.data, want.data);
-  CHECK(d.mean_abs <= 1e-3);
-  CHECK(d.max_abs <= 2e-2);
+  const io::FloatArray pfm = test::check_sample_disparity(t / "d.pfm");
 
   REQUIRE(run(infer_args(kSh, kLeft, kRight, t / "d.npy", "--max-disparity 64")).code == 0);
   CHECK(io::read_npy(t / "d.npy").data == pfm.data);
@@ -194,10 +189,5 @@ TEST_CASE("cli: the first-run helper runs the network last to first, and infer w
   Result r = run(infer_args(kSh, kLeft, kRight, t / "d.pfm", "--max-disparity 64 --build-helper"));
   INFO(r.err);
   REQUIRE(r.code == 0);
-  io::FloatArray want = io::read_npy(kData + "/sh_small_disp.npy");
-  io::FloatArray pfm = io::read_pfm(t / "d.pfm");
-  REQUIRE(pfm.shape == want.shape);
-  test::Diff d = test::compare(pfm.data, want.data);
-  CHECK(d.mean_abs <= 1e-3);
-  CHECK(d.max_abs <= 2e-2);
+  test::check_sample_disparity(t / "d.pfm");
 }

@@ -10,6 +10,7 @@
 #include <iterator>
 
 #include "cl/runtime.hpp"
+#include "io/files.hpp"
 #include "psmnet/error.hpp"
 
 namespace psmnet::ocl {
@@ -59,9 +60,8 @@ std::vector<unsigned char> binary_of(const cl::Program& prog) {
 
 std::string ProgramCache::default_dir() {
   if (const char* d = std::getenv("PSMNET_PROGRAM_CACHE")) return std::string(d) == "off" ? "" : d;
-  if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x) return std::string(x) + "/psmnet-cl/programs";
-  if (const char* h = std::getenv("HOME"); h && *h) return std::string(h) + "/.cache/psmnet-cl/programs";
-  return "";
+  const std::string home = io::user_cache_dir();
+  return home.empty() ? "" : home + "/psmnet-cl/programs";
 }
 
 bool ProgramCache::wanted_for(const DeviceInfo& info) {

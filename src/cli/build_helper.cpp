@@ -20,6 +20,7 @@
 
 #include "cl/program_cache.hpp"
 #include "cl/runtime.hpp"
+#include "io/files.hpp"
 
 namespace psmnet::cli {
 
@@ -108,12 +109,6 @@ std::uint64_t fnv1a(const std::string& s) {
   return h;
 }
 
-std::string cache_home() {
-  if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x) return x;
-  if (const char* h = std::getenv("HOME"); h && *h) return std::string(h) + "/.cache";
-  return "";
-}
-
 // "device:inode" of a file or folder, "" when it does not exist.
 std::string identity(const std::string& path, bool with_time = false) {
   struct stat st {};
@@ -129,7 +124,7 @@ std::string identity(const std::string& path, bool with_time = false) {
 std::string kernel_cache_dir(const ocl::DeviceInfo& d) {
   if (d.platform.find("Portable Computing Language") != std::string::npos) {  // PoCL's own rule
     if (const char* p = std::getenv("POCL_CACHE_DIR"); p && *p) return p;
-    const std::string home = cache_home();
+    const std::string home = io::user_cache_dir();
     return home.empty() ? "" : home + "/pocl/kcache";
   }
   return ocl::ProgramCache::wanted_for(d) ? ocl::ProgramCache::default_dir() : "";
@@ -160,7 +155,7 @@ bool tracing() { return std::getenv("PSMNET_TRACE_BUILDS") != nullptr; }
 }  // namespace
 
 std::string kernels_built_stamp(const std::string& device) {
-  const std::string home = cache_home();
+  const std::string home = io::user_cache_dir();
   if (home.empty()) return "";
   ocl::DeviceInfo d;
   try {

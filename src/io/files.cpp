@@ -17,6 +17,13 @@
 #include "psmnet/error.hpp"
 
 namespace psmnet::io {
+
+std::string user_cache_dir() {
+  if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x) return x;
+  if (const char* h = std::getenv("HOME"); h && *h) return std::string(h) + "/.cache";
+  return "";
+}
+
 namespace {
 
 std::string quoted(const std::string& path) { return "'" + path + "'"; }

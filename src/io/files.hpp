@@ -23,6 +23,10 @@
 
 namespace psmnet::io {
 
+// The user's cache folder: $XDG_CACHE_HOME, else $HOME/.cache; "" when neither is set. psmnet-cl keeps its
+// tile cache, program binaries and first-run stamps in its "psmnet-cl" folder there.
+std::string user_cache_dir();
+
 // What a text input (a --list, a tile cache) may be at most. A real one is far smaller.
 constexpr std::uintmax_t kMaxTextInputBytes = std::uintmax_t(16) << 20;
 

@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "io/array_io.hpp"
+#include "io/files.hpp"
 #include "psmnet/error.hpp"
 
 namespace fs = std::filesystem;
@@ -16,9 +17,8 @@ std::string device_key(const ocl::DeviceInfo& d) { return d.platform + " / " + d
 
 std::string default_tile_cache_path() {
   if (const char* p = std::getenv("PSMNET_TILE_CACHE")) return p;
-  if (const char* x = std::getenv("XDG_CACHE_HOME"); x && *x) return std::string(x) + "/psmnet-cl/tiles.json";
-  if (const char* h = std::getenv("HOME"); h && *h) return std::string(h) + "/.cache/psmnet-cl/tiles.json";
-  return "";
+  const std::string home = io::user_cache_dir();
+  return home.empty() ? "" : home + "/psmnet-cl/tiles.json";
 }
 
 nlohmann::json to_json(const ops::Conv2dTiles& t) { return tiles_to_json(ops::Conv2d::schema(), t); }

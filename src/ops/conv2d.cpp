@@ -64,10 +64,7 @@ Conv2dTiles Conv2d::resolve(const ocl::DeviceInfo& device, const Conv2dSpec& spe
 
 std::string Conv2d::tile_problem(const ocl::DeviceInfo& device, const Conv2dTiles& t) {
   if (std::string why = ops::tile_problem(schema(), t); !why.empty()) return why;
-  if (std::size_t(t.wg_x) * std::size_t(t.wg_y) > device.max_work_group_size)
-    return "work-group " + std::to_string(t.wg_x) + "x" + std::to_string(t.wg_y) + " is above the device's " +
-           std::to_string(device.max_work_group_size) + " work-items";
-  return "";
+  return work_group_problem(device, t.wg_x, t.wg_y);
 }
 
 std::size_t Conv2d::weight_bytes(const Conv2dSpec& s, const Conv2dTiles& t) {

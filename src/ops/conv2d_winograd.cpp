@@ -141,9 +141,7 @@ const TileSchema<WinogradTiles>& Conv2dWinograd::schema() {
 std::string Conv2dWinograd::tile_problem(const ocl::DeviceInfo& device, const Conv2dSpec& /*spec*/, WinogradTiles t) {
   t = resolved(t);
   if (std::string why = ops::tile_problem(schema(), t); !why.empty()) return why;
-  if (std::size_t(t.wg_x) * std::size_t(t.wg_y) > device.max_work_group_size)
-    return "GEMM work-group " + std::to_string(t.wg_x) + "x" + std::to_string(t.wg_y) + " is above the device's " +
-           std::to_string(device.max_work_group_size) + " work-items";
+  if (std::string why = work_group_problem(device, t.wg_x, t.wg_y); !why.empty()) return "GEMM " + why;
   return "";
 }
 

@@ -108,12 +108,6 @@ void default_work_group(const ocl::DeviceInfo& device, int& wg_x, int& wg_y) {
   if (wg_y <= 0) wg_y = device.is_cpu ? 4 : 8;
 }
 
-std::string work_group_problem(const ocl::DeviceInfo& device, int wg_x, int wg_y) {
-  if (std::size_t(wg_x) * std::size_t(wg_y) <= device.max_work_group_size) return "";
-  return "work-group " + std::to_string(wg_x) + "x" + std::to_string(wg_y) + " is above the device's " +
-         std::to_string(device.max_work_group_size) + " work-items";
-}
-
 }  // namespace detail
 
 std::string Conv3d::tile_problem(const ocl::DeviceInfo& device, const Conv3dSpec& spec, Conv3dTiles t) {
@@ -121,7 +115,7 @@ std::string Conv3d::tile_problem(const ocl::DeviceInfo& device, const Conv3dSpec
   if (std::string why = ops::tile_problem(schema(), t); !why.empty()) return why;
   if (t.along_w ? t.co > 4 : t.co == 3) return "'co' is " + std::to_string(t.co) + " (along W: 1..4, else 1, 2, 4, 8, 16)";
   if (t.along_w && spec.stride != 1) return "along W needs stride 1";
-  return detail::work_group_problem(device, t.wg_x, t.wg_y);
+  return work_group_problem(device, t.wg_x, t.wg_y);
 }
 
 void Conv3d::set_tiles(ocl::Runtime& rt, const Conv3dTiles& tiles) {

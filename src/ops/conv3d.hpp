@@ -109,9 +109,8 @@ std::vector<float> relayout_weights(const std::vector<float>& w, int cin, int co
                                     std::size_t ci_stride);
 std::vector<float> pad_bias(const std::vector<float>& b, int cout, int g);
 
-// Work-group shape of Conv3d and Deconv3d: 0 becomes the device default; the problem ("" if none) of a shape.
+// Work-group shape of Conv3d and Deconv3d: 0 becomes the device default.
 void default_work_group(const ocl::DeviceInfo& device, int& wg_x, int& wg_y);
-std::string work_group_problem(const ocl::DeviceInfo& device, int wg_x, int wg_y);
 // Enqueues k over gx x gy x gz rounded up to a wg_x x wg_y x 1 work-group (extra work-items exit).
 void enqueue_3d(ocl::Runtime& rt, const cl::Kernel& k, std::size_t gx, std::size_t gy, std::size_t gz, int wg_x,
                 int wg_y, const std::string& label);

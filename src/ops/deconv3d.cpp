@@ -45,7 +45,7 @@ const TileSchema<Deconv3dTiles>& Deconv3d::schema() {
 std::string Deconv3d::tile_problem(const ocl::DeviceInfo& device, Deconv3dTiles t) {
   detail::default_work_group(device, t.wg_x, t.wg_y);
   if (std::string why = ops::tile_problem(schema(), t); !why.empty()) return why;
-  return detail::work_group_problem(device, t.wg_x, t.wg_y);
+  return work_group_problem(device, t.wg_x, t.wg_y);
 }
 
 void Deconv3d::set_tiles(ocl::Runtime& rt, const Deconv3dTiles& tiles) {

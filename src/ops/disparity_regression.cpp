@@ -28,10 +28,8 @@ RegressionTiles DisparityRegression::resolve(const ocl::DeviceInfo& device, cons
 
 std::string DisparityRegression::tile_problem(const ocl::DeviceInfo& device, const RegressionTiles& t) {
   if (std::string why = ops::tile_problem(schema(), t); !why.empty()) return why;
+  if (std::string why = work_group_problem(device, t.wg_x, t.wg_y); !why.empty()) return why;
   const std::size_t items = std::size_t(t.wg_x) * std::size_t(t.wg_y);
-  if (items > device.max_work_group_size)
-    return "work-group " + std::to_string(t.wg_x) + "x" + std::to_string(t.wg_y) + " is above the device's " +
-           std::to_string(device.max_work_group_size) + " work-items";
   // Each work-item keeps vec x MAX_D4 floats in a private array (up to 16 KiB at vec 16, 256 levels), and
   // PoCL's CPU driver holds a whole work-group's arrays on one worker thread's stack (8 MiB): on PoCL 3.1 a
   // group with 4 MiB of them ran, 8 MiB segfaulted. A group's pixels are bounded so that they stay at most

@@ -3,8 +3,11 @@
 // may take. That one declaration gives the ops their build options and tile checks, the tile cache its
 // JSON reading and writing, and `tune` the values to try.
 #pragma once
+#include <cstddef>
 #include <string>
 #include <vector>
+
+#include "cl/runtime.hpp"
 
 namespace psmnet::ops {
 
@@ -66,5 +69,12 @@ inline int pow2_ceil(int n) {
 
 // Work-group sizes along one axis that every tunable op accepts.
 inline std::vector<int> work_group_sizes() { return {1, 2, 4, 8, 16, 32, 64}; }
+
+// "" or why a wg_x x wg_y work-group is more than the device runs (CL_DEVICE_MAX_WORK_GROUP_SIZE).
+inline std::string work_group_problem(const ocl::DeviceInfo& device, int wg_x, int wg_y) {
+  if (std::size_t(wg_x) * std::size_t(wg_y) <= device.max_work_group_size) return "";
+  return "work-group " + std::to_string(wg_x) + "x" + std::to_string(wg_y) + " is above the device's " +
+         std::to_string(device.max_work_group_size) + " work-items";
+}
 
 }  // namespace psmnet::ops

@@ -140,11 +140,10 @@ TEST_CASE("tile cache: a Model with non-default tiles gives the reference dispar
   ocl::Runtime rt("");
   model::TileCache::store(path, rt.info(),
                           // Register tiles and work-group shapes other than the defaults (2D 64->64 and the
-                          // 3D stride-1 32->32 and 64->64 are Winograd).
+                          // 3D stride-1 32->32 and 64->64 are Winograd, the cost-volume conv is split).
                           {{"conv2d 32->32 k3 s1 d1", model::to_json(ops::Conv2dTiles{16, 5, 4, 2})},
                            {"conv3d 32->64 s2", model::to_json(ops::Conv3dTiles{false, 8, 1, 3, 4, 1, 8, 2})},
                            {"conv3d 32->1 s1", model::to_json(ops::Conv3dTiles{true, 1, 1, 8, 2, 3, 2, 8})},
-                           {"costvolume 64->32", model::to_json(ops::Conv3dTiles{false, 16, 1, 5, 4, 1, 16, 1})},
                            {"deconv3d 64->32", model::to_json(ops::Deconv3dTiles{16, 2, 4, 1, 16})},
                            {"regression", model::to_json(ops::RegressionTiles{4, 4, 2})}});
   cv::Mat left = cv::imread(kData + "/crop_left.png"), right = cv::imread(kData + "/crop_right.png");
@@ -154,7 +153,7 @@ TEST_CASE("tile cache: a Model with non-default tiles gives the reference dispar
   mo.tile_cache = path;
   Model model(kSh, mo);
   CHECK(model.tile_cache_path() == path);
-  CHECK(model.tuned_layer_classes() == 6);
+  CHECK(model.tuned_layer_classes() == 5);
   cv::Mat disp = model.infer(left, right, io);
   io::FloatArray want = io::read_npy(kData + "/sh_small_disp.npy");
   std::vector<float> got(disp.begin<float>(), disp.end<float>());

@@ -100,7 +100,7 @@ struct MemoryReport {
 // One op of an inference, as ModelOptions::profiling records it (Model::last_profile).
 struct LayerProfile {
   std::string label;        // unique op name, e.g. "left.feature_extraction.layer2.3.conv1", "dres0.0"
-  std::string op;           // conv2d, conv3d, costvolume_conv3d, deconv3d, avgpool, upsample, regression, preprocess
+  std::string op;           // conv2d, conv3d, costvolume_conv3d, costvolume_split, deconv3d, avgpool, upsample, regression, preprocess
   double seconds = 0;       // device time between the kernel's OpenCL START and END events
   double flops = 0;         // direct-convolution FLOPs (multiply-add = 2); 0 for ops without MACs
   std::size_t bytes = 0;    // bytes read + written, weights included, with no reuse across ops assumed

@@ -52,7 +52,7 @@ struct Node {
   OpType type{};
   std::string label;        // unique, human readable: "left.layer2.3.conv1"
   std::string layer;        // key into Graph::layers for ops with weights, else ""
-  std::vector<int> inputs;  // tensor ids read (Conv: [in] or [in, residual]; CostVolumeConv3d: [left, right])
+  std::vector<int> inputs;  // tensor ids read (Conv: [in] or [in, residual]; CostVolumeConv3d, CostVolumeSplit: [left, right])
   int output = -1;          // tensor id written
   int workspace = -1;       // >= 0: scratch tensor alive only during this node (the Winograd ops' V and M)
   int param = 0;            // AvgPool: kernel; Preprocess: 0 left / 1 right; Regression: maxdisp

@@ -242,7 +242,8 @@ int classifier(Builder& b, const std::string& p, int x, int residual) {
 
 }  // namespace
 
-Network network(Architecture a, bool winograd, bool winograd3d, bool confidence, bool half_storage) {
+Network network(Architecture a, bool winograd, bool winograd3d, bool confidence, bool half_storage,
+                bool cost_volume_split) {
   if (a != Architecture::StackHourglass && a != Architecture::Basic)
     throw Error(ErrorCode::InvalidArgument,
                 std::string("a network needs a concrete architecture (stackhourglass or basic), not ") + architecture_name(a));
@@ -264,12 +265,19 @@ Network network(Architecture a, bool winograd, bool winograd3d, bool confidence,
   // part anyway.
   b.set_half(true);
   const NetTensor fl = b.info(feats[0]);
-  b.layer("dres0.0", OpType::CostVolumeConv3d, true, 64, 32, 3, 1, 1, 1, true);
+  // By linearity (ops::CostVolumeSplit): ~2% of the direct conv's FLOPs, which the graph still counts.
+  const OpType cv = cost_volume_split ? OpType::CostVolumeSplit : OpType::CostVolumeConv3d;
+  b.layer("dres0.0", cv, true, 64, 32, 3, 1, 1, 1, true);
   int x = b.tensor("dres0.0", 32, {Extent::MaxDisparity, 4}, fl.h, fl.w);
   // Its output stays float with fp16 storage too: of all the 3D part's tensors, its half rounding moved
   // sh_full's disparity most (1.2e-2 px mean on its own); it dies after dres0.2, before the memory peak.
   b.set_half(x, false);
-  b.add(OpType::CostVolumeConv3d, "dres0.0", "dres0.0", {feats[0], feats[1]}, x, 0, {Extent::MaxDisparity, 4});
+  b.add(cv, "dres0.0", "dres0.0", {feats[0], feats[1]}, x, 0, {Extent::MaxDisparity, 4});
+  if (cost_volume_split) {  // its 2D maps and edge columns, alive during this node only (float)
+    n.nodes.back().workspace = b.tensor("dres0.0.workspace", 0, {}, {}, {});
+    n.tensors.back().workspace = true;
+    n.tensors.back().half = false;
+  }
   int c = b.conv3d("dres0.2", true, x, 32, 1, true);
   x = b.conv3d("dres1.0", true, c, 32, 1, true);
   int cost0 = b.conv3d("dres1.2", true, x, 32, 1, false, c);
@@ -319,7 +327,7 @@ int Extent::of(const GraphOptions& o, const ops::PaddedSize& p) const {
 
 graph::Graph build_graph(Architecture a, const GraphOptions& o) {
   validate_size(a, o);
-  return instantiate(network(a, o.winograd, o.winograd3d, o.confidence, o.half_storage), o);
+  return instantiate(network(a, o.winograd, o.winograd3d, o.confidence, o.half_storage, o.cost_volume_split), o);
 }
 
 graph::Graph instantiate(const Network& n, const GraphOptions& o) {

@@ -23,6 +23,9 @@ struct GraphOptions {
   bool winograd = true;
   // Run the 3x3x3 stride-1 convs that ops::Conv3dWinograd::preferred picks as Winograd (with a workspace).
   bool winograd3d = true;
+  // Run the cost-volume conv (dres0.0) as ops::CostVolumeSplit (two 2D convs + a combine, with a workspace)
+  // instead of the direct conv reading the volume implicitly (OpType::CostVolumeConv3d).
+  bool cost_volume_split = true;
   // fp16 storage (psmnet::Precision::Fp16Storage): the tensors the network marks `half` (the 3D part's, where
   // the memory peak is) are held as half; the feature net, the costs the regression reads and the outputs
   // stay float.
@@ -63,9 +66,10 @@ struct Network {
   std::map<std::string, int> named_outputs;  // "feat_left", "feat_right", "cost_final"
 };
 
-// The network of a concrete architecture; winograd, confidence and half_storage as in GraphOptions
-// (half_storage sets the 3D layers' LayerSpec::storage and keeps the classifiers' first conv direct).
-Network network(Architecture a, bool winograd, bool winograd3d, bool confidence, bool half_storage = false);
+// The network of a concrete architecture; winograd, confidence, half_storage and cost_volume_split as in
+// GraphOptions (half_storage sets the 3D layers' LayerSpec::storage and keeps the classifiers' first conv direct).
+Network network(Architecture a, bool winograd, bool winograd3d, bool confidence, bool half_storage = false,
+                bool cost_volume_split = true);
 // The graph of that network for one size (validate_size first). keep_intermediates keeps the named outputs.
 graph::Graph instantiate(const Network& n, const GraphOptions& o);
 

@@ -9,6 +9,7 @@
 #include "ops/conv2d_winograd.hpp"
 #include "ops/conv3d.hpp"
 #include "ops/conv3d_winograd.hpp"
+#include "ops/cost_volume_split.hpp"
 #include "ops/deconv3d.hpp"
 #include "ops/disparity_regression.hpp"
 #include "ops/preprocess.hpp"
@@ -128,6 +129,18 @@ struct Conv3dOp : LayerOp {
       op.run_cost_volume(rt, io.in(0), io.in(1), io.node.param, io.out(), io.node.label);
     else
       op.run(rt, io.in(0), io.out(), io.second_input(), io.node.label);
+  }
+  std::size_t weight_bytes() const override { return op.weight_bytes(); }
+};
+
+struct CostVolumeSplitOp : LayerOp {
+  ops::CostVolumeSplit op;
+  CostVolumeSplitOp(ocl::Runtime& rt, const ops::Conv3dSpec& s, const FoldedLayer& f) : op(rt, s, f.weights, f.bias) {}
+  void validate(const NodeIo& io) const override {
+    op.validate(io.in(0), io.in(1), io.node.param, io.out(), io.views.at(io.node.workspace), io.node.label);
+  }
+  void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
+    op.run(rt, io.in(0), io.in(1), io.node.param, io.out(), io.views.at(io.node.workspace), io.node.label);
   }
   std::size_t weight_bytes() const override { return op.weight_bytes(); }
 };
@@ -347,6 +360,15 @@ const OpEntry kTable[] = {
        return as_json(ops::Conv3d::schema(), conv3d_candidates(d, conv3d_spec(l), true));
      },
      nullptr, 0, conv3d_flops, conv3d_weight_shape, nullptr},
+    {OpType::CostVolumeSplit,
+     [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource&) -> std::unique_ptr<LayerOp> {
+       return std::make_unique<CostVolumeSplitOp>(rt, conv3d_spec(l), f);
+     },
+     nullptr, nullptr,
+     [](const ocl::DeviceInfo& d, const LayerSpec& l) { return ops::CostVolumeSplit::weight_bytes(d, conv3d_spec(l)); },
+     nullptr, nullptr,
+     [](const LayerSpec& l, int oh, int ow) { return ops::CostVolumeSplit::workspace_floats(conv3d_spec(l), oh, ow); }, 0,
+     conv3d_flops, conv3d_weight_shape, nullptr},
     {OpType::Conv3d,
      [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource& src) {
        return make_conv3d_op(rt, l, f, src, false);

@@ -11,6 +11,7 @@
   X(AvgPool, "avgpool")         /* k = stride = param */                                                      \
   X(Upsample, "upsample")       /* bilinear to the output's size */                                           \
   X(CostVolumeConv3d, "costvolume_conv3d") /* first 3D conv reading left/right features as the cost volume */ \
+  X(CostVolumeSplit, "costvolume_split") /* the same conv by linearity: two 2D convs + a combine, workspace */ \
   X(Conv3d, "conv3d")           /* 3x3x3 pad 1, stride 1 or 2 */                                              \
   X(Conv3dWinograd, "conv3d_winograd") /* the same conv (stride 1) as F(4x4, 3x3) over H x W, workspace */     \
   X(Deconv3d, "deconv3d")       /* ConvTranspose3d 3x3x3, stride 2, pad 1, output_padding 1 */                \

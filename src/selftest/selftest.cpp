@@ -13,6 +13,7 @@
 #include "ops/conv2d_winograd.hpp"
 #include "ops/conv3d.hpp"
 #include "ops/cost_volume.hpp"
+#include "ops/cost_volume_split.hpp"
 #include "ops/deconv3d.hpp"
 #include "ops/disparity_regression.hpp"
 #include "ops/preprocess.hpp"
@@ -302,6 +303,21 @@ std::vector<Case> cases() {
                  auto want = conv3d(cost_volume(left, right, ch, disp, h, w), 2 * ch, disp, h, w, wt, b, cout, 1, nullptr, true);
                  Tensor dl(rt, left, ch, 1, h, w), dr(rt, right, ch, 1, h, w), dout(rt, cout, disp, h, w);
                  conv.run_cost_volume(rt, dl.view, dr.view, disp, dout.view, "selftest conv3d cost volume");
+                 compare(r, dout.read(rt), want, 1e-5);
+               }});
+  // dres0 as the network runs it: two 2D convs (conv2d.cl) and the edge columns and combine of
+  // cost_volume_split.cl; W = 21 holds a full 16-wide strip, the x = d boundary and a row tail.
+  c.push_back({"cost_volume_split.cl cvs_edges/cvs_combine (cost-volume conv by linearity)",
+               [](ocl::Runtime& rt, CheckResult& r) {
+                 const int ch = 4, disp = 6, h = 4, w = 21, cout = 8;
+                 auto left = random_vector(std::size_t(ch) * h * w, 134), right = random_vector(std::size_t(ch) * h * w, 135);
+                 auto wt = weights(std::size_t(cout) * 2 * ch * 27, 2 * ch * 27, 136);
+                 auto b = random_vector(std::size_t(cout), 137);
+                 ops::CostVolumeSplit conv(rt, {2 * ch, cout, 1, true}, wt, b);
+                 auto want = conv3d(cost_volume(left, right, ch, disp, h, w), 2 * ch, disp, h, w, wt, b, cout, 1, nullptr, true);
+                 Tensor dl(rt, left, ch, 1, h, w), dr(rt, right, ch, 1, h, w), dout(rt, cout, disp, h, w);
+                 Tensor ws(rt, 1, 1, 1, int(ops::CostVolumeSplit::workspace_floats(conv.spec(), h, w, disp)));
+                 conv.run(rt, dl.view, dr.view, disp, dout.view, ws.view, "selftest cost volume split");
                  compare(r, dout.read(rt), want, 1e-5);
                }});
   for (bool residual : {true, false})

@@ -1,0 +1,169 @@
+#include "ops/cost_volume_split.hpp"
+
+#include <algorithm>
+
+#include "ops/validate.hpp"
+#include "psmnet/error.hpp"
+
+namespace psmnet::ops {
+
+namespace {
+
+constexpr int kEdgeVector = 8;   // EV in cost_volume_split.cl
+constexpr int kCombineWidth = 16;  // outputs along W per cvs_combine work-item
+
+std::string spec_string(const Conv3dSpec& s) {
+  return "cost_volume_split(cin=" + std::to_string(s.cin) + ", cout=" + std::to_string(s.cout) + ", stride=" +
+         std::to_string(s.stride) + ")";
+}
+
+const Conv3dSpec& checked(const Conv3dSpec& s, const std::vector<float>& w, const std::vector<float>& b) {
+  if (s.cin < 2 || s.cin % 2 != 0 || s.cout < 1 || s.stride != 1)
+    invalid(spec_string(s) + ": needs an even cin >= 2, cout >= 1 and stride 1");
+  // The two 2D convs read the features as float (the feature net stays float with fp16 storage).
+  if (s.storage != Storage::Float) invalid(spec_string(s) + ": the features must be float");
+  const std::size_t nw = std::size_t(s.cout) * s.cin * 27;
+  if (w.size() != nw || b.size() != std::size_t(s.cout))
+    invalid(spec_string(s) + ": got " + std::to_string(w.size()) + " weights and " + std::to_string(b.size()) +
+            " biases, expected " + std::to_string(nw) + " and " + std::to_string(s.cout));
+  return s;
+}
+
+// The 2D conv of one side: C -> 3 x cout, output channel kd * cout + o.
+Conv2dSpec side_spec(const Conv3dSpec& s) { return {s.cin / 2, 3 * s.cout, 3, 1, 1, 1, false}; }
+
+// [kd * cout + o][c][ky][kx] = W[o][side * C + c][kd][ky][kx].
+std::vector<float> side_weights(const Conv3dSpec& s, const std::vector<float>& w, int side) {
+  const int c2 = s.cin / 2;
+  std::vector<float> out(std::size_t(3) * s.cout * c2 * 9);
+  for (int kd = 0; kd < 3; ++kd)
+    for (int o = 0; o < s.cout; ++o)
+      for (int c = 0; c < c2; ++c)
+        for (int k = 0; k < 9; ++k)
+          out[((std::size_t(kd) * s.cout + o) * c2 + c) * 9 + k] = w[(std::size_t(o) * s.cin + side * c2 + c) * 27 + kd * 9 + k];
+  return out;
+}
+
+int padded_cout(const Conv3dSpec& s) { return (s.cout + kEdgeVector - 1) / kEdgeVector * kEdgeVector; }
+
+// The edge columns' weights [kind * 3 + kd][ky][c][opad]: kind 0 = left kx 2, 1 = left kx 0, 2 = right kx 2.
+std::vector<float> edge_weights(const Conv3dSpec& s, const std::vector<float>& w) {
+  const int c2 = s.cin / 2, opad = padded_cout(s);
+  const int side[3] = {0, 0, 1}, kx[3] = {2, 0, 2};
+  std::vector<float> out(std::size_t(9) * 3 * c2 * opad, 0.f);
+  for (int kind = 0; kind < 3; ++kind)
+    for (int kd = 0; kd < 3; ++kd)
+      for (int ky = 0; ky < 3; ++ky)
+        for (int c = 0; c < c2; ++c)
+          for (int o = 0; o < s.cout; ++o)
+            out[(((std::size_t(kind) * 3 + kd) * 3 + ky) * c2 + c) * opad + o] =
+                w[(std::size_t(o) * s.cin + side[kind] * c2 + c) * 27 + kd * 9 + ky * 3 + kx[kind]];
+  return out;
+}
+
+std::vector<float> zeros(int n) { return std::vector<float>(std::size_t(n), 0.f); }
+
+std::size_t align16(std::size_t n) { return (n + 15) / 16 * 16; }
+
+}  // namespace
+
+CostVolumeSplit::CostVolumeSplit(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float>& weights,
+                                 const std::vector<float>& bias)
+    : spec_(checked(spec, weights, bias)),
+      left_(rt, side_spec(spec), side_weights(spec, weights, 0), zeros(3 * spec.cout)),
+      right_(rt, side_spec(spec), side_weights(spec, weights, 1), zeros(3 * spec.cout)) {
+  const std::vector<float> ew = edge_weights(spec_, weights);
+  edge_weights_ = rt.upload(ew);
+  bias_ = rt.upload(bias);
+  weight_bytes_ = left_.weight_bytes() + right_.weight_bytes() + (ew.size() + bias.size()) * sizeof(float);
+  edges_ = rt.kernel("cost_volume_split", "cvs_edges");
+  const char* out_opt = spec_.out_storage == Storage::Half ? "-DOUT_HALF=1" : "";
+  combine_ = rt.kernel("cost_volume_split", "cvs_combine", out_opt);
+}
+
+std::size_t CostVolumeSplit::weight_bytes(const ocl::DeviceInfo& device, const Conv3dSpec& spec) {
+  const Conv2dSpec s2 = side_spec(spec);
+  const std::size_t conv2d = Conv2d::weight_bytes(s2, Conv2d::resolve(device, s2, {}));
+  const std::size_t edges = std::size_t(9) * 3 * (spec.cin / 2) * padded_cout(spec);
+  return 2 * conv2d + (edges + spec.cout) * sizeof(float);
+}
+
+CostVolumeSplit::Layout CostVolumeSplit::layout(const Conv3dSpec& s, int h, int w, int disparities) {
+  Layout l;
+  l.j = std::min(disparities, w + 1);
+  const std::size_t map = std::size_t(3) * s.cout * h * w;
+  l.a = 0;
+  l.b = align16(map);
+  l.e = l.b + align16(map);
+  l.floats = l.e + align16(std::size_t(9) * s.cout * h * l.j);
+  return l;
+}
+
+std::size_t CostVolumeSplit::workspace_floats(const Conv3dSpec& spec, int h, int w, int disparities) {
+  return layout(spec, h, w, disparities).floats;
+}
+
+std::size_t CostVolumeSplit::workspace_floats(const Conv3dSpec& spec, int h, int w) {
+  return workspace_floats(spec, h, w, w + 1);  // more levels than w + 1 need no more edge columns
+}
+
+void CostVolumeSplit::validate(const TensorView& left, const TensorView& right, int disparities,
+                               const TensorView& out, const TensorView& workspace, const std::string& label) const {
+  const Conv3dSpec& s = spec_;
+  check_view(label, "left features", left);
+  if (disparities < 1)
+    invalid(label + ": cost volume of " + std::to_string(disparities) + " disparities over " + left.shape_string() +
+            " features is empty");
+  const int c = s.cin / 2, h = left.h, w = left.w;
+  check_shape(label, "left features", left, c, 1, h, w);
+  check_shape(label, "right features", right, c, 1, h, w);
+  check_storage(label, "left features", left, Storage::Float);
+  check_storage(label, "right features", right, Storage::Float);
+  check_shape(label, "output", out, s.cout, disparities, h, w);
+  check_storage(label, "output", out, s.out_storage);
+  check_int_range(label, double(s.cout) * disparities * h * w);
+  check_disjoint(label, "left features", left, "output", out);
+  check_disjoint(label, "right features", right, "output", out);
+  const Layout l = layout(s, h, w, disparities);
+  check_view(label, "workspace", workspace);
+  check_storage(label, "workspace", workspace, Storage::Float);
+  if (workspace.elements() < l.floats)
+    invalid(label + ": workspace has " + std::to_string(workspace.elements()) + " floats, needs " +
+            std::to_string(l.floats));
+  check_int_range(label, double(workspace.offset) + double(l.floats));
+  if (workspace.offset % 16 != 0) invalid(label + ": workspace offset must be a multiple of 16 floats (64 bytes)");
+  check_disjoint(label, "workspace", workspace, "left features", left);
+  check_disjoint(label, "workspace", workspace, "right features", right);
+  check_disjoint(label, "workspace", workspace, "output", out);
+  const TensorView a{workspace.buffer, int(workspace.offset + l.a), 3 * s.cout, 1, h, w};
+  const TensorView b{workspace.buffer, int(workspace.offset + l.b), 3 * s.cout, 1, h, w};
+  left_.validate(left, a, nullptr, label);
+  right_.validate(right, b, nullptr, label);
+}
+
+void CostVolumeSplit::run(ocl::Runtime& rt, const TensorView& left, const TensorView& right, int disparities,
+                          const TensorView& out, const TensorView& workspace, const std::string& label) {
+  const Conv3dSpec& s = spec_;
+  const int c = s.cin / 2, h = left.h, w = left.w;
+  const Layout l = layout(s, h, w, disparities);
+  const cl_int a_off = cl_int(workspace.offset + l.a), b_off = cl_int(workspace.offset + l.b),
+               e_off = cl_int(workspace.offset + l.e);
+  const TensorView a{workspace.buffer, a_off, 3 * s.cout, 1, h, w}, b{workspace.buffer, b_off, 3 * s.cout, 1, h, w};
+  left_.run(rt, left, a, nullptr, label);
+  right_.run(rt, right, b, nullptr, label);
+
+  int wg_x = 0, wg_y = 0;
+  detail::default_work_group(rt.info(), wg_x, wg_y);
+  const int groups = padded_cout(s) / kEdgeVector;
+  ocl::set_args(edges_, "cvs_edges " + label, *left.buffer, cl_int(left.offset), *right.buffer, cl_int(right.offset),
+                edge_weights_, *workspace.buffer, e_off, cl_int(c), cl_int(s.cout), cl_int(h), cl_int(w), cl_int(l.j));
+  detail::enqueue_3d(rt, edges_, l.j, h, std::size_t(9) * groups, wg_x, wg_y, label);
+
+  ocl::set_args(combine_, "cvs_combine " + label, *workspace.buffer, a_off, b_off, e_off, bias_, *out.buffer,
+                cl_int(out.offset), cl_int(s.cout), cl_int(disparities), cl_int(h), cl_int(w), cl_int(l.j),
+                cl_int(s.relu ? 1 : 0));
+  detail::enqueue_3d(rt, combine_, (w + kCombineWidth - 1) / kCombineWidth, h, std::size_t(s.cout) * disparities,
+                     wg_x, wg_y, label);
+}
+
+}  // namespace psmnet::ops

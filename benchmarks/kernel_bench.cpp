@@ -30,6 +30,7 @@
 #include "ops/conv2d.hpp"
 #include "ops/conv2d_winograd.hpp"
 #include "ops/cost_volume.hpp"
+#include "ops/cost_volume_split.hpp"
 #include "ops/conv3d.hpp"
 #include "ops/conv3d_winograd.hpp"
 #include "ops/deconv3d.hpp"
@@ -192,6 +193,29 @@ struct CostVolumeConv3dBench : Bench {
   }
   void enqueue(ocl::Runtime& rt) override {
     conv.run_cost_volume(rt, left.view, right.view, out.view.d, out.view, "cost volume conv3d");
+  }
+};
+
+// The same conv by linearity (ops::CostVolumeSplit, what the network runs): two 2D convs + edges + combine.
+struct CostVolumeSplitBench : Bench {
+  ops::CostVolumeSplit conv;
+  Tensor left, right, out;
+  cl::Buffer ws_buffer;
+  TensorView ws;
+  CostVolumeSplitBench(ocl::Runtime& rt, int c, int cout, int disparities, int h, int w)
+      : conv(rt, {2 * c, cout, 1, true}, conv3d_weights(cout, 2 * c, 1), random_vector(cout, 2)),
+        left(rt, c, 1, h, w, 3),
+        right(rt, c, 1, h, w, 4),
+        out(rt, cout, disparities, h, w, 0) {
+    const std::size_t n = ops::CostVolumeSplit::workspace_floats(conv.spec(), h, w, disparities);
+    ws_buffer = rt.alloc(n * sizeof(float));
+    ws = TensorView{&ws_buffer, 0, int(n), 1, 1, 1};
+    flops = conv.flops(disparities, h, w);
+    bytes = left.bytes() + right.bytes() + out.bytes() + weight_bytes(double(cout) * 2 * c * 27, cout);
+    label = "split by linearity";
+  }
+  void enqueue(ocl::Runtime& rt) override {
+    conv.run(rt, left.view, right.view, out.view.d, out.view, ws, "cost volume split");
   }
 };
 
@@ -384,6 +408,7 @@ void register_all() {
 
   // conv3d: name conv3d/<cin>x<cout>/<s stride | cost_volume>/<input DxHxW>.
   add<CostVolumeConv3dBench>("conv3d/64x32/cost_volume/" + dims(kD4, kH4, kW4), 32, 32, kD4, kH4, kW4);  // dres0.0
+  add<CostVolumeSplitBench>("conv3d/64x32/cost_volume_split/" + dims(kD4, kH4, kW4), 32, 32, kD4, kH4, kW4);
   add<ExplicitCostVolumeConv3dBench>("conv3d/64x32/explicit_cost_volume/" + dims(kD4, kH4, kW4), 32, 32, kD4, kH4, kW4);
   struct C3 {
     int cin, cout, stride;

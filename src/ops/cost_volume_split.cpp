@@ -2,6 +2,7 @@
 
 #include <algorithm>
 
+#include "ops/tile_schema.hpp"
 #include "ops/validate.hpp"
 #include "psmnet/error.hpp"
 
@@ -9,7 +10,7 @@ namespace psmnet::ops {
 
 namespace {
 
-constexpr int kEdgeVector = 8;   // EV in cost_volume_split.cl
+constexpr int kEdgeChannels = 4;  // output channels per cvs_edges work-item
 constexpr int kCombineWidth = 16;  // outputs along W per cvs_combine work-item
 
 std::string spec_string(const Conv3dSpec& s) {
@@ -44,7 +45,7 @@ std::vector<float> side_weights(const Conv3dSpec& s, const std::vector<float>& w
   return out;
 }
 
-int padded_cout(const Conv3dSpec& s) { return (s.cout + kEdgeVector - 1) / kEdgeVector * kEdgeVector; }
+int padded_cout(const Conv3dSpec& s) { return (s.cout + kEdgeChannels - 1) / kEdgeChannels * kEdgeChannels; }
 
 // The edge columns' weights [kind * 3 + kd][ky][c][opad]: kind 0 = left kx 2, 1 = left kx 0, 2 = right kx 2.
 std::vector<float> edge_weights(const Conv3dSpec& s, const std::vector<float>& w) {
@@ -154,16 +155,20 @@ void CostVolumeSplit::run(ocl::Runtime& rt, const TensorView& left, const Tensor
 
   int wg_x = 0, wg_y = 0;
   detail::default_work_group(rt.info(), wg_x, wg_y);
-  const int groups = padded_cout(s) / kEdgeVector;
+  const int groups = padded_cout(s) / kEdgeChannels;
   ocl::set_args(edges_, "cvs_edges " + label, *left.buffer, cl_int(left.offset), *right.buffer, cl_int(right.offset),
                 edge_weights_, *workspace.buffer, e_off, cl_int(c), cl_int(s.cout), cl_int(h), cl_int(w), cl_int(l.j));
-  detail::enqueue_3d(rt, edges_, l.j, h, std::size_t(9) * groups, wg_x, wg_y, label);
+  detail::enqueue_3d(rt, edges_, (l.j + 15) / 16, h, std::size_t(9) * groups, wg_x, wg_y, label);
 
   ocl::set_args(combine_, "cvs_combine " + label, *workspace.buffer, a_off, b_off, e_off, bias_, *out.buffer,
                 cl_int(out.offset), cl_int(s.cout), cl_int(disparities), cl_int(h), cl_int(w), cl_int(l.j),
                 cl_int(s.relu ? 1 : 0));
-  detail::enqueue_3d(rt, combine_, (w + kCombineWidth - 1) / kCombineWidth, h, std::size_t(s.cout) * disparities,
-                     wg_x, wg_y, label);
+  // 8 x 8 work-items (128 columns x 8 rows of one channel) where the device runs that many: on PoCL's CPU
+  // device the default 4 x 4 groups took ~1.7x as long (each group is a task of its own; 256x512, shared
+  // 2-core Xeon, against the implicit-volume conv3d in the same runs).
+  const bool wide = work_group_problem(rt.info(), 8, 8).empty();
+  detail::enqueue_3d(rt, combine_, (w + kCombineWidth - 1) / kCombineWidth, h, std::size_t(s.cout), wide ? 8 : wg_x,
+                     wide ? 8 : wg_y, label);
 }
 
 }  // namespace psmnet::ops

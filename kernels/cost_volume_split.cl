@@ -88,7 +88,7 @@ __kernel void cvs_edges(__global const float* restrict left, int left_off, __glo
   EDGE_STORE(acc3, 3)
 }
 
-// One output element from the maps (any x): the tail of a row, where a whole vector does not fit.
+// One output element from the maps (any x): rows shorter than a vector.
 float cvs_value(__global const float* ws, int a_off, int b_off, int e_off, int cout, int o, int d, int D, int H,
                 int W, int J, int y, int x) {
   float s = 0.0f;
@@ -119,7 +119,7 @@ __kernel void cvs_combine(__global const float* restrict ws, int a_off, int b_of
   if (x0 >= W || y >= H || o >= cout) return;
   const int HW = H * W;
   __global out_storage_t* dst = out + out_off + (o * D * H + y) * W;  // + d * HW
-  if (x0 + 16 > W) {  // the row's tail
+  if (W < 16) {  // rows shorter than a vector
     for (int d = 0; d < D; ++d)
       for (int x = x0; x < W; ++x) {
         float v = bias[o] + cvs_value(ws, a_off, b_off, e_off, cout, o, d, D, H, W, J, y, x);
@@ -128,7 +128,11 @@ __kernel void cvs_combine(__global const float* restrict ws, int a_off, int b_of
       }
     return;
   }
-  const int16 xs = x0 + (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  // The row's tail computes the last 16 columns and stores only its own (from lane `first`): each output
+  // is still written by one work-item.
+  const int first = x0 + 16 > W ? x0 + 16 - W : 0;
+  const int xv = x0 - first;  // the strip computed
+  const int16 xs = xv + (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
   const int kstride = 3 * cout * H;
   float16 a[3];
   int row[3], erow[3];
@@ -136,17 +140,17 @@ __kernel void cvs_combine(__global const float* restrict ws, int a_off, int b_of
   for (int kd = 0; kd < 3; ++kd) {
     row[kd] = ((kd * cout + o) * H + y) * W;
     erow[kd] = (kd * cout + o) * H + y;
-    a[kd] = vload16(0, ws + a_off + row[kd] + x0);
+    a[kd] = vload16(0, ws + a_off + row[kd] + xv);
   }
   const float bo = bias[o];
   const float16 asum = a[0] + a[1] + a[2];
-  const bool last = x0 + 16 == W;
+  const bool last = xv + 16 == W;
   for (int d = 0; d < D; ++d) {
     float16 acc;
-    if (d >= 1 && d <= D - 2 && d <= x0 - 2) {
+    if (d >= 1 && d <= D - 2 && d <= xv - 2) {
       // The common case: all three depth taps inside, every lane at x > d' + 1 (so u >= 0): A's full rows
       // and B's rows shifted by d'; at the right border only lane x = W - 1 differs.
-      __global const float* bp = ws + b_off + x0 - d;
+      __global const float* bp = ws + b_off + xv - d;
       acc = (float16)(bo) + asum + vload16(0, bp + row[0] + 1) + vload16(0, bp + row[1]) + vload16(0, bp + row[2] - 1);
       if (last) {
         const __global float* e2 = ws + e_off + 2 * kstride * J + d;  // + erow * J + kd - 1
@@ -159,16 +163,16 @@ __kernel void cvs_combine(__global const float* restrict ws, int a_off, int b_of
         const int dp = d + kd - 1;
         if (dp < 0 || dp >= D) continue;
         // Left: the whole strip at x > d', nothing below x = d' - 1, else masked by lane (there d' <= W).
-        if (x0 > dp) {
+        if (xv > dp) {
           acc += a[kd];
-        } else if (x0 + 15 >= dp - 1) {
+        } else if (xv + 15 >= dp - 1) {
           const float e0 = ws[e_off + erow[kd] * J + dp], e1 = ws[e_off + (kstride + erow[kd]) * J + dp];
           acc += select(select(select((float16)(0.0f), (float16)(e0), xs == dp - 1), a[kd] - e1, xs == dp), a[kd],
                         xs > dp);
         }
         // Right: B's row at u = x - d'; where the strip starts below u = 0, the lanes there are masked (the
         // 16 floats before any B row are inside the workspace: A or B's previous row, read and dropped).
-        const int u0 = x0 - dp;
+        const int u0 = xv - dp;
         if (u0 >= 0) {
           acc += vload16(0, ws + b_off + row[kd] + u0);
         } else if (u0 >= -16) {
@@ -181,6 +185,12 @@ __kernel void cvs_combine(__global const float* restrict ws, int a_off, int b_of
       }
     }
     if (relu) acc = fmax(acc, (float16)(0.0f));
-    OSTOREN(16, acc, 0, dst + d * HW + x0);
+    if (first == 0) {
+      OSTOREN(16, acc, 0, dst + d * HW + x0);
+    } else {
+      float lanes[16];
+      vstore16(acc, 0, lanes);
+      for (int i = first; i < 16; ++i) OSTORE(lanes[i], d * HW + xv + i, dst);
+    }
   }
 }

@@ -158,6 +158,7 @@ TEST_CASE("planner gives each Winograd conv a workspace alive during that node o
   model::GraphOptions o;
   o.height = 256, o.width = 512, o.max_disparity = 192;
   o.winograd3d = false;  // the 2D convs only (the 3D ones: the next test)
+  o.cost_volume_split = false;  // its workspace: test_cost_volume_split.cpp
   Graph g = model::build_graph(psmnet::Architecture::StackHourglass, o);
   const std::vector<Lifetime> life = root_lifetimes(g);
   int winograd = 0;

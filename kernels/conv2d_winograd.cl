@@ -2,6 +2,7 @@
 // padding, cross-correlation):  out = act(conv(in) + bias [+ residual]), ReLU after the residual add.
 // Lavin & Gray 2016: Y = A^T [ (G g G^T) (.) (B^T d B) ] A, with the points 0, +-1, +-2, inf.
 //
+// ops::Conv3dWinograd runs wino3d_input and wino3d_gemm_output (at the end of this file) on depth slices.
 // Three kernels over a workspace the host (and the memory planner) provides:
 //   wino_input : V[p][ci][t] = (B^T d B)[p] of the 6x6 input tile of tile t           (p = 0..35)
 //   wino_gemm  : M[p][co][t] = sum_ci U[p][co][ci] V[p][ci][t]   (U = G g G^T, transformed on the host)
@@ -103,12 +104,11 @@ inline float16 perm2(float16 a, int16 mask, float16 b) { return __builtin_ia32_v
   (dil == 1 ? DEI(S0, S1, S2, S3, TAP_D1_##c) : DEI(S0, S1, S2, S3, TAP_D2_##c))
 #endif
 
-// Global (TWG, TH, cin) rounded up to the work-group size; each work-item: 16 tiles x 1 input channel.
-__kernel void wino_input(__global const storage_t* restrict in, int in_off, __global float* restrict V, int v_off,
-                         int cin, int H, int W, int pad, int dil, int TH, int TWG, int RS, int VPS, int CS) {
-  V += v_off;
-  const int g = get_global_id(0), ty = get_global_id(1), ci = get_global_id(2);
-  if (g >= TWG || ty >= TH || ci >= cin) return;
+// The transform of tile group g of tile row ty, input channel ci, stored at vp: position p's 16 tiles at
+// vp + p * VPS (VPS a multiple of 16, vp 64-byte aligned).
+inline __attribute__((always_inline)) void input_tile(__global const storage_t* restrict in, int in_off,
+                                                      __global float* restrict vp, int cin, int H, int W, int pad,
+                                                      int dil, int g, int ty, int ci, int VPS, int CS) {
   const int lo = in_off, hi = in_off + (cin - 1) * CS + H * W;
   const int yb = (ty / dil) * 4 * dil + ty % dil - pad;
   const int xb = g * 64 - pad;
@@ -136,9 +136,7 @@ __kernel void wino_input(__global const storage_t* restrict in, int in_off, __gl
     BT6(d[0], d[1], d[2], d[3], d[4], d[5], t[0][s], t[1][s], t[2][s], t[3][s], t[4][s], t[5][s]);
   }
 
-  // Row transform on the deinterleaved tile columns, then store V[k * 6 + j][ci][tiles].
-  const int TWP = TWG * 16;
-  __global float* vp = V + ci * RS + ty * TWP + g * 16;
+  // Row transform on the deinterleaved tile columns, then store position k * 6 + j.
 #if defined(__AVX512F__)
   const int16 tap_mask = dil == 1 ? (int16)(0, 4, 8, 12, 16, 20, 24, 28, 0, 4, 8, 12, 16, 20, 24, 28)
                                   : (int16)(0, 1, 8, 9, 16, 17, 24, 25, 0, 1, 8, 9, 16, 17, 24, 25);
@@ -163,6 +161,27 @@ __kernel void wino_input(__global const storage_t* restrict in, int in_off, __gl
     vq[4 * (VPS / 16)] = u4;
     vq[5 * (VPS / 16)] = u5;
   }
+}
+
+// Global (TWG, TH, cin) rounded up to the work-group size; each work-item: 16 tiles x 1 input channel,
+// stored at V[p][ci][tiles] (rows RS, planes VPS floats apart).
+__kernel void wino_input(__global const storage_t* restrict in, int in_off, __global float* restrict V, int v_off,
+                         int cin, int H, int W, int pad, int dil, int TH, int TWG, int RS, int VPS, int CS) {
+  const int g = get_global_id(0), ty = get_global_id(1), ci = get_global_id(2);
+  if (g >= TWG || ty >= TH || ci >= cin) return;
+  input_tile(in, in_off, V + v_off + ci * RS + ty * TWG * 16 + g * 16, cin, H, W, pad, dil, g, ty, ci, VPS, CS);
+}
+
+// ops::Conv3dWinograd's input transform (pad 1, dilation 1): as wino_input, into V blocked by the GEMM's
+// tile blocks of WNT vectors: V[block][p][slot][ci][WNT * 16], blocks BS and planes PS floats apart (v_off
+// selects the slot), so that wino3d_gemm_output reads each block's rows of V contiguously.
+__kernel void wino3d_input(__global const storage_t* restrict in, int in_off, __global float* restrict V, int v_off,
+                           int cin, int H, int W, int TH, int TWG, int PS, int BS, int CS) {
+  const int g = get_global_id(0), ty = get_global_id(1), ci = get_global_id(2);
+  if (g >= TWG || ty >= TH || ci >= cin) return;
+  const int vi = ty * TWG + g;  // 16-tile vector of the slice
+  input_tile(in, in_off, V + v_off + (vi / WNT) * BS + (ci * WNT + vi % WNT) * 16, cin, H, W, 1, 1, g, ty, ci, PS,
+             CS);
 }
 
 // Global (ceil(TP / (16 * WNT)) rounded up, wg_y, 36), local (wg_x, wg_y, 1): a work-group holds every co
@@ -270,28 +289,11 @@ inline __attribute__((always_inline)) void store_px(float16 r, __global storage_
   }
 }
 
-// Global (TWG, TH, cout) rounded up; each work-item: 16 tiles x 1 output channel. The residual may be
-// the output itself: every element is read by the work-item that then writes it.
-__kernel void wino_output(__global const float* restrict M, int m_off, __global const float* restrict bias,
-                          __global storage_t* out, int out_off, __global const storage_t* res, int res_off, int has_res,
-                          int cout, int Ho, int Wo, int dil, int TH, int TWG, int RS, int MPS, int relu,
-                          int CSO) {
-  const int g = get_global_id(0), ty = get_global_id(1), co = get_global_id(2);
-  if (g >= TWG || ty >= TH || co >= cout) return;
-  const int TWP = TWG * 16;
-  const __global float* mp = M + m_off + co * RS + ty * TWP + g * 16;
-  const int step = MPS;
-
-  // Columns first: z[i][b] = sum_a A^T[i][a] m[a][b]; then rows.
-  float16 z[4][6];
-#pragma unroll
-  for (int b = 0; b < 6; ++b) {
-    const float16 m0 = vload16(0, mp + (0 * 6 + b) * step), m1 = vload16(0, mp + (1 * 6 + b) * step);
-    const float16 m2 = vload16(0, mp + (2 * 6 + b) * step), m3 = vload16(0, mp + (3 * 6 + b) * step);
-    const float16 m4 = vload16(0, mp + (4 * 6 + b) * step), m5 = vload16(0, mp + (5 * 6 + b) * step);
-    AT6(m0, m1, m2, m3, m4, m5, z[0][b], z[1][b], z[2][b], z[3][b]);
-  }
-  const float bv = bias[co];
+// Tile (g, ty) of output channel co after the column transform z (z[i][b] = sum_a A^T[i][a] m[a][b]): the
+// row transform, bias, residual, ReLU and the store of its up to 4 rows x 64 pixels.
+inline __attribute__((always_inline)) void store_tile(float16 z[4][6], float bv, __global storage_t* out, int out_off,
+                                                      __global const storage_t* res, int res_off, int has_res, int relu,
+                                                      int co, int Ho, int Wo, int dil, int ty, int g, int CSO) {
   const int x0 = g * 64;
   const int yb = (ty / dil) * 4 * dil + ty % dil;
 #if defined(__AVX512F__)
@@ -319,5 +321,99 @@ __kernel void wino_output(__global const float* restrict M, int m_off, __global 
     if (x0 + 48 >= Wo) continue;
     store_px(IL(y0, y1, y2, y3, 3), out, out_off + base + 48, res, res_off + base + 48, has_res, relu,
              x0 + 48, Wo);
+  }
+}
+
+// Global (TWG, TH, cout) rounded up; each work-item: 16 tiles x 1 output channel. The residual may be
+// the output itself: every element is read by the work-item that then writes it.
+__kernel void wino_output(__global const float* restrict M, int m_off, __global const float* restrict bias,
+                          __global storage_t* out, int out_off, __global const storage_t* res, int res_off, int has_res,
+                          int cout, int Ho, int Wo, int dil, int TH, int TWG, int RS, int MPS, int relu,
+                          int CSO) {
+  const int g = get_global_id(0), ty = get_global_id(1), co = get_global_id(2);
+  if (g >= TWG || ty >= TH || co >= cout) return;
+  const int TWP = TWG * 16;
+  const __global float* mp = M + m_off + co * RS + ty * TWP + g * 16;
+  const int step = MPS;
+
+  // Columns first: z[i][b] = sum_a A^T[i][a] m[a][b]; then rows.
+  float16 z[4][6];
+#pragma unroll
+  for (int b = 0; b < 6; ++b) {
+    const float16 m0 = vload16(0, mp + (0 * 6 + b) * step), m1 = vload16(0, mp + (1 * 6 + b) * step);
+    const float16 m2 = vload16(0, mp + (2 * 6 + b) * step), m3 = vload16(0, mp + (3 * 6 + b) * step);
+    const float16 m4 = vload16(0, mp + (4 * 6 + b) * step), m5 = vload16(0, mp + (5 * 6 + b) * step);
+    AT6(m0, m1, m2, m3, m4, m5, z[0][b], z[1][b], z[2][b], z[3][b]);
+  }
+  store_tile(z, bias[co], out, out_off, res, res_off, has_res, relu, co, Ho, Wo, dil, ty, g, CSO);
+}
+
+// ops::Conv3dWinograd's GEMM and output transform in one kernel, over `slices` consecutive output slices
+// of one depth chunk, so that M never goes to memory. A work-item takes one tile block (WNT vectors of 16
+// tiles) and WCO output channels (the register tile of wino_gemm); per output slice j it runs the GEMM for
+// the 36 tile positions one after another (K = 3 * cin over the depth taps: the V ring slots of input
+// slices d0 + j - 1 .. d0 + j + 1, `first` that of d0 - 1; each slot's rows of a block contiguous in the
+// blocked V of wino3d_input), keeps the 36 register tiles in a private block (stack, L1) and transforms
+// them out. Global (co blocks, tile blocks), local (1, 1): consecutive work-groups are the co blocks of one
+// tile block, so its V, read from memory once, serves them and three consecutive slices from cache.
+// Measured against the three-kernel path: sharing the 36 positions' GEMMs of a block through local memory
+// (a barrier; PoCL runs work-item loops around each barrier region) was ~6-9x slower, and this kernel on
+// the slice-wide rows of wino_input's V (a work-item's 36 x 3 * cin short rows pages apart) 1.4-1.9x slower.
+__kernel void wino3d_gemm_output(__global const float* restrict V, int v_off, int slot, int ring, int first,
+                                 int slices, __global const float* restrict U, __global const float* restrict bias,
+                                 __global storage_t* out, int out_off, __global const storage_t* res, int res_off,
+                                 int has_res, int cin, int cout, int co_blocks, int Ho, int Wo, int TH, int TWG, int PS,
+                                 int BS, int relu, int CSO) {
+  const int tb = get_global_id(1);
+  const int nvec = TH * TWG;  // 16-tile vectors of a slice
+  if (tb * WNT >= nvec) return;
+  for (int j = 0; j < slices; ++j) {
+    const int slice = j * Ho * Wo;  // output slice d0 + j
+    for (int cob = get_global_id(0); cob < co_blocks; cob += get_global_size(0)) {
+      float16 m[36][WCO][WNT];
+      for (int p = 0; p < 36; ++p) {
+        const __global float* up = U + (p * co_blocks + cob) * 3 * cin * WCO;
+        float16 acc[WCO][WNT];
+#pragma unroll
+        for (int c = 0; c < WCO; ++c)
+#pragma unroll
+          for (int n = 0; n < WNT; ++n) acc[c][n] = (float16)(0.0f);
+        for (int kd = 0; kd < 3; ++kd) {  // depth tap: input slice d0 + j - 1 + kd
+          const __global float* vp = V + v_off + tb * BS + p * PS + ((first + j + kd) % ring) * slot;
+          for (int ci = 0; ci < cin; ++ci) {
+            float16 v[WNT];
+#pragma unroll
+            for (int n = 0; n < WNT; ++n) v[n] = vload16(n, vp);
+#pragma unroll
+            for (int c = 0; c < WCO; ++c) {
+              const float16 u = (float16)(up[c]);
+#pragma unroll
+              for (int n = 0; n < WNT; ++n) acc[c][n] = fma(u, v[n], acc[c][n]);
+            }
+            vp += WNT * 16;
+            up += WCO;
+          }
+        }
+#pragma unroll
+        for (int c = 0; c < WCO; ++c)
+#pragma unroll
+          for (int n = 0; n < WNT; ++n) m[p][c][n] = acc[c][n];
+      }
+      for (int c = 0; c < WCO; ++c) {
+        const int co = cob * WCO + c;
+        if (co >= cout) break;
+        for (int n = 0; n < WNT; ++n) {
+          const int vi = tb * WNT + n;
+          if (vi >= nvec) break;  // past the last tile row: padding, never stored
+          float16 z[4][6];
+#pragma unroll
+          for (int b = 0; b < 6; ++b)
+            AT6(m[b][c][n], m[6 + b][c][n], m[12 + b][c][n], m[18 + b][c][n], m[24 + b][c][n], m[30 + b][c][n],
+                z[0][b], z[1][b], z[2][b], z[3][b]);
+          store_tile(z, bias[co], out, out_off + slice, res, res_off + slice, has_res, relu, co, Ho, Wo, 1, vi / TWG,
+                     vi % TWG, CSO);
+        }
+      }
+    }
   }
 }

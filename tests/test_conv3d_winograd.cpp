@@ -1,5 +1,6 @@
 // Conv3dWinograd (F(4x4, 3x3) over H x W, direct sum over the depth taps) against a naive double-precision
-// 3x3x3 convolution on random data: depth borders and depth chunks that do and do not divide D, H and W
+// 3x3x3 convolution on random data: depth borders and depth chunks that do and do not divide D (the V ring
+// wrapping), tile blocks that end in padding, H and W
 // that are not multiples of the 4x4 tile or of the 64-pixel vector groups, odd channel counts, every GEMM
 // register tile path, residual (also in place) and ReLU, NaN around the input and in the workspace (the
 // masking and the zero border slices must never let it in), and bad input.
@@ -174,11 +175,11 @@ TEST_CASE("conv3d_winograd: supports only stride-1 convs", "[conv3d_winograd]") 
 TEST_CASE("conv3d_winograd keeps its default workspace within the budget by shrinking the depth chunk", "[conv3d_winograd]") {
   const Conv3dSpec s{32, 32, 1, true};
   CHECK(Conv3dWinograd::default_depth_chunk(s, 64, 128) == Conv3dWinograd::kMaxDepthChunk);  // 256x512
-  CHECK(Conv3dWinograd::default_depth_chunk(s, 96, 312) == 2);                               // 384x1248
+  CHECK(Conv3dWinograd::default_depth_chunk(s, 96, 312) == 3);                               // 384x1248
   CHECK(Conv3dWinograd::default_depth_chunk(s, 1000, 1000) == 1);  // never below one slice
   for (const auto& [h, w] : {std::pair{64, 128}, std::pair{96, 312}})
     CHECK(Conv3dWinograd::workspace_floats(s, h, w) * sizeof(float) <= Conv3dWinograd::kWorkspaceBudget);
-  // The V slices of the chunk, plus M: 36 tile positions x (chunk + 3) slices of 32 x tiles floats.
+  // The chunk's V slices: 36 tile positions x (chunk + 2) slices of 32 x tiles floats.
   CHECK(Conv3dWinograd::workspace_floats(s, 96, 312) >= std::size_t(36) * 5 * 32 * 24 * 78);
 }
 
@@ -204,6 +205,11 @@ TEST_CASE("conv3d_winograd is correct for every GEMM register tile", "[conv3d_wi
   std::uint32_t seed = 300;
   for (WinogradTiles t : {WinogradTiles{1, 1}, WinogradTiles{4, 2}, WinogradTiles{8, 4}, WinogradTiles{16, 1}})
     check_case({16, 24, 3, 9, 70, true, true, 2, t}, seed += 10);
+}
+
+TEST_CASE("conv3d_winograd under the checker: one small case with a partial tile block", "[conv3d_winograd][kernel][oclgrind]") {
+  // 3 tile rows x 1 vector of 16 tiles against blocks of 2 (the default nt): the second block reads padding.
+  check_case({8, 12, 3, 9, 20, true, true, 2}, 400);
 }
 
 TEST_CASE("conv3d_winograd adds the residual in place when it is the output itself", "[conv3d_winograd][kernel]") {

@@ -14,8 +14,15 @@ namespace {
 
 constexpr int kPositions = 36;  // 6 x 6 positions of the transformed tile
 constexpr int kGroup = 16;      // tiles per vector (one float16)
-// Conv2dWinograd's default GEMM tile: the same build options, so the 2D op's program serves both.
-const WinogradTiles kDefault = Conv2dWinograd::default_tiles();
+// Conv2dWinograd's default GEMM tile but blocks of 2 vectors (32 tiles) instead of 3: PSMNet's slices have
+// 4, 8 and 32 (256x512) or 120 (384x1248) vectors, which nt 3 pads by up to 50% (the hourglasses' conv4:
+// 1.4x the CPU time, conv2 ~1.1x; the 32-channel layers even). One more build of the program (-DWNT=2).
+// The 3D op does not use wg_x and wg_y (one work-item per work-group).
+const WinogradTiles kDefault = [] {
+  WinogradTiles t = Conv2dWinograd::default_tiles();
+  t.nt = 2;
+  return t;
+}();
 
 std::string spec_string(const Conv3dSpec& s) {
   std::ostringstream o;
@@ -25,7 +32,6 @@ std::string spec_string(const Conv3dSpec& s) {
 
 int ceil_div(int a, int b) { return (a + b - 1) / b; }
 
-using winograd::odd_lines;
 
 }  // namespace
 
@@ -40,45 +46,39 @@ bool Conv3dWinograd::supports(const Conv3dSpec& s) { return s.cin >= 1 && s.cout
 // would pad cout to the 8-channel GEMM tile and stay direct.
 bool Conv3dWinograd::preferred(const Conv3dSpec& s) { return supports(s) && s.cin >= 32 && s.cout >= 32; }
 
-Conv3dWinograd::Layout Conv3dWinograd::layout(const Conv3dSpec& s, int co, int chunk, int h, int w) {
+Conv3dWinograd::Layout Conv3dWinograd::layout(const Conv3dSpec& s, int nt, int chunk, int h, int w) {
   Layout l;
   l.th = ceil_div(h, 4);
   l.twg = ceil_div(ceil_div(w, 4), kGroup);
-  l.tp = l.th * l.twg * kGroup;
-  const int coutp = ceil_div(s.cout, co) * co;
-  l.rs = int(odd_lines(std::size_t(l.tp)));
-  const std::size_t vps = odd_lines(std::size_t(chunk + 2) * s.cin * l.rs);
-  const std::size_t mps = odd_lines(std::size_t(coutp) * l.rs);
-  if (vps > std::size_t(INT_MAX) / kPositions || mps > std::size_t(INT_MAX) / kPositions)
+  l.blocks = ceil_div(l.th * l.twg, nt);  // the last block may end in padding vectors
+  l.slot = std::size_t(s.cin) * nt * kGroup;
+  l.ps = std::size_t(chunk + 2) * l.slot;
+  l.bs = kPositions * l.ps;
+  l.v_floats = std::size_t(l.blocks) * l.bs;
+  if (l.v_floats > std::size_t(INT_MAX))
     invalid(spec_string(s) + ": " + std::to_string(h) + "x" + std::to_string(w) +
             " slices need a workspace too large for int indexing");
-  l.vps = int(vps), l.mps = int(mps);
-  l.v_floats = kPositions * vps;
-  l.m_floats = kPositions * mps;
   return l;
 }
 
-// At 384x1248 (32 channels, 96 x 312 slices) one V slice is 8.9 MB: chunk 4 would add 62 MB to the
-// arena's peak, chunk 2 adds 45 MB and keeps arena + weights under 0.8 GB. At 256x512 every layer gets
-// chunk 4 (measured there: chunks of 1, 2, 4, 8 and 16 within the noise for 32 channels, 4 the best for 64).
+// At 384x1248 (32 channels, 96 x 312 slices) one V slice is 8.9 MB: chunk 4 would add 53 MB to the
+// arena's peak, chunk 3 adds 45 MB and keeps arena + weights under 0.8 GB.
 int Conv3dWinograd::default_depth_chunk(const Conv3dSpec& spec, int h, int w) {
   int chunk = kMaxDepthChunk;
   while (chunk > 1) {
-    const Layout l = layout(spec, kDefault.co, chunk, h, w);
-    if ((l.v_floats + l.m_floats) * sizeof(float) <= kWorkspaceBudget) break;
+    const Layout l = layout(spec, kDefault.nt, chunk, h, w);
+    if (l.v_floats * sizeof(float) <= kWorkspaceBudget) break;
     --chunk;
   }
   return chunk;
 }
 
 std::size_t Conv3dWinograd::workspace_floats(const Conv3dSpec& spec, int h, int w) {
-  const Layout l = layout(spec, kDefault.co, default_depth_chunk(spec, h, w), h, w);
-  return l.v_floats + l.m_floats;
+  return layout(spec, kDefault.nt, default_depth_chunk(spec, h, w), h, w).v_floats;
 }
 
 std::size_t Conv3dWinograd::workspace_floats(int h, int w) const {
-  const Layout l = layout(spec_, tiles_.co, depth_chunk(h, w), h, w);
-  return l.v_floats + l.m_floats;
+  return layout(spec_, tiles_.nt, depth_chunk(h, w), h, w).v_floats;
 }
 
 std::size_t Conv3dWinograd::weight_bytes(const Conv3dSpec& s) {
@@ -128,12 +128,11 @@ Conv3dWinograd::Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const s
   weight_bytes_ = (u.size() + bias.size()) * sizeof(float);
 
   const std::string opts = tile_defines(Conv2dWinograd::schema(), tiles_);  // as Conv2dWinograd: one build
-  // Float: the 2D op's program. Half (fp16 storage): its half variant (half tensors; U, V, M float). The
-  // input transform reads the input, the output transform writes the output and reads the residual, and
-  // the GEMM touches neither: each takes the program of its tensors' storage, so a mix needs no new one.
-  input_ = rt.kernel("conv2d_winograd", "wino_input", opts + storage_define(s.storage));
-  gemm_ = rt.kernel("conv2d_winograd", "wino_gemm", opts + storage_define(s.out_storage));
-  output_ = rt.kernel("conv2d_winograd", "wino_output", opts + storage_define(s.out_storage));
+  // Float: the 2D op's program. Half (fp16 storage): its half variant (half tensors; U, V float). The
+  // input transform reads the input, the fused kernel writes the output and reads the residual: each
+  // takes the program of its tensors' storage, so a mix needs no new one.
+  input_ = rt.kernel("conv2d_winograd", "wino3d_input", opts + storage_define(s.storage));
+  gemm_output_ = rt.kernel("conv2d_winograd", "wino3d_gemm_output", opts + storage_define(s.out_storage));
 }
 
 void Conv3dWinograd::validate(const TensorView& in, const TensorView& out, const TensorView* residual,
@@ -154,8 +153,8 @@ void Conv3dWinograd::validate(const TensorView& in, const TensorView& out, const
   check_disjoint(label, "input", in, "output", out);
   check_storage(label, "output", out, s.out_storage);
   check_storage(label, "workspace", workspace, Storage::Float);  // V and M stay float with half tensors
-  const Layout l = layout(s, tiles_.co, depth_chunk(H, W), H, W);
-  winograd::check_workspace(label, workspace, l.v_floats + l.m_floats, in, out, residual);
+  const Layout l = layout(s, tiles_.nt, depth_chunk(H, W), H, W);
+  winograd::check_workspace(label, workspace, l.v_floats, in, out, residual);
 }
 
 void Conv3dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
@@ -163,39 +162,31 @@ void Conv3dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
   const Conv3dSpec& s = spec_;
   const int D = in.d, H = in.h, W = in.w;
   const int chunk = depth_chunk(H, W);
-  const Layout l = layout(s, tiles_.co, chunk, H, W);
+  const Layout l = layout(s, tiles_.nt, chunk, H, W);
   const int HW = H * W;
-  const cl_int cs_in = cl_int(std::size_t(D) * HW), slot = s.cin * l.rs;
-  const cl_int v_off = workspace.offset, m_off = cl_int(workspace.offset + l.v_floats);
+  const cl_int cs_in = cl_int(std::size_t(D) * HW), slot = cl_int(l.slot), ps = cl_int(l.ps), bs = cl_int(l.bs);
+  const cl_int v_off = workspace.offset;
   const TensorView& res = residual ? *residual : out;  // unused (has_res = 0) without a residual
   const cl::NDRange local(1, 1, 32);  // as Conv2dWinograd: one local size, one PoCL work-group function
-  const std::size_t tblocks = std::size_t(ceil_div(l.tp, kGroup * tiles_.nt));
-  const std::size_t wx = tiles_.wg_x, wy = tiles_.wg_y;  // as Conv2dWinograd: one group along the co blocks
+  const std::size_t wy = std::size_t(co_blocks_);  // one work-group per tile block and co block
+  // V is a ring of chunk + 2 slots: input slice z (-1..D, zero slices at both ends) in slot (z + 1) % ring,
+  // so each slice is transformed once; a chunk's output slices d0..d0+n-1 read slices d0-1..d0+n.
+  const int ring = chunk + 2;
   for (int d0 = 0; d0 < D; d0 += chunk) {
     const int n = std::min(chunk, D - d0);
-    // V slots j = 0..n+1 hold input slices d0 - 1 + j; H = 0 makes a zero slice past the depth borders.
-    for (int j = 0; j < n + 2; ++j) {
-      const int z = d0 - 1 + j;
-      const bool inside = z >= 0 && z < D;
-      ocl::set_args(input_, "wino_input " + label, *in.buffer, cl_int(in.offset + (inside ? z : 0) * HW),
-                    *workspace.buffer, cl_int(v_off + j * slot), cl_int(s.cin), cl_int(inside ? H : 0), cl_int(W),
-                    cl_int(1), cl_int(1), cl_int(l.th), cl_int(l.twg), cl_int(l.rs), cl_int(l.vps),
-                    cs_in);  // pad 1, dilation 1
+    for (int z = d0 == 0 ? -1 : d0 + 1; z <= d0 + n; ++z) {
+      const bool inside = z >= 0 && z < D;  // H = 0: the transform of a zero slice
+      ocl::set_args(input_, "wino3d_input " + label, *in.buffer, cl_int(in.offset + (inside ? z : 0) * HW),
+                    *workspace.buffer, cl_int(v_off + (z + 1) % ring * slot), cl_int(s.cin), cl_int(inside ? H : 0),
+                    cl_int(W), cl_int(l.th), cl_int(l.twg), ps, bs, cs_in);
       rt.enqueue(input_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cin, 32)), local, label);
     }
-    for (int j = 0; j < n; ++j) {
-      // K = 3 * cin: slots j, j + 1, j + 2 (slices d - 1, d, d + 1) are consecutive rows of V.
-      ocl::set_args(gemm_, "wino_gemm " + label, *workspace.buffer, cl_int(v_off + j * slot), u_, *workspace.buffer,
-                    m_off, cl_int(3 * s.cin), cl_int(co_blocks_), cl_int(l.tp), cl_int(l.rs), cl_int(l.vps),
-                    cl_int(l.mps));
-      rt.enqueue(gemm_, cl::NDRange(ocl::round_up(tblocks, wx), wy, kPositions), cl::NDRange(wx, wy, 1), label);
-      const int d = d0 + j;
-      ocl::set_args(output_, "wino_output " + label, *workspace.buffer, m_off, bias_, *out.buffer,
-                    cl_int(out.offset + d * HW), *res.buffer, cl_int(res.offset + d * HW), cl_int(residual ? 1 : 0),
-                    cl_int(s.cout), cl_int(H), cl_int(W), cl_int(1), cl_int(l.th), cl_int(l.twg), cl_int(l.rs),
-                    cl_int(l.mps), cl_int(s.relu ? 1 : 0), cl_int(std::size_t(D) * HW));
-      rt.enqueue(output_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cout, 32)), local, label);
-    }
+    ocl::set_args(gemm_output_, "wino3d_gemm_output " + label, *workspace.buffer, v_off, slot, cl_int(ring),
+                  cl_int(d0 % ring), cl_int(n), u_, bias_, *out.buffer, cl_int(out.offset + d0 * HW), *res.buffer,
+                  cl_int(res.offset + d0 * HW), cl_int(residual ? 1 : 0), cl_int(s.cin), cl_int(s.cout),
+                  cl_int(co_blocks_), cl_int(H), cl_int(W), cl_int(l.th), cl_int(l.twg), ps, bs,
+                  cl_int(s.relu ? 1 : 0), cs_in);
+    rt.enqueue(gemm_output_, cl::NDRange(wy, std::size_t(l.blocks)), cl::NDRange(1, 1), label);
   }
 }
 

@@ -2,14 +2,15 @@
 // depth taps, with the semantics of Conv3d::run (folded BatchNorm bias, optional residual add, ReLU after
 // the add, residual possibly the output itself). out[d] = sum_kd conv2d(in[d + kd - 1], W[:, :, kd]).
 //
-// It runs the kernels of kernels/conv2d_winograd.cl (the same program as Conv2dWinograd, no new build) on
-// depth slices: the transformed input V is laid out [36][slot][cin][tiles], so for output slice d the
-// three input slices d-1..d+1 are consecutive slots and one GEMM with K = 3 * cin per tile position does
-// the depth sum (U = G g G^T, transformed on the host in double, is [36][cout][3 * cin]). The depth is
-// processed in chunks of `depth_chunk` output slices: V holds depth_chunk + 2 transformed input slices
-// (zero slices at the depth borders), M one output slice, so the workspace stays a few slices instead of
-// 2.25x the input and output tensors (the 3D part is the arena's peak). By default the chunk is
-// kMaxDepthChunk, smaller where that workspace would pass kWorkspaceBudget bytes (large images).
+// Two kernels of kernels/conv2d_winograd.cl (the 2D op's program, built with nt 2 for the default tile):
+// wino3d_input transforms one input slice into V, laid out [tile block][36][slot][cin][16 * nt] so that a
+// GEMM tile block's rows are contiguous; wino3d_gemm_output runs, per chunk of output slices, the GEMM
+// with K = 3 * cin (the slots of slices d - 1, d, d + 1; U = G g G^T, transformed on the host in double,
+// is [36][cout][3 * cin]) and the output transform with bias, residual and ReLU in one work-item, so the
+// GEMM output M never goes to memory. V is a ring of depth_chunk + 2 slots (zero slices past the depth
+// borders): every input slice is transformed once, and the workspace stays a few slices instead of 2.25x
+// the input tensor (the 3D part is the arena's peak). By default the chunk is kMaxDepthChunk, smaller
+// where that workspace would pass kWorkspaceBudget bytes (large images).
 #pragma once
 #include <cstddef>
 #include <string>
@@ -49,8 +50,8 @@ class Conv3dWinograd {
   static std::size_t workspace_floats(const Conv3dSpec& spec, int h, int w);
 
   // As Conv3d::validate and run; workspace: at least workspace_floats(in.h, in.w) floats, 64-byte aligned, disjoint
-  // from in, out and residual. Enqueues per chunk: the input transforms, then a GEMM and an output
-  // transform per output slice, all under `label`.
+  // from in, out and residual. Enqueues per chunk: the input transforms of its new slices, then one
+  // fused GEMM + output transform, all under `label`.
   // validate() is called once per plan; run() enqueues on views it accepted.
   void validate(const TensorView& in, const TensorView& out, const TensorView* residual, const TensorView& workspace,
                 const std::string& label) const;
@@ -63,11 +64,11 @@ class Conv3dWinograd {
 
  private:
   struct Layout {
-    int th = 0, twg = 0, tp = 0;  // tile rows, 16-tile groups per row, padded tiles per slice
-    int rs = 0, vps = 0, mps = 0;  // row stride, V and M plane strides (floats, odd multiples of 16)
-    std::size_t v_floats = 0, m_floats = 0;
+    int th = 0, twg = 0, blocks = 0;  // tile rows, 16-tile groups per row, GEMM tile blocks per slice
+    std::size_t slot = 0, ps = 0, bs = 0;  // floats of one slice's rows, of a position plane, of a block
+    std::size_t v_floats = 0;
   };
-  static Layout layout(const Conv3dSpec& s, int co, int chunk, int h, int w);
+  static Layout layout(const Conv3dSpec& s, int nt, int chunk, int h, int w);
 
   Conv3dSpec spec_;
   int depth_chunk_ = 0;  // 0: by size
@@ -75,7 +76,7 @@ class Conv3dWinograd {
   int co_blocks_ = 0;
   cl::Buffer u_, bias_;
   std::size_t weight_bytes_ = 0;
-  cl::Kernel input_, gemm_, output_;
+  cl::Kernel input_, gemm_output_;
 };
 
 }  // namespace psmnet::ops

@@ -106,8 +106,9 @@ inline float16 perm2(float16 a, int16 mask, float16 b) { return __builtin_ia32_v
 
 // The transform of tile group g of tile row ty, input channel ci, stored at vp: position p's 16 tiles at
 // vp + p * VPS (VPS a multiple of 16, vp 64-byte aligned).
-inline __attribute__((always_inline)) void input_tile(__global const storage_t* restrict in, int in_off,
-                                                      __global float* restrict vp, int cin, int H, int W, int pad,
+// No restrict here: inlined, it becomes llvm.experimental.noalias.scope.decl, which Oclgrind cannot run.
+inline __attribute__((always_inline)) void input_tile(__global const storage_t* in, int in_off, __global float* vp,
+                                                      int cin, int H, int W, int pad,
                                                       int dil, int g, int ty, int ci, int VPS, int CS) {
   const int lo = in_off, hi = in_off + (cin - 1) * CS + H * W;
   const int yb = (ty / dil) * 4 * dil + ty % dil - pad;

@@ -410,8 +410,11 @@ void register_all() {
         add<Conv3dWinogradBench>("conv3d_winograd/" + chans(c.cin, c.cout) + "/c" + std::to_string(chunk) + "/" +
                                      dims(c.d, c.h, c.w),
                                  c.cin, c.cout, c.relu, c.d, c.h, c.w, chunk);
-  // GEMM register tiles other than the default co8 nt3 (each one more build of the program).
-  for (ops::WinogradTiles t : {ops::WinogradTiles{16, 2}, ops::WinogradTiles{8, 4}, ops::WinogradTiles{32, 1}})
+  // The 32-channel layers at 384x1248 (96 x 312 slices), where the workspace's bytes weigh most.
+  add<Conv3dBench>("conv3d/32x32/s1/" + dims(kD4, 96, 312), 32, 32, 1, true, kD4, 96, 312);
+  add<Conv3dWinogradBench>("conv3d_winograd/32x32/c0/" + dims(kD4, 96, 312), 32, 32, true, kD4, 96, 312, 0);
+  // GEMM register tiles other than the default co8 nt2 (each one more build of the program).
+  for (ops::WinogradTiles t : {ops::WinogradTiles{8, 3}, ops::WinogradTiles{16, 2}, ops::WinogradTiles{16, 1}})
     add<Conv3dWinogradBench>("conv3d_winograd/32x32/c0/co" + std::to_string(t.co) + "nt" + std::to_string(t.nt) + "/" +
                                  dims(kD4, kH4, kW4),
                              32, 32, true, kD4, kH4, kW4, 0, t);

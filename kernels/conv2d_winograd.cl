@@ -349,71 +349,71 @@ __kernel void wino_output(__global const float* restrict M, int m_off, __global 
   store_tile(z, bias[co], out, out_off, res, res_off, has_res, relu, co, Ho, Wo, dil, ty, g, CSO);
 }
 
-// ops::Conv3dWinograd's GEMM and output transform in one kernel, over `slices` consecutive output slices
-// of one depth chunk, so that M never goes to memory. A work-item takes one tile block (WNT vectors of 16
-// tiles) and WCO output channels (the register tile of wino_gemm); per output slice j it runs the GEMM for
-// the 36 tile positions one after another (K = 3 * cin over the depth taps: the V ring slots of input
-// slices d0 + j - 1 .. d0 + j + 1, `first` that of d0 - 1; each slot's rows of a block contiguous in the
-// blocked V of wino3d_input), keeps the 36 register tiles in a private block (stack, L1) and transforms
-// them out. Global (co blocks, tile blocks), local (1, 1): consecutive work-groups are the co blocks of one
-// tile block, so its V, read from memory once, serves them and three consecutive slices from cache.
+// ops::Conv3dWinograd's GEMM and output transform in one kernel, over the `slices` output slices of one
+// depth chunk, so that M never goes to memory. A work-item takes one tile block (WNT vectors of 16 tiles),
+// WCO output channels (the register tile of wino_gemm) and `per_item` consecutive output slices; per slice
+// j it runs the GEMM for the 36 tile positions one after another (K = 3 * cin over the depth taps: the V
+// ring slots of input slices d0 + j - 1 .. d0 + j + 1, `first` that of d0 - 1; each slot's rows of a
+// block contiguous in the blocked V of wino3d_input), keeps the 36 register tiles in a private block
+// (stack, L1) and transforms them out. Global (ceil(slices / per_item) * co blocks, tile blocks), local
+// (1, 1): consecutive work-groups are the co blocks (then the slices) of one tile block, so its V, read
+// from memory once, serves them from cache.
 // Measured against the three-kernel path: sharing the 36 positions' GEMMs of a block through local memory
 // (a barrier; PoCL runs work-item loops around each barrier region) was ~6-9x slower, and this kernel on
 // the slice-wide rows of wino_input's V (a work-item's 36 x 3 * cin short rows pages apart) 1.4-1.9x slower.
 __kernel void wino3d_gemm_output(__global const float* restrict V, int v_off, int slot, int ring, int first,
-                                 int slices, __global const float* restrict U, __global const float* restrict bias,
-                                 __global storage_t* out, int out_off, __global const storage_t* res, int res_off,
-                                 int has_res, int cin, int cout, int co_blocks, int Ho, int Wo, int TH, int TWG, int PS,
-                                 int BS, int relu, int CSO) {
+                                 int slices, int per_item, __global const float* restrict U,
+                                 __global const float* restrict bias, __global storage_t* out, int out_off,
+                                 __global const storage_t* res, int res_off, int has_res, int cin, int cout,
+                                 int co_blocks, int Ho, int Wo, int TH, int TWG, int PS, int BS, int relu, int CSO) {
+  const int cob = get_global_id(0) % co_blocks, j0 = get_global_id(0) / co_blocks * per_item;
   const int tb = get_global_id(1);
   const int nvec = TH * TWG;  // 16-tile vectors of a slice
   if (tb * WNT >= nvec) return;
-  for (int j = 0; j < slices; ++j) {
-    const int slice = j * Ho * Wo;  // output slice d0 + j
-    for (int cob = get_global_id(0); cob < co_blocks; cob += get_global_size(0)) {
-      float16 m[36][WCO][WNT];
-      for (int p = 0; p < 36; ++p) {
-        const __global float* up = U + (p * co_blocks + cob) * 3 * cin * WCO;
-        float16 acc[WCO][WNT];
+  for (int j = j0; j < min(j0 + per_item, slices); ++j) {
+    float16 m[36][WCO][WNT];
+    for (int p = 0; p < 36; ++p) {
+      const __global float* up = U + (p * co_blocks + cob) * 3 * cin * WCO;
+      float16 acc[WCO][WNT];
 #pragma unroll
-        for (int c = 0; c < WCO; ++c)
+      for (int c = 0; c < WCO; ++c)
 #pragma unroll
-          for (int n = 0; n < WNT; ++n) acc[c][n] = (float16)(0.0f);
-        for (int kd = 0; kd < 3; ++kd) {  // depth tap: input slice d0 + j - 1 + kd
-          const __global float* vp = V + v_off + tb * BS + p * PS + ((first + j + kd) % ring) * slot;
-          for (int ci = 0; ci < cin; ++ci) {
-            float16 v[WNT];
+        for (int n = 0; n < WNT; ++n) acc[c][n] = (float16)(0.0f);
+      for (int kd = 0; kd < 3; ++kd) {  // depth tap: input slice d0 + j - 1 + kd
+        const __global float* vp = V + v_off + tb * BS + p * PS + ((first + j + kd) % ring) * slot;
+        for (int ci = 0; ci < cin; ++ci) {
+          float16 v[WNT];
 #pragma unroll
-            for (int n = 0; n < WNT; ++n) v[n] = vload16(n, vp);
+          for (int n = 0; n < WNT; ++n) v[n] = vload16(n, vp);
 #pragma unroll
-            for (int c = 0; c < WCO; ++c) {
-              const float16 u = (float16)(up[c]);
+          for (int c = 0; c < WCO; ++c) {
+            const float16 u = (float16)(up[c]);
 #pragma unroll
-              for (int n = 0; n < WNT; ++n) acc[c][n] = fma(u, v[n], acc[c][n]);
-            }
-            vp += WNT * 16;
-            up += WCO;
+            for (int n = 0; n < WNT; ++n) acc[c][n] = fma(u, v[n], acc[c][n]);
           }
+          vp += WNT * 16;
+          up += WCO;
         }
-#pragma unroll
-        for (int c = 0; c < WCO; ++c)
-#pragma unroll
-          for (int n = 0; n < WNT; ++n) m[p][c][n] = acc[c][n];
       }
-      for (int c = 0; c < WCO; ++c) {
-        const int co = cob * WCO + c;
-        if (co >= cout) break;
-        for (int n = 0; n < WNT; ++n) {
-          const int vi = tb * WNT + n;
-          if (vi >= nvec) break;  // past the last tile row: padding, never stored
-          float16 z[4][6];
 #pragma unroll
-          for (int b = 0; b < 6; ++b)
-            AT6(m[b][c][n], m[6 + b][c][n], m[12 + b][c][n], m[18 + b][c][n], m[24 + b][c][n], m[30 + b][c][n],
-                z[0][b], z[1][b], z[2][b], z[3][b]);
-          store_tile(z, bias[co], out, out_off + slice, res, res_off + slice, has_res, relu, co, Ho, Wo, 1, vi / TWG,
-                     vi % TWG, CSO);
-        }
+      for (int c = 0; c < WCO; ++c)
+#pragma unroll
+        for (int n = 0; n < WNT; ++n) m[p][c][n] = acc[c][n];
+    }
+    const int slice = j * Ho * Wo;  // output slice d0 + j
+    for (int c = 0; c < WCO; ++c) {
+      const int co = cob * WCO + c;
+      if (co >= cout) break;
+      for (int n = 0; n < WNT; ++n) {
+        const int vi = tb * WNT + n;
+        if (vi >= nvec) break;  // past the last tile row: padding, never stored
+        float16 z[4][6];
+#pragma unroll
+        for (int b = 0; b < 6; ++b)
+          AT6(m[b][c][n], m[6 + b][c][n], m[12 + b][c][n], m[18 + b][c][n], m[24 + b][c][n], m[30 + b][c][n],
+              z[0][b], z[1][b], z[2][b], z[3][b]);
+        store_tile(z, bias[co], out, out_off + slice, res, res_off + slice, has_res, relu, co, Ho, Wo, 1, vi / TWG,
+                   vi % TWG, CSO);
       }
     }
   }

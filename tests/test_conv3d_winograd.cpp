@@ -203,7 +203,9 @@ TEST_CASE("conv3d_winograd matches the naive 3D conv on awkward sizes and PSMNet
 
 TEST_CASE("conv3d_winograd is correct for every GEMM register tile", "[conv3d_winograd][kernel]") {
   std::uint32_t seed = 300;
-  for (WinogradTiles t : {WinogradTiles{1, 1}, WinogradTiles{4, 2}, WinogradTiles{8, 4}, WinogradTiles{16, 1}})
+  // {32, 4}: the largest tile, whose private block of 36 x 32 x 4 vectors (295 KB) lives on the stack.
+  for (WinogradTiles t : {WinogradTiles{1, 1}, WinogradTiles{4, 2}, WinogradTiles{8, 4}, WinogradTiles{16, 1},
+                          WinogradTiles{32, 4}})
     check_case({16, 24, 3, 9, 70, true, true, 2, t}, seed += 10);
 }
 

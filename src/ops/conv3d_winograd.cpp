@@ -32,6 +32,10 @@ std::string spec_string(const Conv3dSpec& s) {
 
 int ceil_div(int a, int b) { return (a + b - 1) / b; }
 
+// wino3d_gemm_output runs one slice per work-item below this many tile x co blocks, the whole chunk above.
+// Measured (CPU time and device time, interleaved): 64 channels at 24x32x64 (32 blocks) and 12x16x32 (16)
+// ran 1.1-2x faster split, 32 channels at 64x128 (64) and 96x312 (240) as fast or faster unsplit.
+constexpr int kSplitBelow = 64;
 
 }  // namespace
 
@@ -152,7 +156,7 @@ void Conv3dWinograd::validate(const TensorView& in, const TensorView& out, const
   }
   check_disjoint(label, "input", in, "output", out);
   check_storage(label, "output", out, s.out_storage);
-  check_storage(label, "workspace", workspace, Storage::Float);  // V and M stay float with half tensors
+  check_storage(label, "workspace", workspace, Storage::Float);  // V stays float with half tensors
   const Layout l = layout(s, tiles_.nt, depth_chunk(H, W), H, W);
   winograd::check_workspace(label, workspace, l.v_floats, in, out, residual);
 }
@@ -168,7 +172,6 @@ void Conv3dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
   const cl_int v_off = workspace.offset;
   const TensorView& res = residual ? *residual : out;  // unused (has_res = 0) without a residual
   const cl::NDRange local(1, 1, 32);  // as Conv2dWinograd: one local size, one PoCL work-group function
-  const std::size_t wy = std::size_t(co_blocks_);  // one work-group per tile block and co block
   // V is a ring of chunk + 2 slots: input slice z (-1..D, zero slices at both ends) in slot (z + 1) % ring,
   // so each slice is transformed once; a chunk's output slices d0..d0+n-1 read slices d0-1..d0+n.
   const int ring = chunk + 2;
@@ -181,12 +184,17 @@ void Conv3dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
                     cl_int(W), cl_int(l.th), cl_int(l.twg), ps, bs, cs_in);
       rt.enqueue(input_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cin, 32)), local, label);
     }
+    // Few tile and co blocks (the hourglasses' 64-channel layers): one slice per work-item, so that both
+    // cores stay busy; else the whole chunk (the V block then serves its slices from one work-item's cache).
+    const int blocks = co_blocks_ * l.blocks, per_item = blocks < kSplitBelow ? 1 : n;
     ocl::set_args(gemm_output_, "wino3d_gemm_output " + label, *workspace.buffer, v_off, slot, cl_int(ring),
-                  cl_int(d0 % ring), cl_int(n), u_, bias_, *out.buffer, cl_int(out.offset + d0 * HW), *res.buffer,
+                  cl_int(d0 % ring), cl_int(n), cl_int(per_item), u_, bias_, *out.buffer, cl_int(out.offset + d0 * HW), *res.buffer,
                   cl_int(res.offset + d0 * HW), cl_int(residual ? 1 : 0), cl_int(s.cin), cl_int(s.cout),
                   cl_int(co_blocks_), cl_int(H), cl_int(W), cl_int(l.th), cl_int(l.twg), ps, bs,
                   cl_int(s.relu ? 1 : 0), cs_in);
-    rt.enqueue(gemm_output_, cl::NDRange(wy, std::size_t(l.blocks)), cl::NDRange(1, 1), label);
+    // One work-item per work-group, per co block, tile block and per_item slices.
+    const std::size_t items = std::size_t(ceil_div(n, per_item)) * co_blocks_;
+    rt.enqueue(gemm_output_, cl::NDRange(items, std::size_t(l.blocks)), cl::NDRange(1, 1), label);
   }
 }
 

@@ -26,7 +26,8 @@ namespace psmnet::ops {
 class Conv3dWinograd {
  public:
   // weights [cout][cin][3][3][3] (PyTorch order, BatchNorm folded), bias [cout]; spec.stride must be 1.
-  // depth_chunk: output slices per chunk (1..64; 0: default_depth_chunk). Throws psmnet::Error(InvalidArgument).
+  // depth_chunk: output slices per chunk (1..64; 0: default_depth_chunk). tiles: the GEMM register tile, co
+  // and nt (0: co 8, nt 2); wg_x and wg_y are not used. Throws psmnet::Error(InvalidArgument).
   Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float>& weights,
                  const std::vector<float>& bias, int depth_chunk = 0, const WinogradTiles& tiles = {});
 

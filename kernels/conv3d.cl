@@ -140,41 +140,48 @@ __kernel void conv3d(__global const storage_t* restrict in, int in_off,
 // ---------------------------------------------------------------------------------------------------
 // conv3d_xvec: the same convolution for stride 1 and few output channels (PSMNet's 32 -> 1 heads), where
 // a vector over output channels would be mostly padding. Here the vector runs along W instead: one
-// work-item computes 16 consecutive x (one float16) x TH output rows x TCO output channels (TCO separate
-// accumulators, weights broadcast). Each input row segment is loaded once as three float16 shifted by
-// -1, 0, +1 and feeds up to 3 of the TH output rows.
-// NDRange: global = (ceil(OW / 16), ceil(OH / TH), ceil(OD / TZ) * ceil(cout / TCO)): each work-item walks
-// TZ output planes. Same weight layout with GCO = TCO.
-// Options: TCO (any >= 1), TH >= 1, TZ >= 1.
+// work-item computes NV x 16 consecutive x (NV float16) x TH output rows x TCO output channels (separate
+// accumulators, weights broadcast). Each input row segment is loaded once as three float16 per block
+// shifted by -1, 0, +1 and feeds up to 3 of the TH output rows; each broadcast weight feeds NV FMAs.
+// NDRange: global = (ceil(OW / (16 * NV)), ceil(OH / TH), ceil(OD / TZ) * ceil(cout / TCO)): each
+// work-item walks TZ output planes. Same weight layout with GCO = TCO.
+// Options: TCO (any >= 1), NV (1, 2), TH >= 1, TZ >= 1.
 
-// Loads the three shifted vectors xl[i] = x[ox0 + i - 1], xc[i] = x[ox0 + i], xr[i] = x[ox0 + i + 1] of
-// row s (zero outside [0, IW)). MODE 0: interior; 1: ox0 == 0 (left edge); 2: ox0 + 16 == IW (right
-// edge); 3: anything else (checked scalar loads).
+// Loads the three shifted vectors xl[b][i] = x[x0 + i - 1], xc[b][i] = x[x0 + i], xr[b][i] = x[x0 + i + 1]
+// of row s for each block b (x0 = ox0 + 16 * b; zero outside [0, IW)). MODE 0: interior; 1: ox0 == 0 (left
+// edge); 2: ox0 + 16 * NV == IW (right edge); 3: anything else (checked scalar loads).
 #define XROW(MODE)                                                                              \
-  float16 xl, xc, xr;                                                                           \
-  if ((MODE) == 0) {                                                                            \
-    xl = SLOADN(16, 0, s + ox0 - 1);                                                               \
-    xc = SLOADN(16, 0, s + ox0);                                                                   \
-    xr = SLOADN(16, 0, s + ox0 + 1);                                                               \
-  } else if ((MODE) == 1) {                                                                     \
-    xc = SLOADN(16, 0, s);                                                                         \
-    xr = SLOADN(16, 0, s + 1);                                                                     \
-    xl = (float16)(0.0f, xc.s0, xc.s1, xc.s2, xc.s3, xc.s4, xc.s5, xc.s6, xc.s7, xc.s8, xc.s9,  \
-                   xc.sa, xc.sb, xc.sc, xc.sd, xc.se);                                          \
-  } else if ((MODE) == 2) {                                                                     \
-    xl = SLOADN(16, 0, s + ox0 - 1);                                                               \
-    xc = SLOADN(16, 0, s + ox0);                                                                   \
-    xr = (float16)(xc.s1, xc.s2, xc.s3, xc.s4, xc.s5, xc.s6, xc.s7, xc.s8, xc.s9, xc.sa, xc.sb, \
-                   xc.sc, xc.sd, xc.se, xc.sf, 0.0f);                                           \
-  } else {                                                                                      \
-    float e[18];                                                                                \
-    _Pragma("unroll") for (int j = 0; j < 18; ++j) {                                            \
+  float16 xl[NV], xc[NV], xr[NV];                                                               \
+  if ((MODE) == 3) {                                                                            \
+    float e[16 * NV + 2];                                                                       \
+    _Pragma("unroll") for (int j = 0; j < 16 * NV + 2; ++j) {                                   \
       const int x = ox0 - 1 + j;                                                                \
-      e[j] = (x >= 0 && x < IW) ? SLOAD(x, s) : 0.0f;                                                  \
+      e[j] = (x >= 0 && x < IW) ? SLOAD(x, s) : 0.0f;                                           \
     }                                                                                           \
-    xl = vload16(0, e);                                                                         \
-    xc = vload16(0, e + 1);                                                                     \
-    xr = vload16(0, e + 2);                                                                     \
+    _Pragma("unroll") for (int b = 0; b < NV; ++b) {                                            \
+      xl[b] = vload16(0, e + 16 * b);                                                           \
+      xc[b] = vload16(0, e + 16 * b + 1);                                                       \
+      xr[b] = vload16(0, e + 16 * b + 2);                                                       \
+    }                                                                                           \
+  } else {                                                                                      \
+    _Pragma("unroll") for (int b = 0; b < NV; ++b) {                                            \
+      const int x0 = ox0 + 16 * b;                                                              \
+      xc[b] = SLOADN(16, 0, s + x0);                                                            \
+      if ((MODE) == 1 && b == 0) {                                                              \
+        const float16 c = xc[0];                                                                \
+        xl[0] = (float16)(0.0f, c.s0, c.s1, c.s2, c.s3, c.s4, c.s5, c.s6, c.s7, c.s8, c.s9, c.sa, \
+                          c.sb, c.sc, c.sd, c.se);                                              \
+      } else {                                                                                  \
+        xl[b] = SLOADN(16, 0, s + x0 - 1);                                                      \
+      }                                                                                         \
+      if ((MODE) == 2 && b == NV - 1) {                                                         \
+        const float16 c = xc[b];                                                                \
+        xr[b] = (float16)(c.s1, c.s2, c.s3, c.s4, c.s5, c.s6, c.s7, c.s8, c.s9, c.sa, c.sb, c.sc, \
+                          c.sd, c.se, c.sf, 0.0f);                                              \
+      } else {                                                                                  \
+        xr[b] = SLOADN(16, 0, s + x0 + 1);                                                      \
+      }                                                                                         \
+    }                                                                                           \
   }
 
 // Over input channels for input row r_in (iy = oy0 - 1 + r_in) of plane kz: every output row r with
@@ -188,9 +195,12 @@ __kernel void conv3d(__global const storage_t* restrict in, int in_off,
       if (ky >= 0 && ky < 3) {                                                                  \
         __global const float* w = wk + (ky * cin + ci) * (3 * TCO);                             \
         _Pragma("unroll") for (int g = 0; g < TCO; ++g) {                                       \
-          acc[g][r] = fma(xl, (float16)(w[g]), acc[g][r]);                                      \
-          acc[g][r] = fma(xc, (float16)(w[TCO + g]), acc[g][r]);                                \
-          acc[g][r] = fma(xr, (float16)(w[2 * TCO + g]), acc[g][r]);                            \
+          const float16 w0 = (float16)(w[g]), w1 = (float16)(w[TCO + g]), w2 = (float16)(w[2 * TCO + g]); \
+          _Pragma("unroll") for (int b = 0; b < NV; ++b) {                                      \
+            acc[g][r][b] = fma(xl[b], w0, acc[g][r][b]);                                        \
+            acc[g][r][b] = fma(xc[b], w1, acc[g][r][b]);                                        \
+            acc[g][r][b] = fma(xr[b], w2, acc[g][r][b]);                                        \
+          }                                                                                     \
         }                                                                                       \
       }                                                                                         \
     }                                                                                           \
@@ -205,7 +215,7 @@ __kernel void conv3d_xvec(__global const storage_t* restrict in, int in_off,
                           int cin, int cout, int D, int H, int W, int OD, int OH, int OW, int relu,
                           int residual) {
   const int IW = W;
-  const int ox0 = (int)get_global_id(0) * 16;
+  const int ox0 = (int)get_global_id(0) * (16 * NV);
   const int oy0 = (int)get_global_id(1) * TH;
   const int g2 = (int)get_global_id(2);
   const int zchunks = (D + TZ - 1) / TZ;
@@ -213,18 +223,20 @@ __kernel void conv3d_xvec(__global const storage_t* restrict in, int in_off,
   const int oz0 = (g2 - cog * zchunks) * TZ;
   if (ox0 >= W || oy0 >= H || cog * TCO >= cout) return;
 
-  const int mode = ox0 + 17 <= W ? (ox0 > 0 ? 0 : 1) : (ox0 + 16 == W && ox0 > 0 ? 2 : 3);
+  const int mode = ox0 + 16 * NV + 1 <= W ? (ox0 > 0 ? 0 : 1) : (ox0 + 16 * NV == W && ox0 > 0 ? 2 : 3);
   const int plane = H * W, vol = D * plane;
   // TZ consecutive output planes, one after the other: the input planes oz0 - 1 ... oz0 + TZ that they
   // share are read from memory once and then from cache (the 32 -> 1 heads are bound by memory traffic
   // when every plane is its own work-item).
   for (int oz = oz0; oz < min(oz0 + TZ, D); ++oz) {
-  float16 acc[TCO][TH];
+  float16 acc[TCO][TH][NV];
 #pragma unroll
   for (int g = 0; g < TCO; ++g) {
-    const float b = bias[cog * TCO + g];
+    const float bg = bias[cog * TCO + g];
 #pragma unroll
-    for (int r = 0; r < TH; ++r) acc[g][r] = (float16)(b);
+    for (int r = 0; r < TH; ++r)
+#pragma unroll
+      for (int b = 0; b < NV; ++b) acc[g][r][b] = (float16)(bg);
   }
 
   const int kz0 = max(0, 1 - oz), kz1 = min(3, D + 1 - oz);
@@ -253,14 +265,16 @@ __kernel void conv3d_xvec(__global const storage_t* restrict in, int in_off,
   }
 
   const int nco = min(TCO, cout - cog * TCO);
-  const int nx = min(16, W - ox0);
 #pragma unroll
   for (int g = 0; g < TCO; ++g) {
 #pragma unroll
-    for (int r = 0; r < TH; ++r) {
-      if (g < nco && oy0 + r < H) {
-        const int o = ((cog * TCO + g) * D + oz) * plane + (oy0 + r) * W + ox0;
-        float16 v = acc[g][r];
+    for (int r = 0; r < TH; ++r)
+#pragma unroll
+    for (int b = 0; b < NV; ++b) {
+      const int nx = min(16, W - ox0 - 16 * b);
+      if (g < nco && oy0 + r < H && nx > 0) {
+        const int o = ((cog * TCO + g) * D + oz) * plane + (oy0 + r) * W + ox0 + 16 * b;
+        float16 v = acc[g][r][b];
         if (nx == 16) {
           if (RESIDUAL) v += OLOADN(16, 0, res + res_off + o);
           if (RELU) v = fmax(v, (float16)(0.0f));

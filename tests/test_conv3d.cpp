@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <iterator>
 #include <string>
 #include <vector>
 
@@ -121,12 +122,15 @@ TEST_CASE("conv3d matches a naive reference", "[conv3d][kernel][oclgrind]") {
       {3, 2, 3, 5, 9, 2, true, true, 2, 4},
       {3, 13, 3, 5, 9, 1, true, true, 4, 5, 3},  // several vectors per tile, the last one partly padding
       {5, 20, 3, 4, 37, 2, true, true, 8, 8, 2},
-      // The W-vector kernel (default for cout <= 4 at stride 1): row blocks of 16 at the left edge, inside,
-      // exactly at the right edge, partial, and both edges at once; rows not a multiple of the row tile.
-      {32, 1, 3, 5, 48, 1, true, true},         // blocks: left edge, interior, right edge
+      // The W-vector kernel (default for cout <= 4 at stride 1, two blocks of 16 per work-item): blocks at
+      // the left edge, inside, exactly at the right edge, partial, and both edges at once; rows not a
+      // multiple of the row tile.
+      {32, 1, 3, 5, 48, 1, true, true},         // pairs: left edge, then checked (partial)
       {32, 1, 5, 7, 9, 1, true, true},          // one partial block
-      {3, 4, 2, 7, 40, 1, true, true},          // left edge, interior, partial
-      {3, 2, 2, 3, 32, 1, false, false},        // left edge, right edge
+      {3, 4, 2, 7, 80, 1, true, true},          // left edge, interior, checked
+      {3, 2, 2, 3, 64, 1, false, false},        // left edge, right edge
+      {32, 1, 3, 5, 48, 1, true, true, 1, 0, 1, 4},  // one block per work-item: left edge, interior, right edge
+      {3, 4, 2, 7, 40, 1, true, true, 4, 0, 1, 4},   // one block: left edge, interior, partial
       {3, 3, 2, 5, 16, 1, true, true, 2, 0, 1, 3},  // one block touching both edges; channel remainder
       {3, 1, 3, 4, 17, 1, true, true, 1, 0, 1, 1},
       {5, 3, 3, 9, 5, 1, true, true, 4, 0, 1, 8},
@@ -134,6 +138,13 @@ TEST_CASE("conv3d matches a naive reference", "[conv3d][kernel][oclgrind]") {
       {32, 1, 6, 5, 48, 1, true, true, 1, 0, 1, 4, 3},
       {32, 1, 7, 5, 20, 1, true, true, 1, 0, 1, 2, 4},
       {3, 2, 3, 7, 17, 1, false, false, 2, 0, 1, 3, 8},
+      // Two float16 blocks per work-item: left edge + generic, left + right edge, left, interior and
+      // generic, all generic; one past two blocks (left edge, then generic).
+      {32, 1, 3, 5, 48, 1, true, true, 1, 0, 2, 4, 2},
+      {32, 1, 3, 5, 64, 1, true, true, 1, 0, 2, 4, 8},
+      {3, 2, 4, 6, 100, 1, false, false, 2, 0, 2, 3, 3},
+      {32, 1, 3, 7, 9, 1, true, true, 1, 0, 2, 2, 4},
+      {3, 3, 2, 5, 33, 1, true, true, 4, 0, 2, 1, 1},
   };
   for (const Case& k : cases) {
     ops::Conv3dSpec spec{k.cin, k.cout, k.stride, k.relu};
@@ -146,6 +157,7 @@ TEST_CASE("conv3d matches a naive reference", "[conv3d][kernel][oclgrind]") {
       t.co = k.tco;
       t.rows = k.xrows;
       t.planes = k.xplanes;
+      t.vectors = k.nv;
       conv.set_tiles(rt, t);
     } else if (k.tco) {
       conv.set_tiles(rt, {false, k.tco, k.nv, k.tw});
@@ -463,6 +475,53 @@ TEST_CASE("conv3d throughput at PSMNet shapes (256x512, D=192)", "[.bench][.conv
   std::printf("conv3d cost volume 64->32 48x64x128 explicit %8.2f ms  %7.1f GFLOP/s  (others busy %2.0f%%; the "
               "%.0f MB volume is built on the host, not timed)\n",
               exp.ms, flops / exp.ms * 1e-6, 100 * exp.others_busy, 2.0 * c * disp * h * w * 4 / 1e6);
+}
+
+namespace {
+
+// The device time of one run after a warm-up run (no waiting for a quiet host: the rounds interleave).
+template <typename F>
+double device_ms(ocl::Runtime& rt, F enqueue) {
+  enqueue();
+  rt.finish();
+  rt.take_profile();
+  enqueue();
+  rt.finish();
+  double t = 0;
+  for (auto& p : rt.take_profile())
+    t += double(p.event.getProfilingInfo<CL_PROFILING_COMMAND_END>() - p.event.getProfilingInfo<CL_PROFILING_COMMAND_START>()) * 1e-6;
+  return t;
+}
+
+}  // namespace
+
+// The 32 -> 1 heads' W-vector tiles at 256x512 and 384x1248 (D=192) with the residual the network adds,
+// round-robin over 3 rounds so that a busy host slows every tile alike; each tile's median of the rounds.
+TEST_CASE("conv3d 32->1 head tiles, interleaved (tuning aid)", "[.tune_heads]") {
+  ocl::Runtime rt(test::device_selector(), true);
+  const int dims[][3] = {{48, 64, 128}, {48, 96, 312}};
+  const ops::Conv3dTiles tiles[] = {{1, 1, 1, 16, 4, 8}, {1, 1, 1, 16, 2, 8}, {1, 1, 2, 16, 2, 8},
+                                    {1, 1, 2, 16, 2, 16}, {1, 1, 2, 16, 4, 8}};
+  for (const auto& dm : dims) {
+    const int d = dm[0], h = dm[1], w = dm[2];
+    ops::Conv3d conv(rt, {32, 1, 1, false}, random_weights(1, 32, 1), test::random_vector(1, 2));
+    cl::Buffer in = rt.upload(test::random_vector(std::size_t(32) * d * h * w, 3));
+    cl::Buffer res = rt.upload(test::random_vector(std::size_t(d) * h * w, 4));
+    cl::Buffer out = rt.alloc(std::size_t(d) * h * w * sizeof(float));
+    TensorView iv{&in, 0, 32, d, h, w}, rv{&res, 0, 1, d, h, w}, ov{&out, 0, 1, d, h, w};
+    std::vector<std::vector<double>> ms(std::size(tiles));
+    for (int round = 0; round < 3; ++round)
+      for (std::size_t i = 0; i < std::size(tiles); ++i) {
+        conv.set_tiles(rt, tiles[i]);
+        ms[i].push_back(device_ms(rt, [&] { conv.run(rt, iv, ov, &rv, "head"); }));
+      }
+    for (std::size_t i = 0; i < std::size(tiles); ++i) {
+      std::sort(ms[i].begin(), ms[i].end());
+      const auto& t = tiles[i];
+      std::printf("conv3d 32->1 %dx%dx%d W-vec vectors %d rows %d planes %2d  median %8.2f ms  %6.1f GFLOP/s\n", d, h,
+                  w, t.vectors, t.rows, t.planes, ms[i][1], conv.flops(d, h, w) / ms[i][1] * 1e-6);
+    }
+  }
 }
 
 // Times candidate tiles at PSMNet shapes; how the defaults in Conv3d::default_tiles were chosen.

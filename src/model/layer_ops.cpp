@@ -199,8 +199,9 @@ std::vector<ops::Conv3dTiles> conv3d_candidates(const ocl::DeviceInfo& d, const 
   const ops::Conv3dTiles def = conv3d_default(d, s, cost_volume);
   std::vector<ops::Conv3dTiles> c{def};
   if (s.cout <= 4 && s.stride == 1 && !cost_volume) {
-    for (int rows : {2, 4, 8})
-      for (int planes : {1, 4, 8, 16}) c.push_back({1, s.cout, 1, 8, rows, planes, def.wg_x, def.wg_y});
+    for (int vectors : {1, 2})
+      for (int rows : {2, 4, 8})
+        for (int planes : {1, 4, 8, 16}) c.push_back({1, s.cout, vectors, 8, rows, planes, def.wg_x, def.wg_y});
     return c;
   }
   const int co = std::min(16, ops::pow2_ceil(s.cout));

@@ -67,13 +67,17 @@ Conv3dTiles Conv3d::default_tiles(const Conv3dSpec& spec) {
   //   across more channels instead): ~220 vs ~180 GFLOP/s for 32->64 and 64->64.
   // - cout <= 4 at stride 1 (the 32->1 heads): the W-vector kernel, ~4x the scalar channel tile; each
   //   work-item walks 8 output planes so the input planes they share come from cache: 32->1 at 48x64x128
-  //   9.6 ms vs 17.5 ms with one plane per work-item (4 planes 10.4, 16 10.5, all 48 12.2 ms).
+  //   9.6 ms vs 17.5 ms with one plane per work-item (4 planes 10.4, 16 10.5, all 48 12.2 ms). Two float16
+  //   blocks along W x 2 rows (each broadcast weight feeds two FMAs, half the loads per FMA): on a shared
+  //   host, interleaved medians, 15.1-28.0 ms vs 46.9-47.8 at 48x64x128 and 227-236 vs 269-337 ms at
+  //   48x96x312 for one block x 4 rows (one block x 2 rows: no faster).
   // - otherwise one vector of the narrowest width covering cout.
   Conv3dTiles t;
   if (spec.cout <= 4 && spec.stride == 1) {
     t.along_w = true;
     t.co = spec.cout;
-    t.rows = 4;
+    t.vectors = 2;
+    t.rows = 2;
     t.planes = 8;
     return t;
   }
@@ -115,6 +119,7 @@ std::string Conv3d::tile_problem(const ocl::DeviceInfo& device, const Conv3dSpec
   if (std::string why = ops::tile_problem(schema(), t); !why.empty()) return why;
   if (t.along_w ? t.co > 4 : t.co == 3) return "'co' is " + std::to_string(t.co) + " (along W: 1..4, else 1, 2, 4, 8, 16)";
   if (t.along_w && spec.stride != 1) return "along W needs stride 1";
+  if (t.along_w && t.vectors > 2) return "'vectors' is " + std::to_string(t.vectors) + " (along W: 1 or 2 float16 blocks)";
   return work_group_problem(device, t.wg_x, t.wg_y);
 }
 
@@ -155,7 +160,8 @@ void Conv3d::enqueue(ocl::Runtime& rt, const Conv3dTiles& t, const cl::Buffer& w
   if (t.along_w) {
     const std::size_t groups = (spec_.cout + t.co - 1) / t.co;
     const std::size_t zchunks = (out.d + t.planes - 1) / t.planes;
-    detail::enqueue_3d(rt, k, (out.w + 15) / 16, (out.h + t.rows - 1) / t.rows, zchunks * groups, t.wg_x, t.wg_y, label);
+    const int xs = 16 * t.vectors;  // outputs along W per work-item
+    detail::enqueue_3d(rt, k, (out.w + xs - 1) / xs, (out.h + t.rows - 1) / t.rows, zchunks * groups, t.wg_x, t.wg_y, label);
   } else {
     const std::size_t g = t.co * t.vectors, groups = (spec_.cout + g - 1) / g;
     detail::enqueue_3d(rt, k, (out.w + t.w - 1) / t.w, out.h, out.d * groups, t.wg_x, t.wg_y, label);

@@ -27,8 +27,8 @@ struct Conv3dSpec {
 struct Conv3dTiles {
   // false: kernel conv3d, vectors over output channels: `vectors` (1..4) vectors of `co` (1, 2, 4, 8, 16)
   //        output channels x `w` (1..16) voxels along W.
-  // true:  kernel conv3d_xvec (stride 1, no cost volume), a float16 along W x `rows` (1..8) output rows x
-  //        `co` (1..4) output channels; for cout <= 4, where channel vectors would be mostly padding.
+  // true:  kernel conv3d_xvec (stride 1, no cost volume), `vectors` (1, 2) float16 along W x `rows` (1..8)
+  //        output rows x `co` (1..4) output channels; for cout <= 4, where channel vectors would be mostly padding.
   int along_w = 0;  // 0 or 1
   int co = 16;
   int vectors = 1;

@@ -410,6 +410,18 @@ void register_all() {
         add<Conv3dWinogradBench>("conv3d_winograd/" + chans(c.cin, c.cout) + "/c" + std::to_string(chunk) + "/" +
                                      dims(c.d, c.h, c.w),
                                  c.cin, c.cout, c.relu, c.d, c.h, c.w, chunk);
+  // Direct vs Winograd (default chunk) at the other sizes Conv3dWinograd::preferred decides for, name
+  // conv3d_size/<cin>x<cout>/<direct | winograd>/<input DxHxW>: 384x1248 and 300x250 (D = 64), both stride-1
+  // layer shapes. Compare them with --benchmark_repetitions and --benchmark_enable_random_interleaving.
+  struct Sized {
+    int c, d, h, w;
+  };
+  for (const Sized& z : {Sized{32, 48, 96, 312}, Sized{64, 24, 48, 156}, Sized{64, 12, 24, 78}, Sized{32, 16, 64, 76},
+                         Sized{64, 8, 32, 38}}) {
+    const std::string shape = chans(z.c, z.c) + "/", at = "/" + dims(z.d, z.h, z.w);
+    add<Conv3dBench>("conv3d_size/" + shape + "direct" + at, z.c, z.c, 1, true, z.d, z.h, z.w);
+    add<Conv3dWinogradBench>("conv3d_size/" + shape + "winograd" + at, z.c, z.c, true, z.d, z.h, z.w, 0);
+  }
   // GEMM register tiles other than the default co8 nt3 (each one more build of the program).
   for (ops::WinogradTiles t : {ops::WinogradTiles{16, 2}, ops::WinogradTiles{8, 4}, ops::WinogradTiles{32, 1}})
     add<Conv3dWinogradBench>("conv3d_winograd/32x32/c0/co" + std::to_string(t.co) + "nt" + std::to_string(t.nt) + "/" +

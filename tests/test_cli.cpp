@@ -95,8 +95,9 @@ TEST_CASE("cli: plan prints the memory plan as JSON", "[cli]") {
   CHECK(arena + weights <= 1.2e9);
   // weights: 5,224,768 parameters + BatchNorm statistics folded away = float32 weights and biases, where
   // the 3,207,168 3x3 weights of the Winograd layers (layer2-4, lastconv.0) are held as 6x6 = 4x as many,
-  // and so are the 829,440 3x3x3 weights of the 3D Winograd layers (6 x 32->32, 6 x 64->64: 3 x 6x6 each).
-  const double floats = 5224768.0 + 3 * 3207168.0 + 3 * 829440.0;
+  // and so are the 829,440 3x3x3 weights of the 3D Winograd layers (6 x 32->32, 6 x 64->64: 3 x 6x6 each),
+  // which keep their direct weights too (each graph runs them either way).
+  const double floats = 5224768.0 + 3 * 3207168.0 + 4 * 829440.0;
   CHECK(weights > floats * 4 * 0.99);
   CHECK(weights < floats * 4 * 1.01);
   // fp16 storage: most of the 3D part in half, arena + weights at most 0.4 GB at this size.

@@ -3,11 +3,13 @@
 #include <catch2/catch.hpp>
 
 #include <algorithm>
+#include <map>
 #include <utility>
 #include "psmnet/psmnet.hpp"
 
 #include "graph/planner.hpp"
 #include "model/architecture.hpp"
+#include "model/layer_ops.hpp"
 
 using namespace psmnet;
 using namespace psmnet::graph;
@@ -189,6 +191,8 @@ TEST_CASE("planner gives each 3D Winograd conv a chunked workspace alive during 
   for (const auto& [h, w] : {std::pair{256, 512}, std::pair{384, 1248}}) {
     model::GraphOptions o;
     o.height = h, o.width = w, o.max_disparity = 192;
+    // Every layer that may be Winograd is (at 384x1248 the built-in rule keeps the 32-channel ones direct).
+    o.winograd3d_classes = {{"conv3d 32->32 s1 winograd", true}, {"conv3d 64->64 s1 winograd", true}};
     Graph g = model::build_graph(psmnet::Architecture::StackHourglass, o);
     const std::vector<Lifetime> life = root_lifetimes(g);
     int winograd = 0;
@@ -228,6 +232,89 @@ TEST_CASE("planner gives each 3D Winograd conv a chunked workspace alive during 
     // The workspace adds at most its own size to the arena.
     CHECK(plan.arena_bytes <= plan_d.arena_bytes + largest_ws + 128);
   }
+}
+
+namespace {
+// Device bytes of a graph's weights with a CPU device's default tiles (as psmnet::plan_memory without a device).
+std::size_t weight_bytes(const Graph& g) {
+  ocl::DeviceInfo cpu;
+  cpu.is_cpu = true;
+  std::size_t bytes = 0;
+  for (const auto& [key, spec] : g.layers) bytes += model::op_entry(spec.type).weight_bytes(cpu, spec);
+  return bytes;
+}
+}  // namespace
+
+TEST_CASE("graph runs each Winograd-capable 3D conv direct or as Winograd by size, or as its class's entry says",
+          "[planner][conv3d_winograd]") {
+  struct Case {
+    int h, w;
+    std::map<std::string, bool> classes;  // GraphOptions::winograd3d_classes (the tile cache's "winograd")
+    int winograd_32, winograd_64;         // of the 6 32->32 layers and the 6 64->64 ones
+  };
+  const std::string k32 = "conv3d 32->32 s1 winograd", k64 = "conv3d 64->64 s1 winograd";
+  const Case cases[] = {
+      {256, 512, {}, 6, 6},               // every layer Winograd (chunk 4 fits the workspace budget)
+      {384, 1248, {}, 0, 6},              // the 32-channel full-volume layers direct (chunk 2), the 64 Winograd
+      {250, 300, {}, 6, 6},               // the quick-start size
+      {384, 1248, {{k32, true}}, 6, 6},   // tune chose Winograd for the class
+      {256, 512, {{k64, false}}, 6, 0},   // tune chose direct
+      {384, 1248, {{k32, false}, {k64, false}}, 0, 0},
+  };
+  for (const Case& c : cases) {
+    model::GraphOptions o;
+    o.height = c.h, o.width = c.w, o.max_disparity = c.h == 250 ? 64 : 192;
+    o.winograd3d_classes = c.classes;
+    const Graph g = model::build_graph(psmnet::Architecture::StackHourglass, o);
+    const std::vector<Lifetime> life = root_lifetimes(g);
+    int winograd[2] = {0, 0}, capable[2] = {0, 0};
+    for (const Node& n : g.nodes) {
+      if (n.layer.empty()) continue;
+      const LayerSpec& s = g.layers.at(n.layer);
+      if (s.type != OpType::Conv3dWinograd) {
+        CHECK(n.type != OpType::Conv3dWinograd);
+        continue;
+      }
+      INFO(c.w << "x" << c.h << " " << n.label);
+      REQUIRE((s.cin == s.cout && (s.cin == 32 || s.cin == 64)));
+      const int i = s.cin == 64;
+      ++capable[i];
+      if (n.type == OpType::Conv3dWinograd) {
+        ++winograd[i];
+        REQUIRE(n.workspace >= 0);
+        CHECK(g.tensors[n.workspace].bytes() > 0);
+      } else {
+        CHECK(n.type == OpType::Conv3d);
+        CHECK(n.workspace < 0);
+      }
+    }
+    INFO(c.w << "x" << c.h);
+    // The direct nodes' workspace tensors are never planned (no node touches them).
+    int planned_3d_workspaces = 0;
+    for (std::size_t t = 0; t < g.tensors.size(); ++t) {
+      const std::string& name = g.tensors[t].name;
+      if (name.rfind("left.", 0) != 0 && name.rfind("right.", 0) != 0 && name.find(".workspace") != std::string::npos)
+        planned_3d_workspaces += life[t].first >= 0;
+    }
+    CHECK(planned_3d_workspaces == winograd[0] + winograd[1]);
+    CHECK(capable[0] == 6);
+    CHECK(capable[1] == 6);
+    CHECK(winograd[0] == c.winograd_32);
+    CHECK(winograd[1] == c.winograd_64);
+    // The arena stays at its lower bound, and at 384x1248 arena + weights within 0.8 GB whatever tune chose.
+    const MemoryPlan plan = plan_memory(g, 128);
+    check_no_overlap(g, plan, 128);
+    CHECK(double(plan.arena_bytes) <= 1.05 * double(plan.lower_bound_bytes));
+    if (c.w == 1248) CHECK(plan.arena_bytes + weight_bytes(g) <= 800000000u);
+  }
+  // At 384x1248 the direct 32-channel layers take no workspace: the arena is below the all-Winograd one's.
+  model::GraphOptions o;
+  o.height = 384, o.width = 1248, o.max_disparity = 192;
+  const std::size_t by_size = plan_memory(model::build_graph(psmnet::Architecture::StackHourglass, o), 128).arena_bytes;
+  o.winograd3d_classes = {{k32, true}};
+  const std::size_t all = plan_memory(model::build_graph(psmnet::Architecture::StackHourglass, o), 128).arena_bytes;
+  INFO("arena by size " << by_size << ", all Winograd " << all);
+  CHECK(by_size < all);
 }
 
 TEST_CASE("planner places the confidence output beside the disparity, alive to the end", "[planner]") {

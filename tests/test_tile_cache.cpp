@@ -3,6 +3,7 @@
 #include <catch2/catch.hpp>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <set>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -146,16 +147,28 @@ TEST_CASE("tile cache: a Model with non-default tiles gives the reference dispar
                            {"conv3d 32->1 s1", model::to_json(ops::Conv3dTiles{true, 1, 1, 8, 2, 3, 2, 8})},
                            {"costvolume 64->32", model::to_json(ops::Conv3dTiles{false, 16, 1, 5, 4, 1, 16, 1})},
                            {"deconv3d 64->32", model::to_json(ops::Deconv3dTiles{16, 2, 4, 1, 16})},
-                           {"regression", model::to_json(ops::RegressionTiles{4, 4, 2})}});
+                           {"regression", model::to_json(ops::RegressionTiles{4, 4, 2})},
+                           // The 3D Winograd classes: 32->32 direct (with its direct class's tiles), 64->64
+                           // Winograd with another GEMM tile (the built-in rule makes both Winograd here).
+                           {"conv3d 32->32 s1 winograd", nlohmann::json{{"winograd", false}}},
+                           {"conv3d 32->32 s1", model::to_json(ops::Conv3dTiles{false, 8, 2, 6, 4, 1, 4, 4})},
+                           {"conv3d 64->64 s1 winograd", nlohmann::json{{"winograd", true}, {"co", 16}, {"nt", 2}}}});
   cv::Mat left = cv::imread(kData + "/crop_left.png"), right = cv::imread(kData + "/crop_right.png");
   InferOptions io;
   io.max_disparity = 64;
   ModelOptions mo;
   mo.tile_cache = path;
+  mo.profiling = true;
   Model model(kSh, mo);
   CHECK(model.tile_cache_path() == path);
-  CHECK(model.tuned_layer_classes() == 6);
+  CHECK(model.tuned_layer_classes() == 9);
   cv::Mat disp = model.infer(left, right, io);
+  std::map<std::string, std::string> op;
+  for (const LayerProfile& l : model.last_profile()) op[l.label] = l.op;
+  CHECK(op["dres1.0"] == "conv3d");
+  CHECK(op["classif3.0"] == "conv3d");
+  CHECK(op["dres2.conv2"] == "conv3d_winograd");
+  CHECK(op["dres4.conv4.0"] == "conv3d_winograd");
   io::FloatArray want = io::read_npy(kData + "/sh_small_disp.npy");
   std::vector<float> got(disp.begin<float>(), disp.end<float>());
   test::Diff d = test::compare(got, want.data);
@@ -211,6 +224,83 @@ TEST_CASE("tile cache: a regression tile the op refuses names the cache and the 
                                Catch::Contains("tune"));
     }
   }
+}
+
+TEST_CASE("tile cache: a 3D Winograd entry the op refuses names the cache, the class and the field", "[tiles]") {
+  TempDir t;
+  const std::string path = t / "tiles.json";
+  ocl::Runtime rt("");
+  const std::pair<nlohmann::json, const char*> bad[] = {
+      {{{"winograd", 1}}, "'winograd' is 1 (allowed: true, false)"},
+      {{{"winograd", "direct"}}, "'winograd' is \"direct\""},
+      {{{"winograd", true}, {"co", 3}}, "'co' is 3"},
+      {{{"winograd", true}, {"nt", 5}}, "'nt' is 5"},
+      {{{"winograd", false}, {"depth", 2}}, "unknown tile field 'depth'"},
+      {{{"co", 12}}, "'co' is 12, which does not divide cout 32"},  // it would need more workspace than planned
+  };
+  const std::string key = "conv3d 32->32 s1 winograd";
+  for (const auto& [tile, phrase] : bad) {
+    INFO(tile.dump());
+    model::TileCache::store(path, rt.info(), {{key, tile}});
+    ModelOptions mo;
+    mo.tile_cache = path;
+    try {
+      Model m(kSh, mo);
+      FAIL("accepted");
+    } catch (const Error& e) {
+      CHECK(e.code() == ErrorCode::InvalidArgument);
+      CHECK_THAT(e.what(), Catch::Contains(path) && Catch::Contains("layer '" + key + "'") && Catch::Contains(phrase) &&
+                               Catch::Contains("tune"));
+    }
+  }
+}
+
+TEST_CASE("tiles: a 3D Winograd layer is a tile class of both algorithms, Winograd first", "[tile_cache][conv3d_winograd]") {
+  graph::LayerSpec s;
+  s.type = graph::OpType::Conv3dWinograd, s.cin = 32, s.cout = 32, s.relu = true;
+  CHECK(model::layer_tile_key(s) == "conv3d 32->32 s1 winograd");
+  CHECK(model::layer_tile_key(model::direct_form(s)) == "conv3d 32->32 s1");  // its direct form's own class
+  const auto candidates = model::op_entry(s.type).tile_candidates(test::runtime().info(), s);
+  REQUIRE(candidates.size() > 2);
+  CHECK(candidates.front() == nlohmann::json({{"co", 8}, {"nt", 3}, {"wg_x", 8}, {"wg_y", 4}, {"winograd", true}}));
+  CHECK(candidates.back() == nlohmann::json({{"winograd", false}}));  // the direct conv, with its class's tiles
+  for (std::size_t i = 0; i + 1 < candidates.size(); ++i) {
+    CHECK(candidates[i]["winograd"] == true);
+    CHECK(32 % candidates[i]["co"].get<int>() == 0);
+  }
+}
+
+TEST_CASE("tune: a 3D Winograd class times both algorithms and keeps the faster", "[tiles][conv3d_winograd]") {
+  ocl::Runtime rt("", /*profiling=*/true);
+  model::GraphOptions go;
+  go.height = 256, go.width = 256, go.max_disparity = 64;
+  const auto r = model::tune_tiles(rt, psmnet::Architecture::StackHourglass, go, {}, "conv3d 64->64 s1");
+  // The direct form's class first (the Winograd class's direct candidate runs with its best tiles).
+  REQUIRE(r.size() == 2);
+  CHECK(r[0].key == "conv3d 64->64 s1");
+  CHECK(r[1].key == "conv3d 64->64 s1 winograd");
+  CHECK(r[0].example == "dres2.conv2");  // the larger of conv2 (1/8) and conv4 (1/16)
+  CHECK(r[1].example == "dres2.conv2");
+  CHECK(r[0].default_tiles.count("winograd") == 0);
+  // At this size the built-in rule picks Winograd: that default first; the direct conv once; work-group shapes.
+  CHECK(r[1].default_tiles == nlohmann::json({{"co", 8}, {"nt", 3}, {"wg_x", 8}, {"wg_y", 4}, {"winograd", true}}));
+  int direct = 0;
+  std::set<std::pair<int, int>> shapes;
+  auto fastest = r[1].timed.at(0);
+  for (const auto& [tiles, ms] : r[1].timed) {
+    if (ms < fastest.second) fastest = {tiles, ms};
+    if (!tiles["winograd"].get<bool>()) {
+      ++direct;
+      CHECK(tiles == nlohmann::json({{"winograd", false}}));
+    } else {
+      shapes.insert({tiles["wg_x"].get<int>(), tiles["wg_y"].get<int>()});
+    }
+  }
+  CHECK(direct == 1);
+  CHECK(shapes.size() >= 4);
+  CHECK(r[1].best_ms == fastest.second);
+  CHECK(describe_json_equal(r[1].best, fastest.first));
+  CHECK(r[1].best["winograd"].is_boolean());
 }
 
 TEST_CASE("tune: the regression is a tile class, its default the fixed launch it had", "[tiles]") {

@@ -317,9 +317,9 @@ int main(int argc, char** argv) {
       bool header = false;
       psmnet::TuneReport r = psmnet::tune(tune_options, [&](const psmnet::TunedLayerClass& c) {
         if (!header)
-          std::printf("%-24s %-40s %10s %10s %7s  %s\n", "layer class", "(timed at)", "default ms", "best ms", "gain", "best tiles");
+          std::printf("%-26s %-40s %10s %10s %7s  %s\n", "layer class", "(timed at)", "default ms", "best ms", "gain", "best tiles");
         header = true;
-        std::printf("%-24s %-40s %10.3f %10.3f %6.2fx  %s\n", c.key.c_str(), c.example.c_str(), c.default_ms, c.best_ms,
+        std::printf("%-26s %-40s %10.3f %10.3f %6.2fx  %s\n", c.key.c_str(), c.example.c_str(), c.default_ms, c.best_ms,
                     c.best_ms > 0 ? c.default_ms / c.best_ms : 0.0, c.best_tiles.c_str());
         std::fflush(stdout);
       });

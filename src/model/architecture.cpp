@@ -130,9 +130,9 @@ class Builder {
     if (residual >= 0) ins.push_back(residual);
     LayerSpec& spec = n_.layers.at(path);
     set_storage(spec, in, out);
-    if (!winograd3d_ || !allow_winograd ||
-        !ops::Conv3dWinograd::preferred({spec.cin, spec.cout, spec.stride, spec.relu}))
+    if (!winograd3d_ || !allow_winograd || !ops::Conv3dWinograd::considered({spec.cin, spec.cout, spec.stride, spec.relu}))
       return add(OpType::Conv3d, path, path, ins, out);
+    // Either form: instantiate() picks one per size (runs_winograd3d).
     spec.type = OpType::Conv3dWinograd;
     spec.winograd = true;
     add(OpType::Conv3dWinograd, path, path, ins, out);
@@ -345,6 +345,10 @@ graph::Graph instantiate(const Network& n, const GraphOptions& o) {
     if (net_node.sized_param.base != Extent::One) node.param = net_node.sized_param.of(o, p);
     const TensorInfo& out = g.tensors[node.output];
     const LayerSpec* spec = node.layer.empty() ? nullptr : &g.layers.at(node.layer);
+    if (node.type == OpType::Conv3dWinograd && !runs_winograd3d(*spec, out.h, out.w, o)) {
+      node.type = OpType::Conv3d;  // the direct form: no workspace (its tensor is then never planned)
+      node.workspace = -1;
+    }
     if (node.workspace >= 0) {
       // Scratch for the node's output size (V and M, each written once and read once).
       const std::size_t ws = op_entry(node.type).workspace_floats(*spec, out.h, out.w);
@@ -370,6 +374,12 @@ graph::Graph instantiate(const Network& n, const GraphOptions& o) {
     for (const auto& [name, t] : g.named_outputs) g.tensors[t].is_output = true;
   }
   return g;
+}
+
+bool runs_winograd3d(const LayerSpec& spec, int h, int w, const GraphOptions& o) {
+  const auto chosen = o.winograd3d_classes.find(layer_tile_key(spec));
+  if (chosen != o.winograd3d_classes.end()) return chosen->second;
+  return ops::Conv3dWinograd::preferred({spec.cin, spec.cout, spec.stride, spec.relu}, h, w);
 }
 
 std::map<std::string, LayerSpec> architecture_layers(Architecture a, bool half_storage) {

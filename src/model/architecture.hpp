@@ -21,8 +21,12 @@ struct GraphOptions {
   bool confidence = false;  // also output the regression's peak softmax probability (Graph::confidence)
   // Run the 3x3 stride-1 convs that ops::Conv2dWinograd::preferred picks as Winograd (with a workspace).
   bool winograd = true;
-  // Run the 3x3x3 stride-1 convs that ops::Conv3dWinograd::preferred picks as Winograd (with a workspace).
+  // Run the 3x3x3 stride-1 convs that ops::Conv3dWinograd::considered picks as Winograd (with a workspace)
+  // where Conv3dWinograd::preferred says so at this size, or where winograd3d_classes says so.
   bool winograd3d = true;
+  // By tile class (model::layer_tile_key of the layer): Winograd (true) or direct (false) at every size,
+  // overriding Conv3dWinograd::preferred. The tile cache's "winograd" field, as `tune` measured it.
+  std::map<std::string, bool> winograd3d_classes;
   // fp16 storage (psmnet::Precision::Fp16Storage): the tensors the network marks `half` (the 3D part's, where
   // the memory peak is) are held as half; the feature net, the costs the regression reads and the outputs
   // stay float.
@@ -67,7 +71,11 @@ struct Network {
 // (half_storage sets the 3D layers' LayerSpec::storage and keeps the classifiers' first conv direct).
 Network network(Architecture a, bool winograd, bool winograd3d, bool confidence, bool half_storage = false);
 // The graph of that network for one size (validate_size first). keep_intermediates keeps the named outputs.
+// A layer that may run as 3D Winograd (LayerSpec type Conv3dWinograd) gets a Conv3dWinograd node with its
+// workspace where runs_winograd3d, else a direct Conv3d node without one (the loaded op runs either).
 graph::Graph instantiate(const Network& n, const GraphOptions& o);
+// Whether such a layer with h x w output slices runs as Winograd in a graph of options o.
+bool runs_winograd3d(const graph::LayerSpec& spec, int h, int w, const GraphOptions& o);
 
 // The functions here take a concrete network: Architecture::Auto (known only from a checkpoint) is refused
 // by validate_size, which build_graph and so everything else calls first.

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <iterator>
+#include <optional>
 #include <stdexcept>
 
 #include "model/tile_cache.hpp"
@@ -132,16 +133,22 @@ struct Conv3dOp : LayerOp {
   std::size_t weight_bytes() const override { return op.weight_bytes(); }
 };
 
+// A layer that runs as Winograd or direct, as each graph's node says (model::runs_winograd3d): it holds both.
 struct Conv3dWinogradOp : LayerOp {
   ops::Conv3dWinograd op;
-  Conv3dWinogradOp(ocl::Runtime& rt, const ops::Conv3dSpec& s, const FoldedLayer& f) : op(rt, s, f.weights, f.bias) {}
+  std::unique_ptr<LayerOp> direct;
+  Conv3dWinogradOp(ocl::Runtime& rt, const ops::Conv3dSpec& s, const FoldedLayer& f, const ops::WinogradTiles& t,
+                   std::unique_ptr<LayerOp> direct_form)
+      : op(rt, s, f.weights, f.bias, 0, t), direct(std::move(direct_form)) {}
   void validate(const NodeIo& io) const override {
+    if (io.node.type != OpType::Conv3dWinograd) return direct->validate(io);
     op.validate(io.in(0), io.out(), io.second_input(), io.views.at(io.node.workspace), io.node.label);
   }
   void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
+    if (io.node.type != OpType::Conv3dWinograd) return direct->enqueue(rt, io);
     op.run(rt, io.in(0), io.out(), io.second_input(), io.views.at(io.node.workspace), io.node.label);
   }
-  std::size_t weight_bytes() const override { return op.weight_bytes(); }
+  std::size_t weight_bytes() const override { return op.weight_bytes() + direct->weight_bytes(); }
 };
 
 struct Deconv3dOp : LayerOp {
@@ -234,6 +241,17 @@ std::vector<ops::RegressionTiles> regression_candidates(const ocl::DeviceInfo& d
   return c;
 }
 
+// The Winograd GEMM register tiles tune tries (2D and 3D): the default first, then those whose co divides
+// cout (the graph plans the workspace for the default's).
+std::vector<nlohmann::json> winograd_gemm_candidates(const LayerSpec& l) {
+  const ops::WinogradTiles def = ops::Conv2dWinograd::default_tiles();
+  std::vector<ops::WinogradTiles> c{def};
+  for (int co : {4, 8, 16})
+    for (int nt : {1, 2, 3, 4})
+      if (l.cout % co == 0) c.push_back({co, nt, def.wg_x, def.wg_y});
+  return as_json(ops::Conv2dWinograd::schema(), c);
+}
+
 std::string io_string(const LayerSpec& s) { return std::to_string(s.cin) + "->" + std::to_string(s.cout); }
 
 // --- the table ---------------------------------------------------------------------------------------------
@@ -254,6 +272,31 @@ std::unique_ptr<LayerOp> make_conv3d_op(ocl::Runtime& rt, const LayerSpec& l, co
                                           return ops::Conv3d::tile_problem(rt.info(), s, x);
                                         });
   return std::make_unique<Conv3dOp>(rt, s, f, t, cv);
+}
+
+// A 3D Winograd class's entry is the GEMM tile's fields and "winograd" (kAlgorithmField): the algorithm.
+std::unique_ptr<LayerOp> make_conv3d_winograd(ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f,
+                                              const TileSource& src) {
+  (void)winograd_choice(src);  // a bad value fails the load, whichever form a graph runs
+  nlohmann::json gemm;
+  TileSource gemm_src = src;
+  if (src.tiles && src.tiles->is_object()) {
+    gemm = *src.tiles;
+    gemm.erase(kAlgorithmField);
+    gemm_src.tiles = &gemm;
+  }
+  const ops::Conv3dSpec s = conv3d_spec(l);
+  const ops::WinogradTiles t =
+      pick_tiles(ops::Conv2dWinograd::schema(), ops::Conv2dWinograd::default_tiles(), gemm_src,
+                 [&](const ops::WinogradTiles& x) {
+                   if (x.co > 0 && l.cout % x.co != 0)  // the graph plans the workspace for cout channels
+                     return "'co' is " + std::to_string(x.co) + ", which does not divide cout " + std::to_string(l.cout);
+                   return ops::Conv2dWinograd::tile_problem(rt.info(), conv2d_spec(l), x);
+                 });
+  const LayerSpec d = direct_form(l);
+  TileSource direct_src;
+  direct_src.key = layer_tile_key(d);
+  return std::make_unique<Conv3dWinogradOp>(rt, s, f, t, make_conv3d_op(rt, d, f, src.direct ? *src.direct : direct_src, false));
 }
 
 double conv2d_flops(const Graph& g, const Node& n) {
@@ -313,15 +356,7 @@ const OpEntry kTable[] = {
      nullptr, nullptr,
      [](const ocl::DeviceInfo&, const LayerSpec& l) { return ops::Conv2dWinograd::weight_bytes(conv2d_spec(l)); },
      [](const LayerSpec& l) { return "winograd " + io_string(l) + " d" + std::to_string(l.dilation); },
-     [](const ocl::DeviceInfo&, const LayerSpec& l) {
-       // GEMM register tiles whose co divides cout (the graph plans the workspace for the default's).
-       const ops::WinogradTiles def = ops::Conv2dWinograd::default_tiles();
-       std::vector<ops::WinogradTiles> c{def};
-       for (int co : {4, 8, 16})
-         for (int nt : {1, 2, 3, 4})
-           if (l.cout % co == 0) c.push_back({co, nt, def.wg_x, def.wg_y});
-       return as_json(ops::Conv2dWinograd::schema(), c);
-     },
+     [](const ocl::DeviceInfo&, const LayerSpec& l) { return winograd_gemm_candidates(l); },
      [](const LayerSpec& l, int oh, int ow) { return ops::Conv2dWinograd::workspace_floats(conv2d_spec(l), oh, ow); }, 0, conv2d_flops, conv2d_weight_shape, nullptr},
     {OpType::AvgPool, nullptr,
      [](ocl::Runtime& rt, const Graph&, const Node& n, const nlohmann::json&) -> std::unique_ptr<LayerOp> {
@@ -360,13 +395,19 @@ const OpEntry kTable[] = {
        return as_json(ops::Conv3d::schema(), conv3d_candidates(d, conv3d_spec(l), false));
      },
      nullptr, 0, conv3d_flops, conv3d_weight_shape, nullptr},
-    {OpType::Conv3dWinograd,
-     [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource&) -> std::unique_ptr<LayerOp> {
-       return std::make_unique<Conv3dWinogradOp>(rt, conv3d_spec(l), f);
+    {OpType::Conv3dWinograd, make_conv3d_winograd, nullptr, nullptr,
+     [](const ocl::DeviceInfo& d, const LayerSpec& l) {  // both forms
+       return ops::Conv3dWinograd::weight_bytes(conv3d_spec(l)) +
+              ops::Conv3d::weight_bytes(conv3d_spec(l), conv3d_default(d, conv3d_spec(l), false));
      },
-     nullptr, nullptr,
-     [](const ocl::DeviceInfo&, const LayerSpec& l) { return ops::Conv3dWinograd::weight_bytes(conv3d_spec(l)); },
-     nullptr, nullptr,
+     [](const LayerSpec& l) { return "conv3d " + io_string(l) + " s" + std::to_string(l.stride) + " winograd"; },
+     [](const ocl::DeviceInfo&, const LayerSpec& l) {
+       // Winograd with each GEMM tile, then the direct form (with its own class's tiles).
+       std::vector<nlohmann::json> c = winograd_gemm_candidates(l);
+       for (nlohmann::json& t : c) t[kAlgorithmField] = true;
+       c.push_back({{kAlgorithmField, false}});
+       return c;
+     },
      [](const LayerSpec& l, int oh, int ow) { return ops::Conv3dWinograd::workspace_floats(conv3d_spec(l), oh, ow); }, 0,
      conv3d_flops, conv3d_weight_shape, nullptr},
     {OpType::Deconv3d,
@@ -417,6 +458,20 @@ std::vector<long long> weight_shape(const LayerSpec& spec) { return op_entry(spe
 std::string layer_tile_key(const LayerSpec& spec) {
   const OpEntry& e = op_entry(spec.type);
   return e.tile_key ? e.tile_key(spec) : "";
+}
+
+LayerSpec direct_form(const LayerSpec& spec) {
+  LayerSpec d = spec;
+  d.type = OpType::Conv3d;
+  d.winograd = false;
+  return d;
+}
+
+std::optional<bool> winograd_choice(const TileSource& src) {
+  if (!src.tiles || !src.tiles->is_object() || !src.tiles->contains(kAlgorithmField)) return std::nullopt;
+  const nlohmann::json& v = src.tiles->at(kAlgorithmField);
+  if (!v.is_boolean()) refuse(src, std::string("'") + kAlgorithmField + "' is " + v.dump() + " (allowed: true, false)");
+  return v.get<bool>();
 }
 
 LayerSpec weightless_spec(OpType type) {

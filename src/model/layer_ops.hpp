@@ -6,6 +6,7 @@
 #include <cstddef>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -47,6 +48,8 @@ struct TileSource {
   const nlohmann::json* tiles = nullptr;  // nullptr: the op's defaults
   std::string cache_path;                 // "" when the tiles are not from a cache file (tune's candidates)
   std::string key;                        // the layer class
+  // A layer of both forms (a 3D Winograd class): its direct form's source (nullptr: that form's defaults).
+  const TileSource* direct = nullptr;
 };
 
 struct OpEntry {
@@ -89,6 +92,13 @@ std::vector<long long> weight_shape(const graph::LayerSpec& spec);
 
 // The tile class of a layer ("" when its op is not tunable): layers with the same key share tuned tiles.
 std::string layer_tile_key(const graph::LayerSpec& spec);
+
+// A layer that may run as 3D Winograd (type Conv3dWinograd) as a direct Conv3d: its other form.
+graph::LayerSpec direct_form(const graph::LayerSpec& spec);
+// The algorithm field of a 3D Winograd class's tile entry ("winograd": true/false, what `tune` chose for
+// every size); nullopt when absent (Conv3dWinograd::preferred by size). Refuses another value as make_layer does.
+constexpr const char* kAlgorithmField = "winograd";
+std::optional<bool> winograd_choice(const TileSource& src);
 
 // What an op without weights gives its entry's tile_key and tile_candidates: a spec holding only its type.
 graph::LayerSpec weightless_spec(graph::OpType type);

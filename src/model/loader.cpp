@@ -31,7 +31,16 @@ LoadedModel load_model(ocl::Runtime& rt, const std::string& path, const Architec
     src.cache_path = cache_path;
     if (!src.key.empty()) src.tiles = tiles.find(src.key);
     if (src.tiles) tuned.insert(src.key);
+    TileSource direct;  // a 3D Winograd layer's direct form: its own class's tiles
+    if (spec.type == graph::OpType::Conv3dWinograd) {
+      direct.key = layer_tile_key(direct_form(spec));
+      direct.cache_path = cache_path;
+      direct.tiles = tiles.find(direct.key);
+      if (direct.tiles) tuned.insert(direct.key);
+      src.direct = &direct;
+    }
     auto op = op_entry(spec.type).make_layer(rt, spec, f, src);
+    if (const auto winograd = winograd_choice(src)) m.winograd3d_classes[src.key] = *winograd;
     m.weights_bytes += op->weight_bytes();
     m.layers[key] = std::move(op);
   }

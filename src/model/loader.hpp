@@ -17,6 +17,8 @@ struct LoadedModel {
   std::map<std::string, std::unique_ptr<LayerOp>> layers;  // by graph::Node::layer
   // The tiles of the tunable ops without weights (OpEntry::resolve_node_tiles), for the plan cache's make_node.
   std::map<graph::OpType, nlohmann::json> node_tiles;
+  // The 3D Winograd classes whose algorithm the tile cache fixes (GraphOptions::winograd3d_classes).
+  std::map<std::string, bool> winograd3d_classes;
   std::size_t weights_bytes = 0;                          // device bytes of every layer's weights
   std::string tile_cache_path;                            // "" when no tile cache applied
   std::string tile_cache_note;                            // "" or TileCache::note()

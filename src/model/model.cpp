@@ -26,8 +26,10 @@ DeviceDescription describe(const ocl::DeviceInfo& i) {
   return d;
 }
 
-model::GraphOptions graph_options(int h, int w, const InferOptions& o, Precision precision) {
+model::GraphOptions graph_options(int h, int w, const InferOptions& o, Precision precision,
+                                  const model::LoadedModel& loaded) {
   model::GraphOptions go;
+  go.winograd3d_classes = loaded.winograd3d_classes;
   go.height = h, go.width = w, go.max_disparity = o.max_disparity, go.align_corners = o.align_corners;
   go.half_storage = precision == Precision::Fp16Storage;
   return go;
@@ -148,7 +150,7 @@ struct Model::Impl {
                 std::map<std::string, std::vector<float>>* intermediates, cv::Mat* confidence = nullptr) {
     check_usable();
     model::check_pair(left_in, right_in);
-    model::GraphOptions go = graph_options(left_in.rows, left_in.cols, o, precision);
+    model::GraphOptions go = graph_options(left_in.rows, left_in.cols, o, precision, loaded);
     model::validate_size(loaded.arch, go);
     go.keep_intermediates = intermediates != nullptr;
     go.confidence = confidence != nullptr;
@@ -207,7 +209,7 @@ TuneReport tune(const TuneOptions& o, const std::function<void(const TunedLayerC
 void Model::warm_kernel_cache(const std::string& checkpoint_path, const ModelOptions& options, int height, int width,
                        const InferOptions& infer) {
   Impl m(checkpoint_path, options, /*reverse=*/true);
-  model::GraphOptions go = graph_options(height, width, infer, options.precision);
+  model::GraphOptions go = graph_options(height, width, infer, options.precision, m.loaded);
   model::validate_size(m.loaded.arch, go);
   model::Plan& p = m.plans.get(m.rt, m.loaded.arch, go, m.loaded.weights_bytes, m.loaded.layers, m.loaded.node_tiles);
   const cv::Mat zeros(height, width, CV_8UC3, cv::Scalar::all(0));
@@ -217,7 +219,7 @@ void Model::warm_kernel_cache(const std::string& checkpoint_path, const ModelOpt
 MemoryReport Model::memory(int height, int width, const InferOptions& options) {
   impl_->check_usable();
   // The planner's answer, without allocating an arena or evicting the plans inference uses.
-  const auto p = model::PlanCache::make_unallocated(impl_->rt, impl_->loaded.arch, graph_options(height, width, options, impl_->precision),
+  const auto p = model::PlanCache::make_unallocated(impl_->rt, impl_->loaded.arch, graph_options(height, width, options, impl_->precision, impl_->loaded),
                                                     impl_->loaded.weights_bytes);
   MemoryReport r;
   r.arena_bytes = p->memory.arena_bytes, r.lower_bound_bytes = p->memory.lower_bound_bytes;

@@ -58,24 +58,44 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
                                    const std::function<void(const TunedTiles&)>& on_done, const std::string& only) {
   if (!rt.profiling()) throw Error(ErrorCode::InvalidArgument, "tune_tiles needs a profiling runtime");
   validate_size(arch, options);
-  const graph::Graph g = build_graph(arch, options);
-  // Each class is timed at its most expensive layer (e.g. "conv2d 128->32 k1" at lastconv.2, not at the
+  // Every layer that may run as 3D Winograd is Winograd in this graph (so its node has a workspace); its
+  // direct form is timed on the same node without one, and its class's entry keeps the faster algorithm.
+  GraphOptions all_winograd = options;
+  for (const auto& [path, s] : architecture_layers(arch, options.half_storage))
+    if (s.type == graph::OpType::Conv3dWinograd) all_winograd.winograd3d_classes[layer_tile_key(s)] = true;
+  const graph::Graph g = build_graph(arch, all_winograd);
+  auto direct_node = [](graph::Node n) {
+    n.type = graph::OpType::Conv3d, n.workspace = -1;
+    return n;
+  };
+  // Each class is timed at its most expensive layer (e.g. "conv3d 128->32 k1" at lastconv.2, not at the
   // SPP branch that applies it to a 1x2 map).
-  std::map<std::string, const graph::Node*> largest;
+  struct Target {
+    graph::Node node;
+    graph::LayerSpec spec;
+  };
+  std::map<std::string, Target> largest;
   std::vector<std::string> order;
-  for (const graph::Node& n : g.nodes) {
-    const std::string key = layer_tile_key(node_spec(g, n));
-    if (key.empty() || (!only.empty() && key.find(only) == std::string::npos)) continue;
-    auto [it, fresh] = largest.emplace(key, &n);
+  auto add = [&](const std::string& key, const graph::Node& n, const graph::LayerSpec& spec) {
+    if (key.empty() || (!only.empty() && key.find(only) == std::string::npos)) return;
+    auto [it, fresh] = largest.emplace(key, Target{n, spec});
     if (fresh) order.push_back(key);
-    else if (n.flops > it->second->flops) it->second = &n;
+    else if (n.flops > it->second.node.flops) it->second = Target{n, spec};
+  };
+  for (const graph::Node& n : g.nodes) {
+    const graph::LayerSpec spec = node_spec(g, n);
+    // A 3D Winograd layer's direct form first: its class's best tiles are the Winograd class's direct candidate.
+    if (n.type == graph::OpType::Conv3dWinograd) add(layer_tile_key(direct_form(spec)), direct_node(n), direct_form(spec));
+    add(layer_tile_key(spec), n, spec);
   }
   if (order.empty()) throw Error(ErrorCode::InvalidArgument, "no layer class contains '" + only + "'");
   std::vector<TunedTiles> results;
+  std::map<std::string, nlohmann::json> best_of;  // the classes tuned so far
   for (const std::string& key : order) {
-    const graph::Node& n = *largest.at(key);
-    const graph::LayerSpec spec = node_spec(g, n);
-    const OpEntry& entry = op_entry(n.type);
+    const graph::Node& n = largest.at(key).node;
+    const graph::LayerSpec& spec = largest.at(key).spec;
+    const graph::Node direct = direct_node(n);
+    const OpEntry& entry = op_entry(spec.type);
     TunedTiles r;
     r.key = key;
     r.example = n.label;
@@ -86,7 +106,6 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
       weights = FoldedLayer{random_vector(nw, 3), random_vector(std::size_t(spec.cout), 4)};
     }
     Scratch x(rt, g, n);
-    const NodeIo io{g, n, x.views};
     std::vector<std::pair<nlohmann::json, double>> timed;
     std::set<std::string> seen;
     // Each distinct tile once; a tile the op refuses on this device (e.g. a work-group too large) is skipped.
@@ -94,6 +113,13 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
       if (!seen.insert(tiles.dump()).second) return;
       TileSource src;
       src.tiles = &tiles, src.key = key;
+      TileSource direct_src;  // a 3D Winograd class's direct form: its class's tiles as tuned above, else defaults
+      if (spec.type == graph::OpType::Conv3dWinograd) {
+        direct_src.key = layer_tile_key(direct_form(spec));
+        if (const auto done = best_of.find(direct_src.key); done != best_of.end()) direct_src.tiles = &done->second;
+        src.direct = &direct_src;
+      }
+      const NodeIo io{g, tiles.value(kAlgorithmField, true) ? n : direct, x.views};
       std::unique_ptr<LayerOp> op;
       try {
         op = n.layer.empty() ? entry.make_node(rt, g, n, entry.resolve_node_tiles(rt.info(), src))
@@ -110,15 +136,24 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
       }
       timed.push_back({tiles, best_ms(rt, [&] { op->enqueue(rt, io); })});
     };
-    for (const nlohmann::json& t : entry.tile_candidates(rt.info(), spec)) time(t);  // the default first
-    // Then the work-group shapes around the best register tile.
-    const nlohmann::json best_tile =
-        std::min_element(timed.begin(), timed.end(), [](const auto& a, const auto& b) { return a.second < b.second; })->first;
-    for (const auto& [wx, wy] : work_group_candidates(rt.info())) {
-      nlohmann::json t = best_tile;
-      t["wg_x"] = wx, t["wg_y"] = wy;
-      time(t);
-    }
+    std::vector<nlohmann::json> candidates = entry.tile_candidates(rt.info(), spec);
+    // The built-in default first: for a 3D Winograd class, the algorithm Conv3dWinograd::preferred picks here.
+    const graph::TensorInfo& out = g.tensors[n.output];
+    if (spec.type == graph::OpType::Conv3dWinograd && !runs_winograd3d(spec, out.h, out.w, options))
+      std::stable_partition(candidates.begin(), candidates.end(),
+                            [](const nlohmann::json& t) { return !t.value(kAlgorithmField, true); });
+    for (const nlohmann::json& t : candidates) time(t);
+    // Then the work-group shapes around the best register tile (of the algorithm that has them).
+    nlohmann::json best_tile;
+    double best_tile_ms = std::numeric_limits<double>::infinity();
+    for (const auto& [t, ms] : timed)
+      if (t.value(kAlgorithmField, true) && ms < best_tile_ms) best_tile = t, best_tile_ms = ms;
+    if (!best_tile.is_null())
+      for (const auto& [wx, wy] : work_group_candidates(rt.info())) {
+        nlohmann::json t = best_tile;
+        t["wg_x"] = wx, t["wg_y"] = wy;
+        time(t);
+      }
     r.candidates = int(timed.size());
     r.default_ms = timed.at(0).second;  // the built-in default is the first candidate
     r.default_tiles = timed.at(0).first;
@@ -128,6 +163,7 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
     r.best_ms = best->second;
     r.best["ms"] = r.best_ms;
     r.best["default_ms"] = r.default_ms;
+    best_of[key] = r.best;
     results.push_back(r);
     if (on_done) on_done(r);
   }

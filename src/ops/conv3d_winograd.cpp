@@ -34,11 +34,22 @@ bool Conv3dWinograd::supports(const Conv3dSpec& s) { return s.cin >= 1 && s.cout
 // Measured at 256x512 D=192 on the shared 2-core Xeon (AVX-512) under PoCL 3.1, with other processes
 // keeping ~83% of the CPUs busy (so: ratios of interleaved runs). Kernel bench (device time, median of 7
 // interleaved): 64->64 at 24x32x64 177 vs 355 ms direct (2.0x), 64->64 at 12x16x32 27.9 vs 30.3 ms (1.09x),
-// 32->32 at 48x64x128 753 vs 755 ms (even). Inside the network (psmnet-cl bench, 3 interleaved rounds, per
-// layer): conv2 1.7-3.8x, conv4 0.8-2.0x, the six 32->32 layers 0.85-2.1x (median 1.4x). No layer is
-// slower on the median, so every 3x3x3 stride-1 conv with 32+ channels takes Winograd; the 32->1 heads
-// would pad cout to the 8-channel GEMM tile and stay direct.
-bool Conv3dWinograd::preferred(const Conv3dSpec& s) { return supports(s) && s.cin >= 32 && s.cout >= 32; }
+// 32->32 at 48x64x128 753 vs 755 ms (even). The 32->1 heads would pad cout to the 8-channel GEMM tile and
+// stay direct.
+bool Conv3dWinograd::considered(const Conv3dSpec& s) { return supports(s) && s.cin >= 32 && s.cout >= 32; }
+
+// Winograd where a depth chunk of kMaxDepthChunk output slices fits the workspace budget. Measured on the
+// same shared host (psmnet-kernel-bench conv3d_size/..., 5 randomly interleaved repetitions, medians, other
+// processes keeping 60-85% of the CPUs busy), Winograd / direct time per layer shape:
+//   256x512 D=192:  32->32 at 48x64x128 0.45, 64->64 at 24x32x64 0.39, at 12x16x32 0.68 (all chunk 4);
+//   300x250 D=64:   32->32 at 16x64x76  0.79, 64->64 at 8x32x38 0.44 (chunk 4);
+//   384x1248 D=192: 32->32 at 48x96x312 1.14 (chunk 2: twice the input transforms per output slice instead
+//                   of 1.5x, and 8.9 MB transformed slices), 64->64 at 24x48x156 0.96, at 12x24x78 0.52 (chunk 4).
+// In the network at 384x1248 the 32-channel layers were 1.23-1.87x slower as Winograd (classif*.0), so
+// there they stay direct and the arena keeps its direct lower bound (625.2 MiB instead of 662.3).
+bool Conv3dWinograd::preferred(const Conv3dSpec& s, int h, int w) {
+  return considered(s) && default_depth_chunk(s, h, w) == kMaxDepthChunk;
+}
 
 Conv3dWinograd::Layout Conv3dWinograd::layout(const Conv3dSpec& s, int co, int chunk, int h, int w) {
   Layout l;

@@ -35,8 +35,11 @@ class Conv3dWinograd {
   static int default_depth_chunk(const Conv3dSpec& spec, int h, int w);
 
   static bool supports(const Conv3dSpec& spec);
-  // Whether PSMNet should run this layer with Winograd instead of the direct Conv3d (measured; see .cpp).
-  static bool preferred(const Conv3dSpec& spec);
+  // Whether PSMNet may run this layer with Winograd (32+ channels, stride 1): the network gives such a layer
+  // both forms, and each graph picks one (preferred at its size, or what `tune` chose for the class).
+  static bool considered(const Conv3dSpec& spec);
+  // Whether Winograd beats the direct Conv3d for a layer of h x w slices, any depth (measured; see .cpp).
+  static bool preferred(const Conv3dSpec& spec, int h, int w);
 
   const Conv3dSpec& spec() const { return spec_; }
   const WinogradTiles& tiles() const { return tiles_; }

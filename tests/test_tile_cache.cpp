@@ -299,8 +299,10 @@ TEST_CASE("tune: a 3D Winograd class times both algorithms and keeps the faster"
   CHECK(direct == 1);
   CHECK(shapes.size() >= 4);
   CHECK(r[1].best_ms == fastest.second);
-  CHECK(describe_json_equal(r[1].best, fastest.first));
-  CHECK(r[1].best["winograd"].is_boolean());
+  // The algorithm is stored only where it overrules the built-in rule (Winograd at this size).
+  nlohmann::json kept = fastest.first;
+  if (kept["winograd"].get<bool>()) kept.erase("winograd");
+  CHECK(describe_json_equal(r[1].best, kept));
 }
 
 TEST_CASE("tune: the regression is a tile class, its default the fixed launch it had", "[tiles]") {

@@ -6,7 +6,8 @@
 // Layer keys (model::layer_tile_key): "conv2d 64->64 k3 s1 d1", "conv3d 32->32 s1", "costvolume 64->32",
 // "deconv3d 64->32", "winograd 64->64 d1" (2D Winograd: its GEMM tile), "conv3d 32->32 s1 winograd" (a 3D
 // layer that runs either way: its Winograd GEMM tile and "winograd": true/false, the algorithm `tune` found
-// faster, which then holds at every size; without it Conv3dWinograd::preferred picks by size; the direct form
+// faster where that overrules Conv3dWinograd::preferred at the tuned size, which then holds at every size;
+// without it the size rule picks; the direct form
 // takes the tiles of its own class, "conv3d 32->32 s1"), and "regression" (the disparity regression: one
 // class, it has no weights). Files written before the work-group fields, the regression entry or the 3D
 // Winograd classes existed are read as they are (the missing fields and entries keep their defaults).

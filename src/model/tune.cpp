@@ -161,6 +161,12 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
     auto best = std::min_element(timed.begin(), timed.end(), [](const auto& a, const auto& b) { return a.second < b.second; });
     r.best = best->first;
     r.best_ms = best->second;
+    // A 3D Winograd class keeps its algorithm field only where the measurement overrules the built-in size
+    // rule: where they agree the rule still decides at other sizes (tuned at 256x512, where Winograd is
+    // faster, 384x1248 keeps its direct 32-channel layers).
+    if (spec.type == graph::OpType::Conv3dWinograd &&
+        r.best.value(kAlgorithmField, true) == r.default_tiles.value(kAlgorithmField, true))
+      r.best.erase(kAlgorithmField);
     r.best["ms"] = r.best_ms;
     r.best["default_ms"] = r.default_ms;
     best_of[key] = r.best;

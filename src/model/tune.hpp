@@ -3,6 +3,8 @@
 // time the candidate register tiles of its op (op table: tile_candidates) on the device, then the
 // work-group shapes around the fastest of them (device time from profiling events, best of 3 after a
 // warm-up that also compiles), and keep the fastest; the built-in default is always the first candidate.
+// A 3D Winograd class (layer_tile_key "conv3d C->C s1 winograd") is timed both ways: its Winograd GEMM
+// tiles and the direct conv with the best tiles of its direct class, tuned just before it.
 #pragma once
 #include <functional>
 #include <map>

@@ -172,12 +172,13 @@ TEST_CASE("conv3d_winograd: supports only stride-1 convs", "[conv3d_winograd]") 
   CHECK_FALSE(Conv3dWinograd::considered({32, 1, 1, false}));  // the heads' last conv
 }
 
-TEST_CASE("conv3d_winograd is preferred where a depth chunk of 4 fits the workspace budget", "[conv3d_winograd]") {
+TEST_CASE("conv3d_winograd is preferred where a depth chunk of 3 fits the workspace budget", "[conv3d_winograd]") {
   const ops::Conv3dSpec c32{32, 32, 1, true}, c64{64, 64, 1, true};
   CHECK(Conv3dWinograd::preferred(c32, 64, 128));        // 256x512: dres0.2, dres1, classif*.0
   CHECK(Conv3dWinograd::preferred(c64, 32, 64));         // 256x512: conv2
   CHECK(Conv3dWinograd::preferred(c32, 64, 76));         // 300x250
-  CHECK_FALSE(Conv3dWinograd::preferred(c32, 96, 312));  // 384x1248: chunk 2, slower than direct
+  CHECK(Conv3dWinograd::preferred(c32, 96, 312));        // 384x1248: chunk 3, 0.85x the direct time
+  CHECK_FALSE(Conv3dWinograd::preferred(c32, 200, 600));  // 800x2400: chunk 1, not measured
   CHECK(Conv3dWinograd::preferred(c64, 48, 156));        // 384x1248: conv2
   CHECK(Conv3dWinograd::preferred(c64, 24, 78));         // 384x1248: conv4
   CHECK_FALSE(Conv3dWinograd::preferred({32, 1, 1, false}, 64, 128));

@@ -256,7 +256,7 @@ TEST_CASE("graph runs each Winograd-capable 3D conv direct or as Winograd by siz
   const std::string k32 = "conv3d 32->32 s1 winograd", k64 = "conv3d 64->64 s1 winograd";
   const Case cases[] = {
       {256, 512, {}, 6, 6},               // every layer Winograd (chunk 4 fits the workspace budget)
-      {384, 1248, {}, 0, 6},              // the 32-channel full-volume layers direct (chunk 2), the 64 Winograd
+      {384, 1248, {}, 6, 6},              // every layer Winograd (chunk 3 for the 32-channel ones)
       {250, 300, {}, 6, 6},               // the quick-start size
       {384, 1248, {{k32, true}}, 6, 6},   // tune chose Winograd for the class
       {256, 512, {{k64, false}}, 6, 0},   // tune chose direct
@@ -294,7 +294,8 @@ TEST_CASE("graph runs each Winograd-capable 3D conv direct or as Winograd by siz
     int planned_3d_workspaces = 0;
     for (std::size_t t = 0; t < g.tensors.size(); ++t) {
       const std::string& name = g.tensors[t].name;
-      if (name.rfind("left.", 0) != 0 && name.rfind("right.", 0) != 0 && name.find(".workspace") != std::string::npos)
+      if (name.rfind("left.", 0) != 0 && name.rfind("right.", 0) != 0 && name.rfind("dres0.0", 0) != 0 &&
+          name.find(".workspace") != std::string::npos)  // dres0.0: the split cost-volume conv's
         planned_3d_workspaces += life[t].first >= 0;
     }
     CHECK(planned_3d_workspaces == winograd[0] + winograd[1]);
@@ -308,9 +309,10 @@ TEST_CASE("graph runs each Winograd-capable 3D conv direct or as Winograd by siz
     CHECK(double(plan.arena_bytes) <= 1.05 * double(plan.lower_bound_bytes));
     if (c.w == 1248) CHECK(plan.arena_bytes + weight_bytes(g) <= 800000000u);
   }
-  // At 384x1248 the direct 32-channel layers take no workspace: the arena is below the all-Winograd one's.
+  // Where a depth chunk of 3 does not fit the budget (768x2496: chunk 1) the direct 32-channel layers take
+  // no workspace: the arena is below the all-Winograd one's.
   model::GraphOptions o;
-  o.height = 384, o.width = 1248, o.max_disparity = 192;
+  o.height = 768, o.width = 2496, o.max_disparity = 192;
   const std::size_t by_size = plan_memory(model::build_graph(psmnet::Architecture::StackHourglass, o), 128).arena_bytes;
   o.winograd3d_classes = {{k32, true}};
   const std::size_t all = plan_memory(model::build_graph(psmnet::Architecture::StackHourglass, o), 128).arena_bytes;

@@ -261,7 +261,7 @@ TEST_CASE("tiles: a 3D Winograd layer is a tile class of both algorithms, Winogr
   CHECK(model::layer_tile_key(model::direct_form(s)) == "conv3d 32->32 s1");  // its direct form's own class
   const auto candidates = model::op_entry(s.type).tile_candidates(test::runtime().info(), s);
   REQUIRE(candidates.size() > 2);
-  CHECK(candidates.front() == nlohmann::json({{"co", 8}, {"nt", 3}, {"wg_x", 8}, {"wg_y", 4}, {"winograd", true}}));
+  CHECK(candidates.front() == nlohmann::json({{"co", 8}, {"nt", 2}, {"wg_x", 8}, {"wg_y", 4}, {"winograd", true}}));
   CHECK(candidates.back() == nlohmann::json({{"winograd", false}}));  // the direct conv, with its class's tiles
   for (std::size_t i = 0; i + 1 < candidates.size(); ++i) {
     CHECK(candidates[i]["winograd"] == true);
@@ -282,7 +282,7 @@ TEST_CASE("tune: a 3D Winograd class times both algorithms and keeps the faster"
   CHECK(r[1].example == "dres2.conv2");
   CHECK(r[0].default_tiles.count("winograd") == 0);
   // At this size the built-in rule picks Winograd: that default first; the direct conv once; work-group shapes.
-  CHECK(r[1].default_tiles == nlohmann::json({{"co", 8}, {"nt", 3}, {"wg_x", 8}, {"wg_y", 4}, {"winograd", true}}));
+  CHECK(r[1].default_tiles == nlohmann::json({{"co", 8}, {"nt", 2}, {"wg_x", 8}, {"wg_y", 4}, {"winograd", true}}));
   int direct = 0;
   std::set<std::pair<int, int>> shapes;
   auto fastest = r[1].timed.at(0);

@@ -257,8 +257,7 @@ std::vector<ops::RegressionTiles> regression_candidates(const ocl::DeviceInfo& d
 
 // The Winograd GEMM register tiles tune tries (2D and 3D): the default first, then those whose co divides
 // cout (the graph plans the workspace for the default's).
-std::vector<nlohmann::json> winograd_gemm_candidates(const LayerSpec& l) {
-  const ops::WinogradTiles def = ops::Conv2dWinograd::default_tiles();
+std::vector<nlohmann::json> winograd_gemm_candidates(const LayerSpec& l, const ops::WinogradTiles& def) {
   std::vector<ops::WinogradTiles> c{def};
   for (int co : {4, 8, 16})
     for (int nt : {1, 2, 3, 4})
@@ -301,7 +300,7 @@ std::unique_ptr<LayerOp> make_conv3d_winograd(ocl::Runtime& rt, const LayerSpec&
   }
   const ops::Conv3dSpec s = conv3d_spec(l);
   const ops::WinogradTiles t =
-      pick_tiles(ops::Conv2dWinograd::schema(), ops::Conv2dWinograd::default_tiles(), gemm_src,
+      pick_tiles(ops::Conv2dWinograd::schema(), ops::Conv3dWinograd::default_tiles(), gemm_src,
                  [&](const ops::WinogradTiles& x) {
                    if (x.co > 0 && l.cout % x.co != 0)  // the graph plans the workspace for cout channels
                      return "'co' is " + std::to_string(x.co) + ", which does not divide cout " + std::to_string(l.cout);
@@ -370,7 +369,9 @@ const OpEntry kTable[] = {
      nullptr, nullptr,
      [](const ocl::DeviceInfo&, const LayerSpec& l) { return ops::Conv2dWinograd::weight_bytes(conv2d_spec(l)); },
      [](const LayerSpec& l) { return "winograd " + io_string(l) + " d" + std::to_string(l.dilation); },
-     [](const ocl::DeviceInfo&, const LayerSpec& l) { return winograd_gemm_candidates(l); },
+     [](const ocl::DeviceInfo&, const LayerSpec& l) {
+       return winograd_gemm_candidates(l, ops::Conv2dWinograd::default_tiles());
+     },
      [](const LayerSpec& l, int oh, int ow) { return ops::Conv2dWinograd::workspace_floats(conv2d_spec(l), oh, ow); }, 0, conv2d_flops, conv2d_weight_shape, nullptr},
     {OpType::AvgPool, nullptr,
      [](ocl::Runtime& rt, const Graph&, const Node& n, const nlohmann::json&) -> std::unique_ptr<LayerOp> {
@@ -426,7 +427,7 @@ const OpEntry kTable[] = {
      [](const LayerSpec& l) { return "conv3d " + io_string(l) + " s" + std::to_string(l.stride) + " winograd"; },
      [](const ocl::DeviceInfo&, const LayerSpec& l) {
        // Winograd with each GEMM tile, then the direct form (with its own class's tiles).
-       std::vector<nlohmann::json> c = winograd_gemm_candidates(l);
+       std::vector<nlohmann::json> c = winograd_gemm_candidates(l, ops::Conv3dWinograd::default_tiles());
        for (nlohmann::json& t : c) t[kAlgorithmField] = true;
        c.push_back({{kAlgorithmField, false}});
        return c;

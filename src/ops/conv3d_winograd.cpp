@@ -48,17 +48,16 @@ bool Conv3dWinograd::supports(const Conv3dSpec& s) { return s.cin >= 1 && s.cout
 // stay direct.
 bool Conv3dWinograd::considered(const Conv3dSpec& s) { return supports(s) && s.cin >= 32 && s.cout >= 32; }
 
-// Winograd where a depth chunk of kMaxDepthChunk output slices fits the workspace budget. Measured on the
-// same shared host (psmnet-kernel-bench conv3d_size/..., 5 randomly interleaved repetitions, medians, other
-// processes keeping 60-85% of the CPUs busy), Winograd / direct time per layer shape:
-//   256x512 D=192:  32->32 at 48x64x128 0.45, 64->64 at 24x32x64 0.39, at 12x16x32 0.68 (all chunk 4);
-//   300x250 D=64:   32->32 at 16x64x76  0.79, 64->64 at 8x32x38 0.44 (chunk 4);
-//   384x1248 D=192: 32->32 at 48x96x312 1.14 (chunk 2: twice the input transforms per output slice instead
-//                   of 1.5x, and 8.9 MB transformed slices), 64->64 at 24x48x156 0.96, at 12x24x78 0.52 (chunk 4).
-// In the network at 384x1248 the 32-channel layers were 1.23-1.87x slower as Winograd (classif*.0), so
-// there they stay direct and the arena keeps its direct lower bound (625.2 MiB instead of 662.3).
+// Winograd where a depth chunk of at least 3 output slices fits the workspace budget. Measured with the
+// fused kernels (wino3d_input + wino3d_gemm_output), psmnet-kernel-bench conv3d_size/..., 3 randomly
+// interleaved repetitions, medians, quiet 2-core Xeon (AVX-512), PoCL 3.1, Winograd / direct time:
+//   384x1248 D=192: 32->32 at 48x96x312 0.85 (chunk 3: 259 vs 303 ms), 64->64 at 24x48x156 0.74 (chunk 4).
+// Before the fusion (shared host, 5 repetitions): 256x512 32->32 at 48x64x128 0.45, 64->64 at 24x32x64 0.39,
+// at 12x16x32 0.68; 300x250 D=64 32->32 at 16x64x76 0.79, 64->64 at 8x32x38 0.44 (all chunk 4); and at
+// 384x1248 the unfused op lost at chunk 2 (1.14), which is why smaller chunks (larger images) stay direct
+// until measured.
 bool Conv3dWinograd::preferred(const Conv3dSpec& s, int h, int w) {
-  return considered(s) && default_depth_chunk(s, h, w) == kMaxDepthChunk;
+  return considered(s) && default_depth_chunk(s, h, w) >= 3;
 }
 
 Conv3dWinograd::Layout Conv3dWinograd::layout(const Conv3dSpec& s, int nt, int chunk, int h, int w) {
@@ -80,17 +79,25 @@ Conv3dWinograd::Layout Conv3dWinograd::layout(const Conv3dSpec& s, int nt, int c
 // arena's peak, chunk 3 adds 45 MB and keeps arena + weights under 0.8 GB.
 int Conv3dWinograd::default_depth_chunk(const Conv3dSpec& spec, int h, int w) {
   int chunk = kMaxDepthChunk;
-  while (chunk > 1) {
-    const Layout l = layout(spec, kDefault.nt, chunk, h, w);
-    if (l.v_floats * sizeof(float) <= kWorkspaceBudget) break;
-    --chunk;
-  }
+  while (chunk > 1 && planned_v_floats(spec, chunk, h, w) * sizeof(float) > kWorkspaceBudget) --chunk;
   return chunk;
 }
 
-std::size_t Conv3dWinograd::workspace_floats(const Conv3dSpec& spec, int h, int w) {
-  return layout(spec, kDefault.nt, default_depth_chunk(spec, h, w), h, w).v_floats;
+// V's size depends on the GEMM tile's nt (blocks of nt vectors, the last padded): the graph plans the
+// largest over every nt the schema allows, so a tuned tile always fits the planned workspace.
+std::size_t Conv3dWinograd::planned_v_floats(const Conv3dSpec& spec, int chunk, int h, int w) {
+  std::size_t most = 0;
+  for (const auto& f : Conv2dWinograd::schema())
+    if (f.member == &WinogradTiles::nt)
+      for (int nt : f.allowed) most = std::max(most, layout(spec, nt, chunk, h, w).v_floats);
+  return most;
 }
+
+std::size_t Conv3dWinograd::workspace_floats(const Conv3dSpec& spec, int h, int w) {
+  return planned_v_floats(spec, default_depth_chunk(spec, h, w), h, w);
+}
+
+WinogradTiles Conv3dWinograd::default_tiles() { return kDefault; }
 
 std::size_t Conv3dWinograd::workspace_floats(int h, int w) const {
   return layout(spec_, tiles_.nt, depth_chunk(h, w), h, w).v_floats;

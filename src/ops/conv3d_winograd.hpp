@@ -52,6 +52,8 @@ class Conv3dWinograd {
   // chunk and tiles, what the graph builder reserves.
   std::size_t workspace_floats(int h, int w) const;
   static std::size_t workspace_floats(const Conv3dSpec& spec, int h, int w);
+  // The default GEMM tile (co 8 x nt 2; the 2D op's work-group fields, unused here).
+  static WinogradTiles default_tiles();
 
   // As Conv3d::validate and run; workspace: at least workspace_floats(in.h, in.w) floats, 64-byte aligned, disjoint
   // from in, out and residual. Enqueues per chunk: the input transforms of its new slices, then one
@@ -72,6 +74,7 @@ class Conv3dWinograd {
     std::size_t slot = 0, ps = 0, bs = 0;  // floats of one slice's rows, of a position plane, of a block
     std::size_t v_floats = 0;
   };
+  static std::size_t planned_v_floats(const Conv3dSpec& s, int chunk, int h, int w);
   static Layout layout(const Conv3dSpec& s, int nt, int chunk, int h, int w);
 
   Conv3dSpec spec_;

@@ -136,10 +136,10 @@ class Builder {
     spec.type = OpType::Conv3dWinograd;
     spec.winograd = true;
     add(OpType::Conv3dWinograd, path, path, ins, out);
-    // A few depth slices of V and M (a chunked workspace), alive during this node only; sized per graph.
+    // A ring of transformed depth slices, V (a chunked workspace), alive during this node only; sized per graph.
     n_.nodes.back().workspace = tensor(path + ".workspace", 0, {}, {}, {});
     n_.tensors.back().workspace = true;
-    n_.tensors.back().half = false;  // V and M stay float (ops::Conv3dWinograd)
+    n_.tensors.back().half = false;  // V stays float (ops::Conv3dWinograd)
     return out;
   }
 
@@ -228,7 +228,7 @@ HourglassOut hourglass(Builder& b, const std::string& p, int x, int presqu, int 
 
 int classifier(Builder& b, const std::string& p, int x, int residual) {
   // The memory peak is here (the hourglasses' outputs and cost0 are alive). With fp16 storage this conv
-  // stays direct, since a Winograd workspace (float V and M, 44.6 MB at 384x1248 D=192) would raise the
+  // stays direct, since a Winograd workspace (float V, up to 48 MiB at 384x1248 D=192) would raise the
   // arena by that much, and the cost (classif2 + cost1, classif3 + cost2) is added in place into the
   // previous one, which nothing reads afterwards (a float cost is 5.8 MB there): arena + weights then
   // stay within 0.4 GB.

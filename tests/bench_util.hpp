@@ -39,6 +39,22 @@ struct Timing {
   double others_busy = 0;  // fraction of all CPUs that other processes used during that run
 };
 
+// The device time of one run after a warm-up run, in ms (no waiting for a quiet host: for sweeps whose
+// rounds interleave, so that a busy host slows every candidate alike).
+template <typename F>
+double once_device_ms(ocl::Runtime& rt, F enqueue) {
+  enqueue();
+  rt.finish();
+  rt.take_profile();
+  enqueue();
+  rt.finish();
+  double t = 0;
+  for (auto& p : rt.take_profile())
+    t += double(p.event.getProfilingInfo<CL_PROFILING_COMMAND_END>() -
+                p.event.getProfilingInfo<CL_PROFILING_COMMAND_START>()) * 1e-6;
+  return t;
+}
+
 // Runs `enqueue` once to warm up (kernel builds), then `reps` timed runs, retrying (after a pause) runs
 // during which other processes kept more than 10% of the CPUs busy, up to 20 * reps tries. Returns the
 // fastest undisturbed run, or the fastest run when none was undisturbed. rt must be a profiling runtime.

@@ -433,24 +433,6 @@ TEST_CASE("conv3d throughput at PSMNet shapes (256x512, D=192)", "[.bench][.conv
               exp.ms, flops / exp.ms * 1e-6, 100 * exp.others_busy, 2.0 * c * disp * h * w * 4 / 1e6);
 }
 
-namespace {
-
-// The device time of one run after a warm-up run (no waiting for a quiet host: the rounds interleave).
-template <typename F>
-double device_ms(ocl::Runtime& rt, F enqueue) {
-  enqueue();
-  rt.finish();
-  rt.take_profile();
-  enqueue();
-  rt.finish();
-  double t = 0;
-  for (auto& p : rt.take_profile())
-    t += double(p.event.getProfilingInfo<CL_PROFILING_COMMAND_END>() - p.event.getProfilingInfo<CL_PROFILING_COMMAND_START>()) * 1e-6;
-  return t;
-}
-
-}  // namespace
-
 // The 32 -> 1 heads' W-vector tiles at 256x512 and 384x1248 (D=192) with the residual the network adds,
 // round-robin over 3 rounds so that a busy host slows every tile alike; each tile's median of the rounds.
 TEST_CASE("conv3d 32->1 head tiles, interleaved (tuning aid)", "[.tune_heads]") {
@@ -469,7 +451,7 @@ TEST_CASE("conv3d 32->1 head tiles, interleaved (tuning aid)", "[.tune_heads]") 
     for (int round = 0; round < 3; ++round)
       for (std::size_t i = 0; i < std::size(tiles); ++i) {
         conv.set_tiles(rt, tiles[i]);
-        ms[i].push_back(device_ms(rt, [&] { conv.run(rt, iv, ov, &rv, "head"); }));
+        ms[i].push_back(test::once_device_ms(rt, [&] { conv.run(rt, iv, ov, &rv, "head"); }));
       }
     for (std::size_t i = 0; i < std::size(tiles); ++i) {
       std::sort(ms[i].begin(), ms[i].end());

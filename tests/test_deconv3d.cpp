@@ -225,24 +225,6 @@ TEST_CASE("deconv3d throughput at PSMNet shapes (256x512, D=192)", "[.bench][.de
   }
 }
 
-namespace {
-
-// The device time of one run after a warm-up run (no waiting for a quiet host: the rounds interleave).
-template <typename F>
-double device_ms(ocl::Runtime& rt, F enqueue) {
-  enqueue();
-  rt.finish();
-  rt.take_profile();
-  enqueue();
-  rt.finish();
-  double t = 0;
-  for (auto& p : rt.take_profile())
-    t += double(p.event.getProfilingInfo<CL_PROFILING_COMMAND_END>() - p.event.getProfilingInfo<CL_PROFILING_COMMAND_START>()) * 1e-6;
-  return t;
-}
-
-}  // namespace
-
 // Times candidate tiles at PSMNet's shapes (conv5 and conv6 at 256x512 and 384x1248, D=192, with the
 // residual the network adds), round-robin over 3 rounds so that a busy host slows every tile alike, and
 // prints each tile's median of the rounds; how Deconv3d::default_tiles was chosen.
@@ -268,7 +250,7 @@ TEST_CASE("deconv3d tile sweep (tuning aid)", "[.tune_deconv]") {
     for (int round = 0; round < 3; ++round)
       for (std::size_t i = 0; i < std::size(tiles); ++i) {
         deconv.set_tiles(rt, tiles[i]);
-        ms[i].push_back(device_ms(rt, [&] { deconv.run(rt, iv, ov, &rv, s.name); }));
+        ms[i].push_back(test::once_device_ms(rt, [&] { deconv.run(rt, iv, ov, &rv, s.name); }));
       }
     for (std::size_t i = 0; i < std::size(tiles); ++i) {
       std::sort(ms[i].begin(), ms[i].end());

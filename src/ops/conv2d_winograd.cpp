@@ -62,12 +62,7 @@ std::size_t odd_lines(std::size_t floats) { return (floats / kGroup) % 2 == 0 ? 
 
 void check_workspace(const std::string& label, const TensorView& workspace, std::size_t needed, const TensorView& in,
                      const TensorView& out, const TensorView* residual) {
-  check_view(label, "workspace", workspace);
-  if (workspace.elements() < needed)
-    invalid(label + ": workspace has " + std::to_string(workspace.elements()) + " floats, needs " +
-            std::to_string(needed));
-  check_int_range(label, double(workspace.offset) + double(needed));
-  if (workspace.offset % 16 != 0) invalid(label + ": workspace offset must be a multiple of 16 floats (64 bytes)");
+  ops::check_workspace(label, workspace, needed);
   check_disjoint(label, "workspace", workspace, "input", in);
   check_disjoint(label, "workspace", workspace, "output", out);
   if (residual) check_disjoint(label, "workspace", workspace, "residual", *residual);

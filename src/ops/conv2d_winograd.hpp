@@ -24,8 +24,7 @@ void transform_kernel(const float* g, double u[36]);
 // floats rounded up to an odd number of 64-byte lines (16 floats), so that the 36 planes one work-item
 // reads or writes, and the rows of one GEMM block, fall into distinct L1 sets.
 std::size_t odd_lines(std::size_t floats);
-// The workspace checks of both ops: a valid view of at least `needed` floats, 64-byte aligned (the kernels
-// store whole float16 vectors), int-addressable, disjoint from the op's tensors.
+// The workspace checks of both ops: ops::check_workspace, and disjoint from the op's tensors.
 void check_workspace(const std::string& label, const TensorView& workspace, std::size_t needed, const TensorView& in,
                      const TensorView& out, const TensorView* residual);
 }  // namespace winograd

@@ -126,13 +126,8 @@ void CostVolumeSplit::validate(const TensorView& left, const TensorView& right, 
   check_disjoint(label, "left features", left, "output", out);
   check_disjoint(label, "right features", right, "output", out);
   const Layout l = layout(s, h, w, disparities);
-  check_view(label, "workspace", workspace);
+  check_workspace(label, workspace, l.floats);
   check_storage(label, "workspace", workspace, Storage::Float);
-  if (workspace.elements() < l.floats)
-    invalid(label + ": workspace has " + std::to_string(workspace.elements()) + " floats, needs " +
-            std::to_string(l.floats));
-  check_int_range(label, double(workspace.offset) + double(l.floats));
-  if (workspace.offset % 16 != 0) invalid(label + ": workspace offset must be a multiple of 16 floats (64 bytes)");
   check_disjoint(label, "workspace", workspace, "left features", left);
   check_disjoint(label, "workspace", workspace, "right features", right);
   check_disjoint(label, "workspace", workspace, "output", out);

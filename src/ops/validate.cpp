@@ -55,4 +55,13 @@ void check_int_range(const std::string& label, double n) {
     invalid(label + ": a tensor of " + std::to_string(n) + " floats exceeds the int indexing of the kernels");
 }
 
+void check_workspace(const std::string& label, const TensorView& workspace, std::size_t needed) {
+  check_view(label, "workspace", workspace);
+  if (workspace.elements() < needed)
+    invalid(label + ": workspace has " + std::to_string(workspace.elements()) + " floats, needs " +
+            std::to_string(needed));
+  check_int_range(label, double(workspace.offset) + double(needed));
+  if (workspace.offset % 16 != 0) invalid(label + ": workspace offset must be a multiple of 16 floats (64 bytes)");
+}
+
 }  // namespace psmnet::ops

@@ -3,6 +3,7 @@
 // The ops' validate() functions use these; the plan cache calls validate() once per node when it makes a
 // plan, so an op's run() only sets arguments and enqueues.
 #pragma once
+#include <cstddef>
 #include <string>
 
 #include "ops/tensor.hpp"
@@ -29,5 +30,8 @@ void check_disjoint(const std::string& label, const char* what_a, const TensorVi
 void check_residual(const std::string& label, const TensorView& residual, const TensorView& out);
 // Throws when n (elements of something the kernels index) exceeds the int range.
 void check_int_range(const std::string& label, double n);
+// An op's scratch: check_view, at least `needed` floats, int-addressable, and 64-byte aligned (the kernels
+// store whole float16 vectors). Disjointness from the op's tensors is the op's check_disjoint calls.
+void check_workspace(const std::string& label, const TensorView& workspace, std::size_t needed);
 
 }  // namespace psmnet::ops

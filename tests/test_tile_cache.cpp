@@ -37,6 +37,24 @@ ocl::DeviceInfo fake_device(const std::string& name) {
   d.platform = "P", d.name = name, d.version = "1";
   return d;
 }
+
+// A cache holding only `tile` for layer class `key` makes loading the Model fail with one line naming the
+// cache, the class, `phrase` (why) and the way out (tune).
+void check_refused_at_load(ocl::Runtime& rt, const std::string& path, const std::string& key, const nlohmann::json& tile,
+                           const std::string& phrase) {
+  INFO(key << ": " << tile.dump());
+  model::TileCache::store(path, rt.info(), {{key, tile}});
+  ModelOptions mo;
+  mo.tile_cache = path;
+  try {
+    Model m(kSh, mo);  // refused at load, before any plan makes the layer
+    FAIL("accepted");
+  } catch (const Error& e) {
+    CHECK(e.code() == ErrorCode::InvalidArgument);
+    CHECK_THAT(e.what(), Catch::Contains(path) && Catch::Contains("layer '" + key + "'") && Catch::Contains(phrase) &&
+                             Catch::Contains("tune"));
+  }
+}
 }  // namespace
 
 TEST_CASE("tile cache: round trip per device, other devices kept", "[tiles][tile_cache_file]") {
@@ -183,19 +201,9 @@ TEST_CASE("tile cache: a Model with non-default tiles gives the reference dispar
 
 TEST_CASE("tile cache: a tile the op refuses names the cache and the layer", "[tiles]") {
   TempDir t;
-  const std::string path = t / "tiles.json";
   ocl::Runtime rt("");
-  model::TileCache::store(path, rt.info(), {{"deconv3d 64->32", nlohmann::json{{"co", 3}, {"vectors", 1}, {"x", 8}}}});
-  ModelOptions mo;
-  mo.tile_cache = path;
-  try {
-    Model m(kSh, mo);
-    FAIL("accepted");
-  } catch (const Error& e) {
-    CHECK(e.code() == ErrorCode::InvalidArgument);
-    CHECK_THAT(e.what(), Catch::Contains(path) && Catch::Contains("deconv3d 64->32") && Catch::Contains("'co' is 3") &&
-                            Catch::Contains("tune"));
-  }
+  check_refused_at_load(rt, t / "tiles.json", "deconv3d 64->32", nlohmann::json{{"co", 3}, {"vectors", 1}, {"x", 8}},
+                        "'co' is 3");
 }
 
 TEST_CASE("tile cache: a regression tile the op refuses names the cache and the field", "[tiles]") {
@@ -209,20 +217,7 @@ TEST_CASE("tile cache: a regression tile the op refuses names the cache and the 
       {{{"pixels", 8}}, "unknown tile field 'pixels'"},
       {{{"vec", 16}, {"wg_x", 64}, {"wg_y", 2}}, "covers 2048 pixels"},  // beyond what PoCL's stacks hold
   };
-  for (const auto& [tile, phrase] : bad) {
-    INFO(tile.dump());
-    model::TileCache::store(path, rt.info(), {{"regression", tile}});
-    ModelOptions mo;
-    mo.tile_cache = path;
-    try {
-      Model m(kSh, mo);  // refused at load, before any plan makes the regression
-      FAIL("accepted");
-    } catch (const Error& e) {
-      CHECK(e.code() == ErrorCode::InvalidArgument);
-      CHECK_THAT(e.what(), Catch::Contains(path) && Catch::Contains("layer 'regression'") && Catch::Contains(phrase) &&
-                               Catch::Contains("tune"));
-    }
-  }
+  for (const auto& [tile, phrase] : bad) check_refused_at_load(rt, path, "regression", tile, phrase);
 }
 
 TEST_CASE("tile cache: a 3D Winograd entry the op refuses names the cache, the class and the field", "[tiles]") {
@@ -237,21 +232,7 @@ TEST_CASE("tile cache: a 3D Winograd entry the op refuses names the cache, the c
       {{{"winograd", false}, {"depth", 2}}, "unknown tile field 'depth'"},
       {{{"co", 12}}, "'co' is 12, which does not divide cout 32"},  // it would need more workspace than planned
   };
-  const std::string key = "conv3d 32->32 s1 winograd";
-  for (const auto& [tile, phrase] : bad) {
-    INFO(tile.dump());
-    model::TileCache::store(path, rt.info(), {{key, tile}});
-    ModelOptions mo;
-    mo.tile_cache = path;
-    try {
-      Model m(kSh, mo);
-      FAIL("accepted");
-    } catch (const Error& e) {
-      CHECK(e.code() == ErrorCode::InvalidArgument);
-      CHECK_THAT(e.what(), Catch::Contains(path) && Catch::Contains("layer '" + key + "'") && Catch::Contains(phrase) &&
-                               Catch::Contains("tune"));
-    }
-  }
+  for (const auto& [tile, phrase] : bad) check_refused_at_load(rt, path, "conv3d 32->32 s1 winograd", tile, phrase);
 }
 
 TEST_CASE("tiles: a 3D Winograd layer is a tile class of both algorithms, Winograd first", "[tile_cache][conv3d_winograd]") {

@@ -358,7 +358,7 @@ graph::Graph instantiate(const Network& n, const GraphOptions& o) {
       node.workspace = -1;
     }
     if (node.workspace >= 0) {
-      // Scratch for the node's output size (V and M, each written once and read once).
+      // Scratch for the node's output size (the op's workspace, counted as written once and read once).
       const std::size_t ws = op_entry(node.type).workspace_floats(*spec, out.h, out.w);
       if (ws > std::size_t(INT_MAX)) throw Error(ErrorCode::InvalidArgument, node.label + ": workspace too large");
       g.tensors[node.workspace].c = int(ws);

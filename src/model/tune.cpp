@@ -68,7 +68,7 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
     n.type = graph::OpType::Conv3d, n.workspace = -1;
     return n;
   };
-  // Each class is timed at its most expensive layer (e.g. "conv3d 128->32 k1" at lastconv.2, not at the
+  // Each class is timed at its most expensive layer (e.g. "conv2d 128->32 k1" at lastconv.2, not at the
   // SPP branch that applies it to a 1x2 map).
   struct Target {
     graph::Node node;

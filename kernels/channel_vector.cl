@@ -1,9 +1,9 @@
 // Included by conv3d.cl and deconv3d.cl (not a program of its own): vec_t is TCO output channels as
 // one OpenCL vector (float for TCO == 1), with matching loads and stores; and the epilogue store both use.
 // The residual and output are stored as storage.cl's out_storage_t; weights and the private tile are float.
+#include "common.cl"
+
 #include "storage.cl"
-#define CAT_(a, b) a##b
-#define CAT(a, b) CAT_(a, b)
 #if TCO == 1
 typedef float vec_t;
 #define VLOAD(i, p) ((p)[i])

@@ -18,6 +18,7 @@
 // one PoCL work-group function (~0.7 s) less to compile on a first run.
 // NDRange: (ceil(Wo / PX_TILE), Ho, ceil(cout / CO_TILE)), rounded up to the work-group size; the extra
 // work-items exit at once. All index arithmetic is int; the host checks every tensor fits in int range.
+#include "common.cl"
 
 #ifndef CO_TILE
 #define CO_TILE 32
@@ -36,8 +37,6 @@
 #endif
 
 #define KK (KSIZE * KSIZE)
-#define CAT_(a, b) a##b
-#define CAT(a, b) CAT_(a, b)
 
 // CO_TILE channels = NVEC vectors of VW lanes (VW <= 16: AVX-512 holds 16 floats).
 #if CO_TILE > 16

@@ -30,6 +30,7 @@
 // GEMM work-item). All index arithmetic is int; the host checks every buffer fits in int range.
 // The input, output and residual are storage.cl tensors (half with -DSTORAGE_HALF=1); the workspace
 // (V, M) and the weights stay float either way.
+#include "common.cl"
 
 #include "storage.cl"
 
@@ -67,12 +68,12 @@
 // lanes outside the row are masked; the load itself stays inside the input tensor [lo, hi) (it may read a
 // neighbouring row there), and only where even that is impossible (first/last row of the tensor) it goes
 // lane by lane, in a function of its own so that the rare path does not bloat the inlined common one.
-__attribute__((noinline)) float16 load_px_lanes(const __global storage_t* in, int idx, int x0, int W) {
+static __attribute__((noinline)) float16 load_px_lanes(const __global storage_t* in, int idx, int x0, int W) {
   float t[16];
   for (int i = 0; i < 16; ++i) t[i] = (x0 + i >= 0 && x0 + i < W) ? SLOAD(idx + i, in) : 0.0f;
   return vload16(0, t);
 }
-inline __attribute__((always_inline)) float16 load_px(const __global storage_t* in, int idx, int x0, int W, int lo,
+static inline __attribute__((always_inline)) float16 load_px(const __global storage_t* in, int idx, int x0, int W, int lo,
                                                       int hi) {
   if (idx < lo || idx + 16 > hi) return load_px_lanes(in, idx, x0, W);
   const int16 x = (int16)(x0) + (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
@@ -87,7 +88,7 @@ inline __attribute__((always_inline)) float16 load_px(const __global storage_t* 
 // and the dilation selects one.
 #if defined(__AVX512F__)
 // lane i: lane mask[i] of the 32 lanes of (a, b)
-inline float16 perm2(float16 a, int16 mask, float16 b) { return __builtin_ia32_vpermi2varps512(a, mask, b); }
+static inline float16 perm2(float16 a, int16 mask, float16 b) { return __builtin_ia32_vpermi2varps512(a, mask, b); }
 #define TAP(S0, S1, S2, S3, c) \
   (float16)(perm2(S0, tap_mask + (c) * dil, S1).lo, perm2(S2, tap_mask + (c) * dil, S3).lo)
 #else
@@ -107,7 +108,7 @@ inline float16 perm2(float16 a, int16 mask, float16 b) { return __builtin_ia32_v
 // The transform of tile group g of tile row ty, input channel ci, stored at vp: position p's 16 tiles at
 // vp + p * VPS (VPS a multiple of 16, vp 64-byte aligned).
 // No restrict here: inlined, it becomes llvm.experimental.noalias.scope.decl, which Oclgrind cannot run.
-inline __attribute__((always_inline)) void input_tile(__global const storage_t* in, int in_off, __global float* vp,
+static inline __attribute__((always_inline)) void input_tile(__global const storage_t* in, int in_off, __global float* vp,
                                                       int cin, int H, int W, int pad,
                                                       int dil, int g, int ty, int ci, int VPS, int CS) {
   const int lo = in_off, hi = in_off + (cin - 1) * CS + H * W;
@@ -272,7 +273,7 @@ __kernel void wino_gemm(__global const float* restrict V, int v_off, __global co
 #endif
 
 // Bias, residual, ReLU and the store of 16 pixels of one output row starting at column x.
-inline __attribute__((always_inline)) void store_px(float16 r, __global storage_t* out, int idx, __global const storage_t* res, int ridx, int has_res,
+static inline __attribute__((always_inline)) void store_px(float16 r, __global storage_t* out, int idx, __global const storage_t* res, int ridx, int has_res,
                      int relu, int x, int Wo) {
   if (x + 16 <= Wo) {
     if (has_res) r += SLOADN(16, 0, res + ridx);
@@ -292,7 +293,7 @@ inline __attribute__((always_inline)) void store_px(float16 r, __global storage_
 
 // Tile (g, ty) of output channel co after the column transform z (z[i][b] = sum_a A^T[i][a] m[a][b]): the
 // row transform, bias, residual, ReLU and the store of its up to 4 rows x 64 pixels.
-inline __attribute__((always_inline)) void store_tile(float16 z[4][6], float bv, __global storage_t* out, int out_off,
+static inline __attribute__((always_inline)) void store_tile(float16 z[4][6], float bv, __global storage_t* out, int out_off,
                                                       __global const storage_t* res, int res_off, int has_res, int relu,
                                                       int co, int Ho, int Wo, int dil, int ty, int g, int CSO) {
   const int x0 = g * 64;

@@ -22,6 +22,7 @@
 // TW >= 1, STRIDE in {1, 2}, COST_VOLUME, XVEC; TH and TZ for conv3d_xvec.
 // XVEC=1 builds the conv3d_xvec kernel below instead (each build holds one kernel: building both made
 // every PoCL build ~40% slower).
+#include "common.cl"
 
 #define GCO (NV * TCO)
 

@@ -7,6 +7,8 @@
 // x = d boundary and the row end. `chunks` chunks per work-item: the host gives a whole row to one work-item
 // on CPUs (one long sequential stream each, ~5x faster on PoCL than one element per work-item) and one chunk
 // on GPUs (neighbouring work-items then touch neighbouring 64-byte pieces).
+#include "common.cl"
+
 #define VW 16
 
 // global = (ceil(ceil(W / 16) / chunks), H, 2C * D); z = cc * D + d with cc the output channel.

@@ -20,6 +20,7 @@
 //         kind 1: sum_{ky, c} W[o, c, kd, ky, 0] * L[c, y + ky - 1, j - 1]
 //         kind 2: sum_{ky, c} W[o, C + c, kd, ky, 2] * R[c, y + ky - 1, j == 0 ? 0 : W - j]
 //         (zero where the column or the row is outside the map).
+#include "common.cl"
 
 #include "storage.cl"
 
@@ -89,7 +90,7 @@ __kernel void cvs_edges(__global const float* restrict left, int left_off, __glo
 }
 
 // One output element from the maps (any x): rows shorter than a vector.
-float cvs_value(__global const float* ws, int a_off, int b_off, int e_off, int cout, int o, int d, int D, int H,
+static float cvs_value(__global const float* ws, int a_off, int b_off, int e_off, int cout, int o, int d, int D, int H,
                 int W, int J, int y, int x) {
   float s = 0.0f;
   for (int kd = 0; kd < 3; ++kd) {

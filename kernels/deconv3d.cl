@@ -18,6 +18,7 @@
 //
 // Options (-D, all always given by the host, see ops::Deconv3d::schema): TCO in {1, 2, 4, 8, 16}, NV >= 1,
 // TX >= 1. ReLU and the residual add are the kernel arguments relu and residual (0/1), as in conv3d.cl.
+#include "common.cl"
 
 #define GCO (NV * TCO)
 

@@ -2,7 +2,9 @@
 // PyTorch's linear interpolation for one axis (aten/src/ATen/native/UpSample.h): the source index from
 // area_pixel_compute_source_index, then guard_index_and_lambda; equal sizes copy. The including file
 // turns FP_CONTRACT off first, so the positions match PyTorch's float formulas on every device.
-inline void linear_source(int dst, float scale, int in_size, int out_size, int align_corners, int* i0, int* i1,
+#include "common.cl"
+
+static inline void linear_source(int dst, float scale, int in_size, int out_size, int align_corners, int* i0, int* i1,
                           float* l0, float* l1) {
   if (in_size == out_size) {
     *i0 = dst;

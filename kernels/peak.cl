@@ -1,6 +1,8 @@
 // FMA throughput probe (psmnet-cl devices --peak): each work-item runs NACC independent float16 FMA
 // chains for `iters` rounds, enough independent chains to cover the FMA latency of every pipe. The
 // values stay finite (a < 1) and the sum is stored so the compiler cannot drop the loop.
+#include "common.cl"
+
 #ifndef NACC
 #define NACC 8
 #endif

@@ -7,6 +7,8 @@
 // The window is the argument k (POOL_K below), not a build option: PSMNet's four SPP windows were four
 // programs, and on PoCL each costs a compile on a first run. Every window that is a multiple of 4 (all
 // of PSMNet's) sums its rows in float4 vectors.
+#include "common.cl"
+
 #define POOL_K k
 
 // in: C x in_h x in_w (dense, from element in_off); out: C x out_h x out_w with out_h = in_h / K, out_w = in_w / K.

@@ -6,6 +6,7 @@
 // The 256 possible values per channel are mapped through a table the host computes once with the same
 // float operations as PyTorch (float(v) / 255.0f, then (x - mean[c]) / std[c]): results are bit-identical to
 // PyTorch's CPU floats on every device, whatever its division precision.
+#include "common.cl"
 
 // lut: [3][256], RGB channel order. out: 3 planes of hp x wp from out_off. global = (wp, hp).
 __kernel void preprocess(__global const uchar* bgr, int h, int w, __constant float* lut, __global float* out,

@@ -24,6 +24,8 @@
 //   disparity = a / s; the peak probability is exp(max v - m) / s = 1 / s (m ends as the exact max of v).
 // FP_CONTRACT is off so the sample positions match PyTorch's float formulas on every device and the Kahan
 // compensation is not folded away.
+#include "common.cl"
+
 #pragma OPENCL FP_CONTRACT OFF
 
 #ifndef MAX_D4
@@ -33,8 +35,6 @@
 #define VEC 1
 #endif
 
-#define PASTE_(a, b) a##b
-#define PASTE(a, b) PASTE_(a, b)
 
 #if VEC == 1
 #define floatV float
@@ -43,13 +43,13 @@
 #define convert_intV convert_int
 #define ANY(c) (c)
 #elif VEC == 4 || VEC == 8 || VEC == 16
-#define floatV PASTE(float, VEC)
-#define intV PASTE(int, VEC)
-#define uintV PASTE(uint, VEC)
-#define convert_floatV PASTE(convert_float, VEC)
-#define convert_intV PASTE(convert_int, VEC)
-#define convert_uintV PASTE(convert_uint, VEC)
-#define vstoreV PASTE(vstore, VEC)
+#define floatV CAT(float, VEC)
+#define intV CAT(int, VEC)
+#define uintV CAT(uint, VEC)
+#define convert_floatV CAT(convert_float, VEC)
+#define convert_intV CAT(convert_int, VEC)
+#define convert_uintV CAT(convert_uint, VEC)
+#define vstoreV CAT(vstore, VEC)
 #define ANY(c) any(c)
 #if VEC == 16
 #define NCOL 8
@@ -61,8 +61,8 @@
 #define NCOL 4
 #define LANES (int4)(0, 1, 2, 3)
 #endif
-#define floatC PASTE(float, NCOL)
-#define vloadC PASTE(vload, NCOL)
+#define floatC CAT(float, NCOL)
+#define vloadC CAT(vload, NCOL)
 #else
 #error "VEC must be 1, 4, 8 or 16"
 #endif
@@ -70,7 +70,7 @@
 #include "linear_source.cl"
 #if VEC > 1
 // The same for VEC destinations at once (in_size != out_size: the head always upsamples by 4).
-inline void linear_source_v(intV dst, float scale, int in_size, int align_corners, intV* i0, intV* i1, floatV* l0,
+static inline void linear_source_v(intV dst, float scale, int in_size, int align_corners, intV* i0, intV* i1, floatV* l0,
                             floatV* l1) {
   const floatV xf = convert_floatV(dst);
   const floatV src = align_corners ? scale * xf : fmax(scale * (xf + 0.5f) - 0.5f, 0.0f);
@@ -85,7 +85,7 @@ inline void linear_source_v(intV dst, float scale, int in_size, int align_corner
 }
 
 // Coarse columns c0..c0+NCOL-1 of one row; columns past the row end (only when w4 < NCOL) repeat the last.
-inline floatC load_cols(const __global float* row, int c0, int w4) {
+static inline floatC load_cols(const __global float* row, int c0, int w4) {
   if (c0 + NCOL <= w4) return vloadC(0, row + c0);
   float t[NCOL];
   for (int i = 0; i < NCOL; ++i) t[i] = row[min(c0 + i, w4 - 1)];
@@ -94,14 +94,14 @@ inline floatC load_cols(const __global float* row, int c0, int w4) {
 #endif
 
 // Kahan-compensated s += x (c carries the negated lost low part).
-inline void kahan_add(floatV* s, floatV* c, floatV x) {
+static inline void kahan_add(floatV* s, floatV* c, floatV x) {
   const floatV y = x - *c;
   const floatV t = *s + y;
   *c = (t - *s) - y;
   *s = t;
 }
 
-inline void regress(__global const float* cost, int cost_off, int d4, int h4, int w4, int out_h, int out_w,
+static inline void regress(__global const float* cost, int cost_off, int d4, int h4, int w4, int out_h, int out_w,
                     int top_pad, float scale_d, float scale_h, float scale_w, int align_corners,
                     __global float* disp, int disp_off, __global float* conf, int conf_off, bool with_conf,
                     __local int2* d_idx, __local float2* d_lam) {

@@ -10,33 +10,34 @@
 //   SSTOREN(N, v, i, p)    floatN v to p + i * N, as vstoreN
 // OLOAD, OSTORE, OLOADN, OSTOREN (type out_storage_t): the same for an op's output and residual, which
 // -DOUT_FLOAT=1 keeps float while the inputs are half (conv3d writing the costs the regression reads).
-#ifndef STORAGE_CAT
-#define STORAGE_CAT_(a, b) a##b
-#define STORAGE_CAT(a, b) STORAGE_CAT_(a, b)
+#include "common.cl"
+
+#ifndef PSMNET_STORAGE_CL
+#define PSMNET_STORAGE_CL
 #ifdef STORAGE_HALF
 #define storage_t half
 #define SLOAD(i, p) vload_half((i), (p))
 #define SSTORE(v, i, p) vstore_half_rte((v), (i), (p))
-#define SLOADN(N, i, p) STORAGE_CAT(vload_half, N)((i), (p))
-#define SSTOREN(N, v, i, p) STORAGE_CAT(STORAGE_CAT(vstore_half, N), _rte)((v), (i), (p))
+#define SLOADN(N, i, p) CAT(vload_half, N)((i), (p))
+#define SSTOREN(N, v, i, p) CAT(CAT(vstore_half, N), _rte)((v), (i), (p))
 #else
 #define storage_t float
 #define SLOAD(i, p) ((p)[i])
 #define SSTORE(v, i, p) ((p)[i] = (v))
-#define SLOADN(N, i, p) STORAGE_CAT(vload, N)((i), (p))
-#define SSTOREN(N, v, i, p) STORAGE_CAT(vstore, N)((v), (i), (p))
+#define SLOADN(N, i, p) CAT(vload, N)((i), (p))
+#define SSTOREN(N, v, i, p) CAT(vstore, N)((v), (i), (p))
 #endif
 #if (defined(STORAGE_HALF) && !defined(OUT_FLOAT)) || defined(OUT_HALF)
 #define out_storage_t half
 #define OLOAD(i, p) vload_half((i), (p))
 #define OSTORE(v, i, p) vstore_half_rte((v), (i), (p))
-#define OLOADN(N, i, p) STORAGE_CAT(vload_half, N)((i), (p))
-#define OSTOREN(N, v, i, p) STORAGE_CAT(STORAGE_CAT(vstore_half, N), _rte)((v), (i), (p))
+#define OLOADN(N, i, p) CAT(vload_half, N)((i), (p))
+#define OSTOREN(N, v, i, p) CAT(CAT(vstore_half, N), _rte)((v), (i), (p))
 #else
 #define out_storage_t float
 #define OLOAD(i, p) ((p)[i])
 #define OSTORE(v, i, p) ((p)[i] = (v))
-#define OLOADN(N, i, p) STORAGE_CAT(vload, N)((i), (p))
-#define OSTOREN(N, v, i, p) STORAGE_CAT(vstore, N)((v), (i), (p))
+#define OLOADN(N, i, p) CAT(vload, N)((i), (p))
+#define OSTOREN(N, v, i, p) CAT(vstore, N)((v), (i), (p))
 #endif
-#endif  // STORAGE_CAT
+#endif  // PSMNET_STORAGE_CL

@@ -7,6 +7,8 @@
 // i0 = min(floor(src), in-1), l1 = clamp(src - i0, 0, 1), i1 = i0 + (i0 < in-1), l0 = 1 - l1; in == out
 // copies. The result is (v00*lx0 + v01*lx1)*ly0 + (v10*lx0 + v11*lx1)*ly1, the same nesting (rows outer) as
 // PyTorch. Contraction into fma is switched off so the sample positions are the same on every device.
+#include "common.cl"
+
 #pragma OPENCL FP_CONTRACT OFF
 
 #include "linear_source.cl"

@@ -1,0 +1,20 @@
+// Included first by every program (not a program of its own): what all kernels share.
+//
+// -Wpsabi: on a CPU without AVX-512, clang notes at every call that passes or returns a 16-lane vector
+// (our helpers and the builtins alike: vload16, vstore16, fma on float16) that "AVX vector argument ...
+// changes the ABI". The note concerns calls between objects compiled with and without AVX-512; an OpenCL
+// program is one module compiled for one target together with the driver's builtin library, so no such
+// call exists. PoCL prints each build's "N warnings generated." on stderr, so this one diagnostic, and no
+// other, is turned off here. tests/stock_clang checks every variant with -march=haswell for the rest.
+#ifndef PSMNET_COMMON_CL
+#define PSMNET_COMMON_CL
+#if defined(__clang__) && defined(__has_warning)
+#if __has_warning("-Wpsabi")
+#pragma clang diagnostic ignored "-Wpsabi"
+#endif
+#endif
+
+// Token pasting after macro expansion: CAT(float, 16) is float16, CAT(vload, N) is vloadN.
+#define CAT_(a, b) a##b
+#define CAT(a, b) CAT_(a, b)
+#endif  // PSMNET_COMMON_CL

@@ -1,23 +1,30 @@
 #include <catch2/catch.hpp>
 
+#include <filesystem>
+#include <fstream>
 #include <vector>
 
 #include "cl/runtime.hpp"
 #include "psmnet/error.hpp"
+#include "cli_util.hpp"
 #include "test_util.hpp"
 
 using namespace psmnet;
 
-TEST_CASE("runtime selects the first CPU device of the device list by default", "[runtime]") {
-  // The documented rule ("" = the first CPU device, else the first device), worked out from the list here.
+TEST_CASE("runtime selects the first GPU, else the first CPU, of the device list by default", "[runtime]") {
+  // The documented rule ("" = the first GPU, else the first CPU, else the first device), worked out from
+  // the list here; exactly that device is marked is_default.
   const std::vector<ocl::DeviceInfo> devices = ocl::list_devices();
   REQUIRE(!devices.empty());
-  const ocl::DeviceInfo* want = &devices[0];
-  for (const auto& d : devices)
-    if (d.is_cpu) {
-      want = &d;
-      break;
-    }
+  const ocl::DeviceInfo* want = nullptr;
+  for (const char* type : {"GPU", "CPU"})
+    for (const auto& d : devices)
+      if (!want && d.type == type) want = &d;
+  if (!want) want = &devices[0];
+  int defaults = 0;
+  for (const auto& d : devices) defaults += d.is_default ? 1 : 0;
+  CHECK(defaults == 1);
+  CHECK(want->is_default);
   ocl::Runtime rt("");
   CHECK(rt.info().index == want->index);
   CHECK(rt.info().platform == want->platform);
@@ -36,4 +43,62 @@ TEST_CASE("a failed OpenCL call names the call", "[runtime]") {
   CHECK_THROWS_WITH(ocl::check(CL_OUT_OF_RESOURCES, "clEnqueueNDRangeKernel(conv)"),
                     Catch::Contains("clEnqueueNDRangeKernel(conv) failed: CL_OUT_OF_RESOURCES"));
   CHECK_THROWS_WITH(test::runtime().kernel("no_such_program", "k"), Catch::Contains("no_such_program"));
+}
+
+namespace {
+// A vendors folder with PoCL and Oclgrind as two platforms (the ICD loader reads only it).
+std::string two_platforms(const test::TempDir& t) {
+  std::filesystem::create_directories(t.path / "vendors");
+  std::filesystem::copy_file("/etc/OpenCL/vendors/pocl.icd", t.path / "vendors" / "pocl.icd");
+  std::ofstream(t.path / "vendors" / "oclgrind.icd") << "/usr/lib/oclgrind/liboclgrind-rt-icd.so\n";
+  return "OCL_ICD_VENDORS='" + (t / "vendors") + "' OPENCV_OPENCL_RUNTIME=disabled";
+}
+}  // namespace
+
+TEST_CASE("a platform whose clGetDeviceIDs fails is skipped with one note, the others stay", "[runtime][cli]") {
+  INFO("needs PoCL and Oclgrind installed (scripts/install-deps.sh)");
+  REQUIRE(std::filesystem::exists("/usr/lib/oclgrind/liboclgrind-rt-icd.so"));
+  REQUIRE(std::filesystem::exists("/etc/OpenCL/vendors/pocl.icd"));
+  test::TempDir t;
+  const std::string env = two_platforms(t);
+  test::CliResult both = test::run_cli("devices", env);
+  INFO(both.out << both.err);
+  REQUIRE(both.code == 0);
+  REQUIRE(test::count_lines(both.out) == 2);
+  CHECK(both.err.empty());
+  // Oclgrind's listing fails: PoCL stays, one note names the platform and the error.
+  test::CliResult r = test::run_cli("devices", env + " PSMNET_INJECT_CL_ERROR=clGetDeviceIDs:oclgrind");
+  INFO(r.out << r.err);
+  CHECK(r.code == 0);
+  CHECK(test::count_lines(r.out) == 1);
+  CHECK(r.out.find("Portable Computing Language") != std::string::npos);
+  CHECK(r.out.find("(default)") != std::string::npos);
+  CHECK(test::count_lines(r.err) == 1);
+  CHECK(r.err.find("platform 'Oclgrind' skipped: clGetDeviceIDs failed: CL_OUT_OF_RESOURCES") != std::string::npos);
+  // Inference on the remaining device works; with every platform failing, one line names the first note.
+  test::CliResult none = test::run_cli("devices", "PSMNET_INJECT_CL_ERROR=clGetDeviceIDs:portable");
+  CHECK(none.code != 0);
+  CHECK(test::count_lines(none.err) == 1);
+  CHECK(none.err.find("no OpenCL device found (platform 'Portable Computing Language' skipped") != std::string::npos);
+}
+
+TEST_CASE("PSMNET_DEVICE_CLASS forces the GPU class with a GPU's limits, and refuses other values", "[runtime]") {
+  const ocl::DeviceInfo plain = ocl::find_device("");
+  {
+    test::ScopedEnv gpu("PSMNET_DEVICE_CLASS", "gpu");
+    const ocl::DeviceInfo d = ocl::find_device("");
+    CHECK_FALSE(d.is_cpu);
+    CHECK(d.class_forced);
+    CHECK(d.type == plain.type);  // the device's own type is still reported
+    CHECK(d.max_work_group_size <= 256);
+    CHECK(d.local_mem_bytes <= 48 * 1024);
+    CHECK(d.max_alloc_bytes <= d.global_mem_bytes / 4);
+  }
+  {
+    test::ScopedEnv bad("PSMNET_DEVICE_CLASS", "gpux");
+    CHECK_THROWS_WITH(ocl::find_device(""), Catch::Contains("PSMNET_DEVICE_CLASS must be \"gpu\" or \"cpu\", got \"gpux\""));
+  }
+  test::CliResult r = test::run_cli("devices", "PSMNET_DEVICE_CLASS=gpu");
+  CHECK(r.code == 0);
+  CHECK(r.out.find("gpu class forced]") != std::string::npos);
 }

@@ -254,7 +254,7 @@ TEST_CASE("tune: a 3D Winograd class times both algorithms and keeps the faster"
   ocl::Runtime rt("", /*profiling=*/true);
   model::GraphOptions go;
   go.height = 256, go.width = 256, go.max_disparity = 64;
-  const auto r = model::tune_tiles(rt, psmnet::Architecture::StackHourglass, go, {}, "conv3d 64->64 s1");
+  const auto r = model::tune_tiles(rt, psmnet::Architecture::StackHourglass, go, {}, {"conv3d 64->64 s1"});
   // The direct form's class first (the Winograd class's direct candidate runs with its best tiles).
   REQUIRE(r.size() == 2);
   CHECK(r[0].key == "conv3d 64->64 s1");
@@ -289,7 +289,7 @@ TEST_CASE("tune: the regression is a tile class, its default the fixed launch it
   ocl::Runtime rt("", /*profiling=*/true);
   model::GraphOptions go;
   go.height = 256, go.width = 256, go.max_disparity = 64;
-  const auto r = model::tune_tiles(rt, psmnet::Architecture::StackHourglass, go, {}, "regression");
+  const auto r = model::tune_tiles(rt, psmnet::Architecture::StackHourglass, go, {}, {"regression"});
   REQUIRE(r.size() == 1);
   CHECK(r[0].key == "regression");
   CHECK(r[0].example == "regression");
@@ -312,7 +312,7 @@ TEST_CASE("tune: times the candidates and keeps the fastest", "[tiles]") {
   ocl::Runtime rt("", /*profiling=*/true);
   model::GraphOptions go;
   go.height = 256, go.width = 256, go.max_disparity = 64;
-  const auto r = model::tune_tiles(rt, psmnet::Architecture::StackHourglass, go, {}, "deconv3d 64->32");
+  const auto r = model::tune_tiles(rt, psmnet::Architecture::StackHourglass, go, {}, {"deconv3d 64->32"});
   REQUIRE(r.size() == 1);
   CHECK(r[0].key == "deconv3d 64->32");
   CHECK(r[0].example.find("conv6") != std::string::npos);  // the larger of the class's layers
@@ -331,7 +331,7 @@ TEST_CASE("tune: times the candidates and keeps the fastest", "[tiles]") {
   CHECK(describe_json_equal(r[0].best, fastest.first));
   CHECK(shapes.size() >= 4);
   CHECK(r[0].best["ms"].get<double>() == r[0].best_ms);
-  CHECK_THROWS_AS(model::tune_tiles(rt, psmnet::Architecture::StackHourglass, go, {}, "no such class"), Error);
+  CHECK_THROWS_AS(model::tune_tiles(rt, psmnet::Architecture::StackHourglass, go, {}, {"no such class"}), Error);
 }
 
 TEST_CASE("cli: tune writes the cache that infer then reads", "[cli][tiles]") {

@@ -24,6 +24,20 @@ namespace psmnet::test {
 
 // The device the OpenCL tests run on: PSMNET_TEST_DEVICE (a --device selector such as "Intel(R) OpenCL"; CTest's
 // per-device runs set it), else "" = the default device.
+// Sets an environment variable for one scope, then puts back what was there (or unsets it).
+struct ScopedEnv {
+  std::string name;
+  bool had = false;
+  std::string old;
+  ScopedEnv(const std::string& n, const std::string& v) : name(n) {
+    if (const char* o = std::getenv(n.c_str())) had = true, old = o;
+    setenv(n.c_str(), v.c_str(), 1);
+  }
+  ~ScopedEnv() { had ? (void)setenv(name.c_str(), old.c_str(), 1) : (void)unsetenv(name.c_str()); }
+  ScopedEnv(const ScopedEnv&) = delete;
+  ScopedEnv& operator=(const ScopedEnv&) = delete;
+};
+
 inline std::string device_selector() {
   const char* s = std::getenv("PSMNET_TEST_DEVICE");
   return s ? s : "";

@@ -32,7 +32,7 @@ const char* precision_name(Precision p);
 Precision parse_precision(const std::string& name);
 
 struct ModelOptions {
-  std::string device;                        // "" = first CPU device; an index or a name substring
+  std::string device;                        // "" = the default device (the first GPU, else the first CPU); an index or a name substring
   Architecture architecture = Architecture::Auto;  // Auto: read from the checkpoint's keys
   bool profiling = false;                    // record per-kernel OpenCL profiling events
   // Register tiles tuned by `psmnet-cl tune` (psmnet::tune): "" = the default cache file
@@ -55,6 +55,7 @@ struct TuneOptions {
   std::string device;                                  // as ModelOptions::device
   std::string cache_path;                              // "" = the default cache file (see ModelOptions)
   std::string only;        // tune only the layer classes whose key contains this ("" = all)
+  bool build_only = false; // build every candidate's program and time none; the cache is not written
 };
 struct TunedLayerClass {
   std::string key;          // e.g. "conv3d 32->32 s1"
@@ -120,7 +121,16 @@ struct DeviceDescription {
   int index = 0;
   std::string platform, name, type;
   std::size_t global_mem_bytes = 0, max_alloc_bytes = 0;
+  bool is_default = false;       // what an empty device selector takes: the first GPU, else the first CPU
+  std::string device_class;      // "cpu" or "gpu": the class whose tiles and launch shapes it gets
+  bool class_forced = false;     // device_class set by PSMNET_DEVICE_CLASS (tests), not by the device type
 };
+// Every device, and one note per platform skipped because it failed to list its devices (the others stay).
+struct DeviceListing {
+  std::vector<DeviceDescription> devices;
+  std::vector<std::string> notes;
+};
+DeviceListing discover_devices();
 std::vector<DeviceDescription> list_devices();
 
 // Plan only (no checkpoint, no weights): the memory an inference of this size needs, and whether it fits

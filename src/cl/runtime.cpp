@@ -7,6 +7,7 @@
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
+#include <fstream>
 #include <sstream>
 
 #include "cl/kernel_sources.hpp"
@@ -91,10 +92,32 @@ struct Found {
   cl::Device device;
 };
 
-std::vector<Found> all_devices() {
+struct Discovered {
+  std::vector<Found> found;
+  std::vector<std::string> notes;
+};
+
+// PSMNET_DEVICE_CLASS: "gpu" or "cpu" forces that class on every device (runtime.hpp); anything else is
+// refused, so that a typo does not silently test the wrong class.
+void apply_class_override(DeviceInfo& i) {
+  const char* forced = std::getenv("PSMNET_DEVICE_CLASS");
+  if (!forced || !*forced) return;
+  const std::string c = lower(forced);
+  if (c != "gpu" && c != "cpu")
+    throw Error(ErrorCode::Device, "PSMNET_DEVICE_CLASS must be \"gpu\" or \"cpu\", got \"" + std::string(forced) + "\"");
+  i.class_forced = true;
+  i.is_cpu = c == "cpu";
+  if (!i.is_cpu) {  // a GPU's limits (DESIGN §6): what the GPU tiles and launch shapes must respect
+    i.max_work_group_size = std::min<std::size_t>(i.max_work_group_size, 256);
+    i.local_mem_bytes = std::min<std::size_t>(i.local_mem_bytes, 48 * 1024);
+    i.max_alloc_bytes = std::min(i.max_alloc_bytes, i.global_mem_bytes / 4);
+  }
+}
+
+Discovered all_devices() {
   // The ICD loader (ocl-icd) loads its vendor list on the first clGetPlatformIDs and is not safe when two
   // threads do that at once: one of them saw no platform (two Models created in two threads). This lock
-  // is the one piece of process-wide state, and it guards a library's, not ours.
+  // and files.cpp's signal state are the process-wide state, and this one guards a library's, not ours.
   static std::mutex discovery;
   std::lock_guard<std::mutex> lock(discovery);
   std::vector<cl::Platform> platforms;
@@ -102,42 +125,70 @@ std::vector<Found> all_devices() {
   // The ICD loader reports "no platform" as an error code; that means an empty list, not a failure.
   if (err == CL_PLATFORM_NOT_FOUND_KHR || platforms.empty()) return {};
   check(err, "clGetPlatformIDs");
-  std::vector<Found> found;
+  std::string inject;  // PSMNET_INJECT_CL_ERROR=clGetDeviceIDs:<platform substring>
+  if (const char* e = std::getenv("PSMNET_INJECT_CL_ERROR"); e && std::string(e).rfind("clGetDeviceIDs:", 0) == 0)
+    inject = lower(std::string(e).substr(15));
+  Discovered d;
   for (auto& p : platforms) {
+    const std::string platform = trim(p.getInfo<CL_PLATFORM_NAME>());
     std::vector<cl::Device> devices;
     err = p.getDevices(CL_DEVICE_TYPE_ALL, &devices);
+    std::string injected;
+    if (!inject.empty() && lower(platform).find(inject) != std::string::npos)
+      err = CL_OUT_OF_RESOURCES, injected = " [injected by PSMNET_INJECT_CL_ERROR]";
     if (err == CL_DEVICE_NOT_FOUND) continue;
-    check(err, "clGetDeviceIDs");
-    for (auto& d : devices) {
+    if (err != CL_SUCCESS) {  // a broken platform hides only its own devices
+      d.notes.push_back("platform '" + platform + "' skipped: clGetDeviceIDs failed: " + error_name(err) + " (" +
+                        std::to_string(err) + ")" + injected);
+      continue;
+    }
+    for (auto& dev : devices) {
       Found f;
-      f.device = d;
+      f.device = dev;
       DeviceInfo& i = f.info;
-      i.index = static_cast<int>(found.size());
-      i.platform = trim(p.getInfo<CL_PLATFORM_NAME>());
-      i.name = trim(d.getInfo<CL_DEVICE_NAME>());
-      i.vendor = trim(d.getInfo<CL_DEVICE_VENDOR>());
-      i.version = trim(d.getInfo<CL_DEVICE_VERSION>());
-      i.driver_version = trim(d.getInfo<CL_DRIVER_VERSION>());
-      cl_device_type t = d.getInfo<CL_DEVICE_TYPE>();
+      i.index = static_cast<int>(d.found.size());
+      i.platform = platform;
+      i.name = trim(dev.getInfo<CL_DEVICE_NAME>());
+      i.vendor = trim(dev.getInfo<CL_DEVICE_VENDOR>());
+      i.version = trim(dev.getInfo<CL_DEVICE_VERSION>());
+      i.driver_version = trim(dev.getInfo<CL_DRIVER_VERSION>());
+      cl_device_type t = dev.getInfo<CL_DEVICE_TYPE>();
       i.type = type_name(t);
       i.is_cpu = (t & CL_DEVICE_TYPE_CPU) != 0;
-      i.global_mem_bytes = d.getInfo<CL_DEVICE_GLOBAL_MEM_SIZE>();
-      i.max_alloc_bytes = d.getInfo<CL_DEVICE_MAX_MEM_ALLOC_SIZE>();
-      i.base_addr_align_bytes = d.getInfo<CL_DEVICE_MEM_BASE_ADDR_ALIGN>() / 8;
-      i.max_work_group_size = d.getInfo<CL_DEVICE_MAX_WORK_GROUP_SIZE>();
-      i.compute_units = d.getInfo<CL_DEVICE_MAX_COMPUTE_UNITS>();
-      found.push_back(std::move(f));
+      i.global_mem_bytes = dev.getInfo<CL_DEVICE_GLOBAL_MEM_SIZE>();
+      i.max_alloc_bytes = dev.getInfo<CL_DEVICE_MAX_MEM_ALLOC_SIZE>();
+      i.base_addr_align_bytes = dev.getInfo<CL_DEVICE_MEM_BASE_ADDR_ALIGN>() / 8;
+      i.max_work_group_size = dev.getInfo<CL_DEVICE_MAX_WORK_GROUP_SIZE>();
+      i.local_mem_bytes = dev.getInfo<CL_DEVICE_LOCAL_MEM_SIZE>();
+      i.native_float_width = dev.getInfo<CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT>();
+      i.compute_units = dev.getInfo<CL_DEVICE_MAX_COMPUTE_UNITS>();
+      apply_class_override(i);
+      d.found.push_back(std::move(f));
     }
   }
-  return found;
+  // The default device, as OpenCV's T-API picks: the first GPU, else the first CPU, else the first device.
+  auto pick = [&](auto pred) {
+    for (auto& f : d.found)
+      if (pred(f.info)) return &f;
+    return static_cast<Found*>(nullptr);
+  };
+  Found* def = pick([](const DeviceInfo& i) { return i.type == "GPU"; });
+  if (!def) def = pick([](const DeviceInfo& i) { return i.type == "CPU"; });
+  if (!def && !d.found.empty()) def = &d.found.front();
+  if (def) def->info.is_default = true;
+  return d;
 }
 
 Found select_device(const std::string& selector) {
-  std::vector<Found> found = all_devices();
-  if (found.empty()) throw Error(ErrorCode::Device, "no OpenCL device found (is an ICD such as pocl-opencl-icd installed?)");
+  Discovered d = all_devices();
+  std::vector<Found>& found = d.found;
+  if (found.empty()) {
+    std::string why = d.notes.empty() ? "is an ICD such as pocl-opencl-icd installed?" : d.notes.front();
+    throw Error(ErrorCode::Device, "no OpenCL device found (" + why + ")");
+  }
   if (selector.empty()) {
     for (auto& f : found)
-      if (f.info.is_cpu) return f;
+      if (f.info.is_default) return f;
     return found.front();
   }
   bool numeric = std::all_of(selector.begin(), selector.end(), [](unsigned char c) { return std::isdigit(c); });
@@ -175,11 +226,15 @@ std::string expand_includes(const std::string& source, int depth = 0) {
 
 }  // namespace
 
-std::vector<DeviceInfo> list_devices() {
-  std::vector<DeviceInfo> out;
-  for (auto& f : all_devices()) out.push_back(f.info);
+DeviceDiscovery discover_devices() {
+  Discovered d = all_devices();
+  DeviceDiscovery out;
+  for (auto& f : d.found) out.devices.push_back(f.info);
+  out.notes = std::move(d.notes);
   return out;
 }
+
+std::vector<DeviceInfo> list_devices() { return discover_devices().devices; }
 
 DeviceInfo find_device(const std::string& selector) { return select_device(selector).info; }
 
@@ -190,6 +245,7 @@ constexpr const char* kInjectedNote = " [injected by PSMNET_INJECT_CL_ERROR]";
 Runtime::Runtime(const std::string& selector, bool profiling) : profiling_(profiling) {
   if (const char* inject = std::getenv("PSMNET_INJECT_CL_ERROR")) inject_ = inject;
   trace_ = std::getenv("PSMNET_TRACE_BUILDS") != nullptr;
+  if (const char* log = std::getenv("PSMNET_PROGRAM_LOG")) program_log_ = log;
   Found f = select_device(selector);
   info_ = f.info;
   device_ = f.device;
@@ -228,6 +284,10 @@ cl::Kernel Runtime::kernel(const std::string& program, const std::string& kernel
       std::string log = prog.getBuildInfo<CL_PROGRAM_BUILD_LOG>(device_);
       if (log.find_first_not_of(" \n\r\t") != std::string::npos)
         std::fprintf(stderr, "build log of %s.cl '%s':\n%s\n", program.c_str(), opts.c_str(), log.c_str());
+    }
+    if (!program_log_.empty()) {  // tests/stock_clang: every variant built, to compile again with stock clang
+      std::ofstream log(program_log_, std::ios::app);
+      log << program << '\t' << options << '\n';
     }
     it = programs_.emplace(key, prog).first;
   }

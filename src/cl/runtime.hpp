@@ -32,11 +32,27 @@ struct DeviceInfo {
   std::size_t max_alloc_bytes = 0;
   std::size_t base_addr_align_bytes = 0;
   std::size_t max_work_group_size = 0;
+  std::size_t local_mem_bytes = 0;      // CL_DEVICE_LOCAL_MEM_SIZE
+  unsigned native_float_width = 0;      // CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT: PoCL 8 on AVX2, 16 on AVX-512
   unsigned compute_units = 0;
-  bool is_cpu = false;
+  bool is_cpu = false;                  // the device class the kernels' tiles and launch shapes are chosen for
+  bool class_forced = false;            // is_cpu and the GPU limits come from PSMNET_DEVICE_CLASS
+  bool is_default = false;              // the device the empty selector takes
 };
 
-// Every device of every platform, in a stable order; empty when no OpenCL platform is installed.
+// Every device of every platform, in a stable order, and one note per platform that was skipped because
+// it could not list its devices (any clGetDeviceIDs error but CL_DEVICE_NOT_FOUND): such a platform
+// hides no other. Empty when no OpenCL platform is installed.
+//
+// PSMNET_DEVICE_CLASS=gpu (or cpu) makes every device that class for tile, work-group and algorithm
+// choices, so the GPU paths run on PoCL and Oclgrind in tests; gpu also clamps the limits to a GPU's:
+// at most 256 work-items per group, 48 KiB of local memory, a quarter of the global memory per buffer.
+// PSMNET_INJECT_CL_ERROR=clGetDeviceIDs:<platform substring> makes that platform's clGetDeviceIDs fail.
+struct DeviceDiscovery {
+  std::vector<DeviceInfo> devices;
+  std::vector<std::string> notes;  // "platform 'X' skipped: clGetDeviceIDs failed: CL_... (-5)"
+};
+DeviceDiscovery discover_devices();
 std::vector<DeviceInfo> list_devices();
 // The device Runtime(selector) would take (same rule, same errors), without making a context.
 DeviceInfo find_device(const std::string& selector);
@@ -50,7 +66,8 @@ struct ProfiledKernel {
 
 class Runtime {
  public:
-  // selector: "" = the first CPU device (else the first device); a number = that index of list_devices();
+  // selector: "" = the default device (the first GPU, else the first CPU, else the first device); a number =
+  // that index of list_devices();
   // otherwise a case-insensitive substring of "platform device" names. Unknown selectors throw Device.
   explicit Runtime(const std::string& selector = "", bool profiling = false);
 
@@ -120,6 +137,7 @@ class Runtime {
   std::string inject_;  // PSMNET_INJECT_CL_ERROR at construction ("" = none)
   std::function<void()> cold_build_hook_;
   bool trace_ = false;  // PSMNET_TRACE_BUILDS: time each program build and each first enqueue on stderr
+  std::string program_log_;  // PSMNET_PROGRAM_LOG: a file that gets "program<TAB>options" per program built
   std::set<std::string> traced_;
 };
 

@@ -303,7 +303,7 @@ void add_bench_command(CLI::App& app, BenchOptions& o) {
       ->check(CLI::IsMember(psmnet::architecture_names()))
       ->capture_default_str();
   c->add_flag("--align-corners", o.align_corners, "Upsample with align_corners=True");
-  c->add_option("--device", o.device, "Device index, name substring, or 'all' (default: first CPU device)");
+  c->add_option("--device", o.device, "Device index, name substring, or 'all' (default: the first GPU, else the first CPU)");
   c->add_option("--precision", o.precision, "fp32 (default) or fp16-storage: the 3D part's tensors held as half, arithmetic in float (about half the arena)")->check(CLI::IsMember(std::vector<std::string>{"fp32", "fp16-storage"}))->capture_default_str();
   c->add_option("--repeat", o.repeat, "Timed inferences per device")->check(CLI::Range(1, 1000))->capture_default_str();
   c->add_option("--warmup", o.warmup, "Untimed inferences first (the first one also builds the size's plan)")

@@ -200,7 +200,7 @@ void add_eval_command(CLI::App& app, EvalOptions& o) {
   ev->add_option("--max-disparity", o.max_disparity, "Maximum disparity D (multiple of 4; of 16 for stackhourglass; at most 1024)")
       ->capture_default_str();
   ev->add_flag("--align-corners", o.align_corners, "Upsample with align_corners=True (PyTorch 0.4.0 checkpoints)");
-  ev->add_option("--device", o.device, "Device index or name substring (default: first CPU device)");
+  ev->add_option("--device", o.device, "Device index or name substring (default: the first GPU, else the first CPU)");
   ev->add_option("--precision", o.precision, "fp32 (default) or fp16-storage: the 3D part's tensors held as half, arithmetic in float (about half the arena)")->check(CLI::IsMember(std::vector<std::string>{"fp32", "fp16-storage"}));
   ev->add_option("--out-dir", o.out_dir, "Write eval.csv (per image) and error_maps/<name>.png (|err| 0..8 px as JET, invalid GT black) here; created if missing");
   ev->add_option("--json", o.json, "Write the summary and per-image metrics as JSON to this file ('-': standard output, and the per-image lines go to stderr)");

@@ -109,7 +109,7 @@ int main(int argc, char** argv) {
   plan->add_option("--model", plan_model, "stackhourglass or basic")
       ->check(CLI::IsMember(psmnet::architecture_names(/*with_auto=*/false)))
       ->capture_default_str();
-  plan->add_option("--device", plan_device, "Device index or name substring (default: first CPU device)");
+  plan->add_option("--device", plan_device, "Device index or name substring (default: the first GPU, else the first CPU)");
   std::string plan_precision = "fp32";
   plan->add_option("--precision", plan_precision, "fp32 (default) or fp16-storage: most of the 3D part's tensors held as half, arithmetic in float (about half the arena)")->check(CLI::IsMember(std::vector<std::string>{"fp32", "fp16-storage"}));
   plan->add_flag("--json", plan_json,
@@ -133,7 +133,7 @@ int main(int argc, char** argv) {
   infer->add_option("--model", model_name, "auto, stackhourglass or basic")
       ->check(CLI::IsMember(psmnet::architecture_names()))
       ->capture_default_str();
-  infer->add_option("--device", device, "Device index or name substring (default: first CPU device)");
+  infer->add_option("--device", device, "Device index or name substring (default: the first GPU, else the first CPU)");
   bool build_helper = false, no_build_helper = false;
   auto* helper_on = infer->add_flag("--build-helper", build_helper,
                                     "On a first run (empty kernel cache) always also compile in a helper process that "
@@ -165,10 +165,12 @@ int main(int argc, char** argv) {
   tune->add_option("--model", tune_model, "stackhourglass or basic")
       ->check(CLI::IsMember(psmnet::architecture_names(/*with_auto=*/false)))
       ->capture_default_str();
-  tune->add_option("--device", tune_options.device, "Device index or name substring (default: first CPU device)");
+  tune->add_option("--device", tune_options.device, "Device index or name substring (default: the first GPU, else the first CPU)");
   tune->add_option("--cache", tune_options.cache_path,
                    "Tile cache file (default: $PSMNET_TILE_CACHE, else ~/.cache/psmnet-cl/tiles.json); infer, eval and bench read it");
   tune->add_option("--only", tune_options.only, "Tune only the layer classes whose name contains this, e.g. 'deconv3d'");
+  tune->add_flag("--build-only", tune_options.build_only,
+                 "Build every candidate's kernel program and time none (does the driver compile them all?); writes no cache");
   tune->footer("Example: psmnet-cl tune --height 384 --width 1248 --max-disparity 192");
 
   psmnet::cli::SelftestOptions selftest_options;
@@ -191,11 +193,18 @@ int main(int argc, char** argv) {
 
   try {
     if (*devices) {
-      auto list = psmnet::list_devices();
-      if (list.empty()) throw Error(ErrorCode::Device, "no OpenCL device found (is pocl-opencl-icd installed?)");
+      psmnet::DeviceListing found = psmnet::discover_devices();
+      auto& list = found.devices;
+      if (list.empty())
+        throw Error(ErrorCode::Device, "no OpenCL device found (" +
+                                           (found.notes.empty() ? "is pocl-opencl-icd installed?" : found.notes.front()) + ")");
+      if (devices_device.empty())  // not again in the per-device child of --peak
+        for (auto& note : found.notes) std::cerr << "psmnet-cl: note: " << note << "\n";
       auto describe = [&](const psmnet::DeviceDescription& d) {
         std::cout << d.index << ": " << d.platform << " / " << d.name << " [" << d.type << ", "
-                  << mib(d.global_mem_bytes) << "]";
+                  << mib(d.global_mem_bytes);
+        if (d.class_forced) std::cout << ", " << d.device_class << " class forced";
+        std::cout << "]" << (d.is_default ? " (default)" : "");
       };
       if (!devices_device.empty()) {  // --peak --device: this device, measured in this process
         psmnet::PeakReport p = psmnet::measure_peak(devices_device);
@@ -316,6 +325,10 @@ int main(int argc, char** argv) {
       tune_options.architecture = parse_arch(tune_model);
       bool header = false;
       psmnet::TuneReport r = psmnet::tune(tune_options, [&](const psmnet::TunedLayerClass& c) {
+        if (tune_options.build_only) {
+          std::printf("%-26s %-40s %d candidates built\n", c.key.c_str(), c.example.c_str(), c.candidates);
+          return;
+        }
         if (!header)
           std::printf("%-26s %-40s %10s %10s %7s  %s\n", "layer class", "(timed at)", "default ms", "best ms", "gain", "best tiles");
         header = true;
@@ -323,8 +336,15 @@ int main(int argc, char** argv) {
                     c.best_ms > 0 ? c.default_ms / c.best_ms : 0.0, c.best_tiles.c_str());
         std::fflush(stdout);
       });
-      std::printf("%zu layer classes tuned on %s, written to %s\n", r.layers.size(), r.device_name.c_str(),
-                  r.cache_path.c_str());
+      if (tune_options.build_only) {
+        int built = 0;
+        for (const auto& c : r.layers) built += c.candidates;
+        std::printf("%d candidates of %zu layer classes built on %s (none timed, no cache written)\n", built,
+                    r.layers.size(), r.device_name.c_str());
+      } else {
+        std::printf("%zu layer classes tuned on %s, written to %s\n", r.layers.size(), r.device_name.c_str(),
+                    r.cache_path.c_str());
+      }
     } else if (app.got_subcommand("bench")) {
       psmnet::cli::run_bench_command(bench_options);
     } else if (app.got_subcommand("eval")) {

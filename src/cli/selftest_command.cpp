@@ -9,7 +9,7 @@ namespace psmnet::cli {
 
 CLI::App* add_selftest_command(CLI::App& app, SelftestOptions& o) {
   auto* st = app.add_subcommand("selftest", "Run every kernel on built-in inputs against host references (a new driver, a suspect result)");
-  st->add_option("--device", o.device, "Device index, name substring, or 'all' (default: first CPU device)");
+  st->add_option("--device", o.device, "Device index, name substring, or 'all' (default: the first GPU, else the first CPU)");
   st->footer("Example: psmnet-cl selftest --device all\n"
              "Prints PASS or, per kernel variant, what is wrong (the kernel file, the error or the max error). "
              "Exit 0 when every check passes on every device, 5 otherwise. The first run on a device compiles ~20 "

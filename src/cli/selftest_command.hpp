@@ -6,7 +6,7 @@
 namespace psmnet::cli {
 
 struct SelftestOptions {
-  std::string device;  // "" = the first CPU device, "all" = every device
+  std::string device;  // "" = the default device (the first GPU, else the first CPU), "all" = every device
 };
 
 CLI::App* add_selftest_command(CLI::App& app, SelftestOptions& o);

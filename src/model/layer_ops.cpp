@@ -118,7 +118,9 @@ struct Conv3dOp : LayerOp {
   ops::Conv3d op;
   bool cost_volume;
   Conv3dOp(ocl::Runtime& rt, const ops::Conv3dSpec& s, const FoldedLayer& f, const ops::Conv3dTiles& t, bool cv)
-      : op(rt, s, f.weights, f.bias, &t), cost_volume(cv) {}
+      : op(rt, s, f.weights, f.bias, &t), cost_volume(cv) {
+    op.prepare(rt, cv);
+  }
   void validate(const NodeIo& io) const override {
     if (cost_volume)
       op.validate_cost_volume(io.in(0), io.in(1), io.node.param, io.out(), io.node.label);
@@ -167,7 +169,9 @@ struct Conv3dWinogradOp : LayerOp {
 struct Deconv3dOp : LayerOp {
   ops::Deconv3d op;
   Deconv3dOp(ocl::Runtime& rt, const ops::Deconv3dSpec& s, const FoldedLayer& f, const ops::Deconv3dTiles& t)
-      : op(rt, s, f.weights, f.bias, &t) {}
+      : op(rt, s, f.weights, f.bias, &t) {
+    op.prepare(rt);
+  }
   void validate(const NodeIo& io) const override { op.validate(io.in(0), io.out(), io.second_input(), io.node.label); }
   void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
     op.run(rt, io.in(0), io.out(), io.second_input(), io.node.label);

@@ -23,6 +23,9 @@ DeviceDescription describe(const ocl::DeviceInfo& i) {
   DeviceDescription d;
   d.index = i.index, d.platform = i.platform, d.name = i.name, d.type = i.type;
   d.global_mem_bytes = i.global_mem_bytes, d.max_alloc_bytes = i.max_alloc_bytes;
+  d.is_default = i.is_default;
+  d.device_class = i.is_cpu ? "cpu" : "gpu";
+  d.class_forced = i.class_forced;
   return d;
 }
 
@@ -68,11 +71,15 @@ Precision parse_precision(const std::string& name) {
   throw Error(ErrorCode::InvalidArgument, "precision must be \"fp32\" or \"fp16-storage\", got \"" + name + "\"");
 }
 
-std::vector<DeviceDescription> list_devices() {
-  std::vector<DeviceDescription> out;
-  for (auto& d : ocl::list_devices()) out.push_back(describe(d));
+DeviceListing discover_devices() {
+  ocl::DeviceDiscovery found = ocl::discover_devices();
+  DeviceListing out;
+  for (auto& d : found.devices) out.devices.push_back(describe(d));
+  out.notes = std::move(found.notes);
   return out;
 }
+
+std::vector<DeviceDescription> list_devices() { return discover_devices().devices; }
 
 MemoryReport plan_memory(Architecture architecture, int height, int width, int max_disparity, const std::string& device,
                          Precision precision) {
@@ -201,8 +208,8 @@ TuneReport tune(const TuneOptions& o, const std::function<void(const TunedLayerC
     entries[t.key] = t.best;
     report.layers.push_back(c);
     if (on_layer) on_layer(c);
-  }, o.only);
-  model::TileCache::store(report.cache_path, rt.info(), entries);
+  }, model::TuneScope{o.only, o.build_only});
+  if (!o.build_only) model::TileCache::store(report.cache_path, rt.info(), entries);
   return report;
 }
 

@@ -55,7 +55,8 @@ struct Scratch {
 }  // namespace
 
 std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const GraphOptions& options,
-                                   const std::function<void(const TunedTiles&)>& on_done, const std::string& only) {
+                                   const std::function<void(const TunedTiles&)>& on_done, const TuneScope& scope) {
+  const std::string& only = scope.only;
   if (!rt.profiling()) throw Error(ErrorCode::InvalidArgument, "tune_tiles needs a profiling runtime");
   validate_size(arch, options);
   // Every layer that may run as 3D Winograd is Winograd in this graph (so its node has a workspace); its
@@ -134,7 +135,7 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
         if (e.code() != ErrorCode::InvalidArgument || timed.empty()) throw;
         return;
       }
-      timed.push_back({tiles, best_ms(rt, [&] { op->enqueue(rt, io); })});
+      timed.push_back({tiles, scope.build_only ? 0.0 : best_ms(rt, [&] { op->enqueue(rt, io); })});
     };
     std::vector<nlohmann::json> candidates = entry.tile_candidates(rt.info(), spec);
     // The built-in default first: for a 3D Winograd class, the algorithm Conv3dWinograd::preferred picks here.

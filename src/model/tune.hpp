@@ -27,10 +27,15 @@ struct TunedTiles {
   std::vector<std::pair<nlohmann::json, double>> timed;  // every candidate tried (the default first) and its ms
 };
 
-// rt must be a profiling runtime. on_done is called after each layer class (progress). only: tune just
-// the classes whose key contains it ("" = all).
+// Which classes, and whether to time them.
+struct TuneScope {
+  std::string only;         // just the classes whose key contains it ("" = all)
+  bool build_only = false;  // make every candidate's op (its programs built) and time none: every ms is 0
+};
+
+// rt must be a profiling runtime. on_done is called after each layer class (progress).
 std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const GraphOptions& options,
                                    const std::function<void(const TunedTiles&)>& on_done = {},
-                                   const std::string& only = "");
+                                   const TuneScope& scope = {});
 
 }  // namespace psmnet::model

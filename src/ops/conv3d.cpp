@@ -142,17 +142,35 @@ std::size_t Conv3d::weight_bytes(const Conv3dSpec& spec, const Conv3dTiles& t) {
   return (padded * spec.cin * 27 + padded) * sizeof(float);
 }
 
-void Conv3d::enqueue(ocl::Runtime& rt, const Conv3dTiles& t, const cl::Buffer& wt, const cl::Buffer& bias,
-                     bool cost_volume, const TensorView& in, const TensorView& in2, int id, int ih, int iw,
-                     const TensorView* residual, const TensorView& out, const std::string& label) {
+cl::Kernel& Conv3d::kernel(ocl::Runtime& rt, const Conv3dTiles& t, bool cost_volume, Storage in, Storage out) {
   const char* name = t.along_w ? "conv3d_xvec" : "conv3d";
   const std::string opts = tile_defines(schema(), t).substr(1) + " -DSTRIDE=" + std::to_string(spec_.stride) +
-                           " -DCOST_VOLUME=" + (cost_volume ? "1" : "0") + storage_define(in.storage) +
-                           (out.storage == in.storage ? "" : out.storage == Storage::Float ? " -DOUT_FLOAT=1" : " -DOUT_HALF=1");
+                           " -DCOST_VOLUME=" + (cost_volume ? "1" : "0") + storage_define(in) +
+                           (out == in ? "" : out == Storage::Float ? " -DOUT_FLOAT=1" : " -DOUT_HALF=1");
   const std::string key = std::string(name) + " " + opts;
   auto it = kernels_.find(key);
   if (it == kernels_.end()) it = kernels_.emplace(key, rt.kernel("conv3d", name, opts)).first;
-  cl::Kernel& k = it->second;
+  return it->second;
+}
+
+void Conv3d::prepare(ocl::Runtime& rt, bool cost_volume) {
+  if (cost_volume && tiles_.along_w) make_cost_volume_weights(rt);
+  (void)kernel(rt, cost_volume && tiles_.along_w ? cv_tiles_ : tiles_, cost_volume, spec_.storage, spec_.out_storage);
+}
+
+void Conv3d::make_cost_volume_weights(ocl::Runtime& rt) {
+  if (cv_wt_buf_()) return;
+  cv_tiles_ = default_tiles({spec_.cin, spec_.cout, 2, spec_.relu});  // stride 2 never picks along_w
+  detail::default_work_group(rt.info(), cv_tiles_.wg_x, cv_tiles_.wg_y);
+  const int g = cv_tiles_.co * cv_tiles_.vectors;
+  cv_wt_buf_ = rt.upload(detail::relayout_weights(weights_, spec_.cin, spec_.cout, g, std::size_t(spec_.cin) * 27, 27));
+  cv_bias_buf_ = rt.upload(detail::pad_bias(bias_, spec_.cout, g));
+}
+
+void Conv3d::enqueue(ocl::Runtime& rt, const Conv3dTiles& t, const cl::Buffer& wt, const cl::Buffer& bias,
+                     bool cost_volume, const TensorView& in, const TensorView& in2, int id, int ih, int iw,
+                     const TensorView* residual, const TensorView& out, const std::string& label) {
+  cl::Kernel& k = kernel(rt, t, cost_volume, in.storage, out.storage);
   ocl::set_args(k, "conv3d " + label, *in.buffer, cl_int(in.offset), *in2.buffer, cl_int(in2.offset), wt, bias,
                 residual ? *residual->buffer : *out.buffer, cl_int(residual ? residual->offset : 0), *out.buffer,
                 cl_int(out.offset), cl_int(spec_.cin), cl_int(spec_.cout), cl_int(id), cl_int(ih), cl_int(iw),
@@ -217,13 +235,7 @@ void Conv3d::run_cost_volume(ocl::Runtime& rt, const TensorView& left, const Ten
     return;
   }
   // The W-vector kernel has no cost-volume variant: use the channel-vector one with its own weight layout.
-  if (!cv_wt_buf_()) {
-    cv_tiles_ = default_tiles({spec_.cin, spec_.cout, 2, spec_.relu});  // stride 2 never picks along_w
-    detail::default_work_group(rt.info(), cv_tiles_.wg_x, cv_tiles_.wg_y);
-    const int g = cv_tiles_.co * cv_tiles_.vectors;
-    cv_wt_buf_ = rt.upload(detail::relayout_weights(weights_, spec_.cin, spec_.cout, g, std::size_t(spec_.cin) * 27, 27));
-    cv_bias_buf_ = rt.upload(detail::pad_bias(bias_, spec_.cout, g));
-  }
+  make_cost_volume_weights(rt);
   enqueue(rt, cv_tiles_, cv_wt_buf_, cv_bias_buf_, true, left, right, disparities, left.h, left.w, nullptr, out, label);
 }
 

@@ -82,8 +82,13 @@ class Conv3d {
   static std::string tile_problem(const ocl::DeviceInfo& device, const Conv3dSpec& spec, Conv3dTiles tiles);
   void set_tiles(ocl::Runtime& rt, const Conv3dTiles& tiles);
   const Conv3dTiles& tiles() const { return tiles_; }
+  // Builds the program run (cost_volume false) or run_cost_volume would enqueue, for the spec's storage,
+  // so that a model's programs are built when it is made, not at its first inference.
+  void prepare(ocl::Runtime& rt, bool cost_volume);
 
  private:
+  cl::Kernel& kernel(ocl::Runtime& rt, const Conv3dTiles& t, bool cost_volume, Storage in, Storage out);
+  void make_cost_volume_weights(ocl::Runtime& rt);  // cv_tiles_ and their weights, once
   void enqueue(ocl::Runtime& rt, const Conv3dTiles& t, const cl::Buffer& wt, const cl::Buffer& bias, bool cost_volume,
                const TensorView& in, const TensorView& in2, int id, int ih, int iw, const TensorView* residual,
                const TensorView& out, const std::string& label);

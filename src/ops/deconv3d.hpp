@@ -61,6 +61,8 @@ class Deconv3d {
   static std::string tile_problem(const ocl::DeviceInfo& device, Deconv3dTiles tiles);
   void set_tiles(ocl::Runtime& rt, const Deconv3dTiles& tiles);
   const Deconv3dTiles& tiles() const { return tiles_; }
+  // Builds the program run enqueues for the spec's storage (a model's programs built when it is made).
+  void prepare(ocl::Runtime& rt) { (void)kernel(rt, spec_.storage); }
 
  private:
   cl::Kernel& kernel(ocl::Runtime& rt, Storage storage);

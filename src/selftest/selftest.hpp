@@ -25,7 +25,7 @@ struct DeviceReport {
   bool pass() const;
 };
 
-// selector: as ModelOptions::device ("" = the first CPU device), or "all" for every device.
+// selector: as ModelOptions::device ("" = the default device (the first GPU, else the first CPU)), or "all" for every device.
 // Never throws for a failing kernel (that is a report); throws Error(Device) when no device matches.
 // `progress` (may be empty) is called after each check, for printing as it goes.
 std::vector<DeviceReport> run(const std::string& selector,

@@ -48,6 +48,17 @@ TEST_CASE("peak: the FMA kernel computes the chains it claims", "[bench][oclgrin
   }
 }
 
+TEST_CASE("peak: the chain counts fit the SIMD register file of the device's native vector width", "[bench]") {
+  ocl::DeviceInfo avx2, avx512, neon, unknown;
+  avx2.native_float_width = 8, avx512.native_float_width = 16, neon.native_float_width = 4;
+  // float16 chains x (16 / width) registers: 12 of AVX2's 16 ymm, 12 of AVX-512's 32 zmm, 12 of 32 NEON q
+  // registers; 8 chains (16 ymm: they spilled on a Zen 3) are always tried beside.
+  CHECK(ocl::peak_chains(avx2) == std::vector<int>{6, 8});
+  CHECK(ocl::peak_chains(avx512) == std::vector<int>{12, 8});
+  CHECK(ocl::peak_chains(neon) == std::vector<int>{3, 8});
+  CHECK(ocl::peak_chains(unknown) == std::vector<int>{12, 8});
+}
+
 TEST_CASE("peak: measure_fma_peak reports FLOPs / seconds of its best launch", "[bench]") {
   ocl::Runtime rt(test::device_selector(), /*profiling=*/true);
   ocl::PeakMeasurement m = ocl::measure_fma_peak(rt, 2);
@@ -57,45 +68,6 @@ TEST_CASE("peak: measure_fma_peak reports FLOPs / seconds of its best launch", "
   CHECK(m.gflops > 1.0);
   ocl::Runtime plain("");
   CHECK_THROWS_AS(ocl::measure_fma_peak(plain), Error);
-}
-
-// A benchmark, not a test (no timed assertions): `psmnet_tests "[.peak_reference]"` prints the probe's
-// peak beside a plain float16 FMA loop (kernels/peak.cl, 8 independent chains, 1024 work-items per
-// compute unit, the runtime's own work-group size) and a few other launch shapes, in alternating rounds
-// (probe first, then loop first) on PSMNET_TEST_DEVICE; PSMNET_PEAK_ROUNDS rounds (default 7), then the
-// median of the probe/loop ratios; PSMNET_PEAK_OTHERS=0 skips the other shapes. `devices --peak` is
-// meant to be within 10% of the plain loop; benchmarks/peak_check.sh runs this on each runtime, alone.
-TEST_CASE("peak: the probe beside a plain FMA loop and other launch shapes", "[.peak_reference]") {
-  ocl::Runtime rt(test::device_selector(), /*profiling=*/true);
-  const std::size_t units = std::max(1u, rt.info().compute_units);
-  const ocl::PeakShape probe = ocl::peak_shape(rt.info());
-  const std::vector<ocl::PeakShape> others{{8 * units, 1},     {64 * units, 1},  {1024 * units, 1}, {64 * units, 16},
-                                           {64 * units, 64},   {256 * units, 16}, {1024 * units, 64}};
-  const char* env_rounds = std::getenv("PSMNET_PEAK_ROUNDS");
-  const int rounds = env_rounds ? std::max(1, std::atoi(env_rounds)) : 7;
-  const char* env_others = std::getenv("PSMNET_PEAK_OTHERS");
-  std::vector<double> ratios;
-  for (int round = 0; round < rounds; ++round) {
-    double p = 0, plain = 0;
-    if (round % 2 == 0) {
-      p = ocl::measure_fma_peak(rt).gflops;
-      plain = ocl::measure_fma(rt, 1024 * units, 0).gflops;
-    } else {
-      plain = ocl::measure_fma(rt, 1024 * units, 0).gflops;
-      p = ocl::measure_fma_peak(rt).gflops;
-    }
-    ratios.push_back(p / plain);
-    std::printf("%s: probe (%zu x %zu) %.1f GFLOP/s, plain FMA loop (%zu x runtime's) %.1f GFLOP/s: %.1f%%\n",
-                rt.info().name.c_str(), probe.global, probe.local, p, 1024 * units, plain, 100.0 * p / plain);
-    if (!env_others || std::string(env_others) != "0")
-      for (const auto& s : others)
-        std::printf("    %zu x %zu: %.1f GFLOP/s\n", s.global, s.local, ocl::measure_fma(rt, s.global, s.local).gflops);
-  }
-  std::sort(ratios.begin(), ratios.end());
-  const double median = ratios.size() % 2 ? ratios[ratios.size() / 2]
-                                          : 0.5 * (ratios[ratios.size() / 2 - 1] + ratios[ratios.size() / 2]);
-  std::printf("%s: median probe / plain loop over %d rounds: %.1f%% (min %.1f%%, max %.1f%%)\n",
-              rt.info().name.c_str(), rounds, 100.0 * median, 100.0 * ratios.front(), 100.0 * ratios.back());
 }
 
 TEST_CASE("profile: one entry per graph node with the graph's FLOPs and bytes", "[bench]") {

@@ -7,11 +7,21 @@
 namespace psmnet::ocl {
 
 namespace {
-constexpr int kChains = 8;      // NACC in peak.cl
 constexpr int kLanes = 16;      // float16
 constexpr std::size_t kOtherCpuItemsPerUnit = 64, kOtherCpuLocal = 16;
 
 }  // namespace
+
+std::vector<int> peak_chains(const DeviceInfo& info) {
+  // A float16 chain takes 16 / w registers of a w-float SIMD unit. 12 registers of chains cover the FMA
+  // latency of two pipes and leave room for the constants in a 16-register file (AVX2: 6 float16 chains;
+  // 8, as before, needed all 16 ymm and spilled: 110 of 191 GFLOP/s on a Zen 3). AVX-512 (32 zmm) gets
+  // 12 chains; 8 is always tried too, it was right on AVX-512 and on the GPU class.
+  const int w = info.native_float_width >= 1 && info.native_float_width <= 16 ? int(info.native_float_width) : 16;
+  const int chains = std::max(2, 12 * w / 16);
+  if (chains == 8) return {8};
+  return {chains, 8};
+}
 
 PeakShape peak_shape(const DeviceInfo& info) {
   const std::size_t units = std::max(1u, info.compute_units);
@@ -27,9 +37,9 @@ PeakShape peak_shape(const DeviceInfo& info) {
   return {units * kOtherCpuItemsPerUnit, kOtherCpuLocal};
 }
 
-PeakMeasurement measure_fma(Runtime& rt, std::size_t global, std::size_t local, int launches) {
+PeakMeasurement measure_fma(Runtime& rt, std::size_t global, std::size_t local, int chains, int launches) {
   if (!rt.profiling()) throw Error(ErrorCode::InvalidArgument, "measure_fma_peak needs a profiling runtime");
-  cl::Kernel k = rt.kernel("peak", "fma_peak", "-DNACC=" + std::to_string(kChains));
+  cl::Kernel k = rt.kernel("peak", "fma_peak", "-DNACC=" + std::to_string(chains));
   cl::Buffer out = rt.alloc(global * sizeof(float));
   auto launch = [&](int iters) {
     set_args(k, "fma_peak", out, cl_int(iters), 0.999999f, 1e-6f);
@@ -48,7 +58,7 @@ PeakMeasurement measure_fma(Runtime& rt, std::size_t global, std::size_t local, 
     t = launch(iters);
   }
   PeakMeasurement m;
-  m.flops = double(global) * double(iters) * kChains * kLanes * 2.0;
+  m.flops = double(global) * double(iters) * chains * kLanes * 2.0;
   m.seconds = t;
   for (int i = 0; i < launches; ++i) m.seconds = std::min(m.seconds, launch(iters));
   m.gflops = m.flops / m.seconds * 1e-9;
@@ -57,7 +67,12 @@ PeakMeasurement measure_fma(Runtime& rt, std::size_t global, std::size_t local, 
 
 PeakMeasurement measure_fma_peak(Runtime& rt, int launches) {
   const PeakShape shape = peak_shape(rt.info());
-  return measure_fma(rt, shape.global, shape.local, launches);
+  PeakMeasurement best;
+  for (int chains : peak_chains(rt.info())) {
+    PeakMeasurement m = measure_fma(rt, shape.global, shape.local, chains, launches);
+    if (m.gflops > best.gflops) best = m;
+  }
+  return best;
 }
 
 }  // namespace psmnet::ocl

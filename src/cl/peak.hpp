@@ -1,5 +1,7 @@
 // The device's FMA peak, measured by kernels/peak.cl: what benchmarks quote "% of peak" against.
 #pragma once
+#include <vector>
+
 #include "cl/runtime.hpp"
 
 namespace psmnet::ocl {
@@ -16,11 +18,13 @@ struct PeakShape {
   std::size_t global = 0, local = 0;
 };
 PeakShape peak_shape(const DeviceInfo& info);
+// The chain counts (NACC) the probe tries on a device, from its native float vector width; the best counts.
+std::vector<int> peak_chains(const DeviceInfo& info);
 
 // kernels/peak.cl launched as global x local (local 0 = cl::NullRange). Needs a profiling runtime (device
 // time from events). Sizes the launch to ~50 ms, best of `launches`.
-PeakMeasurement measure_fma(Runtime& rt, std::size_t global, std::size_t local, int launches = 5);
-// measure_fma with peak_shape(rt.info()): what `devices --peak` and bench quote.
+PeakMeasurement measure_fma(Runtime& rt, std::size_t global, std::size_t local, int chains, int launches = 5);
+// measure_fma with peak_shape(rt.info()), the best of peak_chains(rt.info()): what `devices --peak` and bench quote.
 PeakMeasurement measure_fma_peak(Runtime& rt, int launches = 5);
 
 }  // namespace psmnet::ocl

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs everything psmnet-cl needs to build and test, from Debian 12's archive.
 # clang-14 + libclang-rt-14-dev: the libFuzzer targets (scripts/fuzz.sh); g++ builds everything else.
+# clang-14 also: tests/stock_clang, every kernel variant built by a stock OpenCL C compiler.
 # libbenchmark-dev: the kernel microbenchmarks (benchmarks/, skipped when absent); python3: the tests of
 # benchmarks/report.py (python3-torch and python3-matplotlib are optional and not installed here).
 # pybind11-dev, python3-dev, python3-venv: the psmnet_cl Python module (`pip install .`, scripts/test-python.sh).

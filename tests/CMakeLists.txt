@@ -84,3 +84,12 @@ foreach(src IN LISTS PSMNET_TEST_SOURCES)
     message(FATAL_ERROR "Catch test names must not contain '[', ']' or ';' (${src}): ${bad_names}")
   endif()
 endforeach()
+
+# Strict OpenCL C: every program variant the network, selftest and tune build (both device classes),
+# compiled by Debian's stock clang for spir64, nvptx64, amdgcn (-O0, -O2) and x86_64 haswell and
+# skylake-avx512: fails on any warning or undefined non-builtin function; prints the GPU-class variants'
+# nvptx private memory per work-item. Skipped where clang-14 is absent.
+add_test(NAME stock_clang.kernels
+         COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/stock_clang/run.sh $<TARGET_FILE:psmnet-cl>
+                 ${PROJECT_SOURCE_DIR}/kernels ${CMAKE_CURRENT_SOURCE_DIR}/data)
+set_tests_properties(stock_clang.kernels PROPERTIES LABELS stock_clang TIMEOUT 1200 SKIP_RETURN_CODE 77)

@@ -1,0 +1,151 @@
+#!/usr/bin/env python3
+"""Every kernel program variant psmnet-cl builds, compiled again by Debian's stock clang for the targets a
+portable OpenCL C source must survive, as drivers other than PoCL and Oclgrind compile it (strict C99
+inline rules, no -Dinline=, no -fgnu89-inline):
+
+  spir64, nvptx64 and amdgcn (-nogpulib) at -O0 and -O2: no warning, no undefined non-builtin function
+  x86_64 -march=haswell and -march=skylake-avx512 at -O2 (PoCL's targets on AVX2 and AVX-512 CPUs, so
+  -Wpsabi shows on any host): no warning, no undefined non-builtin function
+
+Builtins are declared by clang's default OpenCL header and stay undefined until the driver's library is
+linked: they are the mangled (_Z...) names. Any other undefined symbol (a helper that was neither inlined
+nor emitted, e.g. a plain C99 `inline` definition) fails the check, as does any compiler output at all.
+
+For each GPU-class variant the private memory per work-item is printed: the .local depot of the nvptx
+-O2 build (what a CUDA-class GPU spills to off-chip memory), per kernel; --private-budget B fails a
+kernel above B bytes.
+
+  check_kernels.py --kernels DIR --variants FILE [--gpu-variants FILE] [--clang clang-14]
+                   [--jobs N] [--private-budget BYTES]
+
+FILE: one "program<TAB>options" line per variant (PSMNET_PROGRAM_LOG); duplicates are ignored.
+Exit 0 when every compile passes, 1 when any fails (each failure printed with its command and output),
+2 on bad arguments.
+"""
+import argparse
+import concurrent.futures
+import os
+import re
+import shlex
+import subprocess
+import sys
+import tempfile
+
+# An IR function declaration (no body): a symbol the program leaves for the driver to provide.
+DECLARE = re.compile(r'declare\b[^@]*@"?([\w.$]+)"?\(')
+NVPTX = ["-target", "nvptx64-nvidia-cuda", "-Xclang", "-cl-ext=+cl_khr_fp16"]
+TARGETS = [
+    # name, clang target arguments, opt levels. Each compiles to LLVM IR, as PoCL's front end does (-Wpsabi
+    # and the C99 inline rules are the front end's); the declarations left in it are the undefined symbols.
+    ("spir64", ["-target", "spir64"], ["-O0", "-O2"]),
+    # clang 14 gives nvptx no cl_khr_fp16, and then declares no vload_half/vstore_half (core OpenCL C,
+    # fp16 storage's loads and stores); NVIDIA's driver has both, so the extension is turned on here.
+    ("nvptx64", NVPTX, ["-O0", "-O2"]),
+    ("amdgcn", ["-target", "amdgcn-amd-amdhsa", "-mcpu=gfx906", "-nogpulib"], ["-O0", "-O2"]),
+    ("x86_64-haswell", ["-target", "x86_64-unknown-linux-gnu", "-march=haswell"], ["-O2"]),
+    ("x86_64-skylake-avx512", ["-target", "x86_64-unknown-linux-gnu", "-march=skylake-avx512"], ["-O2"]),
+]
+
+
+def read_variants(path):
+    out = []
+    with open(path, encoding="utf-8") as f:
+        for line in f:
+            line = line.rstrip("\n")
+            if not line:
+                continue
+            program, _, options = line.partition("\t")
+            if (program, options) not in out:
+                out.append((program, options))
+    return out
+
+
+def compile_one(args, tmp, program, options, target, opt):
+    name, targs, _ = target
+    src = os.path.join(args.kernels, program + ".cl")
+    out = os.path.join(tmp, "%s.%s%s.%d.ll" % (program, name, opt, abs(hash(options))))
+    cmd = [args.clang, "-x", "cl", "-cl-std=CL1.2", "-Xclang", "-finclude-default-header", *targs, opt,
+           "-I", args.kernels, "-S", "-emit-llvm", "-o", out, src, *shlex.split(options)]
+    problems = []
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0 or r.stderr.strip():
+        problems.append("compiler output:\n" + r.stderr.strip())
+    if r.returncode == 0:
+        with open(out, encoding="utf-8") as f:
+            undefined = [m.group(1) for m in map(DECLARE.match, f) if m]
+        bad = [u for u in undefined if not u.startswith("_Z") and not u.startswith("llvm.")]
+        if bad:
+            problems.append("undefined non-builtin function(s): " + ", ".join(bad))
+        os.remove(out)
+    return (program, options, name, opt, " ".join(shlex.quote(c) for c in cmd), problems)
+
+
+def nvptx_private_bytes(args, tmp, program, options):
+    """{kernel: bytes} of the .local depot per kernel in the nvptx -O2 PTX."""
+    src = os.path.join(args.kernels, program + ".cl")
+    out = os.path.join(tmp, "%s.%d.ptx" % (program, abs(hash(options))))
+    cmd = [args.clang, "-x", "cl", "-cl-std=CL1.2", "-Xclang", "-finclude-default-header", *NVPTX,
+           "-O2", "-I", args.kernels, "-S", "-o", out, src, *shlex.split(options)]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if r.returncode != 0:
+        return None
+    sizes, current = {}, None
+    with open(out, encoding="utf-8") as f:
+        for line in f:
+            m = re.match(r"\s*\.(?:visible\s+)?\.entry\s+(\w+)", line)
+            if m:
+                current = m.group(1)
+                sizes[current] = 0
+            m = re.search(r"\.local\s+\.align\s+\d+\s+\.b8\s+__local_depot\d+\[(\d+)\]", line)
+            if m and current:
+                sizes[current] = int(m.group(1))
+    os.remove(out)
+    return sizes
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--kernels", required=True)
+    p.add_argument("--variants", required=True)
+    p.add_argument("--gpu-variants")
+    p.add_argument("--clang", default="clang-14")
+    p.add_argument("--jobs", type=int, default=os.cpu_count() or 2)
+    p.add_argument("--private-budget", type=int, default=0)
+    args = p.parse_args()
+    for tool in (args.clang,):
+        if subprocess.run(["sh", "-c", "command -v " + shlex.quote(tool)], capture_output=True).returncode != 0:
+            print("SKIPPED: %s not found (scripts/install-deps.sh installs clang-14)" % tool)
+            return 77
+    variants = read_variants(args.variants)
+    gpu = read_variants(args.gpu_variants) if args.gpu_variants else []
+    every = variants + [v for v in gpu if v not in variants]
+    if not every:
+        print("check_kernels: no variants in %s" % args.variants, file=sys.stderr)
+        return 2
+    failures = 0
+    with tempfile.TemporaryDirectory() as tmp, concurrent.futures.ThreadPoolExecutor(args.jobs) as pool:
+        jobs = [pool.submit(compile_one, args, tmp, prog, opts, t, opt)
+                for prog, opts in every for t in TARGETS for opt in t[2]]
+        for j in jobs:
+            program, options, name, opt, cmd, problems = j.result()
+            if problems:
+                failures += 1
+                print("FAIL %s.cl '%s' %s %s\n  %s\n  %s" % (program, options, name, opt, cmd, "\n  ".join(problems)))
+        print("%d variants x %d target builds: %d failed" % (len(every), len(jobs) // max(1, len(every)), failures))
+        over = 0
+        sizes = list(pool.map(lambda v: nvptx_private_bytes(args, tmp, *v), gpu))
+        for (program, options), s in zip(gpu, sizes):
+            if s is None:
+                continue  # the failure is reported above
+            for kernel, b in sorted(s.items()):
+                flag = ""
+                if args.private_budget and b > args.private_budget:
+                    over += 1
+                    flag = "  OVER the %d-byte budget" % args.private_budget
+                print("gpu-class private memory: %s.cl %s '%s': %d bytes per work-item%s" %
+                      (program, kernel, options, b, flag))
+    return 1 if failures or over else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -6,6 +6,7 @@
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -31,15 +32,19 @@ typedef __m256 vec;
 static const long kIters = 50L * 1000 * 1000;
 
 static void* run(void* arg) {
-  vec a = SET1(0.999999f), b = SET1(1e-6f), c[CHAINS];
-  for (int k = 0; k < CHAINS; ++k) c[k] = SET1((float)k);
+  // Twelve named accumulators, not an array: an array element the asm touches may be kept in memory,
+  // and a store-load round trip in each chain halved the rate.
+  const vec a = SET1(0.999999f), b = SET1(1e-6f);
+  vec c0 = SET1(0), c1 = SET1(1), c2 = SET1(2), c3 = SET1(3), c4 = SET1(4), c5 = SET1(5);
+  vec c6 = SET1(6), c7 = SET1(7), c8 = SET1(8), c9 = SET1(9), c10 = SET1(10), c11 = SET1(11);
   for (long i = 0; i < kIters; ++i) {
-#define STEP(k) c[k] = FMA(c[k], a, b); KEEP(c[k]);
-    STEP(0) STEP(1) STEP(2) STEP(3) STEP(4) STEP(5) STEP(6) STEP(7) STEP(8) STEP(9) STEP(10) STEP(11)
+#define STEP(c) c = FMA(c, a, b); KEEP(c);
+    STEP(c0) STEP(c1) STEP(c2) STEP(c3) STEP(c4) STEP(c5) STEP(c6) STEP(c7) STEP(c8) STEP(c9) STEP(c10) STEP(c11)
   }
+  const vec all[CHAINS] = {c0, c1, c2, c3, c4, c5, c6, c7, c8, c9, c10, c11};
   float sum = 0, lanes[LANES];
   for (int k = 0; k < CHAINS; ++k) {
-    *(vec*)lanes = c[k];
+    memcpy(lanes, &all[k], sizeof lanes);
     for (int l = 0; l < LANES; ++l) sum += lanes[l];
   }
   *(float*)arg = sum;

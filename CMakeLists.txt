@@ -45,9 +45,18 @@ add_custom_command(
   DEPENDS ${PSMNET_KERNELS} ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_kernels.cmake
   COMMENT "Embedding OpenCL kernels")
 
+# The shipped tile database (tiles/database.json), embedded the same way.
+set(PSMNET_TILE_DB_CPP "${CMAKE_CURRENT_BINARY_DIR}/generated/tile_database.cpp")
+add_custom_command(
+  OUTPUT "${PSMNET_TILE_DB_CPP}"
+  COMMAND ${CMAKE_COMMAND} -DINPUT=${CMAKE_CURRENT_SOURCE_DIR}/tiles/database.json -DOUTPUT=${PSMNET_TILE_DB_CPP}
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_tile_database.cmake
+  DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tiles/database.json ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_tile_database.cmake
+  COMMENT "Embedding the tile database")
+
 file(GLOB_RECURSE PSMNET_LIB_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/src/*.cpp")
 list(FILTER PSMNET_LIB_SOURCES EXCLUDE REGEX "/src/cli/")
-add_library(psmnet ${PSMNET_LIB_SOURCES} ${PSMNET_KERNEL_CPP})
+add_library(psmnet ${PSMNET_LIB_SOURCES} ${PSMNET_KERNEL_CPP} ${PSMNET_TILE_DB_CPP})
 add_library(psmnet_cl::psmnet ALIAS psmnet)
 target_include_directories(psmnet
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:include>

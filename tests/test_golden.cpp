@@ -8,6 +8,7 @@
 
 #include "io/array_io.hpp"
 #include "psmnet/psmnet.hpp"
+#include "cli_util.hpp"
 #include "test_util.hpp"
 
 using namespace psmnet;
@@ -133,3 +134,31 @@ TEST_CASE("sh_full fp16-storage: the whole Middlebury pair within 2e-2 px mean a
   REQUIRE(fs::exists(dir + "/sh_full_disp.npy"));
   run_case_fp16(dir, dir, {"sh_full", "psmnet_stackhourglass_seed1.tar", "motorcycle_left.png", "motorcycle_right.png", 192, false});
 }
+
+// Both tile sets on every machine: the shipped database's AVX2 entry (which an AVX2 CPU under PoCL gets by
+// default) and the built-in defaults (which an AVX-512 CPU gets), whatever this host matches.
+TEST_CASE("sh_small: the shipped pocl-avx2 tiles and the built-in tiles both equal the reference", "[golden][tiles]") {
+  const Case c{"sh_small", "psmnet_stackhourglass_seed1.tar", "crop_left.png", "crop_right.png", 64, false};
+  test::TempDir t;
+  test::ScopedEnv no_cache("PSMNET_TILE_CACHE", t / "no-such-cache.json");
+  {
+    test::ScopedEnv db("PSMNET_TILE_DATABASE", "pocl-avx2");
+    ModelOptions mo;
+    mo.device = test::device_selector();
+    Model model(std::string(PSMNET_TEST_DATA) + "/" + c.checkpoint, mo);
+    CHECK(model.tile_database_entry() == "pocl-avx2");
+    CHECK(model.database_layer_classes() == 21);  // every layer class of the stacked hourglass
+    CHECK(model.tuned_layer_classes() == 0);
+    run_case(PSMNET_TEST_DATA, PSMNET_TEST_DATA, c);
+  }
+  {
+    test::ScopedEnv db("PSMNET_TILE_DATABASE", "off");
+    ModelOptions mo;
+    mo.device = test::device_selector();
+    Model model(std::string(PSMNET_TEST_DATA) + "/" + c.checkpoint, mo);
+    CHECK(model.tile_database_entry().empty());
+    CHECK(model.database_layer_classes() == 0);
+    run_case(PSMNET_TEST_DATA, PSMNET_TEST_DATA, c);
+  }
+}
+

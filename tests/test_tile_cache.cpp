@@ -12,6 +12,7 @@
 #include "io/array_io.hpp"
 #include "model/layer_ops.hpp"
 #include "model/tile_cache.hpp"
+#include "model/tile_database.hpp"
 #include "model/tune.hpp"
 #include "psmnet/psmnet.hpp"
 #include "test_util.hpp"
@@ -435,3 +436,39 @@ TEST_CASE("tiles: the Winograd GEMM is a tile class, its work-group a tile field
   CHECK(candidates[0] == nlohmann::json({{"co", 8}, {"nt", 3}, {"wg_x", 8}, {"wg_y", 4}}));
   for (const auto& c : candidates) CHECK(128 % c["co"].get<int>() == 0);
 }
+
+TEST_CASE("tile database: the entry is chosen from the device's properties, or by name, or none", "[tiles]") {
+  ocl::DeviceInfo avx2, avx512, gpu, intel;
+  avx2.platform = avx512.platform = gpu.platform = "Portable Computing Language";
+  avx2.is_cpu = avx512.is_cpu = intel.is_cpu = true;
+  avx2.native_float_width = 8, avx512.native_float_width = 16, gpu.native_float_width = 8;
+  intel.platform = "Intel(R) OpenCL", intel.native_float_width = 8;
+  const std::string shipped = model::tile_database_text();
+  const auto e = model::match_tile_database(shipped, avx2);
+  REQUIRE(e);
+  CHECK(e->name == "pocl-avx2");
+  CHECK(e->tiles.size() == 21);
+  CHECK(e->tiles.at("conv3d 32->32 s1").at("co") == 16);  // one float16 (two ymm), where AVX-512 takes 32
+  CHECK_FALSE(model::match_tile_database(shipped, avx512));  // the built-in defaults were tuned there
+  CHECK_FALSE(model::match_tile_database(shipped, gpu));
+  CHECK_FALSE(model::match_tile_database(shipped, intel));
+  CHECK(model::match_tile_database(shipped, avx512, "pocl-avx2")->name == "pocl-avx2");
+  CHECK_THROWS_WITH(model::match_tile_database(shipped, avx2, "nope"), Catch::Contains("no entry named 'nope'"));
+  // A malformed database names its problem.
+  CHECK_THROWS_WITH(model::match_tile_database("[]", avx2), Catch::Contains("tile database: not a JSON object"));
+  CHECK_THROWS_WITH(model::match_tile_database(R"({"version": 1, "entries": [{"name": "x", "tiles": {}, "match": {"cpu": 1}}]})", avx2),
+                    Catch::Contains("unknown match field 'cpu'"));
+  // Every layer key of the entry is a class of the network's layers: a renamed class would go unused.
+  std::set<std::string> keys;
+  for (const auto& [k, spec] : model::architecture_layers(Architecture::StackHourglass, false))
+  {
+    keys.insert(model::layer_tile_key(spec));
+    if (spec.type == graph::OpType::Conv3dWinograd) keys.insert(model::layer_tile_key(model::direct_form(spec)));
+  }
+  keys.insert("regression");
+  for (const auto& [k, tiles] : e->tiles) {
+    INFO(k);
+    CHECK(keys.count(k) == 1);
+  }
+}
+

@@ -37,7 +37,9 @@ struct ModelOptions {
   bool profiling = false;                    // record per-kernel OpenCL profiling events
   // Register tiles tuned by `psmnet-cl tune` (psmnet::tune): "" = the default cache file
   // ($PSMNET_TILE_CACHE, else $XDG_CACHE_HOME or ~/.cache: psmnet-cl/tiles.json) when it exists;
-  // "none" = the built-in defaults only; else a path. Layers the cache does not name keep the defaults.
+  // "none" = the built-in defaults only; else a path. Layers the cache does not name take the shipped tile
+  // database's entry for the device's family (tiles/database.json; not with "none", nor with
+  // PSMNET_TILE_DATABASE=off), else the built-in defaults.
   // A cache file that exists but is not one throws Error(InvalidArgument) naming it.
   std::string tile_cache;
   // Called once, from the thread that builds, when a program build misses the driver's on-disk kernel
@@ -207,6 +209,10 @@ class Model {
   // "" or one line when the tiles are those of the same device under another driver version
   // (CL_DEVICE_VERSION): they still apply, and re-running `psmnet-cl tune` retunes them.
   std::string tile_cache_note() const;
+  // The shipped tile database entry that gave this Model the tiles of the layer classes its cache does not
+  // name, e.g. "pocl-avx2", and how many ("" and 0: none matched the device, or none was needed).
+  std::string tile_database_entry() const;
+  int database_layer_classes() const;
 
  private:
   struct Impl;

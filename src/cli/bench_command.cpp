@@ -73,6 +73,8 @@ struct DeviceResult {
   psmnet::Architecture architecture = psmnet::Architecture::Auto;
   std::string tile_cache;  // the tile cache file used ("" = built-in tiles)
   std::string tile_cache_note;  // "" or why the tiles are those of another driver version
+  std::string tile_database_entry;  // "" or the shipped database entry used for the classes the cache lacks
+  int database_classes = 0;
   int tuned_classes = 0;
   std::vector<double> times;
   double load_s = 0, build_s = 0, first_infer_s = 0;
@@ -166,6 +168,8 @@ DeviceResult bench_device(const BenchOptions& o, const std::string& selector, co
   r.tile_cache = model.tile_cache_path();
   r.tuned_classes = model.tuned_layer_classes();
   r.tile_cache_note = model.tile_cache_note();
+  r.tile_database_entry = model.tile_database_entry();
+  r.database_classes = model.database_layer_classes();
   t0 = Clock::now();
   (void)model.infer(left, right, io);
   r.first_infer_s = since(t0);
@@ -214,6 +218,7 @@ nlohmann::json to_json(const DeviceResult& r) {
                    {"load_s", r.load_s}, {"build_s", r.build_s}, {"first_infer_s", r.first_infer_s},
                    {"tile_cache", r.tile_cache}, {"tuned_layer_classes", r.tuned_classes},
                    {"tile_cache_note", r.tile_cache_note},
+                   {"tile_database_entry", r.tile_database_entry}, {"database_layer_classes", r.database_classes},
                    {"layers", layers}};
   if (!r.startup.is_null()) {
     j["startup"] = r.startup;
@@ -257,11 +262,15 @@ void print_report(const BenchOptions& o, const nlohmann::json& d) {
               "(no sharing: %.1f MiB)\n",
               arena / (1 << 20), lb > 0 ? arena / lb : 0.0, lb / (1 << 20), d["weights_bytes"].get<double>() / (1 << 20),
               (arena + d["weights_bytes"].get<double>()) / (1 << 20), d["unshared_bytes"].get<double>() / (1 << 20));
-  if (d["tile_cache"].get<std::string>().empty())
-    std::printf("  tiles: built-in defaults (no tile cache; see psmnet-cl tune)\n");
-  else
+  const std::string db = d.value("tile_database_entry", "");
+  if (!d["tile_cache"].get<std::string>().empty())
     std::printf("  tiles: %d layer classes from %s\n", d["tuned_layer_classes"].get<int>(),
                 d["tile_cache"].get<std::string>().c_str());
+  if (!db.empty())
+    std::printf("  tiles: %d layer classes from the shipped database entry '%s' (tiles/database.json)\n",
+                d.value("database_layer_classes", 0), db.c_str());
+  if (d["tile_cache"].get<std::string>().empty() && db.empty())
+    std::printf("  tiles: built-in defaults (no tile cache, no database entry for this device; see psmnet-cl tune)\n");
   if (d.contains("tile_cache_note") && !d["tile_cache_note"].get<std::string>().empty())
     std::printf("  tiles: %s\n", d["tile_cache_note"].get<std::string>().c_str());
   std::printf("  start: load %.2f s (kernel builds %.2f s), first inference %.2f s\n", d["load_s"].get<double>(),

@@ -1,12 +1,14 @@
 #include "model/loader.hpp"
 
 #include <algorithm>
+#include <optional>
 #include <set>
 #include <utility>
 #include <vector>
 
 #include "checkpoint/checkpoint.hpp"
 #include "model/tile_cache.hpp"
+#include "model/tile_database.hpp"
 #include "model/weights.hpp"
 
 namespace psmnet::model {
@@ -19,7 +21,21 @@ LoadedModel load_model(ocl::Runtime& rt, const std::string& path, const Architec
   const std::string cache_path = tile_cache == "none" ? "" : tile_cache.empty() ? default_tile_cache_path() : tile_cache;
   const TileCache tiles = TileCache::load(cache_path, rt.info());
   if (!tiles.empty()) m.tile_cache_path = cache_path, m.tile_cache_note = tiles.note();
-  std::set<std::string> tuned;
+  // "none" means the ops' built-in defaults alone: neither a cache nor the shipped database.
+  const std::optional<TileDatabaseEntry> db = tile_cache == "none" ? std::nullopt : shipped_tile_entry(rt.info());
+  const std::string db_label = db ? "tiles/database.json entry '" + db->name + "'" : "";
+  std::set<std::string> tuned, from_db;
+  // A layer class's tiles: the user's cache, else the database entry, else none (the op's default).
+  auto lookup = [&](TileSource& src) {
+    src.cache_path = cache_path;
+    src.tiles = src.key.empty() ? nullptr : tiles.find(src.key);
+    if (src.tiles) {
+      tuned.insert(src.key);
+    } else if (db && !src.key.empty()) {
+      if (auto it = db->tiles.find(src.key); it != db->tiles.end())
+        src.tiles = &it->second, src.cache_path = db_label, from_db.insert(src.key);
+    }
+  };
   const auto layers = architecture_layers(m.arch, half_storage);
   std::vector<std::pair<std::string, graph::LayerSpec>> order(layers.begin(), layers.end());
   if (reverse) std::reverse(order.begin(), order.end());
@@ -28,15 +44,11 @@ LoadedModel load_model(ocl::Runtime& rt, const std::string& path, const Architec
     check_folded(f, spec, path);
     TileSource src;
     src.key = layer_tile_key(spec);
-    src.cache_path = cache_path;
-    if (!src.key.empty()) src.tiles = tiles.find(src.key);
-    if (src.tiles) tuned.insert(src.key);
+    lookup(src);
     TileSource direct;  // a 3D Winograd layer's direct form: its own class's tiles
     if (spec.type == graph::OpType::Conv3dWinograd) {
       direct.key = layer_tile_key(direct_form(spec));
-      direct.cache_path = cache_path;
-      direct.tiles = tiles.find(direct.key);
-      if (direct.tiles) tuned.insert(direct.key);
+      lookup(direct);
       src.direct = &direct;
     }
     auto op = op_entry(spec.type).make_layer(rt, spec, f, src);
@@ -50,12 +62,11 @@ LoadedModel load_model(ocl::Runtime& rt, const std::string& path, const Architec
     if (!e.resolve_node_tiles) continue;
     TileSource src;
     src.key = layer_tile_key(weightless_spec(e.type));
-    src.cache_path = cache_path;
-    src.tiles = tiles.find(src.key);
-    if (src.tiles) tuned.insert(src.key);
+    lookup(src);
     m.node_tiles[e.type] = e.resolve_node_tiles(rt.info(), src);
   }
   m.tuned_classes = int(tuned.size());
+  if (!from_db.empty()) m.tile_database_entry = db->name, m.database_classes = int(from_db.size());
   return m;
 }
 

@@ -23,9 +23,12 @@ struct LoadedModel {
   std::string tile_cache_path;                            // "" when no tile cache applied
   std::string tile_cache_note;                            // "" or TileCache::note()
   int tuned_classes = 0;                                  // layer classes whose tiles came from the cache
+  std::string tile_database_entry;                        // "" or the shipped database entry that gave tiles
+  int database_classes = 0;                               // layer classes whose tiles came from it
 };
 
-// requested: nullptr = whatever the checkpoint holds. tile_cache: "" = the default path, "none" = none.
+// requested: nullptr = whatever the checkpoint holds. tile_cache: "" = the default path, "none" = none
+// (and no shipped database either: the ops' built-in defaults).
 // reverse: construct the layers (and so build their programs) in reverse order of their keys.
 // half_storage: the layers of fp16 storage (architecture_layers(a, true): the 3D part's weights as half).
 LoadedModel load_model(ocl::Runtime& rt, const std::string& checkpoint_path, const Architecture* requested,

@@ -187,6 +187,8 @@ std::vector<LayerProfile> Model::last_profile() const { return impl_->profile; }
 std::string Model::tile_cache_path() const { return impl_->loaded.tile_cache_path; }
 std::string Model::tile_cache_note() const { return impl_->loaded.tile_cache_note; }
 int Model::tuned_layer_classes() const { return impl_->loaded.tuned_classes; }
+std::string Model::tile_database_entry() const { return impl_->loaded.tile_database_entry; }
+int Model::database_layer_classes() const { return impl_->loaded.database_classes; }
 
 TuneReport tune(const TuneOptions& o, const std::function<void(const TunedLayerClass&)>& on_layer) {
   ocl::Runtime rt(o.device, /*profiling=*/true);

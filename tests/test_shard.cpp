@@ -132,11 +132,83 @@ TEST_CASE("shard options are checked before the model loads, one line naming the
     CHECK(r.err.find(c.phrase) != std::string::npos);
     CHECK_FALSE(fs::exists(out));
   }
-  // Sharding is for many pairs: with one pair it is refused, not ignored.
+  // Sharding is for many pairs: with one pair it is refused, not ignored, and the message says so (no list
+  // was given, so not "give one pair or many, not both").
   test::CliResult one = test::run_cli("infer --weights '" + kSh + "' --left a.png --right b.png --out '" + (t / "d.pfm") +
                                       "' --shard 0/2");
   CHECK(one.code == 3);
-  CHECK(one.err.find("give one pair") != std::string::npos);
+  CHECK(test::count_lines(one.err) == 1);
+  CHECK(one.err.find("--shard is for many pairs") != std::string::npos);
+  CHECK(one.err.find("not both") == std::string::npos);
+  test::CliResult both = test::run_cli("infer --weights '" + kSh + "' --left a.png --right b.png --out '" + (t / "d.pfm") +
+                                       "' --skip-existing --shard 0/2 --shard-count 2");
+  CHECK(both.err.find("--shard, --shard-count and --skip-existing are for many pairs") != std::string::npos);
+  test::CliResult list_too = test::run_cli("infer --weights '" + kSh + "' --left a.png --list '" + list + "' --out-dir '" +
+                                           out + "'");
+  CHECK(list_too.err.find("not both") != std::string::npos);
+  CHECK_FALSE(fs::exists(t / "d.pfm"));
+}
+
+// What `--shard "$SLURM_SHARD"` becomes when the variable is unset, blank values, and the CLI11 range
+// check's wording (a 300-digit bound) replaced by ours; infer and eval alike, all before the model loads.
+TEST_CASE("an empty or blank --shard, a bad --shard-count or --limit, an empty SLURM_ARRAY_TASK_STEP are refused", "[cli][shard]") {
+  test::TempDir t;
+  const std::string list = make_list(t.path, 2), out = t / "out";
+  const std::string infer = "infer --weights '" + kSh + "' --max-disparity 64 --list '" + list + "' --out-dir '" + out + "' ";
+  const std::string eval = "eval --dataset kitti2015 --root '" + (t / "kitti") + "' --weights '" + kSh + "' --json '" +
+                           (t / "e.json") + "' ";
+  const struct {
+    std::string args, env;
+    int code;
+    std::string phrase;
+  } cases[] = {
+      {infer + "--shard ''", "", 3, "--shard '' is empty: expected K/N"},
+      {infer + "--shard '  '", "", 3, "--shard '  ' is empty"},
+      {eval + "--shard ''", "", 3, "--shard '' is empty: expected K/N"},
+      {infer + "--shard auto", "SLURM_ARRAY_TASK_ID=1 SLURM_ARRAY_TASK_MIN=0 SLURM_ARRAY_TASK_COUNT=2 SLURM_ARRAY_TASK_STEP=", 3,
+       "SLURM_ARRAY_TASK_STEP='' is not a whole number >= 1"},
+      {infer + "--shard auto --shard-count 0", "JOB_COMPLETION_INDEX=0", 2, "--shard-count: '0' is not a whole number from 1 to 2147483647"},
+      {infer + "--shard auto --shard-count abc", "JOB_COMPLETION_INDEX=0", 2, "--shard-count: 'abc' is not a whole number from 1"},
+      {eval + "--shard auto --shard-count -1", "JOB_COMPLETION_INDEX=0", 2, "--shard-count: '-1' is not a whole number from 1"},
+      {eval + "--limit 0", "", 2, "--limit: '0' is not a whole number from 1 to 2147483647"},
+  };
+  for (auto& c : cases) {
+    test::CliResult r = test::expect_cli_error(c.args, c.code, c.phrase, "", c.env);
+    CHECK(r.err.size() < 200);  // no 300-digit bound
+    CHECK(r.out.empty());       // refused before the model loaded
+    CHECK_FALSE(fs::exists(out));
+    CHECK_FALSE(fs::exists(t / "e.json"));
+  }
+}
+
+// A 0-byte file, a stray or cut-short file, a folder and a FIFO where an output goes are not results: the
+// first two are inferred again, the last two are named and skipped (a FIFO is never written through).
+TEST_CASE("--skip-existing counts only a regular, non-empty file that reads as its format as done", "[cli][shard]") {
+  test::TempDir t;
+  const std::string list = make_list(t.path, 5), out = t / "out";
+  fs::create_directories(out);
+  { std::ofstream(out + "/p0.pfm"); }                             // 0 bytes
+  fs::create_directories(out + "/p1.pfm");                         // a folder
+  REQUIRE(::mkfifo((out + "/p2.pfm").c_str(), 0600) == 0);         // a FIFO
+  { std::ofstream(out + "/p3.pfm") << "Pf\n300 250\n-1\n"; }      // a header without its pixels
+  test::CliResult first = test::run_cli(batch(list, out, "--shard 4/5"));  // p4: a real result
+  REQUIRE(first.code == 0);
+  const Stamp p4 = stamp(out + "/p4.pfm");
+  test::CliResult r = test::run_cli(batch(list, out, "--skip-existing"));
+  INFO("stdout:\n" << r.out << "\nstderr:\n" << r.err);
+  CHECK(r.code == 3);
+  CHECK(test::count_lines(r.err) == 1);
+  CHECK(r.err.find("2 of 5 pairs skipped") != std::string::npos);
+  CHECK(r.out.find("[1/5] p0: '" + out + "/p0.pfm' exists but is not a finished .pfm (it is empty (0 bytes)): inferred again; 300x250 ") !=
+        std::string::npos);
+  CHECK(r.out.find("[2/5] p1: skipped: '" + out + "/p1.pfm' exists and is a folder, not a .pfm file") != std::string::npos);
+  CHECK(r.out.find("[3/5] p2: skipped: '" + out + "/p2.pfm' exists and is a FIFO, not a .pfm file") != std::string::npos);
+  CHECK(r.out.find("[4/5] p3: '" + out + "/p3.pfm' exists but is not a finished .pfm (") != std::string::npos);
+  CHECK(r.out.find("[5/5] p4: exists, left alone") != std::string::npos);
+  CHECK(stamp(out + "/p4.pfm") == p4);
+  for (const char* p : {"/p0.pfm", "/p3.pfm"}) test::check_sample_disparity(out + p);
+  CHECK(fs::is_directory(out + "/p1.pfm"));
+  CHECK(fs::is_fifo(out + "/p2.pfm"));
 }
 
 TEST_CASE("batch infer stops at the first No space left on device", "[cli][shard]") {

@@ -39,19 +39,33 @@ Shard checked(int index, int count, const std::string& from) {
 
 }  // namespace
 
+CLI::Validator whole_number_at_least(long lo) {
+  return CLI::Validator(
+      [lo](std::string& s) {
+        int v = 0;
+        return parse_int(s, lo, v) ? std::string()
+                                   : "'" + s + "' is not a whole number from " + std::to_string(lo) + " to " +
+                                         std::to_string(INT_MAX);
+      },
+      "INT>=" + std::to_string(lo));
+}
+
 void add_shard_options(CLI::App& sub, ShardOptions& o) {
   sub.add_option("--shard", o.spec,
                  "Run only shard K of N (0-based: items K, K+N, ... of the sorted list), or 'auto' from Slurm's "
-                 "SLURM_ARRAY_TASK_* or Kubernetes' JOB_COMPLETION_INDEX (with --shard-count)");
+                 "SLURM_ARRAY_TASK_* or Kubernetes' JOB_COMPLETION_INDEX (with --shard-count)")
+      ->each([&o](const std::string&) { o.spec_given = true; });
   sub.add_option("--shard-count", o.shard_count, "With --shard auto and JOB_COMPLETION_INDEX: the number of shards (the Job's completions)")
-      ->check(CLI::PositiveNumber);
+      ->check(whole_number_at_least(1));
 }
 
 Shard resolve_shard(const ShardOptions& o, const EnvLookup& env) {
-  if (o.spec.empty()) {
+  if (!o.given()) {
     if (o.shard_count > 0) invalid("--shard-count needs --shard auto");
     return {};
   }
+  if (o.spec.find_first_not_of(" \t\r\n") == std::string::npos)
+    invalid("--shard '" + o.spec + "' is empty: expected K/N (0 <= K < N, e.g. 0/4) or auto (was it set from an unset variable?)");
   if (o.spec != "auto") {
     if (o.shard_count > 0) invalid("--shard-count goes with --shard auto, not --shard " + o.spec);
     auto slash = o.spec.find('/');
@@ -62,8 +76,8 @@ Shard resolve_shard(const ShardOptions& o, const EnvLookup& env) {
   }
   if (env("SLURM_ARRAY_TASK_ID")) {
     if (o.shard_count > 0) invalid("--shard auto under Slurm takes the count from SLURM_ARRAY_TASK_COUNT: drop --shard-count");
-    if (const char* step = env("SLURM_ARRAY_TASK_STEP"); step && std::string(step) != "1")
-      invalid(std::string("--shard auto: SLURM_ARRAY_TASK_STEP=") + step +
+    if (env("SLURM_ARRAY_TASK_STEP") && env_int(env, "SLURM_ARRAY_TASK_STEP", 1) != 1)
+      invalid(std::string("--shard auto: SLURM_ARRAY_TASK_STEP=") + env("SLURM_ARRAY_TASK_STEP") +
               ": a stepped array (--array=A-B:S) does not number its tasks 0..N-1; submit with step 1, or use --shard K/N");
     int id = env_int(env, "SLURM_ARRAY_TASK_ID", 0), min = env_int(env, "SLURM_ARRAY_TASK_MIN", 0);
     int count = env_int(env, "SLURM_ARRAY_TASK_COUNT", 1);

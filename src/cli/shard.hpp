@@ -17,12 +17,20 @@ struct Shard {
 };
 
 struct ShardOptions {
-  std::string spec;     // "" (everything), "K/N" or "auto"
+  std::string spec;     // "K/N" or "auto" (unset: everything)
   int shard_count = 0;  // --shard-count, for auto with JOB_COMPLETION_INDEX
+  // Whether --shard was on the command line at all: `--shard ""` (an unset "$SLURM_SHARD") is given, and
+  // refused as malformed, not taken as "no sharding".
+  bool spec_given = false;
+  bool given() const { return spec_given || !spec.empty(); }
 };
 
 // Registers --shard and --shard-count on a subcommand.
 void add_shard_options(CLI::App& sub, ShardOptions& o);
+
+// A CLI11 check for a whole number in [lo, INT_MAX] with our wording ("--FLAG 'abc' is not a whole number
+// >= 1"), instead of CLI11's range text with a 300-digit double bound.
+CLI::Validator whole_number_at_least(long lo);
 
 // Looks a variable up (std::getenv in the CLI; a map in tests).
 using EnvLookup = std::function<const char*(const char*)>;

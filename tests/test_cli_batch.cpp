@@ -128,6 +128,13 @@ TEST_CASE("cli batch: bad combinations and list files are one-line errors", "[cl
   test::expect_cli_error(w + "--list '" + (t / "dup.txt") + "' --out-dir '" + (t / "o") + "' --color c.png", 3,
                          "use them with a single pair");
   test::expect_cli_error(w + "--left '" + kLeft + "' --right '" + kRight + "'", 3, "infer needs --left, --right and --out");
+  // One folder as both sides pairs every image with itself: refused by identity, whatever the spelling.
+  fs::create_directories(t / "ld");
+  fs::copy_file(kLeft, t / "ld/a.png");
+  fs::create_directory_symlink(t / "ld", t / "ld_link");
+  for (const std::string& right : {t / "ld", t / "ld/.", t / "ld_link", t / "ld/../ld/"})
+    test::expect_cli_error(w + "--left-dir '" + (t / "ld") + "' --right-dir '" + right + "' --out-dir '" + (t / "o") + "'", 3,
+                           "' are the same folder: every image would be paired with itself");
   test::expect_cli_error(w + "--list x --out-dir y --format jpg", 2, "--format");
   CHECK_FALSE(fs::exists(t / "o"));
 }

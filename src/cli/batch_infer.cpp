@@ -11,9 +11,14 @@
 #include <set>
 #include <sstream>
 
+#include <sys/stat.h>
+
+#include <opencv2/imgcodecs.hpp>
+
 #include "cli/cli_io.hpp"
 #include "cli/path_guard.hpp"
 #include "cli/progress.hpp"
+#include "io/array_io.hpp"
 #include "io/files.hpp"
 #include "model/architecture.hpp"
 
@@ -33,6 +38,10 @@ std::vector<Pair> from_folders(const BatchInputs& b) {
   std::error_code ec;
   for (const std::string* d : {&b.left_dir, &b.right_dir})
     if (!fs::is_directory(*d, ec)) throw Error(ErrorCode::Io, "folder '" + *d + "' does not exist");
+  // By identity (device and inode), so "ld", "./ld/" and a symlink to it are one folder.
+  if (file_identity(b.left_dir) == file_identity(b.right_dir))
+    invalid("--left-dir '" + b.left_dir + "' and --right-dir '" + b.right_dir +
+            "' are the same folder: every image would be paired with itself");
   std::vector<Pair> pairs;
   for (const auto& e : fs::directory_iterator(b.left_dir, ec)) {
     if (!e.is_regular_file() || !is_image_file(e.path())) continue;
@@ -111,6 +120,37 @@ bool no_space_left(const Error& e) {
          (m.find(std::strerror(ENOSPC)) != std::string::npos || m.find(std::strerror(EDQUOT)) != std::string::npos);
 }
 
+const char* file_kind(mode_t m) {
+  return S_ISDIR(m) ? "a folder" : S_ISFIFO(m) ? "a FIFO" : S_ISCHR(m) ? "a character device" : S_ISBLK(m) ? "a block device"
+         : S_ISSOCK(m) ? "a socket" : "not a regular file";
+}
+
+// Why the existing regular file `path` is not a finished disparity of its format ("" when it is one): a
+// run killed mid-write leaves no partial file (atomic writes), but a 0-byte file, a stray file or one a
+// disk error cut short is not a result.
+std::string not_a_result(const std::string& path, const std::string& format, std::uintmax_t bytes) {
+  if (bytes == 0) return "it is empty (0 bytes)";
+  try {
+    if (format == "pfm") {
+      if (io::read_pfm(path).shape.size() != 2) return "it is not a one-channel PFM";
+    } else if (format == "npy") {
+      if (io::read_npy(path).shape.size() != 2) return "it is not a 2-D .npy";
+    } else {
+      cv::Mat m;
+      try {
+        m = cv::imread(path, cv::IMREAD_UNCHANGED);
+      } catch (const cv::Exception&) {
+        m.release();
+      }
+      if (m.empty()) return "it is not a readable PNG";
+      if (m.type() != CV_16UC1) return "it is not a 16-bit one-channel PNG";
+    }
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
 void report_skipped(const std::vector<std::string>& skipped) {
   if (skipped.empty()) return;
   std::printf("Skipped (%zu):\n", skipped.size());
@@ -119,6 +159,16 @@ void report_skipped(const std::vector<std::string>& skipped) {
 }
 
 }  // namespace
+
+std::string BatchInputs::batch_only_flags() const {
+  std::vector<std::string> f;
+  if (shard.given()) f.push_back("--shard");
+  if (shard.shard_count > 0) f.push_back("--shard-count");
+  if (skip_existing) f.push_back("--skip-existing");
+  std::string s;
+  for (std::size_t i = 0; i < f.size(); ++i) s += (i == 0 ? "" : i + 1 == f.size() ? " and " : ", ") + f[i];
+  return s;
+}
 
 void add_batch_options(CLI::App& infer, BatchInputs& b) {
   infer.add_option("--left-dir", b.left_dir, "Many pairs: folder of left images (right images: same names in --right-dir)");
@@ -130,7 +180,8 @@ void add_batch_options(CLI::App& infer, BatchInputs& b) {
   infer.add_option("--format", b.format, "Many pairs: pfm, png or npy")->check(CLI::IsMember({"pfm", "png", "npy"}))->capture_default_str();
   add_shard_options(infer, b.shard);
   infer.add_flag("--skip-existing", b.skip_existing,
-                 "Many pairs: leave outputs that already exist alone (not checked: which weights or D made them)");
+                 "Many pairs: leave outputs that already exist alone when they are a non-empty regular file that reads "
+                 "as a disparity of --format (not checked: which weights or D made them); others are inferred again");
 }
 
 std::vector<Pair> select_batch_shard(const BatchInputs& b, const std::vector<Pair>& pairs) {
@@ -196,13 +247,28 @@ void run_batch(Model& model, const InferOptions& options, const BatchInputs& b, 
     const std::string out = output_path(b, p);
     std::string line = "[" + std::to_string(i + 1) + "/" + std::to_string(pairs.size()) + "] " + p.name + ": ";
     auto t0 = std::chrono::steady_clock::now();
-    std::error_code exists_ec;
-    if (b.skip_existing && fs::exists(out, exists_ec)) {
-      progress.clear();
-      std::printf("%sexists, left alone -> %s\n", line.c_str(), out.c_str());
-      std::fflush(stdout);
-      continue;
+    struct stat st {};
+    std::string redo;  // why an existing output is inferred again
+    if (b.skip_existing && ::stat(out.c_str(), &st) == 0) {
+      const std::string why = S_ISREG(st.st_mode) ? not_a_result(out, b.format, std::uintmax_t(st.st_size)) : "";
+      if (S_ISREG(st.st_mode) && why.empty()) {
+        progress.clear();
+        std::printf("%sexists, left alone -> %s\n", line.c_str(), out.c_str());
+        std::fflush(stdout);
+        continue;
+      }
+      if (!S_ISREG(st.st_mode)) {  // never written through (a FIFO would block): the pair is skipped
+        const std::string m = "'" + out + "' exists and is " + file_kind(st.st_mode) + ", not a ." + b.format +
+                              " file: move it away";
+        skipped.push_back(p.name + ": " + m);
+        progress.clear();
+        std::printf("%sskipped: %s\n", line.c_str(), m.c_str());
+        std::fflush(stdout);
+        continue;
+      }
+      redo = "'" + out + "' exists but is not a finished ." + b.format + " (" + why + "): inferred again; ";
     }
+    line += redo;
     try {
       if (p.right.empty()) throw Error(ErrorCode::Io, "no right image named like '" + p.left + "' in '" + b.right_dir + "'");
       cv::Mat left = read_image(p.left);

@@ -14,10 +14,12 @@ struct BatchInputs {
   std::string left_dir, right_dir, list, out_dir, format = "pfm";
   ShardOptions shard;
   bool skip_existing = false;  // leave outputs that exist alone (whatever weights or D made them)
-  bool active() const {
-    return !left_dir.empty() || !right_dir.empty() || !list.empty() || !out_dir.empty() || !shard.spec.empty() ||
-           shard.shard_count > 0 || skip_existing;
-  }
+  // Any many-pairs source or output (--left-dir, --right-dir, --list, --out-dir).
+  bool has_source() const { return !left_dir.empty() || !right_dir.empty() || !list.empty() || !out_dir.empty(); }
+  // The flags that mean many pairs without naming any (--shard, --shard-count, --skip-existing), as
+  // "--shard and --skip-existing"; "" when none is given.
+  std::string batch_only_flags() const;
+  bool active() const { return has_source() || !batch_only_flags().empty(); }
 };
 
 struct Pair {

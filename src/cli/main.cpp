@@ -247,8 +247,13 @@ int main(int argc, char** argv) {
       io.max_disparity = max_disp;
       io.align_corners = align_corners;
       if (batch.active()) {
-        if (!left_path.empty() || !right_path.empty() || !out_path.empty())
-          throw Error(ErrorCode::InvalidArgument, "give one pair (--left, --right, --out) or many (--left-dir/--list, --out-dir), not both");
+        if (!left_path.empty() || !right_path.empty() || !out_path.empty()) {
+          if (batch.has_source())
+            throw Error(ErrorCode::InvalidArgument, "give one pair (--left, --right, --out) or many (--left-dir/--list, --out-dir), not both");
+          const std::string flags = batch.batch_only_flags();
+          throw Error(ErrorCode::InvalidArgument, flags + (flags.find(' ') == std::string::npos ? " is" : " are") +
+                                                      " for many pairs (--left-dir and --right-dir, or --list, with --out-dir), not for one pair (--left, --right, --out)");
+        }
         if (extra.wants_any())
           throw Error(ErrorCode::InvalidArgument, "--color, --confidence, --depth and --ply name one file: use them with a single pair");
         // Everything that needs no weights is checked before the checkpoint is read.

@@ -587,6 +587,10 @@ TEST_CASE("eval middlebury: one scene with a bad calib.txt is skipped, not the r
   CHECK(j.at("skipped")[0].at("name") == "Bad");
 }
 
+namespace {
+bool w_complete(const std::string& path) { return nlohmann::json::parse(slurp(path)).at("complete") == true; }
+}  // namespace
+
 // Shards of a 3-frame KITTI set (0/2 = frames 0 and 2, 1/2 = frame 1) merged by eval-merge give one
 // unsharded run's counts exactly and its EPE and rates within 1e-9 relative.
 TEST_CASE("eval --shard and eval-merge equal the unsharded eval", "[eval][shard]") {
@@ -598,8 +602,10 @@ TEST_CASE("eval --shard and eval-merge equal the unsharded eval", "[eval][shard]
   write_kitti_png(base / "disp_noc_0/000002_10.png", constant(9.f, false, 0.f));
   const std::string root = t.path.string();
   Result whole = run(eval_args("kitti2015", root, "", t / "whole.json"));
-  Result s0 = run(eval_args("kitti2015", root, "", t / "s0.json") + " --shard 0/2");
-  Result s1 = psmnet::test::run_cli(eval_args("kitti2015", root, "", t / "s1.json") + " --shard auto --shard-count 2",
+  // Both shards into one --out-dir; shard 1 names the root another way (the same folder by identity).
+  Result s0 = run(eval_args("kitti2015", root, t / "out", t / "s0.json") + " --shard 0/2");
+  Result s1 = psmnet::test::run_cli(eval_args("kitti2015", root + "/./training/..", t / "out", t / "s1.json") +
+                                        " --shard auto --shard-count 2",
                                     "JOB_COMPLETION_INDEX=1");
   INFO("whole:\n" << whole.out << whole.err << "\ns0:\n" << s0.out << s0.err << "\ns1:\n" << s1.out << s1.err);
   REQUIRE(whole.code == 0);
@@ -611,6 +617,24 @@ TEST_CASE("eval --shard and eval-merge equal the unsharded eval", "[eval][shard]
   CHECK(j0.at("images")[1].at("name") == "000002_10");
   CHECK(j1.at("images").size() == 1);
   CHECK(j1.at("images")[0].at("name") == "000001_10");
+  // What makes shards comparable is recorded: the root by identity, the checkpoint by content.
+  CHECK(j0.at("root_canonical") == fs::canonical(t.path).string());
+  CHECK(j1.at("root_canonical") == j0.at("root_canonical"));
+  CHECK(j0.at("weights_sha256") == "b36a53f1dcc4d61023a323b67cf8a672671a593e4f0d87e08df344bbf7af25b8");  // sha256sum
+  CHECK(j0.at("architecture") == "stackhourglass");
+  CHECK(j0.at("precision") == "fp32");
+  CHECK(j0.at("limit").is_null());
+  CHECK(j0.at("dataset_samples") == 3);
+  CHECK(j0.at("complete") == false);
+  CHECK(w_complete(t / "whole.json"));
+  CHECK(j0.at("psmnet_cl_version").get<std::string>().size() > 0);
+  // Shards sharing an --out-dir keep their own CSV (a shared eval.csv kept only the last shard's rows).
+  CHECK_FALSE(fs::exists(t.path / "out" / "eval.csv"));
+  CHECK(read_csv(t.path / "out" / "eval.shard-0-of-2.csv").size() == 2);
+  CHECK(read_csv(t.path / "out" / "eval.shard-1-of-2.csv").size() == 1);
+  CHECK(read_csv(t.path / "out" / "eval.shard-1-of-2.csv").count("000001_10") == 1);
+  for (const char* n : {"000000_10", "000001_10", "000002_10"})
+    CHECK(fs::is_regular_file(t.path / "out" / "error_maps" / (std::string(n) + ".png")));
 
   Result m = run("eval-merge '" + (t / "s1.json") + "' '" + (t / "s0.json") + "' --json '" + (t / "merged.json") + "'");
   INFO("merge:\n" << m.out << m.err);
@@ -645,6 +669,83 @@ TEST_CASE("eval --shard and eval-merge equal the unsharded eval", "[eval][shard]
   Result mixed = run("eval-merge '" + (t / "s0.json") + "' '" + (t / "whole.json") + "'");
   CHECK(mixed.code == 3);
   CHECK(mixed.err.find("whole.json") != std::string::npos);
+  CHECK(g.at("complete") == true);
+  CHECK(g.at("missing_shards").empty());
+
+  // A missing shard is an error unless --allow-partial, which marks the result incomplete.
+  psmnet::test::expect_cli_error("eval-merge '" + (t / "s0.json") + "' --json '" + (t / "part.json") + "'", 3,
+                                 "shard(s) 1 of 2 not given: the 1 given cover 2 of 3 samples", t / "part.json");
+  Result partial = run("eval-merge '" + (t / "s0.json") + "' --allow-partial --json '" + (t / "part.json") + "'");
+  INFO(partial.out << partial.err);
+  REQUIRE(partial.code == 0);
+  auto p = nlohmann::json::parse(slurp(t / "part.json"));
+  CHECK(p.at("complete") == false);
+  CHECK(p.at("missing_shards") == nlohmann::json::array({1}));
+  CHECK(p.at("samples") == 2);
+  CHECK(partial.out.find("note: shard(s) 1 of 2 not given (--allow-partial)") != std::string::npos);
+  // ... and a partial result cannot pass for a whole run later.
+  psmnet::test::expect_cli_error("eval-merge '" + (t / "part.json") + "'", 3, "'samples' is 2, but shard 0/1 of 3 samples holds 3");
+
+  // Hand-edited, corrupt or foreign shards: one line naming the file and the field, exit 3, nothing written.
+  const std::string text0 = slurp(t / "s0.json"), text1 = slurp(t / "s1.json");
+  auto refused = [&](const std::string& text, const std::string& phrase, bool edit_shard_1 = false) {
+    const std::string bad = t / "bad.json", out = t / "bad_out.json";
+    { std::ofstream(bad, std::ios::binary) << text; }
+    const std::string other = edit_shard_1 ? t / "s0.json" : t / "s1.json";
+    Result r = psmnet::test::expect_cli_error("eval-merge '" + other + "' '" + bad + "' --json '" + out + "'", 3, phrase, out);
+    CHECK(r.err.find("bad.json") != std::string::npos);
+    CHECK(r.err.find("json.exception") == std::string::npos);
+  };
+  auto edited = [&](auto edit, bool shard_1 = false) {
+    nlohmann::json j = nlohmann::json::parse(shard_1 ? text1 : text0);
+    edit(j);
+    return j.dump(2);
+  };
+  using J = nlohmann::json;
+  refused(edited([](J& j) { j["sums"]["all"]["bad1"] = 1000000000; }), "'sums.all.bad1' is 1000000000, more than its 'count'");
+  refused(edited([](J& j) { j["sums"]["all"]["count"] = -5; }), "'sums.all.count' is -5, not a whole number from 0 to");
+  refused(edited([](J& j) { j["sums"]["all"]["abs_sum"] = 1e308; }), "'sums.all.abs_sum' is 1e+308, more than");
+  refused(edited([](J& j) { j["sums"]["all"]["abs_sum"] = -1.0; }), "'sums.all.abs_sum' is -1.0, not a finite number >= 0");
+  refused(edited([](J& j) { j["evaluated"] = -3; }), "'evaluated' is -3, not a whole number");
+  {
+    std::string big = edited([](J& j) { j["sums"]["all"]["count"] = 123456789123; });
+    big.replace(big.find("123456789123"), 12, "18446744073709551621");  // 2^64 + 5
+    refused(big, "'sums.all.count' is 1.8446744073709552e+19, not a whole number");
+  }
+  refused(edited([](J& j) { j["sums"]["all"]["count"] = 2.5; }), "'sums.all.count' is 2.5, not a whole number");
+  refused(edited([](J& j) { j["sums"]["noc"]["count"] = j["sums"]["all"]["count"].get<long>() + 1; }),
+          "'sums.noc.count' is");
+  refused(edited([](J& j) { j["sums"]["with_noc"] = 99; }), "'sums.with_noc' is 99, more than 'evaluated' 2");
+  refused(edited([](J& j) { j["images"] = J::array(); }), "'images' has 0 entries, but 'evaluated' is 2");
+  refused(edited([](J& j) { j["images"][0]["all"]["count"] = 7; }), "but its images' counts add up to");
+  refused(edited([](J& j) { j["images"][0]["name"] = "000002_10"; }), "sample '000002_10' is also in");
+  refused(edited([](J& j) { j["images"][0]["name"] = "000000_10"; }, true), "sample '000000_10' is also in", true);
+  refused(edited([](J& j) { j["samples"] = 3; }), "'samples' is 3, but shard 0/2 of 3 samples holds 2");
+  refused(edited([](J& j) { j["dataset_samples"] = 4; }), "its 'dataset_samples' 4 differs from 3");
+  refused(edited([](J& j) { j["precision"] = "fp16-storage"; }), "its 'precision' \"fp16-storage\" differs from \"fp32\"");
+  refused(edited([](J& j) { j["architecture"] = "basic"; }), "its 'architecture' \"basic\" differs from \"stackhourglass\"");
+  refused(edited([](J& j) { j["weights_sha256"] = std::string(64, '0'); }), "its 'weights_sha256' \"0000");
+  refused(edited([](J& j) { j["limit"] = 1; }), "its 'limit' 1 differs from null");
+  refused(edited([](J& j) { j["root_canonical"] = "/elsewhere/kitti"; }), "its 'root_canonical' \"/elsewhere/kitti\" differs");
+  refused(edited([](J& j) { j["align_corners"] = true; }), "its 'align_corners' true differs from false");
+  refused(edited([](J& j) { j.erase("weights_sha256"); }), "'weights_sha256' is missing");
+  refused(edited([](J& j) { j["sums"] = J::array(); }), "'sums' is an array, not an object");
+  refused(edited([](J& j) { j["shard"]["index"] = "0"; }), "'shard.index' is a string, not a whole number");
+  refused(text0.substr(0, text0.size() / 2), "is not valid JSON (it ends too early at byte");
+  {
+    std::string nan = text0;
+    nan.replace(nan.find("\"abs_sum\": ") + 11, 1, "NaN, \"x\": ");
+    refused(nan, "is not valid JSON (it breaks at byte");
+  }
+  refused("[]", "is an array, not an eval --json object");
+  // A file above the cap is refused from its size alone (sparse: no 64 MiB written).
+  {
+    const std::string huge = t / "huge.json";
+    { std::ofstream(huge) << "{"; }
+    fs::resize_file(huge, (std::uintmax_t(64) << 20) + 1);
+    psmnet::test::expect_cli_error("eval-merge '" + (t / "s1.json") + "' '" + huge + "'", 3,
+                                   "is 67108865 bytes, more than the 64 MiB a shard JSON may be");
+  }
 }
 
 TEST_CASE("eval --json - prints the JSON alone on stdout, the per-image lines on stderr", "[eval]") {

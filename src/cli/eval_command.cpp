@@ -16,12 +16,14 @@
 #include <sstream>
 
 #include "cli/cli_io.hpp"
+#include "cli/eval_report.hpp"
 #include "cli/path_guard.hpp"
 #include "cli/progress.hpp"
 #include "eval/datasets.hpp"
 #include "eval/metrics.hpp"
 #include "io/array_io.hpp"
 #include "io/files.hpp"
+#include "io/sha256.hpp"
 #include "model/architecture.hpp"
 #include "psmnet/psmnet.hpp"
 
@@ -46,14 +48,7 @@ cv::Mat read_bgr(const std::string& path) {
 
 std::string size_str(const cv::Mat& m) { return std::to_string(m.cols) + "x" + std::to_string(m.rows); }
 
-std::string fmt(const char* f, double v) {
-  if (!std::isfinite(v)) return "n/a";
-  char buf[64];
-  std::snprintf(buf, sizeof buf, f, v);
-  return buf;
-}
 
-std::string pct(double fraction) { return std::isfinite(fraction) ? fmt("%.3f", 100.0 * fraction) + "%" : "n/a"; }
 
 // "EPE 1.2345 D1 12.345% bad-1 ... (n px)"
 std::string metrics_line(const eval::Metrics& m) {
@@ -80,11 +75,6 @@ std::string csv_metrics(const eval::Metrics& m) {
          csv_num(m.bad3) + "," + std::to_string(m.count);
 }
 
-nlohmann::json json_metrics(const eval::Metrics& m) {
-  auto v = [](double x) { return std::isfinite(x) ? nlohmann::json(x) : nlohmann::json(nullptr); };
-  return {{"epe", v(m.epe)}, {"d1", v(m.d1)},     {"bad1", v(m.bad1)},
-          {"bad2", v(m.bad2)}, {"bad3", v(m.bad3)}, {"count", m.count}};
-}
 
 // |err| on a fixed 0..8 px scale through the JET colour map; invalid ground truth black.
 void write_error_map(const std::string& path, const cv::Mat& disp, const cv::Mat& gt) {
@@ -109,12 +99,18 @@ std::string file_safe(const std::string& name) {
   return s;
 }
 
+// eval.csv; with --shard K/N (N > 1) eval.shard-K-of-N.csv, so shards sharing an --out-dir keep their rows.
+std::string csv_name(const Shard& shard) {
+  if (shard.count == 1) return "eval.csv";
+  return "eval.shard-" + std::to_string(shard.index) + "-of-" + std::to_string(shard.count) + ".csv";
+}
+
 std::string error_map_path(const fs::path& maps_dir, const eval::Sample& s) {
   return (maps_dir / (file_safe(s.name) + ".png")).string();
 }
 
 // No output (eval.csv, an error map, --json) may be a dataset file, the weights or another output.
-void check_output_paths(const EvalOptions& o, const std::vector<eval::Sample>& samples) {
+void check_output_paths(const EvalOptions& o, const Shard& shard, const std::vector<eval::Sample>& samples) {
   PathGuard guard;
   guard.input("--weights", o.weights);
   for (const eval::Sample& s : samples) {
@@ -122,69 +118,16 @@ void check_output_paths(const EvalOptions& o, const std::vector<eval::Sample>& s
     if (s.calib) guard.input("--root", (fs::path(s.left).parent_path() / "calib.txt").string());  // Middlebury
   }
   if (!o.out_dir.empty()) {
-    guard.output("--out-dir", (fs::path(o.out_dir) / "eval.csv").string());
+    guard.output("--out-dir", (fs::path(o.out_dir) / csv_name(shard)).string());
     for (const eval::Sample& s : samples) guard.output("--out-dir", error_map_path(fs::path(o.out_dir) / "error_maps", s));
   }
   guard.output("--json", o.json);
 }
 
-// An eval --json file (a regular file, capped: it holds one entry per image).
-std::string read_eval_json(const std::string& path) {
-  io::check_input_file(path, "eval JSON", std::uintmax_t(1) << 30);
-  std::ifstream in(path, std::ios::binary);
-  std::ostringstream s;
-  s << in.rdbuf();
-  if (!in && !in.eof()) throw Error(ErrorCode::Io, "cannot read '" + path + "'");
-  return s.str();
-}
 
-nlohmann::json json_sums(const eval::MetricsAccumulator& a) {
-  return {{"abs_sum", a.abs_sum}, {"count", a.count}, {"d1", a.d1}, {"bad1", a.bad1}, {"bad2", a.bad2}, {"bad3", a.bad3}};
-}
 
-eval::MetricsAccumulator sums_from_json(const nlohmann::json& j) {
-  eval::MetricsAccumulator a;
-  a.abs_sum = j.at("abs_sum").get<double>();
-  a.count = j.at("count").get<std::size_t>();
-  a.d1 = j.at("d1").get<std::size_t>();
-  a.bad1 = j.at("bad1").get<std::size_t>();
-  a.bad2 = j.at("bad2").get<std::size_t>();
-  a.bad3 = j.at("bad3").get<std::size_t>();
-  return a;
-}
 
-void print_summary(const std::string& dataset, std::size_t evaluated,
-                   const std::vector<std::pair<std::string, std::string>>& skipped, const eval::Metrics& sum_all,
-                   const eval::Metrics& sum_noc, bool with_noc) {
-  auto row = [](const char* label, const eval::Metrics& m) {
-    char buf[256];
-    std::snprintf(buf, sizeof buf, "  %-4s %10s %9s %9s %9s %9s %12zu\n", label, fmt("%.4f", m.epe).c_str(),
-                  pct(m.d1).c_str(), pct(m.bad1).c_str(), pct(m.bad2).c_str(), pct(m.bad3).c_str(), m.count);
-    return std::string(buf);
-  };
-  std::cout << "\nSummary: " << dataset << ", " << evaluated << " evaluated, " << skipped.size()
-            << " skipped; pooled over the valid ground-truth pixels of all images\n";
-  char head[256];
-  std::snprintf(head, sizeof head, "  %-4s %10s %9s %9s %9s %9s %12s\n", "", "EPE", "D1", "bad-1", "bad-2", "bad-3", "pixels");
-  std::cout << head << row("all", sum_all);
-  if (with_noc)
-    std::cout << row("noc", sum_noc);
-  else
-    std::cout << "  noc  n/a (no non-occluded ground truth in these samples)\n";
-  if (!skipped.empty()) {
-    std::cout << "Skipped (" << skipped.size() << "):\n";
-    for (auto& [name, why] : skipped) std::cout << "  " << name << ": " << why << "\n";
-  }
-  std::cout << std::flush;
-}
 
-// "3 of 7 samples skipped (listed above): a, b, c"
-std::string skipped_message(const std::vector<std::pair<std::string, std::string>>& skipped, std::size_t of) {
-  std::string names;
-  for (std::size_t k = 0; k < skipped.size() && k < 5; ++k) names += (k ? ", " : "") + skipped[k].first;
-  if (skipped.size() > 5) names += ", ...";
-  return std::to_string(skipped.size()) + " of " + std::to_string(of) + " samples skipped (listed above): " + names;
-}
 
 }  // namespace
 
@@ -202,9 +145,9 @@ void add_eval_command(CLI::App& app, EvalOptions& o) {
   ev->add_flag("--align-corners", o.align_corners, "Upsample with align_corners=True (PyTorch 0.4.0 checkpoints)");
   ev->add_option("--device", o.device, "Device index or name substring (default: first CPU device)");
   ev->add_option("--precision", o.precision, "fp32 (default) or fp16-storage: the 3D part's tensors held as half, arithmetic in float (about half the arena)")->check(CLI::IsMember(std::vector<std::string>{"fp32", "fp16-storage"}));
-  ev->add_option("--out-dir", o.out_dir, "Write eval.csv (per image) and error_maps/<name>.png (|err| 0..8 px as JET, invalid GT black) here; created if missing");
+  ev->add_option("--out-dir", o.out_dir, "Write eval.csv (per image; with --shard K/N: eval.shard-K-of-N.csv) and error_maps/<name>.png (|err| 0..8 px as JET, invalid GT black) here; created if missing");
   ev->add_option("--json", o.json, "Write the summary and per-image metrics as JSON to this file ('-': standard output, and the per-image lines go to stderr)");
-  ev->add_option("--limit", o.limit, "Evaluate only the first N samples (in name order)")->check(CLI::PositiveNumber);
+  ev->add_option("--limit", o.limit, "Evaluate only the first N samples (in name order)")->check(whole_number_at_least(1));
   add_shard_options(*ev, o.shard);
   ev->footer(
       "Example: psmnet-cl eval --dataset kitti2015 --root data_scene_flow --weights pretrained_model_KITTI2015.tar "
@@ -227,7 +170,7 @@ void run_eval_command(const EvalOptions& o) {
 
   // Everything that needs no weights is checked before the checkpoint is read.
   check_size_and_disparity(Architecture::Auto, 0, 0, o.max_disparity);
-  check_output_paths(o, samples);
+  check_output_paths(o, shard, samples);
   const JsonOutput json(o.json);  // "-": the per-sample lines go to stderr, stdout holds the JSON alone
   std::error_code ec;
   if (!o.json.empty()) {
@@ -260,6 +203,7 @@ void run_eval_command(const EvalOptions& o) {
   io.max_disparity = o.max_disparity;
   io.align_corners = o.align_corners;
   Model model(o.weights, mo);
+  const std::string weights_sha256 = o.json.empty() ? "" : io::sha256_file(o.weights);
   // Options wrong for every image fail once here, not as one skip per sample.
   model::GraphOptions go;
   go.height = go.width = 256;
@@ -282,7 +226,7 @@ void run_eval_command(const EvalOptions& o) {
 
   std::string csv = "name,width,height,seconds,epe,d1,bad1,bad2,bad3,count,noc_epe,noc_d1,noc_bad1,noc_bad2,noc_bad3,noc_count\n";
   nlohmann::json per_image = nlohmann::json::array(), skipped_json = nlohmann::json::array();
-  std::vector<std::pair<std::string, std::string>> skipped;
+  SkippedList skipped;
   eval::MetricsAccumulator total_all, total_noc;
   std::size_t evaluated = 0, with_noc = 0, maps_not_written = 0;
   std::string maps_failure;  // the first failed error map's error: later maps are not attempted
@@ -382,15 +326,27 @@ void run_eval_command(const EvalOptions& o) {
       std::cout << "not written: " << e.what() << "\n" << std::flush;
     }
   };
-  if (!o.out_dir.empty()) write((fs::path(o.out_dir) / "eval.csv").string(), csv);
+  if (!o.out_dir.empty()) write((fs::path(o.out_dir) / csv_name(shard)).string(), csv);
   if (!o.json.empty()) {
+    // Everything that makes shards comparable (eval-merge refuses shards that differ in any of
+    // run_identity_keys()): the root and the weights by identity, not by how they were spelt.
+    std::error_code cec;
+    const fs::path root_canonical = fs::canonical(o.root, cec);
     nlohmann::json j{{"dataset", o.dataset},
                      {"root", o.root},
+                     {"root_canonical", cec ? fs::absolute(o.root, cec).lexically_normal().string() : root_canonical.string()},
                      {"weights", o.weights},
+                     {"weights_sha256", weights_sha256},
+                     {"architecture", architecture_name(model.architecture())},
                      {"max_disparity", o.max_disparity},
                      {"align_corners", o.align_corners},
+                     {"precision", o.precision},
+                     {"limit", o.limit > 0 ? nlohmann::json(o.limit) : nlohmann::json(nullptr)},
+                     {"psmnet_cl_version", PSMNET_VERSION},
                      {"device", model.device().name},
                      {"shard", {{"index", shard.index}, {"count", shard.count}}},
+                     {"dataset_samples", before_shard},
+                     {"complete", shard.count == 1},
                      {"samples", samples.size()},
                      {"evaluated", evaluated},
                      {"all", json_metrics(sum_all)},
@@ -406,97 +362,6 @@ void run_eval_command(const EvalOptions& o) {
     for (auto& f : failures) all += (all.empty() ? "" : "; ") + f;
     throw Error(ErrorCode::Io, all);
   }
-}
-
-void add_eval_merge_command(CLI::App& app, EvalMergeOptions& o) {
-  auto* m = app.add_subcommand("eval-merge", "Pool the metrics of eval shards (their --json files) into one result");
-  m->add_option("inputs", o.inputs, "eval --json files, one per shard")->required()->check(CLI::ExistingFile);
-  m->add_option("--json", o.json, "Write the pooled summary (and every shard's per-image metrics) as JSON here ('-': standard output)");
-  m->footer(
-      "Example: psmnet-cl eval-merge shard-0.json shard-1.json shard-2.json --json eval.json\n"
-      "Counts are exactly those of one unsharded run; EPE and rates equal it up to the order of a floating-point "
-      "sum. The shards must come from one dataset, weights, max disparity and shard count.");
-}
-
-void run_eval_merge_command(const EvalMergeOptions& o) {
-  {  // the merged --json must not overwrite a shard's JSON
-    PathGuard guard;
-    for (const std::string& path : o.inputs) guard.input("an input", path);
-    guard.output("--json", o.json);
-  }
-  const JsonOutput json(o.json);  // "-": the summary goes to stderr, stdout holds the JSON alone
-  eval::MetricsAccumulator total_all, total_noc;
-  std::size_t with_noc = 0, samples = 0, evaluated = 0;
-  nlohmann::json images = nlohmann::json::array(), skipped_json = nlohmann::json::array(), first;
-  std::vector<std::pair<std::string, std::string>> skipped;
-  std::vector<bool> seen;
-  std::string first_path;
-  for (const std::string& path : o.inputs) {
-    nlohmann::json j;
-    try {
-      j = nlohmann::json::parse(read_eval_json(path));
-      const nlohmann::json& sums = j.at("sums");
-      eval::MetricsAccumulator a = sums_from_json(sums.at("all")), n = sums_from_json(sums.at("noc"));
-      const int index = j.at("shard").at("index").get<int>(), count = j.at("shard").at("count").get<int>();
-      if (count < 1 || index < 0 || index >= count) throw Error(ErrorCode::InvalidArgument, "shard index out of range");
-      if (first.is_null()) {
-        first = j, first_path = path;
-        seen.assign(std::size_t(count), false);
-      }
-      for (const char* key : {"dataset", "root", "weights", "max_disparity", "align_corners"})
-        if (j.at(key) != first.at(key))
-          throw Error(ErrorCode::InvalidArgument, std::string("its '") + key + "' " + j.at(key).dump() + " differs from " +
-                                                      first.at(key).dump() + " in '" + first_path + "'");
-      if (std::size_t(count) != seen.size())
-        throw Error(ErrorCode::InvalidArgument, "it is shard " + std::to_string(index) + "/" + std::to_string(count) +
-                                                    ", '" + first_path + "' one of " + std::to_string(seen.size()));
-      if (seen[std::size_t(index)])
-        throw Error(ErrorCode::InvalidArgument, "shard " + std::to_string(index) + "/" + std::to_string(count) + " is given twice");
-      seen[std::size_t(index)] = true;
-      total_all.add(a);
-      total_noc.add(n);
-      with_noc += sums.at("with_noc").get<std::size_t>();
-      samples += j.at("samples").get<std::size_t>();
-      evaluated += j.at("evaluated").get<std::size_t>();
-      for (auto& s : j.at("skipped")) {
-        skipped.emplace_back(s.at("name").get<std::string>(), s.at("reason").get<std::string>());
-        skipped_json.push_back(s);
-      }
-      for (auto& img : j.at("images")) images.push_back(img);
-    } catch (const nlohmann::json::exception& e) {
-      throw Error(ErrorCode::InvalidArgument, "'" + path + "' is not an eval --json file with sums: " + e.what());
-    } catch (const Error& e) {
-      if (e.code() != ErrorCode::InvalidArgument) throw;
-      throw Error(ErrorCode::InvalidArgument, "cannot merge '" + path + "': " + e.what());
-    }
-  }
-  std::sort(images.begin(), images.end(), [](const nlohmann::json& a, const nlohmann::json& b) {
-    return a.at("name").get<std::string>() < b.at("name").get<std::string>();
-  });
-  std::string missing;
-  for (std::size_t k = 0; k < seen.size(); ++k)
-    if (!seen[k]) missing += (missing.empty() ? "" : ", ") + std::to_string(k);
-  std::cout << "eval-merge " << first.at("dataset").get<std::string>() << ": " << o.inputs.size() << " of " << seen.size()
-            << " shards, " << samples << " samples\n";
-  if (!missing.empty())
-    std::cout << "note: shard(s) " << missing << " of " << seen.size() << " not given: the metrics cover only the given shards\n";
-  eval::Metrics sum_all = total_all.finish(), sum_noc = total_noc.finish();
-  print_summary(first.at("dataset").get<std::string>(), evaluated, skipped, sum_all, sum_noc, with_noc > 0);
-  if (!o.json.empty()) {
-    nlohmann::json j = first;
-    j.erase("device");  // shards may run on different machines
-    j["shard"] = {{"index", 0}, {"count", 1}};
-    j["merged_from"] = o.inputs;
-    j["samples"] = samples;
-    j["evaluated"] = evaluated;
-    j["all"] = json_metrics(sum_all);
-    j["noc"] = with_noc ? json_metrics(sum_noc) : nlohmann::json(nullptr);
-    j["sums"] = {{"all", json_sums(total_all)}, {"noc", json_sums(total_noc)}, {"with_noc", with_noc}};
-    j["skipped"] = skipped_json;
-    j["images"] = images;
-    json.write(j.dump(2) + "\n");
-  }
-  if (!skipped.empty()) throw Error(ErrorCode::Io, skipped_message(skipped, samples));
 }
 
 }  // namespace psmnet::cli

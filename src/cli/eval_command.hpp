@@ -20,6 +20,7 @@ struct EvalOptions {
 struct EvalMergeOptions {
   std::vector<std::string> inputs;  // eval --json files of the shards
   std::string json;                 // merged JSON ("" = none)
+  bool allow_partial = false;       // merge although some shards are missing (output "complete": false)
 };
 
 // Registers the "eval" subcommand on app; its options are parsed into o (which must outlive parsing).
@@ -32,7 +33,11 @@ void add_eval_command(CLI::App& app, EvalOptions& o);
 // still written, then Error(Io).
 void run_eval_command(const EvalOptions& o);
 
-// "eval-merge A.json B.json ... [--json OUT]": the pooled metrics of shards from their sums.
+// "eval-merge A.json B.json ... [--json OUT] [--allow-partial]": the pooled metrics of shards from their
+// sums (src/cli/eval_merge.cpp). Every file is checked before anything is written: the run identity of
+// each shard (run_identity_keys()), every count (a whole number, consistent with the others), each sample
+// in one shard only, and every shard of the run present unless allow_partial. Error(InvalidArgument)
+// naming the file and the field otherwise.
 void add_eval_merge_command(CLI::App& app, EvalMergeOptions& o);
 void run_eval_merge_command(const EvalMergeOptions& o);
 

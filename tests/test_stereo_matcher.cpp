@@ -122,16 +122,43 @@ TEST_CASE("StereoPSMNet: setters without meaning keep their value, bad options t
   CHECK(m->getDisparityType() == CV_16S);
 
   const cv::Mat left = cv::imread(kData + "/crop_left.png", cv::IMREAD_COLOR);
-  m->setNumDisparities(30);  // not a multiple of 16: the Model refuses it before any work
+  // Not a multiple of 4, nor of 16 for this stackhourglass checkpoint: refused when set, the old value kept.
+  CHECK_THROWS_WITH(m->setNumDisparities(30), Catch::Contains("positive multiple of 4, got 30"));
+  CHECK_THROWS_WITH(m->setNumDisparities(40), Catch::Contains("multiple of 16 for the stackhourglass model, got 40"));
+  CHECK(m->getNumDisparities() == 96);
   cv::Mat out;
-  try {
-    m->compute(left, left, out);
-    FAIL("30 disparities accepted");
-  } catch (const Error& e) {
-    CHECK(e.code() == ErrorCode::InvalidArgument);
-  }
   cv::Mat four_channels(left.size(), CV_8UC4, cv::Scalar::all(0));
   m->setNumDisparities(64);
-  CHECK_THROWS_AS(m->compute(four_channels, four_channels, out), Error);
+  CHECK_THROWS_WITH(m->compute(four_channels, four_channels, out), Catch::Contains("left image is CV_8UC4"));
   CHECK_THROWS_AS(StereoPSMNet::create(kData + "/no_such_checkpoint.tar"), Error);
+}
+
+// Every failure is a psmnet::Error (the shipped example catches only that): an empty Mat used to be
+// cvtColor's cv::Exception; numDisparities is checked at create; grey beside colour is refused as Model
+// refuses mixed types, not converted silently.
+TEST_CASE("StereoPSMNet: empty, mixed grey/colour and bad numDisparities are psmnet::Error at once", "[stereo_matcher]") {
+  auto expect_invalid = [](auto f, const std::string& phrase) {
+    try {
+      f();
+      FAIL("accepted: " << phrase);
+    } catch (const Error& e) {
+      CHECK(e.code() == ErrorCode::InvalidArgument);
+      CHECK_THAT(e.what(), Catch::Contains(phrase));
+    } catch (const std::exception& e) {
+      FAIL("not a psmnet::Error: " << e.what());
+    }
+  };
+  expect_invalid([] { StereoPSMNet::create(kCheckpoint, 0); }, "max disparity must be a positive multiple of 4, got 0");
+  expect_invalid([] { StereoPSMNet::create(kCheckpoint, -4); }, "positive multiple of 4, got -4");
+  expect_invalid([] { StereoPSMNet::create(kCheckpoint, 40); }, "multiple of 16 for the stackhourglass model, got 40");
+  expect_invalid([] { StereoPSMNet::create(kCheckpoint, 2048); }, "above the supported 1024");
+  cv::Ptr<StereoPSMNet> m = StereoPSMNet::create(kCheckpoint, 64);
+  const cv::Mat left = cv::imread(kData + "/crop_left.png", cv::IMREAD_COLOR);
+  cv::Mat grey, out;
+  cv::cvtColor(left, grey, cv::COLOR_BGR2GRAY);
+  expect_invalid([&] { m->compute(cv::Mat(), cv::Mat(), out); }, "left image is empty");
+  expect_invalid([&] { m->compute(left, cv::Mat(), out); }, "right image is empty");
+  expect_invalid([&] { m->compute(grey, left, out); }, "left and right images differ in type (CV_8UC1 and CV_8UC3)");
+  expect_invalid([&] { m->compute(left, grey, out); }, "differ in type (CV_8UC3 and CV_8UC1)");
+  CHECK(out.empty());
 }

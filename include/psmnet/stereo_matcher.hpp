@@ -7,8 +7,11 @@
 // fractional bits, i.e. round(d * 16), like StereoSGBM) or CV_32F (disparity in pixels, as Model::infer).
 // PSMNet gives every pixel a disparity, so there are no "invalid" values.
 // Input: CV_8UC3 BGR or CV_32FC3 RGB in [0, 1] as Model::infer takes them; CV_8UC1 / CV_32FC1 grey is
-// replicated to three channels first. Anything else throws psmnet::Error(InvalidArgument).
-// numDisparities is the model's max disparity (a multiple of 16 for stackhourglass). minDisparity,
+// replicated to three channels first; both images of one type (grey with colour is refused, as Model
+// refuses mixed types). Anything else, an empty Mat included, throws psmnet::Error(InvalidArgument): every
+// failure of this class is a psmnet::Error, OpenCV's own exceptions included.
+// numDisparities is the model's max disparity (a positive multiple of 4, of 16 for stackhourglass, at most
+// 1024), checked by create and setNumDisparities (Error(InvalidArgument)). minDisparity,
 // blockSize, speckleWindowSize, speckleRange and disp12MaxDiff have no meaning for PSMNet: their setters
 // store the value (getters return it) and nothing else changes.
 // Thread safety as Model: one StereoPSMNet per thread at a time.
@@ -24,7 +27,7 @@ namespace psmnet {
 
 class StereoPSMNet final : public cv::StereoMatcher {
  public:
-  // Loads the checkpoint now (see Model's constructor); errors are psmnet::Error.
+  // Checks numDisparities and loads the checkpoint now (see Model's constructor); errors are psmnet::Error.
   static cv::Ptr<StereoPSMNet> create(const std::string& weights, int numDisparities = 192,
                                       bool alignCorners = false, const ModelOptions& options = {});
   StereoPSMNet(const std::string& weights, int numDisparities, bool alignCorners, const ModelOptions& options);

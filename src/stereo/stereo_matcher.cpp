@@ -3,6 +3,8 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "model/architecture.hpp"
+
 namespace psmnet {
 
 struct StereoPSMNet::Impl {
@@ -17,15 +19,39 @@ struct StereoPSMNet::Impl {
 
 namespace {
 
-// Grey images become three equal channels: the network was trained on colour.
-cv::Mat to_three_channels(cv::InputArray image) {
-  cv::Mat m = image.getMat();
-  if (m.type() == CV_8UC1 || m.type() == CV_32FC1) {
-    cv::Mat colour;
-    cv::cvtColor(m, colour, cv::COLOR_GRAY2BGR);
-    return colour;
+[[noreturn]] void invalid(const std::string& m) { throw Error(ErrorCode::InvalidArgument, m); }
+
+// The max disparity rules of the network (a positive multiple of 4, of 16 for stackhourglass, at most
+// 1024), checked when they are set rather than at the first compute.
+void check_disparities(Architecture a, int n) {
+  model::GraphOptions o;
+  o.height = o.width = 256;
+  o.max_disparity = n;
+  model::validate_size(a == Architecture::Auto ? Architecture::Basic : a, o);
+}
+
+// Grey images become three equal channels: the network was trained on colour. Both images must be of
+// one type (Model::infer refuses a mixed pair; grey beside colour would be converted into one silently).
+void to_three_channels(const cv::Mat& left, const cv::Mat& right, cv::Mat& l3, cv::Mat& r3) {
+  for (const cv::Mat* m : {&left, &right})
+    if (m->empty())
+      invalid(std::string(m == &left ? "left" : "right") +
+              " image is empty (cv::imread gives an empty Mat for a missing or unreadable file)");
+  for (const cv::Mat* m : {&left, &right}) {
+    const int t = m->type();
+    if (t != CV_8UC3 && t != CV_32FC3 && t != CV_8UC1 && t != CV_32FC1)
+      invalid(std::string(m == &left ? "left" : "right") + " image is " + cv::typeToString(t) +
+              "; StereoPSMNet takes CV_8UC3 BGR, CV_32FC3 RGB in [0, 1], or grey CV_8UC1 / CV_32FC1");
   }
-  return m;
+  if (left.type() != right.type())
+    invalid("left and right images differ in type (" + cv::typeToString(left.type()) + " and " +
+            cv::typeToString(right.type()) + "): give both grey or both colour, of one depth");
+  if (left.channels() == 1) {
+    cv::cvtColor(left, l3, cv::COLOR_GRAY2BGR);
+    cv::cvtColor(right, r3, cv::COLOR_GRAY2BGR);
+  } else {
+    l3 = left, r3 = right;
+  }
 }
 
 }  // namespace
@@ -37,7 +63,8 @@ cv::Ptr<StereoPSMNet> StereoPSMNet::create(const std::string& weights, int numDi
 
 StereoPSMNet::StereoPSMNet(const std::string& weights, int numDisparities, bool alignCorners,
                            const ModelOptions& options)
-    : impl_(std::make_unique<Impl>(weights, options)) {
+    : impl_((check_disparities(options.architecture, numDisparities), std::make_unique<Impl>(weights, options))) {
+  check_disparities(impl_->model.architecture(), numDisparities);  // the multiple of 16 once the network is known
   impl_->options.max_disparity = numDisparities;
   impl_->options.align_corners = alignCorners;
 }
@@ -45,16 +72,27 @@ StereoPSMNet::StereoPSMNet(const std::string& weights, int numDisparities, bool 
 StereoPSMNet::~StereoPSMNet() = default;
 
 void StereoPSMNet::compute(cv::InputArray left, cv::InputArray right, cv::OutputArray disparity) {
-  cv::Mat d = impl_->model.infer(to_three_channels(left), to_three_channels(right), impl_->options);
-  if (impl_->disparity_type == CV_32F) {
-    d.copyTo(disparity);
-  } else {
-    d.convertTo(disparity, CV_16S, double(cv::StereoMatcher::DISP_SCALE));  // rounds, saturates
+  // Every failure is a psmnet::Error: OpenCV's own (an InputArray it cannot map, an output it cannot make)
+  // becomes InvalidArgument with its message.
+  try {
+    cv::Mat l, r;
+    to_three_channels(left.getMat(), right.getMat(), l, r);
+    cv::Mat d = impl_->model.infer(l, r, impl_->options);
+    if (impl_->disparity_type == CV_32F) {
+      d.copyTo(disparity);
+    } else {
+      d.convertTo(disparity, CV_16S, double(cv::StereoMatcher::DISP_SCALE));  // rounds, saturates
+    }
+  } catch (const cv::Exception& e) {
+    invalid("StereoPSMNet::compute: " + e.err + " (OpenCV, in " + e.func + ")");
   }
 }
 
 int StereoPSMNet::getNumDisparities() const { return impl_->options.max_disparity; }
-void StereoPSMNet::setNumDisparities(int numDisparities) { impl_->options.max_disparity = numDisparities; }
+void StereoPSMNet::setNumDisparities(int numDisparities) {
+  check_disparities(impl_->model.architecture(), numDisparities);
+  impl_->options.max_disparity = numDisparities;
+}
 int StereoPSMNet::getDisparityType() const { return impl_->disparity_type; }
 void StereoPSMNet::setDisparityType(int type) {
   if (type != CV_16S && type != CV_32F)

@@ -12,6 +12,7 @@
 #include <mutex>
 #include <optional>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -66,13 +67,89 @@ std::string device_selector(const py::object& device) {
   throw invalid("device must be None, an index or a name, got " + std::string(py::str(device.get_type())));
 }
 
+// str, bytes or os.PathLike, as the file system's bytes (os.fsencode: a bytes path was once spelt "b'...'").
 std::string path_string(const py::object& path, const char* what) {
-  py::object fs = py::module_::import("os").attr("fspath");
+  py::object fsencode = py::module_::import("os").attr("fsencode");
   try {
-    return py::str(fs(path)).cast<std::string>();
+    return fsencode(path).cast<py::bytes>().cast<std::string>();
   } catch (const py::error_already_set&) {
-    throw invalid(std::string(what) + " must be a path (str or os.PathLike)");
+    throw invalid(std::string(what) + " must be a path (str, bytes or os.PathLike), got " +
+                  std::string(py::str(path.get_type().attr("__name__"))));
   }
+}
+
+// Arguments by name, parsed here rather than by pybind11's overload matching, so a misspelt keyword is
+// named ("Model() got an unexpected keyword argument 'max_disparty'") instead of a generic "incompatible
+// arguments" list, and a value of the wrong type names its parameter.
+struct Param {
+  const char* name;
+  py::object fallback;  // a null object: required
+};
+
+std::vector<py::object> bind_args(const char* call, const std::vector<Param>& params, const py::args& args,
+                                  const py::kwargs& kwargs) {
+  auto names = [&] {
+    std::string s;
+    for (const Param& p : params) s += (s.empty() ? "" : ", ") + std::string(p.name);
+    return s;
+  };
+  if (args.size() > params.size())
+    throw py::type_error(std::string(call) + "() takes at most " + std::to_string(params.size()) + " arguments (" +
+                         std::to_string(args.size()) + " given): " + names());
+  std::vector<py::object> v(params.size());
+  for (std::size_t i = 0; i < args.size(); ++i) v[i] = py::reinterpret_borrow<py::object>(args[i]);
+  for (auto item : kwargs) {
+    const std::string key = py::str(item.first);
+    std::size_t i = 0;
+    while (i < params.size() && key != params[i].name) ++i;
+    if (i == params.size())
+      throw py::type_error(std::string(call) + "() got an unexpected keyword argument '" + key + "' (it takes " + names() + ")");
+    if (v[i]) throw py::type_error(std::string(call) + "() got multiple values for argument '" + key + "'");
+    v[i] = py::reinterpret_borrow<py::object>(item.second);
+  }
+  for (std::size_t i = 0; i < params.size(); ++i)
+    if (!v[i]) {
+      if (!params[i].fallback) throw py::type_error(std::string(call) + "() missing required argument '" + params[i].name + "'");
+      v[i] = params[i].fallback;
+    }
+  return v;
+}
+
+// value as T (pybind11's converting cast), or a TypeError naming the parameter.
+template <typename T>
+T arg_as(const py::object& value, const char* call, const char* name, const char* expected) {
+  if constexpr (std::is_same_v<T, int>) {
+    if (py::isinstance<py::bool_>(value) || py::isinstance<py::float_>(value))
+      throw py::type_error(std::string(call) + "(): " + name + " must be " + expected + ", got " +
+                           std::string(py::str(value.get_type().attr("__name__"))));
+  }
+  try {
+    return value.cast<T>();
+  } catch (const py::cast_error&) {
+    throw py::type_error(std::string(call) + "(): " + name + " must be " + expected + ", got " +
+                         std::string(py::str(value.get_type().attr("__name__"))));
+  }
+}
+
+py::array array_arg(const py::object& value, const char* call, const char* name) {
+  if (!py::isinstance<py::array>(value))
+    throw py::type_error(std::string(call) + "(): " + name + " must be a numpy.ndarray, got " +
+                         std::string(py::str(value.get_type().attr("__name__"))));
+  return py::reinterpret_borrow<py::array>(value);
+}
+
+std::optional<int> optional_int(const py::object& value, const char* call, const char* name) {
+  if (value.is_none()) return std::nullopt;
+  return arg_as<int>(value, call, name, "an int or None");
+}
+
+// The library's max disparity rules (validate_size), checked when the Model is made rather than at the
+// first infer: a positive multiple of 4, of 16 for stackhourglass, at most 1024.
+void check_max_disparity(int d, const std::string& architecture) {
+  if (d <= 0 || d % 4 != 0) throw invalid("max disparity must be a positive multiple of 4, got " + std::to_string(d));
+  if (architecture == "stackhourglass" && d % 16 != 0)
+    throw invalid("max disparity must be a multiple of 16 for the stackhourglass model, got " + std::to_string(d));
+  if (d > 1024) throw invalid("max disparity " + std::to_string(d) + " is above the supported 1024");
 }
 
 py::dict device_dict(const psmnet::DeviceDescription& d) {
@@ -95,11 +172,15 @@ class PyModel {
     mo.architecture = psmnet::parse_architecture(architecture);
     mo.tile_cache = tile_cache.is_none() ? "" : path_string(tile_cache, "tile_cache");
     mo.precision = psmnet::parse_precision(precision);
+    check_max_disparity(max_disparity, architecture);  // "auto": the multiple of 16 is checked after loading
     defaults_.max_disparity = max_disparity;
     defaults_.align_corners = align_corners;
     const std::string path = path_string(weights, "weights");
-    py::gil_scoped_release release;
-    model_.emplace(path, mo);
+    {
+      py::gil_scoped_release release;
+      model_.emplace(path, mo);
+    }
+    check_max_disparity(max_disparity, psmnet::architecture_name(model_->architecture()));  // once the network is known
   }
 
   py::array_t<float> infer(const py::array& left, const py::array& right, std::optional<int> max_disparity) {
@@ -202,17 +283,41 @@ PYBIND11_MODULE(psmnet_cl, m) {
                       "Model(weights, device=None, max_disparity=192, align_corners=False, architecture='auto', "
                       "tile_cache=None, precision='fp32'): loads a PSMNet checkpoint onto an OpenCL device; "
                       "precision='fp16-storage' holds the intermediate tensors as half (arithmetic in float).")
-      .def(py::init<const py::object&, const py::object&, int, bool, const std::string&, const py::object&,
-                    const std::string&>(),
-           py::arg("weights"), py::arg("device") = py::none(), py::arg("max_disparity") = 192,
-           py::arg("align_corners") = false, py::arg("architecture") = "auto", py::arg("tile_cache") = py::none(),
-           py::arg("precision") = "fp32")
-      .def("infer", &PyModel::infer, py::arg("left"), py::arg("right"), py::arg("max_disparity") = py::none(),
-           "HxWx3 uint8 BGR or float32 RGB in [0, 1] pair -> HxW float32 disparity in pixels.")
-      .def("infer_full", &PyModel::infer_full, py::arg("left"), py::arg("right"),
-           py::arg("max_disparity") = py::none(), "Like infer: (disparity, confidence), both HxW float32.")
-      .def("memory", &PyModel::memory, py::arg("height"), py::arg("width"), py::arg("max_disparity") = py::none(),
-           "Device memory one inference of this size needs, and whether it fits the device (a dict).")
+      .def(py::init([](const py::args& args, const py::kwargs& kwargs) {
+             const char* c = "Model";
+             auto v = bind_args(c, {{"weights", py::object()}, {"device", py::none()}, {"max_disparity", py::int_(192)},
+                                    {"align_corners", py::bool_(false)}, {"architecture", py::str("auto")},
+                                    {"tile_cache", py::none()}, {"precision", py::str("fp32")}},
+                                args, kwargs);
+             return std::make_unique<PyModel>(v[0], v[1], arg_as<int>(v[2], c, "max_disparity", "an int"),
+                                              arg_as<bool>(v[3], c, "align_corners", "a bool"),
+                                              arg_as<std::string>(v[4], c, "architecture", "a str"), v[5],
+                                              arg_as<std::string>(v[6], c, "precision", "a str"));
+           }),
+           "Model(weights, device=None, max_disparity=192, align_corners=False, architecture='auto', "
+           "tile_cache=None, precision='fp32')")
+      .def("infer", [](PyModel& self, const py::args& args, const py::kwargs& kwargs) {
+             const char* c = "infer";
+             auto v = bind_args(c, {{"left", py::object()}, {"right", py::object()}, {"max_disparity", py::none()}}, args, kwargs);
+             return self.infer(array_arg(v[0], c, "left"), array_arg(v[1], c, "right"), optional_int(v[2], c, "max_disparity"));
+           },
+           "infer(left, right, max_disparity=None): HxWx3 uint8 BGR or float32 RGB in [0, 1] pair -> HxW float32 "
+           "disparity in pixels.")
+      .def("infer_full", [](PyModel& self, const py::args& args, const py::kwargs& kwargs) {
+             const char* c = "infer_full";
+             auto v = bind_args(c, {{"left", py::object()}, {"right", py::object()}, {"max_disparity", py::none()}}, args, kwargs);
+             return self.infer_full(array_arg(v[0], c, "left"), array_arg(v[1], c, "right"),
+                                    optional_int(v[2], c, "max_disparity"));
+           },
+           "infer_full(left, right, max_disparity=None): like infer, (disparity, confidence), both HxW float32.")
+      .def("memory", [](PyModel& self, const py::args& args, const py::kwargs& kwargs) {
+             const char* c = "memory";
+             auto v = bind_args(c, {{"height", py::object()}, {"width", py::object()}, {"max_disparity", py::none()}}, args, kwargs);
+             return self.memory(arg_as<int>(v[0], c, "height", "an int"), arg_as<int>(v[1], c, "width", "an int"),
+                                optional_int(v[2], c, "max_disparity"));
+           },
+           "memory(height, width, max_disparity=None): device memory one inference of this size needs, and "
+           "whether it fits the device (a dict).")
       .def_property_readonly("architecture", &PyModel::architecture)
       .def_property_readonly("device", &PyModel::device)
       .def_property_readonly("max_disparity", &PyModel::max_disparity)

@@ -239,6 +239,52 @@ def test_bad_files_and_options_raise_their_class(tmp_path):
         psmnet_cl.imread(junk)
 
 
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(max_disparity=0), "max disparity must be a positive multiple of 4, got 0"),
+    (dict(max_disparity=-4), "positive multiple of 4, got -4"),
+    (dict(max_disparity=40), "multiple of 16 for the stackhourglass model, got 40"),
+    (dict(max_disparity=40, architecture="stackhourglass"), "multiple of 16 for the stackhourglass model, got 40"),
+    (dict(max_disparity=2048), "above the supported 1024"),
+])
+def test_max_disparity_is_checked_by_the_constructor(kwargs, message):
+    # Refused when the Model is made, not reported back (0, -4) and failing only at the first infer.
+    with pytest.raises(psmnet_cl.InvalidArgumentError, match=re.escape(message)):
+        psmnet_cl.Model(SH, **kwargs)
+    assert psmnet_cl.Model(BASIC, max_disparity=40).max_disparity == 40  # basic takes multiples of 4
+
+
+def test_weights_may_be_str_bytes_or_pathlike(tmp_path):
+    for weights in (SH, SH.encode(), pathlib.Path(SH)):
+        assert psmnet_cl.Model(weights, max_disparity=64).architecture == "stackhourglass"
+    # A bytes path is the file's name, not "b'...'": a missing one is named as given.
+    with pytest.raises(psmnet_cl.IoError, match="missing.tar"):
+        psmnet_cl.Model(os.fsencode(tmp_path / "missing.tar"))
+    with pytest.raises(psmnet_cl.InvalidArgumentError, match=r"weights must be a path \(str, bytes or os.PathLike\), got int"):
+        psmnet_cl.Model(42)
+
+
+def test_unknown_keywords_and_wrong_types_are_named(sh_model):
+    with pytest.raises(TypeError, match=r"Model\(\) got an unexpected keyword argument 'max_disparty'"):
+        psmnet_cl.Model(SH, max_disparty=64)
+    with pytest.raises(TypeError, match=r"Model\(\): max_disparity must be an int, got str"):
+        psmnet_cl.Model(SH, max_disparity="64")
+    with pytest.raises(TypeError, match=r"Model\(\) got multiple values for argument 'weights'"):
+        psmnet_cl.Model(SH, weights=SH)
+    with pytest.raises(TypeError, match=r"Model\(\) missing required argument 'weights'"):
+        psmnet_cl.Model()
+    left, right = crop_pair()
+    with pytest.raises(TypeError, match=r"infer\(\) got an unexpected keyword argument 'maxdisp'"):
+        sh_model.infer(left, right, maxdisp=64)
+    with pytest.raises(TypeError, match=r"infer_full\(\) got an unexpected keyword argument 'max_disp'"):
+        sh_model.infer_full(left, right, max_disp=64)
+    with pytest.raises(TypeError, match=r"memory\(\) got an unexpected keyword argument 'heigth'"):
+        sh_model.memory(heigth=256, width=256)
+    with pytest.raises(TypeError, match=r"infer\(\): left must be a numpy.ndarray, got list"):
+        sh_model.infer([[[1, 2, 3]]], right)
+    # Keywords still work, and a NumPy integer is an int.
+    assert_reference(sh_model.infer(left=left, right=right, max_disparity=np.int64(64)), "sh_small")
+
+
 # --- image helpers and the example ------------------------------------------------------------------
 
 def test_colorize_ends_of_the_turbo_scale():

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <catch2/catch.hpp>
+#include <nlohmann/json.hpp>
 #include <cstdint>
 #include <cstdlib>
 #include <filesystem>
@@ -96,6 +97,24 @@ TEST_CASE("cli: an input the device cannot hold fails at once with what would fi
   CHECK(p.code == 0);
   CHECK(p.out.find("does not fit: a 4000x3000 input at max disparity 192 needs ") != std::string::npos);
   CHECK(run("plan --height 250 --width 300 --max-disparity 64").out.find(": fits\n") != std::string::npos);
+  // Beyond the kernels' int indexing but inside the 32768-pixel limit: a verdict with its JSON, exit 0.
+  for (const char* side : {"8000", "20000"}) {
+    Result j = run(std::string("plan --height ") + side + " --width " + side + " --json");
+    INFO(j.out << j.err);
+    CHECK(j.code == 0);
+    CHECK(j.err.empty());
+    const auto doc = nlohmann::json::parse(j.out);
+    CHECK(doc.at("fits_device") == false);
+    CHECK(doc.at("arena_bytes").is_null());
+    const std::string problem = doc.at("fit_problem").get<std::string>();
+    CHECK(problem.find("is more than the kernels can address with 32-bit offsets") != std::string::npos);
+    CHECK(problem.find("the largest input of this aspect ratio that fits") != std::string::npos);
+    CHECK(problem.find("workspace") == std::string::npos);
+  }
+  Result text = run("plan --height 8000 --width 8000");
+  CHECK(text.code == 0);
+  CHECK(text.out.find("does not fit: a 8000x8000 input at max disparity 192 is more than the kernels can address") !=
+        std::string::npos);
 }
 
 TEST_CASE("cli: hostile images get one line and no output", "[cli][hardening]") {

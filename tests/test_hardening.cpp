@@ -151,6 +151,52 @@ TEST_CASE("fit: the message says what is needed, what the device has and what fi
   CHECK(plan_memory(Architecture::StackHourglass, 250, 300, 64).fits_device);
 }
 
+// Inside the documented 32768-pixel limit, an input an op cannot index with int (8000x8000: a Winograd
+// workspace; 20000x20000 and 32768x32768: more) is a "does not fit" with the reason and what fits, from
+// plan_memory, Model::memory and Model::infer alike: never the op's own "workspace too large" message.
+TEST_CASE("fit: an input beyond the kernels' int indexing does not fit, with the reason and a suggestion", "[hardening][fit]") {
+  const std::string reason = "is more than the kernels can address with 32-bit offsets";
+  auto user_level = [&](const std::string& m) {
+    CHECK_THAT(m, Catch::Contains(reason) && Catch::Contains("the largest input of this aspect ratio that fits"));
+    CHECK_THAT(m, !Catch::Contains("workspace") && !Catch::Contains("int indexing") && !Catch::Contains("conv2d"));
+  };
+  for (int side : {8000, 20000, 32768}) {
+    INFO(side);
+    MemoryReport r = plan_memory(Architecture::StackHourglass, side, side, 192);
+    CHECK_FALSE(r.fits_device);
+    CHECK(r.arena_bytes == 0);  // not planned
+    CHECK(r.weights_bytes > 0);
+    user_level(r.fit_problem);
+    CHECK_THAT(r.fit_problem, Catch::StartsWith("a " + std::to_string(side) + "x" + std::to_string(side) + " input at max disparity 192 "));
+  }
+  // What it suggests does fit.
+  const model::DeviceLimits l = device_limits();
+  const model::InputSize s = model::largest_fitting_size(Architecture::StackHourglass, size(8000, 8000, 192), 72747532, l);
+  REQUIRE(s.width > 0);
+  CHECK(plan_memory(Architecture::StackHourglass, s.height, s.width, 192).fits_device);
+  // A size the network refuses is still an InvalidArgument, not a fit verdict.
+  CHECK_THROWS_AS(plan_memory(Architecture::StackHourglass, 40000, 300, 192), Error);
+
+  Model m(kSh);
+  InferOptions o;
+  o.max_disparity = 64;
+  const MemoryReport mr = m.memory(8000, 8000, o);
+  CHECK_FALSE(mr.fits_device);
+  user_level(mr.fit_problem);
+  const MemoryReport m4 = m.memory(4000, 4000, o);  // planned: its verdict and reason agree
+  CHECK(m4.arena_bytes > 0);
+  CHECK(m4.fits_device == m4.fit_problem.empty());
+  const cv::Mat big(8000, 8000, CV_8UC3, cv::Scalar::all(7));
+  try {
+    m.infer(big, big, o);
+    FAIL("an 8000x8000 input was run");
+  } catch (const Error& e) {
+    CHECK(e.code() == ErrorCode::Device);
+    user_level(e.what());
+  }
+  CHECK(m.memory(256, 320, o).fits_device);  // the Model is still usable
+}
+
 TEST_CASE("architecture names: one table both ways, auto refused where a graph is built", "[hardening][arch]") {
   CHECK(architecture_names() == std::vector<std::string>{"auto", "stackhourglass", "basic"});
   CHECK(architecture_names(false) == std::vector<std::string>{"stackhourglass", "basic"});

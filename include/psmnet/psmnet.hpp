@@ -91,7 +91,9 @@ struct MemoryReport {
   std::size_t weights_bytes = 0;      // device bytes of the folded weights and biases
   // Against the device (plan_memory: the selected one, when any device exists): whether arena + weights
   // + images fit CL_DEVICE_GLOBAL_MEM_SIZE and the arena one buffer; if not, fit_problem is the one-line
-  // reason (with the largest input of this aspect ratio that fits) that Model::infer would throw.
+  // reason (with the largest input of this aspect ratio that fits) that Model::infer would throw. An input
+  // within the 32768-pixel limit whose layers exceed the kernels' 32-bit offsets does not fit either: then
+  // arena_bytes, lower_bound_bytes and unshared_bytes are 0 (not planned) and fit_problem says why.
   std::string device_name;            // "" when no device was consulted
   bool fits_device = true;
   std::string fit_problem;
@@ -145,6 +147,9 @@ class Model {
 
   Architecture architecture() const;
   DeviceDescription device() const;
+  // The plan of an inference of this size on this Model's device; an input that does not fit is reported
+  // (fits_device false, fit_problem), not thrown. Throws Error(InvalidArgument) for a size or max
+  // disparity the network refuses.
   MemoryReport memory(int height, int width, const InferOptions& options = {});
 
   // left/right: the same size and type, either

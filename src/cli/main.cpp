@@ -215,11 +215,14 @@ int main(int argc, char** argv) {
     } else if (*plan) {
       auto r = psmnet::plan_memory(parse_arch(plan_model), plan_h, plan_w, plan_d, plan_device,
                                     psmnet::parse_precision(plan_precision));
+      // arena 0: not planned, the input is beyond the kernels' int indexing (fit_problem says so).
+      const bool planned = r.arena_bytes > 0;
+      auto bytes_or_null = [&](std::size_t b) { return planned ? nlohmann::json(b) : nlohmann::json(nullptr); };
       if (plan_json) {
         nlohmann::json j{{"precision", plan_precision},
-                         {"arena_bytes", r.arena_bytes},
-                         {"lower_bound_bytes", r.lower_bound_bytes},
-                         {"unshared_bytes", r.unshared_bytes},
+                         {"arena_bytes", bytes_or_null(r.arena_bytes)},
+                         {"lower_bound_bytes", bytes_or_null(r.lower_bound_bytes)},
+                         {"unshared_bytes", bytes_or_null(r.unshared_bytes)},
                          {"weights_bytes", r.weights_bytes}};
         // The device verdict the text prints; null when no device was consulted.
         const bool consulted = !r.device_name.empty();
@@ -227,6 +230,10 @@ int main(int argc, char** argv) {
         j["fits_device"] = consulted ? nlohmann::json(r.fits_device) : nlohmann::json(nullptr);
         j["fit_problem"] = consulted ? nlohmann::json(r.fit_problem) : nlohmann::json(nullptr);
         std::cout << j.dump(2) << "\n";
+      } else if (!planned) {
+        std::cout << plan_model << " " << plan_w << "x" << plan_h << " D=" << plan_d << ", " << plan_precision << "\n"
+                  << "  weights:      " << r.weights_bytes << " bytes (" << mib(r.weights_bytes) << ")\n"
+                  << "  device:       does not fit: " << r.fit_problem << "\n";
       } else {
         std::cout << plan_model << " " << plan_w << "x" << plan_h << " D=" << plan_d << ", " << plan_precision << "\n"
                   << "  arena:        " << r.arena_bytes << " bytes (" << mib(r.arena_bytes) << ")\n"

@@ -132,6 +132,38 @@ std::string fit_problem(Architecture a, const GraphOptions& o, const MemoryNeed&
   return m;
 }
 
+DevicePlan plan_for_device(Architecture a, const GraphOptions& o, std::size_t weights_bytes, const DeviceLimits& limits) {
+  validate_size(a, o);  // the user's size or disparity refused: InvalidArgument, as before
+  DevicePlan p;
+  try {
+    p.graph = build_graph(a, o);
+  } catch (const Error& e) {
+    if (e.code() != ErrorCode::InvalidArgument) throw;
+    // validate_size accepted it: an op's int range (a workspace or tensor above 2^31 - 1 elements).
+    p.graph = graph::Graph();
+    std::string m = "a " + size_str(o.width, o.height) + " input at max disparity " + std::to_string(o.max_disparity) +
+                    " is more than the kernels can address with 32-bit offsets (one layer's intermediate or scratch "
+                    "buffer would exceed 2^31 - 1 elements)";
+    InputSize s = largest_fitting_size(a, o, weights_bytes, limits);
+    int d = largest_fitting_disparity(a, o, weights_bytes, limits);
+    if (s.width > 0)
+      m += ": the largest input of this aspect ratio that fits " + limits.name + " is " + size_str(s.width, s.height);
+    else
+      m += ": no input of this aspect ratio fits " + limits.name + " at max disparity " + std::to_string(o.max_disparity);
+    if (d > 0)
+      m += " (or lower the max disparity: " + size_str(o.width, o.height) + " fits at " + std::to_string(d) + ")";
+    else
+      m += " (no max disparity makes " + size_str(o.width, o.height) + " fit)";
+    p.fit_problem = m;
+    return p;
+  }
+  p.memory = graph::plan_memory(p.graph, limits.alignment);
+  p.planned = true;
+  const MemoryNeed need{p.memory.arena_bytes, weights_bytes, images_bytes(o.height, o.width), o.half_storage ? 2u : 4u};
+  p.fit_problem = fit_problem(a, o, need, limits);
+  return p;
+}
+
 void require_fit(Architecture a, const GraphOptions& o, const MemoryNeed& need, const DeviceLimits& limits) {
   std::string problem = fit_problem(a, o, need, limits);
   if (!problem.empty()) throw Error(ErrorCode::Device, problem);

@@ -10,6 +10,7 @@
 #include <cstddef>
 #include <string>
 
+#include "graph/planner.hpp"
 #include "model/architecture.hpp"
 
 namespace psmnet::model {
@@ -63,6 +64,20 @@ std::string fit_problem(Architecture a, const GraphOptions& o, const MemoryNeed&
 
 // Throws psmnet::Error(ErrorCode::Device, fit_problem(...)) when need does not fit.
 void require_fit(Architecture a, const GraphOptions& o, const MemoryNeed& need, const DeviceLimits& limits);
+
+// An input validate_size accepts (up to 32768 a side) may still be more than an op can address with its
+// int offsets (a workspace or intermediate above 2^31 - 1 elements): the graph cannot be built. That is a
+// "does not fit" like any other, with the reason and what would fit; never the op's internal message.
+struct DevicePlan {
+  graph::Graph graph;
+  graph::MemoryPlan memory;  // all zero when not planned
+  bool planned = false;      // false: beyond the kernels' int indexing (fit_problem says so)
+  std::string fit_problem;   // "" when it fits
+};
+
+// Plans o (validate_size first: a size or disparity the network refuses throws InvalidArgument as before)
+// and checks it against the device; never throws for an input beyond the device or the kernels' indexing.
+DevicePlan plan_for_device(Architecture a, const GraphOptions& o, std::size_t weights_bytes, const DeviceLimits& limits);
 
 // "15.3 GiB" (digits after the point: 1, or 2 below 1 GiB).
 std::string gib(std::size_t bytes);

@@ -1,6 +1,7 @@
 // psmnet::Model, the public facade: loading (model/loader), a plan per input size (model/plan_cache)
 // and one inference on it (model/executor); plan_memory, list_devices and tune beside it.
 #include <map>
+#include <cstdint>
 #include <memory>
 
 #include "cl/runtime.hpp"
@@ -80,22 +81,34 @@ MemoryReport plan_memory(Architecture architecture, int height, int width, int m
   model::GraphOptions o;
   o.height = height, o.width = width, o.max_disparity = max_disparity;
   o.half_storage = precision == Precision::Fp16Storage;
-  graph::Graph g = model::build_graph(architecture, o);
+  model::validate_size(architecture, o);
   std::unique_ptr<ocl::Runtime> rt;
   if (!device.empty() || !ocl::list_devices().empty()) rt = std::make_unique<ocl::Runtime>(device);
   // Without a device: the plan and weights of a CPU device's defaults.
   ocl::DeviceInfo info;
   info.is_cpu = true;
   if (rt) info = rt->info();
-  graph::MemoryPlan p = graph::plan_memory(g, rt ? model::plan_alignment(info) : 128);
   MemoryReport r;
-  r.arena_bytes = p.arena_bytes, r.lower_bound_bytes = p.lower_bound_bytes, r.unshared_bytes = p.unshared_bytes;
-  for (const auto& [key, spec] : g.layers) r.weights_bytes += model::op_entry(spec.type).weight_bytes(info, spec);
+  // The weights do not depend on the input size: counted on a 256x256 graph, which always builds.
+  model::GraphOptions small = o;
+  small.height = small.width = 256;
+  for (const auto& [key, spec] : model::build_graph(architecture, small).layers)
+    r.weights_bytes += model::op_entry(spec.type).weight_bytes(info, spec);
+  model::DeviceLimits limits;
+  if (rt) {
+    limits = model::limits_of(info);
+  } else {
+    limits.global_mem_bytes = limits.max_alloc_bytes = SIZE_MAX;  // only the kernels' indexing limits
+    limits.name = "any device";
+  }
+  const model::DevicePlan p = model::plan_for_device(architecture, o, r.weights_bytes, limits);
+  // No device to report against: an input beyond the kernels' indexing is an error of the input.
+  if (!rt && !p.planned) throw Error(ErrorCode::InvalidArgument, p.fit_problem);
+  r.arena_bytes = p.memory.arena_bytes, r.lower_bound_bytes = p.memory.lower_bound_bytes;
+  r.unshared_bytes = p.memory.unshared_bytes;
   if (rt) {
     r.device_name = info.name;
-    model::MemoryNeed need{r.arena_bytes, r.weights_bytes, model::images_bytes(height, width),
-                            o.half_storage ? 2u : 4u};
-    r.fit_problem = model::fit_problem(architecture, o, need, model::limits_of(info));
+    r.fit_problem = p.fit_problem;
     r.fits_device = r.fit_problem.empty();
   }
   return r;
@@ -218,14 +231,18 @@ void Model::warm_kernel_cache(const std::string& checkpoint_path, const ModelOpt
 
 MemoryReport Model::memory(int height, int width, const InferOptions& options) {
   impl_->check_usable();
-  // The planner's answer, without allocating an arena or evicting the plans inference uses.
-  const auto p = model::PlanCache::make_unallocated(impl_->rt, impl_->loaded.arch, graph_options(height, width, options, impl_->precision, impl_->loaded),
-                                                    impl_->loaded.weights_bytes);
+  // The planner's answer, without allocating an arena or evicting the plans inference uses. An input the
+  // device (or the kernels' indexing) cannot hold is reported, fits_device false with the reason, as
+  // plan_memory does; infer throws that reason.
+  const model::DevicePlan p =
+      model::plan_for_device(impl_->loaded.arch, graph_options(height, width, options, impl_->precision, impl_->loaded),
+                             impl_->loaded.weights_bytes, model::limits_of(impl_->rt.info()));
   MemoryReport r;
-  r.arena_bytes = p->memory.arena_bytes, r.lower_bound_bytes = p->memory.lower_bound_bytes;
-  r.unshared_bytes = p->memory.unshared_bytes, r.weights_bytes = impl_->loaded.weights_bytes;
-  r.device_name = impl_->rt.info().name;  // make_unallocated refused it otherwise
-  r.fits_device = true;
+  r.arena_bytes = p.memory.arena_bytes, r.lower_bound_bytes = p.memory.lower_bound_bytes;
+  r.unshared_bytes = p.memory.unshared_bytes, r.weights_bytes = impl_->loaded.weights_bytes;
+  r.device_name = impl_->rt.info().name;
+  r.fit_problem = p.fit_problem;
+  r.fits_device = r.fit_problem.empty();
   return r;
 }
 

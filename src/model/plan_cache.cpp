@@ -2,6 +2,8 @@
 
 #include <algorithm>
 
+#include "psmnet/error.hpp"
+
 namespace psmnet::model {
 
 std::size_t plan_alignment(const ocl::DeviceInfo& info) { return std::max<std::size_t>(info.base_addr_align_bytes, 128); }
@@ -15,12 +17,13 @@ DeviceLimits limits_of(const ocl::DeviceInfo& info) {
 
 std::unique_ptr<Plan> PlanCache::make_unallocated(ocl::Runtime& rt, Architecture arch, const GraphOptions& o,
                                                   std::size_t weights_bytes) {
+  // Before any allocation: does it fit the device, and the kernels' int indexing, at all (one line with
+  // what would fit if not)?
+  DevicePlan d = plan_for_device(arch, o, weights_bytes, limits_of(rt.info()));
+  if (!d.fit_problem.empty()) throw Error(ErrorCode::Device, d.fit_problem);
   auto p = std::make_unique<Plan>();
-  p->graph = build_graph(arch, o);
-  p->memory = graph::plan_memory(p->graph, plan_alignment(rt.info()));
-  // Before any allocation: does it fit the device at all (one line with what would fit if not)?
-  const MemoryNeed need{p->memory.arena_bytes, weights_bytes, images_bytes(o.height, o.width), o.half_storage ? 2u : 4u};
-  require_fit(arch, o, need, limits_of(rt.info()));
+  p->graph = std::move(d.graph);
+  p->memory = std::move(d.memory);
   return p;
 }
 

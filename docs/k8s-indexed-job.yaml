@@ -5,8 +5,9 @@
 #   kubectl apply -f docs/k8s-indexed-job.yaml
 #   psmnet-cl eval-merge /data/eval/shard-*.json --json /data/eval/kitti2015.json
 #
-# --skip-existing: a retried pod leaves the disparities an earlier attempt wrote (written atomically, so an
-# existing file is complete; it is not checked which weights or max disparity made it).
+# --skip-existing: a retried pod leaves the disparities an earlier attempt wrote (written atomically; an
+# empty or unreadable file is inferred again; it is not checked which weights or max disparity made it).
+# eval-merge refuses to merge until every pod's JSON is there (or --allow-partial).
 apiVersion: batch/v1
 kind: Job
 metadata:

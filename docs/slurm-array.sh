@@ -15,7 +15,8 @@ set -euo pipefail
 mkdir -p disp eval
 
 # --skip-existing: a resubmitted task leaves the disparities an earlier attempt wrote (they are written
-# atomically, so one that exists is complete; it is not checked which weights or max disparity made it).
+# atomically; an empty or unreadable file is inferred again; it is not checked which weights or max
+# disparity made it). eval-merge refuses to merge until every task's JSON is there (or --allow-partial).
 psmnet-cl infer --weights pretrained_model_KITTI2015.tar --align-corners \
   --list pairs.txt --out-dir disp --format png --shard auto --skip-existing
 

@@ -138,8 +138,10 @@ TEST_CASE("cli paths: checks that need no weights come before the checkpoint is 
                    3, "differ in size", t / "d.pfm");
   // Batch: the flags are refused before the checkpoint, not once per pair after it.
   fs::create_directories(t / "L");
+  fs::create_directories(t / "R");
   fs::copy_file(kLeft, t / "L/a.png");
-  const std::string batch = "infer --weights " + missing + " --left-dir " + q(t / "L") + " --right-dir " + q(t / "L") + " ";
+  fs::copy_file(kRight, t / "R/a.png");  // its own folder: one folder on both sides is refused by itself
+  const std::string batch = "infer --weights " + missing + " --left-dir " + q(t / "L") + " --right-dir " + q(t / "R") + " ";
   expect_cli_error(batch + "--out-dir " + q(t / "o") + " --max-disparity 30", 3, "positive multiple of 4");
   expect_cli_error(batch + "--out-dir " + q(t / "o") + " --max-disparity 2048", 3, "1024");
   expect_cli_error(batch + "--out-dir " + q(t / "L") + " --format png", 3, "--out-dir");

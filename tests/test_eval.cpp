@@ -738,6 +738,16 @@ TEST_CASE("eval --shard and eval-merge equal the unsharded eval", "[eval][shard]
     refused(nan, "is not valid JSON (it breaks at byte");
   }
   refused("[]", "is an array, not an eval --json object");
+  // The weights and root as spelt are not compared (their digest and canonical path are): the same
+  // checkpoint named from another folder, and the root by another path, merge.
+  {
+    const std::string respelt = t / "respelt.json";
+    { std::ofstream(respelt) << edited([](J& j) { j["weights"] = "../elsewhere/copy-of-it.tar"; j["root"] = "kitti"; }, true); }
+    Result r = run("eval-merge '" + (t / "s0.json") + "' '" + respelt + "' --json '" + (t / "respelt_out.json") + "'");
+    INFO(r.out << r.err);
+    CHECK(r.code == 0);
+    CHECK(nlohmann::json::parse(slurp(t / "respelt_out.json")).at("sums") == g.at("sums"));
+  }
   // A file above the cap is refused from its size alone (sparse: no 64 MiB written).
   {
     const std::string huge = t / "huge.json";

@@ -164,6 +164,8 @@ TEST_CASE("an empty or blank --shard, a bad --shard-count or --limit, an empty S
   } cases[] = {
       {infer + "--shard ''", "", 3, "--shard '' is empty: expected K/N"},
       {infer + "--shard '  '", "", 3, "--shard '  ' is empty"},
+      {"infer --weights '" + kSh + "' --list '" + (t / "no_list.txt") + "' --out-dir '" + out + "' --shard ''", "", 3,
+       "--shard '' is empty"},  // before the list is read
       {eval + "--shard ''", "", 3, "--shard '' is empty: expected K/N"},
       {infer + "--shard auto", "SLURM_ARRAY_TASK_ID=1 SLURM_ARRAY_TASK_MIN=0 SLURM_ARRAY_TASK_COUNT=2 SLURM_ARRAY_TASK_STEP=", 3,
        "SLURM_ARRAY_TASK_STEP='' is not a whole number >= 1"},

@@ -265,6 +265,7 @@ int main(int argc, char** argv) {
           throw Error(ErrorCode::InvalidArgument, "--color, --confidence, --depth and --ply name one file: use them with a single pair");
         // Everything that needs no weights is checked before the checkpoint is read.
         check_size_and_disparity(mo.architecture, 0, 0, max_disp);
+        resolve_shard(batch.shard, [](const char* n) { return std::getenv(n); });  // before the list is read
         std::vector<Pair> all_pairs = collect_pairs(batch);
         check_batch_paths(batch, all_pairs, weights);
         std::vector<Pair> pairs = select_batch_shard(batch, all_pairs);

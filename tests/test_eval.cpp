@@ -731,7 +731,7 @@ TEST_CASE("eval --shard and eval-merge equal the unsharded eval", "[eval][shard]
   refused(edited([](J& j) { j.erase("weights_sha256"); }), "'weights_sha256' is missing");
   refused(edited([](J& j) { j["sums"] = J::array(); }), "'sums' is an array, not an object");
   refused(edited([](J& j) { j["shard"]["index"] = "0"; }), "'shard.index' is a string, not a whole number");
-  refused(text0.substr(0, text0.size() / 2), "is not valid JSON (it ends too early at byte");
+  refused(text0.substr(0, text0.size() / 2), "is not valid JSON (it ends too early, after ");
   {
     std::string nan = text0;
     nan.replace(nan.find("\"abs_sum\": ") + 11, 1, "NaN, \"x\": ");

@@ -52,8 +52,10 @@ class ShardFile {
     try {
       doc_ = json::parse(text);
     } catch (const json::parse_error& e) {
-      fail("is not valid JSON (it " + std::string(e.byte >= text.size() ? "ends too early" : "breaks") + " at byte " +
-           std::to_string(e.byte) + " of " + std::to_string(text.size()) + ": truncated or corrupt?)");
+      fail("is not valid JSON (" +
+           (e.byte >= text.size() ? "it ends too early, after " + std::to_string(text.size()) + " bytes"
+                                  : "it breaks at byte " + std::to_string(e.byte) + " of " + std::to_string(text.size())) +
+           ": truncated or corrupt?)");
     }
     if (!doc_.is_object()) fail("is " + kind(doc_) + ", not an eval --json object");
   }

@@ -224,11 +224,14 @@ int main(int argc, char** argv) {
     } else if (*plan) {
       auto r = psmnet::plan_memory(parse_arch(plan_model), plan_h, plan_w, plan_d, plan_device,
                                     psmnet::parse_precision(plan_precision));
+      // arena 0: not planned, the input is beyond the kernels' int indexing (fit_problem says so).
+      const bool planned = r.arena_bytes > 0;
+      auto bytes_or_null = [&](std::size_t b) { return planned ? nlohmann::json(b) : nlohmann::json(nullptr); };
       if (plan_json) {
         nlohmann::json j{{"precision", plan_precision},
-                         {"arena_bytes", r.arena_bytes},
-                         {"lower_bound_bytes", r.lower_bound_bytes},
-                         {"unshared_bytes", r.unshared_bytes},
+                         {"arena_bytes", bytes_or_null(r.arena_bytes)},
+                         {"lower_bound_bytes", bytes_or_null(r.lower_bound_bytes)},
+                         {"unshared_bytes", bytes_or_null(r.unshared_bytes)},
                          {"weights_bytes", r.weights_bytes}};
         // The device verdict the text prints; null when no device was consulted.
         const bool consulted = !r.device_name.empty();
@@ -236,6 +239,10 @@ int main(int argc, char** argv) {
         j["fits_device"] = consulted ? nlohmann::json(r.fits_device) : nlohmann::json(nullptr);
         j["fit_problem"] = consulted ? nlohmann::json(r.fit_problem) : nlohmann::json(nullptr);
         std::cout << j.dump(2) << "\n";
+      } else if (!planned) {
+        std::cout << plan_model << " " << plan_w << "x" << plan_h << " D=" << plan_d << ", " << plan_precision << "\n"
+                  << "  weights:      " << r.weights_bytes << " bytes (" << mib(r.weights_bytes) << ")\n"
+                  << "  device:       does not fit: " << r.fit_problem << "\n";
       } else {
         std::cout << plan_model << " " << plan_w << "x" << plan_h << " D=" << plan_d << ", " << plan_precision << "\n"
                   << "  arena:        " << r.arena_bytes << " bytes (" << mib(r.arena_bytes) << ")\n"
@@ -256,12 +263,18 @@ int main(int argc, char** argv) {
       io.max_disparity = max_disp;
       io.align_corners = align_corners;
       if (batch.active()) {
-        if (!left_path.empty() || !right_path.empty() || !out_path.empty())
-          throw Error(ErrorCode::InvalidArgument, "give one pair (--left, --right, --out) or many (--left-dir/--list, --out-dir), not both");
+        if (!left_path.empty() || !right_path.empty() || !out_path.empty()) {
+          if (batch.has_source())
+            throw Error(ErrorCode::InvalidArgument, "give one pair (--left, --right, --out) or many (--left-dir/--list, --out-dir), not both");
+          const std::string flags = batch.batch_only_flags();
+          throw Error(ErrorCode::InvalidArgument, flags + (flags.find(' ') == std::string::npos ? " is" : " are") +
+                                                      " for many pairs (--left-dir and --right-dir, or --list, with --out-dir), not for one pair (--left, --right, --out)");
+        }
         if (extra.wants_any())
           throw Error(ErrorCode::InvalidArgument, "--color, --confidence, --depth and --ply name one file: use them with a single pair");
         // Everything that needs no weights is checked before the checkpoint is read.
         check_size_and_disparity(mo.architecture, 0, 0, max_disp);
+        resolve_shard(batch.shard, [](const char* n) { return std::getenv(n); });  // before the list is read
         std::vector<Pair> all_pairs = collect_pairs(batch);
         check_batch_paths(batch, all_pairs, weights);
         std::vector<Pair> pairs = select_batch_shard(batch, all_pairs);

@@ -56,7 +56,19 @@ if(PSMNET_SANITIZE)
   add_test(NAME oclgrind.kernels
            COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/oclgrind/run.sh $<TARGET_FILE:psmnet_tests> "[oclgrind]")
   set_tests_properties(oclgrind.kernels PROPERTIES LABELS oclgrind TIMEOUT 1200 SKIP_RETURN_CODE 77)
+  # The same with the GPU class forced and a GPU's limits in Oclgrind: the GPU tiles and work-group shapes
+  # under its race, bounds and API checks.
+  add_test(NAME oclgrind.kernels_gpu_class
+           COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/oclgrind/run.sh $<TARGET_FILE:psmnet_tests> "[oclgrind]")
+  set_tests_properties(oclgrind.kernels_gpu_class PROPERTIES LABELS oclgrind TIMEOUT 1200 SKIP_RETURN_CODE 77
+                       ENVIRONMENT "PSMNET_DEVICE_CLASS=gpu;OCLGRIND_MAX_WGSIZE=256;OCLGRIND_LOCAL_MEM_SIZE=49152;OCLGRIND_COMPUTE_UNITS=16")
 endif()
+
+# The GPU class on the default device (PoCL here): PSMNET_DEVICE_CLASS=gpu gives every op its GPU tiles,
+# work-group shapes and algorithm choices, and a GPU's limits; the golden cases at their usual tolerances
+# and selftest must pass that way too, so the GPU paths run before a GPU does.
+add_test(NAME gpu_class.golden COMMAND $<TARGET_FILE:psmnet_tests> "[golden],[selftest]" --durations no)
+set_tests_properties(gpu_class.golden PROPERTIES LABELS gpu_class TIMEOUT 1200 ENVIRONMENT "PSMNET_DEVICE_CLASS=gpu")
 
 # install: cmake --install into a temporary prefix, build examples/consumer against it with
 # find_package(psmnet_cl) and check its mean disparity on the crop pair against the reference.

@@ -102,3 +102,35 @@ TEST_CASE("PSMNET_DEVICE_CLASS forces the GPU class with a GPU's limits, and ref
   CHECK(r.code == 0);
   CHECK(r.out.find("gpu class forced]") != std::string::npos);
 }
+
+TEST_CASE("a work-group above the kernel's CL_KERNEL_WORK_GROUP_SIZE is named before the launch", "[runtime]") {
+  ocl::Runtime& rt = test::runtime();
+  cl::Kernel k = rt.kernel("peak", "fma_peak", "-DNACC=2");
+  std::size_t limit = 0;
+  REQUIRE(k.getWorkGroupInfo(cl::Device(rt.context().getInfo<CL_CONTEXT_DEVICES>().at(0)), CL_KERNEL_WORK_GROUP_SIZE, &limit) ==
+          CL_SUCCESS);
+  cl::Buffer out = rt.alloc(2 * limit * sizeof(float));
+  ocl::set_args(k, "fma_peak", out, cl_int(1), 0.5f, 0.5f);
+  CHECK_THROWS_WITH(rt.enqueue(k, cl::NDRange(2 * limit), cl::NDRange(2 * limit), "probe"),
+                    Catch::Contains("a work-group of " + std::to_string(2 * limit) +
+                                    " work-items exceeds this kernel's CL_KERNEL_WORK_GROUP_SIZE of " + std::to_string(limit)));
+}
+
+TEST_CASE("tune skips a candidate the device fails to run and keeps the default", "[runtime][tiles]") {
+  test::TempDir t;
+  // Each candidate is launched 4 times (a warm-up, best of 3): from the 5th launch on every one fails.
+  test::CliResult r = test::run_cli("tune --height 256 --width 256 --max-disparity 32 --only regression --cache '" +
+                                        (t / "c.json") + "'",
+                                    "PSMNET_INJECT_CL_ERROR=regression@5");
+  INFO(r.out << r.err);
+  CHECK(r.code == 0);
+  CHECK(r.out.find("skipped (the device cannot run it): ") != std::string::npos);
+  CHECK(r.out.find("CL_OUT_OF_RESOURCES") != std::string::npos);
+  CHECK(r.out.find("1 layer classes tuned") != std::string::npos);
+  // Without a default that runs there is nothing to keep: the error stops tune.
+  test::CliResult all = test::run_cli("tune --height 256 --width 256 --max-disparity 32 --only regression --cache '" +
+                                          (t / "d.json") + "'",
+                                      "PSMNET_INJECT_CL_ERROR=regression");
+  CHECK(all.code != 0);
+  CHECK(test::count_lines(all.err) == 1);
+}

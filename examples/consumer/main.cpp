@@ -29,7 +29,7 @@ int main(int argc, char** argv) {
       return 3;
     }
   try {
-    psmnet::Model model(argv[1]);  // checkpoint *.tar; device "" = the first CPU device
+    psmnet::Model model(argv[1]);  // checkpoint *.tar; device "" = the first GPU, else the first CPU
     psmnet::InferResult r = model.infer_full(left, right, options);
     // r.disparity: CV_32F pixels; r.confidence: CV_32F peak softmax probability in (0, 1]
     std::printf("mean disparity %.6f\nmean confidence %.6f\n", cv::mean(r.disparity)[0], cv::mean(r.confidence)[0]);

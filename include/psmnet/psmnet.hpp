@@ -65,6 +65,7 @@ struct TunedLayerClass {
   std::string best_tiles, default_tiles;
   double best_ms = 0, default_ms = 0;  // device time of one launch at the tuned size
   int candidates = 0;
+  std::vector<std::string> skipped;  // candidates the device could not build or run, each with its error
 };
 struct TuneReport {
   std::string device_name, cache_path;

@@ -243,7 +243,15 @@ constexpr const char* kInjectedNote = " [injected by PSMNET_INJECT_CL_ERROR]";
 }
 
 Runtime::Runtime(const std::string& selector, bool profiling) : profiling_(profiling) {
-  if (const char* inject = std::getenv("PSMNET_INJECT_CL_ERROR")) inject_ = inject;
+  if (const char* inject = std::getenv("PSMNET_INJECT_CL_ERROR")) {
+    inject_ = inject;
+    // "label@N": the N-th and later launches of that op fail (tune's first candidate runs, the rest fail).
+    if (const auto at = inject_.rfind('@'); at != std::string::npos && at + 1 < inject_.size() &&
+                                            inject_.find_first_not_of("0123456789", at + 1) == std::string::npos) {
+      inject_from_ = std::stoi(inject_.substr(at + 1, 6));
+      inject_.resize(at);
+    }
+  }
   trace_ = std::getenv("PSMNET_TRACE_BUILDS") != nullptr;
   if (const char* log = std::getenv("PSMNET_PROGRAM_LOG")) program_log_ = log;
   Found f = select_device(selector);
@@ -340,10 +348,21 @@ void Runtime::enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const
     if (!traced_.insert(first_use).second) first_use.clear();
     if (!first_use.empty()) (void)queue_.finish(), t0 = std::chrono::steady_clock::now();
   }
+  if (local.dimensions() > 0) {
+    // The kernel's own limit (registers, private memory) can be below the device's: a GPU refuses such a
+    // launch with CL_INVALID_WORK_GROUP_SIZE; name the tile's group and the limit instead.
+    std::size_t items = 1, limit = 0;
+    for (std::size_t i = 0; i < local.dimensions(); ++i) items *= local[i];
+    if (kernel.getWorkGroupInfo(device_, CL_KERNEL_WORK_GROUP_SIZE, &limit) == CL_SUCCESS && limit > 0 && items > limit)
+      throw Error(ErrorCode::Device, "clEnqueueNDRangeKernel(" + label + "): a work-group of " + std::to_string(items) +
+                                         " work-items exceeds this kernel's CL_KERNEL_WORK_GROUP_SIZE of " +
+                                         std::to_string(limit) + " on this device (choose a smaller tile)");
+  }
   cl::Event ev;
   cl_int err = queue_.enqueueNDRangeKernel(kernel, cl::NullRange, global, local, nullptr, profiling_ ? &ev : nullptr);
   if (err != CL_SUCCESS) check(err, "clEnqueueNDRangeKernel(" + label + ")");
-  if (!inject_.empty() && inject_ == label) check(CL_OUT_OF_RESOURCES, "clEnqueueNDRangeKernel(" + label + ")" + kInjectedNote);
+  if (!inject_.empty() && inject_ == label && ++inject_count_ >= inject_from_)
+    check(CL_OUT_OF_RESOURCES, "clEnqueueNDRangeKernel(" + label + ")" + kInjectedNote);
   if (profiling_) profile_.push_back({label, ev});
   if (!first_use.empty()) {
     (void)queue_.finish();

@@ -97,7 +97,8 @@ class Runtime {
   // Fault injection, for testing error paths (a device loss or CL_OUT_OF_RESOURCES cannot be forced):
   // when the environment variable PSMNET_INJECT_CL_ERROR is set at construction, to an op label, or to
   // "clFinish" or "clEnqueueReadBuffer", that call fails with CL_OUT_OF_RESOURCES as if the device
-  // had returned it (the message says it was injected). Unset: no cost beyond one string compare.
+  // had returned it (the message says it was injected); "label@N" fails that op's N-th and later launches.
+  // Unset: no cost beyond one string compare.
   void enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local,
                const std::string& label);
   // enqueue with a fixed work-group shape (CPU 4 x 4 x 1, GPU 8 x 8 x 1; 2D: 8 x 4 / 16 x 16) and the
@@ -134,7 +135,8 @@ class Runtime {
   double build_seconds_ = 0.0;
   ProgramCache program_cache_;
   int program_cache_hits_ = 0;
-  std::string inject_;  // PSMNET_INJECT_CL_ERROR at construction ("" = none)
+  std::string inject_;  // PSMNET_INJECT_CL_ERROR at construction ("" = none), without an "@N"
+  int inject_from_ = 1, inject_count_ = 0;  // fail from the inject_from_-th launch of that label on
   std::function<void()> cold_build_hook_;
   bool trace_ = false;  // PSMNET_TRACE_BUILDS: time each program build and each first enqueue on stderr
   std::string program_log_;  // PSMNET_PROGRAM_LOG: a file that gets "program<TAB>options" per program built

@@ -340,6 +340,7 @@ int main(int argc, char** argv) {
       psmnet::TuneReport r = psmnet::tune(tune_options, [&](const psmnet::TunedLayerClass& c) {
         if (tune_options.build_only) {
           std::printf("%-26s %-40s %d candidates built\n", c.key.c_str(), c.example.c_str(), c.candidates);
+          for (const auto& why : c.skipped) std::printf("  skipped (the device cannot build it): %s\n", why.c_str());
           return;
         }
         if (!header)
@@ -347,6 +348,7 @@ int main(int argc, char** argv) {
         header = true;
         std::printf("%-26s %-40s %10.3f %10.3f %6.2fx  %s\n", c.key.c_str(), c.example.c_str(), c.default_ms, c.best_ms,
                     c.best_ms > 0 ? c.default_ms / c.best_ms : 0.0, c.best_tiles.c_str());
+        for (const auto& why : c.skipped) std::printf("  skipped (the device cannot run it): %s\n", why.c_str());
         std::fflush(stdout);
       });
       if (tune_options.build_only) {

@@ -218,6 +218,7 @@ TuneReport tune(const TuneOptions& o, const std::function<void(const TunedLayerC
     TunedLayerClass c;
     c.key = t.key, c.example = t.example, c.candidates = t.candidates;
     c.best_ms = t.best_ms, c.default_ms = t.default_ms;
+    c.skipped = t.skipped;
     c.best_tiles = model::describe_tiles(t.best);
     c.default_tiles = model::describe_tiles(t.default_tiles);
     entries[t.key] = t.best;

@@ -108,6 +108,7 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
     }
     Scratch x(rt, g, n);
     std::vector<std::pair<nlohmann::json, double>> timed;
+    std::vector<std::string>& skipped = r.skipped;
     std::set<std::string> seen;
     // Each distinct tile once; a tile the op refuses on this device (e.g. a work-group too large) is skipped.
     auto time = [&](const nlohmann::json& tiles) {
@@ -126,7 +127,9 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
         op = n.layer.empty() ? entry.make_node(rt, g, n, entry.resolve_node_tiles(rt.info(), src))
                              : entry.make_layer(rt, spec, weights, src);
       } catch (const Error& e) {
-        if (e.code() != ErrorCode::InvalidArgument || timed.empty()) throw;
+        const bool device_refused = e.code() == ErrorCode::OpenCL || e.code() == ErrorCode::Device;
+        if ((e.code() != ErrorCode::InvalidArgument && !device_refused) || timed.empty()) throw;
+        if (device_refused) skipped.push_back(tiles.dump() + ": " + e.what());
         return;
       }
       try {
@@ -135,7 +138,17 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
         if (e.code() != ErrorCode::InvalidArgument || timed.empty()) throw;
         return;
       }
-      timed.push_back({tiles, scope.build_only ? 0.0 : best_ms(rt, [&] { op->enqueue(rt, io); })});
+      // A candidate the device cannot run (a build failure, CL_OUT_OF_RESOURCES, a work-group above the
+      // kernel's limit) is skipped and tune goes on; only the built-in default must run.
+      double ms = 0;
+      try {
+        if (!scope.build_only) ms = best_ms(rt, [&] { op->enqueue(rt, io); });
+      } catch (const Error& e) {
+        if ((e.code() != ErrorCode::OpenCL && e.code() != ErrorCode::Device) || timed.empty()) throw;
+        skipped.push_back(tiles.dump() + ": " + e.what());
+        return;
+      }
+      timed.push_back({tiles, ms});
     };
     std::vector<nlohmann::json> candidates = entry.tile_candidates(rt.info(), spec);
     // The built-in default first: for a 3D Winograd class, the algorithm Conv3dWinograd::preferred picks here.

@@ -25,6 +25,7 @@ struct TunedTiles {
   double best_ms = 0, default_ms = 0;
   int candidates = 0;
   std::vector<std::pair<nlohmann::json, double>> timed;  // every candidate tried (the default first) and its ms
+  std::vector<std::string> skipped;  // candidates the device could not build or run: "tiles: the error"
 };
 
 // Which classes, and whether to time them.

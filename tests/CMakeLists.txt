@@ -95,6 +95,11 @@ foreach(src IN LISTS PSMNET_TEST_SOURCES)
   if(bad_names)
     message(FATAL_ERROR "Catch test names must not contain '[', ']' or ';' (${src}): ${bad_names}")
   endif()
+  # A name that starts with '-' reaches the test binary as an option ("Unrecognised token") and fails.
+  file(STRINGS "${src}" dash_names REGEX "TEST_CASE\\(\"-")
+  if(dash_names)
+    message(FATAL_ERROR "Catch test names must not start with '-' (${src}): ${dash_names}")
+  endif()
 endforeach()
 
 # Strict OpenCL C: every program variant the network, selftest and tune build (both device classes),

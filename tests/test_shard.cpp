@@ -185,7 +185,7 @@ TEST_CASE("an empty or blank --shard, a bad --shard-count or --limit, an empty S
 
 // A 0-byte file, a stray or cut-short file, a folder and a FIFO where an output goes are not results: the
 // first two are inferred again, the last two are named and skipped (a FIFO is never written through).
-TEST_CASE("--skip-existing counts only a regular, non-empty file that reads as its format as done", "[cli][shard]") {
+TEST_CASE("skip-existing counts only a regular, non-empty file that reads as its format as done", "[cli][shard]") {
   test::TempDir t;
   const std::string list = make_list(t.path, 5), out = t / "out";
   fs::create_directories(out);

@@ -87,6 +87,8 @@ std::string type_name(cl_device_type t) {
   return "OTHER";
 }
 
+constexpr const char* kInjectedNote = " [injected by PSMNET_INJECT_CL_ERROR]";
+
 struct Found {
   DeviceInfo info;
   cl::Device device;
@@ -135,7 +137,7 @@ Discovered all_devices() {
     err = p.getDevices(CL_DEVICE_TYPE_ALL, &devices);
     std::string injected;
     if (!inject.empty() && lower(platform).find(inject) != std::string::npos)
-      err = CL_OUT_OF_RESOURCES, injected = " [injected by PSMNET_INJECT_CL_ERROR]";
+      err = CL_OUT_OF_RESOURCES, injected = kInjectedNote;
     if (err == CL_DEVICE_NOT_FOUND) continue;
     if (err != CL_SUCCESS) {  // a broken platform hides only its own devices
       d.notes.push_back("platform '" + platform + "' skipped: clGetDeviceIDs failed: " + error_name(err) + " (" +
@@ -237,10 +239,6 @@ DeviceDiscovery discover_devices() {
 std::vector<DeviceInfo> list_devices() { return discover_devices().devices; }
 
 DeviceInfo find_device(const std::string& selector) { return select_device(selector).info; }
-
-namespace {
-constexpr const char* kInjectedNote = " [injected by PSMNET_INJECT_CL_ERROR]";
-}
 
 Runtime::Runtime(const std::string& selector, bool profiling) : profiling_(profiling) {
   if (const char* inject = std::getenv("PSMNET_INJECT_CL_ERROR")) {

@@ -52,6 +52,10 @@ struct Scratch {
   Scratch& operator=(const Scratch&) = delete;
 };
 
+// An error of the device or driver (a build failure, CL_OUT_OF_RESOURCES, a work-group above a kernel's
+// limit): a candidate that fails so is skipped, not fatal.
+bool device_refused(const Error& e) { return e.code() == ErrorCode::OpenCL || e.code() == ErrorCode::Device; }
+
 }  // namespace
 
 std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const GraphOptions& options,
@@ -108,7 +112,6 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
     }
     Scratch x(rt, g, n);
     std::vector<std::pair<nlohmann::json, double>> timed;
-    std::vector<std::string>& skipped = r.skipped;
     std::set<std::string> seen;
     // Each distinct tile once; a tile the op refuses on this device (e.g. a work-group too large) is skipped.
     auto time = [&](const nlohmann::json& tiles) {
@@ -127,9 +130,8 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
         op = n.layer.empty() ? entry.make_node(rt, g, n, entry.resolve_node_tiles(rt.info(), src))
                              : entry.make_layer(rt, spec, weights, src);
       } catch (const Error& e) {
-        const bool device_refused = e.code() == ErrorCode::OpenCL || e.code() == ErrorCode::Device;
-        if ((e.code() != ErrorCode::InvalidArgument && !device_refused) || timed.empty()) throw;
-        if (device_refused) skipped.push_back(tiles.dump() + ": " + e.what());
+        if ((e.code() != ErrorCode::InvalidArgument && !device_refused(e)) || timed.empty()) throw;
+        if (device_refused(e)) r.skipped.push_back(tiles.dump() + ": " + e.what());
         return;
       }
       try {
@@ -144,8 +146,8 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
       try {
         if (!scope.build_only) ms = best_ms(rt, [&] { op->enqueue(rt, io); });
       } catch (const Error& e) {
-        if ((e.code() != ErrorCode::OpenCL && e.code() != ErrorCode::Device) || timed.empty()) throw;
-        skipped.push_back(tiles.dump() + ": " + e.what());
+        if (!device_refused(e) || timed.empty()) throw;
+        r.skipped.push_back(tiles.dump() + ": " + e.what());
         return;
       }
       timed.push_back({tiles, ms});

@@ -472,3 +472,13 @@ TEST_CASE("tile database: the entry is chosen from the device's properties, or b
   }
 }
 
+
+TEST_CASE("cli: an unknown PSMNET_TILE_DATABASE entry or PSMNET_DEVICE_CLASS is one line, exit 3 or 5, nothing written",
+          "[tiles][cli]") {
+  test::TempDir t;
+  const std::string out = t / "d.pfm";
+  test::expect_cli_error(infer_cmd(out), 3, "tile database: no entry named 'nope' (PSMNET_TILE_DATABASE)", out,
+                         "PSMNET_TILE_DATABASE=nope");
+  test::expect_cli_error(infer_cmd(out), 5, "PSMNET_DEVICE_CLASS must be \"gpu\" or \"cpu\", got \"gpux\"", out,
+                         "PSMNET_DEVICE_CLASS=gpux");
+}

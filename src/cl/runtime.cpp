@@ -269,10 +269,8 @@ cl::Kernel Runtime::kernel(const std::string& program, const std::string& kernel
   if (it == programs_.end()) {
     auto t0 = std::chrono::steady_clock::now();
     const std::string opts = "-cl-std=CL1.2 " + options;
-    bool from_cache = false;
     cl::Program prog = build_program(context_, device_, info_, program, expand_includes(kernel_source(program)), opts,
-                                     program_cache_, &from_cache);
-    program_cache_hits_ += from_cache ? 1 : 0;
+                                     program_cache_, nullptr);
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     build_seconds_ += seconds;
     if (cold_build_hook_ && seconds >= kColdBuildSeconds) {
@@ -330,11 +328,6 @@ void Runtime::read(const cl::Buffer& buf, std::size_t offset_bytes, std::size_t 
   check(queue_.enqueueReadBuffer(buf, CL_TRUE, offset_bytes, bytes, dst), "clEnqueueReadBuffer");
 }
 
-void Runtime::fill_zero(const cl::Buffer& buf, std::size_t offset_bytes, std::size_t bytes) const {
-  cl_float zero = 0.0f;
-  check(queue_.enqueueFillBuffer(buf, zero, offset_bytes, bytes), "clEnqueueFillBuffer");
-}
-
 void Runtime::enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const cl::NDRange& local,
                       const std::string& label) {
   std::chrono::steady_clock::time_point t0;
@@ -355,6 +348,22 @@ void Runtime::enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const
       throw Error(ErrorCode::Device, "clEnqueueNDRangeKernel(" + label + "): a work-group of " + std::to_string(items) +
                                          " work-items exceeds this kernel's CL_KERNEL_WORK_GROUP_SIZE of " +
                                          std::to_string(limit) + " on this device (choose a smaller tile)");
+  }
+  if (!info_.is_cpu) {
+    // A GPU keeps private arrays it cannot hold in registers in off-chip memory, per work-item: a tile
+    // above the budget runs, but slowly (tests/stock_clang checks every GPU-class variant's nvptx build).
+    cl_ulong bytes = 0;
+    if (kernel.getWorkGroupInfo(device_, CL_KERNEL_PRIVATE_MEM_SIZE, &bytes) == CL_SUCCESS && bytes > kGpuPrivateBytes)
+      throw Error(ErrorCode::Device, "clEnqueueNDRangeKernel(" + label + "): this kernel uses " + std::to_string(bytes) +
+                                         " bytes of private memory per work-item, above the GPU class's budget of " +
+                                         std::to_string(kGpuPrivateBytes) + " (choose a smaller tile)");
+  }
+  if (launches_) {
+    Launch l{kernel.getInfo<CL_KERNEL_FUNCTION_NAME>().c_str(), label, {}, {}};
+    for (std::size_t i = 0; i < global.dimensions(); ++i) l.global.push_back(global[i]);
+    for (std::size_t i = 0; i < local.dimensions(); ++i) l.local.push_back(local[i]);
+    launches_->push_back(std::move(l));
+    if (!execute_) return;
   }
   cl::Event ev;
   cl_int err = queue_.enqueueNDRangeKernel(kernel, cl::NullRange, global, local, nullptr, profiling_ ? &ev : nullptr);

@@ -57,6 +57,17 @@ std::vector<DeviceInfo> list_devices();
 // The device Runtime(selector) would take (same rule, same errors), without making a context.
 DeviceInfo find_device(const std::string& selector);
 
+// Private memory per work-item a GPU-class launch may use (CL_KERNEL_PRIVATE_MEM_SIZE, checked by
+// Runtime::enqueue): 2 KiB, within a GPU's registers per thread. PoCL reports 1 KiB whatever the kernel, so
+// on PoCL the stock-clang CTest's nvptx build is what holds the GPU tiles to it.
+constexpr std::size_t kGpuPrivateBytes = 2048;
+
+// One launch as the op asked for it (Runtime::record_launches).
+struct Launch {
+  std::string kernel, label;
+  std::vector<std::size_t> global, local;  // local empty: cl::NullRange
+};
+
 // One kernel enqueue recorded while profiling is on.
 struct ProfiledKernel {
   std::string label;
@@ -90,7 +101,6 @@ class Runtime {
   }
   void write(const cl::Buffer& buf, std::size_t offset_bytes, std::size_t bytes, const void* src) const;
   void read(const cl::Buffer& buf, std::size_t offset_bytes, std::size_t bytes, void* dst) const;
-  void fill_zero(const cl::Buffer& buf, std::size_t offset_bytes, std::size_t bytes) const;
 
   // Enqueue an NDRange; `label` names the op in errors and in the profile. local may be cl::NullRange.
   //
@@ -109,11 +119,14 @@ class Runtime {
   void enqueue_fixed(const cl::Kernel& kernel, const cl::NDRange& global, const std::string& label);
   void finish() const;
 
+  // Tests of launch shapes: every launch from now on is appended to *into (nullptr: stop recording) and,
+  // with execute false, not enqueued, so a large input's shapes are checked in milliseconds.
+  void record_launches(std::vector<Launch>* into, bool execute) { launches_ = into, execute_ = execute; }
+
   // Profiling: the kernels enqueued since the last take, with their events (empty unless profiling).
   std::vector<ProfiledKernel> take_profile();
 
-  // Seconds spent building programs so far (cold or warm, depending on the PoCL or the binary cache), and
-  // how many of the builds came from the binary cache.
+  // Seconds spent building programs so far (cold or warm, depending on the PoCL or the binary cache).
   double build_seconds() const { return build_seconds_; }
   // Called once, right after the first program build that took long enough (kColdBuildSeconds) to have
   // missed the driver's own cache: the sign of a first run, when the compiles ahead will take seconds.
@@ -121,8 +134,6 @@ class Runtime {
   void on_cold_build(std::function<void()> hook) { cold_build_hook_ = std::move(hook); }
   // A build from PoCL's cache takes 0.05-0.1 s on a 2-core Xeon, a compile from source 0.3-2 s.
   static constexpr double kColdBuildSeconds = 0.25;
-  int program_cache_hits() const { return program_cache_hits_; }
-  const ProgramCache& program_cache() const { return program_cache_; }
 
  private:
   DeviceInfo info_;
@@ -134,13 +145,14 @@ class Runtime {
   std::vector<ProfiledKernel> profile_;
   double build_seconds_ = 0.0;
   ProgramCache program_cache_;
-  int program_cache_hits_ = 0;
   std::string inject_;  // PSMNET_INJECT_CL_ERROR at construction ("" = none), without an "@N"
   int inject_from_ = 1, inject_count_ = 0;  // fail from the inject_from_-th launch of that label on
   std::function<void()> cold_build_hook_;
   bool trace_ = false;  // PSMNET_TRACE_BUILDS: time each program build and each first enqueue on stderr
   std::string program_log_;  // PSMNET_PROGRAM_LOG: a file that gets "program<TAB>options" per program built
   std::set<std::string> traced_;
+  std::vector<Launch>* launches_ = nullptr;
+  bool execute_ = true;
 };
 
 // Sets kernel arguments first, first + 1, ... to args in order; a failure throws naming `what` (the op

@@ -385,6 +385,7 @@ graph::Graph instantiate(const Network& n, const GraphOptions& o) {
 }
 
 bool runs_winograd3d(const LayerSpec& spec, int h, int w, const GraphOptions& o) {
+  if (o.gpu_class) return false;
   const auto chosen = o.winograd3d_classes.find(layer_tile_key(spec));
   if (chosen != o.winograd3d_classes.end()) return chosen->second;
   return ops::Conv3dWinograd::preferred({spec.cin, spec.cout, spec.stride, spec.relu}, h, w);

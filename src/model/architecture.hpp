@@ -34,6 +34,9 @@ struct GraphOptions {
   // the memory peak is) are held as half; the feature net, the costs the regression reads and the outputs
   // stay float.
   bool half_storage = false;
+  // The device is GPU class (ocl::DeviceInfo::is_cpu false): the 3D Winograd, a CPU form (its GEMM runs one
+  // work-item per group holding a 36 KiB private tile), is never chosen; its layers run the direct conv3d.
+  bool gpu_class = false;
 };
 
 // The architecture as data: a size-free network (its layers, its tensors with channels and extents, its
@@ -78,7 +81,7 @@ Network network(Architecture a, bool winograd, bool winograd3d, bool confidence,
 // A layer that may run as 3D Winograd (LayerSpec type Conv3dWinograd) gets a Conv3dWinograd node with its
 // workspace where runs_winograd3d, else a direct Conv3d node without one (the loaded op runs either).
 graph::Graph instantiate(const Network& n, const GraphOptions& o);
-// Whether such a layer with h x w output slices runs as Winograd in a graph of options o.
+// Whether such a layer with h x w output slices runs as Winograd in a graph of options o (never on a GPU class).
 bool runs_winograd3d(const graph::LayerSpec& spec, int h, int w, const GraphOptions& o);
 
 // The functions here take a concrete network: Architecture::Auto (known only from a checkpoint) is refused

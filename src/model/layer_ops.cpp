@@ -38,6 +38,10 @@ ops::Deconv3dSpec deconv3d_spec(const LayerSpec& l) { return {l.cin, l.cout, l.r
 
 [[noreturn]] void refuse(const TileSource& src, const std::string& why) {
   if (src.cache_path.empty()) throw Error(ErrorCode::InvalidArgument, "tile of '" + src.key + "': " + why);
+  // A shipped database entry (loader.cpp names it so) is only wrong for a device it was forced on.
+  if (src.cache_path.rfind("tiles/database.json", 0) == 0)
+    throw Error(ErrorCode::InvalidArgument, src.cache_path + ", layer '" + src.key + "': " + why +
+                                                " (PSMNET_TILE_DATABASE=off gives the built-in tiles)");
   throw Error(ErrorCode::InvalidArgument, "tile cache '" + src.cache_path + "', layer '" + src.key + "': " + why +
                                               " (delete it or run 'psmnet-cl tune' again)");
 }
@@ -148,22 +152,26 @@ struct CostVolumeSplitOp : LayerOp {
   std::size_t weight_bytes() const override { return op.weight_bytes(); }
 };
 
-// A layer that runs as Winograd or direct, as each graph's node says (model::runs_winograd3d): it holds both.
+// A layer that runs as Winograd or direct, as each graph's node says (model::runs_winograd3d): it holds both,
+// or on a GPU class, which never runs the 3D Winograd, the direct form alone (no Winograd weights or programs).
 struct Conv3dWinogradOp : LayerOp {
-  ops::Conv3dWinograd op;
+  std::unique_ptr<ops::Conv3dWinograd> op;
   std::unique_ptr<LayerOp> direct;
   Conv3dWinogradOp(ocl::Runtime& rt, const ops::Conv3dSpec& s, const FoldedLayer& f, const ops::WinogradTiles& t,
                    std::unique_ptr<LayerOp> direct_form)
-      : op(rt, s, f.weights, f.bias, 0, t), direct(std::move(direct_form)) {}
+      : direct(std::move(direct_form)) {
+    if (rt.info().is_cpu) op = std::make_unique<ops::Conv3dWinograd>(rt, s, f.weights, f.bias, 0, t);
+  }
   void validate(const NodeIo& io) const override {
     if (io.node.type != OpType::Conv3dWinograd) return direct->validate(io);
-    op.validate(io.in(0), io.out(), io.second_input(), io.views.at(io.node.workspace), io.node.label);
+    if (!op) throw Error(ErrorCode::InvalidArgument, io.node.label + ": the 3D Winograd does not run on a GPU-class device");
+    op->validate(io.in(0), io.out(), io.second_input(), io.views.at(io.node.workspace), io.node.label);
   }
   void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
     if (io.node.type != OpType::Conv3dWinograd) return direct->enqueue(rt, io);
-    op.run(rt, io.in(0), io.out(), io.second_input(), io.views.at(io.node.workspace), io.node.label);
+    op->run(rt, io.in(0), io.out(), io.second_input(), io.views.at(io.node.workspace), io.node.label);
   }
-  std::size_t weight_bytes() const override { return op.weight_bytes() + direct->weight_bytes(); }
+  std::size_t weight_bytes() const override { return (op ? op->weight_bytes() : 0) + direct->weight_bytes(); }
 };
 
 struct Deconv3dOp : LayerOp {
@@ -424,14 +432,16 @@ const OpEntry kTable[] = {
      },
      nullptr, 0, conv3d_flops, conv3d_weight_shape, nullptr},
     {OpType::Conv3dWinograd, make_conv3d_winograd, nullptr, nullptr,
-     [](const ocl::DeviceInfo& d, const LayerSpec& l) {  // both forms
-       return ops::Conv3dWinograd::weight_bytes(conv3d_spec(l)) +
+     [](const ocl::DeviceInfo& d, const LayerSpec& l) {  // both forms (the direct one alone on a GPU class)
+       return (d.is_cpu ? ops::Conv3dWinograd::weight_bytes(conv3d_spec(l)) : 0) +
               ops::Conv3d::weight_bytes(conv3d_spec(l), conv3d_default(d, conv3d_spec(l), false));
      },
      [](const LayerSpec& l) { return "conv3d " + io_string(l) + " s" + std::to_string(l.stride) + " winograd"; },
-     [](const ocl::DeviceInfo&, const LayerSpec& l) {
-       // Winograd with each GEMM tile, then the direct form (with its own class's tiles).
-       std::vector<nlohmann::json> c = winograd_gemm_candidates(l, ops::Conv3dWinograd::default_tiles());
+     [](const ocl::DeviceInfo& d, const LayerSpec& l) {
+       // Winograd with each GEMM tile, then the direct form (with its own class's tiles); a GPU class never
+       // runs the 3D Winograd (GraphOptions::gpu_class): the direct form alone.
+       std::vector<nlohmann::json> c;
+       if (d.is_cpu) c = winograd_gemm_candidates(l, ops::Conv3dWinograd::default_tiles());
        for (nlohmann::json& t : c) t[kAlgorithmField] = true;
        c.push_back({{kAlgorithmField, false}});
        return c;

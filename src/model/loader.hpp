@@ -19,6 +19,7 @@ struct LoadedModel {
   std::map<graph::OpType, nlohmann::json> node_tiles;
   // The 3D Winograd classes whose algorithm the tile cache fixes (GraphOptions::winograd3d_classes).
   std::map<std::string, bool> winograd3d_classes;
+  bool gpu_class = false;  // loaded for a GPU-class device (GraphOptions::gpu_class)
   std::size_t weights_bytes = 0;                          // device bytes of every layer's weights
   std::string tile_cache_path;                            // "" when no tile cache applied
   std::string tile_cache_note;                            // "" or TileCache::note()

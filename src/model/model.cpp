@@ -36,6 +36,7 @@ model::GraphOptions graph_options(int h, int w, const InferOptions& o, Precision
   go.winograd3d_classes = loaded.winograd3d_classes;
   go.height = h, go.width = w, go.max_disparity = o.max_disparity, go.align_corners = o.align_corners;
   go.half_storage = precision == Precision::Fp16Storage;
+  go.gpu_class = loaded.gpu_class;
   return go;
 }
 
@@ -95,6 +96,7 @@ MemoryReport plan_memory(Architecture architecture, int height, int width, int m
   ocl::DeviceInfo info;
   info.is_cpu = true;
   if (rt) info = rt->info();
+  o.gpu_class = !info.is_cpu;
   MemoryReport r;
   // The weights do not depend on the input size: counted on a 256x256 graph, which always builds.
   model::GraphOptions small = o;
@@ -207,6 +209,7 @@ TuneReport tune(const TuneOptions& o, const std::function<void(const TunedLayerC
   ocl::Runtime rt(o.device, /*profiling=*/true);
   model::GraphOptions go;
   go.height = o.height, go.width = o.width, go.max_disparity = o.max_disparity;
+  go.gpu_class = !rt.info().is_cpu;
   const Architecture arch = o.architecture == Architecture::Auto ? Architecture::StackHourglass : o.architecture;
   TuneReport report;
   report.device_name = rt.info().name;

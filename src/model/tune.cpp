@@ -90,7 +90,8 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
   for (const graph::Node& n : g.nodes) {
     const graph::LayerSpec spec = node_spec(g, n);
     // A 3D Winograd layer's direct form first: its class's best tiles are the Winograd class's direct candidate.
-    if (n.type == graph::OpType::Conv3dWinograd) add(layer_tile_key(direct_form(spec)), direct_node(n), direct_form(spec));
+    // (spec, not node: on a GPU class such a layer's node is direct, and its direct class is tuned all the same.)
+    if (spec.type == graph::OpType::Conv3dWinograd) add(layer_tile_key(direct_form(spec)), direct_node(n), direct_form(spec));
     add(layer_tile_key(spec), n, spec);
   }
   if (order.empty()) throw Error(ErrorCode::InvalidArgument, "no layer class contains '" + only + "'");

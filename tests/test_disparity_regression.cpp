@@ -239,6 +239,14 @@ TEST_CASE("disparity regression: the default tile is the fixed launch it replace
   }
   CHECK_THAT(ops::DisparityRegression::tile_problem(gpu, {1, 32, 16}), Catch::Contains("above the device's 256"));
   CHECK(ops::DisparityRegression::tile_problem(cpu, {1, 32, 16}).empty());
+  // A GPU's private memory: vec x 64 levels of floats per work-item must stay under 2 KiB (the nvptx
+  // build of vec 8 took 2080 bytes), so vec 8 and 16 are GPU-class problems and CPU tiles.
+  CHECK(ops::DisparityRegression::tile_problem(gpu, {4, 64, 1}).empty());
+  CHECK_THAT(ops::DisparityRegression::tile_problem(gpu, {8, 32, 1}),
+             Catch::Contains("vec 8 keeps 2048 bytes of levels per work-item: no room left in a GPU-class "
+                             "device's 2048-byte private-memory budget"));
+  CHECK_THAT(ops::DisparityRegression::tile_problem(gpu, {16, 16, 1}), Catch::Contains("vec 16 keeps 4096 bytes"));
+  CHECK(ops::DisparityRegression::tile_problem(cpu, {8, 32, 1}).empty());
   auto& rt = test::runtime();
   expect_invalid([&] { ops::DisparityRegression(rt, false, {16, 64, 2}); }, "bad tile vec=16 wg_x=64 wg_y=2");
 }

@@ -141,7 +141,15 @@ TEST_CASE("sh_small: the shipped pocl-avx2 tiles and the built-in tiles both equ
   const Case c{"sh_small", "psmnet_stackhourglass_seed1.tar", "crop_left.png", "crop_right.png", 64, false};
   test::TempDir t;
   test::ScopedEnv no_cache("PSMNET_TILE_CACHE", t / "no-such-cache.json");
-  {
+  if (!ocl::find_device(test::device_selector()).is_cpu) {
+    // The GPU class (gpu_class.golden): a CPU entry forced on it is refused, naming the tile that breaks
+    // the GPU's private-memory budget, rather than run slowly.
+    test::ScopedEnv db("PSMNET_TILE_DATABASE", "pocl-avx2");
+    ModelOptions mo;
+    mo.device = test::device_selector();
+    CHECK_THROWS_WITH(Model(std::string(PSMNET_TEST_DATA) + "/" + c.checkpoint, mo),
+                      Catch::Contains("pocl-avx2") && Catch::Contains("private-memory budget"));
+  } else {
     test::ScopedEnv db("PSMNET_TILE_DATABASE", "pocl-avx2");
     ModelOptions mo;
     mo.device = test::device_selector();

@@ -185,8 +185,10 @@ TEST_CASE("tile cache: a Model with non-default tiles gives the reference dispar
   for (const LayerProfile& l : model.last_profile()) op[l.label] = l.op;
   CHECK(op["dres1.0"] == "conv3d");
   CHECK(op["classif3.0"] == "conv3d");
-  CHECK(op["dres2.conv2"] == "conv3d_winograd");
-  CHECK(op["dres4.conv4.0"] == "conv3d_winograd");
+  // A GPU-class device never runs the 3D Winograd (model::runs_winograd3d): the cache's choice is moot there.
+  const char* winograd = rt.info().is_cpu ? "conv3d_winograd" : "conv3d";
+  CHECK(op["dres2.conv2"] == winograd);
+  CHECK(op["dres4.conv4.0"] == winograd);
   io::FloatArray want = io::read_npy(kData + "/sh_small_disp.npy");
   std::vector<float> got(disp.begin<float>(), disp.end<float>());
   test::Diff d = test::compare(got, want.data);

@@ -264,6 +264,10 @@ std::vector<ops::RegressionTiles> regression_candidates(const ocl::DeviceInfo& d
   std::vector<ops::RegressionTiles> c{def};
   for (int vec : {1, 4, 8, 16}) c.push_back({vec, def.wg_x, def.wg_y});
   for (int wx : {4, 16, 32, 64}) c.push_back({def.vec, wx, 1});
+  c.erase(std::remove_if(c.begin(), c.end(), [&](const ops::RegressionTiles& x) {
+            return !ops::DisparityRegression::tile_problem(d, x).empty();  // a GPU's private-memory budget
+          }),
+          c.end());
   return c;
 }
 

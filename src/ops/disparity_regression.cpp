@@ -37,6 +37,12 @@ std::string DisparityRegression::tile_problem(const ocl::DeviceInfo& device, con
   if (items * t.vec > std::size_t(kMaxGroupPixels))
     return "work-group " + std::to_string(t.wg_x) + "x" + std::to_string(t.wg_y) + " at vec " + std::to_string(t.vec) +
            " covers " + std::to_string(items * t.vec) + " pixels (at most " + std::to_string(kMaxGroupPixels) + ")";
+  // On a GPU that array is off-chip unless it is small: vec x 64 levels (the first build) within the GPU
+  // class's 2 KiB of private memory per work-item (the nvptx build of vec 8 needs 2080 bytes).
+  if (!device.is_cpu && std::size_t(t.vec) * kLevelsStep * sizeof(float) >= ocl::kGpuPrivateBytes)
+    return "vec " + std::to_string(t.vec) + " keeps " + std::to_string(t.vec * kLevelsStep * sizeof(float)) +
+           " bytes of levels per work-item: no room left in a GPU-class device's " +
+           std::to_string(ocl::kGpuPrivateBytes) + "-byte private-memory budget";
   return "";
 }
 

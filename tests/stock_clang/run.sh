@@ -27,4 +27,5 @@ record() {  # class log: selftest, both models in both precisions on the sample 
 }
 record cpu "$tmp/cpu.txt"
 record gpu "$tmp/gpu.txt"
-exec python3 "$here/check_kernels.py" --kernels "$kernels" --variants "$tmp/cpu.txt" --gpu-variants "$tmp/gpu.txt"
+exec python3 "$here/check_kernels.py" --kernels "$kernels" --variants "$tmp/cpu.txt" --gpu-variants "$tmp/gpu.txt" \
+  --private-budget 2048

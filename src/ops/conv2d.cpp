@@ -37,6 +37,9 @@ Conv2dTiles Conv2d::default_tiles(const ocl::DeviceInfo& device, const Conv2dSpe
     t.co = std::min(16, pow2_ceil(spec.cout));
     t.px = 4;
     t.wg_x = 16, t.wg_y = 4;
+    // A 1x1 conv has a ninth of a 3x3's work per output: one pixel and 4 channels per work-item, so the
+    // pyramid pooling's small maps (12x39 x 32 at KITTI size) still give 4608 work-items.
+    if (spec.kernel == 1) t.co = std::min(4, t.co), t.px = 1;
   }
   return t;
 }

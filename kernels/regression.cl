@@ -101,11 +101,11 @@ static inline void kahan_add(floatV* s, floatV* c, floatV x) {
   *s = t;
 }
 
-static inline void regress(__global const float* cost, int cost_off, int d4, int h4, int w4, int out_h, int out_w,
-                    int top_pad, float scale_d, float scale_h, float scale_w, int align_corners,
+static inline void regress(__global const float* cost, int cost_off, int d4, int h4, int w4, int gh4, int row0,
+                    int out_h, int out_w, int top_pad, float scale_d, float scale_h, float scale_w, int align_corners,
                     __global float* disp, int disp_off, __global float* conf, int conf_off, bool with_conf,
                     __local int2* d_idx, __local float2* d_lam) {
-  const int dd = 4 * d4, hh = 4 * h4, ww = 4 * w4;
+  const int dd = 4 * d4, hh = 4 * gh4, ww = 4 * w4;
   // The d taps are the same for every pixel: the work-group computes them once into local memory.
   const int lid = get_local_id(1) * get_local_size(0) + get_local_id(0);
   const int lsize = get_local_size(0) * get_local_size(1);
@@ -125,7 +125,10 @@ static inline void regress(__global const float* cost, int cost_off, int d4, int
 
   int y0, y1;
   float ly0, ly1;
-  linear_source(oy + top_pad, scale_h, h4, hh, align_corners, &y0, &y1, &ly0, &ly1);
+  linear_source(oy + top_pad, scale_h, gh4, hh, align_corners, &y0, &y1, &ly0, &ly1);
+  // A band of rows: the source rows are the whole map's (gh4 rows), the cost holds rows row0.. of it.
+  y0 -= row0;
+  y1 -= row0;
 
   floatV g[MAX_D4];
 #if VEC == 1
@@ -207,22 +210,24 @@ static inline void regress(__global const float* cost, int cost_off, int d4, int
 #endif
 }
 
-// cost: 1 x D4 x H4 x W4 from cost_off; disp (and conf): out_h x out_w. global = (ceil(out_w / VEC), out_h).
-__kernel void disparity_regression(__global const float* cost, int cost_off, int d4, int h4, int w4, int out_h,
-                                   int out_w, int top_pad, float scale_d, float scale_h, float scale_w,
+// cost: 1 x D4 x H4 x W4 from cost_off, rows row0 .. row0 + H4 - 1 of a gh4-row map (a band; the whole map:
+// row0 0, gh4 = H4); disp (and conf): out_h x out_w, row oy at full-resolution row oy + top_pad of the whole
+// map. global = (ceil(out_w / VEC), out_h).
+__kernel void disparity_regression(__global const float* cost, int cost_off, int d4, int h4, int w4, int gh4,
+                                   int row0, int out_h, int out_w, int top_pad, float scale_d, float scale_h, float scale_w,
                                    int align_corners, __global float* disp, int disp_off) {
   __local int2 d_idx[4 * MAX_D4];
   __local float2 d_lam[4 * MAX_D4];
-  regress(cost, cost_off, d4, h4, w4, out_h, out_w, top_pad, scale_d, scale_h, scale_w, align_corners, disp,
+  regress(cost, cost_off, d4, h4, w4, gh4, row0, out_h, out_w, top_pad, scale_d, scale_h, scale_w, align_corners, disp,
           disp_off, disp, disp_off, false, d_idx, d_lam);
 }
 
 __kernel void disparity_regression_conf(__global const float* cost, int cost_off, int d4, int h4, int w4,
-                                        int out_h, int out_w, int top_pad, float scale_d, float scale_h,
+                                        int gh4, int row0, int out_h, int out_w, int top_pad, float scale_d, float scale_h,
                                         float scale_w, int align_corners, __global float* disp, int disp_off,
                                         __global float* conf, int conf_off) {
   __local int2 d_idx[4 * MAX_D4];
   __local float2 d_lam[4 * MAX_D4];
-  regress(cost, cost_off, d4, h4, w4, out_h, out_w, top_pad, scale_d, scale_h, scale_w, align_corners, disp,
+  regress(cost, cost_off, d4, h4, w4, gh4, row0, out_h, out_w, top_pad, scale_d, scale_h, scale_w, align_corners, disp,
           disp_off, conf, conf_off, true, d_idx, d_lam);
 }

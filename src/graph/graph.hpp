@@ -60,6 +60,15 @@ struct Node {
   std::size_t bytes = 0;    // bytes read + written, weights included, assuming no cache reuse across ops
 };
 
+// Where the graph of one band of the 3D part (model/bands) sits in the whole image, for the regression:
+// its cost holds 1/4-resolution rows window_row0 .. of global_rows4, and its disparity rows 0 .. out_rows - 1
+// are the image's rows out_row0 .. (cropped coordinates). Set per band before its nodes are enqueued.
+struct BandPosition {
+  int global_rows4 = 0;  // 0: not a band
+  int window_row0 = 0;
+  int out_row0 = 0, out_rows = 0;
+};
+
 struct Graph {
   std::string architecture;  // "stackhourglass" or "basic"
   int height = 0, width = 0;                   // the user's image size
@@ -77,6 +86,8 @@ struct Graph {
   // Further outputs read back by name (GraphOptions::keep_intermediates: "feat_left", "feat_right",
   // "cost_final"), each also marked TensorInfo::is_output.
   std::map<std::string, int> named_outputs;
+
+  BandPosition band;  // a band's graph only (its height and width are then the band's disparity rows, W)
 
   double total_flops() const;
 };

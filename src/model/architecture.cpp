@@ -243,7 +243,7 @@ int classifier(Builder& b, const std::string& p, int x, int residual) {
 }  // namespace
 
 Network network(Architecture a, bool winograd, bool winograd3d, bool confidence, bool half_storage,
-                bool cost_volume_split) {
+                bool cost_volume_split, NetworkPart part) {
   if (a != Architecture::StackHourglass && a != Architecture::Basic)
     throw Error(ErrorCode::InvalidArgument,
                 std::string("a network needs a concrete architecture (stackhourglass or basic), not ") + architecture_name(a));
@@ -254,9 +254,17 @@ Network network(Architecture a, bool winograd, bool winograd3d, bool confidence,
   int feats[2];
   for (int side = 0; side < 2; ++side) {
     const std::string s = side == 0 ? "left." : "right.";
+    if (part == NetworkPart::Band) {  // the band's rows of the features, copied in before its nodes run
+      feats[side] = b.tensor(s + "features", 32, {}, times(hp, 4), times(wp, 4));
+      continue;
+    }
     int image = b.tensor(s + "image", 3, {}, hp, wp);
     b.add(OpType::Preprocess, s + "preprocess", "", {}, image, side);
     feats[side] = features(b, s, image);
+  }
+  if (part == NetworkPart::Features) {
+    n.named_outputs = {{"feat_left", feats[0]}, {"feat_right", feats[1]}};
+    return n;
   }
   // The cost volume (64 x D/4 x H/4 x W/4) is never built: dres0's first conv reads the features.
   // fp16 storage starts here: the feature net stays float. Its ~50 layers amplify a half rounding of every
@@ -327,7 +335,7 @@ int Extent::of(const GraphOptions& o, const ops::PaddedSize& p) const {
 
 graph::Graph build_graph(Architecture a, const GraphOptions& o) {
   validate_size(a, o);
-  return instantiate(network(a, o.winograd, o.winograd3d, o.confidence, o.half_storage, o.cost_volume_split), o);
+  return instantiate(network(a, o.winograd, o.winograd3d, o.confidence, o.half_storage, o.cost_volume_split, o.part), o);
 }
 
 graph::Graph instantiate(const Network& n, const GraphOptions& o) {
@@ -335,7 +343,22 @@ graph::Graph instantiate(const Network& n, const GraphOptions& o) {
   Graph g;
   g.architecture = architecture_name(n.architecture);
   g.height = o.height, g.width = o.width;
-  const ops::PaddedSize p = ops::Preprocess::padded_size(o.height, o.width);
+  ops::PaddedSize p = ops::Preprocess::padded_size(o.height, o.width);
+  GraphOptions sized = o;  // the options the extents are taken from
+  if (o.part == NetworkPart::Band) {
+    // A band: the window's rows at 1/4 resolution, its disparity rows; top_pad stays the image's (the
+    // regression places the band's rows in the whole map with it).
+    const int whole_rows4 = p.hp / 4;
+    if (o.band_rows4 < 4 || o.band_rows4 % 4 != 0 || o.band_rows4 > whole_rows4 || o.band_out_rows < 1 ||
+        o.band_out_rows > 4 * o.band_rows4)
+      throw Error(ErrorCode::InvalidArgument, "a band of " + std::to_string(o.band_rows4) + " rows at 1/4 resolution (" +
+                                                  std::to_string(o.band_out_rows) + " output rows) does not fit a " +
+                                                  std::to_string(whole_rows4) + "-row map");
+    p.hp = 4 * o.band_rows4;
+    sized.height = o.band_out_rows;
+    g.height = o.band_out_rows;
+    g.band.global_rows4 = whole_rows4;
+  }
   g.padded_height = p.hp, g.padded_width = p.wp, g.top_pad = p.top_pad, g.right_pad = p.right_pad;
   g.max_disparity = o.max_disparity;
   g.align_corners = o.align_corners;
@@ -343,14 +366,14 @@ graph::Graph instantiate(const Network& n, const GraphOptions& o) {
   for (const NetTensor& t : n.tensors) {
     TensorInfo ti;
     ti.name = t.name;
-    ti.c = t.c, ti.d = t.d.of(o, p), ti.h = t.h.of(o, p), ti.w = t.w.of(o, p);
+    ti.c = t.c, ti.d = t.d.of(sized, p), ti.h = t.h.of(sized, p), ti.w = t.w.of(sized, p);
     ti.parent = t.parent, ti.channel_offset = t.channel_offset;
     ti.storage = o.half_storage && t.half ? Storage::Half : Storage::Float;
     g.tensors.push_back(ti);
   }
   for (const NetNode& net_node : n.nodes) {
     Node node = net_node;
-    if (net_node.sized_param.base != Extent::One) node.param = net_node.sized_param.of(o, p);
+    if (net_node.sized_param.base != Extent::One) node.param = net_node.sized_param.of(sized, p);
     const TensorInfo& out = g.tensors[node.output];
     const LayerSpec* spec = node.layer.empty() ? nullptr : &g.layers.at(node.layer);
     if (node.type == OpType::Conv3dWinograd && !runs_winograd3d(*spec, out.h, out.w, o)) {
@@ -375,9 +398,9 @@ graph::Graph instantiate(const Network& n, const GraphOptions& o) {
     g.nodes.push_back(std::move(node));
   }
   g.disparity = n.disparity, g.confidence = n.confidence;
-  g.tensors[g.disparity].is_output = true;
+  if (g.disparity >= 0) g.tensors[g.disparity].is_output = true;
   if (g.confidence >= 0) g.tensors[g.confidence].is_output = true;
-  if (o.keep_intermediates) {
+  if (o.keep_intermediates || o.part == NetworkPart::Features) {  // the features part's outputs are its features
     g.named_outputs = n.named_outputs;
     for (const auto& [name, t] : g.named_outputs) g.tensors[t].is_output = true;
   }

@@ -13,6 +13,11 @@
 
 namespace psmnet::model {
 
+// Which part of the network a graph holds (model/bands): all of it, the feature net of both images (its
+// outputs feat_left and feat_right), or the 3D part of one band of rows (inputs left.features and
+// right.features, the band's window of the features' rows).
+enum class NetworkPart { Whole, Features, Band };
+
 struct GraphOptions {
   int height = 0, width = 0;  // the user's image size
   int max_disparity = 192;
@@ -34,6 +39,10 @@ struct GraphOptions {
   // the memory peak is) are held as half; the feature net, the costs the regression reads and the outputs
   // stay float.
   bool half_storage = false;
+  NetworkPart part = NetworkPart::Whole;
+  // NetworkPart::Band: the window's rows at 1/4 resolution (a multiple of 4) and the disparity rows it
+  // writes at most; height and width stay the whole image's.
+  int band_rows4 = 0, band_out_rows = 0;
 };
 
 // The architecture as data: a size-free network (its layers, its tensors with channels and extents, its
@@ -73,7 +82,7 @@ struct Network {
 // The network of a concrete architecture; winograd, confidence, half_storage and cost_volume_split as in
 // GraphOptions (half_storage sets the 3D layers' LayerSpec::storage and keeps the classifiers' first conv direct).
 Network network(Architecture a, bool winograd, bool winograd3d, bool confidence, bool half_storage = false,
-                bool cost_volume_split = true);
+                bool cost_volume_split = true, NetworkPart part = NetworkPart::Whole);
 // The graph of that network for one size (validate_size first). keep_intermediates keeps the named outputs.
 // A layer that may run as 3D Winograd (LayerSpec type Conv3dWinograd) gets a Conv3dWinograd node with its
 // workspace where runs_winograd3d, else a direct Conv3d node without one (the loaded op runs either).

@@ -182,15 +182,19 @@ struct Deconv3dOp : LayerOp {
 struct RegressionOp : LayerOp {
   ops::DisparityRegression op;
   RegressionOp(ocl::Runtime& rt, bool align_corners, const ops::RegressionTiles& t) : op(rt, align_corners, t) {}
+  static ops::RegressionRows rows(const Graph& g) {  // a band's rows in the whole map; {} for a whole image
+    if (g.band.global_rows4 == 0) return {};
+    return {g.band.global_rows4, g.band.window_row0, g.band.out_row0 + g.top_pad, g.band.out_rows};
+  }
   void validate(const NodeIo& io) const override {
     const Graph& g = io.graph;
     op.validate(io.in(0), io.node.param, g.top_pad, io.out(), g.confidence >= 0 ? &io.views[g.confidence] : nullptr,
-                io.node.label);
+                io.node.label, rows(g));
   }
   void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
     const Graph& g = io.graph;
     op.run(rt, io.in(0), io.node.param, g.top_pad, io.out(), g.confidence >= 0 ? &io.views[g.confidence] : nullptr,
-           io.node.label);
+           io.node.label, rows(g));
   }
 };
 

@@ -1,6 +1,8 @@
 #include "ops/disparity_regression.hpp"
 
+#include <algorithm>
 #include <climits>
+#include <cmath>
 
 #include "ops/upsample_bilinear.hpp"  // linear_scale
 #include "ops/validate.hpp"
@@ -40,6 +42,35 @@ std::string DisparityRegression::tile_problem(const ocl::DeviceInfo& device, con
   return "";
 }
 
+// The coarse row of the whole map that full-resolution row y samples first and last (the kernel's
+// linear_source, in the same float arithmetic).
+void DisparityRegression::source_rows(int y, int global_h4, bool align_corners, int* first, int* last) {
+  const float scale = linear_scale(global_h4, 4 * global_h4, align_corners);
+  float src = align_corners ? scale * float(y) : scale * (float(y) + 0.5f) - 0.5f;
+  if (!align_corners && src < 0.0f) src = 0.0f;
+  const int f = std::min(int(std::floor(src)), global_h4 - 1);
+  *first = f;
+  *last = f + (f < global_h4 - 1 ? 1 : 0);
+}
+
+void DisparityRegression::validate_band(const TensorView& cost, const TensorView& disparity, const std::string& what,
+                                        const RegressionRows& b) {
+  if (b.row0 < 0 || b.row0 + cost.h > b.global_h4 || b.rows < 1 || b.rows > disparity.h || b.first_row < 0 ||
+      b.first_row + b.rows > 4 * b.global_h4 || disparity.w > 4 * cost.w)
+    invalid(what + ": band rows " + std::to_string(b.first_row) + ".." + std::to_string(b.first_row + b.rows - 1) +
+            " of cost rows " + std::to_string(b.row0) + ".." + std::to_string(b.row0 + cost.h - 1) + " of " +
+            std::to_string(b.global_h4) + " do not fit the views");
+  int first = 0, last = 0, unused = 0;
+  source_rows(b.first_row, b.global_h4, false, &first, &unused);
+  source_rows(b.first_row + b.rows - 1, b.global_h4, false, &unused, &last);
+  int first_ac = 0, last_ac = 0;
+  source_rows(b.first_row, b.global_h4, true, &first_ac, &unused);
+  source_rows(b.first_row + b.rows - 1, b.global_h4, true, &unused, &last_ac);
+  if (std::min(first, first_ac) < b.row0 || std::max(last, last_ac) >= b.row0 + cost.h)
+    invalid(what + ": the band's output rows sample cost rows outside rows " + std::to_string(b.row0) + ".." +
+            std::to_string(b.row0 + cost.h - 1));
+}
+
 DisparityRegression::DisparityRegression(ocl::Runtime& rt, bool align_corners, const RegressionTiles& tiles)
     : align_corners_(align_corners), tiles_(resolve(rt.info(), tiles)) {
   if (std::string why = tile_problem(rt.info(), tiles_); !why.empty())
@@ -55,7 +86,8 @@ void DisparityRegression::build(ocl::Runtime& rt, int levels) {
 }
 
 void DisparityRegression::validate(const TensorView& cost, int maxdisp, int top_pad, const TensorView& disparity,
-                                   const TensorView* confidence, const std::string& label) const {
+                                   const TensorView* confidence, const std::string& label,
+                                   const RegressionRows& band) const {
   check_view(label, "cost", cost);
   check_view(label, "disparity", disparity);
   if (confidence) check_view(label, "confidence", *confidence);
@@ -72,7 +104,9 @@ void DisparityRegression::validate(const TensorView& cost, int maxdisp, int top_
             shapes);
   if (maxdisp != 4 * cost.d) invalid(label + ": maxdisp must be 4 x the cost's depth" + shapes);
   if (disparity.c != 1 || disparity.d != 1) invalid(label + ": disparity must be 1 x 1 x out_h x out_w" + shapes);
-  if (top_pad < 0 || disparity.h + top_pad > 4 * cost.h || disparity.w > 4 * cost.w)
+  if (band.global_h4 > 0) {
+    validate_band(cost, disparity, label + shapes, band);
+  } else if (top_pad < 0 || disparity.h + top_pad > 4 * cost.h || disparity.w > 4 * cost.w)
     invalid(label + ": the crop must fit the full-resolution map of " + std::to_string(4 * cost.h) + "x" +
             std::to_string(4 * cost.w) + " (out_h + top_pad <= H, out_w <= W)" + shapes);
   if (confidence && (confidence->c != 1 || confidence->d != 1 || confidence->h != disparity.h ||
@@ -80,29 +114,33 @@ void DisparityRegression::validate(const TensorView& cost, int maxdisp, int top_
     invalid(label + ": confidence must have the disparity's shape" + shapes);
   if (overlap(cost, disparity) || (confidence && (overlap(cost, *confidence) || overlap(disparity, *confidence))))
     invalid(label + ": outputs overlap the cost or each other" + shapes);
-  if (std::size_t(4) * cost.h * 4 * cost.w > std::size_t(INT_MAX))
+  if (std::size_t(4) * std::max(cost.h, band.global_h4) * 4 * cost.w > std::size_t(INT_MAX))
     invalid(label + ": full-resolution map too large for int indexing" + shapes);
 }
 
 void DisparityRegression::run(ocl::Runtime& rt, const TensorView& cost, int maxdisp, int top_pad,
-                              const TensorView& disparity, const TensorView* confidence, const std::string& label) {
+                              const TensorView& disparity, const TensorView* confidence, const std::string& label,
+                              const RegressionRows& band) {
   (void)maxdisp;  // validate checked it is 4 x the cost's depth
   // Deeper than the kernels hold: the next multiple of 64 levels (a program of its own, cached by the runtime).
   if (cost.d > levels_) build(rt, (cost.d + kLevelsStep - 1) / kLevelsStep * kLevelsStep);
 
   cl::Kernel& k = confidence ? kernel_conf_ : kernel_;
   const std::string what = "disparity_regression " + label;
+  const bool banded = band.global_h4 > 0;
+  const int gh4 = banded ? band.global_h4 : cost.h, rows = banded ? band.rows : disparity.h;
   const cl_uint next = ocl::set_args(
-      k, what, *cost.buffer, cl_int(cost.offset), cl_int(cost.d), cl_int(cost.h), cl_int(cost.w), cl_int(disparity.h),
-      cl_int(disparity.w), cl_int(top_pad), cl_float(linear_scale(cost.d, 4 * cost.d, align_corners_)),
-      cl_float(linear_scale(cost.h, 4 * cost.h, align_corners_)), cl_float(linear_scale(cost.w, 4 * cost.w, align_corners_)),
+      k, what, *cost.buffer, cl_int(cost.offset), cl_int(cost.d), cl_int(cost.h), cl_int(cost.w), cl_int(gh4),
+      cl_int(banded ? band.row0 : 0), cl_int(rows), cl_int(disparity.w), cl_int(banded ? band.first_row : top_pad),
+      cl_float(linear_scale(cost.d, 4 * cost.d, align_corners_)), cl_float(linear_scale(gh4, 4 * gh4, align_corners_)),
+      cl_float(linear_scale(cost.w, 4 * cost.w, align_corners_)),
       cl_int(align_corners_ ? 1 : 0), *disparity.buffer, cl_int(disparity.offset));
   if (confidence) ocl::set_args_from(k, next, what, *confidence->buffer, cl_int(confidence->offset));
   // Explicit work-groups, the tile's (the kernel shares the d taps per group, so the global size is rounded
   // up). Never cl::NullRange: PoCL then picked groups of thousands of work-items for the full-size map, and
   // their private arrays overflowed its worker stacks (tile_problem bounds a group's pixels).
   const std::size_t lx = tiles_.wg_x, ly = tiles_.wg_y, vec = tiles_.vec;
-  const std::size_t gx = ocl::round_up((disparity.w + vec - 1) / vec, lx), gy = ocl::round_up(disparity.h, ly);
+  const std::size_t gx = ocl::round_up((disparity.w + vec - 1) / vec, lx), gy = ocl::round_up(rows, ly);
   rt.enqueue(k, cl::NDRange(gx, gy), cl::NDRange(lx, ly), label);
 }
 

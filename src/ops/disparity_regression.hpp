@@ -20,6 +20,18 @@ struct RegressionTiles {
   int wg_x = 0, wg_y = 0;
 };
 
+// A band of the cost's rows (model/bands): the cost holds rows row0 .. row0 + cost.h - 1 of a global_h4-row
+// map, and the source rows of each output row are computed in the whole map (so the upsample samples where
+// a whole-image run does). Output row oy is full-resolution row oy + first_row of the whole (padded) map;
+// only `rows` rows are computed (<= the disparity view's rows). The default {0 rows}: the whole map, rows
+// from top_pad, as many as the disparity view has.
+struct RegressionRows {
+  int global_h4 = 0;  // 0: not a band
+  int row0 = 0;
+  int first_row = 0;
+  int rows = 0;
+};
+
 class DisparityRegression {
  public:
   // Most coarse disparity levels (D4 = maxdisp / 4): the network's max disparity 1024 (validate_size).
@@ -50,13 +62,20 @@ class DisparityRegression {
   // top padding and the columns right of out_w). confidence (same shape, or nullptr) gets max_d p_d.
   // validate throws InvalidArgument naming label and the shapes unless they are so; run only enqueues (it
   // builds the deeper program first when the cost has more levels than the kernels hold).
+  // With a band (band.global_h4 > 0) top_pad is ignored: band.first_row says where the rows are, and the
+  // band's source rows must lie within the cost's rows (or the cost reach the map's edge there).
   void validate(const TensorView& cost, int maxdisp, int top_pad, const TensorView& disparity,
-                const TensorView* confidence, const std::string& label) const;
+                const TensorView* confidence, const std::string& label, const RegressionRows& band = {}) const;
   void run(ocl::Runtime& rt, const TensorView& cost, int maxdisp, int top_pad, const TensorView& disparity,
-           const TensorView* confidence, const std::string& label);
+           const TensorView* confidence, const std::string& label, const RegressionRows& band = {});
+
+  // The first and last coarse row (of a global_h4-row map) that full-resolution row y samples.
+  static void source_rows(int y, int global_h4, bool align_corners, int* first, int* last);
 
  private:
   void build(ocl::Runtime& rt, int levels);
+  static void validate_band(const TensorView& cost, const TensorView& disparity, const std::string& what,
+                            const RegressionRows& band);
 
   bool align_corners_;
   RegressionTiles tiles_;

@@ -48,6 +48,9 @@ struct ModelOptions {
   // process that runs Model::warm_kernel_cache beside it. An exception it throws is ignored. Empty = nothing.
   std::function<void()> on_cold_build;
   Precision precision = Precision::Fp32;  // of the intermediate tensors (see Precision)
+  // Called before each band of a banded inference (InferOptions::max_memory_bytes) with the band's index
+  // and the band count: the CLI prints a progress line on a terminal. Empty = nothing.
+  std::function<void(int band, int bands)> on_band;
 };
 
 // psmnet::tune: the fastest register tiles of each layer class on a device, stored in a tile cache.
@@ -80,7 +83,18 @@ struct InferOptions {
   // Interpolation semantics of the SPP and disparity upsampling: true for checkpoints trained under
   // PyTorch 0.4.0 (the original KITTI / Scene Flow releases), false for later ones. Not in the file.
   bool align_corners = false;
+  // Device bytes one inference may use (0: the device's memory). When the whole image does not fit the
+  // device or this budget, the 3D part runs exactly in bands of rows (features once on the whole image,
+  // then band by band with a halo of the 3D part's receptive field; docs/ARCHITECTURE.md, "Bands").
+  std::size_t max_memory_bytes = 0;
+  // Own rows per band at 1/4 resolution (>= 4), forcing banded execution even where the whole image fits
+  // (tests, bench); 0 = automatic (whole when it fits, else the largest band that fits).
+  int band_rows = 0;
 };
+
+// Strict memory sizes for max_memory_bytes: "2G", "300M", "1.6G", "4096K", "123456789" (K, M, G, T are
+// powers of 1024; an optional B after the suffix). Anything else, 0 included: Error(InvalidArgument).
+std::size_t parse_memory_size(const std::string& text);
 
 // What Model::infer_full returns: both CV_32F, the input's size.
 struct InferResult {
@@ -101,6 +115,18 @@ struct MemoryReport {
   std::string device_name;            // "" when no device was consulted
   bool fits_device = true;
   std::string fit_problem;
+  // What an inference of this size will do against the device and InferOptions::max_memory_bytes:
+  // whole (bands 0) or in bands; fits_device/fit_problem then say whether even a minimal band fits.
+  // execution: "runs whole" or "runs in 6 bands of 128 rows, 1.7x the compute of a whole-image run".
+  std::size_t budget_bytes = 0;        // the limit checked: min(device memory, max_memory_bytes)
+  int bands = 0;                       // 0: whole image
+  int band_rows = 0;                   // own rows per band at 1/4 resolution (the last may have fewer)
+  int halo_rows = 0;                   // rows above and below a band's own rows (1/4 resolution)
+  int window_rows = 0;                 // rows of a band's window: own + halos, aligned (1/4 resolution)
+  std::size_t features_arena_bytes = 0, band_arena_bytes = 0;  // banded: the two arenas (one alive at a time)
+  std::size_t total_bytes = 0;         // device bytes of what runs: the larger arena + weights + images
+  double compute_ratio = 1;            // FLOPs of the run / FLOPs of a whole-image run
+  std::string execution;
 };
 
 // One op of an inference, as ModelOptions::profiling records it (Model::last_profile).
@@ -140,8 +166,10 @@ std::vector<DeviceDescription> list_devices();
 
 // Plan only (no checkpoint, no weights): the memory an inference of this size needs, and whether it fits
 // the device.
+// max_memory_bytes and band_rows as in InferOptions.
 MemoryReport plan_memory(Architecture architecture, int height, int width, int max_disparity,
-                         const std::string& device = "", Precision precision = Precision::Fp32);
+                         const std::string& device = "", Precision precision = Precision::Fp32,
+                         std::size_t max_memory_bytes = 0, int band_rows = 0);
 
 // The one name table of the architectures: "auto", "stackhourglass", "basic".
 const char* architecture_name(Architecture a);

@@ -358,6 +358,7 @@ graph::Graph instantiate(const Network& n, const GraphOptions& o) {
     sized.height = o.band_out_rows;
     g.height = o.band_out_rows;
     g.band.global_rows4 = whole_rows4;
+    g.band.out_rows = o.band_out_rows;  // placed as the first band until the caller places it (model/bands)
   }
   g.padded_height = p.hp, g.padded_width = p.wp, g.top_pad = p.top_pad, g.right_pad = p.right_pad;
   g.max_disparity = o.max_disparity;

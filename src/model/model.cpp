@@ -7,6 +7,7 @@
 #include "cl/runtime.hpp"
 #include "graph/planner.hpp"
 #include "model/architecture.hpp"
+#include "model/bands.hpp"
 #include "model/executor.hpp"
 #include "model/fit.hpp"
 #include "model/layer_ops.hpp"
@@ -39,7 +40,25 @@ model::GraphOptions graph_options(int h, int w, const InferOptions& o, Precision
   return go;
 }
 
+// The execution part of a MemoryReport (whole or banded) from choose_execution.
+void describe_execution(const model::ExecutionPlan& e, MemoryReport& r) {
+  r.budget_bytes = e.budget_bytes;
+  r.execution = e.problem.empty() ? e.summary : "does not run";
+  r.total_bytes = e.total_bytes();
+  r.compute_ratio = e.compute_ratio;
+  if (!e.banded) return;
+  r.bands = int(e.layout.bands.size());
+  r.band_rows = e.layout.stride, r.halo_rows = e.layout.radius, r.window_rows = e.layout.window;
+  r.features_arena_bytes = e.features_arena_bytes, r.band_arena_bytes = e.band_arena_bytes;
+  r.fit_problem = e.problem;
+  r.fits_device = e.problem.empty();
+}
+
+bool wants_bands(std::size_t max_memory_bytes, int band_rows) { return max_memory_bytes > 0 || band_rows > 0; }
+
 }  // namespace
+
+std::size_t parse_memory_size(const std::string& text) { return model::parse_memory_size(text); }
 
 const char* architecture_name(Architecture a) {
   switch (a) {
@@ -83,7 +102,7 @@ DeviceListing discover_devices() {
 std::vector<DeviceDescription> list_devices() { return discover_devices().devices; }
 
 MemoryReport plan_memory(Architecture architecture, int height, int width, int max_disparity, const std::string& device,
-                         Precision precision) {
+                         Precision precision, std::size_t max_memory_bytes, int band_rows) {
   if (architecture == Architecture::Auto) architecture = Architecture::StackHourglass;
   model::GraphOptions o;
   o.height = height, o.width = width, o.max_disparity = max_disparity;
@@ -118,6 +137,9 @@ MemoryReport plan_memory(Architecture architecture, int height, int width, int m
     r.fit_problem = p.fit_problem;
     r.fits_device = r.fit_problem.empty();
   }
+  r.total_bytes = p.memory.arena_bytes + r.weights_bytes + model::images_bytes(height, width);
+  if (wants_bands(max_memory_bytes, band_rows))
+    describe_execution(model::choose_execution(architecture, o, r.weights_bytes, limits, {max_memory_bytes, band_rows}), r);
   return r;
 }
 
@@ -126,6 +148,7 @@ struct Model::Impl {
   model::LoadedModel loaded;
   model::PlanCache plans;
   std::vector<LayerProfile> profile;  // of the last run, when profiling
+  std::function<void(int, int)> on_band;  // ModelOptions::on_band
   std::string broken;  // the first OpenCL failure while running; once set, the Model refuses work
 
   static model::LoadedModel load(ocl::Runtime& rt, const std::string& path, const ModelOptions& o, bool reverse) {
@@ -137,7 +160,7 @@ struct Model::Impl {
   Precision precision;
   // reverse: build the layers' programs last to first (warm_kernel_cache, beside a Model going forward).
   Impl(const std::string& path, const ModelOptions& o, bool reverse = false)
-      : rt(runtime(o)), loaded(load(rt, path, o, reverse)), precision(o.precision) {}
+      : rt(runtime(o)), loaded(load(rt, path, o, reverse)), on_band(o.on_band), precision(o.precision) {}
 
   static ocl::Runtime runtime(const ModelOptions& o) {
     ocl::Runtime r(o.device, o.profiling);
@@ -176,6 +199,24 @@ struct Model::Impl {
     go.confidence = confidence != nullptr;
     cv::Mat left = left_in.isContinuous() ? left_in : left_in.clone();
     cv::Mat right = right_in.isContinuous() ? right_in : right_in.clone();
+    if (wants_bands(o.max_memory_bytes, o.band_rows)) {
+      const model::ExecutionPlan e = model::choose_execution(loaded.arch, go, loaded.weights_bytes,
+                                                             model::limits_of(rt.info()), {o.max_memory_bytes, o.band_rows});
+      if (!e.problem.empty()) throw Error(ErrorCode::Device, e.problem);
+      if (e.banded) {
+        if (intermediates)
+          throw Error(ErrorCode::InvalidArgument, "a banded inference has no whole-image intermediates (cost_final)");
+        cv::Mat disp;
+        guarded([&] {
+          disp = model::run_banded(rt, plans, loaded, e, left, right, confidence, rt.profiling() ? &profile : nullptr,
+                                   on_band);
+        });
+        return disp;
+      }
+      // Whole within the budget: no other plan may hold device memory beside it.
+      model::GraphOptions kept = go;
+      plans.clear(&kept);
+    }
     model::Plan& p = plans.get(rt, loaded.arch, go, loaded.weights_bytes, loaded.layers, loaded.node_tiles);
     cv::Mat disp;
     guarded([&] {
@@ -253,6 +294,14 @@ MemoryReport Model::memory(int height, int width, const InferOptions& options) {
   r.device_name = impl_->rt.info().name;
   r.fit_problem = p.fit_problem;
   r.fits_device = r.fit_problem.empty();
+  r.total_bytes = p.memory.arena_bytes + r.weights_bytes + model::images_bytes(height, width);
+  if (wants_bands(options.max_memory_bytes, options.band_rows)) {
+    model::GraphOptions go = graph_options(height, width, options, impl_->precision, impl_->loaded);
+    describe_execution(model::choose_execution(impl_->loaded.arch, go, impl_->loaded.weights_bytes,
+                                               model::limits_of(impl_->rt.info()),
+                                               {options.max_memory_bytes, options.band_rows}),
+                       r);
+  }
   return r;
 }
 

@@ -46,11 +46,20 @@ void validate_plan(const Plan& p) {
   for (std::size_t i = 0; i < g.nodes.size(); ++i) p.ops[i]->validate(NodeIo{g, g.nodes[i], p.views, p.images});
 }
 
+PlanCache::Key PlanCache::key_of(const GraphOptions& o) {
+  return std::make_tuple(o.height, o.width, o.max_disparity, o.align_corners, o.keep_intermediates, o.confidence,
+                         o.half_storage, o.part, o.band_rows4, o.band_out_rows);
+}
+
+void PlanCache::clear(const GraphOptions* keep) {
+  for (auto it = plans_.begin(); it != plans_.end();)
+    it = keep && it->first == key_of(*keep) ? std::next(it) : plans_.erase(it);
+}
+
 Plan& PlanCache::get(ocl::Runtime& rt, Architecture arch, const GraphOptions& o, std::size_t weights_bytes,
                      const std::map<std::string, std::unique_ptr<LayerOp>>& layers,
                      const std::map<graph::OpType, nlohmann::json>& node_tiles) {
-  auto key = std::make_tuple(o.height, o.width, o.max_disparity, o.align_corners, o.keep_intermediates, o.confidence,
-                             o.half_storage);
+  const Key key = key_of(o);
   auto it = plans_.find(key);
   if (it != plans_.end()) return *it->second;
   std::unique_ptr<Plan> p = make_unallocated(rt, arch, o, weights_bytes);

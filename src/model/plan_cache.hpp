@@ -53,7 +53,16 @@ class PlanCache {
                   const std::map<std::string, std::unique_ptr<LayerOp>>& layers,
                   const std::map<graph::OpType, nlohmann::json>& node_tiles);
 
-  std::map<std::tuple<int, int, int, bool, bool, bool, bool>, std::unique_ptr<Plan>> plans_;
+  using Key = std::tuple<int, int, int, bool, bool, bool, bool, NetworkPart, int, int>;
+  static Key key_of(const GraphOptions& o);
+
+ public:
+  // Frees every cached plan's arena but that of `keep` (if given): under a memory budget (banded runs and
+  // whole runs within one) only the plan about to run may hold device memory.
+  void clear(const GraphOptions* keep = nullptr);
+
+ private:
+  std::map<Key, std::unique_ptr<Plan>> plans_;
   std::map<std::string, std::unique_ptr<LayerOp>> node_ops_;  // weightless ops, by op name + variant
 };
 

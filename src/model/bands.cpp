@@ -1,0 +1,377 @@
+#include "model/bands.hpp"
+
+#include <algorithm>
+#include <cctype>
+#include <climits>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+
+#include "graph/planner.hpp"
+#include "model/executor.hpp"
+#include "psmnet/error.hpp"
+
+namespace psmnet::model {
+
+using graph::Graph;
+using graph::Node;
+using graph::OpType;
+
+namespace {
+
+// The coarsest grid of the 3D part, in rows of the 1/4-resolution map (1/16: two stride-2 convs). A window
+// starting at a multiple of it puts every stride-2 grid where the whole image has it.
+constexpr int kRowAlignment = 4;
+// The smallest band: one row of the coarsest grid.
+constexpr int kMinBandRows = 4;
+
+int round_up(int x, int m) { return (x + m - 1) / m * m; }
+int floor_to(int x, int m) { return x >= 0 ? x / m * m : -((-x + m - 1) / m * m); }
+
+[[noreturn]] void invalid(const std::string& m) { throw Error(ErrorCode::InvalidArgument, m); }
+
+}  // namespace
+
+int receptive_radius(const Graph& g) {
+  constexpr int kUnreached = INT_MIN;
+  const std::size_t n = g.tensors.size();
+  // Per root tensor: its row y (scale sc rows of the 1/4 map) depends on feature rows within
+  // [y sc - lo, y sc + sc - 1 + hi].
+  std::vector<int> lo(n, kUnreached), hi(n, kUnreached);
+  auto root = [&](int t) {
+    while (g.tensors[t].parent >= 0) t = g.tensors[t].parent;
+    return t;
+  };
+  std::size_t start = 0;
+  while (start < g.nodes.size() && g.nodes[start].type != OpType::CostVolumeSplit &&
+         g.nodes[start].type != OpType::CostVolumeConv3d)
+    ++start;
+  if (start == g.nodes.size()) invalid("receptive_radius: the graph has no cost-volume node (no 3D part)");
+  const int base_rows = g.tensors[g.nodes[start].inputs.at(0)].h;
+  for (int t : g.nodes[start].inputs) lo[root(t)] = hi[root(t)] = 0;
+  auto scale = [&](int t) {
+    const int h = g.tensors[t].h;
+    if (h <= 0 || base_rows % h != 0 || base_rows / h > kRowAlignment)
+      invalid("receptive_radius: tensor " + g.tensors[t].name + " has " + std::to_string(h) + " rows against the " +
+              std::to_string(base_rows) + "-row features (not a grid of at most 1/" +
+              std::to_string(4 * kRowAlignment) + " resolution)");
+    return base_rows / h;
+  };
+  for (std::size_t i = start; i < g.nodes.size(); ++i) {
+    const Node& node = g.nodes[i];
+    const int in = root(node.inputs.at(0));
+    if (lo[in] == kUnreached) invalid("receptive_radius: " + node.label + " reads a tensor outside the 3D part");
+    const int sc_in = scale(node.inputs[0]);
+    int l = 0, h = 0;
+    switch (node.type) {
+      case OpType::CostVolumeSplit:
+      case OpType::CostVolumeConv3d:
+      case OpType::Conv3d:
+      case OpType::Conv3dWinograd: {
+        const graph::LayerSpec& s = g.layers.at(node.layer);
+        const int sc_out = scale(node.output);
+        l = s.pad * sc_in + lo[in];
+        h = (s.dilation * (s.kernel - 1) - s.pad) * sc_in + sc_in - sc_out + hi[in];
+        break;
+      }
+      case OpType::Deconv3d: {  // output row y gathers input rows ceil((y + p - k + 1) / s) .. floor((y + p) / s)
+        const graph::LayerSpec& s = g.layers.at(node.layer);
+        const int sc_out = scale(node.output);
+        l = (s.kernel - 1 - s.pad) * sc_out + lo[in];
+        h = s.pad * sc_out + sc_in - sc_out + hi[in];
+        break;
+      }
+      case OpType::Regression:
+        // The trilinear upsample reads the coarse rows on both sides of a full-resolution row: one more row.
+        return std::max({lo[in], hi[in], 0}) + 1;
+      default:
+        invalid(std::string("receptive_radius: ") + graph::op_name(node.type) + " (" + node.label +
+                ") has no known reach in rows");
+    }
+    for (std::size_t j = 1; j < node.inputs.size(); ++j) {  // residuals, the right features: at the output's rows
+      const int r = root(node.inputs[j]);
+      if (lo[r] == kUnreached) invalid("receptive_radius: " + node.label + " reads a tensor outside the 3D part");
+      l = std::max(l, lo[r]);
+      h = std::max(h, hi[r]);
+    }
+    const int out = root(node.output);  // in place or a slice: the widest of what was written there
+    lo[out] = lo[out] == kUnreached ? l : std::max(lo[out], l);
+    hi[out] = hi[out] == kUnreached ? h : std::max(hi[out], h);
+  }
+  invalid("receptive_radius: the graph has no regression after its cost volume");
+}
+
+BandLayout band_layout(int rows4, int height, int top_pad, int stride, int radius) {
+  if (rows4 < kMinBandRows || rows4 % kRowAlignment != 0 || stride < 1 || radius < 0)
+    invalid("band_layout: " + std::to_string(rows4) + " rows, bands of " + std::to_string(stride) + ", radius " +
+            std::to_string(radius));
+  BandLayout l;
+  l.rows4 = rows4, l.radius = radius;
+  // + alignment - 1: the window starts at the multiple of the alignment at or above own0 - radius.
+  l.window = round_up(stride + 2 * radius + kRowAlignment - 1, kRowAlignment);
+  if (l.window >= rows4) {  // no band smaller than the map: one band of every row
+    l.stride = l.window = rows4;
+    l.out_rows = height;
+    l.bands.push_back(Band{0, rows4, 0, 0, height});
+    return l;
+  }
+  l.stride = stride;
+  for (int own0 = 0; own0 < rows4; own0 += stride) {
+    Band b;
+    b.own0 = own0, b.own1 = std::min(own0 + stride, rows4);
+    b.window0 = std::clamp(floor_to(own0 - radius, kRowAlignment), 0, rows4 - l.window);
+    // Own rows at full resolution, less the top padding, within the image.
+    b.out0 = std::max(0, 4 * b.own0 - top_pad);
+    const int out1 = std::min(height, 4 * b.own1 - top_pad);
+    b.out_rows = out1 - b.out0;
+    if (b.out_rows <= 0) continue;  // only padding rows
+    l.out_rows = std::max(l.out_rows, b.out_rows);
+    l.bands.push_back(b);
+  }
+  return l;
+}
+
+std::size_t ExecutionPlan::total_bytes() const {
+  const std::size_t arena = banded ? std::max(features_arena_bytes, band_arena_bytes) : whole.arena_bytes;
+  return arena + weights_bytes + images_bytes;
+}
+
+namespace {
+
+struct Planned {
+  std::size_t arena_bytes = 0;
+  double flops = 0;
+  bool ok = false;  // false: beyond the kernels' int indexing
+};
+
+Planned plan_of(Architecture a, const GraphOptions& o, std::size_t alignment) {
+  Planned p;
+  try {
+    Graph g = build_graph(a, o);
+    p.arena_bytes = graph::plan_memory(g, alignment).arena_bytes;
+    p.flops = g.total_flops();
+    p.ok = true;
+  } catch (const Error& e) {
+    if (e.code() != ErrorCode::InvalidArgument) throw;
+  }
+  return p;
+}
+
+std::string fixed(double x, int digits) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.*f", digits, x);
+  return buf;
+}
+
+}  // namespace
+
+ExecutionPlan choose_execution(Architecture a, const GraphOptions& o_in, std::size_t weights_bytes,
+                               const DeviceLimits& limits, const BandRequest& request) {
+  validate_size(a, o_in);
+  if (request.band_rows != 0 && request.band_rows < kMinBandRows)
+    invalid("a band needs at least " + std::to_string(kMinBandRows) + " rows at 1/4 resolution, got " +
+            std::to_string(request.band_rows));
+  GraphOptions o = o_in;
+  o.keep_intermediates = false;
+  ExecutionPlan e;
+  e.weights_bytes = weights_bytes;
+  e.images_bytes = images_bytes(o.height, o.width);
+  e.budget_bytes = limits.global_mem_bytes;
+  if (request.max_memory_bytes > 0) e.budget_bytes = std::min(e.budget_bytes, request.max_memory_bytes);
+  DeviceLimits budget = limits;
+  budget.global_mem_bytes = e.budget_bytes;
+  const std::size_t element_bytes = o.half_storage ? 2 : 4;
+  auto arena_ok = [&](std::size_t arena) {
+    return fits(MemoryNeed{arena, weights_bytes, e.images_bytes, element_bytes}, budget);
+  };
+
+  const Planned whole = plan_of(a, o, limits.alignment);
+  if (whole.ok) {
+    e.whole.arena_bytes = whole.arena_bytes;
+    e.whole_fits = arena_ok(whole.arena_bytes);
+  }
+  if (request.band_rows == 0 && e.whole_fits) {
+    e.summary = "runs whole";
+    return e;
+  }
+
+  // The radius does not depend on the size: taken from a small graph that always builds.
+  GraphOptions small = o;
+  small.height = small.width = 256;
+  small.part = NetworkPart::Whole;
+  const int radius = receptive_radius(build_graph(a, small));
+  const ops::PaddedSize padded = ops::Preprocess::padded_size(o.height, o.width);
+  const int rows4 = padded.hp / 4;
+
+  e.features_options = o;
+  e.features_options.part = NetworkPart::Features;
+  e.features_options.confidence = false;
+  const Planned features = plan_of(a, e.features_options, limits.alignment);
+  e.features_arena_bytes = features.arena_bytes;
+
+  auto band_options = [&](const BandLayout& l) {
+    GraphOptions b = o;
+    b.part = NetworkPart::Band;
+    b.band_rows4 = l.window, b.band_out_rows = l.out_rows;
+    return b;
+  };
+  auto layout_of = [&](int stride) { return band_layout(rows4, o.height, padded.top_pad, stride, radius); };
+  auto band_fits = [&](int stride) {
+    const Planned p = plan_of(a, band_options(layout_of(stride)), limits.alignment);
+    return p.ok && arena_ok(p.arena_bytes);
+  };
+
+  int stride = request.band_rows;
+  if (stride == 0 && features.ok && arena_ok(features.arena_bytes) && band_fits(kMinBandRows)) {
+    // The largest band that fits (the arena grows with the window), then as many bands of equal height.
+    int lo = kMinBandRows, hi = rows4;
+    while (lo < hi) {
+      const int mid = lo + (hi - lo + 1) / 2;
+      if (band_fits(mid)) lo = mid; else hi = mid - 1;
+    }
+    const int count = (rows4 + lo - 1) / lo;
+    stride = (rows4 + count - 1) / count;
+  }
+  const int shown_stride = stride > 0 ? stride : kMinBandRows;
+  e.layout = layout_of(shown_stride);
+  e.band_options = band_options(e.layout);
+  const Planned band = plan_of(a, e.band_options, limits.alignment);
+  e.band_arena_bytes = band.arena_bytes;
+  e.banded = true;
+  const double banded_flops = features.flops + double(e.layout.bands.size()) * band.flops;
+  e.compute_ratio = whole.ok && whole.flops > 0 ? banded_flops / whole.flops : 0;
+
+  const bool runs = stride > 0 && features.ok && band.ok && arena_ok(features.arena_bytes) && arena_ok(band.arena_bytes) &&
+                    e.layout.bands.size() > 1;
+  const std::string size = std::to_string(o.width) + "x" + std::to_string(o.height) + " input at max disparity " +
+                           std::to_string(o.max_disparity);
+  const std::string where = limits.name + (request.max_memory_bytes > 0 && e.budget_bytes < limits.global_mem_bytes
+                                               ? " within the budget of " + gib(e.budget_bytes)
+                                               : " (" + gib(e.budget_bytes) + ")");
+  if (runs) {
+    e.summary = "runs in " + std::to_string(e.layout.bands.size()) + " bands of " + std::to_string(e.layout.stride) +
+                " rows at 1/4 resolution (halo " + std::to_string(radius) + "), " + fixed(e.compute_ratio, 1) +
+                "x the compute of a whole-image run";
+    return e;
+  }
+  if (!features.ok || !arena_ok(features.arena_bytes)) {
+    e.problem = "a " + size + " does not fit " + where + " even in bands: the feature net of the whole image needs " +
+                gib(features.arena_bytes + weights_bytes + e.images_bytes) + " (arena " + gib(features.arena_bytes) +
+                " + weights " + gib(weights_bytes) + " + images " + gib(e.images_bytes) + ")";
+  } else if (e.layout.bands.size() <= 1) {
+    e.problem = "a " + size + " does not fit " + where + ", and a band with its halo of " + std::to_string(radius) +
+                " rows at 1/4 resolution is the whole map";
+  } else {
+    e.problem = "a " + size + " does not fit " + where + " even in bands: a band of " +
+                std::to_string(e.layout.stride) + " rows at 1/4 resolution (window " + std::to_string(e.layout.window) +
+                " rows) needs " + gib(band.arena_bytes + weights_bytes + e.images_bytes) + " (arena " +
+                gib(band.arena_bytes) + " + weights " + gib(weights_bytes) + " + images " + gib(e.images_bytes) + ")";
+  }
+  e.summary = "does not run: " + e.problem;
+  return e;
+}
+
+std::size_t parse_memory_size(const std::string& text) {
+  auto bad = [&](const std::string& why) -> std::size_t {
+    invalid("memory size \"" + text + "\" " + why + " (bytes, or a number with K, M, G or T: 2G, 300M, 1.5G)");
+  };
+  std::size_t i = 0;
+  while (i < text.size() && (std::isdigit(static_cast<unsigned char>(text[i])) || text[i] == '.')) ++i;
+  const std::string number = text.substr(0, i);
+  if (number.empty() || std::count(number.begin(), number.end(), '.') > 1 || number.front() == '.' ||
+      number.back() == '.')
+    return bad("is not a number");
+  std::string suffix = text.substr(i);
+  if (!suffix.empty() && (suffix.back() == 'B' || suffix.back() == 'b')) suffix.pop_back();
+  double unit = 1;
+  if (suffix.size() == 1) {
+    const char* units = "KMGT";
+    const char* u = std::strchr(units, std::toupper(static_cast<unsigned char>(suffix[0])));
+    if (!u) return bad("has an unknown suffix");
+    unit = std::pow(1024.0, double(u - units + 1));
+  } else if (!suffix.empty()) {
+    return bad("has an unknown suffix");
+  } else if (text.back() == 'B' || text.back() == 'b') {
+    return bad("has a B without K, M, G or T");
+  }
+  if (unit == 1 && number.find('.') != std::string::npos) return bad("is a fraction of a byte");
+  const double bytes = std::stod(number) * unit;
+  if (!(bytes >= 1)) return bad("is zero");
+  if (bytes > 1.0e18) return bad("is too large");
+  return std::size_t(std::llround(bytes));
+}
+
+cv::Mat run_banded(ocl::Runtime& rt, PlanCache& plans, const LoadedModel& loaded, const ExecutionPlan& plan,
+                   const cv::Mat& left, const cv::Mat& right, cv::Mat* confidence,
+                   std::vector<LayerProfile>* profile, const std::function<void(int, int)>& on_band) {
+  const Architecture a = loaded.arch;
+  // One arena alive at a time: the budget counts the larger of the two, not both.
+  plans.clear();
+  Plan& fp = plans.get(rt, a, plan.features_options, loaded.weights_bytes, loaded.layers, loaded.node_tiles);
+  execute(rt, fp, left, right);
+  if (profile) *profile = collect_profile(rt, fp.graph);
+  // The features of both images, kept on the host while the bands run.
+  const int rows4 = plan.layout.rows4;
+  std::vector<float> feats[2];
+  int channels = 0, cols4 = 0;
+  for (int side = 0; side < 2; ++side) {
+    const TensorView& v = fp.views[fp.graph.named_outputs.at(side == 0 ? "feat_left" : "feat_right")];
+    if (v.h != rows4 || v.storage != Storage::Float)
+      throw Error(ErrorCode::InvalidArgument, "banded run: the features have " + std::to_string(v.h) + " rows, the bands " +
+                                           std::to_string(rows4));
+    channels = v.c, cols4 = v.w;
+    feats[side].resize(v.elements());
+    rt.read(*v.buffer, std::size_t(v.offset) * sizeof(float), v.bytes(), feats[side].data());
+  }
+  plans.clear();
+
+  Plan& bp = plans.get(rt, a, plan.band_options, loaded.weights_bytes, loaded.layers, loaded.node_tiles);
+  Graph& g = bp.graph;
+  const int window = plan.layout.window;
+  const int width = left.cols;
+  cv::Mat disparity(left.rows, width, CV_32F);
+  if (confidence) *confidence = cv::Mat(left.rows, width, CV_32F);
+  int feature_tensor[2] = {-1, -1};
+  for (std::size_t t = 0; t < g.tensors.size(); ++t) {
+    if (g.tensors[t].name == "left.features") feature_tensor[0] = int(t);
+    if (g.tensors[t].name == "right.features") feature_tensor[1] = int(t);
+  }
+  if (feature_tensor[0] < 0 || feature_tensor[1] < 0) throw Error(ErrorCode::InvalidArgument, "banded run: a band graph without its features");
+  const std::size_t band_count = plan.layout.bands.size();
+  for (std::size_t i = 0; i < band_count; ++i) {
+    const Band& b = plan.layout.bands[i];
+    if (on_band) on_band(int(i), int(band_count));
+    g.band.window_row0 = b.window0;
+    g.band.out_row0 = b.out0;
+    g.band.out_rows = b.out_rows;
+    validate_plan(bp);  // the regression's rows differ per band
+    for (int side = 0; side < 2; ++side) {  // the window's rows of every channel
+      const TensorView& v = bp.views[feature_tensor[side]];
+      for (int c = 0; c < channels; ++c)
+        rt.write(*v.buffer, (std::size_t(v.offset) + std::size_t(c) * window * cols4) * sizeof(float),
+                 std::size_t(window) * cols4 * sizeof(float),
+                 feats[side].data() + std::size_t(c) * rows4 * cols4 + std::size_t(b.window0) * cols4);
+    }
+    for (std::size_t n = 0; n < g.nodes.size(); ++n)
+      bp.ops[n]->enqueue(rt, NodeIo{g, g.nodes[n], bp.views, bp.images});
+    try {
+      rt.finish();
+    } catch (const Error& e) {
+      throw Error(e.code(), std::string(e.what()) + " in band " + std::to_string(i + 1) + " of " +
+                                std::to_string(band_count) + " of a " + std::to_string(width) + "x" +
+                                std::to_string(left.rows) + " inference");
+    }
+    if (profile) {
+      for (LayerProfile& p : collect_profile(rt, g)) {
+        p.label = "band" + std::to_string(i) + "." + p.label;
+        profile->push_back(std::move(p));
+      }
+    }
+    const std::size_t bytes = std::size_t(b.out_rows) * width * sizeof(float);
+    rt.read(bp.arena, bp.memory.offsets[g.disparity], bytes, disparity.ptr<float>(b.out0));
+    if (confidence) rt.read(bp.arena, bp.memory.offsets[g.confidence], bytes, confidence->ptr<float>(b.out0));
+  }
+  return disparity;
+}
+
+}  // namespace psmnet::model

@@ -62,6 +62,34 @@ std::string mib(std::size_t bytes) {
   return buf;
 }
 
+std::string gib_text(std::size_t bytes) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.2f GiB", double(bytes) / double(1ull << 30));
+  return buf;
+}
+
+void check_band_rows(int rows) {
+  if (rows != 0 && rows < 4)
+    throw Error(ErrorCode::InvalidArgument, "--band-rows must be at least 4 (rows at 1/4 resolution), got " + std::to_string(rows));
+}
+
+// plan --max-memory: what will run, the bands, their halo and memory, and the compute against a whole run.
+void print_execution(const psmnet::MemoryReport& r) {
+  std::cout << "  budget:       " << gib_text(r.budget_bytes) << (r.device_name.empty() ? "" : " on " + r.device_name) << "\n";
+  if (!r.fits_device) {
+    std::cout << "  execution:    does not fit: " << r.fit_problem << "\n";
+    return;
+  }
+  std::cout << "  execution:    " << r.execution << "\n";
+  if (r.bands > 0)
+    std::cout << "  bands:        " << r.bands << " of " << r.band_rows << " rows at 1/4 resolution (" << 4 * r.band_rows
+              << " image rows), halo " << r.halo_rows << " rows, window " << r.window_rows << " rows\n"
+              << "  per band:     arena " << mib(r.band_arena_bytes) << "; features arena " << mib(r.features_arena_bytes)
+              << " (before the bands)\n"
+              << "  compute:      " << r.compute_ratio << "x a whole-image run\n";
+  std::cout << "  device total: " << gib_text(r.total_bytes) << " (the larger arena + weights + images)\n";
+}
+
 // Runs this executable again with `args` (stdout and stderr shared) and returns its exit status.
 int run_self(const std::vector<std::string>& args) {
   std::vector<char*> argv{const_cast<char*>("/proc/self/exe")};
@@ -112,8 +140,12 @@ int main(int argc, char** argv) {
   plan->add_option("--device", plan_device, "Device index or name substring (default: the first GPU, else the first CPU)");
   std::string plan_precision = "fp32";
   plan->add_option("--precision", plan_precision, "fp32 (default) or fp16-storage: most of the 3D part's tensors held as half, arithmetic in float (about half the arena)")->check(CLI::IsMember(std::vector<std::string>{"fp32", "fp16-storage"}));
+  std::string plan_max_memory;
+  int plan_band_rows = 0;
+  plan->add_option("--max-memory", plan_max_memory, "Device memory budget (bytes, or with K, M, G: 2G, 300M): above it the 3D part runs exactly in bands of rows");
+  plan->add_option("--band-rows", plan_band_rows, "Force bands of this many rows at 1/4 resolution (>= 4)");
   plan->add_flag("--json", plan_json,
-                 "Print JSON: arena_bytes, lower_bound_bytes, unshared_bytes, weights_bytes, device, fits_device, fit_problem");
+                 "Print JSON: arena_bytes, lower_bound_bytes, unshared_bytes, weights_bytes, device, fits_device, fit_problem, execution (bands, halo, memory per band, compute ratio)");
   plan->footer("Example: psmnet-cl plan --height 384 --width 1248 --max-disparity 192 --json");
 
   // infer
@@ -141,6 +173,10 @@ int main(int argc, char** argv) {
                                     "built this device's kernels and a second CPU is idle; more CPU in all)");
   infer->add_flag("--no-build-helper", no_build_helper, "Never start the first-run helper process")->excludes(helper_on);
   infer->add_option("--precision", precision, "fp32 (default) or fp16-storage: most of the 3D part's tensors held as half, arithmetic in float (about half the arena)")->check(CLI::IsMember(std::vector<std::string>{"fp32", "fp16-storage"}));
+  std::string infer_max_memory;
+  int infer_band_rows = 0;
+  infer->add_option("--max-memory", infer_max_memory, "Device memory budget (bytes, or with K, M, G: 2G, 300M): above it the 3D part runs exactly in bands of rows (psmnet-cl plan --max-memory shows how)");
+  infer->add_option("--band-rows", infer_band_rows, "Force bands of this many rows at 1/4 resolution (>= 4), e.g. to compare with a whole-image run");
   psmnet::cli::InferOutputs extra;
   extra.add_options(*infer);
   BatchInputs batch;
@@ -222,8 +258,11 @@ int main(int argc, char** argv) {
         }
       }
     } else if (*plan) {
+      const std::size_t budget = plan_max_memory.empty() ? 0 : psmnet::parse_memory_size(plan_max_memory);
+      check_band_rows(plan_band_rows);
       auto r = psmnet::plan_memory(parse_arch(plan_model), plan_h, plan_w, plan_d, plan_device,
-                                    psmnet::parse_precision(plan_precision));
+                                    psmnet::parse_precision(plan_precision), budget, plan_band_rows);
+      const bool banded_question = budget > 0 || plan_band_rows > 0;
       // arena 0: not planned, the input is beyond the kernels' int indexing (fit_problem says so).
       const bool planned = r.arena_bytes > 0;
       auto bytes_or_null = [&](std::size_t b) { return planned ? nlohmann::json(b) : nlohmann::json(nullptr); };
@@ -238,6 +277,16 @@ int main(int argc, char** argv) {
         j["device"] = consulted ? nlohmann::json(r.device_name) : nlohmann::json(nullptr);
         j["fits_device"] = consulted ? nlohmann::json(r.fits_device) : nlohmann::json(nullptr);
         j["fit_problem"] = consulted ? nlohmann::json(r.fit_problem) : nlohmann::json(nullptr);
+        if (banded_question) {
+          nlohmann::json e{{"summary", r.execution}, {"budget_bytes", r.budget_bytes}, {"bands", r.bands},
+                           {"total_bytes", r.total_bytes}, {"compute_ratio", r.compute_ratio}};
+          if (r.bands > 0) {
+            e["band_rows"] = r.band_rows, e["halo_rows"] = r.halo_rows, e["window_rows"] = r.window_rows;
+            e["features_arena_bytes"] = r.features_arena_bytes, e["band_arena_bytes"] = r.band_arena_bytes;
+          }
+          j["execution"] = e;
+          j["fits_device"] = r.fits_device, j["fit_problem"] = r.fit_problem;
+        }
         std::cout << j.dump(2) << "\n";
       } else if (!planned) {
         std::cout << plan_model << " " << plan_w << "x" << plan_h << " D=" << plan_d << ", " << plan_precision << "\n"
@@ -250,10 +299,11 @@ int main(int argc, char** argv) {
                   << "  no sharing:   " << r.unshared_bytes << " bytes (" << mib(r.unshared_bytes) << ")\n"
                   << "  weights:      " << r.weights_bytes << " bytes (" << mib(r.weights_bytes) << ")\n"
                   << "  arena / lower bound: " << double(r.arena_bytes) / double(r.lower_bound_bytes) << "\n";
-        if (!r.device_name.empty())
+        if (!r.device_name.empty() && !banded_question)
           std::cout << "  device:       " << (r.fits_device ? r.device_name + ": fits" : "does not fit: " + r.fit_problem)
                     << "\n";
       }
+      if (!plan_json && banded_question) print_execution(r);
     } else if (*infer) {
       psmnet::ModelOptions mo;
       mo.device = device;
@@ -262,6 +312,9 @@ int main(int argc, char** argv) {
       psmnet::InferOptions io;
       io.max_disparity = max_disp;
       io.align_corners = align_corners;
+      io.max_memory_bytes = infer_max_memory.empty() ? 0 : psmnet::parse_memory_size(infer_max_memory);
+      check_band_rows(infer_band_rows);
+      io.band_rows = infer_band_rows;
       if (batch.active()) {
         if (!left_path.empty() || !right_path.empty() || !out_path.empty()) {
           if (batch.has_source())
@@ -315,8 +368,17 @@ int main(int argc, char** argv) {
       psmnet::cli::FirstRun first_run(build_helper ? HelperMode::On : no_build_helper ? HelperMode::Off : HelperMode::Auto,
                                       {weights, model_name, device, left.rows, left.cols, max_disp, align_corners, 0, precision});
       mo.on_cold_build = first_run.hook();
+      if (isatty(2))  // a progress line per band on a terminal
+        mo.on_band = [](int band, int bands) { std::fprintf(stderr, "\r\033[Kband %d/%d", band + 1, bands); };
       auto t0 = std::chrono::steady_clock::now();
       psmnet::Model model(weights, mo);
+      if (io.max_memory_bytes > 0 || io.band_rows > 0) {
+        // What will happen, before minutes of work (or the refusal, as one line: infer throws it).
+        const psmnet::MemoryReport plan = model.memory(left.rows, left.cols, io);
+        if (plan.fits_device)
+          std::fprintf(stderr, "%dx%d D=%d: %s (%s of device memory)\n", left.cols, left.rows, max_disp,
+                       plan.execution.c_str(), gib_text(plan.total_bytes).c_str());
+      }
       auto t1 = std::chrono::steady_clock::now();
       psmnet::InferResult res;
       if (extra.wants_confidence())
@@ -325,6 +387,7 @@ int main(int argc, char** argv) {
         res.disparity = model.infer(left, right, io);
       const cv::Mat& disp = res.disparity;
       auto t2 = std::chrono::steady_clock::now();
+      if (isatty(2) && (io.max_memory_bytes > 0 || io.band_rows > 0)) std::fprintf(stderr, "\r\033[K");
       write_disparity(out_path, disp);
       extra.write(left, disp, res.confidence, max_disp);
       first_run.succeeded();

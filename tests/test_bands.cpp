@@ -73,7 +73,7 @@ TEST_CASE("bands: the receptive radius comes from the graph", "[bands]") {
 }
 
 TEST_CASE("bands: layout covers every row once, windows aligned and wide enough", "[bands]") {
-  for (int height : {250, 590, 1200}) {
+  for (int height : {250, 630, 1200}) {
     const ops::PaddedSize p = ops::Preprocess::padded_size(height, 300);
     const int rows4 = p.hp / 4;
     for (int stride : {4, 7, 8, 9, 16, 17, 40}) {
@@ -83,7 +83,7 @@ TEST_CASE("bands: layout covers every row once, windows aligned and wide enough"
       CHECK(l.window % 4 == 0);
       int next_own = 0, next_out = 0;
       for (const model::Band& b : l.bands) {
-        CHECK(b.window0 % 4 == 0);
+        CHECK(b.window0 % 16 == 0);  // the 1/16 grid and its Winograd tiles where the whole image has them
         CHECK(b.window0 >= 0);
         CHECK(b.window0 + l.window <= rows4);
         CHECK(b.own0 >= next_own);  // bands of only padding rows may be skipped
@@ -199,32 +199,31 @@ void check_banded(Model& m, int h, int w, int d, bool align, const std::vector<i
 
 }  // namespace
 
-// 590 rows: a 148-row map with top padding 2 (the bands' image rows are not multiples of 4). Bands of 40
+// 630 rows: a 160-row map with top padding 10 (the bands' image rows are not multiples of 4). Bands of 40
 // rows: edges on the 1/16 grid (where a stride-2 conv of both grids starts); 41: one row off it.
 TEST_CASE("bands: stackhourglass banded equals whole, both align_corners", "[bands][model]") {
   Model m(kData + "/psmnet_stackhourglass_seed1.tar");
-  REQUIRE(radius_of(Architecture::StackHourglass) * 2 + 48 < 148);
-  for (bool align : {false, true}) check_banded(m, 590, 256, 16, align, {40, 41});
+  for (bool align : {false, true}) check_banded(m, 630, 256, 16, align, {40, 41});
 }
 
-// 250 rows: a 64-row map with top padding 6. Bands of 16 (on the grid) and 17 (one row off), 4 each.
+// 378 rows: a 96-row map with top padding 6. Bands of 24 (on the grid) and 25 (one row off), 4 each.
 TEST_CASE("bands: basic banded equals whole, both align_corners", "[bands][model]") {
   Model m(kData + "/psmnet_basic_seed1.tar");
-  for (bool align : {false, true}) check_banded(m, 250, 300, 32, align, {16, 17});
+  for (bool align : {false, true}) check_banded(m, 378, 256, 32, align, {24, 25});
 }
 
 TEST_CASE("bands: fp16 storage composes with bands", "[bands][model]") {
   ModelOptions mo;
   mo.precision = Precision::Fp16Storage;
   Model m(kData + "/psmnet_basic_seed1.tar", mo);
-  check_banded(m, 250, 300, 32, false, {16}, 1e-2);
+  check_banded(m, 378, 256, 32, false, {24}, 1e-2);
 }
 
 TEST_CASE("bands: a budget picks bands whose memory stays within it", "[bands][model]") {
   Model m(kData + "/psmnet_basic_seed1.tar");
-  const int h = 250, w = 300;
+  const int h = 378, w = 256;
   InferOptions o;
-  o.max_disparity = 96;  // the 3D part's arena above the feature net's (56.7 MiB against 41.4)
+  o.max_disparity = 96;  // the 3D part's arena above the feature net's
   const MemoryReport whole = m.memory(h, w, o);
   // Between a minimal band and the whole image.
   o.max_memory_bytes = whole.total_bytes - (whole.arena_bytes / 8);

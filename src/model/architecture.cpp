@@ -377,7 +377,9 @@ graph::Graph instantiate(const Network& n, const GraphOptions& o) {
     if (net_node.sized_param.base != Extent::One) node.param = net_node.sized_param.of(sized, p);
     const TensorInfo& out = g.tensors[node.output];
     const LayerSpec* spec = node.layer.empty() ? nullptr : &g.layers.at(node.layer);
-    if (node.type == OpType::Conv3dWinograd && !runs_winograd3d(*spec, out.h, out.w, o)) {
+    const auto same_as_whole = o.winograd3d_layers.find(node.label);  // a band: the whole image's algorithm
+    if (node.type == OpType::Conv3dWinograd &&
+        !(same_as_whole != o.winograd3d_layers.end() ? same_as_whole->second : runs_winograd3d(*spec, out.h, out.w, o))) {
       node.type = OpType::Conv3d;  // the direct form: no workspace (its tensor is then never planned)
       node.workspace = -1;
     }

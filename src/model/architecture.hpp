@@ -40,6 +40,9 @@ struct GraphOptions {
   // stay float.
   bool half_storage = false;
   NetworkPart part = NetworkPart::Whole;
+  // By layer label, whether a layer that may run as 3D Winograd does (above the size rule and the classes):
+  // a band's graph takes the whole image's choices, so that its rows are computed as the whole image's.
+  std::map<std::string, bool> winograd3d_layers;
   // NetworkPart::Band: the window's rows at 1/4 resolution (a multiple of 4) and the disparity rows it
   // writes at most; height and width stay the whole image's.
   int band_rows4 = 0, band_out_rows = 0;

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <map>
 
 #include "graph/planner.hpp"
 #include "model/executor.hpp"
@@ -22,6 +23,10 @@ namespace {
 // The coarsest grid of the 3D part, in rows of the 1/4-resolution map (1/16: two stride-2 convs). A window
 // starting at a multiple of it puts every stride-2 grid where the whole image has it.
 constexpr int kRowAlignment = 4;
+// Where windows start: a multiple of 16 rows also puts the 3D Winograd's 4-row output tiles of every grid
+// (1/4, 1/8, 1/16) where the whole image has them, so a band's rows are summed as the whole image's
+// (measured at 1600x1200: max 1.3e-3 px off with windows at multiples of 4, from rounding alone).
+constexpr int kWindowAlignment = 4 * kRowAlignment;
 // The smallest band: one row of the coarsest grid.
 constexpr int kMinBandRows = 4;
 
@@ -107,8 +112,10 @@ BandLayout band_layout(int rows4, int height, int top_pad, int stride, int radiu
             std::to_string(radius));
   BandLayout l;
   l.rows4 = rows4, l.radius = radius;
-  // + alignment - 1: the window starts at the multiple of the alignment at or above own0 - radius.
-  l.window = round_up(stride + 2 * radius + kRowAlignment - 1, kRowAlignment);
+  // + alignment - 1: a window starts at the multiple of the alignment at or above own0 - radius. Its height
+  // is rows4 modulo the alignment, so the last window (ending at the map's end) starts at a multiple too.
+  const int need = stride + 2 * radius + kWindowAlignment - 1;
+  l.window = need + ((rows4 - need) % kWindowAlignment + kWindowAlignment) % kWindowAlignment;
   if (l.window >= rows4) {  // no band smaller than the map: one band of every row
     l.stride = l.window = rows4;
     l.out_rows = height;
@@ -119,7 +126,7 @@ BandLayout band_layout(int rows4, int height, int top_pad, int stride, int radiu
   for (int own0 = 0; own0 < rows4; own0 += stride) {
     Band b;
     b.own0 = own0, b.own1 = std::min(own0 + stride, rows4);
-    b.window0 = std::clamp(floor_to(own0 - radius, kRowAlignment), 0, rows4 - l.window);
+    b.window0 = std::clamp(floor_to(own0 - radius, kWindowAlignment), 0, rows4 - l.window);
     // Own rows at full resolution, less the top padding, within the image.
     b.out0 = std::max(0, 4 * b.own0 - top_pad);
     const int out1 = std::min(height, 4 * b.own1 - top_pad);
@@ -142,6 +149,7 @@ struct Planned {
   std::size_t arena_bytes = 0;
   double flops = 0;
   bool ok = false;  // false: beyond the kernels' int indexing
+  std::map<std::string, bool> winograd3d;  // by label: whether each layer that may run as 3D Winograd does
 };
 
 Planned plan_of(Architecture a, const GraphOptions& o, std::size_t alignment) {
@@ -150,6 +158,9 @@ Planned plan_of(Architecture a, const GraphOptions& o, std::size_t alignment) {
     Graph g = build_graph(a, o);
     p.arena_bytes = graph::plan_memory(g, alignment).arena_bytes;
     p.flops = g.total_flops();
+    for (const Node& n : g.nodes)
+      if (!n.layer.empty() && g.layers.at(n.layer).type == OpType::Conv3dWinograd)
+        p.winograd3d[n.label] = n.type == OpType::Conv3dWinograd;
     p.ok = true;
   } catch (const Error& e) {
     if (e.code() != ErrorCode::InvalidArgument) throw;
@@ -213,6 +224,8 @@ ExecutionPlan choose_execution(Architecture a, const GraphOptions& o_in, std::si
     GraphOptions b = o;
     b.part = NetworkPart::Band;
     b.band_rows4 = l.window, b.band_out_rows = l.out_rows;
+    // The whole image's algorithm per layer (where its graph builds; else the size rule for the band).
+    b.winograd3d_layers = whole.winograd3d;
     return b;
   };
   auto layout_of = [&](int stride) { return band_layout(rows4, o.height, padded.top_pad, stride, radius); };

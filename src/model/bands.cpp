@@ -112,9 +112,14 @@ BandLayout band_layout(int rows4, int height, int top_pad, int stride, int radiu
             std::to_string(radius));
   BandLayout l;
   l.rows4 = rows4, l.radius = radius;
-  // + alignment - 1: a window starts at the multiple of the alignment at or above own0 - radius. Its height
-  // is rows4 modulo the alignment, so the last window (ending at the map's end) starts at a multiple too.
-  const int need = stride + 2 * radius + kWindowAlignment - 1;
+  // A window starts at the multiple of the alignment at or above own0 - radius and ends radius rows past
+  // own1 (or at the map's edges): the widest band's need. Its height is rows4 modulo the alignment, so a
+  // window moved to end at the map's end starts at a multiple too.
+  int need = 0;
+  for (int own0 = 0; own0 < rows4; own0 += stride) {
+    const int start = floor_to(std::max(0, own0 - radius), kWindowAlignment);
+    need = std::max(need, std::min(rows4, own0 + stride + radius) - start);
+  }
   l.window = need + ((rows4 - need) % kWindowAlignment + kWindowAlignment) % kWindowAlignment;
   if (l.window >= rows4) {  // no band smaller than the map: one band of every row
     l.stride = l.window = rows4;
@@ -244,6 +249,8 @@ ExecutionPlan choose_execution(Architecture a, const GraphOptions& o_in, std::si
     }
     const int count = (rows4 + lo - 1) / lo;
     stride = (rows4 + count - 1) / count;
+    // A shorter band may still need a taller window (where its rows fall on the alignment grid).
+    if (stride != lo && !band_fits(stride)) stride = lo;
   }
   const int shown_stride = stride > 0 ? stride : kMinBandRows;
   e.layout = layout_of(shown_stride);

@@ -163,10 +163,23 @@ py::dict device_dict(const psmnet::DeviceDescription& d) {
   return r;
 }
 
+// max_memory: None (no budget), an int of bytes (> 0) or a str such as "2G" (psmnet::parse_memory_size).
+std::size_t memory_size(const py::object& v) {
+  if (v.is_none()) return 0;
+  if (py::isinstance<py::str>(v)) return psmnet::parse_memory_size(v.cast<std::string>());
+  if (py::isinstance<py::int_>(v) && !py::isinstance<py::bool_>(v)) {
+    const long long n = v.cast<long long>();
+    if (n <= 0) throw invalid("Model: max_memory must be positive, got " + std::to_string(n));
+    return std::size_t(n);
+  }
+  throw py::type_error("Model: max_memory must be None, an int of bytes or a str such as '2G'");
+}
+
 class PyModel {
  public:
   PyModel(const py::object& weights, const py::object& device, int max_disparity, bool align_corners,
-          const std::string& architecture, const py::object& tile_cache, const std::string& precision) {
+          const std::string& architecture, const py::object& tile_cache, const std::string& precision,
+          const py::object& max_memory, int band_rows) {
     psmnet::ModelOptions mo;
     mo.device = device_selector(device);
     mo.architecture = psmnet::parse_architecture(architecture);
@@ -175,6 +188,10 @@ class PyModel {
     check_max_disparity(max_disparity, architecture);  // "auto": the multiple of 16 is checked after loading
     defaults_.max_disparity = max_disparity;
     defaults_.align_corners = align_corners;
+    defaults_.max_memory_bytes = memory_size(max_memory);
+    if (band_rows != 0 && band_rows < 4)
+      throw invalid("Model: band_rows must be at least 4 (rows at 1/4 resolution), got " + std::to_string(band_rows));
+    defaults_.band_rows = band_rows;
     const std::string path = path_string(weights, "weights");
     {
       py::gil_scoped_release release;
@@ -224,6 +241,15 @@ class PyModel {
     r["device_name"] = m.device_name;
     r["fits_device"] = m.fits_device;
     r["fit_problem"] = m.fit_problem;
+    // With max_memory (or band_rows): what runs, whole or in bands.
+    r["execution"] = m.execution;
+    r["bands"] = m.bands;
+    r["band_rows"] = m.band_rows;
+    r["halo_rows"] = m.halo_rows;
+    r["band_arena_bytes"] = m.band_arena_bytes;
+    r["features_arena_bytes"] = m.features_arena_bytes;
+    r["total_bytes"] = m.total_bytes;
+    r["compute_ratio"] = m.compute_ratio;
     return r;
   }
 
@@ -287,15 +313,18 @@ PYBIND11_MODULE(psmnet_cl, m) {
              const char* c = "Model";
              auto v = bind_args(c, {{"weights", py::object()}, {"device", py::none()}, {"max_disparity", py::int_(192)},
                                     {"align_corners", py::bool_(false)}, {"architecture", py::str("auto")},
-                                    {"tile_cache", py::none()}, {"precision", py::str("fp32")}},
+                                    {"tile_cache", py::none()}, {"precision", py::str("fp32")},
+                                    {"max_memory", py::none()}, {"band_rows", py::int_(0)}},
                                 args, kwargs);
              return std::make_unique<PyModel>(v[0], v[1], arg_as<int>(v[2], c, "max_disparity", "an int"),
                                               arg_as<bool>(v[3], c, "align_corners", "a bool"),
                                               arg_as<std::string>(v[4], c, "architecture", "a str"), v[5],
-                                              arg_as<std::string>(v[6], c, "precision", "a str"));
+                                              arg_as<std::string>(v[6], c, "precision", "a str"), v[7],
+                                              arg_as<int>(v[8], c, "band_rows", "an int"));
            }),
            "Model(weights, device=None, max_disparity=192, align_corners=False, architecture='auto', "
-           "tile_cache=None, precision='fp32')")
+           "tile_cache=None, precision='fp32', max_memory=None, band_rows=0): max_memory (bytes or '2G') is a "
+           "device memory budget above which the 3D part runs exactly in bands of rows")
       .def("infer", [](PyModel& self, const py::args& args, const py::kwargs& kwargs) {
              const char* c = "infer";
              auto v = bind_args(c, {{"left", py::object()}, {"right", py::object()}, {"max_disparity", py::none()}}, args, kwargs);

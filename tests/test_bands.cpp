@@ -10,6 +10,7 @@
 #include "cli_util.hpp"
 #include "model/bands.hpp"
 #include "psmnet/psmnet.hpp"
+#include "psmnet/stereo_matcher.hpp"
 
 using namespace psmnet;
 
@@ -160,6 +161,11 @@ TEST_CASE("bands: choose_execution runs whole when it fits, else the largest ban
   CHECK_FALSE(none.problem.empty());
   CHECK_THAT(none.problem, Catch::Contains("even in bands") && Catch::Contains("within the budget of"));
   CHECK(none.problem.find('\n') == std::string::npos);
+  // A forced band whose window is the whole map: the whole image.
+  const model::ExecutionPlan tall = model::choose_execution(sh, sized(250, 300, 64), weights, device, {0, 8});
+  CHECK_FALSE(tall.banded);
+  CHECK(tall.problem.empty());
+  CHECK_THAT(tall.summary, Catch::StartsWith("runs whole"));
   // A forced band below 4 rows is refused.
   CHECK_THROWS_AS(model::choose_execution(sh, o, weights, device, {0, 3}), Error);
 }
@@ -251,6 +257,15 @@ TEST_CASE("bands: a budget picks bands whose memory stays within it", "[bands][m
   }
   o.max_memory_bytes = 0;
   CHECK(m.memory(h, w, o).fits_device);
+
+  // StereoPSMNet with the same budget: the same banded run behind cv::StereoMatcher.
+  cv::Ptr<StereoPSMNet> matcher = StereoPSMNet::create(kData + "/psmnet_basic_seed1.tar", 96);
+  matcher->setDisparityType(CV_32F);
+  matcher->setMaxMemory(whole.total_bytes - (whole.arena_bytes / 8));
+  CHECK(matcher->getMaxMemory() == whole.total_bytes - (whole.arena_bytes / 8));
+  cv::Mat from_matcher;
+  matcher->compute(left, right, from_matcher);
+  CHECK(diff(from_matcher, banded).max == 0);
 }
 
 TEST_CASE("bands: plan and infer take --max-memory", "[bands][cli]") {

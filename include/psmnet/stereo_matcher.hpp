@@ -42,6 +42,10 @@ class StereoPSMNet final : public cv::StereoMatcher {
   void setDisparityType(int type);
   bool getAlignCorners() const;
   void setAlignCorners(bool alignCorners);
+  // A device memory budget in bytes (0: none), as InferOptions::max_memory_bytes: above it the 3D part runs
+  // exactly in bands of rows.
+  std::size_t getMaxMemory() const;
+  void setMaxMemory(std::size_t bytes);
   Model& model();  // the underlying Model (e.g. for infer_full's confidence)
 
   // Kept for the StereoMatcher interface only: stored, returned, otherwise unused.

@@ -329,3 +329,24 @@ def test_example_writes_the_colour_disparity(tmp_path):
     # The reference's disparity on the same scale: colours differ only where a value sits on a step.
     want = psmnet_cl.colorize(np.load(DATA / "sh_small_disp.npy").astype(np.float32), 64)
     assert np.mean(np.all(written == want, axis=2)) >= 0.99
+
+
+def test_max_memory_runs_in_bands_as_the_whole_image():
+    # 378x256 D=96, basic: the 3D part's arena is above the feature net's, so a budget below the whole image's
+    # needs bands; the bands' disparity equals the whole image's.
+    left, right = (np.ascontiguousarray(np.resize(a, (378, 256, 3))) for a in crop_pair())
+    whole_model = psmnet_cl.Model(BASIC, max_disparity=96, tile_cache="none")
+    whole = whole_model.memory(378, 256)
+    budget = whole["total_bytes"] - whole["arena_bytes"] // 8
+    banded_model = psmnet_cl.Model(BASIC, max_disparity=96, tile_cache="none", max_memory=budget)
+    plan = banded_model.memory(378, 256)
+    assert plan["fits_device"] and plan["bands"] >= 2 and plan["total_bytes"] <= budget
+    assert plan["execution"].startswith("runs in ")
+    err = np.abs(banded_model.infer(left, right) - whole_model.infer(left, right))
+    assert err.mean() <= 1e-4 and err.max() <= 1e-3
+    assert psmnet_cl.Model(BASIC, max_disparity=96, tile_cache="none", max_memory="4G").memory(378, 256)["bands"] == 0
+    for bad in ("2X", "0", "1.5"):
+        with pytest.raises(psmnet_cl.InvalidArgumentError, match="memory size"):
+            psmnet_cl.Model(BASIC, max_memory=bad)
+    with pytest.raises(TypeError):
+        psmnet_cl.Model(BASIC, max_memory=1.5)

@@ -64,6 +64,8 @@ psmnet::InferOptions infer_options(const BenchOptions& o) {
   psmnet::InferOptions io;
   io.max_disparity = o.max_disparity;
   io.align_corners = o.align_corners;
+  io.max_memory_bytes = o.max_memory.empty() ? 0 : psmnet::parse_memory_size(o.max_memory);
+  io.band_rows = o.band_rows;
   return io;
 }
 
@@ -220,6 +222,11 @@ nlohmann::json to_json(const DeviceResult& r) {
                    {"tile_cache_note", r.tile_cache_note},
                    {"tile_database_entry", r.tile_database_entry}, {"database_layer_classes", r.database_classes},
                    {"layers", layers}};
+  if (!r.memory.execution.empty())  // --max-memory or --band-rows: what ran, with the compute against a whole run
+    j["execution"] = {{"summary", r.memory.execution}, {"bands", r.memory.bands}, {"band_rows", r.memory.band_rows},
+                      {"compute_ratio", r.memory.compute_ratio}, {"total_bytes", r.memory.total_bytes},
+                      {"band_arena_bytes", r.memory.band_arena_bytes},
+                      {"features_arena_bytes", r.memory.features_arena_bytes}};
   if (!r.startup.is_null()) {
     j["startup"] = r.startup;
     j["startup"]["warm_start_over_run_s"] = r.startup.value("warm_start_s", 0.0) - med;
@@ -262,6 +269,9 @@ void print_report(const BenchOptions& o, const nlohmann::json& d) {
               "(no sharing: %.1f MiB)\n",
               arena / (1 << 20), lb > 0 ? arena / lb : 0.0, lb / (1 << 20), d["weights_bytes"].get<double>() / (1 << 20),
               (arena + d["weights_bytes"].get<double>()) / (1 << 20), d["unshared_bytes"].get<double>() / (1 << 20));
+  if (d.contains("execution"))
+    std::printf("  execution: %s; device memory %.1f MiB\n", d["execution"]["summary"].get<std::string>().c_str(),
+                d["execution"]["total_bytes"].get<double>() / (1 << 20));
   const std::string db = d.value("tile_database_entry", "");
   if (!d["tile_cache"].get<std::string>().empty())
     std::printf("  tiles: %d layer classes from %s\n", d["tuned_layer_classes"].get<int>(),
@@ -314,6 +324,8 @@ void add_bench_command(CLI::App& app, BenchOptions& o) {
   c->add_flag("--align-corners", o.align_corners, "Upsample with align_corners=True");
   c->add_option("--device", o.device, "Device index, name substring, or 'all' (default: the first GPU, else the first CPU)");
   c->add_option("--precision", o.precision, "fp32 (default) or fp16-storage: the 3D part's tensors held as half, arithmetic in float (about half the arena)")->check(CLI::IsMember(std::vector<std::string>{"fp32", "fp16-storage"}))->capture_default_str();
+  c->add_option("--max-memory", o.max_memory, "Device memory budget (bytes, or with K, M, G: 2G, 300M): above it the 3D part runs exactly in bands of rows (time it against a run without)");
+  c->add_option("--band-rows", o.band_rows, "Force bands of this many rows at 1/4 resolution (>= 4)")->check(CLI::Range(4, 8192));
   c->add_option("--repeat", o.repeat, "Timed inferences per device")->check(CLI::Range(1, 1000))->capture_default_str();
   c->add_option("--warmup", o.warmup, "Untimed inferences first (the first one also builds the size's plan)")
       ->check(CLI::Range(1, 100))
@@ -330,6 +342,7 @@ void run_bench_command(const BenchOptions& o) {
   if (o.startup_probe) return run_startup_probe(o);
   // Everything that needs no weights is checked before the checkpoint is read.
   check_size_and_disparity(parse_arch(o.model), o.height, o.width, o.max_disparity);
+  (void)infer_options(o);  // a bad --max-memory: one line before the checkpoint is read
   {
     PathGuard guard;
     guard.input("--weights", o.weights);

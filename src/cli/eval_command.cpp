@@ -145,6 +145,7 @@ void add_eval_command(CLI::App& app, EvalOptions& o) {
   ev->add_flag("--align-corners", o.align_corners, "Upsample with align_corners=True (PyTorch 0.4.0 checkpoints)");
   ev->add_option("--device", o.device, "Device index or name substring (default: the first GPU, else the first CPU)");
   ev->add_option("--precision", o.precision, "fp32 (default) or fp16-storage: the 3D part's tensors held as half, arithmetic in float (about half the arena)")->check(CLI::IsMember(std::vector<std::string>{"fp32", "fp16-storage"}));
+  ev->add_option("--max-memory", o.max_memory, "Device memory budget (bytes, or with K, M, G: 2G, 300M): scenes above it run exactly in bands of rows");
   ev->add_option("--out-dir", o.out_dir, "Write eval.csv (per image; with --shard K/N: eval.shard-K-of-N.csv) and error_maps/<name>.png (|err| 0..8 px as JET, invalid GT black) here; created if missing");
   ev->add_option("--json", o.json, "Write the summary and per-image metrics as JSON to this file ('-': standard output, and the per-image lines go to stderr)");
   ev->add_option("--limit", o.limit, "Evaluate only the first N samples (in name order)")->check(whole_number_at_least(1));
@@ -170,6 +171,7 @@ void run_eval_command(const EvalOptions& o) {
 
   // Everything that needs no weights is checked before the checkpoint is read.
   check_size_and_disparity(Architecture::Auto, 0, 0, o.max_disparity);
+  const std::size_t max_memory_bytes = o.max_memory.empty() ? 0 : parse_memory_size(o.max_memory);
   check_output_paths(o, shard, samples);
   const JsonOutput json(o.json);  // "-": the per-sample lines go to stderr, stdout holds the JSON alone
   std::error_code ec;
@@ -202,6 +204,7 @@ void run_eval_command(const EvalOptions& o) {
   InferOptions io;
   io.max_disparity = o.max_disparity;
   io.align_corners = o.align_corners;
+  io.max_memory_bytes = max_memory_bytes;
   Model model(o.weights, mo);
   const std::string weights_sha256 = o.json.empty() ? "" : io::sha256_file(o.weights);
   // Options wrong for every image fail once here, not as one skip per sample.

@@ -11,6 +11,7 @@ namespace psmnet::cli {
 
 struct EvalOptions {
   std::string dataset, root, weights, device, out_dir, json, precision = "fp32";
+  std::string max_memory;  // --max-memory: "" none, else a size (psmnet::parse_memory_size)
   int max_disparity = 192;
   bool align_corners = false;
   int limit = 0;

@@ -30,7 +30,6 @@ constexpr int kWindowAlignment = 4 * kRowAlignment;
 // The smallest band: one row of the coarsest grid.
 constexpr int kMinBandRows = 4;
 
-int round_up(int x, int m) { return (x + m - 1) / m * m; }
 int floor_to(int x, int m) { return x >= 0 ? x / m * m : -((-x + m - 1) / m * m); }
 
 [[noreturn]] void invalid(const std::string& m) { throw Error(ErrorCode::InvalidArgument, m); }
@@ -254,6 +253,11 @@ ExecutionPlan choose_execution(Architecture a, const GraphOptions& o_in, std::si
   }
   const int shown_stride = stride > 0 ? stride : kMinBandRows;
   e.layout = layout_of(shown_stride);
+  if (e.layout.bands.size() <= 1 && e.whole_fits) {  // a forced band as tall as the map: the whole image
+    e.layout = BandLayout();
+    e.summary = "runs whole (a band with its halo of " + std::to_string(radius) + " rows is the whole map)";
+    return e;
+  }
   e.band_options = band_options(e.layout);
   const Planned band = plan_of(a, e.band_options, limits.alignment);
   e.band_arena_bytes = band.arena_bytes;

@@ -102,6 +102,8 @@ void StereoPSMNet::setDisparityType(int type) {
 }
 bool StereoPSMNet::getAlignCorners() const { return impl_->options.align_corners; }
 void StereoPSMNet::setAlignCorners(bool alignCorners) { impl_->options.align_corners = alignCorners; }
+std::size_t StereoPSMNet::getMaxMemory() const { return impl_->options.max_memory_bytes; }
+void StereoPSMNet::setMaxMemory(std::size_t bytes) { impl_->options.max_memory_bytes = bytes; }
 Model& StereoPSMNet::model() { return impl_->model; }
 
 int StereoPSMNet::getMinDisparity() const { return impl_->min_disparity; }

@@ -265,15 +265,16 @@ ExecutionPlan choose_execution(Architecture a, const GraphOptions& o_in, std::si
   const double banded_flops = features.flops + double(e.layout.bands.size()) * band.flops;
   e.compute_ratio = whole.ok && whole.flops > 0 ? banded_flops / whole.flops : 0;
 
-  const bool runs = stride > 0 && features.ok && band.ok && arena_ok(features.arena_bytes) && arena_ok(band.arena_bytes) &&
-                    e.layout.bands.size() > 1;
+  // One band is a run too: the feature net and the 3D part one after the other, never both in memory.
+  const bool runs = stride > 0 && features.ok && band.ok && arena_ok(features.arena_bytes) && arena_ok(band.arena_bytes);
   const std::string size = std::to_string(o.width) + "x" + std::to_string(o.height) + " input at max disparity " +
                            std::to_string(o.max_disparity);
   const std::string where = limits.name + (request.max_memory_bytes > 0 && e.budget_bytes < limits.global_mem_bytes
                                                ? " within the budget of " + gib(e.budget_bytes)
                                                : " (" + gib(e.budget_bytes) + ")");
   if (runs) {
-    e.summary = "runs in " + std::to_string(e.layout.bands.size()) + " bands of " + std::to_string(e.layout.stride) +
+    const std::size_t n = e.layout.bands.size();
+    e.summary = "runs in " + std::to_string(n) + (n == 1 ? " band of " : " bands of ") + std::to_string(e.layout.stride) +
                 " rows at 1/4 resolution (halo " + std::to_string(radius) + "), " + fixed(e.compute_ratio, 1) +
                 "x the compute of a whole-image run";
     return e;
@@ -282,9 +283,6 @@ ExecutionPlan choose_execution(Architecture a, const GraphOptions& o_in, std::si
     e.problem = "a " + size + " does not fit " + where + " even in bands: the feature net of the whole image needs " +
                 gib(features.arena_bytes + weights_bytes + e.images_bytes) + " (arena " + gib(features.arena_bytes) +
                 " + weights " + gib(weights_bytes) + " + images " + gib(e.images_bytes) + ")";
-  } else if (e.layout.bands.size() <= 1) {
-    e.problem = "a " + size + " does not fit " + where + ", and a band with its halo of " + std::to_string(radius) +
-                " rows at 1/4 resolution is the whole map";
   } else {
     e.problem = "a " + size + " does not fit " + where + " even in bands: a band of " +
                 std::to_string(e.layout.stride) + " rows at 1/4 resolution (window " + std::to_string(e.layout.window) +

@@ -3,7 +3,7 @@
 # "intel": the kernel and golden tests on Intel's CPU runtime when install-deps put it in build-deps/),
 # the Python module's pytest in a fresh venv (scripts/test-python.sh), then the ASan+UBSan run of the
 # tests that need no OpenCL JIT and the "oclgrind" label (scripts/sanitize.sh), then every libFuzzer target
-# for PSMNET_FUZZ_SECONDS seconds each (scripts/fuzz.sh, default 30: CI must stay under 30 minutes). Stops at the first failure.
+# for PSMNET_FUZZ_SECONDS seconds each (scripts/fuzz.sh, default 20: CI must stay under 30 minutes). Stops at the first failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cmake -S . -B build -DCMAKE_BUILD_TYPE=Release
@@ -11,4 +11,4 @@ cmake --build build -j2
 ctest --test-dir build --output-on-failure -j2
 ./scripts/test-python.sh
 ./scripts/sanitize.sh
-./scripts/fuzz.sh "${PSMNET_FUZZ_SECONDS:-30}"
+./scripts/fuzz.sh "${PSMNET_FUZZ_SECONDS:-20}"

@@ -3,7 +3,7 @@
 portable OpenCL C source must survive, as drivers other than PoCL and Oclgrind compile it (strict C99
 inline rules, no -Dinline=, no -fgnu89-inline):
 
-  spir64, nvptx64 and amdgcn (-nogpulib) at -O0 and -O2: no warning, no undefined non-builtin function
+  spir64 at -O0 and -O2, nvptx64 and amdgcn (-nogpulib) at -O2: no warning, no undefined non-builtin function
   x86_64 -march=haswell and -march=skylake-avx512 at -O2 (PoCL's targets on AVX2 and AVX-512 CPUs, so
   -Wpsabi shows on any host): no warning, no undefined non-builtin function
 
@@ -40,8 +40,11 @@ TARGETS = [
     ("spir64", ["-target", "spir64"], ["-O0", "-O2"]),
     # clang 14 gives nvptx no cl_khr_fp16, and then declares no vload_half/vstore_half (core OpenCL C,
     # fp16 storage's loads and stores); NVIDIA's driver has both, so the extension is turned on here.
-    ("nvptx64", NVPTX, ["-O0", "-O2"]),
-    ("amdgcn", ["-target", "amdgcn-amd-amdhsa", "-mcpu=gfx906", "-nogpulib"], ["-O0", "-O2"]),
+    # -O0 only for spir64: what -O0 shows (a helper left undefined because -O2 inlined it away elsewhere)
+    # is the front end's C99 inline rule, the same for every target, so spir64 -O0 alone catches it; the
+    # GPU targets' -O0 builds were 2 of every variant's 8 compiles, with CI near its time limit.
+    ("nvptx64", NVPTX, ["-O2"]),
+    ("amdgcn", ["-target", "amdgcn-amd-amdhsa", "-mcpu=gfx906", "-nogpulib"], ["-O2"]),
     ("x86_64-haswell", ["-target", "x86_64-unknown-linux-gnu", "-march=haswell"], ["-O2"]),
     ("x86_64-skylake-avx512", ["-target", "x86_64-unknown-linux-gnu", "-march=skylake-avx512"], ["-O2"]),
 ]

@@ -128,7 +128,13 @@ TEST_CASE("disparity regression: every layout on small maps", "[misc][kernel][re
   };
   const Case cases[] = {{3, 4, 5, 3, 12, 17}, {4, 2, 13, 2, 5, 50}, {1, 3, 4, 0, 12, 16}};
   const ops::RegressionTiles tiles[] = {{0, 0, 0}, {1, 0, 0}, {4, 0, 0}, {8, 0, 0}, {16, 4, 2}, {1, 16, 4}, {8, 2, 8}};
-  for (const ops::RegressionTiles& tile : tiles)
+  for (const ops::RegressionTiles& tile : tiles) {
+    // The GPU class (oclgrind.kernels_gpu_class) refuses vec 8 and 16 for its private-memory budget (the
+    // "bad tiles are refused" case checks that): its layouts are the others.
+    if (!ops::DisparityRegression::tile_problem(rt.info(), ops::DisparityRegression::resolve(rt.info(), tile)).empty()) {
+      CHECK_FALSE(rt.info().is_cpu);
+      continue;
+    }
     for (bool align : {false, true}) {
       ops::DisparityRegression head(rt, align, tile);
       for (const Case& t : cases) {
@@ -143,6 +149,7 @@ TEST_CASE("disparity regression: every layout on small maps", "[misc][kernel][re
         CHECK(test::compare(test::from_device(conf.view), want.confidence).max_abs <= 1e-6);
       }
     }
+  }
 }
 
 TEST_CASE("disparity regression beyond 64 coarse levels matches the reference", "[misc][kernel][regression]") {
@@ -190,7 +197,13 @@ TEST_CASE("disparity regression: tiles other than the default match the referenc
   };
   // A crop with W4 < 8, a wide crop (W4 >= 8), an uncropped map with D4 = 48, and D4 = 80 (the deeper build).
   const Case cases[] = {{3, 4, 5, 3, 12, 17}, {16, 3, 13, 2, 9, 50}, {48, 4, 6, 0, 16, 24}, {80, 3, 5, 2, 10, 19}};
-  for (const ops::RegressionTiles& tile : tiles)
+  for (const ops::RegressionTiles& tile : tiles) {
+    // The GPU class (oclgrind.kernels_gpu_class) refuses vec 8 and 16 for its private-memory budget (the
+    // "bad tiles are refused" case checks that): its layouts are the others.
+    if (!ops::DisparityRegression::tile_problem(rt.info(), ops::DisparityRegression::resolve(rt.info(), tile)).empty()) {
+      CHECK_FALSE(rt.info().is_cpu);
+      continue;
+    }
     for (bool align : {false, true}) {
       ops::DisparityRegression head(rt, align, tile);
       CHECK((head.tiles().vec == tile.vec && head.tiles().wg_x == tile.wg_x && head.tiles().wg_y == tile.wg_y));
@@ -208,6 +221,7 @@ TEST_CASE("disparity regression: tiles other than the default match the referenc
           CHECK(test::compare(test::from_device(conf.view), want.confidence).max_abs <= 1e-6);
         }
     }
+  }
 }
 
 TEST_CASE("disparity regression: the default tile is the fixed launch it replaced, bad tiles are refused",

@@ -295,8 +295,24 @@ TEST_CASE("bands: plan and infer take --max-memory", "[bands][cli]") {
     CHECK(p.out.empty());
     CHECK(psmnet::test::count_lines(p.err) == 1);
   }
+  // Bad band heights: the library's one check (choose_execution), one line, exit 3, nothing written.
+  for (const char* bad : {"2", "-8"}) {
+    psmnet::test::CliResult p = run_cli(std::string("plan --height 256 --width 320 --band-rows ") + bad);
+    INFO(bad << ": " << p.err);
+    CHECK(p.code == 3);
+    CHECK(p.out.empty());
+    CHECK(psmnet::test::count_lines(p.err) == 1);
+    CHECK_THAT(p.err, Catch::Contains("a band needs at least 4 rows at 1/4 resolution, got " + std::string(bad)));
+  }
   psmnet::test::TempDir t;
   const std::string out = t / "d.pfm";
+  psmnet::test::CliResult rows = run_cli("infer --weights '" + kData + "/psmnet_basic_seed1.tar' --left '" + kData +
+                                         "/crop_left.png' --right '" + kData + "/crop_right.png' --out '" + out +
+                                         "' --band-rows -8");
+  CHECK(rows.code == 3);
+  CHECK(psmnet::test::count_lines(rows.err) == 1);
+  CHECK_THAT(rows.err, Catch::Contains("a band needs at least 4 rows"));
+  psmnet::test::check_no_output(out);
   psmnet::test::CliResult inf = run_cli("infer --weights '" + kData + "/psmnet_basic_seed1.tar' --left '" + kData +
                                         "/crop_left.png' --right '" + kData + "/crop_right.png' --out '" + out +
                                         "' --max-memory 12Q");

@@ -68,11 +68,6 @@ std::string gib_text(std::size_t bytes) {
   return buf;
 }
 
-void check_band_rows(int rows) {
-  if (rows != 0 && rows < 4)
-    throw Error(ErrorCode::InvalidArgument, "--band-rows must be at least 4 (rows at 1/4 resolution), got " + std::to_string(rows));
-}
-
 // plan --max-memory: what will run, the bands, their halo and memory, and the compute against a whole run.
 void print_execution(const psmnet::MemoryReport& r) {
   std::cout << "  budget:       " << gib_text(r.budget_bytes) << (r.device_name.empty() ? "" : " on " + r.device_name) << "\n";
@@ -259,10 +254,9 @@ int main(int argc, char** argv) {
       }
     } else if (*plan) {
       const std::size_t budget = plan_max_memory.empty() ? 0 : psmnet::parse_memory_size(plan_max_memory);
-      check_band_rows(plan_band_rows);
       auto r = psmnet::plan_memory(parse_arch(plan_model), plan_h, plan_w, plan_d, plan_device,
                                     psmnet::parse_precision(plan_precision), budget, plan_band_rows);
-      const bool banded_question = budget > 0 || plan_band_rows > 0;
+      const bool banded_question = budget > 0 || plan_band_rows != 0;
       // arena 0: not planned, the input is beyond the kernels' int indexing (fit_problem says so).
       const bool planned = r.arena_bytes > 0;
       auto bytes_or_null = [&](std::size_t b) { return planned ? nlohmann::json(b) : nlohmann::json(nullptr); };
@@ -313,7 +307,6 @@ int main(int argc, char** argv) {
       io.max_disparity = max_disp;
       io.align_corners = align_corners;
       io.max_memory_bytes = infer_max_memory.empty() ? 0 : psmnet::parse_memory_size(infer_max_memory);
-      check_band_rows(infer_band_rows);
       io.band_rows = infer_band_rows;
       if (batch.active()) {
         if (!left_path.empty() || !right_path.empty() || !out_path.empty()) {
@@ -372,7 +365,7 @@ int main(int argc, char** argv) {
         mo.on_band = [](int band, int bands) { std::fprintf(stderr, "\r\033[Kband %d/%d", band + 1, bands); };
       auto t0 = std::chrono::steady_clock::now();
       psmnet::Model model(weights, mo);
-      if (io.max_memory_bytes > 0 || io.band_rows > 0) {
+      if (io.max_memory_bytes > 0 || io.band_rows != 0) {
         // What will happen, before minutes of work (or the refusal, as one line: infer throws it).
         const psmnet::MemoryReport plan = model.memory(left.rows, left.cols, io);
         if (plan.fits_device)
@@ -387,7 +380,7 @@ int main(int argc, char** argv) {
         res.disparity = model.infer(left, right, io);
       const cv::Mat& disp = res.disparity;
       auto t2 = std::chrono::steady_clock::now();
-      if (isatty(2) && (io.max_memory_bytes > 0 || io.band_rows > 0)) std::fprintf(stderr, "\r\033[K");
+      if (isatty(2) && (io.max_memory_bytes > 0 || io.band_rows != 0)) std::fprintf(stderr, "\r\033[K");
       write_disparity(out_path, disp);
       extra.write(left, disp, res.confidence, max_disp);
       first_run.succeeded();

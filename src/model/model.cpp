@@ -55,7 +55,8 @@ void describe_execution(const model::ExecutionPlan& e, MemoryReport& r) {
   r.fits_device = e.problem.empty();
 }
 
-bool wants_bands(std::size_t max_memory_bytes, int band_rows) { return max_memory_bytes > 0 || band_rows > 0; }
+// A budget or a band height asks choose_execution (which refuses a band height below its minimum, negatives too).
+bool wants_bands(std::size_t max_memory_bytes, int band_rows) { return max_memory_bytes > 0 || band_rows != 0; }
 
 }  // namespace
 

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Builds the libFuzzer targets (fuzz/, clang++-14, ASan + UBSan) in build-fuzz/ and runs each one for
-# SECONDS seconds (default 60), one after another. Exits non-zero if any target finds a crash, a
+# SECONDS seconds (default 60), two or more at once (one per core). Exits non-zero if any target finds a crash, a
 # sanitizer report, a timeout or an out-of-memory; the reproducing input is kept under
 # build-fuzz/artifacts/<target>/ and its path printed.
 #   scripts/fuzz.sh [SECONDS]        PSMNET_FUZZ_RUNS=N runs N inputs per target instead of a time limit
@@ -40,10 +40,9 @@ max_len() {
   esac
 }
 
-status=0
-summary=""
-for t in $TARGETS; do
-  seeds="$B/seeds/$t" corpus="$B/corpus/$t" artifacts="$B/artifacts/$t/"
+# One target's run; its verdict line goes to $B/verdict_<target>.
+fuzz_one() {
+  local t=$1 seeds="$B/seeds/$1" corpus="$B/corpus/$1" artifacts="$B/artifacts/$1/" limit log rc execs
   rm -rf "$seeds" && mkdir -p "$seeds" "$corpus" "$artifacts"
   [ -d "fuzz/seeds/$t" ] && cp fuzz/seeds/"$t"/* "$seeds"/
   for f in $(seed_files "$t"); do cp "$f" "$seeds/"; done
@@ -55,14 +54,29 @@ for t in $TARGETS; do
   rc=$?
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -1)
   if [ "$rc" -ne 0 ]; then
-    status=1
-    tail -n 60 "$log"
-    echo "FAIL fuzz_$t (exit $rc, full log $log); reproducing input:"
-    grep -o "Test unit written to .*" "$log" || ls "$artifacts"
-    summary+="fuzz_$t: FAIL after ${execs:-?} executions\n"
+    { tail -n 60 "$log"
+      echo "FAIL fuzz_$t (exit $rc, full log $log); reproducing input:"
+      grep -o "Test unit written to .*" "$log" || ls "$artifacts"; } >&2
+    echo "fuzz_$t: FAIL after ${execs:-?} executions" > "$B/verdict_$t"
   else
-    summary+="fuzz_$t: ok, ${execs:-?} executions\n"
+    echo "fuzz_$t: ok, ${execs:-?} executions" > "$B/verdict_$t"
   fi
+}
+
+# As many targets at once as there are cores (each libFuzzer run is one process on one core): the same
+# fuzzing time per target in half the wall time on a 2-core CI machine.
+jobs_at_once=$(nproc 2>/dev/null || echo 1)
+running=0
+for t in $TARGETS; do
+  rm -f "$B/verdict_$t"
+  fuzz_one "$t" &
+  running=$((running + 1))
+  if [ "$running" -ge "$jobs_at_once" ]; then wait -n; running=$((running - 1)); fi
 done
-printf "%b" "$summary"
+wait
+status=0
+for t in $TARGETS; do
+  if [ -f "$B/verdict_$t" ]; then cat "$B/verdict_$t"; else echo "fuzz_$t: FAIL (no verdict)"; status=1; fi
+  grep -q ': ok,' "$B/verdict_$t" 2>/dev/null || status=1
+done
 exit $status

@@ -14,7 +14,10 @@ TAGS="[checkpoint],[planner],[weights],[fuzz_regressions],[tile_cache_file]"
 
 # -O1: a sanitized -O0 build of the checkpoint tests (20 MB checkpoints, element by element) is slow, and
 # -O1 keeps the reports' stack traces readable.
-cmake -S . -B "$B" -DCMAKE_BUILD_TYPE=Debug -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g" -DPSMNET_SANITIZE=ON >/dev/null
+# -g1 (line tables): the reports' frames keep their function, file and line; full -g cost ~30% more per sanitized file
+# (tests/test_eval.cpp: 81 s against 58 s). Only the test files holding TAGS or [oclgrind] are built (PSMNET_TEST_TAGS).
+cmake -S . -B "$B" -DCMAKE_BUILD_TYPE=Debug -DCMAKE_CXX_FLAGS_DEBUG="-O1 -g1" -DPSMNET_SANITIZE=ON \
+  -DPSMNET_TEST_TAGS="$(echo "$TAGS,[oclgrind]" | tr -d '[]' | tr ',' ';')" >/dev/null
 cmake --build "$B" -j2 --target psmnet_tests
 
 export ASAN_OPTIONS="detect_leaks=1:abort_on_error=0:strict_string_checks=1:detect_stack_use_after_return=1:check_initialization_order=1${ASAN_OPTIONS:+:$ASAN_OPTIONS}"

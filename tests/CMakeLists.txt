@@ -2,6 +2,24 @@ find_package(Catch2 2 REQUIRED)
 include(Catch)
 
 file(GLOB PSMNET_TEST_SOURCES CONFIGURE_DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/*.cpp")
+# PSMNET_TEST_TAGS (a list of Catch tags, e.g. "oclgrind;planner"): only the test files holding one of them
+# (and main.cpp) are built. scripts/sanitize.sh runs only those tags, and its sanitized build of every test
+# file was half of its time in CI.
+set(PSMNET_TEST_TAGS "" CACHE STRING "Build only the test files with one of these Catch tags (empty: all)")
+if(PSMNET_TEST_TAGS)
+  string(JOIN "|" tag_alternatives ${PSMNET_TEST_TAGS})
+  set(kept_sources "")
+  foreach(source ${PSMNET_TEST_SOURCES})
+    file(STRINGS "${source}" tagged REGEX "\\[(${tag_alternatives})\\]")
+    get_filename_component(source_name "${source}" NAME)
+    if(tagged OR source_name STREQUAL "main.cpp")
+      list(APPEND kept_sources "${source}")
+    endif()
+  endforeach()
+  set(PSMNET_TEST_SOURCES ${kept_sources})
+  list(LENGTH PSMNET_TEST_SOURCES kept_count)
+  message(STATUS "psmnet_tests: ${kept_count} test files hold the tags ${PSMNET_TEST_TAGS}")
+endif()
 # path_guard and build_helper are CLI code (not in the library) with unit tests of their own.
 add_executable(psmnet_tests ${PSMNET_TEST_SOURCES} ${PROJECT_SOURCE_DIR}/src/cli/path_guard.cpp
                ${PROJECT_SOURCE_DIR}/src/cli/build_helper.cpp)
@@ -11,7 +29,9 @@ target_compile_definitions(psmnet_tests PRIVATE
   PSMNET_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
   PSMNET_SHARED_FIXTURES="${PROJECT_SOURCE_DIR}/../shared/fixtures"
   PSMNET_CLI_PATH="$<TARGET_FILE:psmnet-cl>")
-add_dependencies(psmnet_tests psmnet-cl)
+if(NOT PSMNET_TEST_TAGS)  # the tagged subsets (scripts/sanitize.sh) run no CLI: not built there
+  add_dependencies(psmnet_tests psmnet-cl)
+endif()
 
 # A rename() that waits for ever once a temporary is written (LD_PRELOAD, tests/test_files.cpp): psmnet-cl
 # can be signalled while a write is in flight.

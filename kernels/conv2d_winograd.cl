@@ -106,13 +106,14 @@ static inline float16 perm2(float16 a, int16 mask, float16 b) { return __builtin
 #endif
 
 // The transform of tile group g of tile row ty, input channel ci, stored at vp: position p's 16 tiles at
-// vp + p * VPS (VPS a multiple of 16, vp 64-byte aligned).
+// vp + p * VPS (VPS a multiple of 16, vp 64-byte aligned). Tile row 0 starts at input row y0 - pad (a chunk
+// of tile rows: ops::Conv2dWinograd bounds its workspace that way).
 // No restrict here: inlined, it becomes llvm.experimental.noalias.scope.decl, which Oclgrind cannot run.
 static inline __attribute__((always_inline)) void input_tile(__global const storage_t* in, int in_off, __global float* vp,
                                                       int cin, int H, int W, int pad,
-                                                      int dil, int g, int ty, int ci, int VPS, int CS) {
+                                                      int dil, int g, int ty, int y0, int ci, int VPS, int CS) {
   const int lo = in_off, hi = in_off + (cin - 1) * CS + H * W;
-  const int yb = (ty / dil) * 4 * dil + ty % dil - pad;
+  const int yb = y0 + (ty / dil) * 4 * dil + ty % dil - pad;
   const int xb = g * 64 - pad;
 
   // Column transform first, on whole pixel vectors, one slot s (16 pixels of the 6 rows) at a time:
@@ -166,12 +167,13 @@ static inline __attribute__((always_inline)) void input_tile(__global const stor
 }
 
 // Global (TWG, TH, cin) rounded up to the work-group size; each work-item: 16 tiles x 1 input channel,
-// stored at V[p][ci][tiles] (rows RS, planes VPS floats apart).
+// stored at V[p][ci][tiles] (rows RS, planes VPS floats apart). The TH tile rows start at output row y0 (a
+// multiple of 4 * dil).
 __kernel void wino_input(__global const storage_t* restrict in, int in_off, __global float* restrict V, int v_off,
-                         int cin, int H, int W, int pad, int dil, int TH, int TWG, int RS, int VPS, int CS) {
+                         int cin, int H, int W, int pad, int dil, int TH, int TWG, int RS, int VPS, int CS, int y0) {
   const int g = get_global_id(0), ty = get_global_id(1), ci = get_global_id(2);
   if (g >= TWG || ty >= TH || ci >= cin) return;
-  input_tile(in, in_off, V + v_off + ci * RS + ty * TWG * 16 + g * 16, cin, H, W, pad, dil, g, ty, ci, VPS, CS);
+  input_tile(in, in_off, V + v_off + ci * RS + ty * TWG * 16 + g * 16, cin, H, W, pad, dil, g, ty, y0, ci, VPS, CS);
 }
 
 // ops::Conv3dWinograd's input transform (pad 1, dilation 1): as wino_input, into V blocked by the GEMM's
@@ -182,7 +184,7 @@ __kernel void wino3d_input(__global const storage_t* restrict in, int in_off, __
   const int g = get_global_id(0), ty = get_global_id(1), ci = get_global_id(2);
   if (g >= TWG || ty >= TH || ci >= cin) return;
   const int vi = ty * TWG + g;  // 16-tile vector of the slice
-  input_tile(in, in_off, V + v_off + (vi / WNT) * BS + (ci * WNT + vi % WNT) * 16, cin, H, W, 1, 1, g, ty, ci, PS,
+  input_tile(in, in_off, V + v_off + (vi / WNT) * BS + (ci * WNT + vi % WNT) * 16, cin, H, W, 1, 1, g, ty, 0, ci, PS,
              CS);
 }
 

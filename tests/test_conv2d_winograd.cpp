@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <string>
 
 #include "bench_util.hpp"
@@ -44,6 +45,7 @@ struct Case {
   int h = 1, w = 1;
   bool residual = false;
   WinogradTiles tiles{};
+  std::size_t workspace_budget = Conv2dWinograd::kWorkspaceBudget;  // less: chunks of tile rows
 };
 
 std::string describe(const Case& c) {
@@ -54,14 +56,14 @@ std::string describe(const Case& c) {
          std::to_string(c.tiles.nt) + " wg " + std::to_string(c.tiles.wg_x) + "x" + std::to_string(c.tiles.wg_y);
 }
 
-// Runs one case with the input inside a bigger buffer surrounded by NaN, and compares.
-void check_case(const Case& c, std::uint32_t seed) {
+// Runs one case with the input inside a bigger buffer surrounded by NaN, compares, and returns the output.
+std::vector<float> check_case(const Case& c, std::uint32_t seed) {
   auto& rt = test::runtime();
   const Conv2dSpec& s = c.spec;
   auto w = test::random_vector(std::size_t(s.cout) * s.cin * 9, seed);
   auto b = test::random_vector(s.cout, seed + 1, -0.5f, 0.5f);
   auto x = test::random_vector(std::size_t(s.cin) * c.h * c.w, seed + 2);
-  Conv2dWinograd conv(rt, s, w, b, c.tiles);
+  Conv2dWinograd conv(rt, s, w, b, c.tiles, c.workspace_budget);
   const int ho = conv.out_size(c.h), wo = conv.out_size(c.w);
   REQUIRE(ho >= 1);
   REQUIRE(wo >= 1);
@@ -86,6 +88,7 @@ void check_case(const Case& c, std::uint32_t seed) {
   INFO(describe(c) << ": max err " << d.max_abs << " = " << d.max_abs / (1.0 + d.max_ref)
                    << " x (1 + max|ref|), mean err " << d.mean_abs << ", max |ref| " << d.max_ref);
   CHECK(d.max_abs <= kRelTol * (1.0 + d.max_ref));
+  return got;
 }
 
 }  // namespace
@@ -159,6 +162,30 @@ TEST_CASE("conv2d_winograd is correct for every GEMM register tile", "[conv2d_wi
   const WinogradTiles t = GENERATE(values<WinogradTiles>({{1, 1}, {4, 3}, {8, 1}, {8, 3}, {16, 2}, {32, 1}}));
   check_case({spec(9, 33, 1, 1, true), 13, 37, true, t}, 11);
   check_case({spec(6, 13, 2, 2, false), 9, 23, false, t}, 12);
+}
+
+TEST_CASE("conv2d_winograd in chunks of tile rows: the one-pass output bit for bit, in a smaller workspace",
+          "[conv2d_winograd][kernel][oclgrind]") {
+  // A budget below one lattice row of tiles (1 row, 2 for dilation 2) gives the smallest chunks; a third
+  // of the one-pass workspace gives chunks of several rows with a shorter last one. The chunks' borders
+  // fall inside the map, where the input transform reads rows of the chunk above (its halo).
+  const int dil = GENERATE(1, 2);
+  const bool residual = GENERATE(false, true);
+  auto& rt = test::runtime();
+  const Conv2dSpec s = spec(6, 11, dil, dil, !residual);
+  const int h = 37, w = 21;
+  Conv2dWinograd whole(rt, s, std::vector<float>(11 * 6 * 9), std::vector<float>(11));
+  const std::size_t one_pass = whole.workspace_floats(h, w) * sizeof(float);
+  for (std::size_t budget : {std::size_t(1), one_pass / 3}) {
+    INFO("dilation " << dil << ", budget " << budget << " of " << one_pass << " bytes");
+    Conv2dWinograd chunked(rt, s, std::vector<float>(11 * 6 * 9), std::vector<float>(11), {}, budget);
+    CHECK(chunked.workspace_floats(h, w) * sizeof(float) < one_pass);
+    if (budget > 1) CHECK(chunked.workspace_floats(h, w) * sizeof(float) <= budget);
+    const std::vector<float> a = check_case({s, h, w, residual}, 41);
+    const std::vector<float> b = check_case({s, h, w, residual, {}, budget}, 41);
+    REQUIRE(a.size() == b.size());
+    CHECK(std::memcmp(a.data(), b.data(), a.size() * sizeof(float)) == 0);
+  }
 }
 
 TEST_CASE("conv2d_winograd is correct for every GEMM work-group shape", "[conv2d_winograd][kernel]") {

@@ -84,29 +84,44 @@ bool Conv2dWinograd::supports(const Conv2dSpec& s) {
 // cin >= 64 takes Winograd.
 bool Conv2dWinograd::preferred(const Conv2dSpec& s) { return supports(s) && s.cin >= 64; }
 
-Conv2dWinograd::Layout Conv2dWinograd::layout(const Conv2dSpec& s, int co, int out_h, int out_w) {
+Conv2dWinograd::Layout Conv2dWinograd::layout(const Conv2dSpec& s, int co, int out_h, int out_w,
+                                              std::size_t budget_bytes) {
   // DIL x DIL interleaved tiles per block of 4*DIL x 4*DIL output pixels (the dilated tile lattice).
   const int d = s.dilation;
   Layout l;
   l.th = d * ceil_div(out_h, 4 * d);
   const int tw = d * ceil_div(out_w, 4 * d);
   l.twg = ceil_div(tw, kGroup);
-  l.tp = l.th * l.twg * kGroup;
   const int coutp = ceil_div(s.cout, co) * co;
   using winograd::odd_lines;  // between rows and between planes
-  l.rs = int(odd_lines(std::size_t(l.tp)));
-  const std::size_t vps = odd_lines(std::size_t(s.cin) * l.rs), mps = odd_lines(std::size_t(coutp) * l.rs);
-  if (vps > std::size_t(INT_MAX) / kPositions || mps > std::size_t(INT_MAX) / kPositions)
-    invalid(spec_string(s) + ": " + std::to_string(out_h) + "x" + std::to_string(out_w) +
-            " output needs a workspace too large for int indexing");
-  l.vps = int(vps), l.mps = int(mps);
-  l.v_floats = kPositions * vps;
-  l.m_floats = kPositions * mps;
+  // V and M of `rows` tile rows; false when beyond int indexing.
+  auto size_for = [&](int rows) {
+    l.chunk_th = rows;
+    l.tp = rows * l.twg * kGroup;
+    l.rs = int(odd_lines(std::size_t(l.tp)));
+    const std::size_t vps = odd_lines(std::size_t(s.cin) * l.rs), mps = odd_lines(std::size_t(coutp) * l.rs);
+    if (vps > std::size_t(INT_MAX) / kPositions || mps > std::size_t(INT_MAX) / kPositions) return false;
+    l.vps = int(vps), l.mps = int(mps);
+    l.v_floats = kPositions * vps;
+    l.m_floats = kPositions * mps;
+    return true;
+  };
+  auto bytes = [&] { return (l.v_floats + l.m_floats) * sizeof(float); };
+  // Chunks of tile rows (a multiple of the dilation, so each starts on the lattice) bound the workspace:
+  // the largest that fits the budget, at least one lattice row. Each tile is computed as in one pass.
+  int rows = l.th;
+  if (!size_for(rows) || bytes() > budget_bytes) {
+    rows = std::max(d, int(double(l.th) * double(budget_bytes) / (double(l.tp) * kPositions * (s.cin + coutp) * 4.0)) / d * d);
+    while (rows > d && (!size_for(rows) || bytes() > budget_bytes)) rows -= d;
+    if (!size_for(rows))
+      invalid(spec_string(s) + ": " + std::to_string(out_h) + "x" + std::to_string(out_w) +
+              " output needs a workspace too large for int indexing");
+  }
   return l;
 }
 
 std::size_t Conv2dWinograd::workspace_floats(const Conv2dSpec& spec, int out_h, int out_w) {
-  const Layout l = layout(spec, kDefault.co, out_h, out_w);
+  const Layout l = layout(spec, kDefault.co, out_h, out_w, kWorkspaceBudget);
   return l.v_floats + l.m_floats;
 }
 
@@ -141,7 +156,7 @@ std::string Conv2dWinograd::tile_problem(const ocl::DeviceInfo& device, const Co
 }
 
 std::size_t Conv2dWinograd::workspace_floats(int out_h, int out_w) const {
-  const Layout l = layout(spec_, tiles_.co, out_h, out_w);
+  const Layout l = layout(spec_, tiles_.co, out_h, out_w, workspace_budget_);
   return l.v_floats + l.m_floats;
 }
 
@@ -150,8 +165,9 @@ double Conv2dWinograd::flops(int out_h, int out_w) const {
 }
 
 Conv2dWinograd::Conv2dWinograd(ocl::Runtime& rt, const Conv2dSpec& spec, const std::vector<float>& weights,
-                               const std::vector<float>& bias, const WinogradTiles& tiles)
-    : spec_(spec) {
+                               const std::vector<float>& bias, const WinogradTiles& tiles,
+                               std::size_t workspace_budget_bytes)
+    : spec_(spec), workspace_budget_(workspace_budget_bytes) {
   const Conv2dSpec& s = spec_;
   if (!supports(s)) invalid(spec_string(s) + ": needs cin, cout >= 1, kernel 3, stride 1, dilation 1 or 2, pad >= 0");
   const std::size_t want_w = std::size_t(s.cout) * s.cin * 9;
@@ -190,7 +206,7 @@ Conv2dWinograd::Conv2dWinograd(ocl::Runtime& rt, const Conv2dSpec& spec, const s
 void Conv2dWinograd::validate(const TensorView& in, const TensorView& out, const TensorView* residual,
                               const TensorView& workspace, const std::string& label) const {
   Conv2d::validate(spec_, in, out, residual, label);
-  const Layout l = layout(spec_, tiles_.co, out.h, out.w);
+  const Layout l = layout(spec_, tiles_.co, out.h, out.w, workspace_budget_);
   winograd::check_workspace(label, workspace, l.v_floats + l.m_floats, in, out, residual);
 }
 
@@ -198,32 +214,36 @@ void Conv2dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
                          const TensorView& workspace, const std::string& label) {
   const Conv2dSpec& s = spec_;
   const int ho = out.h, wo = out.w;
-  const Layout l = layout(s, tiles_.co, ho, wo);
+  const Layout l = layout(s, tiles_.co, ho, wo, workspace_budget_);
   const cl_int v_off = workspace.offset, m_off = cl_int(workspace.offset + l.v_floats);
   // One work-group of 32 along the channels: PoCL compiles one work-group function per local size, so a
   // fixed one avoids rebuilds per map size; PSMNet's channel counts are multiples of 32.
   const cl::NDRange local(1, 1, 32);
-  {
+  const TensorView& res = residual ? *residual : out;  // unused (has_res = 0) without a residual
+  // Chunk by chunk of tile rows through the one workspace: the input transform reads from row y0 - pad,
+  // the output transform writes from row y0 (its views shifted there, the channel strides the whole map's).
+  for (int ty0 = 0; ty0 < l.th; ty0 += l.chunk_th) {
+    const int rows = std::min(l.chunk_th, l.th - ty0);
+    const int y0 = 4 * ty0;  // ty0 is a multiple of the dilation: the lattice's row of tile row ty0
+    const int tp = rows * l.twg * kGroup;
     ocl::set_args(input_, "wino_input " + label, *in.buffer, cl_int(in.offset), *workspace.buffer, v_off, cl_int(s.cin),
-                  cl_int(in.h), cl_int(in.w), cl_int(s.pad), cl_int(s.dilation), cl_int(l.th), cl_int(l.twg),
-                  cl_int(l.rs), cl_int(l.vps), cl_int(in.h * in.w));
-    rt.enqueue(input_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cin, 32)), local, label);
-  }
-  {
+                  cl_int(in.h), cl_int(in.w), cl_int(s.pad), cl_int(s.dilation), cl_int(rows), cl_int(l.twg),
+                  cl_int(l.rs), cl_int(l.vps), cl_int(in.h * in.w), cl_int(y0));
+    rt.enqueue(input_, cl::NDRange(l.twg, rows, ocl::round_up(s.cin, 32)), local, label);
+
     ocl::set_args(gemm_, "wino_gemm " + label, *workspace.buffer, v_off, u_, *workspace.buffer, m_off, cl_int(s.cin),
-                  cl_int(co_blocks_), cl_int(l.tp), cl_int(l.rs), cl_int(l.vps), cl_int(l.mps));
-    const std::size_t tblocks = std::size_t(ceil_div(l.tp, kGroup * tiles_.nt));
+                  cl_int(co_blocks_), cl_int(tp), cl_int(l.rs), cl_int(l.vps), cl_int(l.mps));
+    const std::size_t tblocks = std::size_t(ceil_div(tp, kGroup * tiles_.nt));
     // One work-group along the co blocks (see kDefault): its wy work-items loop over all of them.
     const std::size_t wx = tiles_.wg_x, wy = tiles_.wg_y;
     rt.enqueue(gemm_, cl::NDRange(ocl::round_up(tblocks, wx), wy, kPositions), cl::NDRange(wx, wy, 1), label);
-  }
-  {
-    const TensorView& res = residual ? *residual : out;  // unused (has_res = 0) without a residual
-    ocl::set_args(output_, "wino_output " + label, *workspace.buffer, m_off, bias_, *out.buffer, cl_int(out.offset),
-                  *res.buffer, cl_int(res.offset), cl_int(residual ? 1 : 0), cl_int(s.cout), cl_int(ho), cl_int(wo),
-                  cl_int(s.dilation), cl_int(l.th), cl_int(l.twg), cl_int(l.rs), cl_int(l.mps), cl_int(s.relu ? 1 : 0),
-                  cl_int(ho * wo));
-    rt.enqueue(output_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cout, 32)), local, label);
+
+    const cl_int shift = cl_int(y0 * wo);
+    ocl::set_args(output_, "wino_output " + label, *workspace.buffer, m_off, bias_, *out.buffer,
+                  cl_int(out.offset + shift), *res.buffer, cl_int(res.offset + shift), cl_int(residual ? 1 : 0),
+                  cl_int(s.cout), cl_int(ho - y0), cl_int(wo), cl_int(s.dilation), cl_int(rows), cl_int(l.twg),
+                  cl_int(l.rs), cl_int(l.mps), cl_int(s.relu ? 1 : 0), cl_int(ho * wo));
+    rt.enqueue(output_, cl::NDRange(l.twg, rows, ocl::round_up(s.cout, 32)), local, label);
   }
 }
 

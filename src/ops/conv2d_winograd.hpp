@@ -4,7 +4,9 @@
 // transform, 36 GEMMs over the tile positions, output transform with the fused epilogue.
 //
 // Scratch: the transformed input V and the GEMM output M live in a caller-provided workspace view
-// (workspace_floats), so the memory planner places it like any tensor (graph::Node::workspace).
+// (workspace_floats), so the memory planner places it like any tensor (graph::Node::workspace). Where V + M
+// of the whole map would pass the workspace budget (large images), the op runs in chunks of tile rows
+// through a workspace of one chunk: the same result, bit for bit.
 #pragma once
 #include <cstddef>
 #include <string>
@@ -43,8 +45,14 @@ class Conv2dWinograd {
   // weights: [cout][cin][3][3] (PyTorch order, BatchNorm folded); bias: [cout]. The weights are
   // transformed (U = G g G^T) on the host in double, once. spec: kernel 3, stride 1, dilation 1 or 2,
   // any pad >= 0. Throws psmnet::Error(InvalidArgument) otherwise.
+  // workspace_budget_bytes: the most V + M may take (chunks of tile rows above it; tests pass less).
   Conv2dWinograd(ocl::Runtime& rt, const Conv2dSpec& spec, const std::vector<float>& weights,
-                 const std::vector<float>& bias, const WinogradTiles& tiles = {});
+                 const std::vector<float>& bias, const WinogradTiles& tiles = {},
+                 std::size_t workspace_budget_bytes = kWorkspaceBudget);
+
+  // 256 MiB: at 384x1248 the largest layer (lastconv, 320->128 at 96x312) needs 124 MB and runs in one
+  // pass; at 4000x3000 it needs 3.1 GB, which alone kept the feature net from a 4 GiB device.
+  static constexpr std::size_t kWorkspaceBudget = std::size_t(256) << 20;
 
   // Whether a spec can run here at all.
   static bool supports(const Conv2dSpec& spec);
@@ -78,14 +86,16 @@ class Conv2dWinograd {
 
  private:
   struct Layout {
-    int th = 0, twg = 0, tp = 0;  // tile rows, 16-tile groups per row, padded tile count
+    int th = 0, twg = 0;          // tile rows of the map, 16-tile groups per row
+    int chunk_th = 0, tp = 0;     // tile rows per chunk (a multiple of the dilation), its padded tile count
     int rs = 0, vps = 0, mps = 0;  // row stride, V and M plane strides (floats, odd multiples of 16)
     std::size_t v_floats = 0, m_floats = 0;
   };
-  static Layout layout(const Conv2dSpec& s, int co, int out_h, int out_w);
+  static Layout layout(const Conv2dSpec& s, int co, int out_h, int out_w, std::size_t budget_bytes);
 
   Conv2dSpec spec_;
   WinogradTiles tiles_;
+  std::size_t workspace_budget_ = kWorkspaceBudget;
   int co_blocks_ = 0;
   cl::Buffer u_, bias_;
   std::size_t weight_bytes_ = 0;

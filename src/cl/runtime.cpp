@@ -116,6 +116,21 @@ void apply_class_override(DeviceInfo& i) {
   }
 }
 
+// PSMNET_DEVICE_MEMORY: a byte count that caps every device's global memory and largest buffer, as a smaller
+// device has them (runtime.hpp); anything but a positive decimal integer is refused.
+void apply_memory_override(DeviceInfo& i) {
+  const char* cap = std::getenv("PSMNET_DEVICE_MEMORY");
+  if (!cap || !*cap) return;
+  const std::string text = cap;
+  std::size_t bytes = 0;
+  bool ok = text.find_first_not_of("0123456789") == std::string::npos && text.size() <= 19;
+  if (ok) bytes = std::stoull(text);
+  if (!ok || bytes == 0)
+    throw Error(ErrorCode::Device, "PSMNET_DEVICE_MEMORY must be a positive number of bytes, got \"" + text + "\"");
+  i.global_mem_bytes = std::min(i.global_mem_bytes, bytes);
+  i.max_alloc_bytes = std::min(i.max_alloc_bytes, bytes);
+}
+
 Discovered all_devices() {
   // The ICD loader (ocl-icd) loads its vendor list on the first clGetPlatformIDs and is not safe when two
   // threads do that at once: one of them saw no platform (two Models created in two threads). This lock
@@ -165,6 +180,7 @@ Discovered all_devices() {
       i.native_float_width = dev.getInfo<CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT>();
       i.compute_units = dev.getInfo<CL_DEVICE_MAX_COMPUTE_UNITS>();
       apply_class_override(i);
+      apply_memory_override(i);
       d.found.push_back(std::move(f));
     }
   }

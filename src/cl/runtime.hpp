@@ -47,6 +47,8 @@ struct DeviceInfo {
 // PSMNET_DEVICE_CLASS=gpu (or cpu) makes every device that class for tile, work-group and algorithm
 // choices, so the GPU paths run on PoCL and Oclgrind in tests; gpu also clamps the limits to a GPU's:
 // at most 256 work-items per group, 48 KiB of local memory, a quarter of the global memory per buffer.
+// PSMNET_DEVICE_MEMORY=BYTES caps every device's global memory and largest buffer at BYTES, as a smaller
+// device has them (tests and checks of what a small GPU does: where the whole image no longer fits).
 // PSMNET_INJECT_CL_ERROR=clGetDeviceIDs:<platform substring> makes that platform's clGetDeviceIDs fail.
 struct DeviceDiscovery {
   std::vector<DeviceInfo> devices;

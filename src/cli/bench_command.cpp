@@ -14,6 +14,7 @@
 #include <fstream>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 
@@ -79,6 +80,7 @@ struct DeviceResult {
   int database_classes = 0;
   int tuned_classes = 0;
   std::vector<double> times;
+  std::vector<double> whole_times;  // --compare-whole: the whole-image runs, one after each banded run
   double load_s = 0, build_s = 0, first_infer_s = 0;
   psmnet::PeakReport peak;
   psmnet::MemoryReport memory;
@@ -176,12 +178,32 @@ DeviceResult bench_device(const BenchOptions& o, const std::string& selector, co
   (void)model.infer(left, right, io);
   r.first_infer_s = since(t0);
   for (int i = 1; i < o.warmup; ++i) (void)model.infer(left, right, io);
+  // --compare-whole: a second Model runs the whole image (its own plan and arena, so neither run
+  // re-plans), warmed up as this one, each of its runs right after a banded one (the host's drift hits both).
+  std::unique_ptr<psmnet::Model> whole;
+  psmnet::InferOptions whole_io = io;
+  whole_io.max_memory_bytes = 0, whole_io.band_rows = 0;
+  if (o.compare_whole) {
+    const psmnet::MemoryReport banded = model.memory(o.height, o.width, io), w = model.memory(o.height, o.width, whole_io);
+    if (banded.bands == 0)
+      throw Error(ErrorCode::InvalidArgument, "--compare-whole: this run is not banded (" + banded.execution +
+                                                  "); give --max-memory or --band-rows");
+    if (w.bands != 0 || !w.fits_device)
+      throw Error(ErrorCode::Device, "--compare-whole: the whole image does not fit the device (" + w.execution + ")");
+    whole = std::make_unique<psmnet::Model>(o.weights, model_options(o, selector, true));
+    for (int i = 0; i < std::max(1, o.warmup); ++i) (void)whole->infer(left, right, whole_io);
+  }
   std::vector<std::vector<psmnet::LayerProfile>> runs;
   for (int i = 0; i < o.repeat; ++i) {
     t0 = Clock::now();
     (void)model.infer(left, right, io);
     r.times.push_back(since(t0));
     runs.push_back(model.last_profile());
+    if (whole) {
+      t0 = Clock::now();
+      (void)whole->infer(left, right, whole_io);
+      r.whole_times.push_back(since(t0));
+    }
   }
   r.layers = runs.at(0);
   for (std::size_t k = 0; k < r.layers.size(); ++k) {
@@ -222,11 +244,17 @@ nlohmann::json to_json(const DeviceResult& r) {
                    {"tile_cache_note", r.tile_cache_note},
                    {"tile_database_entry", r.tile_database_entry}, {"database_layer_classes", r.database_classes},
                    {"layers", layers}};
-  if (!r.memory.execution.empty())  // --max-memory or --band-rows: what ran, with the compute against a whole run
+  if (!r.memory.execution.empty())  // what ran (whole or bands), with the compute against a whole run
     j["execution"] = {{"summary", r.memory.execution}, {"bands", r.memory.bands}, {"band_rows", r.memory.band_rows},
                       {"compute_ratio", r.memory.compute_ratio}, {"total_bytes", r.memory.total_bytes},
                       {"band_arena_bytes", r.memory.band_arena_bytes},
                       {"features_arena_bytes", r.memory.features_arena_bytes}};
+  if (!r.whole_times.empty()) {
+    const double whole_med = median(r.whole_times);
+    j["compare_whole"] = {{"whole_times_s", r.whole_times}, {"whole_median_s", whole_med},
+                          {"time_ratio", whole_med > 0 ? med / whole_med : 0.0},
+                          {"compute_ratio", r.memory.compute_ratio}};
+  }
   if (!r.startup.is_null()) {
     j["startup"] = r.startup;
     j["startup"]["warm_start_over_run_s"] = r.startup.value("warm_start_s", 0.0) - med;
@@ -272,6 +300,13 @@ void print_report(const BenchOptions& o, const nlohmann::json& d) {
   if (d.contains("execution"))
     std::printf("  execution: %s; device memory %.1f MiB\n", d["execution"]["summary"].get<std::string>().c_str(),
                 d["execution"]["total_bytes"].get<double>() / (1 << 20));
+  if (d.contains("compare_whole")) {
+    const auto& c = d["compare_whole"];
+    std::printf("  bands against the whole image: median %.3f s against %.3f s = %.2fx the time for %.2fx the "
+                "compute (%zu interleaved rounds)\n",
+                d["median_s"].get<double>(), c["whole_median_s"].get<double>(), c["time_ratio"].get<double>(),
+                c["compute_ratio"].get<double>(), c["whole_times_s"].size());
+  }
   const std::string db = d.value("tile_database_entry", "");
   if (!d["tile_cache"].get<std::string>().empty())
     std::printf("  tiles: %d layer classes from %s\n", d["tuned_layer_classes"].get<int>(),
@@ -326,6 +361,9 @@ void add_bench_command(CLI::App& app, BenchOptions& o) {
   c->add_option("--precision", o.precision, "fp32 (default) or fp16-storage: the 3D part's tensors held as half, arithmetic in float (about half the arena)")->check(CLI::IsMember(std::vector<std::string>{"fp32", "fp16-storage"}))->capture_default_str();
   c->add_option("--max-memory", o.max_memory, "Device memory budget (bytes, or with K, M, G: 2G, 300M): above it the 3D part runs exactly in bands of rows (time it against a run without)");
   c->add_option("--band-rows", o.band_rows, "Force bands of this many rows at 1/4 resolution (>= 4)")->check(CLI::Range(4, 8192));
+  c->add_flag("--compare-whole", o.compare_whole,
+              "With --max-memory or --band-rows: also time the whole image, each of its runs after a banded one, and "
+              "report the time and compute ratios");
   c->add_option("--repeat", o.repeat, "Timed inferences per device")->check(CLI::Range(1, 1000))->capture_default_str();
   c->add_option("--warmup", o.warmup, "Untimed inferences first (the first one also builds the size's plan)")
       ->check(CLI::Range(1, 100))
@@ -343,6 +381,8 @@ void run_bench_command(const BenchOptions& o) {
   // Everything that needs no weights is checked before the checkpoint is read.
   check_size_and_disparity(parse_arch(o.model), o.height, o.width, o.max_disparity);
   (void)infer_options(o);  // a bad --max-memory: one line before the checkpoint is read
+  if (o.compare_whole && o.max_memory.empty() && o.band_rows == 0)
+    throw Error(ErrorCode::InvalidArgument, "--compare-whole needs --max-memory or --band-rows (a banded run to compare)");
   {
     PathGuard guard;
     guard.input("--weights", o.weights);

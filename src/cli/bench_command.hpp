@@ -12,6 +12,7 @@ struct BenchOptions {
   std::string weights, device, json, model = "auto", precision = "fp32";
   std::string max_memory;  // --max-memory: "" none, else a size (psmnet::parse_memory_size)
   int band_rows = 0;       // --band-rows: forced bands (0: as the budget needs)
+  bool compare_whole = false;  // --compare-whole: a banded run also timed whole, in interleaved rounds
   int height = 256, width = 512, max_disparity = 192, repeat = 3, warmup = 1;
   bool align_corners = false;
   bool startup = false;        // also time a second process, with the kernel cache empty and present

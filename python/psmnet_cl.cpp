@@ -241,8 +241,9 @@ class PyModel {
     r["device_name"] = m.device_name;
     r["fits_device"] = m.fits_device;
     r["fit_problem"] = m.fit_problem;
-    // With max_memory (or band_rows): what runs, whole or in bands.
+    // What runs, whole or in bands (where the whole image does not fit, or with max_memory or band_rows).
     r["execution"] = m.execution;
+    r["fits_whole"] = m.fits_whole;
     r["bands"] = m.bands;
     r["band_rows"] = m.band_rows;
     r["halo_rows"] = m.halo_rows;
@@ -346,7 +347,7 @@ PYBIND11_MODULE(psmnet_cl, m) {
                                 optional_int(v[2], c, "max_disparity"));
            },
            "memory(height, width, max_disparity=None): device memory one inference of this size needs, and "
-           "whether it fits the device (a dict).")
+           "what runs on the device (a dict: fits_device, fits_whole, execution, bands, ...).")
       .def_property_readonly("architecture", &PyModel::architecture)
       .def_property_readonly("device", &PyModel::device)
       .def_property_readonly("max_disparity", &PyModel::max_disparity)

@@ -4,10 +4,13 @@
 #include <catch2/catch.hpp>
 #include <nlohmann/json.hpp>
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "cli_util.hpp"
+#include "io/array_io.hpp"
 #include "model/bands.hpp"
 #include "psmnet/psmnet.hpp"
 #include "psmnet/stereo_matcher.hpp"
@@ -320,4 +323,68 @@ TEST_CASE("bands: plan and infer take --max-memory", "[bands][cli]") {
   CHECK(psmnet::test::count_lines(inf.err) == 1);
   CHECK_THAT(inf.err, Catch::Contains("memory size"));
   psmnet::test::check_no_output(out);
+}
+
+// A device too small for the whole image (PSMNET_DEVICE_MEMORY caps what PoCL reports): with no flag, plan
+// says what will run, infer and eval run in bands, and their disparity and metrics equal the whole-image
+// run's on the real device.
+TEST_CASE("bands: a device too small for the whole image runs it in bands without a flag (plan, infer, eval)",
+          "[bands][cli]") {
+  using psmnet::test::run_cli;
+  const std::string basic = kData + "/psmnet_basic_seed1.tar";
+  InferOptions o;
+  o.max_disparity = 96;  // the 3D part's arena above the feature net's
+  const MemoryReport whole = Model(basic).memory(250, 300, o);
+  REQUIRE(whole.bands == 0);
+  const std::string small = "PSMNET_DEVICE_MEMORY=" + std::to_string(whole.total_bytes - whole.arena_bytes / 8);
+
+  psmnet::test::CliResult plan = run_cli("plan --model basic --height 250 --width 300 --max-disparity 96", small);
+  INFO(plan.out << plan.err);
+  REQUIRE(plan.code == 0);
+  CHECK_THAT(plan.out, Catch::Contains("  execution:    runs in ") && Catch::Contains("  bands:        "));
+  psmnet::test::CliResult json = run_cli("plan --model basic --height 250 --width 300 --max-disparity 96 --json", small);
+  REQUIRE(json.code == 0);
+  const nlohmann::json j = nlohmann::json::parse(json.out);
+  CHECK(j.at("fits_device") == true);
+  CHECK(j.at("execution").at("fits_whole") == false);
+  CHECK(j.at("execution").at("bands").get<int>() >= 2);
+
+  psmnet::test::TempDir t;
+  const std::string infer = "infer --weights '" + basic + "' --left '" + kData + "/crop_left.png' --right '" + kData +
+                            "/crop_right.png' --max-disparity 96 --out ";
+  psmnet::test::CliResult banded = run_cli(infer + "'" + (t / "banded.npy") + "'", small);
+  INFO(banded.err);
+  REQUIRE(banded.code == 0);
+  CHECK_THAT(banded.err, Catch::Contains("250 D=96: runs in ") && Catch::Contains(" bands of "));
+  psmnet::test::CliResult whole_run = run_cli(infer + "'" + (t / "whole.npy") + "'");
+  REQUIRE(whole_run.code == 0);
+  CHECK_THAT(whole_run.err, !Catch::Contains("bands"));
+  const cv::Mat a = cv::Mat(250, 300, CV_32F, io::read_npy(t / "banded.npy").data.data()).clone();
+  const cv::Mat b = cv::Mat(250, 300, CV_32F, io::read_npy(t / "whole.npy").data.data()).clone();
+  const Diff d = diff(a, b);
+  INFO("infer: banded against whole mean " << d.mean << " max " << d.max);
+  CHECK(d.mean <= 1e-4);
+  CHECK(d.max <= 1e-3);
+
+  // eval of a Middlebury layout (the crop with its ground truth): the same metrics either way.
+  const std::filesystem::path scene = std::filesystem::path(t / "mb") / "Motorcycle";
+  std::filesystem::create_directories(scene);
+  std::filesystem::copy_file(kData + "/crop_left.png", scene / "im0.png");
+  std::filesystem::copy_file(kData + "/crop_right.png", scene / "im1.png");
+  std::filesystem::copy_file(kData + "/middlebury/motorcycle_crop_disp0GT.pfm", scene / "disp0GT.pfm");
+  std::ofstream(scene / "calib.txt") << "cam0=[3979.911 0 1244.772; 0 3979.911 1019.507; 0 0 1]\n"
+                                        "cam1=[3979.911 0 1369.115; 0 3979.911 1019.507; 0 0 1]\n"
+                                        "doffs=124.343\nbaseline=193.001\nwidth=300\nheight=250\nndisp=70\n";
+  const std::string eval = "eval --dataset middlebury --root '" + (t / "mb") + "' --weights '" + basic +
+                           "' --max-disparity 96 --json ";
+  psmnet::test::CliResult eb = run_cli(eval + "'" + (t / "banded.json") + "'", small);
+  INFO(eb.out << eb.err);
+  REQUIRE(eb.code == 0);
+  psmnet::test::CliResult ew = run_cli(eval + "'" + (t / "whole.json") + "'");
+  REQUIRE(ew.code == 0);
+  const double epe_banded = nlohmann::json::parse(std::ifstream(t / "banded.json")).at("all").at("epe");
+  const double epe_whole = nlohmann::json::parse(std::ifstream(t / "whole.json")).at("all").at("epe");
+  INFO("eval EPE banded " << epe_banded << ", whole " << epe_whole);
+  CHECK(epe_whole > 0);
+  CHECK(std::abs(epe_banded - epe_whole) <= 1e-4);
 }

@@ -85,11 +85,14 @@ TEST_CASE("cli: plan prints the memory plan as JSON", "[cli]") {
   Result r = run("plan --height 384 --width 1248 --max-disparity 192 --json");
   REQUIRE(r.code == 0);
   auto j = nlohmann::json::parse(r.out);
-  CHECK(j.size() == 8);
+  CHECK(j.size() == 9);
   CHECK(j["precision"] == "fp32");
   for (const char* k : {"arena_bytes", "lower_bound_bytes", "unshared_bytes", "weights_bytes", "device", "fits_device",
-                        "fit_problem"})
+                        "fit_problem", "execution"})
     CHECK(j.contains(k));
+  CHECK(j["execution"]["summary"] == "runs whole");
+  CHECK(j["execution"]["fits_whole"] == true);
+  CHECK(j["execution"]["bands"] == 0);
   double arena = j["arena_bytes"], lower = j["lower_bound_bytes"], weights = j["weights_bytes"];
   CHECK(arena <= 1.05 * lower);
   CHECK(arena + weights <= 1.2e9);

@@ -81,24 +81,31 @@ void write_declared_png(const std::string& path, std::uint32_t w, std::uint32_t 
 
 }  // namespace
 
-TEST_CASE("cli: an input the device cannot hold fails at once with what would fit", "[cli][hardening]") {
+TEST_CASE("cli: an input the device cannot hold even in bands fails at once with what would fit", "[cli][hardening]") {
   TempDir t;
   cv::Mat big(3000, 4000, CV_8UC3);
   for (int y = 0; y < big.rows; ++y) big.row(y).setTo(cv::Scalar(y % 256, 128, 255 - y % 256));
   REQUIRE(cv::imwrite(t / "l.png", big));
   REQUIRE(cv::imwrite(t / "r.png", big));
   const std::string out = t / "d.pfm";
-  Result r = expect_error(infer_args(t / "l.png", t / "r.png", out, ""), kDeviceExit,
-                          "a 4000x3000 input at max disparity 192 needs ", out);
-  CHECK(r.err.find("GiB of device memory (arena ") != std::string::npos);
-  CHECK(r.err.find("the largest input of this aspect ratio that fits is ") != std::string::npos);
-  // plan says the same, keeping its JSON keys
-  Result p = run("plan --height 3000 --width 4000");
+  // Under 1 GiB not even the feature net of the whole image fits: refused before any work, one line.
+  Result r = expect_error(infer_args(t / "l.png", t / "r.png", out, "--max-memory 1G"), kDeviceExit,
+                          "a 4000x3000 input at max disparity 192 does not fit ", out);
+  CHECK(r.err.find("within the budget of 1.0 GiB even in bands: the feature net of the whole image needs ") !=
+        std::string::npos);
+  CHECK(r.err.find("the largest input of this aspect ratio that fits whole is ") != std::string::npos);
+  // plan says the same, and without a budget what will run: the whole image does not fit, bands do.
+  Result p = run("plan --height 3000 --width 4000 --max-memory 1G");
   CHECK(p.code == 0);
-  CHECK(p.out.find("does not fit: a 4000x3000 input at max disparity 192 needs ") != std::string::npos);
+  CHECK(p.out.find("execution:    does not fit: a 4000x3000 input at max disparity 192 does not fit ") != std::string::npos);
+  Result banded = run("plan --height 3000 --width 4000");
+  INFO(banded.out << banded.err);
+  CHECK(banded.code == 0);
+  CHECK(banded.out.find("  execution:    runs in ") != std::string::npos);
+  CHECK(banded.out.find("  bands:        ") != std::string::npos);
   CHECK(run("plan --height 250 --width 300 --max-disparity 64").out.find(": fits\n") != std::string::npos);
   // Beyond the kernels' int indexing but inside the 32768-pixel limit: a verdict with its JSON, exit 0.
-  for (const char* side : {"8000", "20000"}) {
+  for (const char* side : {"20000", "32768"}) {
     Result j = run(std::string("plan --height ") + side + " --width " + side + " --json");
     INFO(j.out << j.err);
     CHECK(j.code == 0);
@@ -111,9 +118,9 @@ TEST_CASE("cli: an input the device cannot hold fails at once with what would fi
     CHECK(problem.find("the largest input of this aspect ratio that fits") != std::string::npos);
     CHECK(problem.find("workspace") == std::string::npos);
   }
-  Result text = run("plan --height 8000 --width 8000");
+  Result text = run("plan --height 20000 --width 20000");
   CHECK(text.code == 0);
-  CHECK(text.out.find("does not fit: a 8000x8000 input at max disparity 192 is more than the kernels can address") !=
+  CHECK(text.out.find("does not fit: a 20000x20000 input at max disparity 192 is more than the kernels can address") !=
         std::string::npos);
 }
 

@@ -139,23 +139,31 @@ TEST_CASE("fit: the message says what is needed, what the device has and what fi
                        Catch::Predicate<Error>([](const Error& e) { return e.code() == ErrorCode::Device; }));
   // A size that fits: no message.
   CHECK(model::fit_problem(sh, size(256, 512, 64), model::memory_need(sh, size(256, 512, 64), 20876812, 128), l).empty());
-  // The public plan report carries the same answer.
+  // The public plan report: 4000x3000 does not fit whole (above the kernels' 8 GiB of fp32 offsets) and
+  // runs in bands; under 1 GiB not even the feature net fits, and the reason says what fits whole.
   MemoryReport r = plan_memory(Architecture::StackHourglass, 3000, 4000, 192);
-  CHECK_FALSE(r.fits_device);
-  CHECK_THAT(r.fit_problem, Catch::Contains("the largest input of this aspect ratio that fits is"));
+  INFO(r.execution << " " << r.fit_problem);
+  CHECK(r.fits_device);
+  CHECK_FALSE(r.fits_whole);
+  CHECK(r.bands >= 2);
+  CHECK(r.fit_problem.empty());
+  MemoryReport tight = plan_memory(Architecture::StackHourglass, 3000, 4000, 192, "", Precision::Fp32, std::size_t(1) << 30);
+  CHECK_FALSE(tight.fits_device);
+  CHECK_THAT(tight.fit_problem, Catch::Contains("the largest input of this aspect ratio that fits whole is"));
   CHECK(plan_memory(Architecture::StackHourglass, 250, 300, 64).fits_device);
+  CHECK(plan_memory(Architecture::StackHourglass, 250, 300, 64).fits_whole);
 }
 
-// Inside the documented 32768-pixel limit, an input an op cannot index with int (8000x8000: a Winograd
-// workspace; 20000x20000 and 32768x32768: more) is a "does not fit" with the reason and what fits, from
-// plan_memory, Model::memory and Model::infer alike: never the op's own "workspace too large" message.
+// Inside the documented 32768-pixel limit, an input an op cannot index with int (20000x20000 and
+// 32768x32768: the 1/2-resolution feature maps, so not in bands either) is a "does not fit" with the reason
+// and what fits, from plan_memory, Model::memory and Model::infer alike: never the op's own message.
 TEST_CASE("fit: an input beyond the kernels' int indexing does not fit, with the reason and a suggestion", "[hardening][fit]") {
   const std::string reason = "is more than the kernels can address with 32-bit offsets";
   auto user_level = [&](const std::string& m) {
     CHECK_THAT(m, Catch::Contains(reason) && Catch::Contains("the largest input of this aspect ratio that fits"));
     CHECK_THAT(m, !Catch::Contains("workspace") && !Catch::Contains("int indexing") && !Catch::Contains("conv2d"));
   };
-  for (int side : {8000, 20000, 32768}) {
+  for (int side : {20000, 32768}) {
     INFO(side);
     MemoryReport r = plan_memory(Architecture::StackHourglass, side, side, 192);
     CHECK_FALSE(r.fits_device);
@@ -175,16 +183,16 @@ TEST_CASE("fit: an input beyond the kernels' int indexing does not fit, with the
   Model m(kSh);
   InferOptions o;
   o.max_disparity = 64;
-  const MemoryReport mr = m.memory(8000, 8000, o);
+  const MemoryReport mr = m.memory(20000, 20000, o);
   CHECK_FALSE(mr.fits_device);
   user_level(mr.fit_problem);
   const MemoryReport m4 = m.memory(4000, 4000, o);  // planned: its verdict and reason agree
   CHECK(m4.arena_bytes > 0);
   CHECK(m4.fits_device == m4.fit_problem.empty());
-  const cv::Mat big(8000, 8000, CV_8UC3, cv::Scalar::all(7));
+  const cv::Mat big(20000, 20000, CV_8UC3, cv::Scalar::all(7));
   try {
     m.infer(big, big, o);
-    FAIL("an 8000x8000 input was run");
+    FAIL("a 20000x20000 input was run");
   } catch (const Error& e) {
     CHECK(e.code() == ErrorCode::Device);
     user_level(e.what());
@@ -261,14 +269,17 @@ TEST_CASE("determinism: repeated inferences are bit-identical, and a refused siz
   o.max_disparity = 64;
   const cv::Mat left = image("crop_left.png"), right = image("crop_right.png");
   cv::Mat first = m.infer(left, right, o);
-  // A size the device cannot hold: refused before any allocation, the Model stays as it was.
+  // A size that does not fit even in bands (under 1 GiB): refused before any allocation, the Model stays
+  // as it was.
   cv::Mat big(3000, 4000, CV_8UC3, cv::Scalar(40, 80, 120));
+  InferOptions tight;
+  tight.max_memory_bytes = std::size_t(1) << 30;
   try {
-    m.infer(big, big, InferOptions{});
-    FAIL("4000x3000 at D=192 should not fit");
+    m.infer(big, big, tight);
+    FAIL("4000x3000 at D=192 should not fit 1 GiB");
   } catch (const Error& e) {
     CHECK(e.code() == ErrorCode::Device);
-    CHECK_THAT(e.what(), Catch::Contains("the largest input of this aspect ratio that fits is"));
+    CHECK_THAT(e.what(), Catch::Contains("the largest input of this aspect ratio that fits whole is"));
   }
   for (int i = 0; i < 2; ++i) {
     cv::Mat again = m.infer(left, right, o);

@@ -107,18 +107,19 @@ struct MemoryReport {
   std::size_t lower_bound_bytes = 0;  // max over steps of the bytes alive at that step
   std::size_t unshared_bytes = 0;     // what the intermediates would need without any sharing
   std::size_t weights_bytes = 0;      // device bytes of the folded weights and biases
-  // Against the device (plan_memory: the selected one, when any device exists): whether arena + weights
-  // + images fit CL_DEVICE_GLOBAL_MEM_SIZE and the arena one buffer; if not, fit_problem is the one-line
-  // reason (with the largest input of this aspect ratio that fits) that Model::infer would throw. An input
-  // within the 32768-pixel limit whose layers exceed the kernels' 32-bit offsets does not fit either: then
-  // arena_bytes, lower_bound_bytes and unshared_bytes are 0 (not planned) and fit_problem says why.
+  // Against the device (plan_memory: the selected one, when any device exists) and the budget
+  // (InferOptions::max_memory_bytes): whether an inference of this size runs, whole or in bands. An input
+  // whose whole-image plan does not fit runs in bands (fits_whole false, bands > 0, fits_device true);
+  // only where even the smallest band does not fit is fits_device false, with fit_problem the one-line
+  // reason Model::infer throws (what the whole image and the smallest band need, and the largest input of
+  // this aspect ratio that fits whole). An input within the 32768-pixel limit whose whole-image layers
+  // exceed the kernels' 32-bit offsets has arena_bytes, lower_bound_bytes and unshared_bytes 0 (not planned).
   std::string device_name;            // "" when no device was consulted
   bool fits_device = true;
   std::string fit_problem;
-  // What an inference of this size will do against the device and InferOptions::max_memory_bytes:
-  // whole (bands 0) or in bands; fits_device/fit_problem then say whether even a minimal band fits.
-  // execution: "runs whole" or "runs in 6 bands of 128 rows, 1.7x the compute of a whole-image run".
+  // execution: "runs whole" or "runs in 6 bands of 128 rows ..., 1.7x the compute of a whole-image run".
   std::size_t budget_bytes = 0;        // the limit checked: min(device memory, max_memory_bytes)
+  bool fits_whole = true;              // the whole-image plan fits the budget (else bands, or nothing)
   int bands = 0;                       // 0: whole image
   int band_rows = 0;                   // own rows per band at 1/4 resolution (the last may have fewer)
   int halo_rows = 0;                   // rows above and below a band's own rows (1/4 resolution)

@@ -106,18 +106,19 @@ def test_memory_reports_the_plan(sh_model):
     assert m["lower_bound_bytes"] > 0
     assert m["lower_bound_bytes"] <= m["arena_bytes"] <= m["unshared_bytes"]
     assert m["weights_bytes"] > 0 and m["fits_device"] and m["fit_problem"] == ""
+    assert m["fits_whole"] and m["execution"] == "runs whole" and m["bands"] == 0
     # Twice the disparities: a larger cost volume.
     assert sh_model.memory(256, 320, max_disparity=128)["arena_bytes"] > m["arena_bytes"]
 
 
 def test_memory_and_infer_of_an_input_beyond_the_kernels_say_what_fits(sh_model):
     # Inside the 32768-pixel limit, more than the kernels' int offsets reach: a verdict, not an op's message.
-    m = sh_model.memory(8000, 8000)
+    m = sh_model.memory(20000, 20000)
     assert not m["fits_device"]
     assert "is more than the kernels can address with 32-bit offsets" in m["fit_problem"]
     assert "the largest input of this aspect ratio that fits" in m["fit_problem"]
     assert "workspace" not in m["fit_problem"]
-    big = np.zeros((8000, 8000, 3), np.uint8)
+    big = np.zeros((20000, 20000, 3), np.uint8)
     with pytest.raises(psmnet_cl.DeviceError, match="more than the kernels can address"):
         sh_model.infer(big, big)
 

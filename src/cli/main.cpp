@@ -68,7 +68,7 @@ std::string gib_text(std::size_t bytes) {
   return buf;
 }
 
-// plan --max-memory: what will run, the bands, their halo and memory, and the compute against a whole run.
+// plan in bands (or --max-memory): what will run, the bands, their halo and memory, and the compute against a whole run.
 void print_execution(const psmnet::MemoryReport& r) {
   std::cout << "  budget:       " << gib_text(r.budget_bytes) << (r.device_name.empty() ? "" : " on " + r.device_name) << "\n";
   if (!r.fits_device) {
@@ -256,7 +256,8 @@ int main(int argc, char** argv) {
       const std::size_t budget = plan_max_memory.empty() ? 0 : psmnet::parse_memory_size(plan_max_memory);
       auto r = psmnet::plan_memory(parse_arch(plan_model), plan_h, plan_w, plan_d, plan_device,
                                     psmnet::parse_precision(plan_precision), budget, plan_band_rows);
-      const bool banded_question = budget > 0 || plan_band_rows != 0;
+      // What runs: whole (the old "device: fits" line), or the bands, or the one-line refusal.
+      const bool banded_answer = r.bands > 0 || budget > 0 || plan_band_rows != 0;
       // arena 0: not planned, the input is beyond the kernels' int indexing (fit_problem says so).
       const bool planned = r.arena_bytes > 0;
       auto bytes_or_null = [&](std::size_t b) { return planned ? nlohmann::json(b) : nlohmann::json(nullptr); };
@@ -271,21 +272,24 @@ int main(int argc, char** argv) {
         j["device"] = consulted ? nlohmann::json(r.device_name) : nlohmann::json(nullptr);
         j["fits_device"] = consulted ? nlohmann::json(r.fits_device) : nlohmann::json(nullptr);
         j["fit_problem"] = consulted ? nlohmann::json(r.fit_problem) : nlohmann::json(nullptr);
-        if (banded_question) {
+        if (consulted) {
           nlohmann::json e{{"summary", r.execution}, {"budget_bytes", r.budget_bytes}, {"bands", r.bands},
-                           {"total_bytes", r.total_bytes}, {"compute_ratio", r.compute_ratio}};
+                           {"fits_whole", r.fits_whole}, {"total_bytes", r.total_bytes},
+                           {"compute_ratio", r.compute_ratio}};
           if (r.bands > 0) {
             e["band_rows"] = r.band_rows, e["halo_rows"] = r.halo_rows, e["window_rows"] = r.window_rows;
             e["features_arena_bytes"] = r.features_arena_bytes, e["band_arena_bytes"] = r.band_arena_bytes;
           }
           j["execution"] = e;
-          j["fits_device"] = r.fits_device, j["fit_problem"] = r.fit_problem;
         }
         std::cout << j.dump(2) << "\n";
       } else if (!planned) {
         std::cout << plan_model << " " << plan_w << "x" << plan_h << " D=" << plan_d << ", " << plan_precision << "\n"
-                  << "  weights:      " << r.weights_bytes << " bytes (" << mib(r.weights_bytes) << ")\n"
-                  << "  device:       does not fit: " << r.fit_problem << "\n";
+                  << "  weights:      " << r.weights_bytes << " bytes (" << mib(r.weights_bytes) << ")\n";
+        if (banded_answer)
+          std::cout << "  whole image:  beyond the kernels' 32-bit offsets (not planned)\n";
+        else
+          std::cout << "  device:       does not fit: " << r.fit_problem << "\n";
       } else {
         std::cout << plan_model << " " << plan_w << "x" << plan_h << " D=" << plan_d << ", " << plan_precision << "\n"
                   << "  arena:        " << r.arena_bytes << " bytes (" << mib(r.arena_bytes) << ")\n"
@@ -293,11 +297,11 @@ int main(int argc, char** argv) {
                   << "  no sharing:   " << r.unshared_bytes << " bytes (" << mib(r.unshared_bytes) << ")\n"
                   << "  weights:      " << r.weights_bytes << " bytes (" << mib(r.weights_bytes) << ")\n"
                   << "  arena / lower bound: " << double(r.arena_bytes) / double(r.lower_bound_bytes) << "\n";
-        if (!r.device_name.empty() && !banded_question)
+        if (!r.device_name.empty() && !banded_answer)
           std::cout << "  device:       " << (r.fits_device ? r.device_name + ": fits" : "does not fit: " + r.fit_problem)
                     << "\n";
       }
-      if (!plan_json && banded_question) print_execution(r);
+      if (!plan_json && !r.device_name.empty() && banded_answer) print_execution(r);
     } else if (*infer) {
       psmnet::ModelOptions mo;
       mo.device = device;
@@ -365,10 +369,10 @@ int main(int argc, char** argv) {
         mo.on_band = [](int band, int bands) { std::fprintf(stderr, "\r\033[Kband %d/%d", band + 1, bands); };
       auto t0 = std::chrono::steady_clock::now();
       psmnet::Model model(weights, mo);
-      if (io.max_memory_bytes > 0 || io.band_rows != 0) {
-        // What will happen, before minutes of work (or the refusal, as one line: infer throws it).
+      {
+        // Bands: what will happen, before minutes of work (a refusal is one line: infer throws it).
         const psmnet::MemoryReport plan = model.memory(left.rows, left.cols, io);
-        if (plan.fits_device)
+        if (plan.fits_device && (plan.bands > 0 || io.max_memory_bytes > 0 || io.band_rows != 0))
           std::fprintf(stderr, "%dx%d D=%d: %s (%s of device memory)\n", left.cols, left.rows, max_disp,
                        plan.execution.c_str(), gib_text(plan.total_bytes).c_str());
       }

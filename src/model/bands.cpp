@@ -279,15 +279,34 @@ ExecutionPlan choose_execution(Architecture a, const GraphOptions& o_in, std::si
                 "x the compute of a whole-image run";
     return e;
   }
-  if (!features.ok || !arena_ok(features.arena_bytes)) {
-    e.problem = "a " + size + " does not fit " + where + " even in bands: the feature net of the whole image needs " +
-                gib(features.arena_bytes + weights_bytes + e.images_bytes) + " (arena " + gib(features.arena_bytes) +
-                " + weights " + gib(weights_bytes) + " + images " + gib(e.images_bytes) + ")";
+  std::string why;
+  if (!features.ok)
+    why = "the feature net of the whole image is more than the kernels can address with 32-bit offsets";
+  else if (!arena_ok(features.arena_bytes))
+    why = "the feature net of the whole image needs " + gib(features.arena_bytes + weights_bytes + e.images_bytes) +
+          " (arena " + gib(features.arena_bytes) + " + weights " + gib(weights_bytes) + " + images " +
+          gib(e.images_bytes) + ")";
+  else if (!band.ok)
+    why = "a band of " + std::to_string(e.layout.stride) + " rows at 1/4 resolution (window " +
+          std::to_string(e.layout.window) + " rows) is more than the kernels can address with 32-bit offsets";
+  else
+    why = "a band of " + std::to_string(e.layout.stride) + " rows at 1/4 resolution (window " +
+          std::to_string(e.layout.window) + " rows) needs " + gib(band.arena_bytes + weights_bytes + e.images_bytes) +
+          " (arena " + gib(band.arena_bytes) + " + weights " + gib(weights_bytes) + " + images " +
+          gib(e.images_bytes) + ")";
+  if (request.max_memory_bytes == 0 && request.band_rows == 0) {
+    // Asked for nothing but a run: the whole image's verdict (what it needs, the largest input that fits
+    // whole), then why bands do not help.
+    const std::string whole_problem =
+        whole.ok ? fit_problem(a, o, MemoryNeed{whole.arena_bytes, weights_bytes, e.images_bytes, element_bytes}, limits)
+                 : plan_for_device(a, o, weights_bytes, limits).fit_problem;
+    e.problem = whole_problem + "; nor in bands: " + why;
   } else {
-    e.problem = "a " + size + " does not fit " + where + " even in bands: a band of " +
-                std::to_string(e.layout.stride) + " rows at 1/4 resolution (window " + std::to_string(e.layout.window) +
-                " rows) needs " + gib(band.arena_bytes + weights_bytes + e.images_bytes) + " (arena " +
-                gib(band.arena_bytes) + " + weights " + gib(weights_bytes) + " + images " + gib(e.images_bytes) + ")";
+    const InputSize fits_whole = largest_fitting_size(a, o, weights_bytes, budget);
+    e.problem = "a " + size + " does not fit " + where + " even in bands: " + why +
+                (fits_whole.width > 0 ? "; the largest input of this aspect ratio that fits whole is " +
+                                            std::to_string(fits_whole.width) + "x" + std::to_string(fits_whole.height)
+                                      : "");
   }
   e.summary = "does not run: " + e.problem;
   return e;

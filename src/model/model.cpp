@@ -41,12 +41,14 @@ model::GraphOptions graph_options(int h, int w, const InferOptions& o, Precision
   return go;
 }
 
-// The execution part of a MemoryReport (whole or banded) from choose_execution.
+// The execution part of a MemoryReport (whole or banded) from choose_execution: an input that does not
+// fit whole but runs in bands fits the device (fits_whole says the rest).
 void describe_execution(const model::ExecutionPlan& e, MemoryReport& r) {
   r.budget_bytes = e.budget_bytes;
   r.execution = e.problem.empty() ? e.summary : "does not run";
   r.total_bytes = e.total_bytes();
   r.compute_ratio = e.compute_ratio;
+  r.fits_whole = e.whole_fits;
   if (!e.banded) return;
   r.bands = int(e.layout.bands.size());
   r.band_rows = e.layout.stride, r.halo_rows = e.layout.radius, r.window_rows = e.layout.window;
@@ -55,8 +57,9 @@ void describe_execution(const model::ExecutionPlan& e, MemoryReport& r) {
   r.fits_device = e.problem.empty();
 }
 
-// A budget or a band height asks choose_execution (which refuses a band height below its minimum, negatives too).
-bool wants_bands(std::size_t max_memory_bytes, int band_rows) { return max_memory_bytes > 0 || band_rows != 0; }
+// A budget or a band height: only the plan about to run may hold device memory (choose_execution refuses
+// a band height below its minimum, negatives too).
+bool budgeted(std::size_t max_memory_bytes, int band_rows) { return max_memory_bytes > 0 || band_rows != 0; }
 
 }  // namespace
 
@@ -131,8 +134,10 @@ MemoryReport plan_memory(Architecture architecture, int height, int width, int m
     limits.name = "any device";
   }
   const model::DevicePlan p = model::plan_for_device(architecture, o, r.weights_bytes, limits);
-  // No device to report against: an input beyond the kernels' indexing is an error of the input.
-  if (!rt && !p.planned) throw Error(ErrorCode::InvalidArgument, p.fit_problem);
+  const model::ExecutionPlan e =
+      model::choose_execution(architecture, o, r.weights_bytes, limits, {max_memory_bytes, band_rows});
+  // No device to report against: an input beyond the kernels' indexing, even in bands, is an error of the input.
+  if (!rt && !e.problem.empty()) throw Error(ErrorCode::InvalidArgument, e.problem);
   r.arena_bytes = p.memory.arena_bytes, r.lower_bound_bytes = p.memory.lower_bound_bytes;
   r.unshared_bytes = p.memory.unshared_bytes;
   if (rt) {
@@ -140,9 +145,7 @@ MemoryReport plan_memory(Architecture architecture, int height, int width, int m
     r.fit_problem = p.fit_problem;
     r.fits_device = r.fit_problem.empty();
   }
-  r.total_bytes = p.memory.arena_bytes + r.weights_bytes + model::images_bytes(height, width);
-  if (wants_bands(max_memory_bytes, band_rows))
-    describe_execution(model::choose_execution(architecture, o, r.weights_bytes, limits, {max_memory_bytes, band_rows}), r);
+  describe_execution(e, r);
   return r;
 }
 
@@ -202,13 +205,21 @@ struct Model::Impl {
     go.confidence = confidence != nullptr;
     cv::Mat left = left_in.isContinuous() ? left_in : left_in.clone();
     cv::Mat right = right_in.isContinuous() ? right_in : right_in.clone();
-    if (wants_bands(o.max_memory_bytes, o.band_rows)) {
-      const model::ExecutionPlan e = model::choose_execution(loaded.arch, go, loaded.weights_bytes,
-                                                             model::limits_of(rt.info()), {o.max_memory_bytes, o.band_rows});
+    // A size already planned whole runs as before; else whole when it fits (the device and the budget),
+    // in bands when not.
+    const bool limited = budgeted(o.max_memory_bytes, o.band_rows);
+    if (limited || !plans.contains(go)) {
+      const model::DeviceLimits limits = model::limits_of(rt.info());
+      const model::ExecutionPlan e =
+          model::choose_execution(loaded.arch, go, loaded.weights_bytes, limits, {o.max_memory_bytes, o.band_rows});
       if (!e.problem.empty()) throw Error(ErrorCode::Device, e.problem);
       if (e.banded) {
-        if (intermediates)
+        if (intermediates && o.band_rows != 0)
           throw Error(ErrorCode::InvalidArgument, "a banded inference has no whole-image intermediates (cost_final)");
+        if (intermediates)  // they need the whole image: its own verdict
+          throw Error(ErrorCode::Device, model::plan_for_device(loaded.arch, go, loaded.weights_bytes, limits).fit_problem +
+                                             " (intermediates need the whole image; an inference would run: " +
+                                             e.summary + ")");
         cv::Mat disp;
         guarded([&] {
           disp = model::run_banded(rt, plans, loaded, e, left, right, confidence, rt.profiling() ? &profile : nullptr,
@@ -217,8 +228,7 @@ struct Model::Impl {
         return disp;
       }
       // Whole within the budget: no other plan may hold device memory beside it.
-      model::GraphOptions kept = go;
-      plans.clear(&kept);
+      if (limited) plans.clear(&go);
     }
     model::Plan& p = plans.get(rt, loaded.arch, go, loaded.weights_bytes, loaded.layers, loaded.node_tiles);
     cv::Mat disp;
@@ -299,13 +309,11 @@ MemoryReport Model::memory(int height, int width, const InferOptions& options) {
   r.fit_problem = p.fit_problem;
   r.fits_device = r.fit_problem.empty();
   r.total_bytes = p.memory.arena_bytes + r.weights_bytes + model::images_bytes(height, width);
-  if (wants_bands(options.max_memory_bytes, options.band_rows)) {
-    model::GraphOptions go = graph_options(height, width, options, impl_->precision, impl_->loaded);
-    describe_execution(model::choose_execution(impl_->loaded.arch, go, impl_->loaded.weights_bytes,
-                                               model::limits_of(impl_->rt.info()),
-                                               {options.max_memory_bytes, options.band_rows}),
-                       r);
-  }
+  const model::GraphOptions go = graph_options(height, width, options, impl_->precision, impl_->loaded);
+  describe_execution(model::choose_execution(impl_->loaded.arch, go, impl_->loaded.weights_bytes,
+                                             model::limits_of(impl_->rt.info()),
+                                             {options.max_memory_bytes, options.band_rows}),
+                     r);
   return r;
 }
 

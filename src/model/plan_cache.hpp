@@ -57,6 +57,9 @@ class PlanCache {
   static Key key_of(const GraphOptions& o);
 
  public:
+  // Whether the plan of these options is made (get returns it without planning or allocating).
+  bool contains(const GraphOptions& o) const { return plans_.count(key_of(o)) > 0; }
+
   // Frees every cached plan's arena but that of `keep` (if given): under a memory budget (banded runs and
   // whole runs within one) only the plan about to run may hold device memory.
   void clear(const GraphOptions* keep = nullptr);

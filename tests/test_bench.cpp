@@ -154,6 +154,28 @@ TEST_CASE("cli: bench refuses bad input in one line", "[cli][bench]") {
   test::expect_cli_error(base + "--warmup 0", 2, "warmup");
   test::expect_cli_error("bench --weights '" + (t / "missing.tar") + "'", 3, "missing.tar");
   test::expect_cli_error(base + "--device nosuchdevice", 5, "nosuchdevice");
+  test::expect_cli_error(base + "--compare-whole", 3, "--compare-whole needs --max-memory or --band-rows");
+  // A size whose bands are the whole map (a 64-row map, a 4-row band plus halos is all of it): nothing to compare.
+  test::expect_cli_error(base + "--height 250 --width 300 --max-disparity 64 --band-rows 4 --compare-whole", 3,
+                         "this run is not banded");
+}
+
+TEST_CASE("cli: bench --compare-whole times the bands and the whole image in the same rounds", "[cli][bench][bands]") {
+  TempDir t;
+  test::CliResult r = test::run_cli("bench --weights '" + kData + "/psmnet_basic_seed1.tar' --height 378 --width 256 "
+                                    "--max-disparity 32 --band-rows 24 --compare-whole --repeat 2 --warmup 1 --no-layers "
+                                    "--json '" + (t / "b.json") + "'");
+  INFO(r.out << r.err);
+  REQUIRE(r.code == 0);
+  CHECK(r.out.find("bands against the whole image: median ") != std::string::npos);
+  const auto d = nlohmann::json::parse(test::slurp(t / "b.json"))["devices"][0];
+  const auto& c = d.at("compare_whole");
+  CHECK(c.at("whole_times_s").size() == 2);
+  CHECK(d.at("times_s").size() == 2);
+  CHECK(c.at("time_ratio").get<double>() > 0);
+  CHECK(c.at("compute_ratio").get<double>() > 1);
+  CHECK(c.at("compute_ratio") == d.at("execution").at("compute_ratio"));
+  CHECK(d.at("execution").at("bands").get<int>() == 4);
 }
 
 TEST_CASE("cli: devices --peak prints a peak per device", "[cli][bench]") {

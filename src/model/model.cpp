@@ -296,22 +296,18 @@ void Model::warm_kernel_cache(const std::string& checkpoint_path, const ModelOpt
 
 MemoryReport Model::memory(int height, int width, const InferOptions& options) {
   impl_->check_usable();
-  // The planner's answer, without allocating an arena or evicting the plans inference uses. An input the
-  // device (or the kernels' indexing) cannot hold is reported, fits_device false with the reason, as
-  // plan_memory does; infer throws that reason.
-  const model::DevicePlan p =
-      model::plan_for_device(impl_->loaded.arch, graph_options(height, width, options, impl_->precision, impl_->loaded),
-                             impl_->loaded.weights_bytes, model::limits_of(impl_->rt.info()));
+  // The planner's answer, without allocating an arena or evicting the plans inference uses: the
+  // whole-image plan, and what runs (whole, in bands, or not at all with the reason infer throws).
+  const model::GraphOptions go = graph_options(height, width, options, impl_->precision, impl_->loaded);
+  const model::DeviceLimits limits = model::limits_of(impl_->rt.info());
+  const model::DevicePlan p = model::plan_for_device(impl_->loaded.arch, go, impl_->loaded.weights_bytes, limits);
   MemoryReport r;
   r.arena_bytes = p.memory.arena_bytes, r.lower_bound_bytes = p.memory.lower_bound_bytes;
   r.unshared_bytes = p.memory.unshared_bytes, r.weights_bytes = impl_->loaded.weights_bytes;
   r.device_name = impl_->rt.info().name;
   r.fit_problem = p.fit_problem;
   r.fits_device = r.fit_problem.empty();
-  r.total_bytes = p.memory.arena_bytes + r.weights_bytes + model::images_bytes(height, width);
-  const model::GraphOptions go = graph_options(height, width, options, impl_->precision, impl_->loaded);
-  describe_execution(model::choose_execution(impl_->loaded.arch, go, impl_->loaded.weights_bytes,
-                                             model::limits_of(impl_->rt.info()),
+  describe_execution(model::choose_execution(impl_->loaded.arch, go, impl_->loaded.weights_bytes, limits,
                                              {options.max_memory_bytes, options.band_rows}),
                      r);
   return r;

@@ -112,6 +112,33 @@ TEST_CASE("basic_small: basic model equals the reference (zip and legacy checkpo
              {"basic_small", ckpt, "crop_left.png", "crop_right.png", 64, false});
 }
 
+// Banded (model/bands): the basic case in bands of 8 rows at 1/4 resolution (8 bands, windows of 48 of the
+// map's 64 rows) against the same reference and tolerances. The stackhourglass cases' 64-row map is less
+// than a band's window (4 + 2 x 43 rows): there a band is the whole image, so they cannot be banded.
+TEST_CASE("basic_small banded: the golden case in 8 bands equals the reference", "[golden][bands]") {
+  ModelOptions mo;
+  mo.device = test::device_selector();
+  Model model(std::string(PSMNET_TEST_DATA) + "/psmnet_basic_seed1.tar", mo);
+  const cv::Mat left = cv::imread(std::string(PSMNET_TEST_DATA) + "/crop_left.png", cv::IMREAD_COLOR);
+  const cv::Mat right = cv::imread(std::string(PSMNET_TEST_DATA) + "/crop_right.png", cv::IMREAD_COLOR);
+  InferOptions io;
+  io.max_disparity = 64;
+  io.band_rows = 8;
+  const MemoryReport plan = model.memory(left.rows, left.cols, io);
+  INFO(plan.execution);
+  CHECK(plan.bands == 8);
+  const cv::Mat disp = model.infer(left, right, io);
+  const io::FloatArray want = io::read_npy(std::string(PSMNET_TEST_DATA) + "/basic_small_disp.npy");
+  REQUIRE(want.shape == std::vector<int>{disp.rows, disp.cols});
+  std::vector<float> got(disp.ptr<float>(), disp.ptr<float>() + disp.total());
+  const test::Diff d = test::compare(got, want.data);
+  INFO("basic_small in bands: disparity max |d| " << d.max_abs << " px, mean |d| " << d.mean_abs << " px");
+  CHECK(d.mean_abs <= 1e-3);
+  CHECK(d.max_abs <= 2e-2);
+  std::printf("basic_small in %d bands: disparity max |d| %.3g px, mean |d| %.3g px\n", plan.bands, d.max_abs,
+              d.mean_abs);
+}
+
 // The whole 500x741 Middlebury pair at D = 192 reads ../shared/fixtures; CTest skips it when absent.
 TEST_CASE("sh_full: the whole Middlebury pair equals the reference", "[long]") {
   const std::string dir = PSMNET_SHARED_FIXTURES;

@@ -124,6 +124,15 @@ TEST_CASE("cli: an input the device cannot hold even in bands fails at once with
         std::string::npos);
 }
 
+TEST_CASE("cli: an empty POCL_CACHE_DIR is one line, not PoCL's abort", "[cli][hardening]") {
+  TempDir t;
+  Result d = run("devices", "POCL_CACHE_DIR=");
+  CHECK(d.code == kDeviceExit);
+  CHECK(d.err == "psmnet-cl: POCL_CACHE_DIR is set but empty (PoCL aborts on it): unset it or name a folder\n");
+  expect_error(infer_args(kData + "/crop_left.png", kData + "/crop_right.png", t / "d.pfm"), kDeviceExit,
+               "POCL_CACHE_DIR is set but empty", t / "d.pfm", "POCL_CACHE_DIR=");
+}
+
 TEST_CASE("cli: hostile images get one line and no output", "[cli][hardening]") {
   TempDir t;
   const std::string out = t / "d.pfm";

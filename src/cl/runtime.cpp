@@ -131,7 +131,16 @@ void apply_memory_override(DeviceInfo& i) {
   i.max_alloc_bytes = std::min(i.max_alloc_bytes, bytes);
 }
 
+// PoCL 3.1 aborts the process (an assertion in pocl_cache.c) when POCL_CACHE_DIR is set but empty:
+// refused in one line before the first OpenCL call loads it.
+void check_pocl_cache_dir() {
+  const char* dir = std::getenv("POCL_CACHE_DIR");
+  if (dir && !*dir)
+    throw Error(ErrorCode::Device, "POCL_CACHE_DIR is set but empty (PoCL aborts on it): unset it or name a folder");
+}
+
 Discovered all_devices() {
+  check_pocl_cache_dir();
   // The ICD loader (ocl-icd) loads its vendor list on the first clGetPlatformIDs and is not safe when two
   // threads do that at once: one of them saw no platform (two Models created in two threads). This lock
   // and files.cpp's signal state are the process-wide state, and this one guards a library's, not ours.

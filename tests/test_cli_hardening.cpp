@@ -133,6 +133,16 @@ TEST_CASE("cli: an empty POCL_CACHE_DIR is one line, not PoCL's abort", "[cli][h
                "POCL_CACHE_DIR is set but empty", t / "d.pfm", "POCL_CACHE_DIR=");
 }
 
+TEST_CASE("cli: a PSMNET_DEVICE_MEMORY that is not a positive byte count is one line", "[cli][hardening]") {
+  for (const char* bad : {"abc", "0", "1G", "-5", "99999999999999999999"}) {
+    Result d = run("devices", std::string("PSMNET_DEVICE_MEMORY='") + bad + "'");
+    INFO(bad << ": " << d.err);
+    CHECK(d.code == kDeviceExit);
+    CHECK(d.err == "psmnet-cl: PSMNET_DEVICE_MEMORY must be a positive number of bytes, got \"" + std::string(bad) +
+                       "\"\n");
+  }
+}
+
 TEST_CASE("cli: hostile images get one line and no output", "[cli][hardening]") {
   TempDir t;
   const std::string out = t / "d.pfm";

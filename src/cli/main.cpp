@@ -369,13 +369,12 @@ int main(int argc, char** argv) {
         mo.on_band = [](int band, int bands) { std::fprintf(stderr, "\r\033[Kband %d/%d", band + 1, bands); };
       auto t0 = std::chrono::steady_clock::now();
       psmnet::Model model(weights, mo);
-      {
-        // Bands: what will happen, before minutes of work (a refusal is one line: infer throws it).
-        const psmnet::MemoryReport plan = model.memory(left.rows, left.cols, io);
-        if (plan.fits_device && (plan.bands > 0 || io.max_memory_bytes > 0 || io.band_rows != 0))
-          std::fprintf(stderr, "%dx%d D=%d: %s (%s of device memory)\n", left.cols, left.rows, max_disp,
-                       plan.execution.c_str(), gib_text(plan.total_bytes).c_str());
-      }
+      // Bands: what will happen, before minutes of work (a refusal is one line: infer throws it).
+      const psmnet::MemoryReport plan = model.memory(left.rows, left.cols, io);
+      const bool banded = plan.fits_device && plan.bands > 0;
+      if (plan.fits_device && (banded || io.max_memory_bytes > 0 || io.band_rows != 0))
+        std::fprintf(stderr, "%dx%d D=%d: %s (%s of device memory)\n", left.cols, left.rows, max_disp,
+                     plan.execution.c_str(), gib_text(plan.total_bytes).c_str());
       auto t1 = std::chrono::steady_clock::now();
       psmnet::InferResult res;
       if (extra.wants_confidence())
@@ -384,7 +383,7 @@ int main(int argc, char** argv) {
         res.disparity = model.infer(left, right, io);
       const cv::Mat& disp = res.disparity;
       auto t2 = std::chrono::steady_clock::now();
-      if (isatty(2) && (io.max_memory_bytes > 0 || io.band_rows != 0)) std::fprintf(stderr, "\r\033[K");
+      if (isatty(2) && banded) std::fprintf(stderr, "\r\033[K");  // the last band's progress line
       write_disparity(out_path, disp);
       extra.write(left, disp, res.confidence, max_disp);
       first_run.succeeded();

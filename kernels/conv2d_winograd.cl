@@ -2,7 +2,7 @@
 // padding, cross-correlation):  out = act(conv(in) + bias [+ residual]), ReLU after the residual add.
 // Lavin & Gray 2016: Y = A^T [ (G g G^T) (.) (B^T d B) ] A, with the points 0, +-1, +-2, inf.
 //
-// ops::Conv3dWinograd runs wino3d_input and wino3d_gemm_output (at the end of this file) on depth slices.
+// ops::Conv3dWinograd runs wino_input and wino3d_gemm_output (at the end of this file) on depth slices.
 // Three kernels over a workspace the host (and the memory planner) provides:
 //   wino_input : V[p][ci][t] = (B^T d B)[p] of the 6x6 input tile of tile t           (p = 0..35)
 //   wino_gemm  : M[p][co][t] = sum_ci U[p][co][ci] V[p][ci][t]   (U = G g G^T, transformed on the host)
@@ -166,26 +166,22 @@ static inline __attribute__((always_inline)) void input_tile(__global const stor
   }
 }
 
-// Global (TWG, TH, cin) rounded up to the work-group size; each work-item: 16 tiles x 1 input channel,
-// stored at V[p][ci][tiles] (rows RS, planes VPS floats apart). The TH tile rows start at output row y0 (a
-// multiple of 4 * dil).
+// Global (TWG, TH, cin) rounded up to the work-group size; each work-item: 16 tiles x 1 input channel of
+// 16-tile vector vi = ty * TWG + g, stored at V + (vi / NB) * BS + ci * CSTR + (vi % NB) * 16, positions PS
+// floats apart. The TH tile rows start at output row y0 (a multiple of 4 * dil).
+//   Conv2dWinograd: V[p][ci][tiles] (NB = TH * TWG, BS = 0, CSTR = RS, PS = VPS).
+//   Conv3dWinograd (pad 1, dilation 1, y0 = 0): V blocked by the GEMM's tile blocks of NB = WNT vectors,
+//   V[block][p][slot][ci][WNT * 16] (BS the block stride, CSTR = WNT * 16, v_off the ring slot), so that
+//   wino3d_gemm_output reads each block's rows contiguously.
+// One kernel for both: PoCL compiles its work-group function once.
 __kernel void wino_input(__global const storage_t* restrict in, int in_off, __global float* restrict V, int v_off,
-                         int cin, int H, int W, int pad, int dil, int TH, int TWG, int RS, int VPS, int CS, int y0) {
+                         int cin, int H, int W, int pad, int dil, int TH, int TWG, int NB, int BS, int CSTR, int PS,
+                         int CS, int y0) {
   const int g = get_global_id(0), ty = get_global_id(1), ci = get_global_id(2);
   if (g >= TWG || ty >= TH || ci >= cin) return;
-  input_tile(in, in_off, V + v_off + ci * RS + ty * TWG * 16 + g * 16, cin, H, W, pad, dil, g, ty, y0, ci, VPS, CS);
-}
-
-// ops::Conv3dWinograd's input transform (pad 1, dilation 1): as wino_input, into V blocked by the GEMM's
-// tile blocks of WNT vectors: V[block][p][slot][ci][WNT * 16], blocks BS and planes PS floats apart (v_off
-// selects the slot), so that wino3d_gemm_output reads each block's rows of V contiguously.
-__kernel void wino3d_input(__global const storage_t* restrict in, int in_off, __global float* restrict V, int v_off,
-                           int cin, int H, int W, int TH, int TWG, int PS, int BS, int CS) {
-  const int g = get_global_id(0), ty = get_global_id(1), ci = get_global_id(2);
-  if (g >= TWG || ty >= TH || ci >= cin) return;
-  const int vi = ty * TWG + g;  // 16-tile vector of the slice
-  input_tile(in, in_off, V + v_off + (vi / WNT) * BS + (ci * WNT + vi % WNT) * 16, cin, H, W, 1, 1, g, ty, 0, ci, PS,
-             CS);
+  const int vi = ty * TWG + g;
+  input_tile(in, in_off, V + v_off + (vi / NB) * BS + ci * CSTR + (vi % NB) * 16, cin, H, W, pad, dil, g, ty, y0, ci,
+             PS, CS);
 }
 
 // Global (ceil(TP / (16 * WNT)) rounded up, wg_y, 36), local (wg_x, wg_y, 1): a work-group holds every co
@@ -357,7 +353,7 @@ __kernel void wino_output(__global const float* restrict M, int m_off, __global 
 // WCO output channels (the register tile of wino_gemm) and `per_item` consecutive output slices; per slice
 // j it runs the GEMM for the 36 tile positions one after another (K = 3 * cin over the depth taps: the V
 // ring slots of input slices d0 + j - 1 .. d0 + j + 1, `first` that of d0 - 1; each slot's rows of a
-// block contiguous in the blocked V of wino3d_input), keeps the 36 register tiles in a private block
+// block contiguous in the blocked V wino_input writes for it), keeps the 36 register tiles in a private block
 // (stack, L1) and transforms them out. Global (ceil(slices / per_item) * co blocks, tile blocks), local
 // (1, 1): consecutive work-groups are the co blocks (then the slices) of one tile block, so its V, read
 // from memory once, serves them from cache.

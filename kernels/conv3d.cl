@@ -148,22 +148,29 @@ __kernel void conv3d(__global const storage_t* restrict in, int in_off,
 // work-item walks TZ output planes. Same weight layout with GCO = TCO.
 // Options: TCO (any >= 1), NV (1, 2), TH >= 1, TZ >= 1.
 
+// XROW's mode 3, the rare narrow or ragged block: a function of its own, not inlined, so that its
+// 16 * NV + 2 checked scalar loads are compiled once instead of in every copy of the row loop.
+static __attribute__((noinline)) void xrow_checked(__global const storage_t* s, int ox0, int IW, float16* xl,
+                                                   float16* xc, float16* xr) {
+  float e[16 * NV + 2];
+  for (int j = 0; j < 16 * NV + 2; ++j) {
+    const int x = ox0 - 1 + j;
+    e[j] = (x >= 0 && x < IW) ? SLOAD(x, s) : 0.0f;
+  }
+  for (int b = 0; b < NV; ++b) {
+    xl[b] = vload16(0, e + 16 * b);
+    xc[b] = vload16(0, e + 16 * b + 1);
+    xr[b] = vload16(0, e + 16 * b + 2);
+  }
+}
+
 // Loads the three shifted vectors xl[b][i] = x[x0 + i - 1], xc[b][i] = x[x0 + i], xr[b][i] = x[x0 + i + 1]
 // of row s for each block b (x0 = ox0 + 16 * b; zero outside [0, IW)). MODE 0: interior; 1: ox0 == 0 (left
 // edge); 2: ox0 + 16 * NV == IW (right edge); 3: anything else (checked scalar loads).
 #define XROW(MODE)                                                                              \
   float16 xl[NV], xc[NV], xr[NV];                                                               \
   if ((MODE) == 3) {                                                                            \
-    float e[16 * NV + 2];                                                                       \
-    _Pragma("unroll") for (int j = 0; j < 16 * NV + 2; ++j) {                                   \
-      const int x = ox0 - 1 + j;                                                                \
-      e[j] = (x >= 0 && x < IW) ? SLOAD(x, s) : 0.0f;                                           \
-    }                                                                                           \
-    _Pragma("unroll") for (int b = 0; b < NV; ++b) {                                            \
-      xl[b] = vload16(0, e + 16 * b);                                                           \
-      xc[b] = vload16(0, e + 16 * b + 1);                                                       \
-      xr[b] = vload16(0, e + 16 * b + 2);                                                       \
-    }                                                                                           \
+    xrow_checked(s, ox0, IW, xl, xc, xr);                                                       \
   } else {                                                                                      \
     _Pragma("unroll") for (int b = 0; b < NV; ++b) {                                            \
       const int x0 = ox0 + 16 * b;                                                              \

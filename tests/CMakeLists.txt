@@ -22,7 +22,7 @@ if(PSMNET_TEST_TAGS)
 endif()
 # path_guard and build_helper are CLI code (not in the library) with unit tests of their own.
 add_executable(psmnet_tests ${PSMNET_TEST_SOURCES} ${PROJECT_SOURCE_DIR}/src/cli/path_guard.cpp
-               ${PROJECT_SOURCE_DIR}/src/cli/build_helper.cpp)
+               ${PROJECT_SOURCE_DIR}/src/cli/build_helper.cpp ${PROJECT_SOURCE_DIR}/src/cli/claim_table.cpp)
 target_include_directories(psmnet_tests PRIVATE ${PROJECT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(psmnet_tests PRIVATE psmnet OpenCL::OpenCL Catch2::Catch2 nlohmann_json::nlohmann_json)
 target_compile_definitions(psmnet_tests PRIVATE

@@ -174,3 +174,83 @@ TEST_CASE("build helper: the helper dies with infer, also when infer is killed",
   REQUIRE(ended);
   CHECK(((WIFSIGNALED(status) && WTERMSIG(status) == SIGTERM) || (WIFEXITED(status) && WEXITSTATUS(status) == 1)));
 }
+
+TEST_CASE("build helper: the claim table gives each compile to the first party, across processes", "[build_helper]") {
+  cli::ClaimTable infer = cli::ClaimTable::create();
+  REQUIRE(infer);
+  using P = cli::ClaimTable::Party;
+  using C = cli::ClaimTable::Claim;
+  CHECK(infer.claim("a", P::Infer) == C::Mine);
+  CHECK(infer.claim("a", P::Infer) == C::Mine);  // asking again changes nothing
+  // The helper is another process that inherits the descriptor: it sees infer's claims, and infer its.
+  int pipe_fd[2];
+  REQUIRE(pipe(pipe_fd) == 0);
+  const pid_t child = fork();
+  if (child == 0) {
+    cli::ClaimTable helper = cli::ClaimTable::attach(dup(infer.fd()));
+    char r[4] = {char('0' + int(helper.claim("a", P::Helper))), char('0' + int(helper.claim("b", P::Helper))), 0, 0};
+    helper.done("b");
+    r[2] = char('0' + int(helper.claim("b", P::Helper)));
+    (void)!write(pipe_fd[1], r, 3);
+    _exit(0);
+  }
+  char got[4] = {0, 0, 0, 0};
+  REQUIRE(read(pipe_fd[0], got, 3) == 3);
+  int status = 0;
+  waitpid(child, &status, 0);
+  close(pipe_fd[0]), close(pipe_fd[1]);
+  CHECK(got[0] == '0' + int(C::TheirsPending));  // the helper sees infer's "a", not done
+  CHECK(got[1] == '0' + int(C::Mine));           // and takes "b"
+  CHECK(got[2] == '0' + int(C::Mine));           // still its own once done
+  CHECK(infer.claim("b", P::Infer) == C::TheirsDone);
+  infer.done("a");
+  // Not a table: every claim is the caller's, so no one waits.
+  CHECK_FALSE(cli::ClaimTable::attach(-1));
+  CHECK_FALSE(cli::ClaimTable::attach(0));
+  cli::ClaimTable none;
+  CHECK(none.claim("a", P::Helper) == C::Mine);
+}
+
+TEST_CASE("build helper: the helper skips what infer reached, each waits for the other's compile in hand", "[build_helper]") {
+  cli::ClaimTable table = cli::ClaimTable::create();
+  REQUIRE(table);
+  cli::ClaimTable same = cli::ClaimTable::attach(dup(table.fd()));  // as the helper's view
+  REQUIRE(same);
+  using P = cli::ClaimTable::Party;
+  bool infer_running = true, helper_running = true;
+  CompileShare infer = cli::share_through(table, P::Infer, [&] { return helper_running; });
+  CompileShare helper = cli::share_through(same, P::Helper, [&] { return infer_running; });
+
+  // Infer claims a launch: the helper skips it, pending or done.
+  CHECK(infer.claim(CompileStep::Launch, "k1"));
+  CHECK_FALSE(helper.claim(CompileStep::Launch, "k1"));
+  infer.done(CompileStep::Launch, "k1");
+  CHECK_FALSE(helper.claim(CompileStep::Launch, "k1"));
+  // A build infer has in hand: the helper waits until it is done, then builds (from the cache).
+  CHECK(infer.claim(CompileStep::Build, "p1"));
+  auto t0 = std::chrono::steady_clock::now();
+  std::thread finisher([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    infer.done(CompileStep::Build, "p1");
+  });
+  CHECK(helper.claim(CompileStep::Build, "p1"));
+  const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  finisher.join();
+  CHECK(waited >= 0.19);
+  // What the helper has in hand, infer waits for, launch or build, and then runs itself (from the cache).
+  CHECK(helper.claim(CompileStep::Launch, "k2"));
+  t0 = std::chrono::steady_clock::now();
+  std::thread helper_done([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    helper.done(CompileStep::Launch, "k2");
+  });
+  CHECK(infer.claim(CompileStep::Launch, "k2"));
+  CHECK(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() >= 0.19);
+  helper_done.join();
+  // A helper that is gone is not waited for.
+  CHECK(helper.claim(CompileStep::Build, "p2"));
+  helper_running = false;
+  t0 = std::chrono::steady_clock::now();
+  CHECK(infer.claim(CompileStep::Build, "p2"));
+  CHECK(std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count() < 0.1);
+}

@@ -134,3 +134,50 @@ TEST_CASE("tune skips a candidate the device fails to run and keeps the default"
   CHECK(all.code != 0);
   CHECK(test::count_lines(all.err) == 1);
 }
+
+TEST_CASE("a compile share is asked before each program build and each first launch, and may skip a launch", "[runtime]") {
+  // What psmnet-cl infer and its build helper coordinate through (psmnet::CompileShare): the keys name the
+  // program, its options, the kernel and the work-group size; a launch the share refuses does not run.
+  for (const bool allow : {false, true}) {
+    INFO("launches allowed: " << allow);
+    std::vector<std::string> claims, dones;
+    ocl::Runtime rt("");
+    CompileShare share;
+    share.claim = [&](CompileStep step, const std::string& key) {
+      claims.push_back((step == CompileStep::Build ? "build " : "launch ") + key);
+      return allow || step == CompileStep::Build;
+    };
+    share.done = [&](CompileStep step, const std::string& key) {
+      dones.push_back((step == CompileStep::Build ? "build " : "launch ") + key);
+    };
+    rt.share_compiles(share);
+    cl::Kernel k = rt.kernel("peak", "fma_peak", "-DNACC=3");
+    (void)rt.kernel("peak", "fma_peak", "-DNACC=3");  // built once: no second claim
+    REQUIRE(claims == std::vector<std::string>{"build peak.cl -DNACC=3"});
+    REQUIRE(dones == claims);
+    const std::vector<float> sentinel(16, 7.0f);
+    cl::Buffer out = rt.upload(sentinel, CL_MEM_READ_WRITE);
+    ocl::set_args(k, "fma_peak", out, cl_int(1), 0.5f, 0.5f);
+    rt.enqueue(k, cl::NDRange(8), cl::NDRange(8), "probe");
+    rt.enqueue(k, cl::NDRange(8), cl::NDRange(8), "probe");  // the same work-group function: asked once
+    rt.enqueue(k, cl::NDRange(16), cl::NDRange(4), "probe");  // another work-group size: asked again
+    rt.finish();
+    std::vector<float> got(16);
+    rt.read(out, 0, got.size() * sizeof(float), got.data());
+    CHECK(claims == std::vector<std::string>{"build peak.cl -DNACC=3", "launch peak.cl -DNACC=3 fma_peak 8",
+                                             "launch peak.cl -DNACC=3 fma_peak 4"});
+    if (!allow) {
+      CHECK(dones.size() == 1);  // nothing skipped is reported done
+      CHECK(got == sentinel);    // and nothing ran
+    } else {
+      CHECK(dones == claims);
+      // work-item i: 3 chains from i * 1e-3 + k, one round of x * 0.5 + 0.5, summed over 16 lanes.
+      for (int i = 0; i < 16; ++i) {
+        const float base = float(i) * 1e-3f;
+        float sum = 0.0f;
+        for (int c = 0; c < 3; ++c) sum += (base + float(c)) * 0.5f + 0.5f;
+        CHECK(got[std::size_t(i)] == Approx(16.0f * sum).epsilon(1e-5));
+      }
+    }
+  }
+}

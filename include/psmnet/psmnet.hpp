@@ -15,6 +15,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "psmnet/compile_share.hpp"
 #include "psmnet/error.hpp"
 
 namespace psmnet {
@@ -47,6 +48,9 @@ struct ModelOptions {
   // seconds. The CLI prints a progress line there and, when an idle CPU can take it, starts a helper
   // process that runs Model::warm_kernel_cache beside it. An exception it throws is ignored. Empty = nothing.
   std::function<void()> on_cold_build;
+  // A first run shared with another process compiling the same network (infer and its build helper):
+  // see compile_share.hpp. Empty = this process compiles what it needs, alone.
+  CompileShare compile_share;
   Precision precision = Precision::Fp32;  // of the intermediate tensors (see Precision)
   // Called before each band of a banded inference (InferOptions::max_memory_bytes) with the band's index
   // and the band count: the CLI prints a progress line on a terminal. Empty = nothing.
@@ -229,7 +233,9 @@ class Model {
   // functions the driver compiles at a kernel's first launch land in its on-disk cache (PoCL's, shared
   // between processes) while a Model in another process, which goes first to last, compiles the rest.
   // PoCL compiles under one lock per process, so a second process is the way to use a second core.
-  // Gains nothing where the driver keeps no cache or it is already warm. Throws as Model and infer do.
+  // Gains nothing where the driver keeps no cache or it is already warm: when every program it built itself
+  // came from the driver's cache, it returns once loaded. With ModelOptions::compile_share it skips the
+  // launches the share gives to the other process. Throws as Model and infer do.
   static void warm_kernel_cache(const std::string& checkpoint_path, const ModelOptions& options, int height,
                                 int width, const InferOptions& infer = {});
 

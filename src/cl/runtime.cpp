@@ -292,11 +292,15 @@ cl::Kernel Runtime::kernel(const std::string& program, const std::string& kernel
   auto key = std::make_pair(program, options);
   auto it = programs_.find(key);
   if (it == programs_.end()) {
+    const std::string share_key = program + ".cl " + options;
+    if (share_.claim) share_.claim(CompileStep::Build, share_key);  // may wait for the other process's build
     auto t0 = std::chrono::steady_clock::now();
     const std::string opts = "-cl-std=CL1.2 " + options;
     cl::Program prog = build_program(context_, device_, info_, program, expand_includes(kernel_source(program)), opts,
                                      program_cache_, nullptr);
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (share_.done) share_.done(CompileStep::Build, share_key);
+    program_keys_[prog()] = share_key;
     build_seconds_ += seconds;
     if (cold_build_hook_ && seconds >= kColdBuildSeconds) {
       auto hook = std::move(cold_build_hook_);
@@ -390,12 +394,31 @@ void Runtime::enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const
     launches_->push_back(std::move(l));
     if (!execute_) return;
   }
+  std::string share_key;  // the first launch of this kernel at this work-group size, claimed
+  if (share_.claim) {
+    std::string key = program_keys_[kernel.getInfo<CL_KERNEL_PROGRAM>()()] + " " +
+                      kernel.getInfo<CL_KERNEL_FUNCTION_NAME>().c_str();
+    for (std::size_t i = 0; i < local.dimensions(); ++i) key += " " + std::to_string(local[i]);
+    auto [it, first] = launched_.emplace(key, true);
+    if (first) {
+      // What is queued runs (and compiles) first, so the claim is made when this one's compile starts. An
+      // error here comes back at the caller's own finish, which names the inference.
+      (void)queue_.finish();
+      it->second = share_.claim(CompileStep::Launch, key);
+      if (it->second) share_key = std::move(key);
+    }
+    if (!it->second) return;  // the other process compiles it: this one never launches it
+  }
   cl::Event ev;
   cl_int err = queue_.enqueueNDRangeKernel(kernel, cl::NullRange, global, local, nullptr, profiling_ ? &ev : nullptr);
   if (err != CL_SUCCESS) check(err, "clEnqueueNDRangeKernel(" + label + ")");
   if (!inject_.empty() && inject_ == label && ++inject_count_ >= inject_from_)
     check(CL_OUT_OF_RESOURCES, "clEnqueueNDRangeKernel(" + label + ")" + kInjectedNote);
   if (profiling_) profile_.push_back({label, ev});
+  if (!share_key.empty()) {
+    (void)queue_.finish();
+    if (share_.done) share_.done(CompileStep::Launch, share_key);
+  }
   if (!first_use.empty()) {
     (void)queue_.finish();
     std::fprintf(stderr, "[trace] first enqueue %s (%s): %.3f s\n", first_use.c_str(), label.c_str(),

@@ -13,6 +13,7 @@
 
 #include "cl/opencl.hpp"
 #include "cl/program_cache.hpp"
+#include "psmnet/compile_share.hpp"
 
 namespace psmnet::ocl {
 
@@ -136,6 +137,10 @@ class Runtime {
   void on_cold_build(std::function<void()> hook) { cold_build_hook_ = std::move(hook); }
   // A build from PoCL's cache takes 0.05-0.1 s on a 2-core Xeon, a compile from source 0.3-2 s.
   static constexpr double kColdBuildSeconds = 0.25;
+  // Another process compiling the same network (psmnet::CompileShare): each program build and each first
+  // launch of a kernel at a work-group size is claimed first; a first launch then runs alone on the queue
+  // (the driver compiles when it runs), so that a claim is made when its compile starts.
+  void share_compiles(CompileShare share) { share_ = std::move(share); }
 
  private:
   DeviceInfo info_;
@@ -153,6 +158,9 @@ class Runtime {
   bool trace_ = false;  // PSMNET_TRACE_BUILDS: time each program build and each first enqueue on stderr
   std::string program_log_;  // PSMNET_PROGRAM_LOG: a file that gets "program<TAB>options" per program built
   std::set<std::string> traced_;
+  CompileShare share_;
+  std::map<cl_program, std::string> program_keys_;  // "program.cl options" of each program built here
+  std::map<std::string, bool> launched_;            // the share's launch keys asked for: false = skipped
   std::vector<Launch>* launches_ = nullptr;
   bool execute_ = true;
 };

@@ -10,12 +10,14 @@
 #include <unistd.h>
 
 #include <cerrno>
+#include <chrono>
 #include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <thread>
 #include <vector>
 
 #include "cl/program_cache.hpp"
@@ -36,6 +38,7 @@ CLI::App* add_warm_command(CLI::App& app, WarmOptions& o) {
   c->add_flag("--align-corners", o.align_corners);
   c->add_option("--parent", o.parent);
   c->add_option("--precision", o.precision);
+  c->add_option("--claims-fd", o.claims_fd);
   return c;
 }
 
@@ -53,8 +56,31 @@ int run_warm_command(const WarmOptions& o) {
   InferOptions io;
   io.max_disparity = o.max_disparity;
   io.align_corners = o.align_corners;
+  ClaimTable claims = ClaimTable::attach(o.claims_fd);
+  const pid_t parent = pid_t(o.parent);
+  if (claims)
+    mo.compile_share = share_through(claims, ClaimTable::Party::Helper,
+                                     [parent] { return parent <= 0 || getppid() == parent; });
   Model::warm_kernel_cache(o.weights, mo, o.height, o.width, io);
   return 0;
+}
+
+CompileShare share_through(ClaimTable& table, ClaimTable::Party me, std::function<bool()> other_running) {
+  CompileShare share;
+  share.claim = [&table, me, other_running = std::move(other_running)](CompileStep step, const std::string& key) {
+    ClaimTable::Claim c = table.claim(key, me);
+    if (c == ClaimTable::Claim::TheirsPending && me == ClaimTable::Party::Helper && step == CompileStep::Launch)
+      return false;  // infer has reached this launch: everything before it is infer's too
+    // The other compiles it now: wait for it (one compile takes seconds at most; a minute is a hang).
+    const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    while (c == ClaimTable::Claim::TheirsPending && other_running() && std::chrono::steady_clock::now() < end) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(2));
+      c = table.claim(key, me);
+    }
+    return !(me == ClaimTable::Party::Helper && step == CompileStep::Launch && c != ClaimTable::Claim::Mine);
+  };
+  share.done = [&table](CompileStep, const std::string& key) { table.done(key); };
+  return share;
 }
 
 BuildHelper::~BuildHelper() {
@@ -65,7 +91,14 @@ BuildHelper::~BuildHelper() {
   }
 }
 
-std::string BuildHelper::start(const WarmOptions& o) {
+bool BuildHelper::running() {
+  if (pid_ <= 0) return false;
+  int status = 0;
+  if (waitpid(pid_, &status, WNOHANG) == pid_) pid_ = 0;
+  return pid_ > 0;
+}
+
+std::string BuildHelper::start(const WarmOptions& o, int claims_fd) {
   if (pid_ > 0) return "";
   // Tests: a program that does not exist, so that the spawn itself fails.
   const char* exe = std::getenv("PSMNET_INJECT_HELPER_FAILURE") ? "/nonexistent/psmnet-cl" : "/proc/self/exe";
@@ -76,12 +109,14 @@ std::string BuildHelper::start(const WarmOptions& o) {
   if (!o.device.empty()) args.insert(args.end(), {"--device", o.device});
   if (o.align_corners) args.push_back("--align-corners");
   if (o.precision != "fp32") args.insert(args.end(), {"--precision", o.precision});
+  if (claims_fd >= 0) args.insert(args.end(), {"--claims-fd", "3"});
   std::vector<char*> argv;
   for (auto& a : args) argv.push_back(a.data());
   argv.push_back(nullptr);
   posix_spawn_file_actions_t fa;
   if (int err = posix_spawn_file_actions_init(&fa); err != 0) return std::strerror(err);
   for (int fd : {0, 1, 2}) posix_spawn_file_actions_addopen(&fa, fd, "/dev/null", fd == 0 ? O_RDONLY : O_WRONLY, 0);
+  if (claims_fd >= 0) posix_spawn_file_actions_adddup2(&fa, claims_fd, 3);  // dup2 clears close-on-exec
   pid_t pid = 0;
   const int err = posix_spawn(&pid, exe, &fa, nullptr, argv.data(), environ);
   posix_spawn_file_actions_destroy(&fa);
@@ -173,37 +208,46 @@ std::string kernels_built_stamp(const std::string& device) {
   return home + "/psmnet-cl/kernels-built/" + name;
 }
 
-std::function<void()> FirstRun::hook() {
-  return [this] {
-    compiled_ = true;
+void FirstRun::prepare(ModelOptions& mo) {
+  mo.on_cold_build = [] {
     if (isatty(2)) {
       std::fprintf(stderr, "psmnet-cl: compiling OpenCL kernels for this device (first run only, ~10-30 s)...\n");
       std::fflush(stderr);
     }
-    if (o_.height <= 0) return;
-    const bool built_before = mode_ == HelperMode::Auto && [&] {
-      const std::string stamp = kernels_built_stamp(o_.device);
-      return !stamp.empty() && ::access(stamp.c_str(), F_OK) == 0;
-    }();
-    const HelperChoice c = choose_helper(mode_, built_before, usable_cpus(), int(sysconf(_SC_NPROCESSORS_ONLN)),
-                                         mode_ == HelperMode::Auto ? runnable_threads() : -1);
-    if (!c.start) {
-      if (tracing()) std::fprintf(stderr, "[trace] build helper: not started: %s\n", c.why.c_str());
-      return;
-    }
-    const std::string failed = helper_.start(o_);
-    if (!failed.empty())
-      std::fprintf(stderr, "psmnet-cl: could not start the build helper (%s); compiling in this process only\n",
-                   failed.c_str());
-    else if (tracing())
-      std::fprintf(stderr, "[trace] build helper: started: %s\n", c.why.c_str());
   };
+  if (o_.height <= 0) return;
+  // Decided before the Model builds anything, so that both processes start compiling at once; where the
+  // driver's cache is warm after all (no stamp, as after bench or eval), the helper finds every program
+  // built and ends (Model::warm_kernel_cache).
+  // Threads ready to run are counted first: the stamp's device lookup starts the driver's worker threads.
+  const int runnable = mode_ == HelperMode::Auto ? runnable_threads() : -1;
+  const bool built_before = mode_ == HelperMode::Auto && [&] {
+    const std::string stamp = kernels_built_stamp(o_.device);
+    return !stamp.empty() && ::access(stamp.c_str(), F_OK) == 0;
+  }();
+  const HelperChoice c =
+      choose_helper(mode_, built_before, usable_cpus(), int(sysconf(_SC_NPROCESSORS_ONLN)), runnable);
+  if (!c.start) {
+    if (tracing()) std::fprintf(stderr, "[trace] build helper: not started: %s\n", c.why.c_str());
+    return;
+  }
+  claims_ = ClaimTable::create();
+  const std::string failed = helper_.start(o_, claims_ ? claims_.fd() : -1);
+  if (!failed.empty()) {
+    std::fprintf(stderr, "psmnet-cl: could not start the build helper (%s); compiling in this process only\n",
+                 failed.c_str());
+    return;
+  }
+  if (tracing()) std::fprintf(stderr, "[trace] build helper: started: %s\n", c.why.c_str());
+  if (claims_)
+    mo.compile_share = share_through(claims_, ClaimTable::Party::Infer, [this] { return helper_.running(); });
 }
 
 void FirstRun::succeeded() {
-  if (!compiled_) return;
+  // Also after a run that compiled nothing (the cache was warm, as after bench or eval): the next run then
+  // starts no helper that would only find everything built.
   const std::string stamp = kernels_built_stamp(o_.device);
-  if (stamp.empty()) return;
+  if (stamp.empty() || ::access(stamp.c_str(), F_OK) == 0) return;
   std::error_code ec;
   std::filesystem::create_directories(std::filesystem::path(stamp).parent_path(), ec);
   // Its existence is the record; the text is for whoever looks.

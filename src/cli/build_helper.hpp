@@ -1,12 +1,13 @@
 // A fast first run: on an empty PoCL kernel cache, `infer` compiles ~15 programs and their work-group
-// functions (~1 s each on a 2-core Xeon) under PoCL's one compiler lock per process. When a build misses
-// the cache, infer starts a helper: this binary again, with the hidden subcommand __warm-kernels, which
-// runs psmnet::Model::warm_kernel_cache (the network last to first) so that the two processes compile from
-// both ends into the shared on-disk cache. The helper is only ever an optimisation: its output goes to
-// /dev/null, its failure is ignored, and it is stopped when the run ends (and dies with infer if that is
-// killed). By default it is started only where it can help: no earlier run built this device's kernels
-// (a stamp file, see kernels_built_stamp), at least two CPUs are ours and one of them is idle; it costs
-// ~50% more CPU in all (both load the model, and some compiles are done twice).
+// functions (~1 s each) under PoCL's one compiler lock per process. On a first run infer starts a helper
+// before anything is built: this binary again, with the hidden subcommand __warm-kernels, which runs
+// psmnet::Model::warm_kernel_cache (the network last to first) so that the two processes compile from both
+// ends into the shared on-disk cache, splitting the compiles through a ClaimTable (neither compiles what
+// the other has in hand). The helper is only ever an optimisation: its output goes to /dev/null, its
+// failure is ignored, and it is stopped when the run ends (and dies with infer if that is killed). By
+// default it is started only where it can help: no earlier run on this device ended well (a stamp file,
+// see kernels_built_stamp), at least two CPUs are ours and one of them is idle; it costs ~10% more CPU
+// in all (both load the model and initialise the driver).
 #pragma once
 #include <sys/types.h>
 
@@ -14,6 +15,7 @@
 #include <functional>
 #include <string>
 
+#include "cli/claim_table.hpp"
 #include "psmnet/psmnet.hpp"
 
 namespace psmnet::cli {
@@ -24,6 +26,7 @@ struct WarmOptions {
   bool align_corners = false;
   long parent = 0;  // the infer process; the helper stops when it is gone
   std::string precision = "fp32";  // the run's storage precision: the helper warms the same programs
+  int claims_fd = -1;  // the helper: infer's ClaimTable, inherited (-1: none, compile what it reaches)
 };
 
 // The hidden subcommand (not in --help): psmnet-cl __warm-kernels --weights ... --height H --width W ...
@@ -38,8 +41,11 @@ class BuildHelper {
   BuildHelper(const BuildHelper&) = delete;
   BuildHelper& operator=(const BuildHelper&) = delete;
   ~BuildHelper();
-  // Best effort: "" when started, else why not (strerror's text).
-  std::string start(const WarmOptions& o);
+  // Best effort: "" when started, else why not (strerror's text). claims_fd: a ClaimTable's descriptor
+  // the helper gets as its fd 3 (-1: none).
+  std::string start(const WarmOptions& o, int claims_fd = -1);
+  // Started and not yet ended (reaps it when it has).
+  bool running();
 
  private:
   pid_t pid_ = 0;
@@ -52,10 +58,10 @@ struct HelperChoice {
   bool start = false;
   std::string why;  // one phrase, for PSMNET_TRACE_BUILDS
 };
-// The decision at the first build that missed the kernel cache. built_before: a stamp says a run on this
-// device already built all its kernels (so the few compiles left do not pay for a second process).
+// The decision, made before the Model loads. built_before: a stamp says a run on this
+// device already ended well, so its kernels are built (the few compiles left do not pay for a second process).
 // usable_cpus: the CPUs this process may run on; online_cpus and runnable (threads ready to run on the
-// whole host, this compiling one included, /proc/stat's procs_running) tell whether one of them is idle,
+// whole host, this one included, /proc/stat's procs_running) tell whether one of them is idle,
 // as the helper only pays with an idle core. A negative count is unknown and does not stop the helper.
 HelperChoice choose_helper(HelperMode mode, bool built_before, int usable_cpus, int online_cpus, int runnable);
 
@@ -66,22 +72,29 @@ HelperChoice choose_helper(HelperMode mode, bool built_before, int usable_cpus, 
 // or no such device. PoCL's cache itself is the authority; the stamp only says when not to start the helper.
 std::string kernels_built_stamp(const std::string& device);
 
-// Owns the first-run state of one single-pair infer: the ModelOptions::on_cold_build hook (a progress line
-// on stderr when it is a terminal, and the helper as choose_helper says, none when o.height is 0) and, once
-// the run has succeeded after compiling, the stamp. Declared before the Model: the helper is stopped after
-// the Model is gone.
+// Owns the first-run state of one single-pair infer: the helper, started before the Model loads as
+// choose_helper says (none when o.height is 0), the table the two share their compiles through, the
+// progress line on stderr (a terminal) at the first build that misses the cache and, once the run has
+// succeeded, the stamp. Declared before the Model: the helper is stopped after the Model
+// is gone.
 class FirstRun {
  public:
   FirstRun(HelperMode mode, WarmOptions o) : mode_(mode), o_(std::move(o)) {}
-  std::function<void()> hook();
-  // Call after the run's outputs are written: a run that compiled writes the stamp (best effort).
+  // Starts the helper (if any) and sets the Model's on_cold_build and, with a helper, compile_share.
+  void prepare(ModelOptions& mo);
+  // Call after the run's outputs are written: writes the stamp where there is none (best effort).
   void succeeded();
 
  private:
   HelperMode mode_;
   WarmOptions o_;
+  ClaimTable claims_;
   BuildHelper helper_;
-  bool compiled_ = false;
 };
+
+// The helper's side of the share (run_warm_command): it skips a launch that infer has claimed (infer,
+// going first to last, is past it) and waits for a build infer has in hand; infer's side waits for
+// whatever the helper has in hand. `other_running` says whether the other process is still there.
+CompileShare share_through(ClaimTable& table, ClaimTable::Party me, std::function<bool()> other_running);
 
 }  // namespace psmnet::cli

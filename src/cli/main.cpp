@@ -329,7 +329,7 @@ int main(int argc, char** argv) {
         check_batch_paths(batch, all_pairs, weights);
         std::vector<Pair> pairs = select_batch_shard(batch, all_pairs);
         psmnet::cli::FirstRun first_run(psmnet::cli::HelperMode::Off, {});  // progress line only
-        mo.on_cold_build = first_run.hook();
+        first_run.prepare(mo);
         psmnet::Model model(weights, mo);
         run_batch(model, io, batch, pairs);
         return kOk;
@@ -364,7 +364,7 @@ int main(int argc, char** argv) {
       // Declared before the Model: its helper is stopped after the Model is gone.
       psmnet::cli::FirstRun first_run(build_helper ? HelperMode::On : no_build_helper ? HelperMode::Off : HelperMode::Auto,
                                       {weights, model_name, device, left.rows, left.cols, max_disp, align_corners, 0, precision});
-      mo.on_cold_build = first_run.hook();
+      first_run.prepare(mo);
       if (isatty(2))  // a progress line per band on a terminal
         mo.on_band = [](int band, int bands) { std::fprintf(stderr, "\r\033[Kband %d/%d", band + 1, bands); };
       auto t0 = std::chrono::steady_clock::now();

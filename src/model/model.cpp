@@ -171,6 +171,7 @@ struct Model::Impl {
   static ocl::Runtime runtime(const ModelOptions& o) {
     ocl::Runtime r(o.device, o.profiling);
     if (o.on_cold_build) r.on_cold_build(o.on_cold_build);
+    if (o.compile_share.claim) r.share_compiles(o.compile_share);
     return r;
   }
 
@@ -286,7 +287,15 @@ TuneReport tune(const TuneOptions& o, const std::function<void(const TunedLayerC
 
 void Model::warm_kernel_cache(const std::string& checkpoint_path, const ModelOptions& options, int height, int width,
                        const InferOptions& infer) {
-  Impl m(checkpoint_path, options, /*reverse=*/true);
+  // Every program this process built came from the driver's cache: the cache is warm, nothing to do.
+  bool cold = false;
+  ModelOptions o = options;
+  o.on_cold_build = [&cold, user = options.on_cold_build] {
+    cold = true;
+    if (user) user();
+  };
+  Impl m(checkpoint_path, o, /*reverse=*/true);
+  if (!cold) return;
   model::GraphOptions go = graph_options(height, width, infer, options.precision, m.loaded);
   model::validate_size(m.loaded.arch, go);
   model::Plan& p = m.plans.get(m.rt, m.loaded.arch, go, m.loaded.weights_bytes, m.loaded.layers, m.loaded.node_tiles);

@@ -49,7 +49,7 @@ bool Conv3dWinograd::supports(const Conv3dSpec& s) { return s.cin >= 1 && s.cout
 bool Conv3dWinograd::considered(const Conv3dSpec& s) { return supports(s) && s.cin >= 32 && s.cout >= 32; }
 
 // Winograd where a depth chunk of at least 3 output slices fits the workspace budget. Measured with the
-// fused kernels (wino3d_input + wino3d_gemm_output), psmnet-kernel-bench conv3d_size/..., 3 randomly
+// fused kernels (wino_input + wino3d_gemm_output), psmnet-kernel-bench conv3d_size/..., 3 randomly
 // interleaved repetitions, medians, quiet 2-core Xeon (AVX-512), PoCL 3.1, Winograd / direct time:
 //   384x1248 D=192: 32->32 at 48x96x312 0.85 (chunk 3: 259 vs 303 ms), 64->64 at 24x48x156 0.74 (chunk 4).
 // Before the fusion (shared host, 5 repetitions): 256x512 32->32 at 48x64x128 0.45, 64->64 at 24x32x64 0.39,
@@ -153,7 +153,7 @@ Conv3dWinograd::Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const s
   // Float: the 2D op's program. Half (fp16 storage): its half variant (half tensors; U, V float). The
   // input transform reads the input, the fused kernel writes the output and reads the residual: each
   // takes the program of its tensors' storage, so a mix needs no new one.
-  input_ = rt.kernel("conv2d_winograd", "wino3d_input", opts + storage_define(s.storage));
+  input_ = rt.kernel("conv2d_winograd", "wino_input", opts + storage_define(s.storage));
   gemm_output_ = rt.kernel("conv2d_winograd", "wino3d_gemm_output", opts + storage_define(s.out_storage));
 }
 
@@ -197,9 +197,10 @@ void Conv3dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
     const int n = std::min(chunk, D - d0);
     for (int z = d0 == 0 ? -1 : d0 + 1; z <= d0 + n; ++z) {
       const bool inside = z >= 0 && z < D;  // H = 0: the transform of a zero slice
-      ocl::set_args(input_, "wino3d_input " + label, *in.buffer, cl_int(in.offset + (inside ? z : 0) * HW),
+      ocl::set_args(input_, "wino_input " + label, *in.buffer, cl_int(in.offset + (inside ? z : 0) * HW),
                     *workspace.buffer, cl_int(v_off + (z + 1) % ring * slot), cl_int(s.cin), cl_int(inside ? H : 0),
-                    cl_int(W), cl_int(l.th), cl_int(l.twg), ps, bs, cs_in);
+                    cl_int(W), cl_int(1), cl_int(1), cl_int(l.th), cl_int(l.twg), cl_int(tiles_.nt), bs,
+                    cl_int(tiles_.nt * kGroup), ps, cs_in, cl_int(0));
       rt.enqueue(input_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cin, 32)), local, label);
     }
     // Few tile and co blocks (the hourglasses' 64-channel layers): one slice per work-item, so that both

@@ -3,8 +3,9 @@
 // the add, residual possibly the output itself). out[d] = sum_kd conv2d(in[d + kd - 1], W[:, :, kd]).
 //
 // Two kernels of kernels/conv2d_winograd.cl (the 2D op's program, built with nt 2 for the default tile):
-// wino3d_input transforms one input slice into V, laid out [tile block][36][slot][cin][16 * nt] so that a
-// GEMM tile block's rows are contiguous; wino3d_gemm_output runs, per chunk of output slices, the GEMM
+// wino_input (the 2D op's input transform, with strides for this layout, so its work-group function is
+// compiled once for both) transforms one input slice into V, laid out [tile block][36][slot][cin][16 * nt]
+// so that a GEMM tile block's rows are contiguous; wino3d_gemm_output runs, per chunk of output slices, the GEMM
 // with K = 3 * cin (the slots of slices d - 1, d, d + 1; U = G g G^T, transformed on the host in double,
 // is [36][cout][3 * cin]) and the output transform with bias, residual and ReLU in one work-item, so the
 // GEMM output M never goes to memory. V is a ring of depth_chunk + 2 slots (zero slices past the depth

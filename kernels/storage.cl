@@ -2,8 +2,7 @@
 // not a program of its own): how an arena tensor element is stored. The host adds -DSTORAGE_HALF=1 for fp16 storage (psmnet::Precision::Fp16Storage):
 // tensors are then `half` in memory, read with vload_half* and written with vstore_half*_rte (round to
 // nearest even), which are core OpenCL and need no cl_khr_fp16. All arithmetic stays float. Without the
-// option (fp32, the default) the macros are the plain float loads and stores the kernels used before,
-// so the fp32 code is unchanged.
+// option (fp32, the default) the macros are plain float loads and stores.
 //   SLOAD(i, p)            element i of p, as float
 //   SSTORE(v, i, p)        p[i] = v
 //   SLOADN(N, i, p)        floatN from p + i * N (N = 2, 4, 8, 16), as vloadN

@@ -176,6 +176,12 @@ MemoryReport plan_memory(Architecture architecture, int height, int width, int m
                          const std::string& device = "", Precision precision = Precision::Fp32,
                          std::size_t max_memory_bytes = 0, int band_rows = 0);
 
+// The size check infer makes before anything runs, without a device or a checkpoint: throws
+// Error(InvalidArgument) with its one-line reason when a height x width image (<= 0: the smallest size,
+// to check max_disparity alone) cannot run on `architecture` with that max disparity (Auto: the rules
+// both architectures share).
+void check_input_size(Architecture architecture, int height, int width, int max_disparity);
+
 // The one name table of the architectures: "auto", "stackhourglass", "basic".
 const char* architecture_name(Architecture a);
 // The inverse of architecture_name; throws Error(InvalidArgument) for any other name.

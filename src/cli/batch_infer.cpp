@@ -20,7 +20,6 @@
 #include "cli/progress.hpp"
 #include "io/array_io.hpp"
 #include "io/files.hpp"
-#include "model/architecture.hpp"
 
 namespace fs = std::filesystem;
 
@@ -226,10 +225,7 @@ void check_batch_paths(const BatchInputs& b, const std::vector<Pair>& pairs, con
 
 void run_batch(Model& model, const InferOptions& options, const BatchInputs& b, const std::vector<Pair>& pairs) {
   // Options wrong for every pair fail once here, not as one skip per pair.
-  model::GraphOptions go;
-  go.height = go.width = 256;
-  go.max_disparity = options.max_disparity;
-  model::validate_size(model.architecture(), go);
+  check_input_size(model.architecture(), 0, 0, options.max_disparity);
   std::error_code ec;
   fs::create_directories(b.out_dir, ec);
   if (!fs::is_directory(b.out_dir, ec)) throw Error(ErrorCode::Io, "cannot create --out-dir '" + b.out_dir + "'");

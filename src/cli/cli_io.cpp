@@ -13,7 +13,6 @@
 #include <vector>
 
 #include "io/array_io.hpp"
-#include "model/architecture.hpp"
 #include "psmnet/error.hpp"
 
 namespace fs = std::filesystem;
@@ -129,11 +128,7 @@ cv::Mat read_image(const std::string& path) {
 }
 
 void check_size_and_disparity(psmnet::Architecture requested, int height, int width, int max_disparity) {
-  model::GraphOptions go;
-  go.height = height > 0 ? height : 256;
-  go.width = width > 0 ? width : 256;
-  go.max_disparity = max_disparity;
-  model::validate_size(requested == psmnet::Architecture::Auto ? psmnet::Architecture::Basic : requested, go);
+  psmnet::check_input_size(requested, height, width, max_disparity);
 }
 
 void check_output_path(const std::string& path) {

@@ -24,7 +24,6 @@
 #include "io/array_io.hpp"
 #include "io/files.hpp"
 #include "io/sha256.hpp"
-#include "model/architecture.hpp"
 #include "psmnet/psmnet.hpp"
 
 namespace fs = std::filesystem;
@@ -208,10 +207,7 @@ void run_eval_command(const EvalOptions& o) {
   Model model(o.weights, mo);
   const std::string weights_sha256 = o.json.empty() ? "" : io::sha256_file(o.weights);
   // Options wrong for every image fail once here, not as one skip per sample.
-  model::GraphOptions go;
-  go.height = go.width = 256;
-  go.max_disparity = o.max_disparity;
-  model::validate_size(model.architecture(), go);
+  check_input_size(model.architecture(), 0, 0, o.max_disparity);
 
   const std::string note = shard_note(shard, samples.size(), before_shard);
   std::cout << "eval " << o.dataset << ": " << samples.size() << " of " << listed << " samples under '" << o.root

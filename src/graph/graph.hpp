@@ -7,12 +7,12 @@
 #include <string>
 #include <vector>
 
-#include "model/op_list.hpp"
+#include "graph/op_list.hpp"
 #include "ops/storage.hpp"
 
 namespace psmnet::graph {
 
-// The ops are the op table's (model/op_list.hpp); the graph only names them.
+// The ops are the op table's (graph/op_list.hpp); the graph only names them.
 enum class OpType {
 #define PSMNET_OP_ENUM(name, text) name,
   PSMNET_OPS(PSMNET_OP_ENUM)
@@ -54,7 +54,7 @@ struct Node {
   std::string layer;        // key into Graph::layers for ops with weights, else ""
   std::vector<int> inputs;  // tensor ids read (Conv: [in] or [in, residual]; CostVolumeConv3d, CostVolumeSplit: [left, right])
   int output = -1;          // tensor id written
-  int workspace = -1;       // >= 0: scratch tensor alive only during this node (the Winograd ops' V and M)
+  int workspace = -1;       // >= 0: scratch tensor alive only during this node (Winograd V and M, the split cost volume's maps)
   int param = 0;            // AvgPool: kernel; Preprocess: 0 left / 1 right; Regression: maxdisp
   double flops = 0;         // direct-convolution FLOPs (multiply-add = 2)
   std::size_t bytes = 0;    // bytes read + written, weights included, assuming no cache reuse across ops

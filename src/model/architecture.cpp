@@ -40,10 +40,19 @@ Extent times(Extent e, int f) { return {e.base, e.div * f}; }
 Extent halved(Extent e, int f) { return {e.base, e.div / f}; }
 
 // Records the size-free network: tensors with channels and extents, layers, nodes (no FLOPs or bytes yet).
+// Builder::conv3d's flags.
+enum Conv3dFlags : unsigned {
+  kBn = 1,         // BatchNorm folded into it (no bias of its own)
+  kRelu = 2,       // ReLU after the (residual) add
+  kDirect = 4,     // never the 3D Winograd (no workspace; see classifier)
+  kInPlace = 8,    // the output over the residual (the op allows it), with no tensor of its own
+  kFloatOut = 16,  // the output stays float with fp16 storage (see hourglass and classifier)
+};
+
 class Builder {
  public:
-  Builder(Network& n, bool winograd, bool winograd3d, bool half_storage)
-      : n_(n), winograd_(winograd), winograd3d_(winograd3d), half_storage_(half_storage) {}
+  Builder(Network& n, const GraphOptions& o)
+      : n_(n), winograd_(o.winograd), winograd3d_(o.winograd3d), half_storage_(o.half_storage) {}
 
   int tensor(const std::string& name, int c, Extent d, Extent h, Extent w) {
     NetTensor t;
@@ -112,18 +121,15 @@ class Builder {
     add(OpType::Conv2dWinograd, side + path, path, ins, out);
     // Scratch for V and M, alive during this node only: the planner puts it where memory is free then.
     n_.nodes.back().workspace = tensor(side + path + ".workspace", 0, {}, {}, {});
-    n_.tensors.back().workspace = true;
     n_.tensors.back().half = false;
     return out;
   }
 
-  // allow_winograd = false keeps the layer direct (no workspace; see classifier).
-  // in_place: write the output over the residual (the op allows it), with no tensor of its own.
-  // float_out: the output stays float with fp16 storage (see hourglass and classifier).
-  int conv3d(const std::string& path, bool bn, int in, int cout, int stride, bool relu, int residual = -1,
-             bool allow_winograd = true, bool in_place = false, bool float_out = false) {
+  // A 3x3x3 conv (pad 1) with the Conv3dFlags of `flags`, adding `residual` (-1: none) before the ReLU.
+  int conv3d(const std::string& path, int in, int cout, int stride, unsigned flags, int residual = -1) {
+    const bool allow_winograd = !(flags & kDirect), in_place = flags & kInPlace, float_out = flags & kFloatOut;
     const NetTensor x = info(in);
-    layer(path, OpType::Conv3d, bn, x.c, cout, 3, stride, 1, 1, relu);
+    layer(path, OpType::Conv3d, flags & kBn, x.c, cout, 3, stride, 1, 1, flags & kRelu);
     int out = in_place ? residual : tensor(path, cout, times(x.d, stride), times(x.h, stride), times(x.w, stride));
     if (float_out) set_half(out, false);
     std::vector<int> ins{in};
@@ -138,7 +144,6 @@ class Builder {
     add(OpType::Conv3dWinograd, path, path, ins, out);
     // A ring of transformed depth slices, V (a chunked workspace), alive during this node only; sized per graph.
     n_.nodes.back().workspace = tensor(path + ".workspace", 0, {}, {}, {});
-    n_.tensors.back().workspace = true;
     n_.tensors.back().half = false;  // V stays float (ops::Conv3dWinograd)
     return out;
   }
@@ -217,10 +222,10 @@ HourglassOut hourglass(Builder& b, const std::string& p, int x, int presqu, int 
   // With fp16 storage, conv1, conv3 and conv4 write float: 64-channel tensors at 1/8 and 1/16 of the cost
   // volume, alive inside the hourglass only (not at the memory peak), whose half rounding moved sh_full's
   // disparity by ~2e-3 px mean.
-  int out = b.conv3d(p + ".conv1.0", true, x, 64, 2, true, -1, true, false, /*float_out=*/true);
-  int pre = b.conv3d(p + ".conv2", true, out, 64, 1, true, postsqu);  // relu(bn(conv) [+ postsqu])
-  out = b.conv3d(p + ".conv3.0", true, pre, 64, 2, true, -1, true, false, /*float_out=*/true);
-  out = b.conv3d(p + ".conv4.0", true, out, 64, 1, true, -1, true, false, /*float_out=*/true);
+  int out = b.conv3d(p + ".conv1.0", x, 64, 2, kBn | kRelu | kFloatOut);
+  int pre = b.conv3d(p + ".conv2", out, 64, 1, kBn | kRelu, postsqu);  // relu(bn(conv) [+ postsqu])
+  out = b.conv3d(p + ".conv3.0", pre, 64, 2, kBn | kRelu | kFloatOut);
+  out = b.conv3d(p + ".conv4.0", out, 64, 1, kBn | kRelu | kFloatOut);
   int post = b.deconv3d(p + ".conv5", out, 64, true, presqu >= 0 ? presqu : pre);
   out = b.deconv3d(p + ".conv6", post, 32, false, skip);
   return {out, pre, post};
@@ -233,23 +238,23 @@ int classifier(Builder& b, const std::string& p, int x, int residual) {
   // previous one, which nothing reads afterwards (a float cost is 5.8 MB there): arena + weights then
   // stay within 0.4 GB.
   const bool half = b.half_storage();
-  int y = b.conv3d(p + ".0", true, x, 32, 1, true, -1, /*allow_winograd=*/!half);
+  int y = b.conv3d(p + ".0", x, 32, 1, kBn | kRelu | (half ? kDirect : 0u));
   // Its output, the cost the regression's softmax reads, stays float with fp16 storage: half's 11 bits move
   // logits of O(10) by up to ~1e-2, which moves a flat softmax's expected disparity by a good part of a pixel.
-  return b.conv3d(p + ".2", false, y, 1, 1, false, residual, true, /*in_place=*/half && residual >= 0,
-                  /*float_out=*/true);
+  return b.conv3d(p + ".2", y, 1, 1, kFloatOut | (half && residual >= 0 ? kInPlace : 0u), residual);
 }
 
 }  // namespace
 
-Network network(Architecture a, bool winograd, bool winograd3d, bool confidence, bool half_storage,
-                bool cost_volume_split, NetworkPart part) {
+Network network(Architecture a, const GraphOptions& o) {
+  const bool confidence = o.confidence, cost_volume_split = o.cost_volume_split;
+  const NetworkPart part = o.part;
   if (a != Architecture::StackHourglass && a != Architecture::Basic)
     throw Error(ErrorCode::InvalidArgument,
                 std::string("a network needs a concrete architecture (stackhourglass or basic), not ") + architecture_name(a));
   Network n;
   n.architecture = a;
-  Builder b(n, winograd, winograd3d, half_storage);
+  Builder b(n, o);
   const Extent hp{Extent::PaddedHeight}, wp{Extent::PaddedWidth};
   int feats[2];
   for (int side = 0; side < 2; ++side) {
@@ -283,12 +288,11 @@ Network network(Architecture a, bool winograd, bool winograd3d, bool confidence,
   b.add(cv, "dres0.0", "dres0.0", {feats[0], feats[1]}, x, 0, {Extent::MaxDisparity, 4});
   if (cost_volume_split) {  // its 2D maps and edge columns, alive during this node only (float)
     n.nodes.back().workspace = b.tensor("dres0.0.workspace", 0, {}, {}, {});
-    n.tensors.back().workspace = true;
     n.tensors.back().half = false;
   }
-  int c = b.conv3d("dres0.2", true, x, 32, 1, true);
-  x = b.conv3d("dres1.0", true, c, 32, 1, true);
-  int cost0 = b.conv3d("dres1.2", true, x, 32, 1, false, c);
+  int c = b.conv3d("dres0.2", x, 32, 1, kBn | kRelu);
+  x = b.conv3d("dres1.0", c, 32, 1, kBn | kRelu);
+  int cost0 = b.conv3d("dres1.2", x, 32, 1, kBn, c);
 
   int cost3;
   if (a == Architecture::StackHourglass) {
@@ -302,8 +306,8 @@ Network network(Architecture a, bool winograd, bool winograd3d, bool confidence,
   } else {
     for (int k = 2; k <= 4; ++k) {
       const std::string p3 = "dres" + std::to_string(k);
-      int y = b.conv3d(p3 + ".0", true, cost0, 32, 1, true);
-      cost0 = b.conv3d(p3 + ".2", true, y, 32, 1, false, cost0);
+      int y = b.conv3d(p3 + ".0", cost0, 32, 1, kBn | kRelu);
+      cost0 = b.conv3d(p3 + ".2", y, 32, 1, kBn, cost0);
     }
     cost3 = classifier(b, "classify", cost0, -1);
   }
@@ -335,7 +339,7 @@ int Extent::of(const GraphOptions& o, const ops::PaddedSize& p) const {
 
 graph::Graph build_graph(Architecture a, const GraphOptions& o) {
   validate_size(a, o);
-  return instantiate(network(a, o.winograd, o.winograd3d, o.confidence, o.half_storage, o.cost_volume_split, o.part), o);
+  return instantiate(network(a, o), o);
 }
 
 graph::Graph instantiate(const Network& n, const GraphOptions& o) {
@@ -419,7 +423,9 @@ bool runs_winograd3d(const LayerSpec& spec, int h, int w, const GraphOptions& o)
 }
 
 std::map<std::string, LayerSpec> architecture_layers(Architecture a, bool half_storage) {
-  return network(a, true, true, false, half_storage).layers;
+  GraphOptions o;
+  o.half_storage = half_storage;
+  return network(a, o).layers;
 }
 
 std::vector<std::pair<std::string, std::vector<long long>>> expected_tensors(Architecture a) {

@@ -66,7 +66,6 @@ struct NetTensor {
   int c = 1;  // a workspace's floats are set per size from the op table (workspace_floats)
   Extent d, h, w;
   int parent = -1, channel_offset = 0;
-  bool workspace = false;
   bool half = false;  // held as half with GraphOptions::half_storage (a slice: as its parent)
 };
 
@@ -85,10 +84,10 @@ struct Network {
   std::map<std::string, int> named_outputs;  // "feat_left", "feat_right", "cost_final"
 };
 
-// The network of a concrete architecture; winograd, confidence, half_storage and cost_volume_split as in
-// GraphOptions (half_storage sets the 3D layers' LayerSpec::storage and keeps the classifiers' first conv direct).
-Network network(Architecture a, bool winograd, bool winograd3d, bool confidence, bool half_storage = false,
-                bool cost_volume_split = true, NetworkPart part = NetworkPart::Whole);
+// The network of a concrete architecture for GraphOptions' winograd, winograd3d, confidence, half_storage,
+// cost_volume_split and part (half_storage sets the 3D layers' LayerSpec::storage and keeps the
+// classifiers' first conv direct); the sizes in o do not matter here.
+Network network(Architecture a, const GraphOptions& o);
 // The graph of that network for one size (validate_size first). keep_intermediates keeps the named outputs.
 // A layer that may run as 3D Winograd (LayerSpec type Conv3dWinograd) gets a Conv3dWinograd node with its
 // workspace where runs_winograd3d, else a direct Conv3d node without one (the loaded op runs either).

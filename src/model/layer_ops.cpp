@@ -6,6 +6,7 @@
 #include <stdexcept>
 
 #include "model/tile_cache.hpp"
+#include "model/tile_candidates.hpp"
 #include "ops/avg_pool.hpp"
 #include "ops/conv2d_winograd.hpp"
 #include "ops/conv3d.hpp"
@@ -206,83 +207,11 @@ struct RegressionOp : LayerOp {
   }
 };
 
-// --- tiles per op ----------------------------------------------------------------------------------------
-
-ops::Conv3dTiles conv3d_default(const ocl::DeviceInfo& d, const ops::Conv3dSpec& s, bool cost_volume) {
-  // The cost-volume entry point has no W-vector kernel: its default is the channel-vector tile.
-  ops::Conv3dTiles t = ops::Conv3d::default_tiles(cost_volume ? ops::Conv3dSpec{s.cin, s.cout, 2, s.relu} : s);
-  ops::detail::default_work_group(d, t.wg_x, t.wg_y);
-  return t;
-}
-
-ops::Deconv3dTiles deconv3d_default(const ocl::DeviceInfo& d, const ops::Deconv3dSpec& s) {
-  ops::Deconv3dTiles t = ops::Deconv3d::default_tiles(s);
-  ops::detail::default_work_group(d, t.wg_x, t.wg_y);
-  return t;
-}
-
-std::vector<ops::Conv2dTiles> conv2d_candidates(const ocl::DeviceInfo& d, const ops::Conv2dSpec& s) {
-  const ops::Conv2dTiles def = ops::Conv2d::resolve(d, s, {});
-  std::vector<ops::Conv2dTiles> c{def};
-  const int cmax = std::min(32, ops::pow2_ceil(s.cout));
-  for (int co : {8, 16, 32})
-    for (int px : d.is_cpu ? std::vector<int>{4, 8, 12, 16} : std::vector<int>{1, 2, 4, 8})
-      if (co <= cmax) c.push_back({co, px, def.wg_x, def.wg_y});
-  return c;
-}
-
-std::vector<ops::Conv3dTiles> conv3d_candidates(const ocl::DeviceInfo& d, const ops::Conv3dSpec& s, bool cost_volume) {
-  const ops::Conv3dTiles def = conv3d_default(d, s, cost_volume);
-  std::vector<ops::Conv3dTiles> c{def};
-  if (s.cout <= 4 && s.stride == 1 && !cost_volume) {
-    for (int vectors : {1, 2})
-      for (int rows : {2, 4, 8})
-        for (int planes : {1, 4, 8, 16}) c.push_back({1, s.cout, vectors, 8, rows, planes, def.wg_x, def.wg_y});
-    return c;
-  }
-  const int co = std::min(16, ops::pow2_ceil(s.cout));
-  const int tiles[][2] = {{1, 8}, {1, 16}, {2, 4}, {2, 6}, {2, 8}, {4, 4}};  // {vectors, w}
-  for (const auto& t : tiles)
-    if (co * t[0] <= std::max(16, 2 * s.cout)) c.push_back({0, co, t[0], t[1], 4, 1, def.wg_x, def.wg_y});
-  return c;
-}
-
-std::vector<ops::Deconv3dTiles> deconv3d_candidates(const ocl::DeviceInfo& d, const ops::Deconv3dSpec& s) {
-  const ops::Deconv3dTiles def = deconv3d_default(d, s);
-  std::vector<ops::Deconv3dTiles> c{def};
-  const int co = std::min(16, ops::pow2_ceil(s.cout));
-  const int tiles[][2] = {{1, 4}, {1, 6}, {1, 8}, {2, 4}, {2, 5}};  // {vectors, x}
-  for (const auto& t : tiles) c.push_back({co, t[0], t[1], def.wg_x, def.wg_y});
-  return c;
-}
+// --- tiles per op (defaults and tune candidates: model/tile_candidates) -------------------------------------
 
 ops::RegressionTiles regression_tiles(const ocl::DeviceInfo& d, const TileSource& src) {
   return pick_tiles(ops::DisparityRegression::schema(), ops::DisparityRegression::resolve(d, {}), src,
                     [&](const ops::RegressionTiles& x) { return ops::DisparityRegression::tile_problem(d, x); });
-}
-
-std::vector<ops::RegressionTiles> regression_candidates(const ocl::DeviceInfo& d) {
-  // Every vector width in the default group, then one-row groups of other widths (each group computes the
-  // disparity taps once, so wider groups share them more); tune then tries its 2D shapes on the best.
-  const ops::RegressionTiles def = ops::DisparityRegression::resolve(d, {});
-  std::vector<ops::RegressionTiles> c{def};
-  for (int vec : {1, 4, 8, 16}) c.push_back({vec, def.wg_x, def.wg_y});
-  for (int wx : {4, 16, 32, 64}) c.push_back({def.vec, wx, 1});
-  c.erase(std::remove_if(c.begin(), c.end(), [&](const ops::RegressionTiles& x) {
-            return !ops::DisparityRegression::tile_problem(d, x).empty();  // a GPU's private-memory budget
-          }),
-          c.end());
-  return c;
-}
-
-// The Winograd GEMM register tiles tune tries (2D and 3D): the default first, then those whose co divides
-// cout (the graph plans the workspace for the default's).
-std::vector<nlohmann::json> winograd_gemm_candidates(const LayerSpec& l, const ops::WinogradTiles& def) {
-  std::vector<ops::WinogradTiles> c{def};
-  for (int co : {4, 8, 16})
-    for (int nt : {1, 2, 3, 4})
-      if (l.cout % co == 0) c.push_back({co, nt, def.wg_x, def.wg_y});
-  return as_json(ops::Conv2dWinograd::schema(), c);
 }
 
 std::string io_string(const LayerSpec& s) { return std::to_string(s.cin) + "->" + std::to_string(s.cout); }
@@ -390,7 +319,7 @@ const OpEntry kTable[] = {
      [](const ocl::DeviceInfo&, const LayerSpec& l) { return ops::Conv2dWinograd::weight_bytes(conv2d_spec(l)); },
      [](const LayerSpec& l) { return "winograd " + io_string(l) + " d" + std::to_string(l.dilation); },
      [](const ocl::DeviceInfo&, const LayerSpec& l) {
-       return winograd_gemm_candidates(l, ops::Conv2dWinograd::default_tiles());
+       return as_json(ops::Conv2dWinograd::schema(), winograd_gemm_candidates(l, ops::Conv2dWinograd::default_tiles()));
      },
      [](const LayerSpec& l, int oh, int ow) { return ops::Conv2dWinograd::workspace_floats(conv2d_spec(l), oh, ow); }, 0, conv2d_flops, conv2d_weight_shape, nullptr},
     {OpType::AvgPool, nullptr,
@@ -449,7 +378,7 @@ const OpEntry kTable[] = {
        // Winograd with each GEMM tile, then the direct form (with its own class's tiles); a GPU class never
        // runs the 3D Winograd (GraphOptions::gpu_class): the direct form alone.
        std::vector<nlohmann::json> c;
-       if (d.is_cpu) c = winograd_gemm_candidates(l, ops::Conv3dWinograd::default_tiles());
+       if (d.is_cpu) c = as_json(ops::Conv2dWinograd::schema(), winograd_gemm_candidates(l, ops::Conv3dWinograd::default_tiles()));
        for (nlohmann::json& t : c) t[kAlgorithmField] = true;
        c.push_back({{kAlgorithmField, false}});
        return c;
@@ -489,7 +418,7 @@ const OpEntry kTable[] = {
        return tiles_to_json(ops::DisparityRegression::schema(), regression_tiles(d, src));
      }},
 };
-static_assert(std::size(kTable) == graph::kOpTypeCount, "one op table entry per line of model/op_list.hpp");
+static_assert(std::size(kTable) == graph::kOpTypeCount, "one op table entry per line of graph/op_list.hpp");
 
 }  // namespace
 

@@ -106,6 +106,14 @@ DeviceListing discover_devices() {
 
 std::vector<DeviceDescription> list_devices() { return discover_devices().devices; }
 
+void check_input_size(Architecture architecture, int height, int width, int max_disparity) {
+  model::GraphOptions go;
+  go.height = height > 0 ? height : 256;
+  go.width = width > 0 ? width : 256;
+  go.max_disparity = max_disparity;
+  model::validate_size(architecture == Architecture::Auto ? Architecture::Basic : architecture, go);
+}
+
 MemoryReport plan_memory(Architecture architecture, int height, int width, int max_disparity, const std::string& device,
                          Precision precision, std::size_t max_memory_bytes, int band_rows) {
   if (architecture == Architecture::Auto) architecture = Architecture::StackHourglass;

@@ -60,7 +60,7 @@ Conv3d::Conv3d(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float
 }
 
 Conv3dTiles Conv3d::default_tiles(const Conv3dSpec& spec) {
-  // Measured on PoCL's AVX-512 CPU device (test "[.tune]"), see the report in the commit log:
+  // Measured on PoCL's AVX-512 CPU device (test "[.tune]"):
   // - stride 1: 2 float16 of output channels x 8 voxels along W = 16 accumulator registers; each broadcast
   //   input feeds 6 FMAs, each weight vector 8. 20+ accumulators spill and halve the speed.
   // - stride 2, cout > 32: 4 float16 x 4 voxels (stride 2 reuses each input along W less, so reuse it
@@ -81,6 +81,11 @@ Conv3dTiles Conv3d::default_tiles(const Conv3dSpec& spec) {
     t.planes = 8;
     return t;
   }
+  return channel_vector_tiles(spec);
+}
+
+Conv3dTiles Conv3d::channel_vector_tiles(const Conv3dSpec& spec) {
+  Conv3dTiles t;
   t.co = detail::default_tile_co(spec.cout);
   t.vectors = spec.cout <= 16 ? 1 : (spec.stride == 2 && spec.cout > 32 ? 4 : 2);
   t.w = t.vectors == 4 ? 4 : 8;
@@ -104,18 +109,14 @@ const TileSchema<Conv3dTiles>& Conv3d::schema() {
   return s;
 }
 
-namespace detail {
-
 void default_work_group(const ocl::DeviceInfo& device, int& wg_x, int& wg_y) {
-  // The 3D shape enqueue_fixed used before the work-group became a tile: CPU 4 x 4, GPU 8 x 8.
+  // As Runtime::enqueue_fixed's 3D shape.
   if (wg_x <= 0) wg_x = device.is_cpu ? 4 : 8;
   if (wg_y <= 0) wg_y = device.is_cpu ? 4 : 8;
 }
 
-}  // namespace detail
-
 std::string Conv3d::tile_problem(const ocl::DeviceInfo& device, const Conv3dSpec& spec, Conv3dTiles t) {
-  detail::default_work_group(device, t.wg_x, t.wg_y);
+  default_work_group(device, t.wg_x, t.wg_y);
   if (std::string why = ops::tile_problem(schema(), t); !why.empty()) return why;
   if (t.along_w ? t.co > 4 : t.co == 3) return "'co' is " + std::to_string(t.co) + " (along W: 1..4, else 1, 2, 4, 8, 16)";
   if (t.along_w && spec.stride != 1) return "along W needs stride 1";
@@ -125,7 +126,7 @@ std::string Conv3d::tile_problem(const ocl::DeviceInfo& device, const Conv3dSpec
 
 void Conv3d::set_tiles(ocl::Runtime& rt, const Conv3dTiles& tiles) {
   Conv3dTiles t = tiles;
-  detail::default_work_group(rt.info(), t.wg_x, t.wg_y);
+  default_work_group(rt.info(), t.wg_x, t.wg_y);
   if (std::string why = tile_problem(rt.info(), spec_, t); !why.empty())
     throw Error(ErrorCode::InvalidArgument, "Conv3d: bad tiles " + tile_string(schema(), t) + ": " + why);
   tiles_ = t;
@@ -160,8 +161,8 @@ void Conv3d::prepare(ocl::Runtime& rt, bool cost_volume) {
 
 void Conv3d::make_cost_volume_weights(ocl::Runtime& rt) {
   if (cv_wt_buf_()) return;
-  cv_tiles_ = default_tiles({spec_.cin, spec_.cout, 2, spec_.relu});  // stride 2 never picks along_w
-  detail::default_work_group(rt.info(), cv_tiles_.wg_x, cv_tiles_.wg_y);
+  cv_tiles_ = channel_vector_tiles(spec_);
+  default_work_group(rt.info(), cv_tiles_.wg_x, cv_tiles_.wg_y);
   const int g = cv_tiles_.co * cv_tiles_.vectors;
   cv_wt_buf_ = rt.upload(detail::relayout_weights(weights_, spec_.cin, spec_.cout, g, std::size_t(spec_.cin) * 27, 27));
   cv_bias_buf_ = rt.upload(detail::pad_bias(bias_, spec_.cout, g));

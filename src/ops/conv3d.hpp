@@ -77,6 +77,9 @@ class Conv3d {
   // cost-volume entry point always uses the channel-vector kernel: with along_w tiles it keeps a second
   // copy of the weights for it (made on first use).
   static Conv3dTiles default_tiles(const Conv3dSpec& spec);
+  // The channel-vector tile (no W-vector kernel): default_tiles' choice outside the 32 -> 1 heads, and the
+  // cost-volume entry point's, which has no W-vector kernel.
+  static Conv3dTiles channel_vector_tiles(const Conv3dSpec& spec);
   static const TileSchema<Conv3dTiles>& schema();
   // "" when this op can run `tiles` (wg 0 taken as the device default), else why not.
   static std::string tile_problem(const ocl::DeviceInfo& device, const Conv3dSpec& spec, Conv3dTiles tiles);
@@ -103,6 +106,10 @@ class Conv3d {
   std::map<std::string, cl::Kernel> kernels_;  // by kernel name + build options
 };
 
+// Work-group shape of Conv3d, Deconv3d and the split cost volume's kernels: 0 becomes the device class's
+// default (CPU 4 x 4, GPU 8 x 8).
+void default_work_group(const ocl::DeviceInfo& device, int& wg_x, int& wg_y);
+
 namespace detail {
 
 // The vector width for cout output channels: the smallest of 1, 2, 4, 8, 16 that covers cout (16 above).
@@ -114,8 +121,6 @@ std::vector<float> relayout_weights(const std::vector<float>& w, int cin, int co
                                     std::size_t ci_stride);
 std::vector<float> pad_bias(const std::vector<float>& b, int cout, int g);
 
-// Work-group shape of Conv3d and Deconv3d: 0 becomes the device default.
-void default_work_group(const ocl::DeviceInfo& device, int& wg_x, int& wg_y);
 // Enqueues k over gx x gy x gz rounded up to a wg_x x wg_y x 1 work-group (extra work-items exit).
 void enqueue_3d(ocl::Runtime& rt, const cl::Kernel& k, std::size_t gx, std::size_t gy, std::size_t gz, int wg_x,
                 int wg_y, const std::string& label);

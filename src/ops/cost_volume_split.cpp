@@ -149,7 +149,7 @@ void CostVolumeSplit::run(ocl::Runtime& rt, const TensorView& left, const Tensor
   right_.run(rt, right, b, nullptr, label);
 
   int wg_x = 0, wg_y = 0;
-  detail::default_work_group(rt.info(), wg_x, wg_y);
+  default_work_group(rt.info(), wg_x, wg_y);
   const int groups = padded_cout(s) / kEdgeChannels;
   ocl::set_args(edges_, "cvs_edges " + label, *left.buffer, cl_int(left.offset), *right.buffer, cl_int(right.offset),
                 edge_weights_, *workspace.buffer, e_off, cl_int(c), cl_int(s.cout), cl_int(h), cl_int(w), cl_int(l.j));

@@ -43,14 +43,14 @@ const TileSchema<Deconv3dTiles>& Deconv3d::schema() {
 }
 
 std::string Deconv3d::tile_problem(const ocl::DeviceInfo& device, Deconv3dTiles t) {
-  detail::default_work_group(device, t.wg_x, t.wg_y);
+  default_work_group(device, t.wg_x, t.wg_y);
   if (std::string why = ops::tile_problem(schema(), t); !why.empty()) return why;
   return work_group_problem(device, t.wg_x, t.wg_y);
 }
 
 void Deconv3d::set_tiles(ocl::Runtime& rt, const Deconv3dTiles& tiles) {
   Deconv3dTiles t = tiles;
-  detail::default_work_group(rt.info(), t.wg_x, t.wg_y);
+  default_work_group(rt.info(), t.wg_x, t.wg_y);
   if (std::string why = tile_problem(rt.info(), t); !why.empty())
     throw Error(ErrorCode::InvalidArgument, "Deconv3d: bad tiles " + tile_string(schema(), t) + ": " + why);
   tiles_ = t;

@@ -122,9 +122,12 @@ struct UpsampleOp : LayerOp {
 struct Conv3dOp : LayerOp {
   ops::Conv3d op;
   bool cost_volume;
-  Conv3dOp(ocl::Runtime& rt, const ops::Conv3dSpec& s, const FoldedLayer& f, const ops::Conv3dTiles& t, bool cv)
+  // build_now false: the program is built at the first run instead (Conv3dWinogradOp's direct form, which
+  // runs only at the sizes where the Winograd is not chosen: a first run builds one program less).
+  Conv3dOp(ocl::Runtime& rt, const ops::Conv3dSpec& s, const FoldedLayer& f, const ops::Conv3dTiles& t, bool cv,
+           bool build_now)
       : op(rt, s, f.weights, f.bias, &t), cost_volume(cv) {
-    op.prepare(rt, cv);
+    if (build_now) op.prepare(rt, cv);
   }
   void validate(const NodeIo& io) const override {
     if (cost_volume)
@@ -226,14 +229,14 @@ std::unique_ptr<LayerOp> make_conv2d(ocl::Runtime& rt, const LayerSpec& l, const
 }
 
 std::unique_ptr<LayerOp> make_conv3d_op(ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f,
-                                        const TileSource& src, bool cv) {
+                                        const TileSource& src, bool cv, bool build_now = true) {
   const ops::Conv3dSpec s = conv3d_spec(l);
   const ops::Conv3dTiles t = pick_tiles(ops::Conv3d::schema(), conv3d_default(rt.info(), s, cv), src,
                                         [&](const ops::Conv3dTiles& x) {
                                           if (cv && x.along_w) return std::string("the cost-volume conv has no along-W form");
                                           return ops::Conv3d::tile_problem(rt.info(), s, x);
                                         });
-  return std::make_unique<Conv3dOp>(rt, s, f, t, cv);
+  return std::make_unique<Conv3dOp>(rt, s, f, t, cv, build_now);
 }
 
 // A 3D Winograd class's entry is the GEMM tile's fields and "winograd" (kAlgorithmField): the algorithm.
@@ -258,7 +261,9 @@ std::unique_ptr<LayerOp> make_conv3d_winograd(ocl::Runtime& rt, const LayerSpec&
   const LayerSpec d = direct_form(l);
   TileSource direct_src;
   direct_src.key = layer_tile_key(d);
-  return std::make_unique<Conv3dWinogradOp>(rt, s, f, t, make_conv3d_op(rt, d, f, src.direct ? *src.direct : direct_src, false));
+  // A GPU class runs the direct form at every size: built now there, as any layer's program.
+  return std::make_unique<Conv3dWinogradOp>(
+      rt, s, f, t, make_conv3d_op(rt, d, f, src.direct ? *src.direct : direct_src, false, !rt.info().is_cpu));
 }
 
 double conv2d_flops(const Graph& g, const Node& n) {

@@ -306,7 +306,8 @@ void Model::warm_kernel_cache(const std::string& checkpoint_path, const ModelOpt
   if (!cold) return;
   model::GraphOptions go = graph_options(height, width, infer, options.precision, m.loaded);
   model::validate_size(m.loaded.arch, go);
-  model::Plan& p = m.plans.get(m.rt, m.loaded.arch, go, m.loaded.weights_bytes, m.loaded.layers, m.loaded.node_tiles);
+  model::Plan& p =
+      m.plans.get(m.rt, m.loaded.arch, go, m.loaded.weights_bytes, m.loaded.layers, m.loaded.node_tiles, /*reverse=*/true);
   const cv::Mat zeros(height, width, CV_8UC3, cv::Scalar::all(0));
   model::execute(m.rt, p, zeros, zeros, /*reverse=*/true);
 }

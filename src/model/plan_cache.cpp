@@ -58,7 +58,7 @@ void PlanCache::clear(const GraphOptions* keep) {
 
 Plan& PlanCache::get(ocl::Runtime& rt, Architecture arch, const GraphOptions& o, std::size_t weights_bytes,
                      const std::map<std::string, std::unique_ptr<LayerOp>>& layers,
-                     const std::map<graph::OpType, nlohmann::json>& node_tiles) {
+                     const std::map<graph::OpType, nlohmann::json>& node_tiles, bool reverse) {
   const Key key = key_of(o);
   auto it = plans_.find(key);
   if (it != plans_.end()) return *it->second;
@@ -76,7 +76,12 @@ Plan& PlanCache::get(ocl::Runtime& rt, Architecture arch, const GraphOptions& o,
     p->views.push_back(TensorView{&p->arena, int(p->memory.offsets[t] / element_bytes(ti.storage)), ti.c, ti.d, ti.h,
                                   ti.w, ti.storage});
   }
-  for (const graph::Node& n : p->graph.nodes) p->ops.push_back(op_for(rt, p->graph, n, layers, node_tiles));
+  const std::size_t nodes = p->graph.nodes.size();
+  p->ops.resize(nodes);
+  for (std::size_t k = 0; k < nodes; ++k) {
+    const std::size_t i = reverse ? nodes - 1 - k : k;
+    p->ops[i] = op_for(rt, p->graph, p->graph.nodes[i], layers, node_tiles);
+  }
   validate_plan(*p);
   return *plans_.emplace(key, std::move(p)).first->second;
 }

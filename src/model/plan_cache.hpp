@@ -43,10 +43,11 @@ class PlanCache {
 
   // The plan of these options, made (and allocated) on first use. Ops without weights are made here,
   // once per variant, with their tile from `node_tiles` (by op type; none: not tunable); ops with weights
-  // come from `layers` (by node layer key). Validated (validate_plan) before it is kept.
+  // come from `layers` (by node layer key). Validated (validate_plan) before it is kept. reverse: the ops
+  // without weights are made (their programs built) last to first, as warm_kernel_cache builds everything.
   Plan& get(ocl::Runtime& rt, Architecture arch, const GraphOptions& o, std::size_t weights_bytes,
             const std::map<std::string, std::unique_ptr<LayerOp>>& layers,
-            const std::map<graph::OpType, nlohmann::json>& node_tiles);
+            const std::map<graph::OpType, nlohmann::json>& node_tiles, bool reverse = false);
 
  private:
   LayerOp* op_for(ocl::Runtime& rt, const graph::Graph& g, const graph::Node& n,

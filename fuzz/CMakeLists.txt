@@ -15,6 +15,7 @@ add_library(psmnet_fuzz_core STATIC
   ${PROJECT_SOURCE_DIR}/src/checkpoint/checkpoint.cpp
   ${PROJECT_SOURCE_DIR}/src/checkpoint/unpickler.cpp
   ${PROJECT_SOURCE_DIR}/src/checkpoint/pickle_names.cpp
+  ${PROJECT_SOURCE_DIR}/src/checkpoint/zip_reader.cpp
   ${PROJECT_SOURCE_DIR}/src/io/array_io.cpp
   ${PROJECT_SOURCE_DIR}/src/io/calib.cpp
   ${PROJECT_SOURCE_DIR}/src/io/files.cpp)

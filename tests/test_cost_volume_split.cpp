@@ -39,8 +39,8 @@ std::vector<float> random_weights(int cout, int cin, std::uint32_t seed) {
 // Returns the output; checks the elements around it are untouched.
 std::vector<float> run_split(ocl::Runtime& rt, const ops::Conv3dSpec& spec, const std::vector<float>& w,
                              const std::vector<float>& b, const std::vector<float>& left,
-                             const std::vector<float>& right, const SplitCase& k) {
-  ops::CostVolumeSplit op(rt, spec, w, b);
+                             const std::vector<float>& right, const SplitCase& k, const ops::Conv2dTiles& tiles) {
+  ops::CostVolumeSplit op(rt, spec, w, b, tiles);
   const int fs = k.c * k.h * k.w;
   std::vector<float> feats(1, 7.f);
   feats.insert(feats.end(), left.begin(), left.end());
@@ -64,9 +64,9 @@ std::vector<float> run_split(ocl::Runtime& rt, const ops::Conv3dSpec& spec, cons
   return std::vector<float>(all.begin() + 3, all.begin() + 3 + n_out);
 }
 
-void check_case(ocl::Runtime& rt, const SplitCase& k) {
+void check_case(ocl::Runtime& rt, const SplitCase& k, const ops::Conv2dTiles& tiles = {}) {
   INFO("C " << k.c << " cout " << k.cout << " disparities " << k.disp << " H " << k.h << " W " << k.w << " relu "
-            << k.relu);
+            << k.relu << " 2D tile co " << tiles.co << " px " << tiles.px << " wg " << tiles.wg_x << "x" << tiles.wg_y);
   const int cin = 2 * k.c, fs = k.c * k.h * k.w;
   auto w = random_weights(k.cout, cin, 41 + k.c + k.w);
   auto b = test::random_vector(k.cout, 42 + k.disp, -0.2f, 0.2f);
@@ -74,7 +74,7 @@ void check_case(ocl::Runtime& rt, const SplitCase& k) {
   auto right = test::random_vector(std::size_t(fs), 44 + k.w);
   auto want = test::naive_conv3d(test::naive_cost_volume(left, right, k.c, k.disp, k.h, k.w), {cin, k.disp, k.h, k.w},
                                  w, b, k.cout, 1, nullptr, k.relu);
-  const auto got = run_split(rt, {cin, k.cout, 1, k.relu}, w, b, left, right, k);
+  const auto got = run_split(rt, {cin, k.cout, 1, k.relu}, w, b, left, right, k, tiles);
   const test::Diff diff = test::compare(got, want);
   INFO("max abs " << diff.max_abs << " max |ref| " << diff.max_ref);
   CHECK(diff.max_abs <= kTol * (1 + diff.max_ref));
@@ -106,6 +106,17 @@ TEST_CASE("split cost-volume conv matches the naive cost volume + conv3d", "[cos
   for (const SplitCase& k : cases) check_case(rt, k);
 }
 
+TEST_CASE("split cost-volume conv with other 2D-conv tiles still matches the naive reference", "[cost_volume_split][kernel]") {
+  // Its tile class (costvolume_split) sets the register tile of its two 2D convs: the shipped AVX2 entry's,
+  // tune's pick there, a GPU-like narrow one; C -> 3 x cout channels that no tile's co divides evenly too.
+  auto& rt = test::runtime();
+  const ops::Conv2dTiles tiles[] = {{16, 4, 16, 1}, {16, 12, 8, 2}, {8, 1, 4, 4}};
+  for (const ops::Conv2dTiles& t : tiles) {
+    check_case(rt, {32, 32, 12, 3, 64}, t);
+    check_case(rt, {3, 20, 6, 2, 21}, t);
+  }
+}
+
 TEST_CASE("split cost-volume conv agrees with the implicit-volume conv3d", "[cost_volume_split][kernel]") {
   // The two paths of dres0.0 (GraphOptions::cost_volume_split), both against the naive reference above;
   // here against each other at a PSMNet-like shape (both within kTol of the reference: 2 kTol apart).
@@ -116,7 +127,7 @@ TEST_CASE("split cost-volume conv agrees with the implicit-volume conv3d", "[cos
   auto b = test::random_vector(k.cout, 52, -0.2f, 0.2f);
   auto left = test::random_vector(std::size_t(fs), 53), right = test::random_vector(std::size_t(fs), 54);
   const ops::Conv3dSpec spec{cin, k.cout, 1, true};
-  const auto split = run_split(rt, spec, w, b, left, right, k);
+  const auto split = run_split(rt, spec, w, b, left, right, k, {});
   ops::Conv3d direct(rt, spec, w, b);
   auto l = test::to_device(left, k.c, 1, k.h, k.w), r = test::to_device(right, k.c, 1, k.h, k.w);
   auto out = test::device_zeros(k.cout, k.disp, k.h, k.w);
@@ -136,7 +147,7 @@ TEST_CASE("split cost-volume conv stores a half output", "[cost_volume_split][ke
   auto left = test::random_vector(std::size_t(fs), 63), right = test::random_vector(std::size_t(fs), 64);
   auto want = test::naive_conv3d(test::naive_cost_volume(left, right, k.c, k.disp, k.h, k.w), {cin, k.disp, k.h, k.w},
                                  w, b, k.cout, 1, nullptr, true);
-  const auto got = run_split(rt, {cin, k.cout, 1, true, Storage::Float, Storage::Half}, w, b, left, right, k);
+  const auto got = run_split(rt, {cin, k.cout, 1, true, Storage::Float, Storage::Half}, w, b, left, right, k, {});
   const double ratio = test::half_output_ratio(got, want, kTol * (1 + test::compare(got, want).max_ref));
   INFO("worst |d| / tolerance " << ratio);
   CHECK(ratio <= 1.0);

@@ -182,7 +182,7 @@ TEST_CASE("sh_small: the shipped pocl-avx2 tiles and the built-in tiles both equ
     mo.device = test::device_selector();
     Model model(std::string(PSMNET_TEST_DATA) + "/" + c.checkpoint, mo);
     CHECK(model.tile_database_entry() == "pocl-avx2");
-    CHECK(model.database_layer_classes() == 21);  // every layer class of the stacked hourglass
+    CHECK(model.database_layer_classes() == 22);  // every layer class of the stacked hourglass
     CHECK(model.tuned_layer_classes() == 0);
     run_case(PSMNET_TEST_DATA, PSMNET_TEST_DATA, c);
   }

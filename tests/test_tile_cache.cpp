@@ -449,7 +449,10 @@ TEST_CASE("tile database: the entry is chosen from the device's properties, or b
   const auto e = model::match_tile_database(shipped, avx2);
   REQUIRE(e);
   CHECK(e->name == "pocl-avx2");
-  CHECK(e->tiles.size() == 21);
+  CHECK(e->tiles.size() == 22);
+  // The split cost volume's 2D convs take the feature net's 3x3 tile: one program and work-group function
+  // fewer on a first run (tiles/README.md).
+  CHECK(e->tiles.at("costvolume_split 64->32") == e->tiles.at("conv2d 32->32 k3 s1 d1"));
   CHECK(e->tiles.at("conv3d 32->32 s1").at("co") == 16);  // one float16 (two ymm), where AVX-512 takes 32
   CHECK_FALSE(model::match_tile_database(shipped, avx512));  // the built-in defaults were tuned there
   CHECK_FALSE(model::match_tile_database(shipped, gpu));

@@ -146,7 +146,8 @@ struct Conv3dOp : LayerOp {
 
 struct CostVolumeSplitOp : LayerOp {
   ops::CostVolumeSplit op;
-  CostVolumeSplitOp(ocl::Runtime& rt, const ops::Conv3dSpec& s, const FoldedLayer& f) : op(rt, s, f.weights, f.bias) {}
+  CostVolumeSplitOp(ocl::Runtime& rt, const ops::Conv3dSpec& s, const FoldedLayer& f, const ops::Conv2dTiles& t)
+      : op(rt, s, f.weights, f.bias, t) {}
   void validate(const NodeIo& io) const override {
     op.validate(io.in(0), io.in(1), io.node.param, io.out(), io.views.at(io.node.workspace), io.node.label);
   }
@@ -351,13 +352,20 @@ const OpEntry kTable[] = {
        return as_json(ops::Conv3d::schema(), conv3d_candidates(d, conv3d_spec(l), true));
      },
      nullptr, 0, conv3d_flops, conv3d_weight_shape, nullptr},
+    // Its tile is the register tile of its two 2D convs (a class of its own: they are C -> 3 x cout).
     {OpType::CostVolumeSplit,
-     [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource&) -> std::unique_ptr<LayerOp> {
-       return std::make_unique<CostVolumeSplitOp>(rt, conv3d_spec(l), f);
+     [](ocl::Runtime& rt, const LayerSpec& l, const FoldedLayer& f, const TileSource& src) -> std::unique_ptr<LayerOp> {
+       const ops::Conv2dSpec s = ops::CostVolumeSplit::conv2d_spec(conv3d_spec(l));
+       const ops::Conv2dTiles t = pick_tiles(ops::Conv2d::schema(), ops::Conv2d::resolve(rt.info(), s, {}), src,
+                                             [&](const ops::Conv2dTiles& x) { return ops::Conv2d::tile_problem(rt.info(), x); });
+       return std::make_unique<CostVolumeSplitOp>(rt, conv3d_spec(l), f, t);
      },
      nullptr, nullptr,
      [](const ocl::DeviceInfo& d, const LayerSpec& l) { return ops::CostVolumeSplit::weight_bytes(d, conv3d_spec(l)); },
-     nullptr, nullptr,
+     [](const LayerSpec& l) { return "costvolume_split " + io_string(l); },
+     [](const ocl::DeviceInfo& d, const LayerSpec& l) {
+       return as_json(ops::Conv2d::schema(), conv2d_candidates(d, ops::CostVolumeSplit::conv2d_spec(conv3d_spec(l))));
+     },
      [](const LayerSpec& l, int oh, int ow) { return ops::CostVolumeSplit::workspace_floats(conv3d_spec(l), oh, ow); }, 0,
      conv3d_flops, conv3d_weight_shape, nullptr},
     {OpType::Conv3d,

@@ -30,8 +30,6 @@ const Conv3dSpec& checked(const Conv3dSpec& s, const std::vector<float>& w, cons
   return s;
 }
 
-// The 2D conv of one side: C -> 3 x cout, output channel kd * cout + o.
-Conv2dSpec side_spec(const Conv3dSpec& s) { return {s.cin / 2, 3 * s.cout, 3, 1, 1, 1, false}; }
 
 // [kd * cout + o][c][ky][kx] = W[o][side * C + c][kd][ky][kx].
 std::vector<float> side_weights(const Conv3dSpec& s, const std::vector<float>& w, int side) {
@@ -68,11 +66,13 @@ std::size_t align16(std::size_t n) { return (n + 15) / 16 * 16; }
 
 }  // namespace
 
+Conv2dSpec CostVolumeSplit::conv2d_spec(const Conv3dSpec& s) { return {s.cin / 2, 3 * s.cout, 3, 1, 1, 1, false}; }
+
 CostVolumeSplit::CostVolumeSplit(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float>& weights,
-                                 const std::vector<float>& bias)
+                                 const std::vector<float>& bias, const Conv2dTiles& tiles)
     : spec_(checked(spec, weights, bias)),
-      left_(rt, side_spec(spec), side_weights(spec, weights, 0), zeros(3 * spec.cout)),
-      right_(rt, side_spec(spec), side_weights(spec, weights, 1), zeros(3 * spec.cout)) {
+      left_(rt, conv2d_spec(spec), side_weights(spec, weights, 0), zeros(3 * spec.cout), tiles),
+      right_(rt, conv2d_spec(spec), side_weights(spec, weights, 1), zeros(3 * spec.cout), tiles) {
   const std::vector<float> ew = edge_weights(spec_, weights);
   edge_weights_ = rt.upload(ew);
   bias_ = rt.upload(bias);
@@ -82,9 +82,10 @@ CostVolumeSplit::CostVolumeSplit(ocl::Runtime& rt, const Conv3dSpec& spec, const
   combine_ = rt.kernel("cost_volume_split", "cvs_combine", out_opt);
 }
 
-std::size_t CostVolumeSplit::weight_bytes(const ocl::DeviceInfo& device, const Conv3dSpec& spec) {
-  const Conv2dSpec s2 = side_spec(spec);
-  const std::size_t conv2d = Conv2d::weight_bytes(s2, Conv2d::resolve(device, s2, {}));
+std::size_t CostVolumeSplit::weight_bytes(const ocl::DeviceInfo& device, const Conv3dSpec& spec,
+                                          const Conv2dTiles& tiles) {
+  const Conv2dSpec s2 = conv2d_spec(spec);
+  const std::size_t conv2d = Conv2d::weight_bytes(s2, Conv2d::resolve(device, s2, tiles));
   const std::size_t edges = std::size_t(9) * 3 * (spec.cin / 2) * padded_cout(spec);
   return 2 * conv2d + (edges + spec.cout) * sizeof(float);
 }

@@ -24,9 +24,13 @@ class CostVolumeSplit {
   // spec as Conv3d's cost-volume conv: stride 1, even cin = 2C, float features in (spec.storage Float; the
   // output may be half, spec.out_storage). weights [cout][cin][3][3][3] (PyTorch order, BatchNorm folded),
   // bias [cout]; re-laid out on the host for the two 2D convs and the edge columns, uploaded once.
-  // Throws psmnet::Error(InvalidArgument) for a spec it cannot run or wrongly sized weights.
+  // Throws psmnet::Error(InvalidArgument) for a spec it cannot run or wrongly sized weights. tiles: the
+  // register tile of the two 2D convs (fields 0: Conv2d's default for conv2d_spec(spec)).
   CostVolumeSplit(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float>& weights,
-                  const std::vector<float>& bias);
+                  const std::vector<float>& bias, const Conv2dTiles& tiles = {});
+
+  // The spec of each of the two 2D convs: C -> 3 x cout, 3x3, pad 1 (output channel kd * cout + o).
+  static Conv2dSpec conv2d_spec(const Conv3dSpec& spec);
 
   const Conv3dSpec& spec() const { return spec_; }
 
@@ -46,7 +50,7 @@ class CostVolumeSplit {
 
   double flops(int d, int h, int w) const { return 2.0 * spec_.cin * 27.0 * spec_.cout * d * h * w; }  // as direct
   std::size_t weight_bytes() const { return weight_bytes_; }
-  static std::size_t weight_bytes(const ocl::DeviceInfo& device, const Conv3dSpec& spec);
+  static std::size_t weight_bytes(const ocl::DeviceInfo& device, const Conv3dSpec& spec, const Conv2dTiles& tiles = {});
 
  private:
   struct Layout {

@@ -379,7 +379,7 @@ void add_bench_command(CLI::App& app, BenchOptions& o) {
 void run_bench_command(const BenchOptions& o) {
   if (o.startup_probe) return run_startup_probe(o);
   // Everything that needs no weights is checked before the checkpoint is read.
-  check_size_and_disparity(parse_arch(o.model), o.height, o.width, o.max_disparity);
+  psmnet::check_input_size(parse_arch(o.model), o.height, o.width, o.max_disparity);
   (void)infer_options(o);  // a bad --max-memory: one line before the checkpoint is read
   if (o.compare_whole && o.max_memory.empty() && o.band_rows == 0)
     throw Error(ErrorCode::InvalidArgument, "--compare-whole needs --max-memory or --band-rows (a banded run to compare)");

@@ -69,15 +69,15 @@ CompileShare share_through(ClaimTable& table, ClaimTable::Party me, std::functio
   CompileShare share;
   share.claim = [&table, me, other_running = std::move(other_running)](CompileStep step, const std::string& key) {
     ClaimTable::Claim c = table.claim(key, me);
-    if (c == ClaimTable::Claim::TheirsPending && me == ClaimTable::Party::Helper && step == CompileStep::Launch)
-      return false;  // infer has reached this launch: everything before it is infer's too
+    // The helper launches only what it claimed: infer, past that launch, has everything before it too.
+    if (me == ClaimTable::Party::Helper && step == CompileStep::Launch) return c == ClaimTable::Claim::Mine;
     // The other compiles it now: wait for it (one compile takes seconds at most; a minute is a hang).
     const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(60);
     while (c == ClaimTable::Claim::TheirsPending && other_running() && std::chrono::steady_clock::now() < end) {
       std::this_thread::sleep_for(std::chrono::milliseconds(2));
       c = table.claim(key, me);
     }
-    return !(me == ClaimTable::Party::Helper && step == CompileStep::Launch && c != ClaimTable::Claim::Mine);
+    return true;
   };
   share.done = [&table](CompileStep, const std::string& key) { table.done(key); };
   return share;

@@ -127,10 +127,6 @@ cv::Mat read_image(const std::string& path) {
   return m;
 }
 
-void check_size_and_disparity(psmnet::Architecture requested, int height, int width, int max_disparity) {
-  psmnet::check_input_size(requested, height, width, max_disparity);
-}
-
 void check_output_path(const std::string& path) {
   std::string ext = lower_extension(path);
   if (ext != ".pfm" && ext != ".png" && ext != ".npy")

@@ -20,13 +20,6 @@ psmnet::Architecture parse_arch(const std::string& s);
 // cap, undecodable) with a one-line message naming the file.
 cv::Mat read_image(const std::string& path);
 
-// The checks of the image size (padded to at least 256x256) and of max disparity (a positive multiple of 4,
-// of 16 for stackhourglass, at most 1024) that need no weights, so they fail before a checkpoint is read.
-// With Architecture::Auto the network is known only from the checkpoint: the rules of both networks are
-// checked here, the stackhourglass multiple of 16 when the model is loaded. height/width 0: size unknown
-// (a batch), only max disparity is checked. Throws psmnet::Error(InvalidArgument).
-void check_size_and_disparity(psmnet::Architecture requested, int height, int width, int max_disparity);
-
 // --out must end in .pfm, .png or .npy, in an existing folder, and not be a folder.
 void check_output_path(const std::string& path);
 

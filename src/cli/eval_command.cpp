@@ -169,7 +169,7 @@ void run_eval_command(const EvalOptions& o) {
   samples = select_shard(samples, shard);
 
   // Everything that needs no weights is checked before the checkpoint is read.
-  check_size_and_disparity(Architecture::Auto, 0, 0, o.max_disparity);
+  psmnet::check_input_size(Architecture::Auto, 0, 0, o.max_disparity);
   const std::size_t max_memory_bytes = o.max_memory.empty() ? 0 : parse_memory_size(o.max_memory);
   check_output_paths(o, shard, samples);
   const JsonOutput json(o.json);  // "-": the per-sample lines go to stderr, stdout holds the JSON alone

@@ -323,7 +323,7 @@ int main(int argc, char** argv) {
         if (extra.wants_any())
           throw Error(ErrorCode::InvalidArgument, "--color, --confidence, --depth and --ply name one file: use them with a single pair");
         // Everything that needs no weights is checked before the checkpoint is read.
-        check_size_and_disparity(mo.architecture, 0, 0, max_disp);
+        psmnet::check_input_size(mo.architecture, 0, 0, max_disp);
         resolve_shard(batch.shard, [](const char* n) { return std::getenv(n); });  // before the list is read
         std::vector<Pair> all_pairs = collect_pairs(batch);
         check_batch_paths(batch, all_pairs, weights);
@@ -351,14 +351,14 @@ int main(int argc, char** argv) {
         guard.output("--ply", extra.ply);
       }
       extra.validate();
-      check_size_and_disparity(mo.architecture, 0, 0, max_disp);
+      psmnet::check_input_size(mo.architecture, 0, 0, max_disp);
       cv::Mat left = read_image(left_path);
       cv::Mat right = read_image(right_path);
       if (left.size() != right.size())
         throw Error(ErrorCode::InvalidArgument, "left and right images differ in size: " + std::to_string(left.cols) +
                                                     "x" + std::to_string(left.rows) + " vs " +
                                                     std::to_string(right.cols) + "x" + std::to_string(right.rows));
-      check_size_and_disparity(mo.architecture, left.rows, left.cols, max_disp);
+      psmnet::check_input_size(mo.architecture, left.rows, left.cols, max_disp);
       extra.set_image_size(left.cols, left.rows, max_disp);
       using psmnet::cli::HelperMode;
       // Declared before the Model: its helper is stopped after the Model is gone.

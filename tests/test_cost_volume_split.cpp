@@ -118,7 +118,7 @@ TEST_CASE("split cost-volume conv with other 2D-conv tiles still matches the nai
 }
 
 TEST_CASE("split cost-volume conv agrees with the implicit-volume conv3d", "[cost_volume_split][kernel]") {
-  // The two paths of dres0.0 (GraphOptions::cost_volume_split), both against the naive reference above;
+  // The two forms of dres0.0 (CostVolumeConv3d and its form CostVolumeSplit), both against the naive reference above;
   // here against each other at a PSMNet-like shape (both within kTol of the reference: 2 kTol apart).
   auto& rt = test::runtime();
   const SplitCase k{32, 32, 24, 5, 70};
@@ -191,7 +191,7 @@ TEST_CASE("graph runs dres0.0 split, with a workspace of its own node and the di
     o.height = h, o.width = w, o.max_disparity = 192;
     const graph::Graph g = model::build_graph(Architecture::StackHourglass, o);
     model::GraphOptions old = o;
-    old.cost_volume_split = false;
+    old.forms_off = {graph::OpType::CostVolumeSplit};
     const graph::Graph gd = model::build_graph(Architecture::StackHourglass, old);
     REQUIRE(g.nodes.size() == gd.nodes.size());
     int found = 0;

@@ -2,7 +2,7 @@
 // whose bound views do not fit its op is refused then, naming the node's label.
 #include <catch2/catch.hpp>
 
-#include "model/layer_ops.hpp"
+#include "model/forms.hpp"
 #include "model/plan_cache.hpp"
 #include "test_util.hpp"
 
@@ -12,7 +12,7 @@ using graph::OpType;
 namespace {
 
 // conv2d 4 -> 6 (3x3, pad 1) on 4 x 1 x 8 x 8, then a 2x2 average pool: the nodes, their views in one
-// buffer, their ops from the op table.
+// buffer, their ops from their kinds (ops::OpKind).
 struct SmallPlan {
   model::Plan plan;
   std::unique_ptr<model::LayerOp> conv, pool;
@@ -29,8 +29,8 @@ struct SmallPlan {
     p.type = OpType::AvgPool, p.label = "net.pool", p.inputs = {1}, p.output = 2, p.param = 2;
     g.nodes = {c, p};
     model::FoldedLayer f{test::random_vector(6 * 4 * 9, 1), test::random_vector(6, 2)};
-    conv = model::op_entry(OpType::Conv2d).make_layer(rt, s, f, model::TileSource{});
-    pool = model::op_entry(OpType::AvgPool).make_node(rt, g, p, nlohmann::json::object());
+    conv = model::op_kind(OpType::Conv2d).make_layer(rt, s, f, model::TileSource{});
+    pool = model::op_kind(OpType::AvgPool).make_node(rt, g, p, nlohmann::json::object());
     plan.ops = {conv.get(), pool.get()};
     plan.arena = rt.alloc((4 * 64 + 6 * 64 + 6 * 16) * sizeof(float));
     int offset = 0;

@@ -9,7 +9,7 @@
 
 #include "graph/planner.hpp"
 #include "model/architecture.hpp"
-#include "model/layer_ops.hpp"
+#include "model/forms.hpp"
 
 using namespace psmnet;
 using namespace psmnet::graph;
@@ -159,8 +159,8 @@ TEST_CASE("planner with fp16 storage: which tensors are half, and the arena at t
 TEST_CASE("planner gives each Winograd conv a workspace alive during that node only", "[planner]") {
   model::GraphOptions o;
   o.height = 256, o.width = 512, o.max_disparity = 192;
-  o.winograd3d = false;  // the 2D convs only (the 3D ones: the next test)
-  o.cost_volume_split = false;  // its workspace: test_cost_volume_split.cpp
+  // The 2D convs only (the 3D ones: the next test; the split cost volume's workspace: test_cost_volume_split.cpp).
+  o.forms_off = {OpType::Conv3dWinograd, OpType::CostVolumeSplit};
   Graph g = model::build_graph(psmnet::Architecture::StackHourglass, o);
   const std::vector<Lifetime> life = root_lifetimes(g);
   int winograd = 0;
@@ -172,7 +172,8 @@ TEST_CASE("planner gives each Winograd conv a workspace alive during that node o
     }
     ++winograd;
     const LayerSpec& s = g.layers.at(n.layer);
-    CHECK(s.winograd);
+    CHECK(s.type == OpType::Conv2d);  // the layer's op; Winograd its one form
+    CHECK(s.forms == std::vector<OpType>{OpType::Conv2dWinograd});
     CHECK((s.kernel == 3 && s.stride == 1));
     REQUIRE(n.workspace >= 0);
     CHECK(life[n.workspace].first == i);
@@ -182,7 +183,7 @@ TEST_CASE("planner gives each Winograd conv a workspace alive during that node o
   CHECK(winograd == 2 * (31 + 6 + 6 + 1));
   // The whole feature net is far below the 3D peak: the workspaces cost no arena.
   model::GraphOptions direct = o;
-  direct.winograd = false;
+  direct.forms_off.insert(OpType::Conv2dWinograd);
   Graph gd = model::build_graph(psmnet::Architecture::StackHourglass, direct);
   for (const Node& n : gd.nodes) CHECK(n.type != OpType::Conv2dWinograd);
   CHECK(plan_memory(g, 128).arena_bytes == plan_memory(gd, 128).arena_bytes);
@@ -193,7 +194,7 @@ TEST_CASE("planner gives each 3D Winograd conv a chunked workspace alive during 
     model::GraphOptions o;
     o.height = h, o.width = w, o.max_disparity = 192;
     // Every layer that may be Winograd is (at 384x1248 the built-in rule keeps the 32-channel ones direct).
-    o.winograd3d_classes = {{"conv3d 32->32 s1 winograd", true}, {"conv3d 64->64 s1 winograd", true}};
+    o.tuned_forms = {{"conv3d 32->32 s1 winograd", true}, {"conv3d 64->64 s1 winograd", true}};
     Graph g = model::build_graph(psmnet::Architecture::StackHourglass, o);
     const std::vector<Lifetime> life = root_lifetimes(g);
     int winograd = 0;
@@ -203,7 +204,7 @@ TEST_CASE("planner gives each 3D Winograd conv a chunked workspace alive during 
       if (n.type != OpType::Conv3dWinograd) continue;
       ++winograd;
       const LayerSpec& s = g.layers.at(n.layer);
-      CHECK((s.winograd && s.stride == 1 && s.cout >= 32));
+      CHECK((s.forms == std::vector<OpType>{OpType::Conv3d, OpType::Conv3dWinograd} && s.stride == 1 && s.cout >= 32));
       REQUIRE(n.workspace >= 0);
       CHECK(life[n.workspace].first == i);
       CHECK(life[n.workspace].last == i);
@@ -222,7 +223,7 @@ TEST_CASE("planner gives each 3D Winograd conv a chunked workspace alive during 
     // dres0.2, dres1.0, dres1.2, the three hourglasses' conv2 and conv4, the three heads' first conv.
     CHECK(winograd == 3 + 3 * 2 + 3);
     model::GraphOptions direct = o;
-    direct.winograd3d = false;
+    direct.forms_off = {OpType::Conv3dWinograd};
     Graph gd = model::build_graph(psmnet::Architecture::StackHourglass, direct);
     for (const Node& n : gd.nodes) CHECK(n.type != OpType::Conv3dWinograd);
     const MemoryPlan plan = plan_memory(g, 128), plan_d = plan_memory(gd, 128);
@@ -241,7 +242,7 @@ std::size_t weight_bytes(const Graph& g) {
   ocl::DeviceInfo cpu;
   cpu.is_cpu = true;
   std::size_t bytes = 0;
-  for (const auto& [key, spec] : g.layers) bytes += model::op_entry(spec.type).weight_bytes(cpu, spec);
+  for (const auto& [key, spec] : g.layers) bytes += model::layer_weight_bytes(cpu, spec);
   return bytes;
 }
 }  // namespace
@@ -250,7 +251,7 @@ TEST_CASE("graph runs each Winograd-capable 3D conv direct or as Winograd by siz
           "[planner][conv3d_winograd]") {
   struct Case {
     int h, w;
-    std::map<std::string, bool> classes;  // GraphOptions::winograd3d_classes (the tile cache's "winograd")
+    std::map<std::string, bool> classes;  // GraphOptions::tuned_forms (the tile cache's "winograd")
     int winograd_32, winograd_64;         // of the 6 32->32 layers and the 6 64->64 ones
   };
   const std::string k32 = "conv3d 32->32 s1 winograd", k64 = "conv3d 64->64 s1 winograd";
@@ -265,14 +266,14 @@ TEST_CASE("graph runs each Winograd-capable 3D conv direct or as Winograd by siz
   for (const Case& c : cases) {
     model::GraphOptions o;
     o.height = c.h, o.width = c.w, o.max_disparity = c.h == 250 ? 64 : 192;
-    o.winograd3d_classes = c.classes;
+    o.tuned_forms = c.classes;
     const Graph g = model::build_graph(psmnet::Architecture::StackHourglass, o);
     const std::vector<Lifetime> life = root_lifetimes(g);
     int winograd[2] = {0, 0}, capable[2] = {0, 0};
     for (const Node& n : g.nodes) {
       if (n.layer.empty()) continue;
       const LayerSpec& s = g.layers.at(n.layer);
-      if (s.type != OpType::Conv3dWinograd) {
+      if (s.forms.size() == 1) {
         CHECK(n.type != OpType::Conv3dWinograd);
         continue;
       }
@@ -314,7 +315,7 @@ TEST_CASE("graph runs each Winograd-capable 3D conv direct or as Winograd by siz
   model::GraphOptions o;
   o.height = 768, o.width = 2496, o.max_disparity = 192;
   const std::size_t by_size = plan_memory(model::build_graph(psmnet::Architecture::StackHourglass, o), 128).arena_bytes;
-  o.winograd3d_classes = {{k32, true}};
+  o.tuned_forms = {{k32, true}};
   const std::size_t all = plan_memory(model::build_graph(psmnet::Architecture::StackHourglass, o), 128).arena_bytes;
   INFO("arena by size " << by_size << ", all Winograd " << all);
   CHECK(by_size < all);

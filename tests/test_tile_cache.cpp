@@ -10,7 +10,7 @@
 
 #include "cli_util.hpp"
 #include "io/array_io.hpp"
-#include "model/layer_ops.hpp"
+#include "model/forms.hpp"
 #include "model/tile_cache.hpp"
 #include "model/tile_database.hpp"
 #include "model/tune.hpp"
@@ -179,13 +179,14 @@ TEST_CASE("tile cache: a Model with non-default tiles gives the reference dispar
   mo.profiling = true;
   Model model(kSh, mo);
   CHECK(model.tile_cache_path() == path);
-  CHECK(model.tuned_layer_classes() == 8);
+  // A GPU class makes no 3D Winograd form (OpKind::runs_on): its two classes are not read there.
+  CHECK(model.tuned_layer_classes() == (rt.info().is_cpu ? 8 : 6));
   cv::Mat disp = model.infer(left, right, io);
   std::map<std::string, std::string> op;
   for (const LayerProfile& l : model.last_profile()) op[l.label] = l.op;
   CHECK(op["dres1.0"] == "conv3d");
   CHECK(op["classif3.0"] == "conv3d");
-  // A GPU-class device never runs the 3D Winograd (model::runs_winograd3d): the cache's choice is moot there.
+  // A GPU-class device never runs the 3D Winograd (OpKind::runs_on): the cache's choice is moot there.
   const char* winograd = rt.info().is_cpu ? "conv3d_winograd" : "conv3d";
   CHECK(op["dres2.conv2"] == winograd);
   CHECK(op["dres4.conv4.0"] == winograd);
@@ -239,11 +240,13 @@ TEST_CASE("tile cache: a 3D Winograd entry the op refuses names the cache, the c
 }
 
 TEST_CASE("tiles: a 3D Winograd layer is a tile class of both algorithms, Winograd first", "[tile_cache][conv3d_winograd]") {
-  graph::LayerSpec s;
-  s.type = graph::OpType::Conv3dWinograd, s.cin = 32, s.cout = 32, s.relu = true;
-  CHECK(model::layer_tile_key(s) == "conv3d 32->32 s1 winograd");
-  CHECK(model::layer_tile_key(model::direct_form(s)) == "conv3d 32->32 s1");  // its direct form's own class
-  const auto candidates = model::op_entry(s.type).tile_candidates(test::runtime().info(), s);
+  // As the network lists it: a conv3d layer with the per-size form Conv3dWinograd, each form a class.
+  const auto layers = model::architecture_layers(Architecture::StackHourglass);
+  const graph::LayerSpec& s = layers.at("dres1.0");
+  REQUIRE(s.type == graph::OpType::Conv3d);
+  REQUIRE(s.forms == std::vector<graph::OpType>{graph::OpType::Conv3d, graph::OpType::Conv3dWinograd});
+  CHECK(model::layer_tile_keys(s) == std::vector<std::string>{"conv3d 32->32 s1", "conv3d 32->32 s1 winograd"});
+  const auto candidates = model::form_candidates(test::runtime().info(), s, graph::OpType::Conv3dWinograd);
   REQUIRE(candidates.size() > 2);
   CHECK(candidates.front() == nlohmann::json({{"co", 8}, {"nt", 2}, {"wg_x", 8}, {"wg_y", 4}, {"winograd", true}}));
   CHECK(candidates.back() == nlohmann::json({{"winograd", false}}));  // the direct conv, with its class's tiles
@@ -430,9 +433,10 @@ TEST_CASE("cli: a tile cache with a wrong version type is one line naming the fi
 
 TEST_CASE("tiles: the Winograd GEMM is a tile class, its work-group a tile field with today's default", "[tile_cache]") {
   graph::LayerSpec s;
-  s.type = graph::OpType::Conv2dWinograd, s.cin = 128, s.cout = 128, s.kernel = 3, s.dilation = 2, s.pad = 2;
-  CHECK(model::layer_tile_key(s) == "winograd 128->128 d2");
-  const auto candidates = model::op_entry(s.type).tile_candidates(test::runtime().info(), s);
+  s.type = graph::OpType::Conv2d, s.cin = 128, s.cout = 128, s.kernel = 3, s.dilation = 2, s.pad = 2;
+  s.forms = {graph::OpType::Conv2dWinograd};
+  CHECK(model::layer_tile_keys(s) == std::vector<std::string>{"winograd 128->128 d2"});
+  const auto candidates = model::form_candidates(test::runtime().info(), s, graph::OpType::Conv2dWinograd);
   REQUIRE(candidates.size() > 1);
   // The default first: co 8 x nt 3, work-group 8 tile blocks x 4 work-items looping over the co blocks.
   CHECK(candidates[0] == nlohmann::json({{"co", 8}, {"nt", 3}, {"wg_x", 8}, {"wg_y", 4}}));
@@ -466,10 +470,7 @@ TEST_CASE("tile database: the entry is chosen from the device's properties, or b
   // Every layer key of the entry is a class of the network's layers: a renamed class would go unused.
   std::set<std::string> keys;
   for (const auto& [k, spec] : model::architecture_layers(Architecture::StackHourglass, false))
-  {
-    keys.insert(model::layer_tile_key(spec));
-    if (spec.type == graph::OpType::Conv3dWinograd) keys.insert(model::layer_tile_key(model::direct_form(spec)));
-  }
+    for (const std::string& key : model::layer_tile_keys(spec)) keys.insert(key);
   keys.insert("regression");
   for (const auto& [k, tiles] : e->tiles) {
     INFO(k);

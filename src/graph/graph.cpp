@@ -4,7 +4,7 @@ namespace psmnet::graph {
 
 const char* op_name(OpType t) {
   switch (t) {
-#define PSMNET_OP_NAME(name, text) \
+#define PSMNET_OP_NAME(name, text, kind) \
   case OpType::name: return text;
     PSMNET_OPS(PSMNET_OP_NAME)
 #undef PSMNET_OP_NAME

@@ -12,14 +12,14 @@
 
 namespace psmnet::graph {
 
-// The ops are the op table's (graph/op_list.hpp); the graph only names them.
+// The ops are the list's (graph/op_list.hpp: each registers its ops::OpKind); the graph only names them.
 enum class OpType {
-#define PSMNET_OP_ENUM(name, text) name,
+#define PSMNET_OP_ENUM(name, text, kind) name,
   PSMNET_OPS(PSMNET_OP_ENUM)
 #undef PSMNET_OP_ENUM
 };
 constexpr int kOpTypeCount = 0
-#define PSMNET_OP_COUNT(name, text) +1
+#define PSMNET_OP_COUNT(name, text, kind) +1
     PSMNET_OPS(PSMNET_OP_COUNT)
 #undef PSMNET_OP_COUNT
     ;
@@ -32,7 +32,9 @@ struct LayerSpec {
   std::string bn_prefix;   // e.g. "feature_extraction.layer1.0.conv1.0.1" ("" when the conv has no BatchNorm)
   int cin = 0, cout = 0, kernel = 3, stride = 1, dilation = 1, pad = 1;
   bool relu = false;
-  bool winograd = false;  // run as Winograd: type is then Conv2dWinograd or Conv3dWinograd (weights transformed at load)
+  // The forms the layer may run (ops::OpKind::use), the default first: {type} for most. Its nodes name the
+  // one they run; type is the op the layer was built as (its weight's shape and BatchNorm fold).
+  std::vector<OpType> forms;
   // Of its input, and of its output and residual (Half: the 3D part with fp16 storage); weights are float.
   Storage storage = Storage::Float, out_storage = Storage::Float;
 };

@@ -3,9 +3,7 @@
 #include <climits>
 #include <stdexcept>
 
-#include "model/layer_ops.hpp"
-#include "ops/conv2d_winograd.hpp"
-#include "ops/conv3d_winograd.hpp"
+#include "model/forms.hpp"
 #include "psmnet/error.hpp"
 
 namespace psmnet::model {
@@ -44,7 +42,7 @@ Extent halved(Extent e, int f) { return {e.base, e.div / f}; }
 enum Conv3dFlags : unsigned {
   kBn = 1,         // BatchNorm folded into it (no bias of its own)
   kRelu = 2,       // ReLU after the (residual) add
-  kDirect = 4,     // never the 3D Winograd (no workspace; see classifier)
+  kDirect = 4,     // its op alone, no other form (so no 3D Winograd workspace; see classifier)
   kInPlace = 8,    // the output over the residual (the op allows it), with no tensor of its own
   kFloatOut = 16,  // the output stays float with fp16 storage (see hourglass and classifier)
 };
@@ -52,7 +50,7 @@ enum Conv3dFlags : unsigned {
 class Builder {
  public:
   Builder(Network& n, const GraphOptions& o)
-      : n_(n), winograd_(o.winograd), winograd3d_(o.winograd3d), half_storage_(o.half_storage) {}
+      : n_(n), forms_off_(o.forms_off), half_storage_(o.half_storage) {}
 
   int tensor(const std::string& name, int c, Extent d, Extent h, Extent w) {
     NetTensor t;
@@ -113,39 +111,20 @@ class Builder {
     if (out < 0) out = tensor(side + path, cout, x.d, times(x.h, stride), times(x.w, stride));
     std::vector<int> ins{in};
     if (residual >= 0) ins.push_back(residual);
-    LayerSpec& spec = n_.layers.at(path);
-    if (!winograd_ || !ops::Conv2dWinograd::preferred(conv2d_spec(spec)))
-      return add(OpType::Conv2d, side + path, path, ins, out);
-    spec.type = OpType::Conv2dWinograd;
-    spec.winograd = true;
-    add(OpType::Conv2dWinograd, side + path, path, ins, out);
-    // Scratch for V and M, alive during this node only: the planner puts it where memory is free then.
-    n_.nodes.back().workspace = tensor(side + path + ".workspace", 0, {}, {}, {});
-    n_.tensors.back().half = false;
-    return out;
+    return layer_node(side + path, path, ins, out, true);
   }
 
   // A 3x3x3 conv (pad 1) with the Conv3dFlags of `flags`, adding `residual` (-1: none) before the ReLU.
   int conv3d(const std::string& path, int in, int cout, int stride, unsigned flags, int residual = -1) {
-    const bool allow_winograd = !(flags & kDirect), in_place = flags & kInPlace, float_out = flags & kFloatOut;
+    const bool allow_other_forms = !(flags & kDirect), in_place = flags & kInPlace, float_out = flags & kFloatOut;
     const NetTensor x = info(in);
     layer(path, OpType::Conv3d, flags & kBn, x.c, cout, 3, stride, 1, 1, flags & kRelu);
     int out = in_place ? residual : tensor(path, cout, times(x.d, stride), times(x.h, stride), times(x.w, stride));
     if (float_out) set_half(out, false);
     std::vector<int> ins{in};
     if (residual >= 0) ins.push_back(residual);
-    LayerSpec& spec = n_.layers.at(path);
-    set_storage(spec, in, out);
-    if (!winograd3d_ || !allow_winograd || !ops::Conv3dWinograd::considered({spec.cin, spec.cout, spec.stride, spec.relu}))
-      return add(OpType::Conv3d, path, path, ins, out);
-    // Either form: instantiate() picks one per size (runs_winograd3d).
-    spec.type = OpType::Conv3dWinograd;
-    spec.winograd = true;
-    add(OpType::Conv3dWinograd, path, path, ins, out);
-    // A ring of transformed depth slices, V (a chunked workspace), alive during this node only; sized per graph.
-    n_.nodes.back().workspace = tensor(path + ".workspace", 0, {}, {}, {});
-    n_.tensors.back().half = false;  // V stays float (ops::Conv3dWinograd)
-    return out;
+    set_storage(n_.layers.at(path), in, out);
+    return layer_node(path, path, ins, out, allow_other_forms);
   }
 
   int deconv3d(const std::string& path, int in, int cout, bool relu, int residual) {
@@ -153,12 +132,39 @@ class Builder {
     layer(path, OpType::Deconv3d, true, x.c, cout, 3, 2, 1, 1, relu);
     int out = tensor(path, cout, halved(x.d, 2), halved(x.h, 2), halved(x.w, 2));
     set_storage(n_.layers.at(path), in, out);
-    return add(OpType::Deconv3d, path, path, {in, residual}, out);
+    return layer_node(path, path, {in, residual}, out, true);
+  }
+
+  // The node of layer `path` (registered by layer()), which lists its forms once (ops::OpKind::use of each
+  // form of its op, unless other_forms is false or GraphOptions::forms_off names it): the node runs the
+  // first (instantiate picks per size among them), with a workspace tensor where one of them needs it,
+  // sized per graph and alive during this node only (the planner puts it where memory is free then).
+  int layer_node(const std::string& label, const std::string& path, std::vector<int> ins, int out, bool other_forms,
+                 int param = 0, Extent sized_param = {}) {
+    LayerSpec& spec = n_.layers.at(path);
+    if (spec.forms.empty()) {  // the feature net's layers serve both images
+      spec.forms = {spec.type};
+      for (OpType f : other_forms ? ops::forms_of(spec.type) : std::vector<OpType>{}) {
+        if (forms_off_.count(f)) continue;
+        const ops::FormUse use = op_kind(f).use(spec);
+        if (use == ops::FormUse::Instead) spec.forms = {f};
+        if (use == ops::FormUse::PerSize) spec.forms.push_back(f);
+      }
+    }
+    add(spec.forms.front(), label, path, std::move(ins), out, param, sized_param);
+    bool workspace = false;
+    for (OpType f : spec.forms) workspace = workspace || op_kind(f).needs_workspace();
+    if (workspace) {
+      n_.nodes.back().workspace = tensor(label + ".workspace", 0, {}, {}, {});
+      n_.tensors.back().half = false;  // workspaces stay float (the ops' V, M and maps)
+    }
+    return out;
   }
 
  private:
   Network& n_;
-  bool winograd_, winograd3d_, half_storage_;
+  std::set<OpType> forms_off_;
+  bool half_storage_;
   bool half_ = false;
 };
 
@@ -247,7 +253,7 @@ int classifier(Builder& b, const std::string& p, int x, int residual) {
 }  // namespace
 
 Network network(Architecture a, const GraphOptions& o) {
-  const bool confidence = o.confidence, cost_volume_split = o.cost_volume_split;
+  const bool confidence = o.confidence;
   const NetworkPart part = o.part;
   if (a != Architecture::StackHourglass && a != Architecture::Basic)
     throw Error(ErrorCode::InvalidArgument,
@@ -278,18 +284,13 @@ Network network(Architecture a, const GraphOptions& o) {
   // part anyway.
   b.set_half(true);
   const NetTensor fl = b.info(feats[0]);
-  // By linearity (ops::CostVolumeSplit): ~2% of the direct conv's FLOPs, which the graph still counts.
-  const OpType cv = cost_volume_split ? OpType::CostVolumeSplit : OpType::CostVolumeConv3d;
-  b.layer("dres0.0", cv, true, 64, 32, 3, 1, 1, 1, true);
+  // Its form ops::CostVolumeSplit (by linearity) needs ~2% of the direct conv's FLOPs, which the graph counts.
+  b.layer("dres0.0", OpType::CostVolumeConv3d, true, 64, 32, 3, 1, 1, 1, true);
   int x = b.tensor("dres0.0", 32, {Extent::MaxDisparity, 4}, fl.h, fl.w);
   // Its output stays float with fp16 storage too: of all the 3D part's tensors, its half rounding moved
   // sh_full's disparity most (1.2e-2 px mean on its own); it dies after dres0.2, before the memory peak.
   b.set_half(x, false);
-  b.add(cv, "dres0.0", "dres0.0", {feats[0], feats[1]}, x, 0, {Extent::MaxDisparity, 4});
-  if (cost_volume_split) {  // its 2D maps and edge columns, alive during this node only (float)
-    n.nodes.back().workspace = b.tensor("dres0.0.workspace", 0, {}, {}, {});
-    n.tensors.back().half = false;
-  }
+  b.layer_node("dres0.0", "dres0.0", {feats[0], feats[1]}, x, true, 0, {Extent::MaxDisparity, 4});
   int c = b.conv3d("dres0.2", x, 32, 1, kBn | kRelu);
   x = b.conv3d("dres1.0", c, 32, 1, kBn | kRelu);
   int cost0 = b.conv3d("dres1.2", x, 32, 1, kBn, c);
@@ -381,16 +382,13 @@ graph::Graph instantiate(const Network& n, const GraphOptions& o) {
     if (net_node.sized_param.base != Extent::One) node.param = net_node.sized_param.of(sized, p);
     const TensorInfo& out = g.tensors[node.output];
     const LayerSpec* spec = node.layer.empty() ? nullptr : &g.layers.at(node.layer);
-    const auto same_as_whole = o.winograd3d_layers.find(node.label);  // a band: the whole image's algorithm
-    if (node.type == OpType::Conv3dWinograd &&
-        (o.gpu_class || !(same_as_whole != o.winograd3d_layers.end() ? same_as_whole->second
-                                                                     : runs_winograd3d(*spec, out.h, out.w, o)))) {
-      node.type = OpType::Conv3d;  // the direct form: no workspace (its tensor is then never planned)
-      node.workspace = -1;
+    if (spec && spec->forms.size() > 1) {
+      node.type = chosen_form(*spec, node.label, out.h, out.w, o);
+      if (!op_kind(node.type).needs_workspace()) node.workspace = -1;  // its tensor is then never planned
     }
     if (node.workspace >= 0) {
       // Scratch for the node's output size (the op's workspace, counted as written once and read once).
-      const std::size_t ws = op_entry(node.type).workspace_floats(*spec, out.h, out.w);
+      const std::size_t ws = op_kind(node.type).workspace_floats(*spec, out.h, out.w);
       if (ws > std::size_t(INT_MAX)) throw Error(ErrorCode::InvalidArgument, node.label + ": workspace too large");
       g.tensors[node.workspace].c = int(ws);
       node.bytes += 2 * ws * sizeof(float);
@@ -402,7 +400,7 @@ graph::Graph instantiate(const Network& n, const GraphOptions& o) {
       for (long long d : weight_shape(*spec)) w *= std::size_t(d);
       node.bytes += (w + spec->cout) * sizeof(float);
     }
-    if (const auto flops = op_entry(node.type).flops) node.flops = flops(g, node);
+    node.flops = op_kind(node.type).flops(g, node);
     g.nodes.push_back(std::move(node));
   }
   g.disparity = n.disparity, g.confidence = n.confidence;
@@ -415,11 +413,15 @@ graph::Graph instantiate(const Network& n, const GraphOptions& o) {
   return g;
 }
 
-bool runs_winograd3d(const LayerSpec& spec, int h, int w, const GraphOptions& o) {
-  if (o.gpu_class) return false;
-  const auto chosen = o.winograd3d_classes.find(layer_tile_key(spec));
-  if (chosen != o.winograd3d_classes.end()) return chosen->second;
-  return ops::Conv3dWinograd::preferred({spec.cin, spec.cout, spec.stride, spec.relu}, h, w);
+OpType chosen_form(const LayerSpec& spec, const std::string& label, int h, int w, const GraphOptions& o) {
+  if (const auto it = o.layer_forms.find(label); it != o.layer_forms.end()) return it->second;
+  for (std::size_t i = 1; i < spec.forms.size(); ++i) {
+    const OpKind& f = op_kind(spec.forms[i]);
+    if (!f.runs_on(!o.gpu_class)) continue;
+    const auto tuned = o.tuned_forms.find(f.tile_key(spec));
+    if (tuned != o.tuned_forms.end() ? tuned->second : f.chosen(spec, h, w)) return f.type();
+  }
+  return spec.forms.front();
 }
 
 std::map<std::string, LayerSpec> architecture_layers(Architecture a, bool half_storage) {

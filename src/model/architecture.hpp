@@ -3,6 +3,7 @@
 // layer by layer.
 #pragma once
 #include <map>
+#include <set>
 #include <string>
 #include <utility>
 #include <vector>
@@ -24,28 +25,23 @@ struct GraphOptions {
   bool align_corners = false;
   bool keep_intermediates = false;  // keep features and the final cost alive to be read back (tests)
   bool confidence = false;  // also output the regression's peak softmax probability (Graph::confidence)
-  // Run the 3x3 stride-1 convs that ops::Conv2dWinograd::preferred picks as Winograd (with a workspace).
-  bool winograd = true;
-  // Run the 3x3x3 stride-1 convs that ops::Conv3dWinograd::considered picks as Winograd (with a workspace)
-  // where Conv3dWinograd::preferred says so at this size, or where winograd3d_classes says so.
-  bool winograd3d = true;
-  // Run the cost-volume conv (dres0.0) as ops::CostVolumeSplit (two 2D convs + a combine, with a workspace)
-  // instead of the direct conv reading the volume implicitly (OpType::CostVolumeConv3d).
-  bool cost_volume_split = true;
-  // By tile class (model::layer_tile_key of the layer): Winograd (true) or direct (false) at every size,
-  // overriding Conv3dWinograd::preferred. The tile cache's "winograd" field, as `tune` measured it.
-  std::map<std::string, bool> winograd3d_classes;
+  // Forms (ops::OpKind::use) the network never gives a layer: e.g. {Conv2dWinograd, Conv3dWinograd,
+  // CostVolumeSplit} builds the all-direct graph (tests).
+  std::set<graph::OpType> forms_off;
+  // By a per-size form's tile class (its OpKind::tile_key): whether it runs at every size, overriding its
+  // built-in size rule (OpKind::chosen). The tile cache's choice field (e.g. "winograd"), as `tune` measured it.
+  std::map<std::string, bool> tuned_forms;
   // fp16 storage (psmnet::Precision::Fp16Storage): the tensors the network marks `half` (the 3D part's, where
   // the memory peak is) are held as half; the feature net, the costs the regression reads and the outputs
   // stay float.
   bool half_storage = false;
-  // The device is GPU class (ocl::DeviceInfo::is_cpu false): the 3D Winograd, a CPU form (its GEMM runs one
-  // work-item per group holding a 36 KiB private tile), is never chosen; its layers run the direct conv3d.
+  // The device is GPU class (ocl::DeviceInfo::is_cpu false): forms that do not run there (OpKind::runs_on)
+  // are never chosen.
   bool gpu_class = false;
   NetworkPart part = NetworkPart::Whole;
-  // By layer label, whether a layer that may run as 3D Winograd does (above the size rule and the classes):
-  // a band's graph takes the whole image's choices, so that its rows are computed as the whole image's.
-  std::map<std::string, bool> winograd3d_layers;
+  // By layer label, the form a layer of several forms runs (above the size rules and tuned_forms): a band's
+  // graph takes the whole image's choices, so that its rows are computed as the whole image's.
+  std::map<std::string, graph::OpType> layer_forms;
   // NetworkPart::Band: the window's rows at 1/4 resolution (a multiple of 4) and the disparity rows it
   // writes at most; height and width stay the whole image's.
   int band_rows4 = 0, band_out_rows = 0;
@@ -63,7 +59,7 @@ struct Extent {
 
 struct NetTensor {
   std::string name;
-  int c = 1;  // a workspace's floats are set per size from the op table (workspace_floats)
+  int c = 1;  // a workspace's floats are set per size by its node's form (OpKind::workspace_floats)
   Extent d, h, w;
   int parent = -1, channel_offset = 0;
   bool half = false;  // held as half with GraphOptions::half_storage (a slice: as its parent)
@@ -84,16 +80,18 @@ struct Network {
   std::map<std::string, int> named_outputs;  // "feat_left", "feat_right", "cost_final"
 };
 
-// The network of a concrete architecture for GraphOptions' winograd, winograd3d, confidence, half_storage,
-// cost_volume_split and part (half_storage sets the 3D layers' LayerSpec::storage and keeps the
-// classifiers' first conv direct); the sizes in o do not matter here.
+// The network of a concrete architecture for GraphOptions' forms_off, confidence, half_storage and part
+// (half_storage sets the 3D layers' LayerSpec::storage and keeps the classifiers' first conv direct); the
+// sizes in o do not matter here. Each layer lists its forms (LayerSpec::forms) and gets a workspace tensor
+// where one of them needs it.
 Network network(Architecture a, const GraphOptions& o);
 // The graph of that network for one size (validate_size first). keep_intermediates keeps the named outputs.
-// A layer that may run as 3D Winograd (LayerSpec type Conv3dWinograd) gets a Conv3dWinograd node with its
-// workspace where runs_winograd3d, else a direct Conv3d node without one (the loaded op runs either).
+// Each node of a layer of several forms runs chosen_form's (a workspace only where that form needs one).
 graph::Graph instantiate(const Network& n, const GraphOptions& o);
-// Whether such a layer with h x w output slices runs as Winograd in a graph of options o (never on a GPU class).
-bool runs_winograd3d(const graph::LayerSpec& spec, int h, int w, const GraphOptions& o);
+// The form a layer (of node `label`) with h x w output slices runs in a graph of options o: o.layer_forms'
+// if it names the label, else the first per-size form that runs on the device class and is chosen (by
+// o.tuned_forms, else its size rule), else the layer's first form.
+graph::OpType chosen_form(const graph::LayerSpec& spec, const std::string& label, int h, int w, const GraphOptions& o);
 
 // The functions here take a concrete network: Architecture::Auto (known only from a checkpoint) is refused
 // by validate_size, which build_graph and so everything else calls first.

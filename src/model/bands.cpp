@@ -10,6 +10,7 @@
 
 #include "graph/planner.hpp"
 #include "model/executor.hpp"
+#include "ops/op_kind.hpp"
 #include "psmnet/error.hpp"
 
 namespace psmnet::model {
@@ -47,9 +48,7 @@ int receptive_radius(const Graph& g) {
     return t;
   };
   std::size_t start = 0;
-  while (start < g.nodes.size() && g.nodes[start].type != OpType::CostVolumeSplit &&
-         g.nodes[start].type != OpType::CostVolumeConv3d)
-    ++start;
+  while (start < g.nodes.size() && !ops::op_kind(g.nodes[start].type).makes_cost_volume()) ++start;
   if (start == g.nodes.size()) invalid("receptive_radius: the graph has no cost-volume node (no 3D part)");
   const int base_rows = g.tensors[g.nodes[start].inputs.at(0)].h;
   for (int t : g.nodes[start].inputs) lo[root(t)] = hi[root(t)] = 0;
@@ -66,32 +65,16 @@ int receptive_radius(const Graph& g) {
     const int in = root(node.inputs.at(0));
     if (lo[in] == kUnreached) invalid("receptive_radius: " + node.label + " reads a tensor outside the 3D part");
     const int sc_in = scale(node.inputs[0]);
-    int l = 0, h = 0;
-    switch (node.type) {
-      case OpType::CostVolumeSplit:
-      case OpType::CostVolumeConv3d:
-      case OpType::Conv3d:
-      case OpType::Conv3dWinograd: {
-        const graph::LayerSpec& s = g.layers.at(node.layer);
-        const int sc_out = scale(node.output);
-        l = s.pad * sc_in + lo[in];
-        h = (s.dilation * (s.kernel - 1) - s.pad) * sc_in + sc_in - sc_out + hi[in];
-        break;
-      }
-      case OpType::Deconv3d: {  // output row y gathers input rows ceil((y + p - k + 1) / s) .. floor((y + p) / s)
-        const graph::LayerSpec& s = g.layers.at(node.layer);
-        const int sc_out = scale(node.output);
-        l = (s.kernel - 1 - s.pad) * sc_out + lo[in];
-        h = s.pad * sc_out + sc_in - sc_out + hi[in];
-        break;
-      }
-      case OpType::Regression:
-        // The trilinear upsample reads the coarse rows on both sides of a full-resolution row: one more row.
-        return std::max({lo[in], hi[in], 0}) + 1;
-      default:
-        invalid(std::string("receptive_radius: ") + graph::op_name(node.type) + " (" + node.label +
-                ") has no known reach in rows");
-    }
+    // The output's scale (checked as the input's) where it is a grid of the features (not the regression's
+    // full-resolution disparity).
+    const int out_rows = g.tensors[node.output].h;
+    const int sc_out = out_rows > 0 && out_rows <= base_rows ? scale(node.output) : 0;
+    const auto reach = ops::op_kind(node.type).row_reach(g, node, sc_in, sc_out);
+    if (!reach)
+      invalid(std::string("receptive_radius: ") + graph::op_name(node.type) + " (" + node.label +
+              ") has no known reach in rows");
+    if (reach->last) return std::max({lo[in], hi[in], 0}) + std::max(reach->above, reach->below);
+    int l = reach->above + lo[in], h = reach->below + hi[in];
     for (std::size_t j = 1; j < node.inputs.size(); ++j) {  // residuals, the right features: at the output's rows
       const int r = root(node.inputs[j]);
       if (lo[r] == kUnreached) invalid("receptive_radius: " + node.label + " reads a tensor outside the 3D part");
@@ -153,7 +136,7 @@ struct Planned {
   std::size_t arena_bytes = 0;
   double flops = 0;
   bool ok = false;  // false: beyond the kernels' int indexing
-  std::map<std::string, bool> winograd3d;  // by label: whether each layer that may run as 3D Winograd does
+  std::map<std::string, OpType> layer_forms;  // by label: the form each layer of several forms runs
 };
 
 Planned plan_of(Architecture a, const GraphOptions& o, std::size_t alignment) {
@@ -163,8 +146,7 @@ Planned plan_of(Architecture a, const GraphOptions& o, std::size_t alignment) {
     p.arena_bytes = graph::plan_memory(g, alignment).arena_bytes;
     p.flops = g.total_flops();
     for (const Node& n : g.nodes)
-      if (!n.layer.empty() && g.layers.at(n.layer).type == OpType::Conv3dWinograd)
-        p.winograd3d[n.label] = n.type == OpType::Conv3dWinograd;
+      if (!n.layer.empty() && g.layers.at(n.layer).forms.size() > 1) p.layer_forms[n.label] = n.type;
     p.ok = true;
   } catch (const Error& e) {
     if (e.code() != ErrorCode::InvalidArgument) throw;
@@ -229,7 +211,7 @@ ExecutionPlan choose_execution(Architecture a, const GraphOptions& o_in, std::si
     b.part = NetworkPart::Band;
     b.band_rows4 = l.window, b.band_out_rows = l.out_rows;
     // The whole image's algorithm per layer (where its graph builds; else the size rule for the band).
-    b.winograd3d_layers = whole.winograd3d;
+    b.layer_forms = whole.layer_forms;
     return b;
   };
   auto layout_of = [&](int stride) { return band_layout(rows4, o.height, padded.top_pad, stride, radius); };

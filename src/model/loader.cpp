@@ -43,28 +43,39 @@ LoadedModel load_model(ocl::Runtime& rt, const std::string& path, const Architec
   for (const auto& [key, spec] : order) {
     FoldedLayer f = fold_batchnorm(ckpt, spec);
     check_folded(f, spec, path);
-    TileSource src;
-    src.key = layer_tile_key(spec);
-    lookup(src);
-    TileSource direct;  // a 3D Winograd layer's direct form: its own class's tiles
-    if (spec.type == graph::OpType::Conv3dWinograd) {
-      direct.key = layer_tile_key(direct_form(spec));
-      lookup(direct);
-      src.direct = &direct;
+    // One op per form that runs on this device, each with its own class's tiles; in a layer of several
+    // forms the first (the fallback at sizes where another is chosen) builds its programs at its first run.
+    const std::vector<graph::OpType> forms = runnable_forms(spec, rt.info().is_cpu);
+    std::vector<std::pair<graph::OpType, std::unique_ptr<LayerOp>>> ops;
+    for (graph::OpType form : forms) {
+      const OpKind& kind = op_kind(form);
+      TileSource src;
+      src.key = kind.tile_key(spec);
+      lookup(src);
+      nlohmann::json fields;
+      if (const auto chosen = form_choice(kind, src)) {  // a bad value fails the load, whichever form runs
+        m.tuned_forms[src.key] = *chosen;
+        fields = without_choice(kind, *src.tiles);
+        src.tiles = &fields;
+      }
+      ops.emplace_back(form, kind.make_layer(rt, spec, f, src));
+      if (forms.size() == 1 || form != forms.front()) ops.back().second->prepare(rt);
     }
-    auto op = op_entry(spec.type).make_layer(rt, spec, f, src);
-    if (const auto winograd = winograd_choice(src)) m.winograd3d_classes[src.key] = *winograd;
+    auto op = layer_of_forms(std::move(ops));
     m.weights_bytes += op->weight_bytes();
     m.layers[key] = std::move(op);
   }
   // Ops without weights are made per plan; their tile is checked now, so a bad entry fails the load too.
   for (int i = 0; i < graph::kOpTypeCount; ++i) {
-    const OpEntry& e = op_entry(graph::OpType(i));
-    if (!e.resolve_node_tiles) continue;
+    const OpKind& kind = op_kind(graph::OpType(i));
+    const graph::LayerSpec spec = weightless_spec(kind.type());
+    const bool weightless = kind.form_of() == kind.type() && kind.weight_shape(spec).empty();
     TileSource src;
-    src.key = layer_tile_key(weightless_spec(e.type));
+    src.key = kind.tile_key(spec);
+    if (!weightless || src.key.empty()) continue;
     lookup(src);
-    m.node_tiles[e.type] = e.resolve_node_tiles(rt.info(), src);
+    nlohmann::json tiles = kind.node_tiles(rt.info(), src);
+    if (!tiles.is_null()) m.node_tiles[kind.type()] = std::move(tiles);
   }
   m.tuned_classes = int(tuned.size());
   if (!from_db.empty()) m.tile_database_entry = db->name, m.database_classes = int(from_db.size());

@@ -1,6 +1,7 @@
-// Loading a Model: the checkpoint checked and folded into one op per layer (op table), each built once
-// with its tile (the tile cache's, else the op's default); the tiles of the tunable ops without weights
-// (the regression) resolved and checked too, for the plan cache that makes those ops.
+// Loading a Model: the checkpoint checked and folded into one op per layer (per form that runs on the
+// device: ops::OpKind::make_layer), each built once with its tile (the tile cache's, else the shipped
+// database's, else the op's default); the tiles of the tunable ops without weights (the regression)
+// resolved and checked too, for the plan cache that makes those ops.
 #pragma once
 #include <map>
 #include <memory>
@@ -8,17 +9,17 @@
 
 #include "cl/runtime.hpp"
 #include "model/architecture.hpp"
-#include "model/layer_ops.hpp"
+#include "model/forms.hpp"
 
 namespace psmnet::model {
 
 struct LoadedModel {
   Architecture arch = Architecture::StackHourglass;
   std::map<std::string, std::unique_ptr<LayerOp>> layers;  // by graph::Node::layer
-  // The tiles of the tunable ops without weights (OpEntry::resolve_node_tiles), for the plan cache's make_node.
+  // The tiles of the tunable ops without weights (OpKind::node_tiles), for the plan cache's make_node.
   std::map<graph::OpType, nlohmann::json> node_tiles;
-  // The 3D Winograd classes whose algorithm the tile cache fixes (GraphOptions::winograd3d_classes).
-  std::map<std::string, bool> winograd3d_classes;
+  // The per-size forms' classes whose choice the tile cache fixes (GraphOptions::tuned_forms).
+  std::map<std::string, bool> tuned_forms;
   bool gpu_class = false;  // loaded for a GPU-class device (GraphOptions::gpu_class)
   std::size_t weights_bytes = 0;                          // device bytes of every layer's weights
   std::string tile_cache_path;                            // "" when no tile cache applied

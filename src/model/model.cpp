@@ -10,7 +10,7 @@
 #include "model/bands.hpp"
 #include "model/executor.hpp"
 #include "model/fit.hpp"
-#include "model/layer_ops.hpp"
+#include "model/forms.hpp"
 #include "model/loader.hpp"
 #include "model/plan_cache.hpp"
 #include "model/tile_cache.hpp"
@@ -34,7 +34,7 @@ DeviceDescription describe(const ocl::DeviceInfo& i) {
 model::GraphOptions graph_options(int h, int w, const InferOptions& o, Precision precision,
                                   const model::LoadedModel& loaded) {
   model::GraphOptions go;
-  go.winograd3d_classes = loaded.winograd3d_classes;
+  go.tuned_forms = loaded.tuned_forms;
   go.height = h, go.width = w, go.max_disparity = o.max_disparity, go.align_corners = o.align_corners;
   go.half_storage = precision == Precision::Fp16Storage;
   go.gpu_class = loaded.gpu_class;
@@ -133,7 +133,7 @@ MemoryReport plan_memory(Architecture architecture, int height, int width, int m
   model::GraphOptions small = o;
   small.height = small.width = 256;
   for (const auto& [key, spec] : model::build_graph(architecture, small).layers)
-    r.weights_bytes += model::op_entry(spec.type).weight_bytes(info, spec);
+    r.weights_bytes += model::layer_weight_bytes(info, spec);
   model::DeviceLimits limits;
   if (rt) {
     limits = model::limits_of(info);

@@ -31,12 +31,12 @@ LayerOp* PlanCache::op_for(ocl::Runtime& rt, const graph::Graph& g, const graph:
                            const std::map<std::string, std::unique_ptr<LayerOp>>& layers,
                            const std::map<graph::OpType, nlohmann::json>& node_tiles) {
   if (!n.layer.empty()) return layers.at(n.layer).get();
-  const OpEntry& e = op_entry(n.type);
-  const std::string key = std::string(graph::op_name(n.type)) + " " + e.instance_key(g, n);
+  const OpKind& k = op_kind(n.type);
+  const std::string key = std::string(graph::op_name(n.type)) + " " + k.instance_key(g, n);
   auto it = node_ops_.find(key);
   if (it == node_ops_.end()) {
     const auto t = node_tiles.find(n.type);
-    it = node_ops_.emplace(key, e.make_node(rt, g, n, t == node_tiles.end() ? nlohmann::json::object() : t->second)).first;
+    it = node_ops_.emplace(key, k.make_node(rt, g, n, t == node_tiles.end() ? nlohmann::json::object() : t->second)).first;
   }
   return it->second.get();
 }

@@ -12,7 +12,7 @@
 #include "graph/planner.hpp"
 #include "model/architecture.hpp"
 #include "model/fit.hpp"
-#include "model/layer_ops.hpp"
+#include "model/forms.hpp"
 
 namespace psmnet::model {
 

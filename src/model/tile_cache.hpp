@@ -3,7 +3,7 @@
 // JSON fields are its op's tile schema (ops::TileSchema): the same names, values checked against it.
 //
 // File: {"version": 1, "devices": {"<platform> / <device> / <version>": {"<layer key>": {tiles...}}}}
-// Layer keys (model::layer_tile_key): "conv2d 64->64 k3 s1 d1", "conv3d 32->32 s1", "costvolume 64->32",
+// Layer keys (ops::OpKind::tile_key of each form of a layer): "conv2d 64->64 k3 s1 d1", "conv3d 32->32 s1", "costvolume 64->32",
 // "deconv3d 64->32", "winograd 64->64 d1" (2D Winograd: its GEMM tile), "conv3d 32->32 s1 winograd" (a 3D
 // layer that runs either way: its Winograd GEMM tile and "winograd": true/false, the algorithm `tune` found
 // faster where that overrules Conv3dWinograd::preferred at the tuned size, which then holds at every size;
@@ -32,48 +32,8 @@ std::string device_key(const ocl::DeviceInfo& d);
 // ("" when none of these variables is set).
 std::string default_tile_cache_path();
 
-// Fields left 0 where 0 is not allowed (the tile structs' "the op picks") are not written.
-template <typename Tiles>
-nlohmann::json tiles_to_json(const ops::TileSchema<Tiles>& schema, const Tiles& t) {
-  nlohmann::json j = nlohmann::json::object();
-  for (const auto& f : schema) {
-    if (t.*f.member == 0 && !ops::allowed_value(f.allowed, 0)) continue;  // 0: unset, the op's default
-    if (f.allowed == std::vector<int>{0, 1})
-      j[f.name] = t.*f.member != 0;  // a flag: true/false, as the file has always held it
-    else
-      j[f.name] = t.*f.member;
-  }
-  return j;
-}
-
-// Reads the fields present in j over t; "" or why j is refused (not an object, an unknown field, a value
-// that is not an integer or not one the schema allows). "ms" and "default_ms" (tune's timings) are skipped;
-// true/false are read as 1/0.
-template <typename Tiles>
-std::string tiles_from_json(const ops::TileSchema<Tiles>& schema, const nlohmann::json& j, Tiles& t) {
-  if (!j.is_object()) return "is not an object";
-  for (auto it = j.begin(); it != j.end(); ++it) {
-    if (it.key() == "ms" || it.key() == "default_ms") continue;
-    const ops::TileField<Tiles>* field = nullptr;
-    for (const auto& f : schema)
-      if (it.key() == f.name) field = &f;
-    if (!field) return "unknown tile field '" + it.key() + "'";
-    const nlohmann::json& v = it.value();
-    long long x = 0;
-    if (v.is_boolean())
-      x = v.get<bool>() ? 1 : 0;
-    else if (v.is_number_unsigned())
-      x = v.get<unsigned long long>() > (unsigned long long)INT_MAX ? -1 : (long long)v.get<unsigned long long>();
-    else if (v.is_number_integer())
-      x = v.get<long long>();
-    else
-      return "'" + it.key() + "' is not an integer";
-    if (!ops::allowed_value(field->allowed, x))
-      return "'" + it.key() + "' is " + v.dump() + " (allowed: " + ops::list_values(field->allowed) + ")";
-    t.*field->member = int(x);
-  }
-  return "";
-}
+using ops::tiles_from_json;
+using ops::tiles_to_json;
 
 nlohmann::json to_json(const ops::Conv2dTiles& t);
 nlohmann::json to_json(const ops::Conv3dTiles& t);
@@ -96,7 +56,7 @@ class TileCache {
   // "" or one line saying the tiles are another driver version's.
   const std::string& note() const { return note_; }
   // The stored tiles of a layer key, or nullptr. Values are checked against the op's schema when the op
-  // is made (model::op_entry(...).make_layer).
+  // is made (ops::OpKind::make_layer).
   const nlohmann::json* find(const std::string& key) const;
   const std::map<std::string, nlohmann::json>& entries() const { return entries_; }
 

@@ -6,7 +6,8 @@
 #include <random>
 #include <set>
 
-#include "model/layer_ops.hpp"
+#include "model/forms.hpp"
+#include "ops/tile_candidates.hpp"
 #include "model/tile_cache.hpp"
 #include "ops/random_vector.hpp"
 #include "psmnet/error.hpp"
@@ -63,20 +64,24 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
   const std::string& only = scope.only;
   if (!rt.profiling()) throw Error(ErrorCode::InvalidArgument, "tune_tiles needs a profiling runtime");
   validate_size(arch, options);
-  // Every layer that may run as 3D Winograd is Winograd in this graph (so its node has a workspace); its
-  // direct form is timed on the same node without one, and its class's entry keeps the faster algorithm.
-  GraphOptions all_winograd = options;
+  const bool cpu_class = !options.gpu_class;
+  // Every per-size form is chosen in this graph (so its node has a workspace); a layer's other forms are
+  // timed on the same node as that form (without the workspace where it needs none), and a per-size form's
+  // class keeps the faster of it and the layer's first form (its choice field).
+  GraphOptions all_forms = options;
   for (const auto& [path, s] : architecture_layers(arch, options.half_storage))
-    if (s.type == graph::OpType::Conv3dWinograd) all_winograd.winograd3d_classes[layer_tile_key(s)] = true;
-  const graph::Graph g = build_graph(arch, all_winograd);
-  auto direct_node = [](graph::Node n) {
-    n.type = graph::OpType::Conv3d, n.workspace = -1;
+    for (std::size_t i = 1; i < s.forms.size(); ++i)
+      if (op_kind(s.forms[i]).runs_on(cpu_class)) all_forms.tuned_forms[op_kind(s.forms[i]).tile_key(s)] = true;
+  const graph::Graph g = build_graph(arch, all_forms);
+  auto as_form = [](graph::Node n, graph::OpType form) {
+    n.type = form;
+    if (!op_kind(form).needs_workspace()) n.workspace = -1;
     return n;
   };
   // Each class is timed at its most expensive layer (e.g. "conv2d 128->32 k1" at lastconv.2, not at the
   // SPP branch that applies it to a 1x2 map).
   struct Target {
-    graph::Node node;
+    graph::Node node;  // as the class's form
     graph::LayerSpec spec;
   };
   std::map<std::string, Target> largest;
@@ -89,10 +94,8 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
   };
   for (const graph::Node& n : g.nodes) {
     const graph::LayerSpec spec = node_spec(g, n);
-    // A 3D Winograd layer's direct form first: its class's best tiles are the Winograd class's direct candidate.
-    // (spec, not node: on a GPU class such a layer's node is direct, and its direct class is tuned all the same.)
-    if (spec.type == graph::OpType::Conv3dWinograd) add(layer_tile_key(direct_form(spec)), direct_node(n), direct_form(spec));
-    add(layer_tile_key(spec), n, spec);
+    // A layer's first form first: a per-size form's {choice: false} candidate runs it with its tuned tiles.
+    for (graph::OpType form : runnable_forms(spec, cpu_class)) add(op_kind(form).tile_key(spec), as_form(n, form), spec);
   }
   if (order.empty()) throw Error(ErrorCode::InvalidArgument, "no layer class contains '" + only + "'");
   std::vector<TunedTiles> results;
@@ -100,8 +103,10 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
   for (const std::string& key : order) {
     const graph::Node& n = largest.at(key).node;
     const graph::LayerSpec& spec = largest.at(key).spec;
-    const graph::Node direct = direct_node(n);
-    const OpEntry& entry = op_entry(spec.type);
+    const OpKind& kind = op_kind(n.type);
+    const char* choice = kind.choice_field();  // a per-size form's: false runs the layer's first form
+    const OpKind& first = op_kind(spec.forms.front());
+    const graph::Node first_node = as_form(n, first.type());
     TunedTiles r;
     r.key = key;
     r.example = n.label;
@@ -117,19 +122,20 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
     // Each distinct tile once; a tile the op refuses on this device (e.g. a work-group too large) is skipped.
     auto time = [&](const nlohmann::json& tiles) {
       if (!seen.insert(tiles.dump()).second) return;
+      const bool as_first = choice && !tiles.value(choice, true);
+      const nlohmann::json fields = choice ? without_choice(kind, tiles) : tiles;
       TileSource src;
-      src.tiles = &tiles, src.key = key;
-      TileSource direct_src;  // a 3D Winograd class's direct form: its class's tiles as tuned above, else defaults
-      if (spec.type == graph::OpType::Conv3dWinograd) {
-        direct_src.key = layer_tile_key(direct_form(spec));
-        if (const auto done = best_of.find(direct_src.key); done != best_of.end()) direct_src.tiles = &done->second;
-        src.direct = &direct_src;
+      src.tiles = &fields, src.key = key;
+      if (as_first) {  // the layer's first form, with its class's tiles as tuned above (else its defaults)
+        src.key = first.tile_key(spec);
+        const auto done = best_of.find(src.key);
+        src.tiles = done != best_of.end() ? &done->second : nullptr;
       }
-      const NodeIo io{g, tiles.value(kAlgorithmField, true) ? n : direct, x.views};
+      const NodeIo io{g, as_first ? first_node : n, x.views};
       std::unique_ptr<LayerOp> op;
       try {
-        op = n.layer.empty() ? entry.make_node(rt, g, n, entry.resolve_node_tiles(rt.info(), src))
-                             : entry.make_layer(rt, spec, weights, src);
+        op = n.layer.empty() ? kind.make_node(rt, g, n, kind.node_tiles(rt.info(), src))
+                             : (as_first ? first : kind).make_layer(rt, spec, weights, src);
       } catch (const Error& e) {
         if ((e.code() != ErrorCode::InvalidArgument && !device_refused(e)) || timed.empty()) throw;
         if (device_refused(e)) r.skipped.push_back(tiles.dump() + ": " + e.what());
@@ -153,20 +159,20 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
       }
       timed.push_back({tiles, ms});
     };
-    std::vector<nlohmann::json> candidates = entry.tile_candidates(rt.info(), spec);
-    // The built-in default first: for a 3D Winograd class, the algorithm Conv3dWinograd::preferred picks here.
+    std::vector<nlohmann::json> candidates = form_candidates(rt.info(), spec, n.type);
+    // The built-in default first: for a per-size form, the form its size rule picks here.
     const graph::TensorInfo& out = g.tensors[n.output];
-    if (spec.type == graph::OpType::Conv3dWinograd && !runs_winograd3d(spec, out.h, out.w, options))
+    if (choice && chosen_form(spec, n.label, out.h, out.w, options) != n.type)
       std::stable_partition(candidates.begin(), candidates.end(),
-                            [](const nlohmann::json& t) { return !t.value(kAlgorithmField, true); });
+                            [&](const nlohmann::json& t) { return !t.value(choice, true); });
     for (const nlohmann::json& t : candidates) time(t);
-    // Then the work-group shapes around the best register tile (of the algorithm that has them).
+    // Then the work-group shapes around the best register tile (of the form that has them).
     nlohmann::json best_tile;
     double best_tile_ms = std::numeric_limits<double>::infinity();
     for (const auto& [t, ms] : timed)
-      if (t.value(kAlgorithmField, true) && ms < best_tile_ms) best_tile = t, best_tile_ms = ms;
+      if ((!choice || t.value(choice, true)) && ms < best_tile_ms) best_tile = t, best_tile_ms = ms;
     if (!best_tile.is_null())
-      for (const auto& [wx, wy] : work_group_candidates(rt.info())) {
+      for (const auto& [wx, wy] : ops::work_group_candidates(rt.info())) {
         nlohmann::json t = best_tile;
         t["wg_x"] = wx, t["wg_y"] = wy;
         time(t);
@@ -178,12 +184,10 @@ std::vector<TunedTiles> tune_tiles(ocl::Runtime& rt, Architecture arch, const Gr
     auto best = std::min_element(timed.begin(), timed.end(), [](const auto& a, const auto& b) { return a.second < b.second; });
     r.best = best->first;
     r.best_ms = best->second;
-    // A 3D Winograd class keeps its algorithm field only where the measurement overrules the built-in size
-    // rule: where they agree the rule still decides at other sizes (tuned at 256x512, where Winograd is
-    // faster, 384x1248 keeps its direct 32-channel layers).
-    if (spec.type == graph::OpType::Conv3dWinograd &&
-        r.best.value(kAlgorithmField, true) == r.default_tiles.value(kAlgorithmField, true))
-      r.best.erase(kAlgorithmField);
+    // A per-size form's class keeps its choice field only where the measurement overrules the built-in size
+    // rule: where they agree the rule still decides at other sizes (tuned at 256x512, where the 3D Winograd
+    // is faster, 384x1248 keeps its direct 32-channel layers).
+    if (choice && r.best.value(choice, true) == r.default_tiles.value(choice, true)) r.best.erase(choice);
     r.best["ms"] = r.best_ms;
     r.best["default_ms"] = r.default_ms;
     best_of[key] = r.best;

@@ -1,10 +1,11 @@
-// `psmnet-cl tune`: for every tile class of the network at one input size (model::layer_tile_key of each
-// node's spec: a layer class, or "regression" for the op without weights that has one),
-// time the candidate register tiles of its op (op table: tile_candidates) on the device, then the
-// work-group shapes around the fastest of them (device time from profiling events, best of 3 after a
-// warm-up that also compiles), and keep the fastest; the built-in default is always the first candidate.
-// A 3D Winograd class (layer_tile_key "conv3d C->C s1 winograd") is timed both ways: its Winograd GEMM
-// tiles and the direct conv with the best tiles of its direct class, tuned just before it.
+// `psmnet-cl tune`: for every tile class of the network at one input size (ops::OpKind::tile_key of each
+// form of each layer that runs on the device: a layer class, or "regression" for the op without weights
+// that has one), time the candidate register tiles of that form (model::form_candidates) on the device,
+// then the work-group shapes around the fastest of them (device time from profiling events, best of 3
+// after a warm-up that also compiles), and keep the fastest; the built-in default is always the first
+// candidate. A per-size form's class (e.g. "conv3d C->C s1 winograd") is timed both ways: its own tiles,
+// and the layer's first form with the best tiles of that form's class, tuned just before it; its entry
+// keeps the form's choice field (OpKind::choice_field) where the measurement overrules the size rule.
 #pragma once
 #include <functional>
 #include <map>

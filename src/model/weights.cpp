@@ -3,7 +3,7 @@
 #include <cmath>
 #include <set>
 
-#include "model/layer_ops.hpp"
+#include "model/forms.hpp"
 #include "psmnet/error.hpp"
 
 namespace psmnet::model {
@@ -78,7 +78,7 @@ FoldedLayer fold_batchnorm(const Checkpoint& ckpt, const graph::LayerSpec& layer
     f.bias[co] = float(double(beta[co]) - double(mean[co]) * scale[co]);
   }
   // Output channel is the slowest axis of a conv weight, the second of a transposed conv's.
-  const bool co_second = op_entry(layer.type).out_channel_axis == 1;
+  const bool co_second = op_kind(layer.type).out_channel_axis() == 1;
   const std::size_t per_co = f.weights.size() / std::size_t(layer.cout) / (co_second ? std::size_t(layer.cin) : 1);
   for (std::size_t i = 0; i < f.weights.size(); ++i) {
     std::size_t co = co_second ? (i / per_co) % layer.cout : i / per_co;

@@ -8,6 +8,7 @@
 #include "checkpoint/checkpoint.hpp"
 #include "graph/graph.hpp"
 #include "model/architecture.hpp"
+#include "ops/op_kind.hpp"
 
 namespace psmnet::model {
 
@@ -16,10 +17,7 @@ namespace psmnet::model {
 // `requested` (if not null) must agree with what the file holds.
 Architecture check_checkpoint(const Checkpoint& ckpt, const std::string& path, const Architecture* requested);
 
-struct FoldedLayer {
-  std::vector<float> weights;  // PyTorch layout of the layer's weight tensor, BatchNorm scale applied
-  std::vector<float> bias;     // [cout]; zeros for convs without BatchNorm
-};
+using ops::FoldedLayer;
 FoldedLayer fold_batchnorm(const Checkpoint& ckpt, const graph::LayerSpec& layer);
 
 // Throws BadCheckpoint (naming `path` and the layer) when a folded weight or bias is not finite.

@@ -1,4 +1,5 @@
 #include "ops/avg_pool.hpp"
+#include "ops/op_kind.hpp"
 
 #include <climits>
 
@@ -31,6 +32,37 @@ void AvgPool2d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& ou
   ocl::set_args(kernel_, "avg_pool2d " + label, *in.buffer, cl_int(in.offset), cl_int(in.h), cl_int(in.w), *out.buffer,
                 cl_int(out.offset), cl_int(out.h), cl_int(out.w), cl_int(k_));
   rt.enqueue_fixed(kernel_, cl::NDRange(out.w, out.h, out.c), label);
+}
+
+// --- its op kind ---------------------------------------------------------------------------------------
+
+namespace {
+
+struct AvgPoolOp : LayerOp {
+  AvgPool2d op;
+  AvgPoolOp(ocl::Runtime& rt, int k) : op(rt, k) {}
+  void validate(const NodeIo& io) const override { op.validate(io.in(0), io.out(), io.node.label); }
+  void enqueue(ocl::Runtime& rt, const NodeIo& io) override { op.run(rt, io.in(0), io.out(), io.node.label); }
+};
+
+struct AvgPoolKind : OpKind {
+  AvgPoolKind() : OpKind(graph::OpType::AvgPool) {}
+  std::string instance_key(const graph::Graph&, const graph::Node& n) const override { return std::to_string(n.param); }
+  std::unique_ptr<LayerOp> make_node(ocl::Runtime& rt, const graph::Graph&, const graph::Node& n,
+                                     const nlohmann::json&) const override {
+    return std::make_unique<AvgPoolOp>(rt, n.param);
+  }
+  double flops(const graph::Graph& g, const graph::Node& n) const override {  // one add per input pixel
+    const graph::TensorInfo& i = g.tensors[n.inputs[0]];
+    return double(i.c) * i.h * i.w;
+  }
+};
+
+}  // namespace
+
+const OpKind& avg_pool_kind() {
+  static const AvgPoolKind k;
+  return k;
 }
 
 }  // namespace psmnet::ops

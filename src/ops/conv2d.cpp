@@ -1,4 +1,6 @@
 #include "ops/conv2d.hpp"
+#include "ops/op_kind.hpp"
+#include "ops/tile_candidates.hpp"
 
 #include <algorithm>
 #include <climits>
@@ -143,8 +145,7 @@ void Conv2d::validate(const Conv2dSpec& s, const TensorView& in, const TensorVie
   if (residual) check_storage(label, "residual", *residual, Storage::Float);
 }
 
-double Conv2d::flops(int out_h, int out_w) const {
-  const Conv2dSpec& s = spec_;
+double Conv2d::flops(const Conv2dSpec& s, int out_h, int out_w) {
   return 2.0 * s.cin * s.kernel * s.kernel * s.cout * double(out_h) * out_w;
 }
 
@@ -163,6 +164,54 @@ void Conv2d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, 
   const std::size_t tiles_w = std::size_t((wo + tiles_.px - 1) / tiles_.px);
   rt.enqueue(kernel_, cl::NDRange(ocl::round_up(tiles_w, local_[0]), ocl::round_up(ho, local_[1]), co_blocks_), local_,
              label);
+}
+
+// --- its op kind ---------------------------------------------------------------------------------------
+
+namespace {
+
+struct Conv2dOp : LayerOp {
+  Conv2d op;
+  Conv2dOp(ocl::Runtime& rt, const Conv2dSpec& s, const FoldedLayer& f, const Conv2dTiles& t)
+      : op(rt, s, f.weights, f.bias, t) {}
+  void validate(const NodeIo& io) const override { op.validate(io.in(0), io.out(), io.second_input(), io.node.label); }
+  void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
+    op.run(rt, io.in(0), io.out(), io.second_input(), io.node.label);
+  }
+  std::size_t weight_bytes() const override { return op.weight_bytes(); }
+};
+
+struct Conv2dKind : OpKind {
+  Conv2dKind() : OpKind(graph::OpType::Conv2d) {}
+  std::vector<long long> weight_shape(const graph::LayerSpec& l) const override { return {l.cout, l.cin, l.kernel, l.kernel}; }
+  std::size_t weight_bytes(const ocl::DeviceInfo& d, const graph::LayerSpec& l) const override {
+    return Conv2d::weight_bytes(conv2d_spec(l), Conv2d::resolve(d, conv2d_spec(l), {}));
+  }
+  std::unique_ptr<LayerOp> make_layer(ocl::Runtime& rt, const graph::LayerSpec& l, const FoldedLayer& f,
+                                      const TileSource& src) const override {
+    const Conv2dSpec s = conv2d_spec(l);
+    const Conv2dTiles t = pick_tiles(Conv2d::schema(), Conv2d::resolve(rt.info(), s, {}), src,
+                                     [&](const Conv2dTiles& x) { return Conv2d::tile_problem(rt.info(), x); });
+    return std::make_unique<Conv2dOp>(rt, s, f, t);
+  }
+  std::string tile_key(const graph::LayerSpec& l) const override {
+    return "conv2d " + io_string(l) + " k" + std::to_string(l.kernel) + " s" + std::to_string(l.stride) + " d" +
+           std::to_string(l.dilation);
+  }
+  std::vector<nlohmann::json> tile_candidates(const ocl::DeviceInfo& d, const graph::LayerSpec& l) const override {
+    return tiles_as_json(Conv2d::schema(), conv2d_candidates(d, conv2d_spec(l)));
+  }
+  double flops(const graph::Graph& g, const graph::Node& n) const override {
+    const graph::TensorInfo& o = g.tensors[n.output];
+    return Conv2d::flops(conv2d_spec(g.layers.at(n.layer)), o.h, o.w);
+  }
+};
+
+}  // namespace
+
+const OpKind& conv2d_kind() {
+  static const Conv2dKind k;
+  return k;
 }
 
 }  // namespace psmnet::ops

@@ -52,7 +52,9 @@ class Conv2d {
   void run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
            const std::string& label);
 
-  double flops(int out_h, int out_w) const;  // 2*cin*k*k*cout*out_h*out_w (direct-conv FLOPs)
+  // 2*cin*k*k*cout*out_h*out_w: the direct conv's FLOPs, which every form of the layer is counted at.
+  static double flops(const Conv2dSpec& spec, int out_h, int out_w);
+  double flops(int out_h, int out_w) const { return flops(spec_, out_h, out_w); }
   std::size_t weight_bytes() const;          // device bytes of weights+bias (padded layout)
   // The same for a spec and a (resolved, see tile_problem) tile, without building the op.
   static std::size_t weight_bytes(const Conv2dSpec& spec, const Conv2dTiles& tiles);

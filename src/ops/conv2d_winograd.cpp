@@ -1,4 +1,6 @@
 #include "ops/conv2d_winograd.hpp"
+#include "ops/op_kind.hpp"
+#include "ops/tile_candidates.hpp"
 
 #include <climits>
 #include <sstream>
@@ -160,10 +162,6 @@ std::size_t Conv2dWinograd::workspace_floats(int out_h, int out_w) const {
   return l.v_floats + l.m_floats;
 }
 
-double Conv2dWinograd::flops(int out_h, int out_w) const {
-  return 2.0 * spec_.cin * 9 * spec_.cout * double(out_h) * out_w;
-}
-
 Conv2dWinograd::Conv2dWinograd(ocl::Runtime& rt, const Conv2dSpec& spec, const std::vector<float>& weights,
                                const std::vector<float>& bias, const WinogradTiles& tiles,
                                std::size_t workspace_budget_bytes)
@@ -245,6 +243,63 @@ void Conv2dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
                   cl_int(l.rs), cl_int(l.mps), cl_int(s.relu ? 1 : 0), cl_int(ho * wo));
     rt.enqueue(output_, cl::NDRange(l.twg, rows, ocl::round_up(s.cout, 32)), local, label);
   }
+}
+
+// --- its op kind ---------------------------------------------------------------------------------------
+
+namespace {
+
+struct Conv2dWinogradOp : LayerOp {
+  Conv2dWinograd op;
+  Conv2dWinogradOp(ocl::Runtime& rt, const Conv2dSpec& s, const FoldedLayer& f, const WinogradTiles& t)
+      : op(rt, s, f.weights, f.bias, t) {}
+  void validate(const NodeIo& io) const override {
+    op.validate(io.in(0), io.out(), io.second_input(), io.workspace(), io.node.label);
+  }
+  void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
+    op.run(rt, io.in(0), io.out(), io.second_input(), io.workspace(), io.node.label);
+  }
+  std::size_t weight_bytes() const override { return op.weight_bytes(); }
+};
+
+// A form of conv2d: every layer Conv2dWinograd::preferred picks runs it (whatever the size).
+struct Conv2dWinogradKind : OpKind {
+  Conv2dWinogradKind() : OpKind(graph::OpType::Conv2dWinograd) {}
+  graph::OpType form_of() const override { return graph::OpType::Conv2d; }
+  FormUse use(const graph::LayerSpec& l) const override {
+    return Conv2dWinograd::preferred(conv2d_spec(l)) ? FormUse::Instead : FormUse::Never;
+  }
+  std::size_t weight_bytes(const ocl::DeviceInfo&, const graph::LayerSpec& l) const override {
+    return Conv2dWinograd::weight_bytes(conv2d_spec(l));
+  }
+  std::unique_ptr<LayerOp> make_layer(ocl::Runtime& rt, const graph::LayerSpec& l, const FoldedLayer& f,
+                                      const TileSource& src) const override {
+    const Conv2dSpec s = conv2d_spec(l);
+    const WinogradTiles t = pick_tiles(Conv2dWinograd::schema(), Conv2dWinograd::default_tiles(), src,
+                                       [&](const WinogradTiles& x) { return Conv2dWinograd::tile_problem(rt.info(), s, x); });
+    return std::make_unique<Conv2dWinogradOp>(rt, s, f, t);
+  }
+  std::string tile_key(const graph::LayerSpec& l) const override {
+    return "winograd " + io_string(l) + " d" + std::to_string(l.dilation);
+  }
+  std::vector<nlohmann::json> tile_candidates(const ocl::DeviceInfo&, const graph::LayerSpec& l) const override {
+    return tiles_as_json(Conv2dWinograd::schema(), winograd_gemm_candidates(l, Conv2dWinograd::default_tiles()));
+  }
+  bool needs_workspace() const override { return true; }
+  std::size_t workspace_floats(const graph::LayerSpec& l, int oh, int ow) const override {
+    return Conv2dWinograd::workspace_floats(conv2d_spec(l), oh, ow);
+  }
+  double flops(const graph::Graph& g, const graph::Node& n) const override {
+    const graph::TensorInfo& o = g.tensors[n.output];
+    return Conv2d::flops(conv2d_spec(g.layers.at(n.layer)), o.h, o.w);
+  }
+};
+
+}  // namespace
+
+const OpKind& conv2d_winograd_kind() {
+  static const Conv2dWinogradKind k;
+  return k;
 }
 
 }  // namespace psmnet::ops

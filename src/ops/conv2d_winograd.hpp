@@ -79,7 +79,7 @@ class Conv2dWinograd {
   void run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
            const TensorView& workspace, const std::string& label);
 
-  double flops(int out_h, int out_w) const;  // direct-convolution FLOPs (2*cin*9*cout*out_h*out_w)
+  double flops(int out_h, int out_w) const { return Conv2d::flops(spec_, out_h, out_w); }  // the direct conv's
   std::size_t weight_bytes() const { return weight_bytes_; }
   // The same for a spec and tiles (default: the default tiles), without building the op.
   static std::size_t weight_bytes(const Conv2dSpec& spec, const WinogradTiles& tiles = {});

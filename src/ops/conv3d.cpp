@@ -1,4 +1,6 @@
 #include "ops/conv3d.hpp"
+#include "ops/op_kind.hpp"
+#include "ops/tile_candidates.hpp"
 
 #include <algorithm>
 #include <climits>
@@ -238,6 +240,77 @@ void Conv3d::run_cost_volume(ocl::Runtime& rt, const TensorView& left, const Ten
   // The W-vector kernel has no cost-volume variant: use the channel-vector one with its own weight layout.
   make_cost_volume_weights(rt);
   enqueue(rt, cv_tiles_, cv_wt_buf_, cv_bias_buf_, true, left, right, disparities, left.h, left.w, nullptr, out, label);
+}
+
+// --- its op kind ---------------------------------------------------------------------------------------
+
+namespace {
+
+// A conv3d layer, or the cost-volume conv (its input the volume of two feature maps, never materialised).
+struct Conv3dOp : LayerOp {
+  Conv3d op;
+  bool cost_volume;
+  Conv3dOp(ocl::Runtime& rt, const Conv3dSpec& s, const FoldedLayer& f, const Conv3dTiles& t, bool cv)
+      : op(rt, s, f.weights, f.bias, &t), cost_volume(cv) {}
+  void validate(const NodeIo& io) const override {
+    if (cost_volume)
+      op.validate_cost_volume(io.in(0), io.in(1), io.node.param, io.out(), io.node.label);
+    else
+      op.validate(io.in(0), io.out(), io.second_input(), io.node.label);
+  }
+  void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
+    if (cost_volume)
+      op.run_cost_volume(rt, io.in(0), io.in(1), io.node.param, io.out(), io.node.label);
+    else
+      op.run(rt, io.in(0), io.out(), io.second_input(), io.node.label);
+  }
+  std::size_t weight_bytes() const override { return op.weight_bytes(); }
+  void prepare(ocl::Runtime& rt) override { op.prepare(rt, cost_volume); }
+};
+
+struct Conv3dKind : OpKind {
+  const bool cost_volume;
+  Conv3dKind(graph::OpType type, bool cv) : OpKind(type), cost_volume(cv) {}
+  std::vector<long long> weight_shape(const graph::LayerSpec& l) const override { return {l.cout, l.cin, 3, 3, 3}; }
+  std::size_t weight_bytes(const ocl::DeviceInfo& d, const graph::LayerSpec& l) const override {
+    return Conv3d::weight_bytes(conv3d_spec(l), conv3d_default(d, conv3d_spec(l), cost_volume));
+  }
+  std::unique_ptr<LayerOp> make_layer(ocl::Runtime& rt, const graph::LayerSpec& l, const FoldedLayer& f,
+                                      const TileSource& src) const override {
+    const Conv3dSpec s = conv3d_spec(l);
+    const Conv3dTiles t = pick_tiles(Conv3d::schema(), conv3d_default(rt.info(), s, cost_volume), src,
+                                     [&](const Conv3dTiles& x) {
+                                       if (cost_volume && x.along_w) return std::string("the cost-volume conv has no along-W form");
+                                       return Conv3d::tile_problem(rt.info(), s, x);
+                                     });
+    return std::make_unique<Conv3dOp>(rt, s, f, t, cost_volume);
+  }
+  std::string tile_key(const graph::LayerSpec& l) const override {
+    return cost_volume ? "costvolume " + io_string(l) : "conv3d " + io_string(l) + " s" + std::to_string(l.stride);
+  }
+  std::vector<nlohmann::json> tile_candidates(const ocl::DeviceInfo& d, const graph::LayerSpec& l) const override {
+    return tiles_as_json(Conv3d::schema(), conv3d_candidates(d, conv3d_spec(l), cost_volume));
+  }
+  double flops(const graph::Graph& g, const graph::Node& n) const override {  // cost volume: cin = 2C per voxel
+    const graph::TensorInfo& o = g.tensors[n.output];
+    return Conv3d::flops(conv3d_spec(g.layers.at(n.layer)), o.d, o.h, o.w);
+  }
+  std::optional<RowReach> row_reach(const graph::Graph& g, const graph::Node& n, int sc_in, int sc_out) const override {
+    return conv_row_reach(g.layers.at(n.layer), sc_in, sc_out);
+  }
+  bool makes_cost_volume() const override { return cost_volume; }
+};
+
+}  // namespace
+
+const OpKind& conv3d_kind() {
+  static const Conv3dKind k(graph::OpType::Conv3d, false);
+  return k;
+}
+
+const OpKind& cost_volume_conv3d_kind() {
+  static const Conv3dKind k(graph::OpType::CostVolumeConv3d, true);
+  return k;
 }
 
 }  // namespace psmnet::ops

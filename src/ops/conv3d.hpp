@@ -65,9 +65,9 @@ class Conv3d {
   void run_cost_volume(ocl::Runtime& rt, const TensorView& left, const TensorView& right, int disparities,
                        const TensorView& out, const std::string& label);
 
-  double flops(int od, int oh, int ow) const {  // 2 * cin * 27 * cout per output voxel
-    return 2.0 * spec_.cin * 27.0 * spec_.cout * od * oh * ow;
-  }
+  // 2 * cin * 27 * cout per output voxel: the direct conv's FLOPs, which every form of the layer is counted at.
+  static double flops(const Conv3dSpec& s, int od, int oh, int ow) { return 2.0 * s.cin * 27.0 * s.cout * od * oh * ow; }
+  double flops(int od, int oh, int ow) const { return flops(spec_, od, oh, ow); }
   // Device bytes of the re-laid (zero-padded to the channel tile) weights and bias.
   std::size_t weight_bytes() const { return weight_bytes(spec_, tiles_); }
   static std::size_t weight_bytes(const Conv3dSpec& spec, const Conv3dTiles& tiles);

@@ -1,4 +1,6 @@
 #include "ops/conv3d_winograd.hpp"
+#include "ops/op_kind.hpp"
+#include "ops/tile_candidates.hpp"
 
 #include <algorithm>
 #include <climits>
@@ -215,6 +217,76 @@ void Conv3dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
     const std::size_t items = std::size_t(ceil_div(n, per_item)) * co_blocks_;
     rt.enqueue(gemm_output_, cl::NDRange(items, std::size_t(l.blocks)), cl::NDRange(1, 1), label);
   }
+}
+
+// --- its op kind ---------------------------------------------------------------------------------------
+
+namespace {
+
+struct Conv3dWinogradOp : LayerOp {
+  Conv3dWinograd op;
+  Conv3dWinogradOp(ocl::Runtime& rt, const Conv3dSpec& s, const FoldedLayer& f, const WinogradTiles& t)
+      : op(rt, s, f.weights, f.bias, 0, t) {}
+  void validate(const NodeIo& io) const override {
+    op.validate(io.in(0), io.out(), io.second_input(), io.workspace(), io.node.label);
+  }
+  void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
+    op.run(rt, io.in(0), io.out(), io.second_input(), io.workspace(), io.node.label);
+  }
+  std::size_t weight_bytes() const override { return op.weight_bytes(); }
+};
+
+// A form of conv3d, chosen per size: a layer Conv3dWinograd::considered picks holds both, and each graph
+// runs this one where Conv3dWinograd::preferred says so at its size (or the class's tuned "winograd" field
+// does). A CPU form: its fused GEMM runs one work-item per group holding a 36 KiB private tile.
+struct Conv3dWinogradKind : OpKind {
+  Conv3dWinogradKind() : OpKind(graph::OpType::Conv3dWinograd) {}
+  graph::OpType form_of() const override { return graph::OpType::Conv3d; }
+  FormUse use(const graph::LayerSpec& l) const override {
+    return Conv3dWinograd::considered(conv3d_spec(l)) ? FormUse::PerSize : FormUse::Never;
+  }
+  bool runs_on(bool cpu_class) const override { return cpu_class; }
+  bool chosen(const graph::LayerSpec& l, int out_h, int out_w) const override {
+    return Conv3dWinograd::preferred(conv3d_spec(l), out_h, out_w);
+  }
+  const char* choice_field() const override { return "winograd"; }
+  std::size_t weight_bytes(const ocl::DeviceInfo&, const graph::LayerSpec& l) const override {
+    return Conv3dWinograd::weight_bytes(conv3d_spec(l));
+  }
+  std::unique_ptr<LayerOp> make_layer(ocl::Runtime& rt, const graph::LayerSpec& l, const FoldedLayer& f,
+                                      const TileSource& src) const override {
+    const WinogradTiles t =
+        pick_tiles(Conv2dWinograd::schema(), Conv3dWinograd::default_tiles(), src, [&](const WinogradTiles& x) {
+          if (x.co > 0 && l.cout % x.co != 0)  // the graph plans the workspace for cout channels
+            return "'co' is " + std::to_string(x.co) + ", which does not divide cout " + std::to_string(l.cout);
+          return Conv2dWinograd::tile_problem(rt.info(), conv2d_spec(l), x);
+        });
+    return std::make_unique<Conv3dWinogradOp>(rt, conv3d_spec(l), f, t);
+  }
+  std::string tile_key(const graph::LayerSpec& l) const override {
+    return "conv3d " + io_string(l) + " s" + std::to_string(l.stride) + " winograd";
+  }
+  std::vector<nlohmann::json> tile_candidates(const ocl::DeviceInfo&, const graph::LayerSpec& l) const override {
+    return tiles_as_json(Conv2dWinograd::schema(), winograd_gemm_candidates(l, Conv3dWinograd::default_tiles()));
+  }
+  bool needs_workspace() const override { return true; }
+  std::size_t workspace_floats(const graph::LayerSpec& l, int oh, int ow) const override {
+    return Conv3dWinograd::workspace_floats(conv3d_spec(l), oh, ow);
+  }
+  double flops(const graph::Graph& g, const graph::Node& n) const override {
+    const graph::TensorInfo& o = g.tensors[n.output];
+    return Conv3d::flops(conv3d_spec(g.layers.at(n.layer)), o.d, o.h, o.w);
+  }
+  std::optional<RowReach> row_reach(const graph::Graph& g, const graph::Node& n, int sc_in, int sc_out) const override {
+    return conv_row_reach(g.layers.at(n.layer), sc_in, sc_out);
+  }
+};
+
+}  // namespace
+
+const OpKind& conv3d_winograd_kind() {
+  static const Conv3dWinogradKind k;
+  return k;
 }
 
 }  // namespace psmnet::ops

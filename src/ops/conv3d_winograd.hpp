@@ -65,7 +65,7 @@ class Conv3dWinograd {
   void run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
            const TensorView& workspace, const std::string& label);
 
-  double flops(int d, int h, int w) const { return 2.0 * spec_.cin * 27.0 * spec_.cout * d * h * w; }
+  double flops(int d, int h, int w) const { return Conv3d::flops(spec_, d, h, w); }  // the direct conv's
   std::size_t weight_bytes() const { return weight_bytes_; }
   static std::size_t weight_bytes(const Conv3dSpec& spec);
 

@@ -1,4 +1,6 @@
 #include "ops/cost_volume_split.hpp"
+#include "ops/op_kind.hpp"
+#include "ops/tile_candidates.hpp"
 
 #include <algorithm>
 
@@ -165,6 +167,64 @@ void CostVolumeSplit::run(ocl::Runtime& rt, const TensorView& left, const Tensor
   const bool wide = work_group_problem(rt.info(), 8, 8).empty();
   detail::enqueue_3d(rt, combine_, (w + kCombineWidth - 1) / kCombineWidth, h, std::size_t(s.cout), wide ? 8 : wg_x,
                      wide ? 8 : wg_y, label);
+}
+
+// --- its op kind ---------------------------------------------------------------------------------------
+
+namespace {
+
+struct CostVolumeSplitOp : LayerOp {
+  CostVolumeSplit op;
+  CostVolumeSplitOp(ocl::Runtime& rt, const Conv3dSpec& s, const FoldedLayer& f, const Conv2dTiles& t)
+      : op(rt, s, f.weights, f.bias, t) {}
+  void validate(const NodeIo& io) const override {
+    op.validate(io.in(0), io.in(1), io.node.param, io.out(), io.workspace(), io.node.label);
+  }
+  void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
+    op.run(rt, io.in(0), io.in(1), io.node.param, io.out(), io.workspace(), io.node.label);
+  }
+  std::size_t weight_bytes() const override { return op.weight_bytes(); }
+};
+
+// A form of the cost-volume conv, run instead of it everywhere. Its tile is the register tile of its two
+// 2D convs (a class of its own: they are C -> 3 x cout).
+struct CostVolumeSplitKind : OpKind {
+  CostVolumeSplitKind() : OpKind(graph::OpType::CostVolumeSplit) {}
+  graph::OpType form_of() const override { return graph::OpType::CostVolumeConv3d; }
+  FormUse use(const graph::LayerSpec&) const override { return FormUse::Instead; }
+  std::size_t weight_bytes(const ocl::DeviceInfo& d, const graph::LayerSpec& l) const override {
+    return CostVolumeSplit::weight_bytes(d, conv3d_spec(l));
+  }
+  std::unique_ptr<LayerOp> make_layer(ocl::Runtime& rt, const graph::LayerSpec& l, const FoldedLayer& f,
+                                      const TileSource& src) const override {
+    const Conv2dSpec s = CostVolumeSplit::conv2d_spec(conv3d_spec(l));
+    const Conv2dTiles t = pick_tiles(Conv2d::schema(), Conv2d::resolve(rt.info(), s, {}), src,
+                                     [&](const Conv2dTiles& x) { return Conv2d::tile_problem(rt.info(), x); });
+    return std::make_unique<CostVolumeSplitOp>(rt, conv3d_spec(l), f, t);
+  }
+  std::string tile_key(const graph::LayerSpec& l) const override { return "costvolume_split " + io_string(l); }
+  std::vector<nlohmann::json> tile_candidates(const ocl::DeviceInfo& d, const graph::LayerSpec& l) const override {
+    return tiles_as_json(Conv2d::schema(), conv2d_candidates(d, CostVolumeSplit::conv2d_spec(conv3d_spec(l))));
+  }
+  bool needs_workspace() const override { return true; }
+  std::size_t workspace_floats(const graph::LayerSpec& l, int oh, int ow) const override {
+    return CostVolumeSplit::workspace_floats(conv3d_spec(l), oh, ow);
+  }
+  double flops(const graph::Graph& g, const graph::Node& n) const override {  // the direct conv's, as counted
+    const graph::TensorInfo& o = g.tensors[n.output];
+    return Conv3d::flops(conv3d_spec(g.layers.at(n.layer)), o.d, o.h, o.w);
+  }
+  std::optional<RowReach> row_reach(const graph::Graph& g, const graph::Node& n, int sc_in, int sc_out) const override {
+    return conv_row_reach(g.layers.at(n.layer), sc_in, sc_out);
+  }
+  bool makes_cost_volume() const override { return true; }
+};
+
+}  // namespace
+
+const OpKind& cost_volume_split_kind() {
+  static const CostVolumeSplitKind k;
+  return k;
 }
 
 }  // namespace psmnet::ops

@@ -48,7 +48,7 @@ class CostVolumeSplit {
   void run(ocl::Runtime& rt, const TensorView& left, const TensorView& right, int disparities, const TensorView& out,
            const TensorView& workspace, const std::string& label);
 
-  double flops(int d, int h, int w) const { return 2.0 * spec_.cin * 27.0 * spec_.cout * d * h * w; }  // as direct
+  double flops(int d, int h, int w) const { return Conv3d::flops(spec_, d, h, w); }  // the direct conv's
   std::size_t weight_bytes() const { return weight_bytes_; }
   static std::size_t weight_bytes(const ocl::DeviceInfo& device, const Conv3dSpec& spec, const Conv2dTiles& tiles = {});
 

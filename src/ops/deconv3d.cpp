@@ -1,4 +1,6 @@
 #include "ops/deconv3d.hpp"
+#include "ops/op_kind.hpp"
+#include "ops/tile_candidates.hpp"
 
 #include "ops/conv3d.hpp"
 #include "ops/validate.hpp"
@@ -101,6 +103,58 @@ void Deconv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out
   const int g = tiles_.co * tiles_.vectors, groups = (spec_.cout + g - 1) / g;
   detail::enqueue_3d(rt, k, (in.w + tiles_.x - 1) / tiles_.x, out.h, std::size_t(out.d) * groups, tiles_.wg_x,
                      tiles_.wg_y, label);
+}
+
+// --- its op kind ---------------------------------------------------------------------------------------
+
+namespace {
+
+struct Deconv3dOp : LayerOp {
+  Deconv3d op;
+  Deconv3dOp(ocl::Runtime& rt, const Deconv3dSpec& s, const FoldedLayer& f, const Deconv3dTiles& t)
+      : op(rt, s, f.weights, f.bias, &t) {}
+  void validate(const NodeIo& io) const override { op.validate(io.in(0), io.out(), io.second_input(), io.node.label); }
+  void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
+    op.run(rt, io.in(0), io.out(), io.second_input(), io.node.label);
+  }
+  std::size_t weight_bytes() const override { return op.weight_bytes(); }
+  void prepare(ocl::Runtime& rt) override { op.prepare(rt); }
+};
+
+struct Deconv3dKind : OpKind {
+  Deconv3dKind() : OpKind(graph::OpType::Deconv3d) {}
+  std::vector<long long> weight_shape(const graph::LayerSpec& l) const override { return {l.cin, l.cout, 3, 3, 3}; }
+  int out_channel_axis() const override { return 1; }
+  std::size_t weight_bytes(const ocl::DeviceInfo& d, const graph::LayerSpec& l) const override {
+    return Deconv3d::weight_bytes(deconv3d_spec(l), deconv3d_default(d, deconv3d_spec(l)));
+  }
+  std::unique_ptr<LayerOp> make_layer(ocl::Runtime& rt, const graph::LayerSpec& l, const FoldedLayer& f,
+                                      const TileSource& src) const override {
+    const Deconv3dSpec s = deconv3d_spec(l);
+    const Deconv3dTiles t = pick_tiles(Deconv3d::schema(), deconv3d_default(rt.info(), s), src,
+                                       [&](const Deconv3dTiles& x) { return Deconv3d::tile_problem(rt.info(), x); });
+    return std::make_unique<Deconv3dOp>(rt, s, f, t);
+  }
+  std::string tile_key(const graph::LayerSpec& l) const override { return "deconv3d " + io_string(l); }
+  std::vector<nlohmann::json> tile_candidates(const ocl::DeviceInfo& d, const graph::LayerSpec& l) const override {
+    return tiles_as_json(Deconv3d::schema(), deconv3d_candidates(d, deconv3d_spec(l)));
+  }
+  double flops(const graph::Graph& g, const graph::Node& n) const override {  // useful FLOPs: per input voxel
+    const graph::TensorInfo& i = g.tensors[n.inputs[0]];
+    return Deconv3d::flops(deconv3d_spec(g.layers.at(n.layer)), i.d, i.h, i.w);
+  }
+  // Output row y gathers input rows ceil((y + p - k + 1) / s) .. floor((y + p) / s).
+  std::optional<RowReach> row_reach(const graph::Graph& g, const graph::Node& n, int sc_in, int sc_out) const override {
+    const graph::LayerSpec& s = g.layers.at(n.layer);
+    return RowReach{(s.kernel - 1 - s.pad) * sc_out, s.pad * sc_out + sc_in - sc_out, false};
+  }
+};
+
+}  // namespace
+
+const OpKind& deconv3d_kind() {
+  static const Deconv3dKind k;
+  return k;
 }
 
 }  // namespace psmnet::ops

@@ -46,9 +46,11 @@ class Deconv3d {
   void run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
            const std::string& label);
 
-  double flops(int in_d, int in_h, int in_w) const {  // useful FLOPs: 2 * cin * cout * 27 per input voxel
-    return 2.0 * spec_.cin * spec_.cout * 27.0 * in_d * in_h * in_w;
+  // Useful FLOPs: 2 * cin * cout * 27 per input voxel.
+  static double flops(const Deconv3dSpec& s, int in_d, int in_h, int in_w) {
+    return 2.0 * s.cin * s.cout * 27.0 * in_d * in_h * in_w;
   }
+  double flops(int in_d, int in_h, int in_w) const { return flops(spec_, in_d, in_h, in_w); }
   // Device bytes of the re-laid (zero-padded to the channel tile) weights and bias.
   std::size_t weight_bytes() const { return weight_bytes(spec_, tiles_); }
   static std::size_t weight_bytes(const Deconv3dSpec& spec, const Deconv3dTiles& tiles);

@@ -1,4 +1,6 @@
 #include "ops/disparity_regression.hpp"
+#include "ops/op_kind.hpp"
+#include "ops/tile_candidates.hpp"
 
 #include <algorithm>
 #include <climits>
@@ -148,6 +150,69 @@ void DisparityRegression::run(ocl::Runtime& rt, const TensorView& cost, int maxd
   const std::size_t lx = tiles_.wg_x, ly = tiles_.wg_y, vec = tiles_.vec;
   const std::size_t gx = ocl::round_up((disparity.w + vec - 1) / vec, lx), gy = ocl::round_up(rows, ly);
   rt.enqueue(k, cl::NDRange(gx, gy), cl::NDRange(lx, ly), label);
+}
+
+// --- its op kind ---------------------------------------------------------------------------------------
+
+namespace {
+
+struct RegressionOp : LayerOp {
+  DisparityRegression op;
+  RegressionOp(ocl::Runtime& rt, bool align_corners, const RegressionTiles& t) : op(rt, align_corners, t) {}
+  static RegressionRows rows(const graph::Graph& g) {  // a band's rows in the whole map; {} for a whole image
+    if (g.band.global_rows4 == 0) return {};
+    return {g.band.global_rows4, g.band.window_row0, g.band.out_row0 + g.top_pad, g.band.out_rows};
+  }
+  void validate(const NodeIo& io) const override {
+    const graph::Graph& g = io.graph;
+    op.validate(io.in(0), io.node.param, g.top_pad, io.out(), g.confidence >= 0 ? &io.views[g.confidence] : nullptr,
+                io.node.label, rows(g));
+  }
+  void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
+    const graph::Graph& g = io.graph;
+    op.run(rt, io.in(0), io.node.param, g.top_pad, io.out(), g.confidence >= 0 ? &io.views[g.confidence] : nullptr,
+           io.node.label, rows(g));
+  }
+};
+
+RegressionTiles regression_tiles(const ocl::DeviceInfo& d, const TileSource& src) {
+  return pick_tiles(DisparityRegression::schema(), DisparityRegression::resolve(d, {}), src,
+                    [&](const RegressionTiles& x) { return DisparityRegression::tile_problem(d, x); });
+}
+
+struct RegressionKind : OpKind {
+  RegressionKind() : OpKind(graph::OpType::Regression) {}
+  std::string instance_key(const graph::Graph& g, const graph::Node&) const override {
+    return std::to_string(int(g.align_corners));
+  }
+  std::unique_ptr<LayerOp> make_node(ocl::Runtime& rt, const graph::Graph& g, const graph::Node&,
+                                     const nlohmann::json& tiles) const override {
+    TileSource src;
+    src.tiles = &tiles, src.key = "regression";
+    return std::make_unique<RegressionOp>(rt, g.align_corners, regression_tiles(rt.info(), src));
+  }
+  nlohmann::json node_tiles(const ocl::DeviceInfo& d, const TileSource& src) const override {
+    return tiles_to_json(DisparityRegression::schema(), regression_tiles(d, src));
+  }
+  std::string tile_key(const graph::LayerSpec&) const override { return "regression"; }
+  std::vector<nlohmann::json> tile_candidates(const ocl::DeviceInfo& d, const graph::LayerSpec&) const override {
+    return tiles_as_json(DisparityRegression::schema(), regression_candidates(d));
+  }
+  double flops(const graph::Graph& g, const graph::Node& n) const override {
+    const graph::TensorInfo& o = g.tensors[n.output];
+    return 4.0 * n.param * o.h * o.w;
+  }
+  std::optional<RowReach> row_reach(const graph::Graph&, const graph::Node&, int, int) const override {
+    // The trilinear upsample reads the coarse rows on both sides of a full-resolution row: one more row.
+    return RowReach{1, 1, true};
+  }
+};
+
+}  // namespace
+
+const OpKind& regression_kind() {
+  static const RegressionKind k;
+  return k;
 }
 
 }  // namespace psmnet::ops

@@ -1,4 +1,5 @@
 #include "ops/preprocess.hpp"
+#include "ops/op_kind.hpp"
 
 #include <climits>
 #include <vector>
@@ -69,6 +70,41 @@ void Preprocess::upload_float_rgb(ocl::Runtime& rt, const float* rgb, std::size_
         t[(std::size_t(c) * p.hp + y + p.top_pad) * p.wp + x] = (row[3 * x + c] - kMean[c]) / kStd[c];
   }
   rt.write(*out.buffer, std::size_t(out.offset) * sizeof(float), t.size() * sizeof(float), t.data());
+}
+
+// --- its op kind ---------------------------------------------------------------------------------------
+
+namespace {
+
+struct PreprocessOp : LayerOp {
+  Preprocess op;
+  explicit PreprocessOp(ocl::Runtime& rt) : op(rt) {}
+  void validate(const NodeIo& io) const override {
+    op.validate(io.images[io.node.param], io.graph.height, io.graph.width, io.out(), io.node.label);
+  }
+  void enqueue(ocl::Runtime& rt, const NodeIo& io) override {
+    const graph::Graph& g = io.graph;
+    const int side = io.node.param;
+    if (io.float_images)
+      Preprocess::upload_float_rgb(rt, io.float_images[side], io.float_row_stride, g.height, g.width, io.out());
+    else
+      op.run(rt, io.images[side], g.height, g.width, io.out(), io.node.label);
+  }
+};
+
+struct PreprocessKind : OpKind {
+  PreprocessKind() : OpKind(graph::OpType::Preprocess) {}
+  std::unique_ptr<LayerOp> make_node(ocl::Runtime& rt, const graph::Graph&, const graph::Node&,
+                                     const nlohmann::json&) const override {
+    return std::make_unique<PreprocessOp>(rt);
+  }
+};
+
+}  // namespace
+
+const OpKind& preprocess_kind() {
+  static const PreprocessKind k;
+  return k;
 }
 
 }  // namespace psmnet::ops

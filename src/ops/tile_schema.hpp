@@ -3,7 +3,9 @@
 // may take. That one declaration gives the ops their build options and tile checks, the tile cache its
 // JSON reading and writing, and `tune` the values to try.
 #pragma once
+#include <climits>
 #include <cstddef>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
 
@@ -75,6 +77,50 @@ inline std::string work_group_problem(const ocl::DeviceInfo& device, int wg_x, i
   if (std::size_t(wg_x) * std::size_t(wg_y) <= device.max_work_group_size) return "";
   return "work-group " + std::to_string(wg_x) + "x" + std::to_string(wg_y) + " is above the device's " +
          std::to_string(device.max_work_group_size) + " work-items";
+}
+
+// The JSON of a tile (the tile cache, the shipped database, tune's candidates).
+// Fields left 0 where 0 is not allowed (the tile structs' "the op picks") are not written.
+template <typename Tiles>
+nlohmann::json tiles_to_json(const TileSchema<Tiles>& schema, const Tiles& t) {
+  nlohmann::json j = nlohmann::json::object();
+  for (const auto& f : schema) {
+    if (t.*f.member == 0 && !allowed_value(f.allowed, 0)) continue;  // 0: unset, the op's default
+    if (f.allowed == std::vector<int>{0, 1})
+      j[f.name] = t.*f.member != 0;  // a flag: true/false, as the file has always held it
+    else
+      j[f.name] = t.*f.member;
+  }
+  return j;
+}
+
+// Reads the fields present in j over t; "" or why j is refused (not an object, an unknown field, a value
+// that is not an integer or not one the schema allows). "ms" and "default_ms" (tune's timings) are skipped;
+// true/false are read as 1/0.
+template <typename Tiles>
+std::string tiles_from_json(const TileSchema<Tiles>& schema, const nlohmann::json& j, Tiles& t) {
+  if (!j.is_object()) return "is not an object";
+  for (auto it = j.begin(); it != j.end(); ++it) {
+    if (it.key() == "ms" || it.key() == "default_ms") continue;
+    const TileField<Tiles>* field = nullptr;
+    for (const auto& f : schema)
+      if (it.key() == f.name) field = &f;
+    if (!field) return "unknown tile field '" + it.key() + "'";
+    const nlohmann::json& v = it.value();
+    long long x = 0;
+    if (v.is_boolean())
+      x = v.get<bool>() ? 1 : 0;
+    else if (v.is_number_unsigned())
+      x = v.get<unsigned long long>() > (unsigned long long)INT_MAX ? -1 : (long long)v.get<unsigned long long>();
+    else if (v.is_number_integer())
+      x = v.get<long long>();
+    else
+      return "'" + it.key() + "' is not an integer";
+    if (!allowed_value(field->allowed, x))
+      return "'" + it.key() + "' is " + v.dump() + " (allowed: " + list_values(field->allowed) + ")";
+    t.*field->member = int(x);
+  }
+  return "";
 }
 
 }  // namespace psmnet::ops

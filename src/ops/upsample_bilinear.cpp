@@ -1,4 +1,5 @@
 #include "ops/upsample_bilinear.hpp"
+#include "ops/op_kind.hpp"
 
 #include <climits>
 
@@ -33,6 +34,35 @@ void UpsampleBilinear::run(ocl::Runtime& rt, const TensorView& in, const TensorV
                 cl_float(linear_scale(in.h, out.h, align_corners_)), cl_float(linear_scale(in.w, out.w, align_corners_)),
                 cl_int(align_corners_ ? 1 : 0));
   rt.enqueue_fixed(kernel_, cl::NDRange(out.w, out.h, out.c), label);
+}
+
+// --- its op kind ---------------------------------------------------------------------------------------
+
+namespace {
+
+struct UpsampleOp : LayerOp {
+  UpsampleBilinear op;
+  UpsampleOp(ocl::Runtime& rt, bool align_corners) : op(rt, align_corners) {}
+  void validate(const NodeIo& io) const override { op.validate(io.in(0), io.out(), io.node.label); }
+  void enqueue(ocl::Runtime& rt, const NodeIo& io) override { op.run(rt, io.in(0), io.out(), io.node.label); }
+};
+
+struct UpsampleKind : OpKind {
+  UpsampleKind() : OpKind(graph::OpType::Upsample) {}
+  std::string instance_key(const graph::Graph& g, const graph::Node&) const override {
+    return std::to_string(int(g.align_corners));
+  }
+  std::unique_ptr<LayerOp> make_node(ocl::Runtime& rt, const graph::Graph& g, const graph::Node&,
+                                     const nlohmann::json&) const override {
+    return std::make_unique<UpsampleOp>(rt, g.align_corners);
+  }
+};
+
+}  // namespace
+
+const OpKind& upsample_kind() {
+  static const UpsampleKind k;
+  return k;
 }
 
 }  // namespace psmnet::ops

@@ -210,24 +210,16 @@ TEST_CASE("conv2d_winograd writes into a channel slice of a bigger tensor and no
   std::copy(r.begin(), r.end(), res_buf.begin() + 5);
   auto res = test::to_device(res_buf, 1, 1, 1, int(res_buf.size()));
   TensorView res_view{&res.buffer, 5, 13, 1, H, W};
-  const float sentinel = -12345.5f;
-  auto out = test::to_device(std::vector<float>(std::size_t(total_c) * H * W, sentinel), total_c, 1, H, W);
-  TensorView slice{&out.buffer, c0 * H * W, 13, 1, H, W};
+  const test::SentinelSlice out(total_c, c0, 13, H, W);
   // The workspace sits at an offset inside a buffer of its own.
   const std::size_t ws = conv.workspace_floats(H, W);
   auto work = test::device_zeros(1, 1, 1, int(ws + 32));
   TensorView ws_view{&work.buffer, 32, int(ws), 1, 1, 1};
-  conv.run(rt, in.view, slice, &res_view, ws_view, "slice");
-  auto got = test::from_device(out.view);
-  auto want = naive_conv2d(s, x, H, W, w, b, &r, H, W);
-  std::vector<float> got_slice(got.begin() + c0 * H * W, got.begin() + (c0 + 13) * H * W);
-  auto d = test::compare(got_slice, want);
+  conv.run(rt, in.view, out.view, &res_view, ws_view, "slice");
+  auto d = test::compare(out.slice(), naive_conv2d(s, x, H, W, w, b, &r, H, W));
   INFO("max err " << d.max_abs << ", max |ref| " << d.max_ref);
   CHECK(d.max_abs <= kRelTol * (1.0 + d.max_ref));
-  std::size_t touched = 0;
-  for (std::size_t i = 0; i < got.size(); ++i)
-    if ((i < std::size_t(c0) * H * W || i >= std::size_t(c0 + 13) * H * W) && got[i] != sentinel) ++touched;
-  CHECK(touched == 0);
+  CHECK(out.touched_outside() == 0);
 }
 
 TEST_CASE("conv2d_winograd adds the residual in place when it is the output itself", "[conv2d_winograd][kernel]") {

@@ -12,6 +12,7 @@
 #include <string>
 #include <vector>
 
+#include "selftest/references.hpp"
 #include "checkpoint/checkpoint.hpp"
 #include "cl/runtime.hpp"
 #include "model/architecture.hpp"
@@ -19,6 +20,7 @@
 #include "ops/half.hpp"
 #include "ops/tensor.hpp"
 #include "psmnet/error.hpp"
+#include "selftest/references.hpp"
 
 namespace psmnet::test {
 
@@ -171,6 +173,31 @@ inline Checkpoint complete_checkpoint(psmnet::Architecture arch) {
   return c;
 }
 
+// Channels [c0, c0 + c) of a total_c x 1 x h x w tensor otherwise filled with a sentinel: the output view
+// of an op that writes a channel slice (a concatenation), and what it must leave as it was.
+struct SentinelSlice {
+  static constexpr float kSentinel = -12345.5f;
+  DeviceTensor whole;
+  TensorView view;
+  std::size_t begin, end;  // the slice's elements in the whole tensor
+  SentinelSlice(int total_c, int c0, int c, int h, int w)
+      : whole(to_device(std::vector<float>(std::size_t(total_c) * h * w, kSentinel), total_c, 1, h, w)),
+        view{&whole.buffer, c0 * h * w, c, 1, h, w},
+        begin(std::size_t(c0) * h * w),
+        end(std::size_t(c0 + c) * h * w) {}
+  // The slice's values, and how many elements outside it no longer hold the sentinel (must be 0).
+  std::vector<float> slice() const {
+    const std::vector<float> all = from_device(whole.view);
+    return std::vector<float>(all.begin() + std::ptrdiff_t(begin), all.begin() + std::ptrdiff_t(end));
+  }
+  std::size_t touched_outside() const {
+    const std::vector<float> all = from_device(whole.view);
+    std::size_t n = 0;
+    for (std::size_t i = 0; i < all.size(); ++i) n += (i < begin || i >= end) && all[i] != kSentinel;
+    return n;
+  }
+};
+
 // f must throw psmnet::Error(InvalidArgument) whose message contains needle.
 inline void expect_invalid(const std::function<void()>& f, const std::string& needle) {
   try {
@@ -182,22 +209,8 @@ inline void expect_invalid(const std::function<void()>& f, const std::string& ne
   }
 }
 
-// One axis of PyTorch's linear interpolation (aten/src/ATen/native/UpSample.h), written out naively in
-// float: scale from area_pixel_compute_scale, source index from area_pixel_compute_source_index, then
-// guard_index_and_lambda; equal sizes copy.
-struct Tap {
-  int i0, i1;
-  float l0, l1;
-};
-
-inline Tap ref_tap(int dst, int in, int out, bool align) {
-  if (in == out) return {dst, dst, 1.f, 0.f};
-  float scale = align ? (out > 1 ? float(in - 1) / float(out - 1) : 0.f) : float(in) / float(out);
-  float src = align ? scale * float(dst) : scale * (float(dst) + 0.5f) - 0.5f;
-  if (!align && src < 0.f) src = 0.f;
-  int i0 = std::min(int(std::floor(src)), in - 1);
-  float l1 = std::min(std::max(src - float(i0), 0.f), 1.f);
-  return {i0, i0 < in - 1 ? i0 + 1 : i0, 1.f - l1, l1};
-}
+// One axis of PyTorch's linear interpolation: the host references' (src/selftest/references).
+using Tap = selftest::LinearTap;
+inline Tap ref_tap(int dst, int in, int out, bool align) { return selftest::linear_tap(dst, in, out, align); }
 
 }  // namespace psmnet::test

@@ -15,19 +15,17 @@ double act(double v, const std::vector<float>* residual, std::size_t i, bool rel
   return relu && v < 0 ? 0.0 : v;
 }
 
-// PyTorch's source coordinate of output index dst for a linear resize in -> out, as (i0, i1, weight of i1).
-void linear_tap(int dst, int in, int out, bool align, int& i0, int& i1, double& l1) {
-  double src;
-  if (align)
-    src = out > 1 ? double(in - 1) / double(out - 1) * dst : 0.0;
-  else
-    src = std::max(0.0, (double(in) / double(out)) * (dst + 0.5) - 0.5);
-  i0 = std::min(int(std::floor(src)), in - 1);
-  i1 = std::min(i0 + 1, in - 1);
-  l1 = std::clamp(src - i0, 0.0, 1.0);
-}
-
 }  // namespace
+
+LinearTap linear_tap(int dst, int in, int out, bool align) {
+  if (in == out) return {dst, dst, 1.f, 0.f};
+  const float scale = align ? (out > 1 ? float(in - 1) / float(out - 1) : 0.f) : float(in) / float(out);
+  float src = align ? scale * float(dst) : scale * (float(dst) + 0.5f) - 0.5f;
+  if (!align && src < 0.f) src = 0.f;
+  const int i0 = std::min(int(std::floor(src)), in - 1);
+  const float l1 = std::min(std::max(src - float(i0), 0.f), 1.f);
+  return {i0, i0 < in - 1 ? i0 + 1 : i0, 1.f - l1, l1};
+}
 
 std::vector<float> conv2d(const std::vector<float>& in, int cin, int h, int w, const std::vector<float>& wt,
                           const std::vector<float>& bias, int cout, int k, int stride, int pad, int dil,
@@ -135,11 +133,13 @@ std::vector<float> upsample_bilinear(const std::vector<float>& in, int c, int h,
   std::vector<float> out(std::size_t(c) * oh * ow);
   for (int ch = 0; ch < c; ++ch)
     for (int y = 0; y < oh; ++y) {
-      int y0, y1, x0, x1;
-      double ly, lx;
-      linear_tap(y, h, oh, align, y0, y1, ly);
+      const LinearTap ty = linear_tap(y, h, oh, align);
+      const int y0 = ty.i0, y1 = ty.i1;
+      const double ly = ty.l1;
       for (int x = 0; x < ow; ++x) {
-        linear_tap(x, w, ow, align, x0, x1, lx);
+        const LinearTap tx = linear_tap(x, w, ow, align);
+        const int x0 = tx.i0, x1 = tx.i1;
+        const double lx = tx.l1;
         auto v = [&](int yy, int xx) { return double(in[at3(ch, yy, xx, h, w)]); };
         out[at3(ch, y, x, oh, ow)] = float((1 - ly) * ((1 - lx) * v(y0, x0) + lx * v(y0, x1)) +
                                            ly * ((1 - lx) * v(y1, x0) + lx * v(y1, x1)));
@@ -167,15 +167,14 @@ void disparity_regression(const std::vector<float>& cost, int d4, int h4, int w4
   std::vector<double> v(static_cast<std::size_t>(D));
   for (int oy = 0; oy < out_h; ++oy)
     for (int ox = 0; ox < out_w; ++ox) {
-      int y0, y1, x0, x1;
-      double ly, lx;
-      linear_tap(oy + top_pad, h4, H, align, y0, y1, ly);
-      linear_tap(ox, w4, W, align, x0, x1, lx);
+      const LinearTap ty = linear_tap(oy + top_pad, h4, H, align), tx = linear_tap(ox, w4, W, align);
+      const int y0 = ty.i0, y1 = ty.i1, x0 = tx.i0, x1 = tx.i1;
+      const double ly = ty.l1, lx = tx.l1;
       double peak = -INFINITY;
       for (int d = 0; d < D; ++d) {
-        int z0, z1;
-        double lz;
-        linear_tap(d, d4, D, align, z0, z1, lz);
+        const LinearTap tz = linear_tap(d, d4, D, align);
+        const int z0 = tz.i0, z1 = tz.i1;
+        const double lz = tz.l1;
         auto c = [&](int z, int y, int x) { return double(cost[at3(z, y, x, h4, w4)]); };
         auto plane = [&](int z) {
           return (1 - ly) * ((1 - lx) * c(z, y0, x0) + lx * c(z, y0, x1)) + ly * ((1 - lx) * c(z, y1, x0) + lx * c(z, y1, x1));

@@ -1,6 +1,6 @@
 // Host references of every kernel, written the plain way (loops in double where they sum) from PyTorch's
-// definitions, never from the kernels: psmnet-cl selftest compares the device against these. The tests
-// keep their own, separately written references.
+// definitions, never from the kernels: psmnet-cl selftest compares the device against these, and the
+// tests use the same ones (one set of references; tests/naive_conv3d.hpp and test_util.hpp wrap them).
 #pragma once
 #include <cstdint>
 #include <vector>
@@ -30,6 +30,15 @@ std::vector<float> cost_volume(const std::vector<float>& left, const std::vector
 
 // AvgPool2d(k, stride k), floor mode.
 std::vector<float> avg_pool(const std::vector<float>& in, int c, int h, int w, int k);
+
+// One axis of PyTorch's linear interpolation (aten/src/ATen/native/UpSample.h) for output index dst of a
+// resize in -> out, in float as PyTorch computes it for float tensors: area_pixel_compute_scale,
+// area_pixel_compute_source_index, then guard_index_and_lambda; equal sizes copy. out = l0 in[i0] + l1 in[i1].
+struct LinearTap {
+  int i0, i1;
+  float l0, l1;
+};
+LinearTap linear_tap(int dst, int in, int out, bool align_corners);
 
 // F.interpolate(mode="bilinear") to out_h x out_w.
 std::vector<float> upsample_bilinear(const std::vector<float>& in, int c, int h, int w, int out_h, int out_w,

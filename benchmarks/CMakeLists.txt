@@ -1,5 +1,5 @@
 # Kernel microbenchmarks (Google Benchmark): every op at PSMNet's real shapes, timed by OpenCL profiling
-# events. Built against the library's private headers (src/), as the tests are; tests/bench_util.hpp gives
+# events. Built against the library's private headers (src/), as the tests are; bench_util.hpp gives
 # the shared-machine CPU accounting.
 if(PSMNET_BUILD_BENCHMARKS)
   find_package(benchmark QUIET)

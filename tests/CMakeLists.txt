@@ -44,8 +44,8 @@ endif()
 add_dependencies(psmnet_tests psmnet_hold_rename)
 target_compile_definitions(psmnet_tests PRIVATE PSMNET_HOLD_RENAME_SHIM="$<TARGET_FILE:psmnet_hold_rename>")
 
-# "~[.]": a spec made only of exclusions also matches Catch2's hidden tests, so "~[long]" alone ran the
-# [.bench]/[.tune] benchmarks and tile sweeps (minutes each) as CTest cases.
+# "~[.]": a spec made only of exclusions also matches Catch2's hidden tests (the error study of
+# test_conv3d_winograd.cpp; timings live in benchmarks/, tile sweeps in `psmnet-cl tune`).
 catch_discover_tests(psmnet_tests TEST_SPEC "~[long]~[.]" PROPERTIES TIMEOUT 900)
 
 # [long] tests (the whole Middlebury pair) read ../shared/fixtures: label "long", skipped (not passed)

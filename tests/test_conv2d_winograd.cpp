@@ -10,7 +10,6 @@
 #include <cstring>
 #include <string>
 
-#include "bench_util.hpp"
 #include "ops/conv2d.hpp"
 #include "ops/conv2d_winograd.hpp"
 #include "psmnet/error.hpp"
@@ -281,59 +280,3 @@ TEST_CASE("conv2d_winograd rejects bad specs, shapes and workspaces with Invalid
   rt.finish();
 }
 
-// Not run by default (hidden tag): Winograd vs the direct Conv2d at PSMNet's 256x512 shapes, device time
-// from profiling events (best undisturbed run, see bench_util.hpp).
-// ./build/tests/psmnet_tests "[conv2d_winograd_bench]"
-TEST_CASE("conv2d_winograd vs direct conv2d at PSMNet shapes", "[.][conv2d_winograd_bench]") {
-  ocl::Runtime rt(test::device_selector(), true);
-  struct Shape {
-    Conv2dSpec spec;
-    int h, w;
-    const char* name;
-  };
-  const Shape shapes[] = {
-      {spec(32, 32, 1, 1, true), 128, 256, "32->32 at 128x256"},
-      {spec(64, 64, 1, 1, true), 64, 128, "64->64 at 64x128"},
-      {spec(128, 128, 1, 1, true), 64, 128, "128->128 d1 at 64x128"},
-      {spec(128, 128, 2, 2, true), 64, 128, "128->128 d2 at 64x128"},
-      {spec(320, 128, 1, 1, true), 64, 128, "320->128 at 64x128 (lastconv.0)"},
-      {spec(64, 64, 1, 1, true), 96, 312, "64->64 at 96x312 (384x1248)"},
-      {spec(32, 32, 1, 1, true), 192, 624, "32->32 at 192x624 (384x1248)"},
-  };
-  for (const auto& sh : shapes) {
-    const auto& s = sh.spec;
-    auto w = test::random_vector(std::size_t(s.cout) * s.cin * 9, 1);
-    auto b = test::random_vector(s.cout, 2);
-    ops::Conv2d direct(rt, s, w, b);
-    Conv2dWinograd wino(rt, s, w, b);
-    cl::Buffer in = rt.upload(test::random_vector(std::size_t(s.cin) * sh.h * sh.w, 3));
-    cl::Buffer out = rt.alloc(std::size_t(s.cout) * sh.h * sh.w * sizeof(float));
-    const std::size_t ws = wino.workspace_floats(sh.h, sh.w);
-    cl::Buffer work = rt.alloc(ws * sizeof(float));
-    TensorView iv{&in, 0, s.cin, 1, sh.h, sh.w}, ov{&out, 0, s.cout, 1, sh.h, sh.w}, wv{&work, 0, int(ws), 1, 1, 1};
-    const double f = direct.flops(sh.h, sh.w);
-    for (int round = 0; round < 2; ++round) {  // alternate, so a disturbance hits both alike
-      const test::Timing td = test::best_device_ms(rt, 5, [&] { direct.run(rt, iv, ov, nullptr, "direct"); });
-      const test::Timing tw = test::best_device_ms(rt, 5, [&] { wino.run(rt, iv, ov, nullptr, wv, "wino"); });
-      std::printf("%-34s direct %7.3f ms (%5.0f GFLOP/s, others busy %.2f)  winograd %7.3f ms (%5.0f eq. GFLOP/s, "
-                  "others busy %.2f)  speedup %.2fx  workspace %.1f MB\n",
-                  sh.name, td.ms, f / td.ms * 1e-6, td.others_busy, tw.ms, f / tw.ms * 1e-6, tw.others_busy,
-                  td.ms / tw.ms, double(ws) * 4e-6);
-    }
-    // Where Winograd's time goes: the best of 5 runs of each of its three kernels.
-    double part[3] = {1e300, 1e300, 1e300};
-    for (int i = 0; i < 5; ++i) {
-      wino.run(rt, iv, ov, nullptr, wv, "wino");
-      rt.finish();
-      auto prof = rt.take_profile();
-      for (std::size_t k = 0; k < prof.size() && k < 3; ++k)
-        std::printf(" %.3f", 1e-6 * double(prof[k].event.getProfilingInfo<CL_PROFILING_COMMAND_END>() -
-                                                  prof[k].event.getProfilingInfo<CL_PROFILING_COMMAND_START>())),
-        part[k] = std::min(part[k], 1e-6 * double(prof[k].event.getProfilingInfo<CL_PROFILING_COMMAND_END>() -
-                                                  prof[k].event.getProfilingInfo<CL_PROFILING_COMMAND_START>()));
-    }
-    std::printf("%-34s   input transform %.3f ms, GEMM %.3f ms (%.0f GFLOP/s), output transform %.3f ms\n", sh.name,
-                part[0], part[1], 2.0 * 36 * s.cin * s.cout * (ws / 36.0 / (s.cin + (s.cout + 7) / 8 * 8)) / part[1] * 1e-6,
-                part[2]);
-  }
-}

@@ -96,21 +96,3 @@ TEST_CASE("cost volume rejects bad shapes", "[misc][cost_volume]") {
   expect_invalid([&] { cv.validate(overlapping, l.view, out.view, "cv5"); }, "overlaps");
 }
 
-// Not part of [misc]: times the full-size PSMNet volume (C = 32, D = 48, 96 x 312) on the test device.
-TEST_CASE("cost volume timing at PSMNet's full size", "[.][perf]") {
-  auto& rt = test::runtime();
-  ops::CostVolume cv(rt);
-  const int c = 32, d = 48, h = 96, w = 312;
-  auto l = test::to_device(test::random_vector(std::size_t(c) * h * w, 1), c, 1, h, w);
-  auto r = test::to_device(test::random_vector(std::size_t(c) * h * w, 2), c, 1, h, w);
-  cl::Buffer buf = rt.alloc(std::size_t(2 * c) * d * h * w * sizeof(float));
-  TensorView out{&buf, 0, 2 * c, d, h, w};
-  cv.run(rt, l.view, r.view, out, "warm");
-  rt.finish();
-  const int reps = 5;
-  auto t0 = std::chrono::steady_clock::now();
-  for (int i = 0; i < reps; ++i) cv.run(rt, l.view, r.view, out, "cost volume");
-  rt.finish();
-  double ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count() / reps;
-  WARN("cost volume 2x32 x 48 x 96 x 312: " << ms << " ms per run (" << out.bytes() / 1e6 << " MB written)");
-}

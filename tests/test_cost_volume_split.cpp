@@ -221,35 +221,3 @@ TEST_CASE("graph runs dres0.0 split, with a workspace of its own node and the di
   }
 }
 
-// Not in CTest: each kernel's device time at dres0.0's 256x512 shape (features 32 x 64 x 128, 48 levels),
-// the median of 7 runs, against the implicit-volume conv3d (host shared: compare within one run).
-TEST_CASE("split cost-volume conv kernel times at PSMNet's 256x512 shape", "[.][perf]") {
-  ocl::Runtime rt(test::device_selector(), true);
-  const int c = 32, cout = 32, disp = 48, h = 64, w = 128;
-  const ops::Conv3dSpec spec{2 * c, cout, 1, true};
-  auto wt = random_weights(cout, 2 * c, 81);
-  auto b = test::random_vector(cout, 82);
-  ops::CostVolumeSplit split(rt, spec, wt, b);
-  ops::Conv3d direct(rt, spec, wt, b);
-  cl::Buffer lb = rt.upload(test::random_vector(std::size_t(c) * h * w, 83));
-  cl::Buffer rb = rt.upload(test::random_vector(std::size_t(c) * h * w, 84));
-  cl::Buffer ob = rt.alloc(std::size_t(cout) * disp * h * w * sizeof(float));
-  const std::size_t n = ops::CostVolumeSplit::workspace_floats(spec, h, w);
-  cl::Buffer wb = rt.alloc(n * sizeof(float));
-  const TensorView lv{&lb, 0, c, 1, h, w}, rv{&rb, 0, c, 1, h, w}, ov{&ob, 0, cout, disp, h, w}, wv{&wb, 0, int(n), 1, 1, 1};
-  const char* names[] = {"conv2d left", "conv2d right", "cvs_edges", "cvs_combine", "implicit conv3d"};
-  std::vector<std::vector<double>> ms(5);
-  for (int rep = 0; rep < 8; ++rep) {
-    split.run(rt, lv, rv, disp, ov, wv, "split");
-    direct.run_cost_volume(rt, lv, rv, disp, ov, "direct");
-    rt.finish();
-    const auto prof = rt.take_profile();
-    REQUIRE(prof.size() == 5);
-    if (rep > 0)
-      for (int i = 0; i < 5; ++i) ms[i].push_back(prof[i].seconds() * 1e3);
-  }
-  for (int i = 0; i < 5; ++i) {
-    std::sort(ms[i].begin(), ms[i].end());
-    WARN(names[i] << ": " << ms[i][ms[i].size() / 2] << " ms (median of " << ms[i].size() << ")");
-  }
-}

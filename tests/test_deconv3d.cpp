@@ -15,7 +15,6 @@
 
 #include "ops/deconv3d.hpp"
 #include "psmnet/error.hpp"
-#include "bench_util.hpp"
 #include "test_util.hpp"
 
 using namespace psmnet;
@@ -206,57 +205,3 @@ TEST_CASE("deconv3d rejects bad shapes, weights and tiles with InvalidArgument",
   rt.finish();
 }
 
-TEST_CASE("deconv3d throughput at PSMNet shapes (256x512, D=192)", "[.bench][.deconv3d_bench]") {
-  ocl::Runtime rt(test::device_selector(), true);
-  struct Shape {
-    const char* name;
-    int cin, cout, d, h, w;  // input dims
-  };
-  const Shape shapes[] = {{"64->64 12x16x32->24x32x64", 64, 64, 12, 16, 32},
-                          {"64->32 24x32x64->48x64x128", 64, 32, 24, 32, 64}};
-  for (const Shape& s : shapes) {
-    ops::Deconv3d deconv(rt, {s.cin, s.cout, true}, random_weights(s.cin, s.cout, 1), test::random_vector(s.cout, 2));
-    cl::Buffer in = rt.upload(test::random_vector(std::size_t(s.cin) * s.d * s.h * s.w, 3));
-    cl::Buffer out = rt.alloc(std::size_t(s.cout) * 8 * s.d * s.h * s.w * sizeof(float));
-    TensorView iv{&in, 0, s.cin, s.d, s.h, s.w}, ov{&out, 0, s.cout, 2 * s.d, 2 * s.h, 2 * s.w};
-    const auto t = test::best_device_ms(rt, 5, [&] { deconv.run(rt, iv, ov, nullptr, s.name); });
-    std::printf("deconv3d %-28s tiles %2d x %2d  %8.2f ms  %7.1f GFLOP/s  (others busy %2.0f%%)\n", s.name,
-                deconv.tiles().co * deconv.tiles().vectors, deconv.tiles().x, t.ms, deconv.flops(s.d, s.h, s.w) / t.ms * 1e-6, 100 * t.others_busy);
-  }
-}
-
-// Times candidate tiles at PSMNet's shapes (conv5 and conv6 at 256x512 and 384x1248, D=192, with the
-// residual the network adds), round-robin over 3 rounds so that a busy host slows every tile alike, and
-// prints each tile's median of the rounds; how Deconv3d::default_tiles was chosen.
-TEST_CASE("deconv3d tile sweep (tuning aid)", "[.tune_deconv]") {
-  ocl::Runtime rt(test::device_selector(), true);
-  struct Shape {
-    const char* name;
-    int cin, cout, d, h, w;
-  };
-  const Shape shapes[] = {{"64->64 12x16x32", 64, 64, 12, 16, 32},
-                          {"64->32 24x32x64", 64, 32, 24, 32, 64},
-                          {"64->64 12x24x78", 64, 64, 12, 24, 78},
-                          {"64->32 24x48x156", 64, 32, 24, 48, 156}};
-  const ops::Deconv3dTiles tiles[] = {{16, 1, 8}, {16, 2, 4}, {16, 1, 4}, {16, 1, 6}, {16, 2, 5}, {16, 1, 12}};
-  for (const Shape& s : shapes) {
-    ops::Deconv3d deconv(rt, {s.cin, s.cout, true}, random_weights(s.cin, s.cout, 1), test::random_vector(s.cout, 2));
-    cl::Buffer in = rt.upload(test::random_vector(std::size_t(s.cin) * s.d * s.h * s.w, 3));
-    cl::Buffer res = rt.upload(test::random_vector(std::size_t(s.cout) * 8 * s.d * s.h * s.w, 4));
-    cl::Buffer out = rt.alloc(std::size_t(s.cout) * 8 * s.d * s.h * s.w * sizeof(float));
-    TensorView iv{&in, 0, s.cin, s.d, s.h, s.w}, ov{&out, 0, s.cout, 2 * s.d, 2 * s.h, 2 * s.w};
-    TensorView rv{&res, 0, s.cout, 2 * s.d, 2 * s.h, 2 * s.w};
-    std::vector<std::vector<double>> ms(std::size(tiles));
-    for (int round = 0; round < 3; ++round)
-      for (std::size_t i = 0; i < std::size(tiles); ++i) {
-        deconv.set_tiles(rt, tiles[i]);
-        ms[i].push_back(test::once_device_ms(rt, [&] { deconv.run(rt, iv, ov, &rv, s.name); }));
-      }
-    for (std::size_t i = 0; i < std::size(tiles); ++i) {
-      std::sort(ms[i].begin(), ms[i].end());
-      const auto& t = tiles[i];
-      std::printf("deconv3d %-18s tiles co %2d x vectors %d x %2d  median %8.2f ms  %7.1f GFLOP/s\n", s.name, t.co,
-                  t.vectors, t.x, ms[i][1], deconv.flops(s.d, s.h, s.w) / ms[i][1] * 1e-6);
-    }
-  }
-}

@@ -77,7 +77,7 @@ bool Conv2dWinograd::supports(const Conv2dSpec& s) {
          s.pad >= 0;
 }
 
-// Measured on the 2-core Zen 5 under PoCL 3.1. Alone ("[conv2d_winograd_bench]", device time, best of 5,
+// Measured on the 2-core Zen 5 under PoCL 3.1. Alone (a hidden test case, since replaced by benchmarks/kernel_bench; device time, best of 5,
 // two rounds; the spread between rounds is large on this shared machine): 128->128 at 64x128 1.3-1.8x
 // (dilation 1 and 2 alike), 320->128 at 64x128 2.0-2.9x, 64->64 at 64x128 0.95-1.5x, 32->32 at 128x256
 // 0.36-0.9x. Inside the 256x512 network (psmnet-cl bench, per layer): 128->128 3.4-4.0 ms vs 7.9-8.5 ms

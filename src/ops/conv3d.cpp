@@ -62,7 +62,7 @@ Conv3d::Conv3d(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float
 }
 
 Conv3dTiles Conv3d::default_tiles(const Conv3dSpec& spec) {
-  // Measured on PoCL's AVX-512 CPU device (test "[.tune]"):
+  // Measured on PoCL's AVX-512 CPU device (a tile sweep; `psmnet-cl tune` times these candidates now):
   // - stride 1: 2 float16 of output channels x 8 voxels along W = 16 accumulator registers; each broadcast
   //   input feeds 6 FMAs, each weight vector 8. 20+ accumulators spill and halve the speed.
   // - stride 2, cout > 32: 4 float16 x 4 voxels (stride 2 reuses each input along W less, so reuse it

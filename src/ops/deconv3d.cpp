@@ -24,7 +24,7 @@ Deconv3d::Deconv3d(ocl::Runtime& rt, const Deconv3dSpec& spec, const std::vector
 }
 
 Deconv3dTiles Deconv3d::default_tiles(const Deconv3dSpec& spec) {
-  // Measured on PoCL's AVX-512 CPU device (test "[tune_deconv]"): one float16 of output channels x 8
+  // Measured on PoCL's AVX-512 CPU device (a tile sweep; `psmnet-cl tune` times these candidates now): one float16 of output channels x 8
   // input positions = 16 outputs along W = 16 accumulators, ~218 GFLOP/s for 64->64 and 64->32; two
   // float16 x 4 positions measured the same, 4 x 2 and wider tiles slower. cout <= 16 uses one vector
   // of the narrowest width that covers it.

@@ -1,4 +1,4 @@
-// Timing helper for the hidden [bench]/[tune] test cases: device time from profiling events. The test
+// Timing helper of the kernel benchmarks (kernel_bench.cpp): device time from profiling events. The test
 // machine is shared, so each timed run also records how busy the CPUs were with OTHER processes
 // (from /proc/stat minus this process's own CPU time); runs disturbed by others are retried.
 #pragma once

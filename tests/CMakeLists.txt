@@ -86,9 +86,13 @@ endif()
 
 # The GPU class on the default device (PoCL here): PSMNET_DEVICE_CLASS=gpu gives every op its GPU tiles,
 # work-group shapes and algorithm choices, and a GPU's limits; the golden cases at their usual tolerances
-# and selftest must pass that way too, so the GPU paths run before a GPU does.
+# and selftest must pass that way too, so the GPU paths run before a GPU does; and every form and tile of
+# each op that the GPU class runs (its GPU forms, e.g. the 2D Winograd's per-tile transforms), against the
+# reference.
 add_test(NAME gpu_class.golden COMMAND $<TARGET_FILE:psmnet_tests> "[golden],[selftest]" --durations no)
 set_tests_properties(gpu_class.golden PROPERTIES LABELS gpu_class TIMEOUT 1200 ENVIRONMENT "PSMNET_DEVICE_CLASS=gpu")
+add_test(NAME gpu_class.conformance COMMAND $<TARGET_FILE:psmnet_tests> "[conformance]" --durations no)
+set_tests_properties(gpu_class.conformance PROPERTIES LABELS gpu_class TIMEOUT 1200 ENVIRONMENT "PSMNET_DEVICE_CLASS=gpu")
 
 # install: cmake --install into a temporary prefix, build examples/consumer against it with
 # find_package(psmnet_cl) and check its mean disparity on the crop pair against the reference.

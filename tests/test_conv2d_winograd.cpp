@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstring>
 #include <string>
+#include <tuple>
 
 #include "ops/conv2d.hpp"
 #include "ops/conv2d_winograd.hpp"
@@ -45,6 +46,7 @@ struct Case {
   bool residual = false;
   WinogradTiles tiles{};
   std::size_t workspace_budget = Conv2dWinograd::kWorkspaceBudget;  // less: chunks of tile rows
+  ops::WinogradTransforms transforms = ops::WinogradTransforms::Vectors;
 };
 
 std::string describe(const Case& c) {
@@ -52,7 +54,8 @@ std::string describe(const Case& c) {
   return std::to_string(s.cin) + "->" + std::to_string(s.cout) + " d" + std::to_string(s.dilation) + " p" +
          std::to_string(s.pad) + (s.relu ? " relu" : "") + (c.residual ? " +res" : "") + " at " +
          std::to_string(c.h) + "x" + std::to_string(c.w) + " tile co" + std::to_string(c.tiles.co) + " nt" +
-         std::to_string(c.tiles.nt) + " wg " + std::to_string(c.tiles.wg_x) + "x" + std::to_string(c.tiles.wg_y);
+         std::to_string(c.tiles.nt) + " wg " + std::to_string(c.tiles.wg_x) + "x" + std::to_string(c.tiles.wg_y) +
+         (c.transforms == ops::WinogradTransforms::Pixels ? " pixel transforms" : "");
 }
 
 // Runs one case with the input inside a bigger buffer surrounded by NaN, compares, and returns the output.
@@ -62,7 +65,7 @@ std::vector<float> check_case(const Case& c, std::uint32_t seed) {
   auto w = test::random_vector(std::size_t(s.cout) * s.cin * 9, seed);
   auto b = test::random_vector(s.cout, seed + 1, -0.5f, 0.5f);
   auto x = test::random_vector(std::size_t(s.cin) * c.h * c.w, seed + 2);
-  Conv2dWinograd conv(rt, s, w, b, c.tiles, c.workspace_budget);
+  Conv2dWinograd conv(rt, s, w, b, c.tiles, c.workspace_budget, c.transforms);
   const int ho = conv.out_size(c.h), wo = conv.out_size(c.w);
   REQUIRE(ho >= 1);
   REQUIRE(wo >= 1);
@@ -161,6 +164,25 @@ TEST_CASE("conv2d_winograd is correct for every GEMM register tile", "[conv2d_wi
   const WinogradTiles t = GENERATE(values<WinogradTiles>({{1, 1}, {4, 3}, {8, 1}, {8, 3}, {16, 2}, {32, 1}}));
   check_case({spec(9, 33, 1, 1, true), 13, 37, true, t}, 11);
   check_case({spec(6, 13, 2, 2, false), 9, 23, false, t}, 12);
+}
+
+TEST_CASE("conv2d_winograd with its transforms per tile (the GPU form) matches the reference and the vector form",
+          "[conv2d_winograd][kernel][oclgrind]") {
+  // Dilation 1 and 2 (the lattice of interleaved tiles), a row of tiles shorter than a work-group and one
+  // longer (75 columns: 2 groups of 16 tiles for dilation 1), a residual, and chunks of tile rows.
+  const auto px = ops::WinogradTransforms::Pixels;
+  for (const auto& [s, h, w, residual] : {std::tuple{spec(9, 33, 1, 1, true), 13, 37, true},
+                                         std::tuple{spec(6, 13, 2, 2, false), 9, 75, false},
+                                         std::tuple{spec(16, 8, 1, 1, true), 5, 3, true}}) {
+    Case c{s, h, w, residual};
+    const std::vector<float> vectors = check_case(c, 21);
+    c.transforms = px;
+    const std::vector<float> pixels = check_case(c, 21);
+    // The same sums in the same order per element: the two forms agree to the last bit.
+    CHECK(pixels == vectors);
+    c.workspace_budget = 1;  // the smallest chunks: one lattice row of tiles at a time
+    CHECK(check_case(c, 21) == vectors);
+  }
 }
 
 TEST_CASE("conv2d_winograd in chunks of tile rows: the one-pass output bit for bit, in a smaller workspace",

@@ -173,7 +173,8 @@ TEST_CASE("planner gives each Winograd conv a workspace alive during that node o
     ++winograd;
     const LayerSpec& s = g.layers.at(n.layer);
     CHECK(s.type == OpType::Conv2d);  // the layer's op; Winograd its one form
-    CHECK(s.forms == std::vector<OpType>{OpType::Conv2dWinograd});
+    // Winograd instead of the direct conv: its transforms in vectors (CPU) or per tile (GPU, chosen there).
+    CHECK(s.forms == std::vector<OpType>{OpType::Conv2dWinograd, OpType::Conv2dWinogradPixels});
     CHECK((s.kernel == 3 && s.stride == 1));
     REQUIRE(n.workspace >= 0);
     CHECK(life[n.workspace].first == i);
@@ -183,7 +184,7 @@ TEST_CASE("planner gives each Winograd conv a workspace alive during that node o
   CHECK(winograd == 2 * (31 + 6 + 6 + 1));
   // The whole feature net is far below the 3D peak: the workspaces cost no arena.
   model::GraphOptions direct = o;
-  direct.forms_off.insert(OpType::Conv2dWinograd);
+  direct.forms_off.insert({OpType::Conv2dWinograd, OpType::Conv2dWinogradPixels});
   Graph gd = model::build_graph(psmnet::Architecture::StackHourglass, direct);
   for (const Node& n : gd.nodes) CHECK(n.type != OpType::Conv2dWinograd);
   CHECK(plan_memory(g, 128).arena_bytes == plan_memory(gd, 128).arena_bytes);
@@ -273,7 +274,7 @@ TEST_CASE("graph runs each Winograd-capable 3D conv direct or as Winograd by siz
     for (const Node& n : g.nodes) {
       if (n.layer.empty()) continue;
       const LayerSpec& s = g.layers.at(n.layer);
-      if (s.forms.size() == 1) {
+      if (s.type != OpType::Conv3d || s.forms.size() == 1) {  // not a 3D layer of two forms
         CHECK(n.type != OpType::Conv3dWinograd);
         continue;
       }

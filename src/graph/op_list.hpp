@@ -9,6 +9,7 @@
   X(Preprocess, "preprocess", preprocess_kind)   /* 8-bit BGR image -> normalised, padded 3 x Hp x Wp (input: the image) */    \
   X(Conv2d, "conv2d", conv2d_kind)           /* 3x3 or 1x1, fused bias (+ residual) (+ ReLU) */                            \
   X(Conv2dWinograd, "conv2d_winograd", conv2d_winograd_kind) /* the same conv (3x3, stride 1) as Winograd F(4x4, 3x3), workspace */ \
+  X(Conv2dWinogradPixels, "conv2d_winograd_px", conv2d_winograd_pixels_kind) /* the same, its transforms one tile per work-item (GPU) */ \
   X(AvgPool, "avgpool", avg_pool_kind)         /* k = stride = param */                                                      \
   X(Upsample, "upsample", upsample_kind)       /* bilinear to the output's size */                                           \
   X(CostVolumeConv3d, "costvolume_conv3d", cost_volume_conv3d_kind) /* first 3D conv reading left/right features as the cost volume */ \

@@ -10,6 +10,7 @@
 #include "model/tile_cache.hpp"
 #include "model/tile_database.hpp"
 #include "model/weights.hpp"
+#include "psmnet/error.hpp"
 
 namespace psmnet::model {
 
@@ -46,6 +47,8 @@ LoadedModel load_model(ocl::Runtime& rt, const std::string& path, const Architec
     // One op per form that runs on this device, each with its own class's tiles; in a layer of several
     // forms the first (the fallback at sizes where another is chosen) builds its programs at its first run.
     const std::vector<graph::OpType> forms = runnable_forms(spec, rt.info().is_cpu);
+    if (forms.empty())  // only where GraphOptions::forms_off took the one form of this device class
+      throw Error(ErrorCode::InvalidArgument, "layer '" + key + "': none of its forms runs on this device");
     std::vector<std::pair<graph::OpType, std::unique_ptr<LayerOp>>> ops;
     for (graph::OpType form : forms) {
       const OpKind& kind = op_kind(form);

@@ -15,6 +15,7 @@ namespace {
 constexpr int kAlpha = 6;           // input tile side: m + r - 1 = 4 + 3 - 1
 constexpr int kPositions = 36;      // kAlpha * kAlpha
 constexpr int kGroup = 16;          // tiles per vector (one float16)
+constexpr int kPixelGroup = 64;     // the pixel transforms' work-group: 64 tiles of a row (two warps, one wavefront)
 // In the 256x512 network: Winograd total 161 ms vs 175 (8x2), 174 (16x1). The GEMM's work-group: 8 tile
 // blocks x all co blocks of one p, so each 16 * nt x cin block of V is read from memory once and then from
 // L1 by every co block (the GEMM is memory-bound otherwise), and is big enough that PoCL's per-work-group
@@ -164,8 +165,8 @@ std::size_t Conv2dWinograd::workspace_floats(int out_h, int out_w) const {
 
 Conv2dWinograd::Conv2dWinograd(ocl::Runtime& rt, const Conv2dSpec& spec, const std::vector<float>& weights,
                                const std::vector<float>& bias, const WinogradTiles& tiles,
-                               std::size_t workspace_budget_bytes)
-    : spec_(spec), workspace_budget_(workspace_budget_bytes) {
+                               std::size_t workspace_budget_bytes, WinogradTransforms transforms)
+    : spec_(spec), workspace_budget_(workspace_budget_bytes), transforms_(transforms) {
   const Conv2dSpec& s = spec_;
   if (!supports(s)) invalid(spec_string(s) + ": needs cin, cout >= 1, kernel 3, stride 1, dilation 1 or 2, pad >= 0");
   const std::size_t want_w = std::size_t(s.cout) * s.cin * 9;
@@ -196,9 +197,11 @@ Conv2dWinograd::Conv2dWinograd(ocl::Runtime& rt, const Conv2dSpec& spec, const s
 
   // The dilation is a kernel argument: one build (per GEMM tile) serves both dilations and Conv3dWinograd.
   const std::string opts = tile_defines(schema(), tiles_);
-  input_ = rt.kernel("conv2d_winograd", "wino_input", opts);
+  // The pixel transforms take no tile option: one build for every layer.
+  const bool px = transforms_ == WinogradTransforms::Pixels;
+  input_ = px ? rt.kernel("conv2d_winograd_px", "wino_input_px") : rt.kernel("conv2d_winograd", "wino_input", opts);
   gemm_ = rt.kernel("conv2d_winograd", "wino_gemm", opts);
-  output_ = rt.kernel("conv2d_winograd", "wino_output", opts);
+  output_ = px ? rt.kernel("conv2d_winograd_px", "wino_output_px") : rt.kernel("conv2d_winograd", "wino_output", opts);
 }
 
 void Conv2dWinograd::validate(const TensorView& in, const TensorView& out, const TensorView* residual,
@@ -217,6 +220,7 @@ void Conv2dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
   // One work-group of 32 along the channels: PoCL compiles one work-group function per local size, so a
   // fixed one avoids rebuilds per map size; PSMNet's channel counts are multiples of 32.
   const cl::NDRange local(1, 1, 32);
+  const bool px = transforms_ == WinogradTransforms::Pixels;
   const TensorView& res = residual ? *residual : out;  // unused (has_res = 0) without a residual
   // Chunk by chunk of tile rows through the one workspace: the input transform reads from row y0 - pad,
   // the output transform writes from row y0 (its views shifted there, the channel strides the whole map's).
@@ -224,10 +228,20 @@ void Conv2dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
     const int rows = std::min(l.chunk_th, l.th - ty0);
     const int y0 = 4 * ty0;  // ty0 is a multiple of the dilation: the lattice's row of tile row ty0
     const int tp = rows * l.twg * kGroup;
-    ocl::set_args(input_, "wino_input " + label, *in.buffer, cl_int(in.offset), *workspace.buffer, v_off, cl_int(s.cin),
-                  cl_int(in.h), cl_int(in.w), cl_int(s.pad), cl_int(s.dilation), cl_int(rows), cl_int(l.twg),
-                  cl_int(rows * l.twg), cl_int(0), cl_int(l.rs), cl_int(l.vps), cl_int(in.h * in.w), cl_int(y0));
-    rt.enqueue(input_, cl::NDRange(l.twg, rows, ocl::round_up(s.cin, 32)), local, label);
+    const int twp = l.twg * kGroup;
+    if (px) {
+      ocl::set_args(input_, "wino_input_px " + label, *in.buffer, cl_int(in.offset), *workspace.buffer, v_off,
+                    cl_int(s.cin), cl_int(in.h), cl_int(in.w), cl_int(s.pad), cl_int(s.dilation), cl_int(rows),
+                    cl_int(twp), cl_int(l.rs), cl_int(l.vps), cl_int(in.h * in.w), cl_int(y0));
+      rt.enqueue(input_, cl::NDRange(ocl::round_up(twp, kPixelGroup), rows, s.cin), cl::NDRange(kPixelGroup, 1, 1),
+                 label);
+    } else {
+      ocl::set_args(input_, "wino_input " + label, *in.buffer, cl_int(in.offset), *workspace.buffer, v_off,
+                    cl_int(s.cin), cl_int(in.h), cl_int(in.w), cl_int(s.pad), cl_int(s.dilation), cl_int(rows),
+                    cl_int(l.twg), cl_int(rows * l.twg), cl_int(0), cl_int(l.rs), cl_int(l.vps), cl_int(in.h * in.w),
+                    cl_int(y0));
+      rt.enqueue(input_, cl::NDRange(l.twg, rows, ocl::round_up(s.cin, 32)), local, label);
+    }
 
     ocl::set_args(gemm_, "wino_gemm " + label, *workspace.buffer, v_off, u_, *workspace.buffer, m_off, cl_int(s.cin),
                   cl_int(co_blocks_), cl_int(tp), cl_int(l.rs), cl_int(l.vps), cl_int(l.mps));
@@ -237,11 +251,16 @@ void Conv2dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
     rt.enqueue(gemm_, cl::NDRange(ocl::round_up(tblocks, wx), wy, kPositions), cl::NDRange(wx, wy, 1), label);
 
     const cl_int shift = cl_int(y0 * wo);
-    ocl::set_args(output_, "wino_output " + label, *workspace.buffer, m_off, bias_, *out.buffer,
-                  cl_int(out.offset + shift), *res.buffer, cl_int(res.offset + shift), cl_int(residual ? 1 : 0),
-                  cl_int(s.cout), cl_int(ho - y0), cl_int(wo), cl_int(s.dilation), cl_int(rows), cl_int(l.twg),
-                  cl_int(l.rs), cl_int(l.mps), cl_int(s.relu ? 1 : 0), cl_int(ho * wo));
-    rt.enqueue(output_, cl::NDRange(l.twg, rows, ocl::round_up(s.cout, 32)), local, label);
+    ocl::set_args(output_, (px ? "wino_output_px " : "wino_output ") + label, *workspace.buffer, m_off, bias_,
+                  *out.buffer, cl_int(out.offset + shift), *res.buffer, cl_int(res.offset + shift),
+                  cl_int(residual ? 1 : 0), cl_int(s.cout), cl_int(ho - y0), cl_int(wo), cl_int(s.dilation),
+                  cl_int(rows), cl_int(px ? twp : l.twg), cl_int(l.rs), cl_int(l.mps), cl_int(s.relu ? 1 : 0),
+                  cl_int(ho * wo));
+    if (px)
+      rt.enqueue(output_, cl::NDRange(ocl::round_up(twp, kPixelGroup), rows, s.cout), cl::NDRange(kPixelGroup, 1, 1),
+                 label);
+    else
+      rt.enqueue(output_, cl::NDRange(l.twg, rows, ocl::round_up(s.cout, 32)), local, label);
   }
 }
 
@@ -251,8 +270,9 @@ namespace {
 
 struct Conv2dWinogradOp : LayerOp {
   Conv2dWinograd op;
-  Conv2dWinogradOp(ocl::Runtime& rt, const Conv2dSpec& s, const FoldedLayer& f, const WinogradTiles& t)
-      : op(rt, s, f.weights, f.bias, t) {}
+  Conv2dWinogradOp(ocl::Runtime& rt, const Conv2dSpec& s, const FoldedLayer& f, const WinogradTiles& t,
+                   WinogradTransforms transforms)
+      : op(rt, s, f.weights, f.bias, t, Conv2dWinograd::kWorkspaceBudget, transforms) {}
   void validate(const NodeIo& io) const override {
     op.validate(io.in(0), io.out(), io.second_input(), io.workspace(), io.node.label);
   }
@@ -262,13 +282,20 @@ struct Conv2dWinogradOp : LayerOp {
   std::size_t weight_bytes() const override { return op.weight_bytes(); }
 };
 
-// A form of conv2d: every layer Conv2dWinograd::preferred picks runs it (whatever the size).
+// Forms of conv2d for the layers Conv2dWinograd::preferred picks (whatever the size): Conv2dWinograd, its
+// transforms in vectors, on a CPU-class device, instead of the direct conv; Conv2dWinogradPixels, its
+// transforms per tile (a GPU's coalesced form), listed beside it and chosen wherever it runs, a GPU class.
 struct Conv2dWinogradKind : OpKind {
-  Conv2dWinogradKind() : OpKind(graph::OpType::Conv2dWinograd) {}
+  const WinogradTransforms transforms;
+  Conv2dWinogradKind(graph::OpType type, WinogradTransforms t) : OpKind(type), transforms(t) {}
+  bool pixels() const { return transforms == WinogradTransforms::Pixels; }
   graph::OpType form_of() const override { return graph::OpType::Conv2d; }
   FormUse use(const graph::LayerSpec& l) const override {
-    return Conv2dWinograd::preferred(conv2d_spec(l)) ? FormUse::Instead : FormUse::Never;
+    if (!Conv2dWinograd::preferred(conv2d_spec(l))) return FormUse::Never;
+    return pixels() ? FormUse::PerSize : FormUse::Instead;
   }
+  bool runs_on(bool cpu_class) const override { return cpu_class != pixels(); }
+  bool chosen(const graph::LayerSpec&, int, int) const override { return true; }
   std::size_t weight_bytes(const ocl::DeviceInfo&, const graph::LayerSpec& l) const override {
     return Conv2dWinograd::weight_bytes(conv2d_spec(l));
   }
@@ -277,10 +304,10 @@ struct Conv2dWinogradKind : OpKind {
     const Conv2dSpec s = conv2d_spec(l);
     const WinogradTiles t = pick_tiles(Conv2dWinograd::schema(), Conv2dWinograd::default_tiles(), src,
                                        [&](const WinogradTiles& x) { return Conv2dWinograd::tile_problem(rt.info(), s, x); });
-    return std::make_unique<Conv2dWinogradOp>(rt, s, f, t);
+    return std::make_unique<Conv2dWinogradOp>(rt, s, f, t, transforms);
   }
   std::string tile_key(const graph::LayerSpec& l) const override {
-    return "winograd " + io_string(l) + " d" + std::to_string(l.dilation);
+    return (pixels() ? "winograd_px " : "winograd ") + io_string(l) + " d" + std::to_string(l.dilation);
   }
   std::vector<nlohmann::json> tile_candidates(const ocl::DeviceInfo&, const graph::LayerSpec& l) const override {
     return tiles_as_json(Conv2dWinograd::schema(), winograd_gemm_candidates(l, Conv2dWinograd::default_tiles()));
@@ -298,7 +325,12 @@ struct Conv2dWinogradKind : OpKind {
 }  // namespace
 
 const OpKind& conv2d_winograd_kind() {
-  static const Conv2dWinogradKind k;
+  static const Conv2dWinogradKind k(graph::OpType::Conv2dWinograd, WinogradTransforms::Vectors);
+  return k;
+}
+
+const OpKind& conv2d_winograd_pixels_kind() {
+  static const Conv2dWinogradKind k(graph::OpType::Conv2dWinogradPixels, WinogradTransforms::Pixels);
   return k;
 }
 

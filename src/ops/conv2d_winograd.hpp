@@ -40,6 +40,12 @@ struct WinogradTiles {
   int wg_x = 0, wg_y = 0;
 };
 
+// How the input and output transforms run (the GEMM between them is the same): Vectors, 16 tiles of a row
+// per work-item in float16 vectors, work-groups along channels (conv2d_winograd.cl: the CPU form); Pixels,
+// one tile per work-item, work-groups along the tiles of a row (conv2d_winograd_px.cl: the GPU form,
+// OpType::Conv2dWinogradPixels, whose work-items read neighbouring windows and write consecutive floats).
+enum class WinogradTransforms { Vectors, Pixels };
+
 class Conv2dWinograd {
  public:
   // weights: [cout][cin][3][3] (PyTorch order, BatchNorm folded); bias: [cout]. The weights are
@@ -48,7 +54,8 @@ class Conv2dWinograd {
   // workspace_budget_bytes: the most V + M may take (chunks of tile rows above it; tests pass less).
   Conv2dWinograd(ocl::Runtime& rt, const Conv2dSpec& spec, const std::vector<float>& weights,
                  const std::vector<float>& bias, const WinogradTiles& tiles = {},
-                 std::size_t workspace_budget_bytes = kWorkspaceBudget);
+                 std::size_t workspace_budget_bytes = kWorkspaceBudget,
+                 WinogradTransforms transforms = WinogradTransforms::Vectors);
 
   // 256 MiB: at 384x1248 the largest layer (lastconv, 320->128 at 96x312) needs 124 MB and runs in one
   // pass; at 4000x3000 it needs 3.1 GB, which alone kept the feature net from a 4 GiB device.
@@ -96,6 +103,7 @@ class Conv2dWinograd {
   Conv2dSpec spec_;
   WinogradTiles tiles_;
   std::size_t workspace_budget_ = kWorkspaceBudget;
+  WinogradTransforms transforms_ = WinogradTransforms::Vectors;
   int co_blocks_ = 0;
   cl::Buffer u_, bias_;
   std::size_t weight_bytes_ = 0;

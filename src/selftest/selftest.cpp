@@ -117,15 +117,18 @@ Case conv2d_case(const std::string& variant, ops::Conv2dSpec s, int h, int w, bo
           }};
 }
 
-Case winograd_case(int dilation, std::uint32_t seed) {
-  return {"conv2d_winograd.cl wino_input/wino_gemm/wino_output dilation " + std::to_string(dilation),
+// transforms: the CPU form's (conv2d_winograd.cl) or the GPU form's (conv2d_winograd_px.cl), the same GEMM.
+Case winograd_case(int dilation, std::uint32_t seed, ops::WinogradTransforms transforms = ops::WinogradTransforms::Vectors) {
+  const bool px = transforms == ops::WinogradTransforms::Pixels;
+  return {(px ? "conv2d_winograd_px.cl wino_input_px/wino_gemm/wino_output_px dilation "
+              : "conv2d_winograd.cl wino_input/wino_gemm/wino_output dilation ") + std::to_string(dilation),
           [=](ocl::Runtime& rt, CheckResult& r) {
             ops::Conv2dSpec s{16, 16, 3, 1, dilation, dilation, true};
             const int h = 13, w = 21;
             auto in = random_vector(std::size_t(s.cin) * h * w, seed);
             auto wt = weights(std::size_t(s.cout) * s.cin * 9, s.cin * 9, seed + 1);
             auto b = random_vector(std::size_t(s.cout), seed + 2);
-            ops::Conv2dWinograd conv(rt, s, wt, b);
+            ops::Conv2dWinograd conv(rt, s, wt, b, {}, ops::Conv2dWinograd::kWorkspaceBudget, transforms);
             const int oh = conv.out_size(h), ow = conv.out_size(w);
             auto res = random_vector(std::size_t(s.cout) * oh * ow, seed + 3);
             int rh = 0, rw = 0;
@@ -263,6 +266,8 @@ std::vector<Case> cases() {
   c.push_back(conv2d_case("3x3 dilation 2", {8, 8, 3, 1, 2, 2, true}, 10, 14, true, 40));
   c.push_back(winograd_case(1, 50));
   c.push_back(winograd_case(2, 60));
+  c.push_back(winograd_case(1, 50, ops::WinogradTransforms::Pixels));
+  c.push_back(winograd_case(2, 60, ops::WinogradTransforms::Pixels));
   c.push_back({"pool.cl avg_pool2d k 8", [](ocl::Runtime& rt, CheckResult& r) {
                  const int ch = 2, h = 20, w = 36, k = 8;
                  auto in = random_vector(std::size_t(ch) * h * w, 70);

@@ -2,7 +2,8 @@
 // tile `tune` would try for it (model::form_candidates): each made through its ops::OpKind as the loader
 // makes it, validated and enqueued on one node of a small graph, against the op's host reference (the one
 // selftest uses, src/selftest/references). A new form, or a new tile of a form, is covered here without a
-// test of its own; the ops' own tests keep the cases of one form (slices, in place, half storage, refusals).
+// test of its own. The output is a channel slice of a bigger tensor each time; the ops' own tests keep the
+// cases of one form (in place, half storage, refusals, the Oclgrind sizes).
 #include <catch2/catch.hpp>
 
 #include <string>
@@ -126,7 +127,9 @@ void check_every_form(const Case& c) {
     graph::Node n;
     n.type = form, n.label = std::string(graph::op_name(form)) + " " + kind.tile_key(spec), n.layer = "layer";
     n.inputs = io.input_ids, n.output = io.output, n.param = c.disparities;
-    test::DeviceTensor result = test::device_zeros(out.c, out.d, out.h, out.w);
+    // The output is a channel slice of a bigger tensor (as the feature net's concatenation writes), the
+    // rest of which must stay as it was.
+    const test::SentinelSlice result(out.c + 5, 2, out.c, out.h, out.w, out.d);
     test::DeviceTensor work;
     if (kind.needs_workspace()) {
       const std::size_t ws = kind.workspace_floats(spec, out.h, out.w);
@@ -156,9 +159,10 @@ void check_every_form(const Case& c) {
       const ops::NodeIo node_io{g, n, views};
       op->validate(node_io);
       op->enqueue(rt, node_io);
-      const test::Diff d = test::compare(test::from_device(result.view), io.want);
+      const test::Diff d = test::compare(result.slice(), io.want);
       INFO("max err " << d.max_abs << ", max |ref| " << d.max_ref);
       CHECK(d.max_abs <= tol * (1.0 + d.max_ref));
+      CHECK(result.touched_outside() == 0);
       ++ran;
     }
   }

@@ -28,37 +28,11 @@ std::vector<float> random_weights(int cin, int cout, std::uint32_t seed) {
   return test::random_vector(std::size_t(cin) * cout * 27, seed, -s, s);
 }
 
-// Scatter form: every input voxel adds in * W[ci][co][k] to out[o = 2 * i - 1 + k] (per axis), the output
-// being 2x the input (output_padding 1 supplies the last row). weights [cin][cout][3][3][3].
+// The host reference (selftest's): PyTorch's scatter form. weights [cin][cout][3][3][3].
 std::vector<float> naive_deconv3d(const std::vector<float>& in, int cin, int d, int h, int w,
                                   const std::vector<float>& wt, const std::vector<float>& b, int cout,
                                   const std::vector<float>* res, bool relu) {
-  const int od = 2 * d, oh = 2 * h, ow = 2 * w;
-  std::vector<double> acc(std::size_t(cout) * od * oh * ow, 0.0);
-  for (int ci = 0; ci < cin; ++ci)
-    for (int iz = 0; iz < d; ++iz)
-      for (int iy = 0; iy < h; ++iy)
-        for (int ix = 0; ix < w; ++ix) {
-          const double v = in[((std::size_t(ci) * d + iz) * h + iy) * w + ix];
-          for (int co = 0; co < cout; ++co)
-            for (int kz = 0; kz < 3; ++kz)
-              for (int ky = 0; ky < 3; ++ky)
-                for (int kx = 0; kx < 3; ++kx) {
-                  const int z = 2 * iz - 1 + kz, y = 2 * iy - 1 + ky, x = 2 * ix - 1 + kx;
-                  if (z < 0 || z >= od || y < 0 || y >= oh || x < 0 || x >= ow) continue;
-                  acc[((std::size_t(co) * od + z) * oh + y) * ow + x] +=
-                      v * wt[(std::size_t(ci) * cout + co) * 27 + kz * 9 + ky * 3 + kx];
-                }
-        }
-  std::vector<float> out(acc.size());
-  const std::size_t per_c = std::size_t(od) * oh * ow;
-  for (std::size_t o = 0; o < acc.size(); ++o) {
-    double s = acc[o] + b[o / per_c];
-    if (res) s += (*res)[o];
-    if (relu) s = std::max(s, 0.0);
-    out[o] = float(s);
-  }
-  return out;
+  return selftest::deconv3d(in, cin, d, h, w, wt, b, cout, res, relu);
 }
 
 }  // namespace

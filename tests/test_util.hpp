@@ -173,18 +173,18 @@ inline Checkpoint complete_checkpoint(psmnet::Architecture arch) {
   return c;
 }
 
-// Channels [c0, c0 + c) of a total_c x 1 x h x w tensor otherwise filled with a sentinel: the output view
+// Channels [c0, c0 + c) of a total_c x d x h x w tensor otherwise filled with a sentinel: the output view
 // of an op that writes a channel slice (a concatenation), and what it must leave as it was.
 struct SentinelSlice {
   static constexpr float kSentinel = -12345.5f;
   DeviceTensor whole;
   TensorView view;
   std::size_t begin, end;  // the slice's elements in the whole tensor
-  SentinelSlice(int total_c, int c0, int c, int h, int w)
-      : whole(to_device(std::vector<float>(std::size_t(total_c) * h * w, kSentinel), total_c, 1, h, w)),
-        view{&whole.buffer, c0 * h * w, c, 1, h, w},
-        begin(std::size_t(c0) * h * w),
-        end(std::size_t(c0 + c) * h * w) {}
+  SentinelSlice(int total_c, int c0, int c, int h, int w, int d = 1)
+      : whole(to_device(std::vector<float>(std::size_t(total_c) * d * h * w, kSentinel), total_c, d, h, w)),
+        view{&whole.buffer, c0 * d * h * w, c, d, h, w},
+        begin(std::size_t(c0) * d * h * w),
+        end(std::size_t(c0 + c) * d * h * w) {}
   // The slice's values, and how many elements outside it no longer hold the sentinel (must be 0).
   std::vector<float> slice() const {
     const std::vector<float> all = from_device(whole.view);

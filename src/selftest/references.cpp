@@ -77,28 +77,27 @@ std::vector<float> conv3d(const std::vector<float>& in, int cin, int d, int h, i
 
 std::vector<float> deconv3d(const std::vector<float>& in, int cin, int d, int h, int w, const std::vector<float>& wt,
                             const std::vector<float>& bias, int cout, const std::vector<float>* residual, bool relu) {
-  // As a gather: output z takes input iz where z = 2 * iz - 1 + kz.
+  // As PyTorch defines it, a scatter (the kernel gathers): every input voxel adds in * W[ci][co][k] to
+  // out[o = 2 * i - 1 + k] per axis, the output being 2x the input (output_padding 1 gives the last row).
   const int od = 2 * d, oh = 2 * h, ow = 2 * w;
-  std::vector<float> out(std::size_t(cout) * od * oh * ow);
-  for (int co = 0; co < cout; ++co)
-    for (int z = 0; z < od; ++z)
-      for (int y = 0; y < oh; ++y)
-        for (int x = 0; x < ow; ++x) {
-          double s = bias[co];
-          for (int kz = 0; kz < 3; ++kz)
-            for (int ky = 0; ky < 3; ++ky)
-              for (int kx = 0; kx < 3; ++kx) {
-                const int tz = z + 1 - kz, ty = y + 1 - ky, tx = x + 1 - kx;
-                if (tz < 0 || ty < 0 || tx < 0 || tz % 2 || ty % 2 || tx % 2) continue;
-                const int iz = tz / 2, iy = ty / 2, ix = tx / 2;
-                if (iz >= d || iy >= h || ix >= w) continue;
-                for (int ci = 0; ci < cin; ++ci)
-                  s += double(in[at4(ci, iz, iy, ix, d, h, w)]) *
-                       wt[(std::size_t(ci) * cout + co) * 27 + std::size_t(kz * 9 + ky * 3 + kx)];
-              }
-          const std::size_t o = at4(co, z, y, x, od, oh, ow);
-          out[o] = float(act(s, residual, o, relu));
+  std::vector<double> acc(std::size_t(cout) * od * oh * ow, 0.0);
+  for (int ci = 0; ci < cin; ++ci)
+    for (int iz = 0; iz < d; ++iz)
+      for (int iy = 0; iy < h; ++iy)
+        for (int ix = 0; ix < w; ++ix) {
+          const double v = in[at4(ci, iz, iy, ix, d, h, w)];
+          for (int co = 0; co < cout; ++co)
+            for (int kz = 0; kz < 3; ++kz)
+              for (int ky = 0; ky < 3; ++ky)
+                for (int kx = 0; kx < 3; ++kx) {
+                  const int z = 2 * iz - 1 + kz, y = 2 * iy - 1 + ky, x = 2 * ix - 1 + kx;
+                  if (z < 0 || z >= od || y < 0 || y >= oh || x < 0 || x >= ow) continue;
+                  acc[at4(co, z, y, x, od, oh, ow)] += v * wt[(std::size_t(ci) * cout + co) * 27 + std::size_t(kz * 9 + ky * 3 + kx)];
+                }
         }
+  std::vector<float> out(acc.size());
+  const std::size_t per_c = std::size_t(od) * oh * ow;
+  for (std::size_t o = 0; o < acc.size(); ++o) out[o] = float(act(acc[o] + bias[o / per_c], residual, o, relu));
   return out;
 }
 

@@ -59,3 +59,26 @@ TEST_CASE("plan: a wrong shape is refused when the plan is made, naming the laye
   s.plan.views[2].offset = s.plan.views[1].offset;
   test::expect_invalid([&] { model::validate_plan(s.plan); }, "net.pool: output overlaps the input");
 }
+
+TEST_CASE("plan: planned views, before the arena exists, are validated on shapes, offsets and the arena's size",
+          "[plan_cache]") {
+  ocl::Runtime& rt = test::runtime();
+  SmallPlan s(rt);
+  const std::size_t arena = 4 * 64 + 6 * 64 + 6 * 16;  // the elements SmallPlan's arena holds
+  auto planned = [&](std::size_t capacity) {
+    for (TensorView& v : s.plan.views) v.buffer = nullptr, v.capacity = capacity;
+  };
+  planned(arena);
+  CHECK_NOTHROW(model::validate_plan(s.plan));
+  // An arena one element short: the pool's output (its last 96 elements) does not fit.
+  planned(arena - 1);
+  test::expect_invalid([&] { model::validate_plan(s.plan); }, "net.pool: output 6x1x4x4 at offset");
+  planned(arena);
+  // Overlap is seen between planned views as between views of one buffer.
+  s.plan.views[2].offset = s.plan.views[1].offset;
+  test::expect_invalid([&] { model::validate_plan(s.plan); }, "net.pool: output overlaps the input");
+  s.plan.views[2].offset = 4 * 64 + 6 * 64;
+  // No buffer and no capacity: refused as before.
+  planned(0);
+  test::expect_invalid([&] { model::validate_plan(s.plan); }, "has no buffer");
+}

@@ -69,12 +69,14 @@ Plan& PlanCache::get(ocl::Runtime& rt, Architecture arch, const GraphOptions& o,
   std::size_t cached = 0;
   for (const auto& [k, q] : plans_) cached += q->memory.arena_bytes + images_bytes(q->graph.height, q->graph.width);
   if (need + cached > rt.info().global_mem_bytes || plans_.size() >= kMaxCachedPlans) plans_.clear();
-  p->arena = rt.alloc(p->memory.arena_bytes);
   for (auto& img : p->images) img = rt.alloc(std::size_t(o.height) * o.width * 3, CL_MEM_READ_ONLY);
+  // Planned views of the arena (no buffer yet): the nodes are validated on shapes, so a plan an op refuses
+  // allocates nothing but the two images.
   for (std::size_t t = 0; t < p->graph.tensors.size(); ++t) {
     const auto& ti = p->graph.tensors[t];
-    p->views.push_back(TensorView{&p->arena, int(p->memory.offsets[t] / element_bytes(ti.storage)), ti.c, ti.d, ti.h,
-                                  ti.w, ti.storage});
+    const std::size_t eb = element_bytes(ti.storage);
+    p->views.push_back(TensorView{nullptr, int(p->memory.offsets[t] / eb), ti.c, ti.d, ti.h, ti.w, ti.storage,
+                                  std::max<std::size_t>(1, p->memory.arena_bytes / eb)});
   }
   const std::size_t nodes = p->graph.nodes.size();
   p->ops.resize(nodes);
@@ -83,6 +85,8 @@ Plan& PlanCache::get(ocl::Runtime& rt, Architecture arch, const GraphOptions& o,
     p->ops[i] = op_for(rt, p->graph, p->graph.nodes[i], layers, node_tiles);
   }
   validate_plan(*p);
+  p->arena = rt.alloc(p->memory.arena_bytes);
+  for (TensorView& v : p->views) v.buffer = &p->arena, v.capacity = 0;
   return *plans_.emplace(key, std::move(p)).first->second;
 }
 

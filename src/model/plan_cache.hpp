@@ -28,8 +28,10 @@ struct Plan {
   std::vector<LayerOp*> ops;         // of every node
 };
 
-// Every node's op validated against its bound views (LayerOp::validate): throws InvalidArgument naming the
-// node's label for the first wrong shape. PlanCache::get calls it once per plan; the executor does not check.
+// Every node's op validated against its views (LayerOp::validate): throws InvalidArgument naming the node's
+// label for the first wrong shape. PlanCache::get calls it once per plan, on planned views (the arena's
+// offsets and size, before the arena exists: ComputeLibrary's validate on tensor infos); the executor
+// does not check.
 void validate_plan(const Plan& p);
 
 class PlanCache {
@@ -43,7 +45,7 @@ class PlanCache {
 
   // The plan of these options, made (and allocated) on first use. Ops without weights are made here,
   // once per variant, with their tile from `node_tiles` (by op type; none: not tunable); ops with weights
-  // come from `layers` (by node layer key). Validated (validate_plan) before it is kept. reverse: the ops
+  // come from `layers` (by node layer key). Validated (validate_plan) before its arena is allocated. reverse: the ops
   // without weights are made (their programs built) last to first, as warm_kernel_cache builds everything.
   Plan& get(ocl::Runtime& rt, Architecture arch, const GraphOptions& o, std::size_t weights_bytes,
             const std::map<std::string, std::unique_ptr<LayerOp>>& layers,

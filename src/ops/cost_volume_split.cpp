@@ -134,8 +134,9 @@ void CostVolumeSplit::validate(const TensorView& left, const TensorView& right, 
   check_disjoint(label, "workspace", workspace, "left features", left);
   check_disjoint(label, "workspace", workspace, "right features", right);
   check_disjoint(label, "workspace", workspace, "output", out);
-  const TensorView a{workspace.buffer, int(workspace.offset + l.a), 3 * s.cout, 1, h, w};
-  const TensorView b{workspace.buffer, int(workspace.offset + l.b), 3 * s.cout, 1, h, w};
+  // The two 2D convs' outputs in the workspace (planned views like it, where it is one).
+  const TensorView a{workspace.buffer, int(workspace.offset + l.a), 3 * s.cout, 1, h, w, Storage::Float, workspace.capacity};
+  const TensorView b{workspace.buffer, int(workspace.offset + l.b), 3 * s.cout, 1, h, w, Storage::Float, workspace.capacity};
   left_.validate(left, a, nullptr, label);
   right_.validate(right, b, nullptr, label);
 }

@@ -48,7 +48,7 @@ void Preprocess::validate(const cl::Buffer& bgr8, int h, int w, const TensorView
   if (out.c != 3 || out.d != 1 || out.h != p.hp || out.w != p.wp)
     invalid(label + ": output must be 3x1x" + std::to_string(p.hp) + "x" + std::to_string(p.wp) +
             " (padded to multiples of 16)" + shapes);
-  if (bgr8() == (*out.buffer)()) invalid(label + ": output overlaps the image" + shapes);
+  if (out.buffer && bgr8() == (*out.buffer)()) invalid(label + ": output overlaps the image" + shapes);
 }
 
 void Preprocess::run(ocl::Runtime& rt, const cl::Buffer& bgr8, int h, int w, const TensorView& out,

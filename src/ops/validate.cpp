@@ -9,12 +9,13 @@ namespace psmnet::ops {
 void invalid(const std::string& msg) { throw Error(ErrorCode::InvalidArgument, msg); }
 
 void check_view(const std::string& label, const char* what, const TensorView& v) {
-  if (v.buffer == nullptr || (*v.buffer)() == nullptr) invalid(label + ": " + what + " has no buffer");
+  const bool planned = v.buffer == nullptr && v.capacity > 0;
+  if (!planned && (v.buffer == nullptr || (*v.buffer)() == nullptr)) invalid(label + ": " + what + " has no buffer");
   if (v.c < 1 || v.d < 1 || v.h < 1 || v.w < 1 || v.offset < 0)
     invalid(label + ": " + what + " " + v.shape_string() + " (offset " + std::to_string(v.offset) +
             ") needs positive dims and a non-negative offset");
   const std::size_t end = std::size_t(v.offset) + v.elements();
-  const std::size_t cap = v.buffer->getInfo<CL_MEM_SIZE>() / element_bytes(v.storage);
+  const std::size_t cap = planned ? v.capacity : v.buffer->getInfo<CL_MEM_SIZE>() / element_bytes(v.storage);
   if (end > cap || end > std::size_t(INT_MAX))
     invalid(label + ": " + what + " " + v.shape_string() + " at offset " + std::to_string(v.offset) +
             " does not fit its buffer of " + std::to_string(cap) + " floats");
@@ -32,10 +33,17 @@ void check_storage(const std::string& label, const char* what, const TensorView&
             (storage == Storage::Half ? "half" : "float"));
 }
 
+namespace {
+// One buffer (planned views: the one arena they will be bound to).
+bool same_buffer(const TensorView& a, const TensorView& b) {
+  return a.buffer == b.buffer || (a.buffer && b.buffer && (*a.buffer)() == (*b.buffer)());
+}
+}  // namespace
+
 bool overlap(const TensorView& a, const TensorView& b) {
   // In bytes: the two may hold different element types (a half cost, a float disparity).
   const std::size_t a0 = std::size_t(a.offset) * element_bytes(a.storage), b0 = std::size_t(b.offset) * element_bytes(b.storage);
-  return (*a.buffer)() == (*b.buffer)() && a0 < b0 + b.bytes() && b0 < a0 + a.bytes();
+  return same_buffer(a, b) && a0 < b0 + b.bytes() && b0 < a0 + a.bytes();
 }
 
 void check_disjoint(const std::string& label, const char* what_a, const TensorView& a, const char* what_b,
@@ -46,7 +54,7 @@ void check_disjoint(const std::string& label, const char* what_a, const TensorVi
 }
 
 void check_residual(const std::string& label, const TensorView& residual, const TensorView& out) {
-  if ((*residual.buffer)() == (*out.buffer)() && residual.offset == out.offset) return;  // in place: fine
+  if (same_buffer(residual, out) && residual.offset == out.offset) return;  // in place: fine
   check_disjoint(label, "residual", residual, "output", out);
 }
 

@@ -12,7 +12,8 @@ namespace psmnet::ops {
 
 [[noreturn]] void invalid(const std::string& msg);
 
-// A view must name a buffer, have positive dims and lie inside its buffer with int-addressable elements.
+// A view must name a buffer (or be a planned view, TensorView::capacity), have positive dims and lie inside
+// its buffer with int-addressable elements.
 void check_view(const std::string& label, const char* what, const TensorView& v);
 // check_view, and the view must be exactly c x d x h x w ("<label>: <what> is <shape>, expected <want>").
 void check_shape(const std::string& label, const char* what, const TensorView& v, int c, int d, int h, int w);
@@ -20,7 +21,7 @@ void check_shape(const std::string& label, const char* what, const TensorView& v
 // A view must hold its elements as `storage` ("<label>: <what> is stored as half, expected float").
 void check_storage(const std::string& label, const char* what, const TensorView& v, Storage storage);
 
-// Whether two views share any element of the same buffer.
+// Whether two views share any element of the same buffer (planned views: of the one arena).
 bool overlap(const TensorView& a, const TensorView& b);
 // Throws "<label>: <what_a> (<shape>) overlaps <what_b> (<shape>)" when a and b overlap.
 void check_disjoint(const std::string& label, const char* what_a, const TensorView& a, const char* what_b,

@@ -62,9 +62,6 @@ class LayerOfForms : public LayerOp {
     for (const auto& f : forms_) b += f.second->weight_bytes();
     return b;
   }
-  void prepare(ocl::Runtime& rt) override {
-    for (auto& f : forms_) f.second->prepare(rt);
-  }
 
  private:
   LayerOp& form(const NodeIo& io) const {

@@ -316,10 +316,6 @@ struct Conv2dWinogradKind : OpKind {
   std::size_t workspace_floats(const graph::LayerSpec& l, int oh, int ow) const override {
     return Conv2dWinograd::workspace_floats(conv2d_spec(l), oh, ow);
   }
-  double flops(const graph::Graph& g, const graph::Node& n) const override {
-    const graph::TensorInfo& o = g.tensors[n.output];
-    return Conv2d::flops(conv2d_spec(g.layers.at(n.layer)), o.h, o.w);
-  }
 };
 
 }  // namespace

@@ -211,14 +211,6 @@ struct CostVolumeSplitKind : OpKind {
   std::size_t workspace_floats(const graph::LayerSpec& l, int oh, int ow) const override {
     return CostVolumeSplit::workspace_floats(conv3d_spec(l), oh, ow);
   }
-  double flops(const graph::Graph& g, const graph::Node& n) const override {  // the direct conv's, as counted
-    const graph::TensorInfo& o = g.tensors[n.output];
-    return Conv3d::flops(conv3d_spec(g.layers.at(n.layer)), o.d, o.h, o.w);
-  }
-  std::optional<RowReach> row_reach(const graph::Graph& g, const graph::Node& n, int sc_in, int sc_out) const override {
-    return conv_row_reach(g.layers.at(n.layer), sc_in, sc_out);
-  }
-  bool makes_cost_volume() const override { return true; }
 };
 
 }  // namespace

@@ -54,6 +54,17 @@ std::unique_ptr<LayerOp> OpKind::make_node(ocl::Runtime&, const graph::Graph&, c
   no_such(*this, "weightless form (it has weights)");
 }
 
+double OpKind::flops(const graph::Graph& g, const graph::Node& n) const {
+  return form_of() != type_ ? op_kind(form_of()).flops(g, n) : 0;
+}
+
+std::optional<RowReach> OpKind::row_reach(const graph::Graph& g, const graph::Node& n, int sc_in, int sc_out) const {
+  if (form_of() != type_) return op_kind(form_of()).row_reach(g, n, sc_in, sc_out);
+  return std::nullopt;
+}
+
+bool OpKind::makes_cost_volume() const { return form_of() != type_ && op_kind(form_of()).makes_cost_volume(); }
+
 void refuse_tile(const TileSource& src, const std::string& why) {
   if (src.cache_path.empty()) throw Error(ErrorCode::InvalidArgument, "tile of '" + src.key + "': " + why);
   // A shipped database entry (the loader names it so) is only wrong for a device it was forced on.

@@ -140,15 +140,15 @@ class OpKind {
   // Whether a node of this op has a scratch tensor (alive during the node only), and its floats.
   virtual bool needs_workspace() const { return false; }
   virtual std::size_t workspace_floats(const graph::LayerSpec&, int /*out_h*/, int /*out_w*/) const { return 0; }
-  // The node's FLOPs in its graph (multiply-add = 2; direct-convolution FLOPs for every form).
-  virtual double flops(const graph::Graph&, const graph::Node&) const { return 0; }
+  // What a form computes is its op's, so by default a form answers these three as the op it is a form of
+  // (form_of) does, and an op as having none.
+  // The node's FLOPs in its graph (multiply-add = 2; every form is counted at its op's, the direct conv's).
+  virtual double flops(const graph::Graph& g, const graph::Node& n) const;
   // The band planner's reach (nullopt: the op cannot be part of a banded run). sc_in, sc_out: rows of the
   // 1/4-resolution map per row of the input and of the output.
-  virtual std::optional<RowReach> row_reach(const graph::Graph&, const graph::Node&, int /*sc_in*/, int /*sc_out*/) const {
-    return std::nullopt;
-  }
+  virtual std::optional<RowReach> row_reach(const graph::Graph& g, const graph::Node& n, int sc_in, int sc_out) const;
   // The node that makes the cost volume from the two feature maps: where the banded part starts.
-  virtual bool makes_cost_volume() const { return false; }
+  virtual bool makes_cost_volume() const;
 
   // --- forms ---
   // The op this one is a form of (its own type for an op's first form).

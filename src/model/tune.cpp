@@ -7,9 +7,9 @@
 #include <set>
 
 #include "model/forms.hpp"
-#include "ops/tile_candidates.hpp"
 #include "model/tile_cache.hpp"
 #include "ops/random_vector.hpp"
+#include "ops/tile_schema.hpp"
 #include "psmnet/error.hpp"
 
 namespace psmnet::model {

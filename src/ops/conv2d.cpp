@@ -1,6 +1,6 @@
 #include "ops/conv2d.hpp"
 #include "ops/op_kind.hpp"
-#include "ops/tile_candidates.hpp"
+#include "ops/layer_specs.hpp"
 
 #include <algorithm>
 #include <climits>
@@ -48,9 +48,10 @@ Conv2dTiles Conv2d::default_tiles(const ocl::DeviceInfo& device, const Conv2dSpe
 
 const TileSchema<Conv2dTiles>& Conv2d::schema() {
   static const TileSchema<Conv2dTiles> s{
-      {"co", "CO_TILE", &Conv2dTiles::co, {1, 2, 4, 8, 16, 32}},
+      {"co", "CO_TILE", &Conv2dTiles::co, {1, 2, 4, 8, 16, 32}, {8, 16, 32}},
       {"px", "PX_TILE", &Conv2dTiles::px, {1,  2,  3,  4,  5,  6,  7,  8,  9,  10, 11, 12, 13, 14, 15, 16,
-                                           17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32}},
+                                           17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32},
+       {4, 8, 12, 16}, {1, 2, 4, 8}},
       {"wg_x", nullptr, &Conv2dTiles::wg_x, work_group_sizes()},
       {"wg_y", nullptr, &Conv2dTiles::wg_y, work_group_sizes()},
   };
@@ -58,13 +59,15 @@ const TileSchema<Conv2dTiles>& Conv2d::schema() {
 }
 
 Conv2dTiles Conv2d::resolve(const ocl::DeviceInfo& device, const Conv2dSpec& spec, const Conv2dTiles& tiles) {
-  const Conv2dTiles def = default_tiles(device, spec);
-  Conv2dTiles t;
-  t.co = tiles.co > 0 ? tiles.co : def.co;
-  t.px = tiles.px > 0 ? tiles.px : def.px;
-  t.wg_x = tiles.wg_x > 0 ? tiles.wg_x : def.wg_x;
-  t.wg_y = tiles.wg_y > 0 ? tiles.wg_y : def.wg_y;
-  return t;
+  return with_defaults(schema(), tiles, default_tiles(device, spec));
+}
+
+std::vector<Conv2dTiles> Conv2d::candidates(const ocl::DeviceInfo& device, const Conv2dSpec& spec) {
+  // Channel tiles up to the layer's channels (a wider one only pads), at most two float16.
+  const int co_max = std::min(32, pow2_ceil(spec.cout));
+  return schema_candidates(schema(), resolve(device, spec, {}), device.is_cpu, [&](const Conv2dTiles& t) {
+    return t.co <= co_max && tile_problem(device, t).empty();
+  });
 }
 
 std::string Conv2d::tile_problem(const ocl::DeviceInfo& device, const Conv2dTiles& t) {
@@ -199,7 +202,7 @@ struct Conv2dKind : OpKind {
            std::to_string(l.dilation);
   }
   std::vector<nlohmann::json> tile_candidates(const ocl::DeviceInfo& d, const graph::LayerSpec& l) const override {
-    return tiles_as_json(Conv2d::schema(), conv2d_candidates(d, conv2d_spec(l)));
+    return tiles_as_json(Conv2d::schema(), Conv2d::candidates(d, conv2d_spec(l)));
   }
   double flops(const graph::Graph& g, const graph::Node& n) const override {
     const graph::TensorInfo& o = g.tensors[n.output];

@@ -66,6 +66,8 @@ class Conv2d {
   // The tile the host picks for this spec on this device.
   static Conv2dTiles default_tiles(const ocl::DeviceInfo& device, const Conv2dSpec& spec);
   static const TileSchema<Conv2dTiles>& schema();
+  // What `tune` times: the default, then the schema's tries that fit this spec.
+  static std::vector<Conv2dTiles> candidates(const ocl::DeviceInfo& device, const Conv2dSpec& spec);
 
  private:
   Conv2dSpec spec_;

@@ -1,6 +1,6 @@
 #include "ops/conv2d_winograd.hpp"
 #include "ops/op_kind.hpp"
-#include "ops/tile_candidates.hpp"
+#include "ops/layer_specs.hpp"
 
 #include <climits>
 #include <sstream>
@@ -23,11 +23,6 @@ constexpr int kPixelGroup = 64;     // the pixel transforms' work-group: 64 tile
 // PoCL work-group function for every cout (8 x co_blocks compiled one per cout, ~0.2 s each on a cold
 // start) at the same speed (kernel alone, 32..128 couts, interleaved: within +-5%).
 constexpr WinogradTiles kDefault{8, 3, 8, 4};
-
-WinogradTiles resolved(const WinogradTiles& t) {
-  return {t.co > 0 ? t.co : kDefault.co, t.nt > 0 ? t.nt : kDefault.nt, t.wg_x > 0 ? t.wg_x : kDefault.wg_x,
-          t.wg_y > 0 ? t.wg_y : kDefault.wg_y};
-}
 
 std::string spec_string(const Conv2dSpec& s) {
   std::ostringstream o;
@@ -129,7 +124,7 @@ std::size_t Conv2dWinograd::workspace_floats(const Conv2dSpec& spec, int out_h, 
 }
 
 std::size_t Conv2dWinograd::weight_bytes(const Conv2dSpec& s, const WinogradTiles& tiles) {
-  const int co = resolved(tiles).co;
+  const int co = with_defaults(schema(), tiles, kDefault).co;
   const std::size_t co_blocks = std::size_t(ceil_div(s.cout, co));
   return (std::size_t(kPositions) * co_blocks * co * s.cin + std::size_t(s.cout)) * sizeof(float);
 }
@@ -139,8 +134,9 @@ WinogradTiles Conv2dWinograd::default_tiles() { return kDefault; }
 const TileSchema<WinogradTiles>& Conv2dWinograd::schema() {
   static const TileSchema<WinogradTiles> s{
       {"co", "WCO", &WinogradTiles::co, {1,  2,  3,  4,  5,  6,  7,  8,  9,  10, 11, 12, 13, 14, 15, 16,
-                                         17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32}},
-      {"nt", "WNT", &WinogradTiles::nt, {1, 2, 3, 4}},
+                                         17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32},
+       {4, 8, 16}},
+      {"nt", "WNT", &WinogradTiles::nt, {1, 2, 3, 4}, {1, 2, 3, 4}},
       {"wg_x", nullptr, &WinogradTiles::wg_x, work_group_sizes()},
       {"wg_y", nullptr, &WinogradTiles::wg_y, [] {
          std::vector<int> v{0};  // 0: the default (tile caches written when it meant all co blocks stay valid)
@@ -151,8 +147,16 @@ const TileSchema<WinogradTiles>& Conv2dWinograd::schema() {
   return s;
 }
 
+std::vector<WinogradTiles> Conv2dWinograd::gemm_candidates(const ocl::DeviceInfo& device, int cout,
+                                                           const WinogradTiles& def) {
+  // Channel tiles that divide cout: the graph plans the workspace for the default's co blocks.
+  return schema_candidates(schema(), def, device.is_cpu, [&](const WinogradTiles& t) {
+    return cout % t.co == 0 && work_group_problem(device, t.wg_x, t.wg_y).empty();
+  });
+}
+
 std::string Conv2dWinograd::tile_problem(const ocl::DeviceInfo& device, const Conv2dSpec& /*spec*/, WinogradTiles t) {
-  t = resolved(t);
+  t = with_defaults(schema(), t, kDefault);
   if (std::string why = ops::tile_problem(schema(), t); !why.empty()) return why;
   if (std::string why = work_group_problem(device, t.wg_x, t.wg_y); !why.empty()) return "GEMM " + why;
   return "";
@@ -175,7 +179,7 @@ Conv2dWinograd::Conv2dWinograd(ocl::Runtime& rt, const Conv2dSpec& spec, const s
             std::to_string(weights.size()));
   if (bias.size() != std::size_t(s.cout))
     invalid(spec_string(s) + ": expected " + std::to_string(s.cout) + " biases, got " + std::to_string(bias.size()));
-  tiles_ = resolved(tiles);
+  tiles_ = with_defaults(schema(), tiles, kDefault);
   if (std::string why = tile_problem(rt.info(), s, tiles_); !why.empty())
     invalid(spec_string(s) + ": bad GEMM tile " + tile_string(schema(), tiles_) + ": " + why);
   const int co = tiles_.co;
@@ -309,8 +313,8 @@ struct Conv2dWinogradKind : OpKind {
   std::string tile_key(const graph::LayerSpec& l) const override {
     return (pixels() ? "winograd_px " : "winograd ") + io_string(l) + " d" + std::to_string(l.dilation);
   }
-  std::vector<nlohmann::json> tile_candidates(const ocl::DeviceInfo&, const graph::LayerSpec& l) const override {
-    return tiles_as_json(Conv2dWinograd::schema(), winograd_gemm_candidates(l, Conv2dWinograd::default_tiles()));
+  std::vector<nlohmann::json> tile_candidates(const ocl::DeviceInfo& d, const graph::LayerSpec& l) const override {
+    return tiles_as_json(Conv2dWinograd::schema(), Conv2dWinograd::gemm_candidates(d, l.cout, Conv2dWinograd::default_tiles()));
   }
   bool needs_workspace() const override { return true; }
   std::size_t workspace_floats(const graph::LayerSpec& l, int oh, int ow) const override {

@@ -70,6 +70,8 @@ class Conv2dWinograd {
   const WinogradTiles& tiles() const { return tiles_; }
   static WinogradTiles default_tiles();
   static const TileSchema<WinogradTiles>& schema();
+  // What `tune` times for a GEMM (this op's or Conv3dWinograd's): def, then the schema's tries that fit.
+  static std::vector<WinogradTiles> gemm_candidates(const ocl::DeviceInfo& device, int cout, const WinogradTiles& def);
   // "" when this op can run `tiles` (0 fields taken as the defaults) on the device, else why not.
   static std::string tile_problem(const ocl::DeviceInfo& device, const Conv2dSpec& spec, WinogradTiles tiles);
   int out_size(int in) const { return in + 2 * spec_.pad - 2 * spec_.dilation; }

@@ -1,6 +1,6 @@
 #include "ops/conv3d.hpp"
 #include "ops/op_kind.hpp"
-#include "ops/tile_candidates.hpp"
+#include "ops/layer_specs.hpp"
 
 #include <algorithm>
 #include <climits>
@@ -58,10 +58,10 @@ Conv3d::Conv3d(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float
                                                 ": got " + std::to_string(weights.size()) + " weights and " +
                                                 std::to_string(bias.size()) + " biases, expected " +
                                                 std::to_string(nw) + " and " + std::to_string(spec.cout));
-  set_tiles(rt, tiles ? *tiles : default_tiles(spec));
+  set_tiles(rt, tiles ? *tiles : default_tiles(rt.info(), spec));
 }
 
-Conv3dTiles Conv3d::default_tiles(const Conv3dSpec& spec) {
+Conv3dTiles Conv3d::default_tiles(const ocl::DeviceInfo& device, const Conv3dSpec& spec) {
   // Measured on PoCL's AVX-512 CPU device (a tile sweep; `psmnet-cl tune` times these candidates now):
   // - stride 1: 2 float16 of output channels x 8 voxels along W = 16 accumulator registers; each broadcast
   //   input feeds 6 FMAs, each weight vector 8. 20+ accumulators spill and halve the speed.
@@ -81,30 +81,47 @@ Conv3dTiles Conv3d::default_tiles(const Conv3dSpec& spec) {
     t.vectors = 2;
     t.rows = 2;
     t.planes = 8;
+    default_work_group(device, t.wg_x, t.wg_y);
     return t;
   }
-  return channel_vector_tiles(spec);
+  return channel_vector_tiles(device, spec);
 }
 
-Conv3dTiles Conv3d::channel_vector_tiles(const Conv3dSpec& spec) {
+Conv3dTiles Conv3d::channel_vector_tiles(const ocl::DeviceInfo& device, const Conv3dSpec& spec) {
   Conv3dTiles t;
   t.co = detail::default_tile_co(spec.cout);
   t.vectors = spec.cout <= 16 ? 1 : (spec.stride == 2 && spec.cout > 32 ? 4 : 2);
   t.w = t.vectors == 4 ? 4 : 8;
+  default_work_group(device, t.wg_x, t.wg_y);
   return t;
+}
+
+std::vector<Conv3dTiles> Conv3d::candidates(const ocl::DeviceInfo& device, const Conv3dSpec& spec, bool cost_volume) {
+  const Conv3dTiles def = cost_volume ? channel_vector_tiles(device, spec) : default_tiles(device, spec);
+  return schema_candidates(schema(), def, device.is_cpu, [&](const Conv3dTiles& t) {
+    if (!tile_problem(device, spec, t).empty()) return false;
+    if (t.along_w) return t.w == def.w;  // the along-W kernel has no `w`
+    // Channel vectors (`rows` and `planes` are the along-W kernel's): 8 to 16 blocks of co accumulators,
+    // the range the sweeps on PSMNet's shapes found worth timing (fewer starve the FMA units, more spill),
+    // and no more than two blocks of padding channels.
+    const int blocks = t.vectors * t.w;
+    return t.rows == def.rows && t.planes == def.planes && blocks >= 8 && blocks <= 16 &&
+           t.co * t.vectors <= std::max(16, 2 * spec.cout);
+  });
 }
 
 const TileSchema<Conv3dTiles>& Conv3d::schema() {
   static const TileSchema<Conv3dTiles> s{
       {"along_w", "XVEC", &Conv3dTiles::along_w, {0, 1}},
       {"co", "TCO", &Conv3dTiles::co, {1, 2, 3, 4, 8, 16}},
-      {"vectors", "NV", &Conv3dTiles::vectors, {1, 2, 3, 4}},
-      {"w", "TW", &Conv3dTiles::w, {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16}},
-      {"rows", "TH", &Conv3dTiles::rows, {1, 2, 3, 4, 5, 6, 7, 8}},
+      {"vectors", "NV", &Conv3dTiles::vectors, {1, 2, 3, 4}, {1, 2, 4}},
+      {"w", "TW", &Conv3dTiles::w, {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16}, {4, 6, 8, 16}},
+      {"rows", "TH", &Conv3dTiles::rows, {1, 2, 3, 4, 5, 6, 7, 8}, {2, 4, 8}},
       {"planes", "TZ", &Conv3dTiles::planes, {1,  2,  3,  4,  5,  6,  7,  8,  9,  10, 11, 12, 13, 14, 15, 16,
                                               17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32,
                                               33, 34, 35, 36, 37, 38, 39, 40, 41, 42, 43, 44, 45, 46, 47, 48,
-                                              49, 50, 51, 52, 53, 54, 55, 56, 57, 58, 59, 60, 61, 62, 63, 64}},
+                                              49, 50, 51, 52, 53, 54, 55, 56, 57, 58, 59, 60, 61, 62, 63, 64},
+       {1, 4, 8, 16}},
       {"wg_x", nullptr, &Conv3dTiles::wg_x, work_group_sizes()},
       {"wg_y", nullptr, &Conv3dTiles::wg_y, work_group_sizes()},
   };
@@ -118,7 +135,7 @@ void default_work_group(const ocl::DeviceInfo& device, int& wg_x, int& wg_y) {
 }
 
 std::string Conv3d::tile_problem(const ocl::DeviceInfo& device, const Conv3dSpec& spec, Conv3dTiles t) {
-  default_work_group(device, t.wg_x, t.wg_y);
+  t = with_defaults(schema(), t, default_tiles(device, spec));
   if (std::string why = ops::tile_problem(schema(), t); !why.empty()) return why;
   if (t.along_w ? t.co > 4 : t.co == 3) return "'co' is " + std::to_string(t.co) + " (along W: 1..4, else 1, 2, 4, 8, 16)";
   if (t.along_w && spec.stride != 1) return "along W needs stride 1";
@@ -127,8 +144,7 @@ std::string Conv3d::tile_problem(const ocl::DeviceInfo& device, const Conv3dSpec
 }
 
 void Conv3d::set_tiles(ocl::Runtime& rt, const Conv3dTiles& tiles) {
-  Conv3dTiles t = tiles;
-  default_work_group(rt.info(), t.wg_x, t.wg_y);
+  const Conv3dTiles t = with_defaults(schema(), tiles, default_tiles(rt.info(), spec_));
   if (std::string why = tile_problem(rt.info(), spec_, t); !why.empty())
     throw Error(ErrorCode::InvalidArgument, "Conv3d: bad tiles " + tile_string(schema(), t) + ": " + why);
   tiles_ = t;
@@ -163,8 +179,7 @@ void Conv3d::prepare(ocl::Runtime& rt, bool cost_volume) {
 
 void Conv3d::make_cost_volume_weights(ocl::Runtime& rt) {
   if (cv_wt_buf_()) return;
-  cv_tiles_ = channel_vector_tiles(spec_);
-  default_work_group(rt.info(), cv_tiles_.wg_x, cv_tiles_.wg_y);
+  cv_tiles_ = channel_vector_tiles(rt.info(), spec_);
   const int g = cv_tiles_.co * cv_tiles_.vectors;
   cv_wt_buf_ = rt.upload(detail::relayout_weights(weights_, spec_.cin, spec_.cout, g, std::size_t(spec_.cin) * 27, 27));
   cv_bias_buf_ = rt.upload(detail::pad_bias(bias_, spec_.cout, g));
@@ -271,14 +286,17 @@ struct Conv3dOp : LayerOp {
 struct Conv3dKind : OpKind {
   const bool cost_volume;
   Conv3dKind(graph::OpType type, bool cv) : OpKind(type), cost_volume(cv) {}
+  Conv3dTiles default_for(const ocl::DeviceInfo& d, const Conv3dSpec& s) const {
+    return cost_volume ? Conv3d::channel_vector_tiles(d, s) : Conv3d::default_tiles(d, s);
+  }
   std::vector<long long> weight_shape(const graph::LayerSpec& l) const override { return {l.cout, l.cin, 3, 3, 3}; }
   std::size_t weight_bytes(const ocl::DeviceInfo& d, const graph::LayerSpec& l) const override {
-    return Conv3d::weight_bytes(conv3d_spec(l), conv3d_default(d, conv3d_spec(l), cost_volume));
+    return Conv3d::weight_bytes(conv3d_spec(l), default_for(d, conv3d_spec(l)));
   }
   std::unique_ptr<LayerOp> make_layer(ocl::Runtime& rt, const graph::LayerSpec& l, const FoldedLayer& f,
                                       const TileSource& src) const override {
     const Conv3dSpec s = conv3d_spec(l);
-    const Conv3dTiles t = pick_tiles(Conv3d::schema(), conv3d_default(rt.info(), s, cost_volume), src,
+    const Conv3dTiles t = pick_tiles(Conv3d::schema(), default_for(rt.info(), s), src,
                                      [&](const Conv3dTiles& x) {
                                        if (cost_volume && x.along_w) return std::string("the cost-volume conv has no along-W form");
                                        return Conv3d::tile_problem(rt.info(), s, x);
@@ -289,7 +307,7 @@ struct Conv3dKind : OpKind {
     return cost_volume ? "costvolume " + io_string(l) : "conv3d " + io_string(l) + " s" + std::to_string(l.stride);
   }
   std::vector<nlohmann::json> tile_candidates(const ocl::DeviceInfo& d, const graph::LayerSpec& l) const override {
-    return tiles_as_json(Conv3d::schema(), conv3d_candidates(d, conv3d_spec(l), cost_volume));
+    return tiles_as_json(Conv3d::schema(), Conv3d::candidates(d, conv3d_spec(l), cost_volume));
   }
   double flops(const graph::Graph& g, const graph::Node& n) const override {  // cost volume: cin = 2C per voxel
     const graph::TensorInfo& o = g.tensors[n.output];

@@ -76,12 +76,15 @@ class Conv3d {
   // and re-lays the weights out. Throws InvalidArgument for values outside the ranges above. The
   // cost-volume entry point always uses the channel-vector kernel: with along_w tiles it keeps a second
   // copy of the weights for it (made on first use).
-  static Conv3dTiles default_tiles(const Conv3dSpec& spec);
+  static Conv3dTiles default_tiles(const ocl::DeviceInfo& device, const Conv3dSpec& spec);
   // The channel-vector tile (no W-vector kernel): default_tiles' choice outside the 32 -> 1 heads, and the
   // cost-volume entry point's, which has no W-vector kernel.
-  static Conv3dTiles channel_vector_tiles(const Conv3dSpec& spec);
+  static Conv3dTiles channel_vector_tiles(const ocl::DeviceInfo& device, const Conv3dSpec& spec);
   static const TileSchema<Conv3dTiles>& schema();
-  // "" when this op can run `tiles` (wg 0 taken as the device default), else why not.
+  // What `tune` times for a layer (cost_volume: its cost-volume entry point): the default, then the
+  // schema's tries of the default's kernel that fit the spec.
+  static std::vector<Conv3dTiles> candidates(const ocl::DeviceInfo& device, const Conv3dSpec& spec, bool cost_volume);
+  // "" when this op can run `tiles` (0 fields taken as the defaults), else why not.
   static std::string tile_problem(const ocl::DeviceInfo& device, const Conv3dSpec& spec, Conv3dTiles tiles);
   void set_tiles(ocl::Runtime& rt, const Conv3dTiles& tiles);
   const Conv3dTiles& tiles() const { return tiles_; }

@@ -1,6 +1,6 @@
 #include "ops/conv3d_winograd.hpp"
 #include "ops/op_kind.hpp"
-#include "ops/tile_candidates.hpp"
+#include "ops/layer_specs.hpp"
 
 #include <algorithm>
 #include <climits>
@@ -124,10 +124,7 @@ Conv3dWinograd::Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const s
   if (depth_chunk < 0 || depth_chunk > 64)
     invalid(spec_string(s) + ": depth chunk must be 1..64 (0: default), got " + std::to_string(depth_chunk));
   depth_chunk_ = depth_chunk;
-  tiles_.co = tiles.co > 0 ? tiles.co : kDefault.co;
-  tiles_.nt = tiles.nt > 0 ? tiles.nt : kDefault.nt;
-  tiles_.wg_x = tiles.wg_x > 0 ? tiles.wg_x : kDefault.wg_x;
-  tiles_.wg_y = tiles.wg_y > 0 ? tiles.wg_y : kDefault.wg_y;
+  tiles_ = with_defaults(Conv2dWinograd::schema(), tiles, kDefault);
   if (std::string why = tile_problem(Conv2dWinograd::schema(), tiles_); !why.empty())
     invalid(spec_string(s) + ": bad GEMM tile " + tile_string(Conv2dWinograd::schema(), tiles_) + ": " + why);
   const int co = tiles_.co, k = 3 * s.cin;
@@ -266,8 +263,8 @@ struct Conv3dWinogradKind : OpKind {
   std::string tile_key(const graph::LayerSpec& l) const override {
     return "conv3d " + io_string(l) + " s" + std::to_string(l.stride) + " winograd";
   }
-  std::vector<nlohmann::json> tile_candidates(const ocl::DeviceInfo&, const graph::LayerSpec& l) const override {
-    return tiles_as_json(Conv2dWinograd::schema(), winograd_gemm_candidates(l, Conv3dWinograd::default_tiles()));
+  std::vector<nlohmann::json> tile_candidates(const ocl::DeviceInfo& d, const graph::LayerSpec& l) const override {
+    return tiles_as_json(Conv2dWinograd::schema(), Conv2dWinograd::gemm_candidates(d, l.cout, Conv3dWinograd::default_tiles()));
   }
   bool needs_workspace() const override { return true; }
   std::size_t workspace_floats(const graph::LayerSpec& l, int oh, int ow) const override {

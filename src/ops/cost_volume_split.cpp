@@ -1,6 +1,6 @@
 #include "ops/cost_volume_split.hpp"
 #include "ops/op_kind.hpp"
-#include "ops/tile_candidates.hpp"
+#include "ops/layer_specs.hpp"
 
 #include <algorithm>
 
@@ -205,7 +205,7 @@ struct CostVolumeSplitKind : OpKind {
   }
   std::string tile_key(const graph::LayerSpec& l) const override { return "costvolume_split " + io_string(l); }
   std::vector<nlohmann::json> tile_candidates(const ocl::DeviceInfo& d, const graph::LayerSpec& l) const override {
-    return tiles_as_json(Conv2d::schema(), conv2d_candidates(d, CostVolumeSplit::conv2d_spec(conv3d_spec(l))));
+    return tiles_as_json(Conv2d::schema(), Conv2d::candidates(d, CostVolumeSplit::conv2d_spec(conv3d_spec(l))));
   }
   bool needs_workspace() const override { return true; }
   std::size_t workspace_floats(const graph::LayerSpec& l, int oh, int ow) const override {

@@ -1,6 +1,6 @@
 #include "ops/deconv3d.hpp"
 #include "ops/op_kind.hpp"
-#include "ops/tile_candidates.hpp"
+#include "ops/layer_specs.hpp"
 
 #include "ops/conv3d.hpp"
 #include "ops/validate.hpp"
@@ -20,24 +20,33 @@ Deconv3d::Deconv3d(ocl::Runtime& rt, const Deconv3dSpec& spec, const std::vector
                                                 std::to_string(spec.cout) + ": got " + std::to_string(weights.size()) +
                                                 " weights and " + std::to_string(bias.size()) + " biases, expected " +
                                                 std::to_string(nw) + " and " + std::to_string(spec.cout));
-  set_tiles(rt, tiles ? *tiles : default_tiles(spec));
+  set_tiles(rt, tiles ? *tiles : default_tiles(rt.info(), spec));
 }
 
-Deconv3dTiles Deconv3d::default_tiles(const Deconv3dSpec& spec) {
+Deconv3dTiles Deconv3d::default_tiles(const ocl::DeviceInfo& device, const Deconv3dSpec& spec) {
   // Measured on PoCL's AVX-512 CPU device (a tile sweep; `psmnet-cl tune` times these candidates now): one float16 of output channels x 8
   // input positions = 16 outputs along W = 16 accumulators, ~218 GFLOP/s for 64->64 and 64->32; two
   // float16 x 4 positions measured the same, 4 x 2 and wider tiles slower. cout <= 16 uses one vector
   // of the narrowest width that covers it.
   Deconv3dTiles t;
   t.co = detail::default_tile_co(spec.cout);
+  default_work_group(device, t.wg_x, t.wg_y);
   return t;
+}
+
+std::vector<Deconv3dTiles> Deconv3d::candidates(const ocl::DeviceInfo& device, const Deconv3dSpec& spec) {
+  // 4 to 10 blocks of co accumulators: the range the tile sweeps on PSMNet's shapes found worth timing.
+  return schema_candidates(schema(), default_tiles(device, spec), device.is_cpu, [&](const Deconv3dTiles& t) {
+    const int blocks = t.vectors * t.x;
+    return blocks >= 4 && blocks <= 10 && tile_problem(device, t).empty();
+  });
 }
 
 const TileSchema<Deconv3dTiles>& Deconv3d::schema() {
   static const TileSchema<Deconv3dTiles> s{
       {"co", "TCO", &Deconv3dTiles::co, {1, 2, 4, 8, 16}},
-      {"vectors", "NV", &Deconv3dTiles::vectors, {1, 2, 3, 4}},
-      {"x", "TX", &Deconv3dTiles::x, {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16}},
+      {"vectors", "NV", &Deconv3dTiles::vectors, {1, 2, 3, 4}, {1, 2}},
+      {"x", "TX", &Deconv3dTiles::x, {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16}, {4, 5, 6, 8}},
       {"wg_x", nullptr, &Deconv3dTiles::wg_x, work_group_sizes()},
       {"wg_y", nullptr, &Deconv3dTiles::wg_y, work_group_sizes()},
   };
@@ -45,14 +54,13 @@ const TileSchema<Deconv3dTiles>& Deconv3d::schema() {
 }
 
 std::string Deconv3d::tile_problem(const ocl::DeviceInfo& device, Deconv3dTiles t) {
-  default_work_group(device, t.wg_x, t.wg_y);
+  default_work_group(device, t.wg_x, t.wg_y);  // no spec here: only the group may be left 0
   if (std::string why = ops::tile_problem(schema(), t); !why.empty()) return why;
   return work_group_problem(device, t.wg_x, t.wg_y);
 }
 
 void Deconv3d::set_tiles(ocl::Runtime& rt, const Deconv3dTiles& tiles) {
-  Deconv3dTiles t = tiles;
-  default_work_group(rt.info(), t.wg_x, t.wg_y);
+  const Deconv3dTiles t = with_defaults(schema(), tiles, default_tiles(rt.info(), spec_));
   if (std::string why = tile_problem(rt.info(), t); !why.empty())
     throw Error(ErrorCode::InvalidArgument, "Deconv3d: bad tiles " + tile_string(schema(), t) + ": " + why);
   tiles_ = t;
@@ -126,18 +134,18 @@ struct Deconv3dKind : OpKind {
   std::vector<long long> weight_shape(const graph::LayerSpec& l) const override { return {l.cin, l.cout, 3, 3, 3}; }
   int out_channel_axis() const override { return 1; }
   std::size_t weight_bytes(const ocl::DeviceInfo& d, const graph::LayerSpec& l) const override {
-    return Deconv3d::weight_bytes(deconv3d_spec(l), deconv3d_default(d, deconv3d_spec(l)));
+    return Deconv3d::weight_bytes(deconv3d_spec(l), Deconv3d::default_tiles(d, deconv3d_spec(l)));
   }
   std::unique_ptr<LayerOp> make_layer(ocl::Runtime& rt, const graph::LayerSpec& l, const FoldedLayer& f,
                                       const TileSource& src) const override {
     const Deconv3dSpec s = deconv3d_spec(l);
-    const Deconv3dTiles t = pick_tiles(Deconv3d::schema(), deconv3d_default(rt.info(), s), src,
+    const Deconv3dTiles t = pick_tiles(Deconv3d::schema(), Deconv3d::default_tiles(rt.info(), s), src,
                                        [&](const Deconv3dTiles& x) { return Deconv3d::tile_problem(rt.info(), x); });
     return std::make_unique<Deconv3dOp>(rt, s, f, t);
   }
   std::string tile_key(const graph::LayerSpec& l) const override { return "deconv3d " + io_string(l); }
   std::vector<nlohmann::json> tile_candidates(const ocl::DeviceInfo& d, const graph::LayerSpec& l) const override {
-    return tiles_as_json(Deconv3d::schema(), deconv3d_candidates(d, deconv3d_spec(l)));
+    return tiles_as_json(Deconv3d::schema(), Deconv3d::candidates(d, deconv3d_spec(l)));
   }
   double flops(const graph::Graph& g, const graph::Node& n) const override {  // useful FLOPs: per input voxel
     const graph::TensorInfo& i = g.tensors[n.inputs[0]];

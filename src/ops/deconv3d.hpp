@@ -57,8 +57,10 @@ class Deconv3d {
 
   // The constructor picks tiles for the spec (default_tiles); set_tiles overrides them (tests, tuning)
   // and re-lays the weights out. Throws InvalidArgument for values outside the ranges above.
-  static Deconv3dTiles default_tiles(const Deconv3dSpec& spec);
+  static Deconv3dTiles default_tiles(const ocl::DeviceInfo& device, const Deconv3dSpec& spec);
   static const TileSchema<Deconv3dTiles>& schema();
+  // What `tune` times: the default, then the schema's tries that fit.
+  static std::vector<Deconv3dTiles> candidates(const ocl::DeviceInfo& device, const Deconv3dSpec& spec);
   // "" when this op can run `tiles` (wg 0 taken as the device default), else why not.
   static std::string tile_problem(const ocl::DeviceInfo& device, Deconv3dTiles tiles);
   void set_tiles(ocl::Runtime& rt, const Deconv3dTiles& tiles);

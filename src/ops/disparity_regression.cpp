@@ -1,6 +1,5 @@
 #include "ops/disparity_regression.hpp"
 #include "ops/op_kind.hpp"
-#include "ops/tile_candidates.hpp"
 
 #include <algorithm>
 #include <climits>
@@ -14,20 +13,24 @@ namespace psmnet::ops {
 
 const TileSchema<RegressionTiles>& DisparityRegression::schema() {
   static const TileSchema<RegressionTiles> s{
-      {"vec", "VEC", &RegressionTiles::vec, {1, 4, 8, 16}},
-      {"wg_x", nullptr, &RegressionTiles::wg_x, work_group_sizes()},
+      // Every vector width in one-row groups of several widths (each group computes the disparity taps
+      // once, so wider groups share them more); tune then tries its 2D shapes on the best.
+      {"vec", "VEC", &RegressionTiles::vec, {1, 4, 8, 16}, {1, 4, 8, 16}},
+      {"wg_x", nullptr, &RegressionTiles::wg_x, work_group_sizes(), {4, 8, 16, 32, 64}},
       {"wg_y", nullptr, &RegressionTiles::wg_y, work_group_sizes()},
   };
   return s;
 }
 
 RegressionTiles DisparityRegression::resolve(const ocl::DeviceInfo& device, const RegressionTiles& t) {
-  // The defaults are the launch this op had before its tile was tunable.
-  RegressionTiles r;
-  r.vec = t.vec != 0 ? t.vec : device.is_cpu ? 16 : 1;
-  r.wg_x = t.wg_x != 0 ? t.wg_x : device.is_cpu ? 8 : 64;
-  r.wg_y = t.wg_y != 0 ? t.wg_y : 1;
-  return r;
+  const RegressionTiles def{device.is_cpu ? 16 : 1, device.is_cpu ? 8 : 64, 1};
+  return with_defaults(schema(), t, def);
+}
+
+std::vector<RegressionTiles> DisparityRegression::candidates(const ocl::DeviceInfo& device) {
+  return schema_candidates(schema(), resolve(device, {}), device.is_cpu, [&](const RegressionTiles& t) {
+    return tile_problem(device, t).empty();  // a GPU's private-memory budget
+  });
 }
 
 std::string DisparityRegression::tile_problem(const ocl::DeviceInfo& device, const RegressionTiles& t) {
@@ -196,7 +199,7 @@ struct RegressionKind : OpKind {
   }
   std::string tile_key(const graph::LayerSpec&) const override { return "regression"; }
   std::vector<nlohmann::json> tile_candidates(const ocl::DeviceInfo& d, const graph::LayerSpec&) const override {
-    return tiles_as_json(DisparityRegression::schema(), regression_candidates(d));
+    return tiles_as_json(DisparityRegression::schema(), DisparityRegression::candidates(d));
   }
   double flops(const graph::Graph& g, const graph::Node& n) const override {
     const graph::TensorInfo& o = g.tensors[n.output];

@@ -51,6 +51,8 @@ class DisparityRegression {
   static const TileSchema<RegressionTiles>& schema();
   // The tile with its 0 fields replaced by the device's defaults.
   static RegressionTiles resolve(const ocl::DeviceInfo& device, const RegressionTiles& tiles);
+  // What `tune` times: the default, then the schema's tries that fit the device.
+  static std::vector<RegressionTiles> candidates(const ocl::DeviceInfo& device);
   // "" when this op can run a (resolved) tile on the device, else why not.
   static std::string tile_problem(const ocl::DeviceInfo& device, const RegressionTiles& tiles);
   // Most output pixels a work-group may cover (wg_x * wg_y * vec): see tile_problem.

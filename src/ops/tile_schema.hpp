@@ -1,12 +1,15 @@
 // A tunable op's register tile, declared once: every field with its name (the tile cache's JSON key),
-// its -D build option (nullptr for launch-only fields such as the work-group size) and the values it
-// may take. That one declaration gives the ops their build options and tile checks, the tile cache its
-// JSON reading and writing, and `tune` the values to try.
+// its -D build option (nullptr for launch-only fields such as the work-group size), the values it may
+// take and the values `tune` tries. That one declaration gives the ops their build options, tile checks
+// and defaults for the fields left 0, the tile cache its JSON reading and writing, and `tune` its
+// candidates (every combination of the tried values that the op's constraint keeps, like CLBlast's
+// parameters and constraints).
 #pragma once
 #include <climits>
 #include <cstddef>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "cl/runtime.hpp"
@@ -19,6 +22,8 @@ struct TileField {
   const char* define;  // build option, e.g. "TCO" for -DTCO=16; nullptr: not a build option
   int Tiles::*member;
   std::vector<int> allowed;  // every value the op accepts
+  std::vector<int> tries = {};      // what `tune` tries; empty: the default's value only
+  std::vector<int> gpu_tries = {};  // a GPU's tries where they differ; empty: `tries`
 };
 
 template <typename Tiles>
@@ -54,6 +59,55 @@ std::string tile_defines(const TileSchema<Tiles>& schema, const Tiles& t) {
   return s;
 }
 
+template <typename Tiles>
+bool same_tiles(const TileSchema<Tiles>& schema, const Tiles& a, const Tiles& b) {
+  for (const auto& f : schema)
+    if (a.*f.member != b.*f.member) return false;
+  return true;
+}
+
+// A true/false field (0 is one of its values, not "unset").
+template <typename Tiles>
+bool is_flag(const TileField<Tiles>& f) {
+  return f.allowed == std::vector<int>{0, 1};
+}
+
+// "0 means the op picks": the fields of t left 0, but flags, take def's.
+template <typename Tiles>
+Tiles with_defaults(const TileSchema<Tiles>& schema, Tiles t, const Tiles& def) {
+  for (const auto& f : schema)
+    if (t.*f.member == 0 && !is_flag(f)) t.*f.member = def.*f.member;
+  return t;
+}
+
+// `tune`'s register tiles: def first, then every combination of the fields' tries (the device class's;
+// a field without tries keeps def's value) that `fits` keeps (the op's constraint and its tile check),
+// each once, in the schema's field order.
+template <typename Tiles, typename Fits>
+std::vector<Tiles> schema_candidates(const TileSchema<Tiles>& schema, const Tiles& def, bool is_cpu, Fits fits) {
+  std::vector<Tiles> out{def};
+  std::vector<Tiles> partial{def};
+  for (const auto& f : schema) {
+    const std::vector<int>& tries = !is_cpu && !f.gpu_tries.empty() ? f.gpu_tries : f.tries;
+    if (tries.empty()) continue;
+    std::vector<Tiles> next;
+    for (const Tiles& p : partial)
+      for (int v : tries) {
+        Tiles t = p;
+        t.*f.member = v;
+        next.push_back(t);
+      }
+    partial = std::move(next);
+  }
+  for (const Tiles& t : partial) {
+    if (!fits(t)) continue;
+    bool seen = false;
+    for (const Tiles& o : out) seen = seen || same_tiles(schema, o, t);
+    if (!seen) out.push_back(t);
+  }
+  return out;
+}
+
 // "co=16 vectors=1 w=8 wg_x=4 wg_y=4": a tile in one line (errors, logs).
 template <typename Tiles>
 std::string tile_string(const TileSchema<Tiles>& schema, const Tiles& t) {
@@ -72,6 +126,13 @@ inline int pow2_ceil(int n) {
 // Work-group sizes along one axis that every tunable op accepts.
 inline std::vector<int> work_group_sizes() { return {1, 2, 4, 8, 16, 32, 64}; }
 
+// The work-group shapes `tune` tries on the best register tile of a class (a second pass: a group shape
+// does not change the program, so it is timed once the register tile is chosen).
+inline std::vector<std::pair<int, int>> work_group_candidates(const ocl::DeviceInfo& device) {
+  if (device.is_cpu) return {{4, 4}, {8, 1}, {8, 2}, {16, 1}, {2, 8}};
+  return {{8, 8}, {16, 4}, {16, 8}, {32, 2}, {32, 4}};
+}
+
 // "" or why a wg_x x wg_y work-group is more than the device runs (CL_DEVICE_MAX_WORK_GROUP_SIZE).
 inline std::string work_group_problem(const ocl::DeviceInfo& device, int wg_x, int wg_y) {
   if (std::size_t(wg_x) * std::size_t(wg_y) <= device.max_work_group_size) return "";
@@ -86,7 +147,7 @@ nlohmann::json tiles_to_json(const TileSchema<Tiles>& schema, const Tiles& t) {
   nlohmann::json j = nlohmann::json::object();
   for (const auto& f : schema) {
     if (t.*f.member == 0 && !allowed_value(f.allowed, 0)) continue;  // 0: unset, the op's default
-    if (f.allowed == std::vector<int>{0, 1})
+    if (is_flag(f))
       j[f.name] = t.*f.member != 0;  // a flag: true/false, as the file has always held it
     else
       j[f.name] = t.*f.member;

@@ -1,0 +1,132 @@
+// The tile schema's generic parts: "0 means the op picks" (with_defaults) and tune's candidates (every
+// combination of the fields' tries the op's constraint keeps, the default first, each once); then the
+// candidates each conv op declares, against the lists written out here by hand.
+#include <algorithm>
+#include <catch2/catch.hpp>
+#include <set>
+#include <tuple>
+
+#include "ops/conv2d.hpp"
+#include "ops/conv2d_winograd.hpp"
+#include "ops/conv3d.hpp"
+#include "ops/deconv3d.hpp"
+#include "ops/disparity_regression.hpp"
+#include "ops/tile_schema.hpp"
+
+using namespace psmnet;
+
+namespace {
+
+struct ToyTiles {
+  int flag = 0, a = 0, b = 0;
+};
+
+const ops::TileSchema<ToyTiles>& toy_schema() {
+  static const ops::TileSchema<ToyTiles> s{
+      {"flag", "FLAG", &ToyTiles::flag, {0, 1}},
+      {"a", "A", &ToyTiles::a, {1, 2, 3, 4}, {1, 2, 3}, {4}},
+      {"b", nullptr, &ToyTiles::b, {1, 2, 5}, {1, 5}},
+  };
+  return s;
+}
+
+ocl::DeviceInfo device(bool is_cpu) {
+  ocl::DeviceInfo d;
+  d.is_cpu = is_cpu;
+  d.max_work_group_size = is_cpu ? 4096 : 1024;
+  return d;
+}
+
+}  // namespace
+
+TEST_CASE("tile schema: fields left 0 take the default, flags and set fields are kept", "[misc][tiles]") {
+  const ToyTiles def{1, 3, 5};
+  const ToyTiles t = ops::with_defaults(toy_schema(), ToyTiles{0, 0, 2}, def);
+  CHECK(t.flag == 0);  // 0 is a flag's value, not "unset"
+  CHECK(t.a == 3);
+  CHECK(t.b == 2);
+}
+
+TEST_CASE("tile schema: candidates are the default, then each fitting combination of the tries once",
+          "[misc][tiles]") {
+  const ToyTiles def{0, 2, 1};
+  auto as_tuples = [](const std::vector<ToyTiles>& v) {
+    std::vector<std::tuple<int, int, int>> r;
+    for (const ToyTiles& t : v) r.emplace_back(t.flag, t.a, t.b);
+    return r;
+  };
+  // CPU tries: a {1, 2, 3} x b {1, 5}, a outer; {0, 2, 1} is the default, so it comes once, first.
+  const auto all = ops::schema_candidates(toy_schema(), def, true, [](const ToyTiles&) { return true; });
+  CHECK(as_tuples(all) == std::vector<std::tuple<int, int, int>>{
+                              {0, 2, 1}, {0, 1, 1}, {0, 1, 5}, {0, 2, 5}, {0, 3, 1}, {0, 3, 5}});
+  // The constraint drops combinations, never the default.
+  const auto odd = ops::schema_candidates(toy_schema(), def, true, [](const ToyTiles& t) { return t.a % 2 == 1; });
+  CHECK(as_tuples(odd) == std::vector<std::tuple<int, int, int>>{{0, 2, 1}, {0, 1, 1}, {0, 1, 5}, {0, 3, 1}, {0, 3, 5}});
+  // A GPU takes a field's gpu_tries where it has them.
+  const auto gpu = ops::schema_candidates(toy_schema(), def, false, [](const ToyTiles&) { return true; });
+  CHECK(as_tuples(gpu) == std::vector<std::tuple<int, int, int>>{{0, 2, 1}, {0, 4, 1}, {0, 4, 5}});
+}
+
+TEST_CASE("tile schema: each conv op's candidates are the lists its sweeps chose", "[misc][tiles]") {
+  const ocl::DeviceInfo cpu = device(true), gpu = device(false);
+  SECTION("conv2d: co 8, 16, 32 up to the layer's channels x px 4..16 (GPU 1..8)") {
+    ops::Conv2dSpec s;
+    s.cin = 32, s.cout = 32, s.kernel = 3;
+    std::set<std::pair<int, int>> got, want;
+    for (const auto& t : ops::Conv2d::candidates(cpu, s)) got.insert({t.co, t.px});
+    for (int co : {8, 16, 32})
+      for (int px : {4, 8, 12, 16}) want.insert({co, px});
+    CHECK(got == want);
+    CHECK(ops::Conv2d::candidates(cpu, s).size() == want.size());  // the default (32, 8) only once
+    s.cout = 8;
+    got.clear();
+    for (const auto& t : ops::Conv2d::candidates(gpu, s)) got.insert({t.co, t.px});
+    CHECK(got == std::set<std::pair<int, int>>{{8, 4}, {8, 1}, {8, 2}, {8, 8}});
+  }
+  SECTION("conv3d: channel vectors {vectors, w} of 8..16 blocks; the 32->1 heads along W") {
+    const ops::Conv3dSpec s{32, 32, 1, true};
+    std::set<std::pair<int, int>> got;
+    for (const auto& t : ops::Conv3d::candidates(cpu, s, false)) {
+      CHECK((t.along_w == 0 && t.co == 16 && t.rows == 4 && t.planes == 1 && t.wg_x == 4 && t.wg_y == 4));
+      got.insert({t.vectors, t.w});
+    }
+    CHECK(got == std::set<std::pair<int, int>>{{1, 8}, {1, 16}, {2, 4}, {2, 6}, {2, 8}, {4, 4}});
+    const ops::Conv3dSpec head{32, 1, 1, false};
+    std::set<std::tuple<int, int, int>> heads, want;
+    for (const auto& t : ops::Conv3d::candidates(cpu, head, false)) {
+      CHECK((t.along_w == 1 && t.co == 1 && t.w == 8));
+      heads.insert({t.vectors, t.rows, t.planes});
+    }
+    for (int v : {1, 2})
+      for (int r : {2, 4, 8})
+        for (int p : {1, 4, 8, 16}) want.insert({v, r, p});
+    CHECK(heads == want);
+    // The cost-volume entry point has no along-W kernel: the channel-vector tiles only.
+    for (const auto& t : ops::Conv3d::candidates(cpu, head, true)) CHECK(t.along_w == 0);
+  }
+  SECTION("deconv3d: {vectors, x} of 4..10 blocks") {
+    const ops::Deconv3dSpec s{64, 32, true};
+    std::set<std::pair<int, int>> got;
+    for (const auto& t : ops::Deconv3d::candidates(cpu, s)) {
+      CHECK(t.co == 16);
+      got.insert({t.vectors, t.x});
+    }
+    CHECK(got == std::set<std::pair<int, int>>{{1, 4}, {1, 5}, {1, 6}, {1, 8}, {2, 4}, {2, 5}});
+  }
+  SECTION("Winograd GEMM: co 4, 8, 16 dividing cout x nt 1..4") {
+    std::set<std::pair<int, int>> got;
+    for (const auto& t : ops::Conv2dWinograd::gemm_candidates(cpu, 40, ops::Conv2dWinograd::default_tiles()))
+      got.insert({t.co, t.nt});
+    CHECK(got == std::set<std::pair<int, int>>{{8, 3}, {4, 1}, {4, 2}, {4, 3}, {4, 4}, {8, 1}, {8, 2}, {8, 4}});
+  }
+  SECTION("regression: every vector width in one-row groups of 4..64") {
+    std::set<std::pair<int, int>> got;
+    for (const auto& t : ops::DisparityRegression::candidates(cpu)) {
+      CHECK(t.wg_y == 1);
+      got.insert({t.vec, t.wg_x});
+    }
+    CHECK(got.size() == 20);
+    CHECK(got.count({16, 8}) == 1);
+    CHECK(got.count({1, 64}) == 1);
+  }
+}

@@ -180,11 +180,22 @@ struct SentinelSlice {
   DeviceTensor whole;
   TensorView view;
   std::size_t begin, end;  // the slice's elements in the whole tensor
-  SentinelSlice(int total_c, int c0, int c, int h, int w, int d = 1)
-      : whole(to_device(std::vector<float>(std::size_t(total_c) * d * h * w, kSentinel), total_c, d, h, w)),
-        view{&whole.buffer, c0 * d * h * w, c, d, h, w},
+  SentinelSlice(int total_c, int c0, int c, int h, int w, int d = 1, Storage storage = Storage::Float)
+      : whole(storage == Storage::Half
+                  ? to_device_half(std::vector<float>(std::size_t(total_c) * d * h * w, kSentinel), total_c, d, h, w)
+                  : to_device(std::vector<float>(std::size_t(total_c) * d * h * w, kSentinel), total_c, d, h, w)),
+        view{&whole.buffer, c0 * d * h * w, c, d, h, w, storage},
         begin(std::size_t(c0) * d * h * w),
         end(std::size_t(c0 + c) * d * h * w) {}
+  // Writes `values` (the slice's size) into the slice, as stored (a residual the op adds in place).
+  void fill(const std::vector<float>& values) const {
+    if (view.storage == Storage::Half) {
+      const std::vector<std::uint16_t> h = ops::halves_from_floats(values);
+      runtime().write(whole.buffer, begin * 2, h.size() * 2, h.data());
+    } else {
+      runtime().write(whole.buffer, begin * sizeof(float), values.size() * sizeof(float), values.data());
+    }
+  }
   // The slice's values, and how many elements outside it no longer hold the sentinel (must be 0).
   std::vector<float> slice() const {
     const std::vector<float> all = from_device(whole.view);
@@ -192,8 +203,9 @@ struct SentinelSlice {
   }
   std::size_t touched_outside() const {
     const std::vector<float> all = from_device(whole.view);
+    const float sentinel = whole.view.storage == Storage::Half ? ops::round_to_half(kSentinel) : kSentinel;
     std::size_t n = 0;
-    for (std::size_t i = 0; i < all.size(); ++i) n += (i < begin || i >= end) && all[i] != kSentinel;
+    for (std::size_t i = 0; i < all.size(); ++i) n += (i < begin || i >= end) && all[i] != sentinel;
     return n;
   }
 };

@@ -192,7 +192,10 @@ struct CostVolumeSplitOp : LayerOp {
 struct CostVolumeSplitKind : OpKind {
   CostVolumeSplitKind() : OpKind(graph::OpType::CostVolumeSplit) {}
   graph::OpType form_of() const override { return graph::OpType::CostVolumeConv3d; }
-  FormUse use(const graph::LayerSpec&) const override { return FormUse::Instead; }
+  // Its 2D convs read float features: a cost volume of half features keeps the direct conv.
+  FormUse use(const graph::LayerSpec& l) const override {
+    return l.storage == Storage::Float ? FormUse::Instead : FormUse::Never;
+  }
   std::size_t weight_bytes(const ocl::DeviceInfo& d, const graph::LayerSpec& l) const override {
     return CostVolumeSplit::weight_bytes(d, conv3d_spec(l));
   }

@@ -18,7 +18,7 @@ using namespace psmnet;
 namespace {
 
 struct ToyTiles {
-  int flag = 0, a = 0, b = 0;
+  int flag = 0, a = 0, b = 0, given = 7;
 };
 
 const ops::TileSchema<ToyTiles>& toy_schema() {
@@ -26,6 +26,7 @@ const ops::TileSchema<ToyTiles>& toy_schema() {
       {"flag", "FLAG", &ToyTiles::flag, {0, 1}},
       {"a", "A", &ToyTiles::a, {1, 2, 3, 4}, {1, 2, 3}, {4}},
       {"b", nullptr, &ToyTiles::b, {1, 2, 5}, {1, 5}},
+      {"given", "G", &ToyTiles::given, {1, 7}},
   };
   return s;
 }
@@ -40,16 +41,18 @@ ocl::DeviceInfo device(bool is_cpu) {
 }  // namespace
 
 TEST_CASE("tile schema: fields left 0 take the default, flags and set fields are kept", "[misc][tiles]") {
-  const ToyTiles def{1, 3, 5};
-  const ToyTiles t = ops::with_defaults(toy_schema(), ToyTiles{0, 0, 2}, def);
+  const ToyTiles def{1, 3, 5, 1};
+  const ToyTiles t = ops::with_defaults(toy_schema(), ToyTiles{0, 0, 2, 0}, def);
   CHECK(t.flag == 0);  // 0 is a flag's value, not "unset"
   CHECK(t.a == 3);
   CHECK(t.b == 2);
+  CHECK(t.given == 0);  // a field the struct starts at 7 is always given: 0 stays, for the check to refuse
+  CHECK(!ops::tile_problem(toy_schema(), t).empty());
 }
 
 TEST_CASE("tile schema: candidates are the default, then each fitting combination of the tries once",
           "[misc][tiles]") {
-  const ToyTiles def{0, 2, 1};
+  const ToyTiles def{0, 2, 1, 7};
   auto as_tuples = [](const std::vector<ToyTiles>& v) {
     std::vector<std::tuple<int, int, int>> r;
     for (const ToyTiles& t : v) r.emplace_back(t.flag, t.a, t.b);

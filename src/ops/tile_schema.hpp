@@ -72,11 +72,14 @@ bool is_flag(const TileField<Tiles>& f) {
   return f.allowed == std::vector<int>{0, 1};
 }
 
-// "0 means the op picks": the fields of t left 0, but flags, take def's.
+// "0 means the op picks": the fields of t left 0 take def's, where 0 is what the tile struct starts with
+// (a field the struct starts at a value of its own, such as Conv3dTiles::w = 8, is always given; 0 there is
+// refused by the tile check) and the field is not a flag.
 template <typename Tiles>
 Tiles with_defaults(const TileSchema<Tiles>& schema, Tiles t, const Tiles& def) {
+  const Tiles unset{};
   for (const auto& f : schema)
-    if (t.*f.member == 0 && !is_flag(f)) t.*f.member = def.*f.member;
+    if (t.*f.member == 0 && unset.*f.member == 0 && !is_flag(f)) t.*f.member = def.*f.member;
   return t;
 }
 

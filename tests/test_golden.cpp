@@ -6,7 +6,10 @@
 #include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 
+#include <nlohmann/json.hpp>
+
 #include "io/array_io.hpp"
+#include "model/tile_database.hpp"
 #include "psmnet/psmnet.hpp"
 #include "cli_util.hpp"
 #include "test_util.hpp"
@@ -162,9 +165,10 @@ TEST_CASE("sh_full fp16-storage: the whole Middlebury pair within 2e-2 px mean a
   run_case_fp16(dir, dir, {"sh_full", "psmnet_stackhourglass_seed1.tar", "motorcycle_left.png", "motorcycle_right.png", 192, false});
 }
 
-// Both tile sets on every machine: the shipped database's AVX2 entry (which an AVX2 CPU under PoCL gets by
-// default) and the built-in defaults (which an AVX-512 CPU gets), whatever this host matches.
-TEST_CASE("sh_small: the shipped pocl-avx2 tiles and the built-in tiles both equal the reference", "[golden][tiles]") {
+// Every tile set on every machine: each CPU entry of the shipped database (`pocl-avx2`, which an AVX2 CPU
+// under PoCL gets by default, and `intel-cpu-avx2`, Intel's runtime's on AVX2) and the built-in defaults
+// (which an AVX-512 CPU gets), whatever this host matches.
+TEST_CASE("sh_small: the shipped CPU tiles and the built-in tiles all equal the reference", "[golden][tiles]") {
   const Case c{"sh_small", "psmnet_stackhourglass_seed1.tar", "crop_left.png", "crop_right.png", 64, false};
   test::TempDir t;
   test::ScopedEnv no_cache("PSMNET_TILE_CACHE", t / "no-such-cache.json");
@@ -177,14 +181,22 @@ TEST_CASE("sh_small: the shipped pocl-avx2 tiles and the built-in tiles both equ
     CHECK_THROWS_WITH(Model(std::string(PSMNET_TEST_DATA) + "/" + c.checkpoint, mo),
                       Catch::Contains("pocl-avx2") && Catch::Contains("private-memory budget"));
   } else {
-    test::ScopedEnv db("PSMNET_TILE_DATABASE", "pocl-avx2");
-    ModelOptions mo;
-    mo.device = test::device_selector();
-    Model model(std::string(PSMNET_TEST_DATA) + "/" + c.checkpoint, mo);
-    CHECK(model.tile_database_entry() == "pocl-avx2");
-    CHECK(model.database_layer_classes() == 22);  // every layer class of the stacked hourglass
-    CHECK(model.tuned_layer_classes() == 0);
-    run_case(PSMNET_TEST_DATA, PSMNET_TEST_DATA, c);
+    std::vector<std::string> cpu_entries;
+    const nlohmann::json database = nlohmann::json::parse(model::tile_database_text());
+    for (const auto& e : database.at("entries"))
+      if (e.at("match").value("device_class", "") == "cpu") cpu_entries.push_back(e.at("name"));
+    CHECK(cpu_entries == std::vector<std::string>{"pocl-avx2", "intel-cpu-avx2"});
+    for (const std::string& name : cpu_entries) {
+      INFO("entry " << name);
+      test::ScopedEnv db("PSMNET_TILE_DATABASE", name);
+      ModelOptions mo;
+      mo.device = test::device_selector();
+      Model model(std::string(PSMNET_TEST_DATA) + "/" + c.checkpoint, mo);
+      CHECK(model.tile_database_entry() == name);
+      CHECK(model.database_layer_classes() == 22);  // every layer class of the stacked hourglass
+      CHECK(model.tuned_layer_classes() == 0);
+      run_case(PSMNET_TEST_DATA, PSMNET_TEST_DATA, c);
+    }
   }
   {
     test::ScopedEnv db("PSMNET_TILE_DATABASE", "off");

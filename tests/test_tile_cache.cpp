@@ -460,6 +460,12 @@ TEST_CASE("tile database: the entry is chosen from the device's properties, or b
   CHECK(e->tiles.at("conv3d 32->32 s1").at("co") == 16);  // one float16 (two ymm), where AVX-512 takes 32
   CHECK_FALSE(model::match_tile_database(shipped, avx512));  // the built-in defaults were tuned there
   CHECK_FALSE(model::match_tile_database(shipped, gpu));
+  // Intel's CPU runtime on AVX2 (native float width 8) has its own; on AVX-512 it has none.
+  const auto i = model::match_tile_database(shipped, intel);
+  REQUIRE(i);
+  CHECK(i->name == "intel-cpu-avx2");
+  CHECK(i->tiles.size() == 22);
+  intel.native_float_width = 16;
   CHECK_FALSE(model::match_tile_database(shipped, intel));
   CHECK(model::match_tile_database(shipped, avx512, "pocl-avx2")->name == "pocl-avx2");
   CHECK_THROWS_WITH(model::match_tile_database(shipped, avx2, "nope"), Catch::Contains("no entry named 'nope'"));
@@ -472,10 +478,11 @@ TEST_CASE("tile database: the entry is chosen from the device's properties, or b
   for (const auto& [k, spec] : model::architecture_layers(Architecture::StackHourglass, false))
     for (const std::string& key : model::layer_tile_keys(spec)) keys.insert(key);
   keys.insert("regression");
-  for (const auto& [k, tiles] : e->tiles) {
-    INFO(k);
-    CHECK(keys.count(k) == 1);
-  }
+  for (const auto* entry : {&*e, &*i})
+    for (const auto& [k, tiles] : entry->tiles) {
+      INFO(entry->name << ": " << k);
+      CHECK(keys.count(k) == 1);
+    }
 }
 
 

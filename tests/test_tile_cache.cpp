@@ -454,9 +454,17 @@ TEST_CASE("tile database: the entry is chosen from the device's properties, or b
   REQUIRE(e);
   CHECK(e->name == "pocl-avx2");
   CHECK(e->tiles.size() == 22);
-  // The split cost volume's 2D convs take the feature net's 3x3 tile: one program and work-group function
-  // fewer on a first run (tiles/README.md).
+  // Classes that share a tile share a program and its work-group function: each share is one compile
+  // (0.3-1 s of CPU under PoCL) fewer on a first run, at no measured cost (tiles/README.md). The split
+  // cost volume's 2D convs take the feature net's 3x3 tile; the two stride-2 3x3 convs one tile, the 1x1
+  // convs one, the 2D Winograd GEMMs one work-group, the stride-2 3D convs one tile.
   CHECK(e->tiles.at("costvolume_split 64->32") == e->tiles.at("conv2d 32->32 k3 s1 d1"));
+  CHECK(e->tiles.at("conv2d 32->64 k3 s2 d1") == e->tiles.at("conv2d 3->32 k3 s2 d1"));
+  CHECK(e->tiles.at("conv2d 32->64 k1 s2 d1") == e->tiles.at("conv2d 64->128 k1 s1 d1"));
+  CHECK(e->tiles.at("conv2d 128->32 k1 s1 d1") == e->tiles.at("conv2d 64->128 k1 s1 d1"));
+  for (const char* w : {"winograd 64->64 d1", "winograd 64->128 d1", "winograd 128->128 d2", "winograd 320->128 d1"})
+    CHECK(e->tiles.at(w) == e->tiles.at("winograd 128->128 d1"));
+  CHECK(e->tiles.at("conv3d 64->64 s2") == e->tiles.at("conv3d 32->64 s2"));
   CHECK(e->tiles.at("conv3d 32->32 s1").at("co") == 16);  // one float16 (two ymm), where AVX-512 takes 32
   CHECK_FALSE(model::match_tile_database(shipped, avx512));  // the built-in defaults were tuned there
   CHECK_FALSE(model::match_tile_database(shipped, gpu));

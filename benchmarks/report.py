@@ -7,8 +7,9 @@
 --run invokes `build/psmnet-cl bench ... --json` itself and, when torch is importable, times the same
 network in PyTorch (torch_psmnet.time_inference) at the same size, D and repeat count (--no-torch: don't).
 Rates are recomputed from the raw fields: GFLOP/s = gflop / median_s, % of peak = GFLOP/s / peak_gflops,
-per layer GFLOP/s = gflop / (ms / 1000). MB are 10^6 bytes. Exit 0; 2 on bad input (one line on stderr);
-1 when psmnet-cl bench itself fails.
+per layer GFLOP/s = gflop / (ms / 1000); "performed % of peak" counts what a form multiplies and adds
+(a Winograd form's GEMM, a quarter of the direct FLOPs) against the peak. MB are 10^6 bytes. Exit 0; 2 on
+bad input (one line on stderr); 1 when psmnet-cl bench itself fails.
 """
 import argparse
 import json
@@ -126,22 +127,29 @@ def layer_rows(d):
         rate = ratio(l["gflop"], l["ms"] / 1000.0)
         rows.append({"label": l["label"], "op": l["op"], "ms": l["ms"], "gflop": l["gflop"], "gflops": rate,
                      "pct": ratio(None if rate is None else 100.0 * rate, d["peak_gflops"]),
+                     # what the form multiplies and adds (a Winograd form's GEMM); older files: the FLOPs
+                     "performed_gflop": l.get("performed_gflop", l["gflop"]),
                      "bytes": l.get("bytes")})
     return rows
 
 
-def op_summary(rows):
+def op_summary(rows, peak):
     ops = {}
     for r in rows:
-        o = ops.setdefault(r["op"], {"op": r["op"], "n": 0, "ms": 0.0, "gflop": 0.0, "bytes": 0.0})
+        o = ops.setdefault(r["op"], {"op": r["op"], "n": 0, "ms": 0.0, "gflop": 0.0, "performed_gflop": 0.0,
+                                     "bytes": 0.0})
         o["n"] += 1
         o["ms"] += r["ms"]
         o["gflop"] += r["gflop"]
+        o["performed_gflop"] += r["performed_gflop"]
         o["bytes"] += r["bytes"] or 0.0
     total = sum(o["ms"] for o in ops.values())
     for o in ops.values():
         o["share"] = ratio(100.0 * o["ms"], total)
         o["gflops"] = ratio(o["gflop"], o["ms"] / 1000.0)
+        o["pct"] = ratio(None if o["gflops"] is None else 100.0 * o["gflops"], peak)
+        performed = ratio(o["performed_gflop"], o["ms"] / 1000.0)
+        o["performed_pct"] = ratio(None if performed is None else 100.0 * performed, peak)
     return sorted(ops.values(), key=lambda o: -o["ms"])
 
 
@@ -189,9 +197,11 @@ def markdown(doc, source, charts, torch_result, build_note):
         if i in charts:
             lines += [f"![time per layer, {d['name']}]({charts[i]})", ""]
         lines += ["### Time by op type", ""]
-        lines += table(["op", "layers", "ms", "% of time", "GFLOP", "GFLOP/s", "MB moved"],
+        lines += table(["op", "layers", "ms", "% of time", "GFLOP", "GFLOP/s", "% of peak",
+                        "performed % of peak", "MB moved"],
                        [[o["op"], o["n"], fmt(o["ms"], 3), fmt(o["share"], 1), fmt(o["gflop"], 2),
-                         fmt(o["gflops"], 1), mb(o["bytes"])] for o in op_summary(rows_)])
+                         fmt(o["gflops"], 1), fmt(o["pct"], 1), fmt(o["performed_pct"], 1), mb(o["bytes"])]
+                        for o in op_summary(rows_, d["peak_gflops"])])
         lines += ["", "### Layers (execution order)", ""]
         lines += table(["label", "op", "ms", "GFLOP", "GFLOP/s", "% of peak", "MB moved"],
                        [[r["label"], r["op"], fmt(r["ms"], 3), fmt(r["gflop"], 3), fmt(r["gflops"], 1),
@@ -215,7 +225,7 @@ def chart(d, path, top):
     from matplotlib.patches import Patch
 
     rows = layer_rows(d)
-    ops = op_summary(rows)
+    ops = op_summary(rows, d["peak_gflops"])
     palette = plt.get_cmap("tab10").colors
     colour = {o["op"]: palette[i % len(palette)] for i, o in enumerate(ops)}
     ranked = sorted(rows, key=lambda r: -r["ms"])

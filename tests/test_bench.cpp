@@ -90,6 +90,7 @@ TEST_CASE("profile: one entry per graph node with the graph's FLOPs and bytes", 
     CHECK(prof[i].label == g.nodes[i].label);
     CHECK(prof[i].op == graph::op_name(g.nodes[i].type));
     CHECK(prof[i].flops == g.nodes[i].flops);
+    CHECK(prof[i].performed_flops == g.nodes[i].performed_flops);
     CHECK(prof[i].bytes == g.nodes[i].bytes);
     CHECK(prof[i].seconds > 0.0);  // every node of an 8-bit inference runs a kernel
     flops += prof[i].flops;
@@ -119,12 +120,17 @@ TEST_CASE("cli: bench --json totals agree with its layers and with plan", "[cli]
   const double t0 = d["times_s"][0], t1 = d["times_s"][1];
   CHECK(double(d["min_s"]) == std::min(t0, t1));
   CHECK(double(d["median_s"]) == Approx(0.5 * (t0 + t1)));
-  double gflop = 0, ms = 0, bytes = 0;
+  double gflop = 0, performed = 0, ms = 0, bytes = 0;
   for (const auto& l : d["layers"]) {
-    gflop += double(l["gflop"]), ms += double(l["ms"]), bytes += double(l["bytes"]);
+    gflop += double(l["gflop"]), performed += double(l["performed_gflop"]), ms += double(l["ms"]), bytes += double(l["bytes"]);
     if (double(l["ms"]) > 0) CHECK(double(l["gflops"]) == Approx(double(l["gflop"]) / double(l["ms"]) * 1e3));
     CHECK(double(l["percent_of_peak"]) == Approx(100.0 * double(l["gflops"]) / double(d["peak_gflops"])));
+    if (double(l["ms"]) > 0)
+      CHECK(double(l["performed_percent_of_peak"]) ==
+            Approx(100.0 * double(l["performed_gflop"]) / double(l["ms"]) * 1e3 / double(d["peak_gflops"])));
+    CHECK(double(l["performed_gflop"]) <= double(l["gflop"]));
   }
+  CHECK(double(d["performed_gflop"]) == Approx(performed));
   model::GraphOptions go;
   go.height = 250, go.width = 300, go.max_disparity = 64;
   CHECK(gflop == Approx(model::build_graph(psmnet::Architecture::StackHourglass, go).total_flops() * 1e-9));
@@ -193,4 +199,40 @@ TEST_CASE("cli: devices --peak --device measures that one device", "[cli][bench]
   CHECK(r.out.find("FMA peak") != std::string::npos);
   test::expect_cli_error("devices --device 0", 2, "--peak");
   test::expect_cli_error("devices --peak --device nosuchdevice", 5, "nosuchdevice");
+}
+
+TEST_CASE("bench: a Winograd node performs its GEMM's FLOPs, the split cost volume its 2D convs', a direct one its FLOPs",
+          "[bench][misc]") {
+  model::GraphOptions go;
+  go.height = 256, go.width = 512, go.max_disparity = 192;
+  const graph::Graph g = model::build_graph(psmnet::Architecture::StackHourglass, go);
+  auto ceil4 = [](int n, int d) { return d * ((n + 4 * d - 1) / (4 * d)); };  // 4x4 tiles of a dilated lattice
+  int wino2d = 0, wino3d = 0, split = 0;
+  for (const graph::Node& n : g.nodes) {
+    INFO(n.label);
+    const graph::TensorInfo& o = g.tensors[n.output];
+    if (n.type == graph::OpType::Conv2dWinograd) {
+      const graph::LayerSpec& l = g.layers.at(n.layer);
+      // 36 transformed positions x cin x cout per 4x4 output tile, multiply-add = 2.
+      CHECK(n.performed_flops == 2.0 * 36 * ceil4(o.h, l.dilation) * ceil4(o.w, l.dilation) * l.cin * l.cout);
+      CHECK(n.flops == 2.0 * 9 * l.cin * l.cout * o.h * o.w);
+      ++wino2d;
+    } else if (n.type == graph::OpType::Conv3dWinograd) {
+      const graph::LayerSpec& l = g.layers.at(n.layer);
+      // The same per plane, the three depth taps in the GEMM's K.
+      CHECK(n.performed_flops == 2.0 * 36 * o.d * ceil4(o.h, 1) * ceil4(o.w, 1) * 3 * l.cin * l.cout);
+      CHECK(n.flops == 2.0 * 27 * l.cin * l.cout * o.d * o.h * o.w);
+      ++wino3d;
+    } else if (n.type == graph::OpType::CostVolumeSplit) {
+      const graph::LayerSpec& l = g.layers.at(n.layer);
+      // Two 2D convs, cin / 2 -> 3 cout (the three x taps) 3x3, over the feature maps.
+      CHECK(n.performed_flops == 2 * 2.0 * 9 * (l.cin / 2) * (3 * l.cout) * o.h * o.w);
+      ++split;
+    } else {
+      CHECK(n.performed_flops == n.flops);
+    }
+  }
+  CHECK(wino2d > 0);
+  CHECK(wino3d > 0);
+  CHECK(split == 1);
 }

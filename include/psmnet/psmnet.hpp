@@ -141,6 +141,8 @@ struct LayerProfile {
   double seconds = 0;       // device time between the kernel's OpenCL START and END events
   double flops = 0;         // direct-convolution FLOPs (multiply-add = 2); 0 for ops without MACs
   std::size_t bytes = 0;    // bytes read + written, weights included, with no reuse across ops assumed
+  double performed_flops = 0;  // what the op's form multiplies and adds: flops for a direct conv, about a
+                               // quarter for a Winograd form (its GEMM; the transforms are not counted)
 };
 
 // The FMA throughput of a device, from a microbenchmark kernel (float16 vectors of independent FMA

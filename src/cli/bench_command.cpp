@@ -221,14 +221,17 @@ double pct_of(double gflops, double peak) { return peak > 0 ? 100.0 * gflops / p
 
 nlohmann::json to_json(const DeviceResult& r) {
   const double med = median(r.times);
-  double flops = 0, kernel_s = 0;
+  double flops = 0, performed = 0, kernel_s = 0;
   std::size_t bytes = 0;
   nlohmann::json layers = nlohmann::json::array();
   for (const auto& l : r.layers) {
-    flops += l.flops, kernel_s += l.seconds, bytes += l.bytes;
+    flops += l.flops, performed += l.performed_flops, kernel_s += l.seconds, bytes += l.bytes;
     const double gf = l.seconds > 0 ? l.flops / l.seconds * 1e-9 : 0.0;
+    const double pf = l.seconds > 0 ? l.performed_flops / l.seconds * 1e-9 : 0.0;
     layers.push_back({{"label", l.label}, {"op", l.op}, {"ms", l.seconds * 1e3}, {"gflop", l.flops * 1e-9},
-                      {"gflops", gf}, {"percent_of_peak", pct_of(gf, r.peak.gflops)}, {"bytes", l.bytes}});
+                      {"gflops", gf}, {"percent_of_peak", pct_of(gf, r.peak.gflops)},
+                      {"performed_gflop", l.performed_flops * 1e-9}, {"performed_percent_of_peak", pct_of(pf, r.peak.gflops)},
+                      {"bytes", l.bytes}});
   }
   const double gflops = med > 0 ? flops * 1e-9 / med : 0.0;
   nlohmann::json j{{"index", r.device.index}, {"name", r.device.name}, {"platform", r.device.platform},
@@ -236,7 +239,10 @@ nlohmann::json to_json(const DeviceResult& r) {
                    {"min_s", *std::min_element(r.times.begin(), r.times.end())}, {"times_s", r.times},
                    {"gflop", flops * 1e-9}, {"gflops", gflops}, {"peak_gflops", r.peak.gflops},
                    {"percent_of_peak", pct_of(gflops, r.peak.gflops)}, {"kernel_seconds", kernel_s},
-                   {"kernel_gflops", kernel_s > 0 ? flops * 1e-9 / kernel_s : 0.0}, {"bytes", bytes},
+                   {"kernel_gflops", kernel_s > 0 ? flops * 1e-9 / kernel_s : 0.0},
+                   {"performed_gflop", performed * 1e-9},
+                   {"kernel_performed_percent_of_peak", kernel_s > 0 ? pct_of(performed * 1e-9 / kernel_s, r.peak.gflops) : 0.0},
+                   {"bytes", bytes},
                    {"arena_bytes", r.memory.arena_bytes}, {"lower_bound_bytes", r.memory.lower_bound_bytes},
                    {"unshared_bytes", r.memory.unshared_bytes}, {"weights_bytes", r.memory.weights_bytes},
                    {"load_s", r.load_s}, {"build_s", r.build_s}, {"first_infer_s", r.first_infer_s},
@@ -273,18 +279,22 @@ void print_report(const BenchOptions& o, const nlohmann::json& d) {
                   l["op"].get<std::string>().c_str(), l["ms"].get<double>(), l["gflop"].get<double>(),
                   l["gflops"].get<double>(), l["percent_of_peak"].get<double>(), l["bytes"].get<double>() / 1e6);
   }
-  // Time share by op type.
-  std::map<std::string, std::pair<double, double>> by_op;  // op -> (ms, gflop)
+  // Time share by op type; "performed": what the op's form multiplies and adds (a Winograd form's GEMM),
+  // against the peak: how busy the FMA units were, where GFLOP/s (the direct conv's FLOPs) is how fast.
+  struct OpSum {
+    double ms = 0, gflop = 0, performed = 0;
+  };
+  std::map<std::string, OpSum> by_op;
   for (const auto& l : d["layers"]) {
-    auto& e = by_op[l["op"].get<std::string>()];
-    e.first += l["ms"].get<double>(), e.second += l["gflop"].get<double>();
+    OpSum& e = by_op[l["op"].get<std::string>()];
+    e.ms += l["ms"].get<double>(), e.gflop += l["gflop"].get<double>(), e.performed += l["performed_gflop"].get<double>();
   }
   const double kernel_ms = d["kernel_seconds"].get<double>() * 1e3;
   std::printf("  by op:\n");
   for (const auto& [op, e] : by_op)
-    std::printf("    %-18s %9.1f ms %5.1f%%  %8.2f GFLOP %8.1f GFLOP/s %5.1f%% of peak\n", op.c_str(), e.first,
-                kernel_ms > 0 ? 100 * e.first / kernel_ms : 0.0, e.second, e.first > 0 ? e.second / e.first * 1e3 : 0.0,
-                e.first > 0 ? pct_of(e.second / e.first * 1e3, peak) : 0.0);
+    std::printf("    %-18s %9.1f ms %5.1f%%  %8.2f GFLOP %8.1f GFLOP/s %5.1f%% of peak, performed %5.1f%%\n", op.c_str(),
+                e.ms, kernel_ms > 0 ? 100 * e.ms / kernel_ms : 0.0, e.gflop, e.ms > 0 ? e.gflop / e.ms * 1e3 : 0.0,
+                e.ms > 0 ? pct_of(e.gflop / e.ms * 1e3, peak) : 0.0, e.ms > 0 ? pct_of(e.performed / e.ms * 1e3, peak) : 0.0);
   std::printf("  end to end: median %.3f s, min %.3f s over %zu runs (after %d warm-up)\n", d["median_s"].get<double>(),
               d["min_s"].get<double>(), d["times_s"].size(), o.warmup);
   std::printf("  compute: %.1f GFLOP, %.1f GFLOP/s end to end (%.1f%% of the measured %.1f GFLOP/s FMA peak); "

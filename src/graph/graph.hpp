@@ -59,6 +59,7 @@ struct Node {
   int workspace = -1;       // >= 0: scratch tensor alive only during this node (Winograd V and M, the split cost volume's maps)
   int param = 0;            // AvgPool: kernel; Preprocess: 0 left / 1 right; Regression: maxdisp
   double flops = 0;         // direct-convolution FLOPs (multiply-add = 2)
+  double performed_flops = 0;  // what the node's form multiplies and adds: flops, less for a Winograd form
   std::size_t bytes = 0;    // bytes read + written, weights included, assuming no cache reuse across ops
 };
 

@@ -401,6 +401,7 @@ graph::Graph instantiate(const Network& n, const GraphOptions& o) {
       node.bytes += (w + spec->cout) * sizeof(float);
     }
     node.flops = op_kind(node.type).flops(g, node);
+    node.performed_flops = op_kind(node.type).performed_flops(g, node);
     g.nodes.push_back(std::move(node));
   }
   g.disparity = n.disparity, g.confidence = n.confidence;

@@ -103,7 +103,7 @@ std::vector<LayerProfile> collect_profile(ocl::Runtime& rt, const graph::Graph& 
   for (const auto& k : rt.take_profile()) seconds[k.label] += k.seconds();
   std::vector<LayerProfile> profile;
   for (const graph::Node& n : g.nodes)
-    profile.push_back({n.label, graph::op_name(n.type), seconds[n.label], n.flops, n.bytes});
+    profile.push_back({n.label, graph::op_name(n.type), seconds[n.label], n.flops, n.bytes, n.performed_flops});
   return profile;
 }
 

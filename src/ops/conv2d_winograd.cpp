@@ -118,6 +118,12 @@ Conv2dWinograd::Layout Conv2dWinograd::layout(const Conv2dSpec& s, int co, int o
   return l;
 }
 
+double Conv2dWinograd::gemm_flops(const Conv2dSpec& s, int out_h, int out_w) {
+  const int d = s.dilation;
+  const double tiles = double(d * ceil_div(out_h, 4 * d)) * double(d * ceil_div(out_w, 4 * d));
+  return 2.0 * kPositions * tiles * s.cin * s.cout;
+}
+
 std::size_t Conv2dWinograd::workspace_floats(const Conv2dSpec& spec, int out_h, int out_w) {
   const Layout l = layout(spec, kDefault.co, out_h, out_w, kWorkspaceBudget);
   return l.v_floats + l.m_floats;
@@ -319,6 +325,10 @@ struct Conv2dWinogradKind : OpKind {
   bool needs_workspace() const override { return true; }
   std::size_t workspace_floats(const graph::LayerSpec& l, int oh, int ow) const override {
     return Conv2dWinograd::workspace_floats(conv2d_spec(l), oh, ow);
+  }
+  double performed_flops(const graph::Graph& g, const graph::Node& n) const override {
+    const graph::TensorInfo& o = g.tensors[n.output];
+    return Conv2dWinograd::gemm_flops(conv2d_spec(g.layers.at(n.layer)), o.h, o.w);
   }
 };
 

@@ -80,6 +80,9 @@ class Conv2dWinograd {
   // static form is what the graph builder reserves.
   std::size_t workspace_floats(int out_h, int out_w) const;
   static std::size_t workspace_floats(const Conv2dSpec& spec, int out_h, int out_w);
+  // The GEMM's FLOPs for an out_h x out_w output (multiply-add = 2): 36 positions x cin x cout per 4x4
+  // output tile of the (dilated) tile lattice, a quarter of the direct conv's 9 x 16 per tile.
+  static double gemm_flops(const Conv2dSpec& spec, int out_h, int out_w);
 
   // As Conv2d::validate and run; workspace: a view of at least workspace_floats(out_h, out_w) elements, disjoint
   // from in, out and residual. run enqueues three kernels under `label`, on views validate accepted.

@@ -95,6 +95,11 @@ std::size_t Conv3dWinograd::planned_v_floats(const Conv3dSpec& spec, int chunk, 
   return most;
 }
 
+double Conv3dWinograd::gemm_flops(const Conv3dSpec& s, int d, int h, int w) {
+  const double tiles = double(d) * ceil_div(h, 4) * ceil_div(w, 4);
+  return 2.0 * kPositions * tiles * 3.0 * s.cin * s.cout;
+}
+
 std::size_t Conv3dWinograd::workspace_floats(const Conv3dSpec& spec, int h, int w) {
   return planned_v_floats(spec, default_depth_chunk(spec, h, w), h, w);
 }
@@ -269,6 +274,10 @@ struct Conv3dWinogradKind : OpKind {
   bool needs_workspace() const override { return true; }
   std::size_t workspace_floats(const graph::LayerSpec& l, int oh, int ow) const override {
     return Conv3dWinograd::workspace_floats(conv3d_spec(l), oh, ow);
+  }
+  double performed_flops(const graph::Graph& g, const graph::Node& n) const override {
+    const graph::TensorInfo& o = g.tensors[n.output];
+    return Conv3dWinograd::gemm_flops(conv3d_spec(g.layers.at(n.layer)), o.d, o.h, o.w);
   }
 };
 

@@ -53,6 +53,9 @@ class Conv3dWinograd {
   // chunk and tiles, what the graph builder reserves.
   std::size_t workspace_floats(int h, int w) const;
   static std::size_t workspace_floats(const Conv3dSpec& spec, int h, int w);
+  // The fused GEMM's FLOPs for a d x h x w output (multiply-add = 2): 36 positions x 3 cin (the depth taps)
+  // x cout per 4x4 tile of each plane, a quarter of the direct conv's 27 x 16 per tile.
+  static double gemm_flops(const Conv3dSpec& spec, int d, int h, int w);
   // The default GEMM tile (co 8 x nt 2; the 2D op's work-group fields, unused here).
   static WinogradTiles default_tiles();
 

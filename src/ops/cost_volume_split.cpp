@@ -214,6 +214,12 @@ struct CostVolumeSplitKind : OpKind {
   std::size_t workspace_floats(const graph::LayerSpec& l, int oh, int ow) const override {
     return CostVolumeSplit::workspace_floats(conv3d_spec(l), oh, ow);
   }
+  // Its two 2D convs (one per feature map); the edge terms and the combine, adds over D shifts, are not
+  // counted.
+  double performed_flops(const graph::Graph& g, const graph::Node& n) const override {
+    const graph::TensorInfo& o = g.tensors[n.output];
+    return 2 * Conv2d::flops(CostVolumeSplit::conv2d_spec(conv3d_spec(g.layers.at(n.layer))), o.h, o.w);
+  }
 };
 
 }  // namespace

@@ -144,6 +144,10 @@ class OpKind {
   // (form_of) does, and an op as having none.
   // The node's FLOPs in its graph (multiply-add = 2; every form is counted at its op's, the direct conv's).
   virtual double flops(const graph::Graph& g, const graph::Node& n) const;
+  // The FLOPs the form performs (multiply-add = 2): flops for a direct form; a Winograd form's GEMM, about
+  // a quarter (its transforms, a few percent of that, are not counted). Against the FMA peak this says how
+  // busy the device is, where flops says how fast the layer runs.
+  virtual double performed_flops(const graph::Graph& g, const graph::Node& n) const { return flops(g, n); }
   // The band planner's reach (nullopt: the op cannot be part of a banded run). sc_in, sc_out: rows of the
   // 1/4-resolution map per row of the input and of the output.
   virtual std::optional<RowReach> row_reach(const graph::Graph& g, const graph::Node& n, int sc_in, int sc_out) const;

@@ -89,14 +89,14 @@ TEST_CASE("tile schema: each conv op's candidates are the lists its sweeps chose
   SECTION("conv3d: channel vectors {vectors, w} of 8..16 blocks; the 32->1 heads along W") {
     const ops::Conv3dSpec s{32, 32, 1, true};
     std::set<std::pair<int, int>> got;
-    for (const auto& t : ops::Conv3d::candidates(cpu, s, false)) {
+    for (const auto& t : ops::Conv3d::candidates(cpu, s, ops::Conv3d::default_tiles(cpu, s))) {
       CHECK((t.along_w == 0 && t.co == 16 && t.rows == 4 && t.planes == 1 && t.wg_x == 4 && t.wg_y == 4));
       got.insert({t.vectors, t.w});
     }
     CHECK(got == std::set<std::pair<int, int>>{{1, 8}, {1, 16}, {2, 4}, {2, 6}, {2, 8}, {4, 4}});
     const ops::Conv3dSpec head{32, 1, 1, false};
     std::set<std::tuple<int, int, int>> heads, want;
-    for (const auto& t : ops::Conv3d::candidates(cpu, head, false)) {
+    for (const auto& t : ops::Conv3d::candidates(cpu, head, ops::Conv3d::default_tiles(cpu, head))) {
       CHECK((t.along_w == 1 && t.co == 1 && t.w == 8));
       heads.insert({t.vectors, t.rows, t.planes});
     }
@@ -105,7 +105,8 @@ TEST_CASE("tile schema: each conv op's candidates are the lists its sweeps chose
         for (int p : {1, 4, 8, 16}) want.insert({v, r, p});
     CHECK(heads == want);
     // The cost-volume entry point has no along-W kernel: the channel-vector tiles only.
-    for (const auto& t : ops::Conv3d::candidates(cpu, head, true)) CHECK(t.along_w == 0);
+    for (const auto& t : ops::Conv3d::candidates(cpu, head, ops::Conv3d::channel_vector_tiles(cpu, head)))
+      CHECK(t.along_w == 0);
   }
   SECTION("deconv3d: {vectors, x} of 4..10 blocks") {
     const ops::Deconv3dSpec s{64, 32, true};

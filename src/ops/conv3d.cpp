@@ -96,8 +96,8 @@ Conv3dTiles Conv3d::channel_vector_tiles(const ocl::DeviceInfo& device, const Co
   return t;
 }
 
-std::vector<Conv3dTiles> Conv3d::candidates(const ocl::DeviceInfo& device, const Conv3dSpec& spec, bool cost_volume) {
-  const Conv3dTiles def = cost_volume ? channel_vector_tiles(device, spec) : default_tiles(device, spec);
+std::vector<Conv3dTiles> Conv3d::candidates(const ocl::DeviceInfo& device, const Conv3dSpec& spec,
+                                            const Conv3dTiles& def) {
   return schema_candidates(schema(), def, device.is_cpu, [&](const Conv3dTiles& t) {
     if (!tile_problem(device, spec, t).empty()) return false;
     if (t.along_w) return t.w == def.w;  // the along-W kernel has no `w`
@@ -307,7 +307,8 @@ struct Conv3dKind : OpKind {
     return cost_volume ? "costvolume " + io_string(l) : "conv3d " + io_string(l) + " s" + std::to_string(l.stride);
   }
   std::vector<nlohmann::json> tile_candidates(const ocl::DeviceInfo& d, const graph::LayerSpec& l) const override {
-    return tiles_as_json(Conv3d::schema(), Conv3d::candidates(d, conv3d_spec(l), cost_volume));
+    const Conv3dSpec s = conv3d_spec(l);
+    return tiles_as_json(Conv3d::schema(), Conv3d::candidates(d, s, default_for(d, s)));
   }
   double flops(const graph::Graph& g, const graph::Node& n) const override {  // cost volume: cin = 2C per voxel
     const graph::TensorInfo& o = g.tensors[n.output];

@@ -81,9 +81,10 @@ class Conv3d {
   // cost-volume entry point's, which has no W-vector kernel.
   static Conv3dTiles channel_vector_tiles(const ocl::DeviceInfo& device, const Conv3dSpec& spec);
   static const TileSchema<Conv3dTiles>& schema();
-  // What `tune` times for a layer (cost_volume: its cost-volume entry point): the default, then the
-  // schema's tries of the default's kernel that fit the spec.
-  static std::vector<Conv3dTiles> candidates(const ocl::DeviceInfo& device, const Conv3dSpec& spec, bool cost_volume);
+  // What `tune` times for a layer: `def` (default_tiles, or channel_vector_tiles for the cost-volume entry
+  // point), then the schema's tries of def's kernel that fit the spec.
+  static std::vector<Conv3dTiles> candidates(const ocl::DeviceInfo& device, const Conv3dSpec& spec,
+                                             const Conv3dTiles& def);
   // "" when this op can run `tiles` (0 fields taken as the defaults), else why not.
   static std::string tile_problem(const ocl::DeviceInfo& device, const Conv3dSpec& spec, Conv3dTiles tiles);
   void set_tiles(ocl::Runtime& rt, const Conv3dTiles& tiles);

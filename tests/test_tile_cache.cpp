@@ -465,6 +465,7 @@ TEST_CASE("tile database: the entry is chosen from the device's properties, or b
   for (const char* w : {"winograd 64->64 d1", "winograd 64->128 d1", "winograd 128->128 d2", "winograd 320->128 d1"})
     CHECK(e->tiles.at(w) == e->tiles.at("winograd 128->128 d1"));
   CHECK(e->tiles.at("conv3d 64->64 s2") == e->tiles.at("conv3d 32->64 s2"));
+  CHECK(e->tiles.at("conv3d 32->64 s2").at("w") == 2);  // 2 x 2 float16 = 8 ymm accumulators (tiles/README.md)
   CHECK(e->tiles.at("conv3d 32->32 s1").at("co") == 16);  // one float16 (two ymm), where AVX-512 takes 32
   CHECK_FALSE(model::match_tile_database(shipped, avx512));  // the built-in defaults were tuned there
   CHECK_FALSE(model::match_tile_database(shipped, gpu));

@@ -93,7 +93,20 @@ TEST_CASE("tile schema: each conv op's candidates are the lists its sweeps chose
       CHECK((t.along_w == 0 && t.co == 16 && t.rows == 4 && t.planes == 1 && t.wg_x == 4 && t.wg_y == 4));
       got.insert({t.vectors, t.w});
     }
-    CHECK(got == std::set<std::pair<int, int>>{{1, 8}, {1, 16}, {2, 4}, {2, 6}, {2, 8}, {4, 4}});
+    CHECK(got == std::set<std::pair<int, int>>{{1, 8}, {1, 16}, {2, 4}, {2, 6}, {2, 8}, {4, 2}, {4, 3}, {4, 4}});
+    // AVX2 (8 floats a register): a co-16 block is two registers; co 8 (one) is tried as well.
+    ocl::DeviceInfo avx2 = cpu;
+    avx2.native_float_width = 8;
+    std::set<std::tuple<int, int, int>> narrow;
+    for (const auto& t : ops::Conv3d::candidates(avx2, s, ops::Conv3d::default_tiles(avx2, s)))
+      narrow.insert({t.co, t.vectors, t.w});
+    CHECK(narrow == std::set<std::tuple<int, int, int>>{
+                        {16, 2, 8},  // the default (32 registers there), first
+                        {16, 1, 4}, {16, 1, 6}, {16, 1, 8}, {16, 2, 2}, {16, 2, 3}, {16, 2, 4}, {16, 4, 2},
+                        {8, 1, 8},  {8, 1, 16}, {8, 2, 4},  {8, 2, 6},  {8, 2, 8},  {8, 4, 2},  {8, 4, 3}, {8, 4, 4}});
+    // Its stride-2 default holds 8 registers.
+    const ops::Conv3dTiles s2 = ops::Conv3d::default_tiles(avx2, ops::Conv3dSpec{32, 64, 2, true});
+    CHECK((s2.co == 16 && s2.vectors == 2 && s2.w == 2));
     const ops::Conv3dSpec head{32, 1, 1, false};
     std::set<std::tuple<int, int, int>> heads, want;
     for (const auto& t : ops::Conv3d::candidates(cpu, head, ops::Conv3d::default_tiles(cpu, head))) {

@@ -92,6 +92,13 @@ Conv3dTiles Conv3d::channel_vector_tiles(const ocl::DeviceInfo& device, const Co
   t.co = detail::default_tile_co(spec.cout);
   t.vectors = spec.cout <= 16 ? 1 : (spec.stride == 2 && spec.cout > 32 ? 4 : 2);
   t.w = t.vectors == 4 ? 4 : 8;
+  if (device.is_cpu && device.native_float_width == 8 && spec.stride == 2 && spec.cout > 16) {
+    // AVX2 (16 ymm registers, a float16 is two): 2 float16 x 2 voxels = 8 registers. The AVX-512 tile's 16
+    // spill there; 256x512 on a Zen 3 (PoCL, interleaved medians of 3): 32->64 175 vs 209 ms, 64->64
+    // 39.5 vs 53.7 ms (each the sum of the three hourglasses' layers).
+    t.vectors = 2;
+    t.w = 2;
+  }
   default_work_group(device, t.wg_x, t.wg_y);
   return t;
 }
@@ -100,22 +107,25 @@ std::vector<Conv3dTiles> Conv3d::candidates(const ocl::DeviceInfo& device, const
                                             const Conv3dTiles& def) {
   return schema_candidates(schema(), def, device.is_cpu, [&](const Conv3dTiles& t) {
     if (!tile_problem(device, spec, t).empty()) return false;
-    if (t.along_w) return t.w == def.w;  // the along-W kernel has no `w`
-    // Channel vectors (`rows` and `planes` are the along-W kernel's): 8 to 16 blocks of co accumulators,
-    // the range the sweeps on PSMNet's shapes found worth timing (fewer starve the FMA units, more spill),
-    // and no more than two blocks of padding channels.
-    const int blocks = t.vectors * t.w;
-    return t.rows == def.rows && t.planes == def.planes && blocks >= 8 && blocks <= 16 &&
-           t.co * t.vectors <= std::max(16, 2 * spec.cout);
+    if (t.along_w) return t.w == def.w && t.co == def.co;  // the along-W kernel has no `w`, co is cout
+    // Channel vectors (`rows` and `planes` are the along-W kernel's): 8 to 16 accumulator registers, the
+    // range the sweeps on PSMNet's shapes found worth timing (fewer starve the FMA units, more spill), and
+    // no more than two blocks of padding channels. A CPU's register holds native_float_width lanes, so a
+    // co-16 block is two AVX2 registers; co is the default's or one register (AVX2: co 8) where narrower.
+    if (t.rows != def.rows || t.planes != def.planes || t.co * t.vectors > std::max(16, 2 * spec.cout)) return false;
+    const int width = device.is_cpu && device.native_float_width > 0 ? int(device.native_float_width) : 16;
+    if (t.co != def.co && !(device.is_cpu && t.co == width && width < def.co)) return false;
+    const int registers = t.vectors * t.w * std::max(1, t.co / width);
+    return registers >= 8 && registers <= 16;
   });
 }
 
 const TileSchema<Conv3dTiles>& Conv3d::schema() {
   static const TileSchema<Conv3dTiles> s{
       {"along_w", "XVEC", &Conv3dTiles::along_w, {0, 1}},
-      {"co", "TCO", &Conv3dTiles::co, {1, 2, 3, 4, 8, 16}},
+      {"co", "TCO", &Conv3dTiles::co, {1, 2, 3, 4, 8, 16}, {1, 2, 4, 8, 16}},
       {"vectors", "NV", &Conv3dTiles::vectors, {1, 2, 3, 4}, {1, 2, 4}},
-      {"w", "TW", &Conv3dTiles::w, {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16}, {4, 6, 8, 16}},
+      {"w", "TW", &Conv3dTiles::w, {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16}, {2, 3, 4, 6, 8, 16}},
       {"rows", "TH", &Conv3dTiles::rows, {1, 2, 3, 4, 5, 6, 7, 8}, {2, 4, 8}},
       {"planes", "TZ", &Conv3dTiles::planes, {1,  2,  3,  4,  5,  6,  7,  8,  9,  10, 11, 12, 13, 14, 15, 16,
                                               17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32,

@@ -6,6 +6,9 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <map>
+#include <set>
+#include <string>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
@@ -85,6 +88,7 @@ TEST_CASE("profile: one entry per graph node with the graph's FLOPs and bytes", 
   const graph::Graph g = model::build_graph(psmnet::Architecture::StackHourglass, go);
   REQUIRE(prof.size() == g.nodes.size());
   double flops = 0;
+  std::map<graph::OpType, int> kinds;
   for (std::size_t i = 0; i < prof.size(); ++i) {
     INFO(prof[i].label);
     CHECK(prof[i].label == g.nodes[i].label);
@@ -94,7 +98,31 @@ TEST_CASE("profile: one entry per graph node with the graph's FLOPs and bytes", 
     CHECK(prof[i].bytes == g.nodes[i].bytes);
     CHECK(prof[i].seconds > 0.0);  // every node of an 8-bit inference runs a kernel
     flops += prof[i].flops;
+    // By kernel: each kernel once, the node's time split among them; the performer is one of them.
+    std::set<std::string> names;
+    double ks = 0;
+    for (const auto& k : prof[i].kernels) names.insert(k.name), ks += k.seconds;
+    CHECK(names.size() == prof[i].kernels.size());
+    CHECK(ks == Approx(prof[i].seconds));
+    CHECK(prof[i].performed_kernel == g.nodes[i].performed_kernel);
+    const graph::OpType t = g.nodes[i].type;
+    if (t == graph::OpType::Conv2dWinograd) {
+      CHECK(names == std::set<std::string>{"wino_input", "wino_gemm", "wino_output"});
+      CHECK(prof[i].performed_kernel == "wino_gemm");
+    } else if (t == graph::OpType::Conv3dWinograd) {
+      CHECK(names == std::set<std::string>{"wino_input", "wino3d_gemm_output"});
+      CHECK(prof[i].performed_kernel == "wino3d_gemm_output");
+    } else if (t == graph::OpType::CostVolumeSplit) {
+      CHECK(names == std::set<std::string>{"conv2d", "cvs_edges", "cvs_combine"});
+      CHECK(prof[i].performed_kernel == "conv2d");
+    } else {
+      CHECK(names.size() == 1);
+      CHECK(prof[i].performed_kernel.empty());
+    }
+    ++kinds[t];
   }
+  CHECK(kinds[graph::OpType::Conv2dWinograd] > 0);
+  CHECK(kinds[graph::OpType::Conv3dWinograd] > 0);
   CHECK(flops == Approx(g.total_flops()));
 
   Model quiet(kSh);
@@ -129,6 +157,10 @@ TEST_CASE("cli: bench --json totals agree with its layers and with plan", "[cli]
       CHECK(double(l["performed_percent_of_peak"]) ==
             Approx(100.0 * double(l["performed_gflop"]) / double(l["ms"]) * 1e3 / double(d["peak_gflops"])));
     CHECK(double(l["performed_gflop"]) <= double(l["gflop"]));
+    double kernel_ms = 0;
+    for (const auto& k : l["kernels"]) kernel_ms += double(k["ms"]);
+    CHECK(kernel_ms == Approx(double(l["ms"])));  // medians of 2 runs are means: the kernels' add up
+    CHECK(l["performed_kernel"].is_string());
   }
   CHECK(double(d["performed_gflop"]) == Approx(performed));
   model::GraphOptions go;

@@ -143,6 +143,12 @@ struct LayerProfile {
   std::size_t bytes = 0;    // bytes read + written, weights included, with no reuse across ops assumed
   double performed_flops = 0;  // what the op's form multiplies and adds: flops for a direct conv, about a
                                // quarter for a Winograd form (its GEMM; the transforms are not counted)
+  struct Kernel {
+    std::string name;  // the OpenCL kernel function, e.g. wino_input, wino3d_gemm_output
+    double seconds = 0;
+  };
+  std::vector<Kernel> kernels;  // seconds by kernel, in first-launch order (they sum to seconds)
+  std::string performed_kernel;  // the one of kernels that performs performed_flops ("": all of them)
 };
 
 // The FMA throughput of a device, from a microbenchmark kernel (float16 vectors of independent FMA

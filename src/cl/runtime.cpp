@@ -414,7 +414,7 @@ void Runtime::enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const
   if (err != CL_SUCCESS) check(err, "clEnqueueNDRangeKernel(" + label + ")");
   if (!inject_.empty() && inject_ == label && ++inject_count_ >= inject_from_)
     check(CL_OUT_OF_RESOURCES, "clEnqueueNDRangeKernel(" + label + ")" + kInjectedNote);
-  if (profiling_) profile_.push_back({label, ev});
+  if (profiling_) profile_.push_back({label, kernel.getInfo<CL_KERNEL_FUNCTION_NAME>().c_str(), ev});
   if (!share_key.empty()) {
     (void)queue_.finish();
     if (share_.done) share_.done(CompileStep::Launch, share_key);

@@ -74,6 +74,7 @@ struct Launch {
 // One kernel enqueue recorded while profiling is on.
 struct ProfiledKernel {
   std::string label;
+  std::string kernel;  // its function name: an op's launches by kernel (a Winograd form's transforms, GEMM)
   cl::Event event;
   double seconds() const;  // device time, CL_PROFILING_COMMAND_END - START; a failure names the label
 };

@@ -210,6 +210,12 @@ DeviceResult bench_device(const BenchOptions& o, const std::string& selector, co
     std::vector<double> s;
     for (const auto& run : runs) s.push_back(run.at(k).seconds);
     r.layers[k].seconds = median(s);
+    for (std::size_t j = 0; j < r.layers[k].kernels.size(); ++j) {
+      std::vector<double> ks;
+      for (const auto& run : runs)
+        if (j < run.at(k).kernels.size()) ks.push_back(run.at(k).kernels[j].seconds);
+      r.layers[k].kernels[j].seconds = median(ks);
+    }
   }
   r.memory = model.memory(o.height, o.width, io);
   r.peak = psmnet::measure_peak(std::to_string(r.device.index));
@@ -228,10 +234,12 @@ nlohmann::json to_json(const DeviceResult& r) {
     flops += l.flops, performed += l.performed_flops, kernel_s += l.seconds, bytes += l.bytes;
     const double gf = l.seconds > 0 ? l.flops / l.seconds * 1e-9 : 0.0;
     const double pf = l.seconds > 0 ? l.performed_flops / l.seconds * 1e-9 : 0.0;
+    nlohmann::json kernels = nlohmann::json::array();
+    for (const auto& k : l.kernels) kernels.push_back({{"name", k.name}, {"ms", k.seconds * 1e3}});
     layers.push_back({{"label", l.label}, {"op", l.op}, {"ms", l.seconds * 1e3}, {"gflop", l.flops * 1e-9},
                       {"gflops", gf}, {"percent_of_peak", pct_of(gf, r.peak.gflops)},
                       {"performed_gflop", l.performed_flops * 1e-9}, {"performed_percent_of_peak", pct_of(pf, r.peak.gflops)},
-                      {"bytes", l.bytes}});
+                      {"bytes", l.bytes}, {"kernels", kernels}, {"performed_kernel", l.performed_kernel}});
   }
   const double gflops = med > 0 ? flops * 1e-9 / med : 0.0;
   nlohmann::json j{{"index", r.device.index}, {"name", r.device.name}, {"platform", r.device.platform},
@@ -295,6 +303,24 @@ void print_report(const BenchOptions& o, const nlohmann::json& d) {
     std::printf("    %-18s %9.1f ms %5.1f%%  %8.2f GFLOP %8.1f GFLOP/s %5.1f%% of peak, performed %5.1f%%\n", op.c_str(),
                 e.ms, kernel_ms > 0 ? 100 * e.ms / kernel_ms : 0.0, e.gflop, e.ms > 0 ? e.gflop / e.ms * 1e3 : 0.0,
                 e.ms > 0 ? pct_of(e.gflop / e.ms * 1e3, peak) : 0.0, e.ms > 0 ? pct_of(e.performed / e.ms * 1e3, peak) : 0.0);
+  // Where each op's time goes by kernel (a Winograd form: its input transform, GEMM, output transform), and
+  // the performed FLOPs against the peak in the kernel that performs them.
+  std::map<std::pair<std::string, std::string>, OpSum> by_kernel;
+  for (const auto& l : d["layers"]) {
+    const std::string performer = l["performed_kernel"].get<std::string>();
+    for (const auto& k : l["kernels"]) {
+      OpSum& e = by_kernel[{l["op"].get<std::string>(), k["name"].get<std::string>()}];
+      e.ms += k["ms"].get<double>();
+      if (k["name"] == performer || (performer.empty() && l["kernels"].size() == 1)) e.performed += l["performed_gflop"].get<double>();
+    }
+  }
+  std::printf("  by kernel:\n");
+  for (const auto& [key, e] : by_kernel) {
+    std::printf("    %-18s %-20s %9.1f ms %5.1f%%", key.first.c_str(), key.second.c_str(), e.ms,
+                kernel_ms > 0 ? 100 * e.ms / kernel_ms : 0.0);
+    if (e.performed > 0 && e.ms > 0) std::printf("  performed %5.1f%% of peak", pct_of(e.performed / e.ms * 1e3, peak));
+    std::printf("\n");
+  }
   std::printf("  end to end: median %.3f s, min %.3f s over %zu runs (after %d warm-up)\n", d["median_s"].get<double>(),
               d["min_s"].get<double>(), d["times_s"].size(), o.warmup);
   std::printf("  compute: %.1f GFLOP, %.1f GFLOP/s end to end (%.1f%% of the measured %.1f GFLOP/s FMA peak); "

@@ -60,6 +60,7 @@ struct Node {
   int param = 0;            // AvgPool: kernel; Preprocess: 0 left / 1 right; Regression: maxdisp
   double flops = 0;         // direct-convolution FLOPs (multiply-add = 2)
   double performed_flops = 0;  // what the node's form multiplies and adds: flops, less for a Winograd form
+  std::string performed_kernel;  // the kernel function that performs them ("": all the node's launches)
   std::size_t bytes = 0;    // bytes read + written, weights included, assuming no cache reuse across ops
 };
 

@@ -402,6 +402,7 @@ graph::Graph instantiate(const Network& n, const GraphOptions& o) {
     }
     node.flops = op_kind(node.type).flops(g, node);
     node.performed_flops = op_kind(node.type).performed_flops(g, node);
+    node.performed_kernel = op_kind(node.type).performed_kernel();
     g.nodes.push_back(std::move(node));
   }
   g.disparity = n.disparity, g.confidence = n.confidence;

@@ -1,5 +1,6 @@
 #include "model/executor.hpp"
 
+#include <algorithm>
 #include <cmath>
 
 #include "ops/half.hpp"
@@ -100,10 +101,19 @@ cv::Mat read_outputs(ocl::Runtime& rt, const Plan& p, cv::Mat* confidence,
 
 std::vector<LayerProfile> collect_profile(ocl::Runtime& rt, const graph::Graph& g) {
   std::map<std::string, double> seconds;
-  for (const auto& k : rt.take_profile()) seconds[k.label] += k.seconds();
+  std::map<std::string, std::vector<LayerProfile::Kernel>> kernels;
+  for (const auto& k : rt.take_profile()) {
+    const double s = k.seconds();
+    seconds[k.label] += s;
+    auto& ks = kernels[k.label];
+    auto it = std::find_if(ks.begin(), ks.end(), [&](const LayerProfile::Kernel& x) { return x.name == k.kernel; });
+    if (it == ks.end()) ks.push_back({k.kernel, s});
+    else it->seconds += s;
+  }
   std::vector<LayerProfile> profile;
   for (const graph::Node& n : g.nodes)
-    profile.push_back({n.label, graph::op_name(n.type), seconds[n.label], n.flops, n.bytes, n.performed_flops});
+    profile.push_back({n.label, graph::op_name(n.type), seconds[n.label], n.flops, n.bytes, n.performed_flops,
+                       kernels[n.label], n.performed_kernel});
   return profile;
 }
 

@@ -330,6 +330,7 @@ struct Conv2dWinogradKind : OpKind {
     const graph::TensorInfo& o = g.tensors[n.output];
     return Conv2dWinograd::gemm_flops(conv2d_spec(g.layers.at(n.layer)), o.h, o.w);
   }
+  const char* performed_kernel() const override { return "wino_gemm"; }
 };
 
 }  // namespace

@@ -279,6 +279,7 @@ struct Conv3dWinogradKind : OpKind {
     const graph::TensorInfo& o = g.tensors[n.output];
     return Conv3dWinograd::gemm_flops(conv3d_spec(g.layers.at(n.layer)), o.d, o.h, o.w);
   }
+  const char* performed_kernel() const override { return "wino3d_gemm_output"; }  // the GEMM, fused with A^T . A
 };
 
 }  // namespace

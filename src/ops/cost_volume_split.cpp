@@ -220,6 +220,7 @@ struct CostVolumeSplitKind : OpKind {
     const graph::TensorInfo& o = g.tensors[n.output];
     return 2 * Conv2d::flops(CostVolumeSplit::conv2d_spec(conv3d_spec(g.layers.at(n.layer))), o.h, o.w);
   }
+  const char* performed_kernel() const override { return "conv2d"; }
 };
 
 }  // namespace

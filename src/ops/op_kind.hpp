@@ -148,6 +148,9 @@ class OpKind {
   // a quarter (its transforms, a few percent of that, are not counted). Against the FMA peak this says how
   // busy the device is, where flops says how fast the layer runs.
   virtual double performed_flops(const graph::Graph& g, const graph::Node& n) const { return flops(g, n); }
+  // The kernel function that performs them where the op launches several ("": all of the op's launches),
+  // so that bench can say how busy that kernel keeps the FMA units apart from the form's other kernels.
+  virtual const char* performed_kernel() const { return ""; }
   // The band planner's reach (nullopt: the op cannot be part of a banded run). sc_in, sc_out: rows of the
   // 1/4-resolution map per row of the input and of the output.
   virtual std::optional<RowReach> row_reach(const graph::Graph& g, const graph::Node& n, int sc_in, int sc_out) const;

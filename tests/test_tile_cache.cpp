@@ -326,7 +326,9 @@ TEST_CASE("tune: times the candidates and keeps the fastest", "[tiles]") {
   REQUIRE(r[0].timed.size() == std::size_t(r[0].candidates));
   // The default is tried first; the kept tile is the fastest of all tried; the work-group shapes were tried.
   CHECK(r[0].timed[0].first == r[0].default_tiles);
-  CHECK(r[0].default_tiles == model::to_json(ops::Deconv3dTiles{16, 1, 8, 4, 4}));  // PoCL CPU: 4 x 4
+  // PoCL CPU: 4 x 4 groups; 16 channels x 8 positions, or 8 x 4 where a register holds 8 floats (AVX2)
+  const bool avx2 = rt.info().native_float_width == 8;
+  CHECK(r[0].default_tiles == model::to_json(avx2 ? ops::Deconv3dTiles{8, 1, 4, 4, 4} : ops::Deconv3dTiles{16, 1, 8, 4, 4}));
   auto fastest = r[0].timed[0];
   std::set<std::pair<int, int>> shapes;
   for (const auto& [tiles, ms] : r[0].timed) {

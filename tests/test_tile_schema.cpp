@@ -121,14 +121,25 @@ TEST_CASE("tile schema: each conv op's candidates are the lists its sweeps chose
     for (const auto& t : ops::Conv3d::candidates(cpu, head, ops::Conv3d::channel_vector_tiles(cpu, head)))
       CHECK(t.along_w == 0);
   }
-  SECTION("deconv3d: {vectors, x} of 4..10 blocks") {
+  SECTION("deconv3d: {vectors, x} of 8..20 accumulator registers") {
     const ops::Deconv3dSpec s{64, 32, true};
     std::set<std::pair<int, int>> got;
     for (const auto& t : ops::Deconv3d::candidates(cpu, s)) {
       CHECK(t.co == 16);
       got.insert({t.vectors, t.x});
     }
-    CHECK(got == std::set<std::pair<int, int>>{{1, 4}, {1, 5}, {1, 6}, {1, 8}, {2, 4}, {2, 5}});
+    CHECK(got == std::set<std::pair<int, int>>{{1, 4}, {1, 5}, {1, 6}, {1, 8}, {2, 2}, {2, 3}, {2, 4}, {2, 5}});
+    // AVX2: the default is one register of 8 channels x 4 positions (8 registers), and co stays 8.
+    ocl::DeviceInfo avx2 = cpu;
+    avx2.native_float_width = 8;
+    const ops::Deconv3dTiles def = ops::Deconv3d::default_tiles(avx2, s);
+    CHECK((def.co == 8 && def.vectors == 1 && def.x == 4));
+    got.clear();
+    for (const auto& t : ops::Deconv3d::candidates(avx2, s)) {
+      CHECK(t.co == 8);
+      got.insert({t.vectors, t.x});
+    }
+    CHECK(got == std::set<std::pair<int, int>>{{1, 4}, {1, 5}, {1, 6}, {1, 8}, {2, 2}, {2, 3}, {2, 4}, {2, 5}});
   }
   SECTION("Winograd GEMM: co 4, 8, 16 dividing cout x nt 1..4") {
     std::set<std::pair<int, int>> got;

@@ -108,14 +108,12 @@ std::vector<Conv3dTiles> Conv3d::candidates(const ocl::DeviceInfo& device, const
   return schema_candidates(schema(), def, device.is_cpu, [&](const Conv3dTiles& t) {
     if (!tile_problem(device, spec, t).empty()) return false;
     if (t.along_w) return t.w == def.w && t.co == def.co;  // the along-W kernel has no `w`, co is cout
-    // Channel vectors (`rows` and `planes` are the along-W kernel's): 8 to 16 accumulator registers, the
-    // range the sweeps on PSMNet's shapes found worth timing (fewer starve the FMA units, more spill), and
-    // no more than two blocks of padding channels. A CPU's register holds native_float_width lanes, so a
-    // co-16 block is two AVX2 registers; co is the default's or one register (AVX2: co 8) where narrower.
+    // Channel vectors (`rows` and `planes` are the along-W kernel's): 8 to 16 accumulator registers (a
+    // co-16 vector is two on AVX2: vector_registers), the range the sweeps on PSMNet's shapes found worth
+    // timing (fewer starve the FMA units, more spill), and no more than two blocks of padding channels.
     if (t.rows != def.rows || t.planes != def.planes || t.co * t.vectors > std::max(16, 2 * spec.cout)) return false;
-    const int width = device.is_cpu && device.native_float_width > 0 ? int(device.native_float_width) : 16;
-    if (t.co != def.co && !(device.is_cpu && t.co == width && width < def.co)) return false;
-    const int registers = t.vectors * t.w * std::max(1, t.co / width);
+    if (!channel_tile_tried(device, t.co, def.co)) return false;
+    const int registers = t.vectors * t.w * vector_registers(device, t.co);
     return registers >= 8 && registers <= 16;
   });
 }

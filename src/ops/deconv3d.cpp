@@ -30,23 +30,33 @@ Deconv3dTiles Deconv3d::default_tiles(const ocl::DeviceInfo& device, const Decon
   // of the narrowest width that covers it.
   Deconv3dTiles t;
   t.co = detail::default_tile_co(spec.cout);
+  if (device.is_cpu && device.native_float_width == 8 && t.co > 8) {
+    // AVX2 (16 ymm registers): 8 channels x 8 outputs = 8 registers; the AVX-512 tile's 16 float16 are 32
+    // there and spill. 256x512 on a Zen 3 (PoCL, interleaved medians of 3, the three hourglasses' layers):
+    // 64->32 152 vs 186 ms against pocl-avx2's former 16 x 8 outputs, 64->64 33.5 vs 37.5 ms.
+    t.co = 8;
+    t.x = 4;
+  }
   default_work_group(device, t.wg_x, t.wg_y);
   return t;
 }
 
 std::vector<Deconv3dTiles> Deconv3d::candidates(const ocl::DeviceInfo& device, const Deconv3dSpec& spec) {
-  // 4 to 10 blocks of co accumulators: the range the tile sweeps on PSMNet's shapes found worth timing.
-  return schema_candidates(schema(), default_tiles(device, spec), device.is_cpu, [&](const Deconv3dTiles& t) {
-    const int blocks = t.vectors * t.x;
-    return blocks >= 4 && blocks <= 10 && tile_problem(device, t).empty();
+  // 8 to 20 accumulator registers (2 outputs per input position; a co-16 vector is two registers on
+  // AVX2): the range the tile sweeps on PSMNet's shapes found worth timing.
+  const Deconv3dTiles def = default_tiles(device, spec);
+  return schema_candidates(schema(), def, device.is_cpu, [&](const Deconv3dTiles& t) {
+    const int registers = t.vectors * 2 * t.x * vector_registers(device, t.co);
+    return channel_tile_tried(device, t.co, def.co) && registers >= 8 && registers <= 20 &&
+           tile_problem(device, t).empty();
   });
 }
 
 const TileSchema<Deconv3dTiles>& Deconv3d::schema() {
   static const TileSchema<Deconv3dTiles> s{
-      {"co", "TCO", &Deconv3dTiles::co, {1, 2, 4, 8, 16}},
+      {"co", "TCO", &Deconv3dTiles::co, {1, 2, 4, 8, 16}, {1, 2, 4, 8, 16}},
       {"vectors", "NV", &Deconv3dTiles::vectors, {1, 2, 3, 4}, {1, 2}},
-      {"x", "TX", &Deconv3dTiles::x, {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16}, {4, 5, 6, 8}},
+      {"x", "TX", &Deconv3dTiles::x, {1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16}, {2, 3, 4, 5, 6, 8}},
       {"wg_x", nullptr, &Deconv3dTiles::wg_x, work_group_sizes()},
       {"wg_y", nullptr, &Deconv3dTiles::wg_y, work_group_sizes()},
   };

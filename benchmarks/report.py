@@ -153,6 +153,26 @@ def op_summary(rows, peak):
     return sorted(ops.values(), key=lambda o: -o["ms"])
 
 
+def kernel_summary(d):
+    """Time by (op, kernel function), with the performed FLOPs against the peak in the kernel that performs
+    them (a layer's `performed_kernel`, or its only kernel). Empty for files without per-layer kernels."""
+    out = {}
+    for l in d["layers"]:
+        kernels = l.get("kernels") or []
+        performer = l.get("performed_kernel", "")
+        for k in kernels:
+            e = out.setdefault((l["op"], k["name"]), {"op": l["op"], "kernel": k["name"], "ms": 0.0, "performed_gflop": 0.0})
+            e["ms"] += k["ms"]
+            if k["name"] == performer or (not performer and len(kernels) == 1):
+                e["performed_gflop"] += l.get("performed_gflop", l["gflop"])
+    total = sum(e["ms"] for e in out.values())
+    for e in out.values():
+        e["share"] = ratio(100.0 * e["ms"], total)
+        rate = ratio(e["performed_gflop"], e["ms"] / 1000.0) if e["performed_gflop"] > 0 else None
+        e["performed_pct"] = ratio(None if rate is None else 100.0 * rate, d["peak_gflops"])
+    return sorted(out.values(), key=lambda e: -e["ms"])
+
+
 # ---------------------------------------------------------------- markdown
 
 def table(header, rows):
@@ -202,6 +222,12 @@ def markdown(doc, source, charts, torch_result, build_note):
                        [[o["op"], o["n"], fmt(o["ms"], 3), fmt(o["share"], 1), fmt(o["gflop"], 2),
                          fmt(o["gflops"], 1), fmt(o["pct"], 1), fmt(o["performed_pct"], 1), mb(o["bytes"])]
                         for o in op_summary(rows_, d["peak_gflops"])])
+        kernels = kernel_summary(d)
+        if kernels:  # a Winograd form's transforms apart from its GEMM
+            lines += ["", "### Time by kernel", ""]
+            lines += table(["op", "kernel", "ms", "% of time", "performed % of peak"],
+                           [[e["op"], e["kernel"], fmt(e["ms"], 3), fmt(e["share"], 1), fmt(e["performed_pct"], 1)]
+                            for e in kernels])
         lines += ["", "### Layers (execution order)", ""]
         lines += table(["label", "op", "ms", "GFLOP", "GFLOP/s", "% of peak", "MB moved"],
                        [[r["label"], r["op"], fmt(r["ms"], 3), fmt(r["gflop"], 3), fmt(r["gflops"], 1),

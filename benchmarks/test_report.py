@@ -150,6 +150,33 @@ def main():
         if mpl:
             check(is_png(os.path.join(out1, "layers.png")) and "](one/layers.png)" in md1, "one device: layers.png")
 
+        # per-layer kernels (bench since the by-kernel profile): a Winograd-like layer with three kernels, the
+        # second performing its 0.5 GFLOP; a one-kernel layer performing its own
+        kdoc = copy.deepcopy(one)
+        layers = kdoc["devices"][0]["layers"]
+        layers[0].update(kernels=[{"name": "conv2d", "ms": layers[0]["ms"]}], performed_kernel="")
+        layers[2].update(op="conv2d_winograd", performed_gflop=0.5, performed_kernel="wino_gemm",
+                         kernels=[{"name": "wino_input", "ms": 2.5}, {"name": "wino_gemm", "ms": 8.0},
+                                  {"name": "wino_output", "ms": 2.0}])
+        pathk = os.path.join(tmp, "kernels.json")
+        json.dump(kdoc, open(pathk, "w"))
+        p = run("--json", pathk, "--out-dir", os.path.join(tmp, "k"), "--markdown", os.path.join(tmp, "rk.md"))
+        check(p.returncode == 0, f"kernels: exit {p.returncode}: {p.stderr.strip()}")
+        rows = tables(open(os.path.join(tmp, "rk.md")).read() if p.returncode == 0 else "").get("Time by kernel", [])
+        peak = kdoc["devices"][0]["peak_gflops"]
+        total = layers[0]["ms"] + 12.5
+        want = {("conv2d_winograd", "wino_gemm"): (8.0, 100 * 0.5 / 0.008 / peak),
+                ("conv2d", "conv2d"): (layers[0]["ms"], 100 * layers[0]["gflop"] / (layers[0]["ms"] / 1000) / peak),
+                ("conv2d_winograd", "wino_input"): (2.5, None), ("conv2d_winograd", "wino_output"): (2.0, None)}
+        got = {(r["op"], r["kernel"]): r for r in rows}
+        check(set(got) == set(want), f"kernel rows: {sorted(got)}")
+        for key, (ms, pct) in want.items():
+            r = got.get(key, {})
+            check(same(r.get("ms"), ms, 3) and same(r.get("% of time"), 100 * ms / total, 1), f"kernel row {key}: {r}")
+            check(same(r.get("performed % of peak"), pct, 1) if pct is not None else r.get("performed % of peak") == "–",
+                  f"kernel row {key} performed: {r}")
+        check("Time by kernel" not in md1, "no kernel table for files without kernels")
+
         # bad input: exit 2, one line on stderr
         bad = {"missing file": os.path.join(tmp, "nope.json")}
         with open(os.path.join(tmp, "bad.json"), "w") as f:

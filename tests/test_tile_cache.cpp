@@ -468,7 +468,7 @@ TEST_CASE("tile database: the entry is chosen from the device's properties, or b
     CHECK(e->tiles.at(w) == e->tiles.at("winograd 128->128 d1"));
   CHECK(e->tiles.at("conv3d 64->64 s2") == e->tiles.at("conv3d 32->64 s2"));
   CHECK(e->tiles.at("conv3d 32->64 s2").at("w") == 2);  // 2 x 2 float16 = 8 ymm accumulators (tiles/README.md)
-  CHECK(e->tiles.at("conv3d 32->32 s1").at("co") == 16);  // one float16 (two ymm), where AVX-512 takes 32
+  CHECK(e->tiles.at("conv3d 32->32 s1").at("co") == 8);  // one ymm a vector, 4 x 3 voxels: 12 registers
   CHECK_FALSE(model::match_tile_database(shipped, avx512));  // the built-in defaults were tuned there
   CHECK_FALSE(model::match_tile_database(shipped, gpu));
   // Intel's CPU runtime on AVX2 (native float width 8) has its own; on AVX-512 it has none.

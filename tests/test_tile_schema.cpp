@@ -101,10 +101,11 @@ TEST_CASE("tile schema: each conv op's candidates are the lists its sweeps chose
     for (const auto& t : ops::Conv3d::candidates(avx2, s, ops::Conv3d::default_tiles(avx2, s)))
       narrow.insert({t.co, t.vectors, t.w});
     CHECK(narrow == std::set<std::tuple<int, int, int>>{
-                        {16, 2, 8},  // the default (32 registers there), first
                         {16, 1, 4}, {16, 1, 6}, {16, 1, 8}, {16, 2, 2}, {16, 2, 3}, {16, 2, 4}, {16, 4, 2},
                         {8, 1, 8},  {8, 1, 16}, {8, 2, 4},  {8, 2, 6},  {8, 2, 8},  {8, 4, 2},  {8, 4, 3}, {8, 4, 4}});
-    // Its stride-2 default holds 8 registers.
+    // Its defaults hold 12 registers at stride 1 (4 float8 x 3 voxels), 8 at stride 2 (2 float16 x 2).
+    const ops::Conv3dTiles s1 = ops::Conv3d::default_tiles(avx2, s);
+    CHECK((s1.co == 8 && s1.vectors == 4 && s1.w == 3));
     const ops::Conv3dTiles s2 = ops::Conv3d::default_tiles(avx2, ops::Conv3dSpec{32, 64, 2, true});
     CHECK((s2.co == 16 && s2.vectors == 2 && s2.w == 2));
     const ops::Conv3dSpec head{32, 1, 1, false};
@@ -129,17 +130,17 @@ TEST_CASE("tile schema: each conv op's candidates are the lists its sweeps chose
       got.insert({t.vectors, t.x});
     }
     CHECK(got == std::set<std::pair<int, int>>{{1, 4}, {1, 5}, {1, 6}, {1, 8}, {2, 2}, {2, 3}, {2, 4}, {2, 5}});
-    // AVX2: the default is one register of 8 channels x 4 positions (8 registers), and co stays 8.
+    // AVX2: the default is one register of 8 channels x 4 positions (8 registers); co 16 (two registers a
+    // vector) and 8 are tried.
     ocl::DeviceInfo avx2 = cpu;
     avx2.native_float_width = 8;
     const ops::Deconv3dTiles def = ops::Deconv3d::default_tiles(avx2, s);
     CHECK((def.co == 8 && def.vectors == 1 && def.x == 4));
-    got.clear();
-    for (const auto& t : ops::Deconv3d::candidates(avx2, s)) {
-      CHECK(t.co == 8);
-      got.insert({t.vectors, t.x});
-    }
-    CHECK(got == std::set<std::pair<int, int>>{{1, 4}, {1, 5}, {1, 6}, {1, 8}, {2, 2}, {2, 3}, {2, 4}, {2, 5}});
+    std::set<std::tuple<int, int, int>> narrow;
+    for (const auto& t : ops::Deconv3d::candidates(avx2, s)) narrow.insert({t.co, t.vectors, t.x});
+    CHECK(narrow == std::set<std::tuple<int, int, int>>{{16, 1, 2}, {16, 1, 3}, {16, 1, 4}, {16, 1, 5}, {16, 2, 2},
+                                                        {8, 1, 4},  {8, 1, 5},  {8, 1, 6},  {8, 1, 8},  {8, 2, 2},
+                                                        {8, 2, 3},  {8, 2, 4},  {8, 2, 5}});
   }
   SECTION("Winograd GEMM: co 4, 8, 16 dividing cout x nt 1..4") {
     std::set<std::pair<int, int>> got;

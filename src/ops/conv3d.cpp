@@ -92,12 +92,20 @@ Conv3dTiles Conv3d::channel_vector_tiles(const ocl::DeviceInfo& device, const Co
   t.co = detail::default_tile_co(spec.cout);
   t.vectors = spec.cout <= 16 ? 1 : (spec.stride == 2 && spec.cout > 32 ? 4 : 2);
   t.w = t.vectors == 4 ? 4 : 8;
-  if (device.is_cpu && device.native_float_width == 8 && spec.stride == 2 && spec.cout > 16) {
-    // AVX2 (16 ymm registers, a float16 is two): 2 float16 x 2 voxels = 8 registers. The AVX-512 tile's 16
-    // spill there; 256x512 on a Zen 3 (PoCL, interleaved medians of 3): 32->64 175 vs 209 ms, 64->64
-    // 39.5 vs 53.7 ms (each the sum of the three hourglasses' layers).
-    t.vectors = 2;
-    t.w = 2;
+  if (device.is_cpu && device.native_float_width == 8 && spec.cout > 16) {
+    // AVX2 (16 ymm registers, a float16 is two), where the AVX-512 tiles' 16 and 32 registers spill. On a
+    // Zen 3 (PoCL, 256x512, interleaved medians of 3, the layers of each class summed): stride 2, 2 float16
+    // x 2 voxels (8 registers): 32->64 175 vs 209 ms, 64->64 39.5 vs 53.7 ms; stride 1, 4 float8 x 3
+    // voxels (12): the 32->32 and 64->64 layers run direct 1277 vs 1745 ms (2 float16 x 4) and one 32->32
+    // 154 vs 442 ms against 2 float16 x 8.
+    if (spec.stride == 2) {
+      t.vectors = 2;
+      t.w = 2;
+    } else {
+      t.co = 8;
+      t.vectors = 4;
+      t.w = 3;
+    }
   }
   default_work_group(device, t.wg_x, t.wg_y);
   return t;
@@ -112,7 +120,7 @@ std::vector<Conv3dTiles> Conv3d::candidates(const ocl::DeviceInfo& device, const
     // co-16 vector is two on AVX2: vector_registers), the range the sweeps on PSMNet's shapes found worth
     // timing (fewer starve the FMA units, more spill), and no more than two blocks of padding channels.
     if (t.rows != def.rows || t.planes != def.planes || t.co * t.vectors > std::max(16, 2 * spec.cout)) return false;
-    if (!channel_tile_tried(device, t.co, def.co)) return false;
+    if (!channel_tile_tried(device, t.co, detail::default_tile_co(spec.cout))) return false;
     const int registers = t.vectors * t.w * vector_registers(device, t.co);
     return registers >= 8 && registers <= 16;
   });

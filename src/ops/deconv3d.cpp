@@ -44,10 +44,9 @@ Deconv3dTiles Deconv3d::default_tiles(const ocl::DeviceInfo& device, const Decon
 std::vector<Deconv3dTiles> Deconv3d::candidates(const ocl::DeviceInfo& device, const Deconv3dSpec& spec) {
   // 8 to 20 accumulator registers (2 outputs per input position; a co-16 vector is two registers on
   // AVX2): the range the tile sweeps on PSMNet's shapes found worth timing.
-  const Deconv3dTiles def = default_tiles(device, spec);
-  return schema_candidates(schema(), def, device.is_cpu, [&](const Deconv3dTiles& t) {
+  return schema_candidates(schema(), default_tiles(device, spec), device.is_cpu, [&](const Deconv3dTiles& t) {
     const int registers = t.vectors * 2 * t.x * vector_registers(device, t.co);
-    return channel_tile_tried(device, t.co, def.co) && registers >= 8 && registers <= 20 &&
+    return channel_tile_tried(device, t.co, detail::default_tile_co(spec.cout)) && registers >= 8 && registers <= 20 &&
            tile_problem(device, t).empty();
   });
 }

@@ -131,14 +131,15 @@ inline int pow2_ceil(int n) {
 // Channel-vector tiles (conv3d, deconv3d: lane = output channel): the registers one vector of co lanes
 // takes, and whether tune tries co. A CPU's register holds native_float_width lanes (PoCL: 8 on AVX2, 16
 // on AVX-512; unknown, and GPUs, count as 16), so a co-16 vector is two AVX2 registers; besides the
-// default's co, a CPU tries one register's worth (AVX2: co 8) where that is narrower.
+// layer's natural co (the narrowest power of two covering cout, at most 16), a CPU tries one register's
+// worth (AVX2: co 8) where that is narrower.
 inline int register_lanes(const ocl::DeviceInfo& device) {
   return device.is_cpu && device.native_float_width > 0 ? int(device.native_float_width) : 16;
 }
 inline int vector_registers(const ocl::DeviceInfo& device, int co) { return std::max(1, co / register_lanes(device)); }
-inline bool channel_tile_tried(const ocl::DeviceInfo& device, int co, int default_co) {
+inline bool channel_tile_tried(const ocl::DeviceInfo& device, int co, int natural_co) {
   const int width = register_lanes(device);
-  return co == default_co || (device.is_cpu && co == width && width < default_co);
+  return co == natural_co || (device.is_cpu && co == width && width < natural_co);
 }
 
 inline std::vector<int> work_group_sizes() { return {1, 2, 4, 8, 16, 32, 64}; }

@@ -92,7 +92,7 @@ Conv3dTiles Conv3d::channel_vector_tiles(const ocl::DeviceInfo& device, const Co
   t.co = detail::default_tile_co(spec.cout);
   t.vectors = spec.cout <= 16 ? 1 : (spec.stride == 2 && spec.cout > 32 ? 4 : 2);
   t.w = t.vectors == 4 ? 4 : 8;
-  if (device.is_cpu && device.native_float_width == 8 && spec.cout > 16) {
+  if (register_lanes(device) == 8 && spec.cout > 16) {
     // AVX2 (16 ymm registers, a float16 is two), where the AVX-512 tiles' 16 and 32 registers spill. On a
     // Zen 3 (PoCL, 256x512, interleaved medians of 3, the layers of each class summed): stride 2, 2 float16
     // x 2 voxels (8 registers): 32->64 175 vs 209 ms, 64->64 39.5 vs 53.7 ms; stride 1, 4 float8 x 3

@@ -30,7 +30,7 @@ Deconv3dTiles Deconv3d::default_tiles(const ocl::DeviceInfo& device, const Decon
   // of the narrowest width that covers it.
   Deconv3dTiles t;
   t.co = detail::default_tile_co(spec.cout);
-  if (device.is_cpu && device.native_float_width == 8 && t.co > 8) {
+  if (register_lanes(device) == 8 && t.co > 8) {
     // AVX2 (16 ymm registers): 8 channels x 8 outputs = 8 registers; the AVX-512 tile's 16 float16 are 32
     // there and spill. 256x512 on a Zen 3 (PoCL, interleaved medians of 3, the three hourglasses' layers):
     // 64->32 152 vs 186 ms against pocl-avx2's former 16 x 8 outputs, 64->64 33.5 vs 37.5 ms.

@@ -127,7 +127,6 @@ inline int pow2_ceil(int n) {
   return p;
 }
 
-// Work-group sizes along one axis that every tunable op accepts.
 // Channel-vector tiles (conv3d, deconv3d: lane = output channel): the registers one vector of co lanes
 // takes, and whether tune tries co. A CPU's register holds native_float_width lanes (PoCL: 8 on AVX2, 16
 // on AVX-512; unknown, and GPUs, count as 16), so a co-16 vector is two AVX2 registers; besides the
@@ -142,6 +141,7 @@ inline bool channel_tile_tried(const ocl::DeviceInfo& device, int co, int natura
   return co == natural_co || (device.is_cpu && co == width && width < natural_co);
 }
 
+// Work-group sizes along one axis that every tunable op accepts.
 inline std::vector<int> work_group_sizes() { return {1, 2, 4, 8, 16, 32, 64}; }
 
 // The work-group shapes `tune` tries on the best register tile of a class (a second pass: a group shape

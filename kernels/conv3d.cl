@@ -11,7 +11,16 @@
 // handled by clipping the tap ranges, the x padding by a checked row load only at the row ends.
 //
 // NDRange: global = (ceil(OW / TW), OH, OD * ceil(cout / GCO)), any local size;
-// gid2 = cog * OD + oz. Work-items beyond the tensor exit.
+// gid2 = oz * ceil(cout / GCO) + cog: the channel groups of one plane run one after another, so the input
+// planes they share are still in cache (cog outermost re-read the whole input from memory per group: the
+// stride-2 32 -> 64 convs' input is 50 MB at 256x512). Work-items beyond the tensor compute nothing.
+//
+// CCH < 64: input channels go in chunks of CCH with the work-group in step (a barrier after each chunk):
+// one chunk's weights, 27 * CCH * GCO floats, come from memory for the first work-item and from L1 for the
+// rest. Each work-item streaming all cin * 27 * GCO of them, beyond L1, was L2 traffic of 1 byte per FLOP
+// with 2 voxels per work-item, about the L2's bandwidth at the FMA peak. CCH = 64: all channels at once,
+// no barrier (a single chunk with its barrier ran the stride-1 convs 15% slower on PoCL). Not the
+// cost-volume form, whose channel loop is split at the left/right boundary.
 //
 // COST_VOLUME: the input is PSMNet's cost volume, never materialised. With C = cin / 2:
 //   cost[ci][d][y][x] = x >= d ? left[ci][y][x] : 0            for ci <  C
@@ -19,7 +28,7 @@
 // where `in` holds left (C x H x W), `in2` holds right, and ID is the number of disparities.
 //
 // Options (-D, all always given by the host, see ops::Conv3d::schema): TCO in {1, 2, 4, 8, 16}, NV >= 1,
-// TW >= 1, STRIDE in {1, 2}, COST_VOLUME, XVEC; TH and TZ for conv3d_xvec.
+// TW >= 1, CCH in 1..64, STRIDE in {1, 2}, COST_VOLUME, XVEC; TH and TZ for conv3d_xvec.
 // XVEC=1 builds the conv3d_xvec kernel below instead (each build holds one kernel: building both made
 // every PoCL build ~40% slower).
 #include "common.cl"
@@ -81,9 +90,15 @@ __kernel void conv3d(__global const storage_t* restrict in, int in_off,
   const int ox0 = (int)get_global_id(0) * TW;
   const int oy = (int)get_global_id(1);
   const int g2 = (int)get_global_id(2);
-  const int cog = g2 / OD;
-  const int oz = g2 - cog * OD;
-  if (ox0 >= OW || oy >= OH || cog * GCO >= cout) return;
+  const int ncog = (cout + GCO - 1) / GCO;
+  const int oz = g2 / ncog;
+  const int cog = g2 - oz * ncog;
+#if CCH < 64 && !COST_VOLUME
+  // Every work-item reaches the barriers below; those beyond the tensor compute nothing.
+  const int active = ox0 < OW && oy < OH && oz < OD;
+#else
+  if (ox0 >= OW || oy >= OH || oz >= OD) return;
+#endif
 
   vec_t acc[NV][TW];
 #pragma unroll
@@ -101,6 +116,24 @@ __kernel void conv3d(__global const storage_t* restrict in, int in_off,
   const int ky0 = max(0, -iy0), ky1 = min(3, IH - iy0);
   const int plane = IH * IW;
 
+#if CCH < 64 && !COST_VOLUME
+  // CCH input channels at a time, the work-group in step (see the top).
+  for (int c0 = 0; c0 < cin; c0 += CCH) {
+    if (active) {
+      const int nch = min(CCH, cin - c0);
+      for (int kz = kz0; kz < kz1; ++kz) {
+        const int iz = iz0 + kz;
+        for (int ky = ky0; ky < ky1; ++ky) {
+          const int iy = iy0 + ky;
+          __global const float* wk = wt + ((cog * 9 + kz * 3 + ky) * cin + c0) * (3 * GCO);
+          ROWS(in + in_off + (c0 * ID + iz) * plane + iy * IW, ID * plane, nch, wk, 0)
+        }
+      }
+    }
+    barrier(CLK_GLOBAL_MEM_FENCE);
+  }
+  if (!active) return;
+#else
   for (int kz = kz0; kz < kz1; ++kz) {
     const int iz = iz0 + kz;
     for (int ky = ky0; ky < ky1; ++ky) {
@@ -116,6 +149,7 @@ __kernel void conv3d(__global const storage_t* restrict in, int in_off,
 #endif
     }
   }
+#endif
 
   // Epilogue: lane l of vector u is output channel co = cog * GCO + u * TCO + l, voxel ox0 + t.
   // The tile goes through private memory so that each channel's voxels are stored consecutively:

@@ -13,8 +13,9 @@
 // runs over input channels with the same broadcast-FMA as conv3d.cl.
 // Weights are re-laid out by the host as [cout / GCO][kz][ky][cin][kx][GCO] (zero-padded), as conv3d.cl.
 //
-// NDRange: global = (ceil(IW / TX), OH, OD * ceil(cout / GCO)); gid2 = cog * OD + oz. Work-items beyond
-// the tensor exit.
+// NDRange: global = (ceil(IW / TX), OH, OD * ceil(cout / GCO)); gid2 = oz * ceil(cout / GCO) + cog (the
+// channel groups of a plane one after another, so they share its input rows in cache, as in conv3d.cl).
+// Work-items beyond the tensor exit.
 //
 // Options (-D, all always given by the host, see ops::Deconv3d::schema): TCO in {1, 2, 4, 8, 16}, NV >= 1,
 // TX >= 1. ReLU and the residual add are the kernel arguments relu and residual (0/1), as in conv3d.cl.
@@ -56,9 +57,10 @@ __kernel void deconv3d(__global const storage_t* restrict in, int in_off,
   const int ix0 = (int)get_global_id(0) * TX;
   const int oy = (int)get_global_id(1);
   const int g2 = (int)get_global_id(2);
-  const int cog = g2 / OD;
-  const int oz = g2 - cog * OD;
-  if (ix0 >= IW || oy >= OH || cog * GCO >= cout) return;
+  const int ncog = (cout + GCO - 1) / GCO;
+  const int oz = g2 / ncog;
+  const int cog = g2 - oz * ncog;
+  if (ix0 >= IW || oy >= OH || oz >= OD) return;
 
   vec_t acc[NV][2 * TX];
 #pragma unroll

@@ -467,7 +467,9 @@ TEST_CASE("tile database: the entry is chosen from the device's properties, or b
   for (const char* w : {"winograd 64->64 d1", "winograd 64->128 d1", "winograd 128->128 d2", "winograd 320->128 d1"})
     CHECK(e->tiles.at(w) == e->tiles.at("winograd 128->128 d1"));
   CHECK(e->tiles.at("conv3d 64->64 s2") == e->tiles.at("conv3d 32->64 s2"));
-  CHECK(e->tiles.at("conv3d 32->64 s2").at("w") == 2);  // 2 x 2 float16 = 8 ymm accumulators (tiles/README.md)
+  // 2 float8 x 4 voxels = 8 ymm accumulators, the input channels 4 at a time (tiles/README.md).
+  CHECK((e->tiles.at("conv3d 32->64 s2").at("w") == 4 && e->tiles.at("conv3d 32->64 s2").at("co") == 8));
+  CHECK(e->tiles.at("conv3d 32->64 s2").at("chunk") == 4);
   CHECK(e->tiles.at("conv3d 32->32 s1").at("co") == 8);  // one ymm a vector, 4 x 3 voxels: 12 registers
   CHECK_FALSE(model::match_tile_database(shipped, avx512));  // the built-in defaults were tuned there
   CHECK_FALSE(model::match_tile_database(shipped, gpu));

@@ -103,15 +103,24 @@ TEST_CASE("tile schema: each conv op's candidates are the lists its sweeps chose
     CHECK(narrow == std::set<std::tuple<int, int, int>>{
                         {16, 1, 4}, {16, 1, 6}, {16, 1, 8}, {16, 2, 2}, {16, 2, 3}, {16, 2, 4}, {16, 4, 2},
                         {8, 1, 8},  {8, 1, 16}, {8, 2, 4},  {8, 2, 6},  {8, 2, 8},  {8, 4, 2},  {8, 4, 3}, {8, 4, 4}});
-    // Its defaults hold 12 registers at stride 1 (4 float8 x 3 voxels), 8 at stride 2 (2 float16 x 2).
+    // Its defaults hold 12 registers at stride 1 (4 float8 x 3 voxels), 8 at stride 2 (2 float8 x 4), and
+    // take the input channels 4 at a time; tune tries 4 and all of a PSMNet layer's 64 at once.
     const ops::Conv3dTiles s1 = ops::Conv3d::default_tiles(avx2, s);
-    CHECK((s1.co == 8 && s1.vectors == 4 && s1.w == 3));
+    CHECK((s1.co == 8 && s1.vectors == 4 && s1.w == 3 && s1.chunk == 4));
     const ops::Conv3dTiles s2 = ops::Conv3d::default_tiles(avx2, ops::Conv3dSpec{32, 64, 2, true});
-    CHECK((s2.co == 16 && s2.vectors == 2 && s2.w == 2));
+    CHECK((s2.co == 8 && s2.vectors == 2 && s2.w == 4 && s2.chunk == 4));
+    std::set<int> chunks;
+    for (const auto& t : ops::Conv3d::candidates(avx2, s, s1)) chunks.insert(t.chunk);
+    CHECK(chunks == std::set<int>{4, 64});
+    // Elsewhere (not measured with chunks) the default is one step, as before chunks; a GPU keeps it.
+    CHECK(ops::Conv3d::default_tiles(cpu, s).chunk == 64);
+    ocl::DeviceInfo gpu = cpu;
+    gpu.is_cpu = false;
+    for (const auto& t : ops::Conv3d::candidates(gpu, s, ops::Conv3d::default_tiles(gpu, s))) CHECK(t.chunk == 64);
     const ops::Conv3dSpec head{32, 1, 1, false};
     std::set<std::tuple<int, int, int>> heads, want;
     for (const auto& t : ops::Conv3d::candidates(cpu, head, ops::Conv3d::default_tiles(cpu, head))) {
-      CHECK((t.along_w == 1 && t.co == 1 && t.w == 8));
+      CHECK((t.along_w == 1 && t.co == 1 && t.w == 8 && t.chunk == 64));
       heads.insert({t.vectors, t.rows, t.planes});
     }
     for (int v : {1, 2})

@@ -81,6 +81,7 @@ Conv3dTiles Conv3d::default_tiles(const ocl::DeviceInfo& device, const Conv3dSpe
     t.vectors = 2;
     t.rows = 2;
     t.planes = 8;
+    t.chunk = 64;  // not the along-W kernel's
     default_work_group(device, t.wg_x, t.wg_y);
     return t;
   }
@@ -92,15 +93,22 @@ Conv3dTiles Conv3d::channel_vector_tiles(const ocl::DeviceInfo& device, const Co
   t.co = detail::default_tile_co(spec.cout);
   t.vectors = spec.cout <= 16 ? 1 : (spec.stride == 2 && spec.cout > 32 ? 4 : 2);
   t.w = t.vectors == 4 ? 4 : 8;
+  t.chunk = 64;  // all of a PSMNet layer's input channels in one step (measured before chunks existed)
   if (register_lanes(device) == 8 && spec.cout > 16) {
     // AVX2 (16 ymm registers, a float16 is two), where the AVX-512 tiles' 16 and 32 registers spill. On a
-    // Zen 3 (PoCL, 256x512, interleaved medians of 3, the layers of each class summed): stride 2, 2 float16
-    // x 2 voxels (8 registers): 32->64 175 vs 209 ms, 64->64 39.5 vs 53.7 ms; stride 1, 4 float8 x 3
-    // voxels (12): the 32->32 and 64->64 layers run direct 1277 vs 1745 ms (2 float16 x 4) and one 32->32
-    // 154 vs 442 ms against 2 float16 x 8.
+    // Zen 3 (PoCL, 256x512, interleaved medians of 3, the layers of each class summed): stride 2 before
+    // chunks, 2 float16 x 2 voxels (8 registers): 32->64 175 vs 209 ms, 64->64 39.5 vs 53.7 ms; stride 1,
+    // 4 float8 x 3 voxels (12): the 32->32 and 64->64 layers run direct 1277 vs 1745 ms (2 float16 x 4) and
+    // one 32->32 154 vs 442 ms against 2 float16 x 8.
+    // Input channels 4 at a time with the work-group in step (chunk), so that all but its first work-item
+    // read the weights from L1; then stride 2 reuses them best over 2 float8 x 4 voxels (8 registers):
+    // the six stride-2 layers 158.7 vs 226.8 ms (5 rounds) against 2 float16 x 2 without chunks; stride 1
+    // forced direct 1313 vs 1377 ms (3 rounds).
+    t.chunk = 4;
     if (spec.stride == 2) {
+      t.co = 8;
       t.vectors = 2;
-      t.w = 2;
+      t.w = 4;
     } else {
       t.co = 8;
       t.vectors = 4;
@@ -115,7 +123,9 @@ std::vector<Conv3dTiles> Conv3d::candidates(const ocl::DeviceInfo& device, const
                                             const Conv3dTiles& def) {
   return schema_candidates(schema(), def, device.is_cpu, [&](const Conv3dTiles& t) {
     if (!tile_problem(device, spec, t).empty()) return false;
-    if (t.along_w) return t.w == def.w && t.co == def.co;  // the along-W kernel has no `w`, co is cout
+    // The along-W kernel has no `w` or `chunk`, its co is cout; a GPU keeps the default's chunk (not measured).
+    if (t.along_w) return t.w == def.w && t.co == def.co && t.chunk == def.chunk;
+    if (!device.is_cpu && t.chunk != def.chunk) return false;
     // Channel vectors (`rows` and `planes` are the along-W kernel's): 8 to 16 accumulator registers (a
     // co-16 vector is two on AVX2: vector_registers), the range the sweeps on PSMNet's shapes found worth
     // timing (fewer starve the FMA units, more spill), and no more than two blocks of padding channels.
@@ -140,6 +150,7 @@ const TileSchema<Conv3dTiles>& Conv3d::schema() {
        {1, 4, 8, 16}},
       {"wg_x", nullptr, &Conv3dTiles::wg_x, work_group_sizes()},
       {"wg_y", nullptr, &Conv3dTiles::wg_y, work_group_sizes()},
+      {"chunk", "CCH", &Conv3dTiles::chunk, {1, 2, 4, 8, 16, 32, 64}, {4, 64}},
   };
   return s;
 }

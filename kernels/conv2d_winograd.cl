@@ -355,11 +355,13 @@ __kernel void wino_output(__global const float* restrict M, int m_off, __global 
 // ring slots of input slices d0 + j - 1 .. d0 + j + 1, `first` that of d0 - 1; each slot's rows of a
 // block contiguous in the blocked V wino_input writes for it), keeps the 36 register tiles in a private block
 // (stack, L1) and transforms them out. Global (ceil(slices / per_item) * co blocks, tile blocks), local
-// (1, 1): consecutive work-groups are the co blocks (then the slices) of one tile block, so its V, read
-// from memory once, serves them from cache.
-// Measured against the three-kernel path: sharing the 36 positions' GEMMs of a block through local memory
-// (a barrier; PoCL runs work-item loops around each barrier region) was ~6-9x slower, and this kernel on
-// the slice-wide rows of wino_input's V (a work-item's 36 x 3 * cin short rows pages apart) 1.4-1.9x slower.
+// (co blocks, 1) where the device allows it, else (1, 1): a work-group is the co blocks of one tile block
+// and slice range, in step over the 36 positions (a barrier after each), so position p's V rows (3 * cin
+// x WNT * 16 floats, 12 KB at cin 64) come from L2 for its first work-item and from L1 for the others,
+// where each work-item streaming all 36 positions' V (442 KB) from L2 bound the GEMM at ~60% of the FMA
+// peak. Measured against the three-kernel path: sharing the 36 positions' GEMMs of a block through local
+// memory was ~6-9x slower, and this kernel on the slice-wide rows of wino_input's V (a work-item's 36 x 3 *
+// cin short rows pages apart) 1.4-1.9x slower.
 __kernel void wino3d_gemm_output(__global const float* restrict V, int v_off, int slot, int ring, int first,
                                  int slices, int per_item, __global const float* restrict U,
                                  __global const float* restrict bias, __global storage_t* out, int out_off,
@@ -398,6 +400,7 @@ __kernel void wino3d_gemm_output(__global const float* restrict V, int v_off, in
       for (int c = 0; c < WCO; ++c)
 #pragma unroll
         for (int n = 0; n < WNT; ++n) m[p][c][n] = acc[c][n];
+      barrier(CLK_GLOBAL_MEM_FENCE);  // the work-group's co blocks in step over p (above)
     }
     const int slice = j * Ho * Wo;  // output slice d0 + j
     for (int c = 0; c < WCO; ++c) {

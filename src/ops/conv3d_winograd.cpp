@@ -19,7 +19,7 @@ constexpr int kGroup = 16;      // tiles per vector (one float16)
 // Conv2dWinograd's default GEMM tile but blocks of 2 vectors (32 tiles) instead of 3: PSMNet's slices have
 // 4, 8 and 32 (256x512) or 120 (384x1248) vectors, which nt 3 pads by up to 50% (the hourglasses' conv4:
 // 1.4x the CPU time, conv2 ~1.1x; the 32-channel layers even). One more build of the program (-DWNT=2).
-// The 3D op does not use wg_x and wg_y (one work-item per work-group).
+// The 3D op does not use wg_x and wg_y (its GEMM work-group is the co blocks of one tile block).
 const WinogradTiles kDefault = [] {
   WinogradTiles t = Conv2dWinograd::default_tiles();
   t.nt = 2;
@@ -215,9 +215,11 @@ void Conv3dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
                   cl_int(res.offset + d0 * HW), cl_int(residual ? 1 : 0), cl_int(s.cin), cl_int(s.cout),
                   cl_int(co_blocks_), cl_int(H), cl_int(W), cl_int(l.th), cl_int(l.twg), ps, bs,
                   cl_int(s.relu ? 1 : 0), cs_in);
-    // One work-item per work-group, per co block, tile block and per_item slices.
+    // One work-item per co block, tile block and per_item slices; a work-group holds the co blocks of one
+    // tile block, in step so that they share its V in L1 (kernels/conv2d_winograd.cl).
     const std::size_t items = std::size_t(ceil_div(n, per_item)) * co_blocks_;
-    rt.enqueue(gemm_output_, cl::NDRange(items, std::size_t(l.blocks)), cl::NDRange(1, 1), label);
+    const std::size_t group = std::size_t(co_blocks_) <= rt.info().max_work_group_size ? co_blocks_ : 1;
+    rt.enqueue(gemm_output_, cl::NDRange(items, std::size_t(l.blocks)), cl::NDRange(group, 1), label);
   }
 }
 

@@ -18,9 +18,9 @@
 // CCH < 64: input channels go in chunks of CCH with the work-group in step (a barrier after each chunk):
 // one chunk's weights, 27 * CCH * GCO floats, come from memory for the first work-item and from L1 for the
 // rest. Each work-item streaming all cin * 27 * GCO of them, beyond L1, was L2 traffic of 1 byte per FLOP
-// with 2 voxels per work-item, about the L2's bandwidth at the FMA peak. CCH = 64: all channels at once,
-// no barrier (a single chunk with its barrier ran the stride-1 convs 15% slower on PoCL). Not the
-// cost-volume form, whose channel loop is split at the left/right boundary.
+// with 2 voxels per work-item, about the L2's bandwidth at the FMA peak. CCH = 64: 64 channels a pass (all
+// of a PSMNet layer's) and no barrier (a single chunk with its barrier ran the stride-1 convs 15% slower on
+// PoCL). Not the cost-volume form, whose channel loop is split at the left/right boundary.
 //
 // COST_VOLUME: the input is PSMNet's cost volume, never materialised. With C = cin / 2:
 //   cost[ci][d][y][x] = x >= d ? left[ci][y][x] : 0            for ci <  C
@@ -93,11 +93,9 @@ __kernel void conv3d(__global const storage_t* restrict in, int in_off,
   const int ncog = (cout + GCO - 1) / GCO;
   const int oz = g2 / ncog;
   const int cog = g2 - oz * ncog;
-#if CCH < 64 && !COST_VOLUME
-  // Every work-item reaches the barriers below; those beyond the tensor compute nothing.
   const int active = ox0 < OW && oy < OH && oz < OD;
-#else
-  if (ox0 >= OW || oy >= OH || oz >= OD) return;
+#if !(CCH < 64 && !COST_VOLUME)
+  if (!active) return;  // else every work-item reaches the barriers below; those beyond compute nothing
 #endif
 
   vec_t acc[NV][TW];
@@ -116,8 +114,20 @@ __kernel void conv3d(__global const storage_t* restrict in, int in_off,
   const int ky0 = max(0, -iy0), ky1 = min(3, IH - iy0);
   const int plane = IH * IW;
 
-#if CCH < 64 && !COST_VOLUME
-  // CCH input channels at a time, the work-group in step (see the top).
+#if COST_VOLUME
+  for (int kz = kz0; kz < kz1; ++kz) {
+    const int iz = iz0 + kz;
+    for (int ky = ky0; ky < ky1; ++ky) {
+      const int iy = iy0 + ky;
+      __global const float* wk = wt + (cog * 9 + kz * 3 + ky) * cin * (3 * GCO);
+      // Disparity iz: left is visible at x >= iz, right is read shifted by iz.
+      const int C = cin / 2;
+      ROWS(in + in_off + iy * IW, plane, C, wk, iz)
+      ROWS(in2 + in2_off + iy * IW - iz, plane, C, wk + C * (3 * GCO), iz)
+    }
+  }
+#else
+  // CCH input channels at a time, the work-group in step below 64 (see the top).
   for (int c0 = 0; c0 < cin; c0 += CCH) {
     if (active) {
       const int nch = min(CCH, cin - c0);
@@ -130,25 +140,11 @@ __kernel void conv3d(__global const storage_t* restrict in, int in_off,
         }
       }
     }
+#if CCH < 64
     barrier(CLK_GLOBAL_MEM_FENCE);
+#endif
   }
   if (!active) return;
-#else
-  for (int kz = kz0; kz < kz1; ++kz) {
-    const int iz = iz0 + kz;
-    for (int ky = ky0; ky < ky1; ++ky) {
-      const int iy = iy0 + ky;
-      __global const float* wk = wt + (cog * 9 + kz * 3 + ky) * cin * (3 * GCO);
-#if COST_VOLUME
-      // Disparity iz: left is visible at x >= iz, right is read shifted by iz.
-      const int C = cin / 2;
-      ROWS(in + in_off + iy * IW, plane, C, wk, iz)
-      ROWS(in2 + in2_off + iy * IW - iz, plane, C, wk + C * (3 * GCO), iz)
-#else
-      ROWS(in + in_off + iz * IW * IH + iy * IW, ID * plane, cin, wk, 0)
-#endif
-    }
-  }
 #endif
 
   // Epilogue: lane l of vector u is output channel co = cog * GCO + u * TCO + l, voxel ox0 + t.

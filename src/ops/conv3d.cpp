@@ -123,9 +123,8 @@ std::vector<Conv3dTiles> Conv3d::candidates(const ocl::DeviceInfo& device, const
                                             const Conv3dTiles& def) {
   return schema_candidates(schema(), def, device.is_cpu, [&](const Conv3dTiles& t) {
     if (!tile_problem(device, spec, t).empty()) return false;
-    // The along-W kernel has no `w` or `chunk`, its co is cout; a GPU keeps the default's chunk (not measured).
+    // The along-W kernel has no `w` or `chunk`, its co is cout.
     if (t.along_w) return t.w == def.w && t.co == def.co && t.chunk == def.chunk;
-    if (!device.is_cpu && t.chunk != def.chunk) return false;
     // Channel vectors (`rows` and `planes` are the along-W kernel's): 8 to 16 accumulator registers (a
     // co-16 vector is two on AVX2: vector_registers), the range the sweeps on PSMNet's shapes found worth
     // timing (fewer starve the FMA units, more spill), and no more than two blocks of padding channels.
@@ -150,7 +149,7 @@ const TileSchema<Conv3dTiles>& Conv3d::schema() {
        {1, 4, 8, 16}},
       {"wg_x", nullptr, &Conv3dTiles::wg_x, work_group_sizes()},
       {"wg_y", nullptr, &Conv3dTiles::wg_y, work_group_sizes()},
-      {"chunk", "CCH", &Conv3dTiles::chunk, {1, 2, 4, 8, 16, 32, 64}, {4, 64}},
+      {"chunk", "CCH", &Conv3dTiles::chunk, {1, 2, 4, 8, 16, 32, 64}, {4, 64}, {64}},  // a GPU: not measured
   };
   return s;
 }

@@ -38,7 +38,7 @@ struct Conv3dTiles {
   int wg_x = 0, wg_y = 0;  // work-group shape over the first two NDRange axes; 0 = the device's default
   // Channel vectors, not the cost-volume form: input channels (1, 2, 4, ..., 32) the work-group takes in
   // step, a barrier after each, so that all but its first work-item read a chunk's weights from L1; 64:
-  // all at once, no barrier (kernels/conv3d.cl).
+  // 64 at a time (all of a PSMNet layer's), no barrier (kernels/conv3d.cl).
   int chunk = 0;
 };
 

@@ -18,6 +18,8 @@
 // tiles covers 64 consecutive pixels of a row (for dilation 1 and 2 alike). Gathering a tile coordinate
 // out of 64 contiguous pixels is a stride-4 deinterleave (dilation 1) or a pairwise one (2): permutes
 // with a mask chosen by the dilation (TAP, IL). The tile dimension is padded per tile row to TWP = 16 * TWG.
+// With -DWIN_LANES=8 (CPUs with 8-float registers) wino_input takes each group as two halves of 8 tiles in
+// float8 vectors (input_tile8): the same V, bit for bit.
 //
 // Workspace layout (floats): V = [36][cin][RS], M = [36][COUTP][RS], rows of TP = TH * TWP tiles (a
 // multiple of 16) padded to RS floats; the p planes are VPS (MPS) floats apart. The host pads RS, VPS and
@@ -27,7 +29,8 @@
 // slice of a C x D x H x W tensor (channel stride D * H * W); the 2D op passes H * W. wino_input with H = 0
 // has every row outside the input and writes the transform of a zero slice (the 3D op's depth border).
 // Build options (-D): WCO (output channels per GEMM work-item), WNT (16-tile vectors per
-// GEMM work-item). All index arithmetic is int; the host checks every buffer fits in int range.
+// GEMM work-item), WIN_LANES (8 or 16: the input transform's vectors). All index arithmetic is int; the
+// host checks every buffer fits in int range.
 // The input, output and residual are storage.cl tensors (half with -DSTORAGE_HALF=1); the workspace
 // (V, M) and the weights stay float either way.
 #include "common.cl"
@@ -41,10 +44,11 @@
 #define WNT 2
 #endif
 
-// B^T applied to d0..d5 (one column or one row of a 6x6 tile).
-#define BT6(d0, d1, d2, d3, d4, d5, t0, t1, t2, t3, t4, t5) \
+// B^T applied to d0..d5 (one column or one row of a 6x6 tile), on vectors of type T.
+#define BT6(d0, d1, d2, d3, d4, d5, t0, t1, t2, t3, t4, t5) BT6T(float16, d0, d1, d2, d3, d4, d5, t0, t1, t2, t3, t4, t5)
+#define BT6T(T, d0, d1, d2, d3, d4, d5, t0, t1, t2, t3, t4, t5) \
   {                                                         \
-    const float16 a_ = d4 - d2, b_ = d3 - d1;               \
+    const T a_ = d4 - d2, b_ = d3 - d1;                     \
     t0 = fma(4.0f, d0, fma(-5.0f, d2, d4));                 \
     t1 = (d3 + d4) - 4.0f * (d1 + d2);                      \
     t2 = (d4 - d3) + 4.0f * (d1 - d2);                      \
@@ -166,6 +170,97 @@ static inline __attribute__((always_inline)) void input_tile(__global const stor
   }
 }
 
+#if WIN_LANES == 8
+// The same transform for 8 tiles (half h of group g: its tiles 8h..8h+7, pixels 32h.. of the group) in
+// float8 vectors, for CPUs whose registers hold 8 floats (AVX2: 16 of them), where input_tile's 6 x 8
+// float16 column transforms (96 registers) went through the stack on every use (perf: ~60% of its samples
+// on spill loads and stores). Here 5 pixel vectors (40 pixels: the 8 tiles' 6 x 6 windows for either
+// dilation) take the column transform (30 float8), then each row k is deinterleaved into the 6 tile
+// columns and row-transformed into positions 6k..6k+5. A slot inside the row with all six rows inside the
+// input loads plain vectors; the others take the checked loads and have their lanes outside [0, W) zeroed
+// after the column transform (which does not mix lanes, so this equals zeroing the pixels; a load inside
+// the tensor may read a neighbouring row's pixels, which the mask drops). The arithmetic per element is
+// input_tile's: the same V to the last bit.
+static __attribute__((noinline)) float8 load8_lanes(const __global storage_t* in, int idx, int x0, int W) {
+  float t[8];
+  for (int i = 0; i < 8; ++i) t[i] = (x0 + i >= 0 && x0 + i < W) ? SLOAD(idx + i, in) : 0.0f;
+  return vload8(0, t);
+}
+static inline __attribute__((always_inline)) float8 load8(const __global storage_t* in, int idx, int x0, int W, int lo,
+                                                          int hi) {
+  if (idx < lo || idx + 8 > hi) return load8_lanes(in, idx, x0, W);
+  return SLOADN(8, 0, in + idx);
+}
+
+static inline __attribute__((always_inline)) void input_tile8(__global const storage_t* in, int in_off, __global float* vp,
+                                                              int cin, int H, int W, int pad, int dil, int g, int h,
+                                                              int ty, int y0, int ci, int VPS, int CS) {
+  const int lo = in_off, hi = in_off + (cin - 1) * CS + H * W;
+  const int yb = y0 + (ty / dil) * 4 * dil + ty % dil - pad;
+  const int xb = g * 64 + h * 32 - pad;
+  int rows[6];
+  bool inside[6];
+#pragma unroll
+  for (int r = 0; r < 6; ++r) {
+    const int y = yb + r * dil;
+    inside[r] = y >= 0 && y < H;
+    rows[r] = in_off + ci * CS + y * W;
+  }
+  const bool all_rows = inside[0] && inside[5];  // rows yb .. yb + 5 * dil
+  const int8 lane = (int8)(0, 1, 2, 3, 4, 5, 6, 7);
+  float8 tt[6][5];
+#pragma unroll
+  for (int s = 0; s < 5; ++s) {
+    const int x = xb + s * 8;
+    float8 d[6];
+    if (all_rows && x >= 0 && x + 8 <= W) {
+      // All six rows inside the input and the slot inside the row: plain vector loads.
+#pragma unroll
+      for (int r = 0; r < 6; ++r) d[r] = SLOADN(8, 0, in + rows[r] + x);
+      BT6T(float8, d[0], d[1], d[2], d[3], d[4], d[5], tt[0][s], tt[1][s], tt[2][s], tt[3][s], tt[4][s], tt[5][s]);
+    } else {
+#pragma unroll
+      for (int r = 0; r < 6; ++r) d[r] = inside[r] ? load8(in, rows[r] + x, x, W, lo, hi) : (float8)(0.0f);
+      BT6T(float8, d[0], d[1], d[2], d[3], d[4], d[5], tt[0][s], tt[1][s], tt[2][s], tt[3][s], tt[4][s], tt[5][s]);
+      const int8 xs = (int8)(x) + lane;
+      const int8 keep = (xs >= 0) & (xs < W);
+#pragma unroll
+      for (int k = 0; k < 6; ++k) tt[k][s] = select((float8)(0.0f), tt[k][s], keep);
+    }
+  }
+#pragma unroll
+  for (int k = 0; k < 6; ++k) {
+    const float8* t = tt[k];
+    // Tile column c of the 8 tiles: lane 4j + m is pixel 16j + f(m) + c * dil (f as in TAP).
+    float8 c0, c1, c2, c3, c4, c5;
+    if (dil == 1) {
+      c0 = (float8)(t[0].s04, t[1].s04, t[2].s04, t[3].s04);
+      c1 = (float8)(t[0].s15, t[1].s15, t[2].s15, t[3].s15);
+      c2 = (float8)(t[0].s26, t[1].s26, t[2].s26, t[3].s26);
+      c3 = (float8)(t[0].s37, t[1].s37, t[2].s37, t[3].s37);
+      c4 = (float8)(t[0].s4, t[1].s04, t[2].s04, t[3].s04, t[4].s0);
+      c5 = (float8)(t[0].s5, t[1].s15, t[2].s15, t[3].s15, t[4].s1);
+    } else {
+      c0 = (float8)(t[0].s01, t[1].s01, t[2].s01, t[3].s01);
+      c1 = (float8)(t[0].s23, t[1].s23, t[2].s23, t[3].s23);
+      c2 = (float8)(t[0].s45, t[1].s45, t[2].s45, t[3].s45);
+      c3 = (float8)(t[0].s67, t[1].s67, t[2].s67, t[3].s67);
+      c4 = (float8)(t[1].s01, t[2].s01, t[3].s01, t[4].s01);
+      c5 = (float8)(t[1].s23, t[2].s23, t[3].s23, t[4].s23);
+    }
+    float8 u0, u1, u2, u3, u4, u5;
+    BT6T(float8, c0, c1, c2, c3, c4, c5, u0, u1, u2, u3, u4, u5);
+    __global float8* vq = (__global float8*)vp + k * 6 * (VPS / 8);
+    vq[0] = u0;
+    vq[VPS / 8] = u1;
+    vq[2 * (VPS / 8)] = u2;
+    vq[3 * (VPS / 8)] = u3;
+    vq[4 * (VPS / 8)] = u4;
+    vq[5 * (VPS / 8)] = u5;
+  }
+}
+#endif
+
 // Global (TWG, TH, cin) rounded up to the work-group size; each work-item: 16 tiles x 1 input channel of
 // 16-tile vector vi = ty * TWG + g, stored at V + (vi / NB) * BS + ci * CSTR + (vi % NB) * 16, positions PS
 // floats apart. The TH tile rows start at output row y0 (a multiple of 4 * dil).
@@ -180,8 +275,14 @@ __kernel void wino_input(__global const storage_t* restrict in, int in_off, __gl
   const int g = get_global_id(0), ty = get_global_id(1), ci = get_global_id(2);
   if (g >= TWG || ty >= TH || ci >= cin) return;
   const int vi = ty * TWG + g;
-  input_tile(in, in_off, V + v_off + (vi / NB) * BS + ci * CSTR + (vi % NB) * 16, cin, H, W, pad, dil, g, ty, y0, ci,
-             PS, CS);
+  __global float* vp = V + v_off + (vi / NB) * BS + ci * CSTR + (vi % NB) * 16;
+#if WIN_LANES == 8
+  // Both halves in one work-item, so that its 64-byte lines of V are written by one core.
+#pragma nounroll
+  for (int h = 0; h < 2; ++h) input_tile8(in, in_off, vp + h * 8, cin, H, W, pad, dil, g, h, ty, y0, ci, PS, CS);
+#else
+  input_tile(in, in_off, vp, cin, H, W, pad, dil, g, ty, y0, ci, PS, CS);
+#endif
 }
 
 // Global (ceil(TP / (16 * WNT)) rounded up, wg_y, 36), local (wg_x, wg_y, 1): a work-group holds every co

@@ -55,6 +55,7 @@ std::string describe(const Case& c) {
          std::to_string(s.pad) + (s.relu ? " relu" : "") + (c.residual ? " +res" : "") + " at " +
          std::to_string(c.h) + "x" + std::to_string(c.w) + " tile co" + std::to_string(c.tiles.co) + " nt" +
          std::to_string(c.tiles.nt) + " wg " + std::to_string(c.tiles.wg_x) + "x" + std::to_string(c.tiles.wg_y) +
+         " input lanes " + std::to_string(c.tiles.in_lanes) +
          (c.transforms == ops::WinogradTransforms::Pixels ? " pixel transforms" : "");
 }
 
@@ -182,6 +183,37 @@ TEST_CASE("conv2d_winograd with its transforms per tile (the GPU form) matches t
     CHECK(pixels == vectors);
     c.workspace_budget = 1;  // the smallest chunks: one lattice row of tiles at a time
     CHECK(check_case(c, 21) == vectors);
+  }
+}
+
+TEST_CASE("conv2d_winograd: the 8- and 16-lane input transforms match the reference and each other bit for bit",
+          "[conv2d_winograd][kernel]") {
+  // The 8-lane form (CPUs with 8-float registers) does each element's arithmetic as the 16-lane one, so the
+  // outputs agree to the last bit. Both dilations and pads, maps narrower than one 8-tile half, ending in
+  // either half of a 64-pixel group, past two groups, with NaN around the input (check_case), and chunks of
+  // tile rows (the halo rows read from the chunk above).
+  const int dil = GENERATE(1, 2);
+  const int pad = GENERATE(0, 1, 2);
+  for (const auto& [h, w] : {std::pair{7, 5}, std::pair{9, 29}, std::pair{13, 45}, std::pair{6, 133}}) {
+    if (h + 2 * pad - 2 * dil < 1 || w + 2 * pad - 2 * dil < 1) continue;
+    for (std::size_t budget : {Conv2dWinograd::kWorkspaceBudget, std::size_t(1)}) {
+      Case c{spec(5, 11, dil, pad, true), h, w, true, {}, budget};
+      c.tiles.in_lanes = 8;
+      const std::vector<float> eight = check_case(c, 31u + std::uint32_t(w * 7 + pad * 100 + dil * 1000));
+      c.tiles.in_lanes = 16;
+      CHECK(check_case(c, 31u + std::uint32_t(w * 7 + pad * 100 + dil * 1000)) == eight);
+    }
+  }
+}
+
+TEST_CASE("conv2d_winograd under the checker: the 8- and 16-lane input transforms, both dilations",
+          "[conv2d_winograd][kernel][oclgrind]") {
+  for (const auto& [dil, w] : {std::pair{1, 45}, std::pair{2, 29}}) {
+    Case c{spec(3, 8, dil, dil, true), 9, w, true};
+    c.tiles.in_lanes = 8;
+    const std::vector<float> eight = check_case(c, 61u + std::uint32_t(dil));
+    c.tiles.in_lanes = 16;
+    CHECK(check_case(c, 61u + std::uint32_t(dil)) == eight);
   }
 }
 

@@ -62,7 +62,7 @@ struct Case {
   WinogradTiles tiles{};
 };
 
-void check_case(const Case& c, std::uint32_t seed) {
+std::vector<float> check_case(const Case& c, std::uint32_t seed) {
   auto& rt = test::runtime();
   const Conv3dSpec s{c.cin, c.cout, 1, c.relu};
   const float ws = 1.f / std::sqrt(float(27 * c.cin));
@@ -86,13 +86,14 @@ void check_case(const Case& c, std::uint32_t seed) {
   auto work = test::to_device(std::vector<float>(n_ws, std::nanf("")), int(n_ws), 1, 1, 1);
   conv.validate(in_view, out.view, c.residual ? &res.view : nullptr, work.view, "test");
   conv.run(rt, in_view, out.view, c.residual ? &res.view : nullptr, work.view, "test");
-  auto d = test::compare(test::from_device(out.view),
-                         naive_conv3d(x, c.cin, c.d, c.h, c.w, w, b, c.cout, c.residual ? &r : nullptr, c.relu));
+  std::vector<float> got = test::from_device(out.view);
+  auto d = test::compare(got, naive_conv3d(x, c.cin, c.d, c.h, c.w, w, b, c.cout, c.residual ? &r : nullptr, c.relu));
   INFO(c.cin << "->" << c.cout << " at " << c.d << "x" << c.h << "x" << c.w << (c.relu ? " relu" : "")
              << (c.residual ? " +res" : "") << " chunk " << conv.depth_chunk(c.h, c.w) << " tile co" << c.tiles.co << " nt"
-             << c.tiles.nt << ": max err " << d.max_abs << " = " << d.max_abs / (1.0 + d.max_ref)
-             << " x (1 + max|ref|), max |ref| " << d.max_ref);
+             << c.tiles.nt << " input lanes " << c.tiles.in_lanes << ": max err " << d.max_abs << " = "
+             << d.max_abs / (1.0 + d.max_ref) << " x (1 + max|ref|), max |ref| " << d.max_ref);
   CHECK(d.max_abs <= kRelTol * (1.0 + d.max_ref));
+  return got;
 }
 
 // fp16 storage: the input (and the output and residual) as half, V and M float. The reference is fed the
@@ -220,6 +221,20 @@ TEST_CASE("conv3d_winograd is correct for every GEMM register tile", "[conv3d_wi
   for (WinogradTiles t : {WinogradTiles{1, 1}, WinogradTiles{4, 2}, WinogradTiles{8, 4}, WinogradTiles{16, 1},
                           WinogradTiles{32, 4}})
     check_case({16, 24, 3, 9, 70, true, true, 2, t}, seed += 10);
+}
+
+TEST_CASE("conv3d_winograd: the 8- and 16-lane input transforms match the naive conv and each other bit for bit",
+          "[conv3d_winograd][kernel][oclgrind]") {
+  // The same arithmetic per element in either width (kernels/conv2d_winograd.cl): a slice narrower than
+  // one 8-tile half (W 9), one ending inside the second half of a group (W 70), and the depth borders.
+  std::uint32_t seed = 350;
+  for (Case c : {Case{8, 12, 3, 9, 20, true, true, 2}, Case{5, 9, 4, 7, 70, false, true, 0},
+                 Case{3, 8, 2, 5, 9, true, false, 1}}) {
+    c.tiles.in_lanes = 8;
+    const std::vector<float> eight = check_case(c, seed += 10);
+    c.tiles.in_lanes = 16;
+    CHECK(check_case(c, seed) == eight);
+  }
 }
 
 TEST_CASE("conv3d_winograd under the checker: one small case with a partial tile block", "[conv3d_winograd][kernel][oclgrind]") {

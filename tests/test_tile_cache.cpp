@@ -248,7 +248,9 @@ TEST_CASE("tiles: a 3D Winograd layer is a tile class of both algorithms, Winogr
   CHECK(model::layer_tile_keys(s) == std::vector<std::string>{"conv3d 32->32 s1", "conv3d 32->32 s1 winograd"});
   const auto candidates = model::form_candidates(test::runtime().info(), s, graph::OpType::Conv3dWinograd);
   REQUIRE(candidates.size() > 2);
-  CHECK(candidates.front() == nlohmann::json({{"co", 8}, {"nt", 2}, {"wg_x", 8}, {"wg_y", 4}, {"winograd", true}}));
+  // in_lanes 0: the input transform's width is the device's (8 lanes where registers hold 8 floats).
+  CHECK(candidates.front() ==
+        nlohmann::json({{"co", 8}, {"nt", 2}, {"wg_x", 8}, {"wg_y", 4}, {"in_lanes", 0}, {"winograd", true}}));
   CHECK(candidates.back() == nlohmann::json({{"winograd", false}}));  // the direct conv, with its class's tiles
   for (std::size_t i = 0; i + 1 < candidates.size(); ++i) {
     CHECK(candidates[i]["winograd"] == true);
@@ -269,7 +271,8 @@ TEST_CASE("tune: a 3D Winograd class times both algorithms and keeps the faster"
   CHECK(r[1].example == "dres2.conv2");
   CHECK(r[0].default_tiles.count("winograd") == 0);
   // At this size the built-in rule picks Winograd: that default first; the direct conv once; work-group shapes.
-  CHECK(r[1].default_tiles == nlohmann::json({{"co", 8}, {"nt", 2}, {"wg_x", 8}, {"wg_y", 4}, {"winograd", true}}));
+  CHECK(r[1].default_tiles ==
+        nlohmann::json({{"co", 8}, {"nt", 2}, {"wg_x", 8}, {"wg_y", 4}, {"in_lanes", 0}, {"winograd", true}}));
   int direct = 0;
   std::set<std::pair<int, int>> shapes;
   auto fastest = r[1].timed.at(0);
@@ -440,8 +443,9 @@ TEST_CASE("tiles: the Winograd GEMM is a tile class, its work-group a tile field
   CHECK(model::layer_tile_keys(s) == std::vector<std::string>{"winograd 128->128 d2"});
   const auto candidates = model::form_candidates(test::runtime().info(), s, graph::OpType::Conv2dWinograd);
   REQUIRE(candidates.size() > 1);
-  // The default first: co 8 x nt 3, work-group 8 tile blocks x 4 work-items looping over the co blocks.
-  CHECK(candidates[0] == nlohmann::json({{"co", 8}, {"nt", 3}, {"wg_x", 8}, {"wg_y", 4}}));
+  // The default first: co 8 x nt 3, work-group 8 tile blocks x 4 work-items looping over the co blocks,
+  // the input transform as wide as the device's registers (in_lanes 0).
+  CHECK(candidates[0] == nlohmann::json({{"co", 8}, {"nt", 3}, {"wg_x", 8}, {"wg_y", 4}, {"in_lanes", 0}}));
   for (const auto& c : candidates) CHECK(128 % c["co"].get<int>() == 0);
 }
 

@@ -168,3 +168,27 @@ TEST_CASE("tile schema: each conv op's candidates are the lists its sweeps chose
     CHECK(got.count({1, 64}) == 1);
   }
 }
+
+TEST_CASE("tile schema: the Winograd input transform is as wide as the device's registers unless a tile says",
+          "[misc][tiles]") {
+  ocl::DeviceInfo avx2 = device(true), avx512 = device(true), unknown = device(true), gpu = device(false);
+  avx2.native_float_width = 8;
+  avx512.native_float_width = 16;
+  gpu.native_float_width = 8;  // a GPU's preferred width says nothing about registers: 16
+  ops::WinogradTiles t;
+  CHECK(ops::Conv2dWinograd::input_lanes(avx2, t) == 8);
+  CHECK(ops::Conv2dWinograd::input_lanes(avx512, t) == 16);
+  CHECK(ops::Conv2dWinograd::input_lanes(unknown, t) == 16);
+  CHECK(ops::Conv2dWinograd::input_lanes(gpu, t) == 16);
+  t.in_lanes = 16;
+  CHECK(ops::Conv2dWinograd::input_lanes(avx2, t) == 16);
+  t.in_lanes = 8;
+  CHECK(ops::Conv2dWinograd::input_lanes(avx512, t) == 8);
+  // A width the kernel has no form for is refused by the schema (a tile cache's line names the field).
+  t = ops::Conv2dWinograd::default_tiles();
+  t.in_lanes = 4;
+  CHECK(ops::tile_problem(ops::Conv2dWinograd::schema(), t).find("'in_lanes' is 4") != std::string::npos);
+  // tune does not try it: one build per width, and the device's measured faster (conv2d_winograd.cpp).
+  for (const auto& c : ops::Conv2dWinograd::gemm_candidates(avx2, 32, ops::Conv2dWinograd::default_tiles()))
+    CHECK(c.in_lanes == 0);
+}

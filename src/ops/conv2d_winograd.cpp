@@ -149,8 +149,17 @@ const TileSchema<WinogradTiles>& Conv2dWinograd::schema() {
          for (int x : work_group_sizes()) v.push_back(x);
          return v;
        }()},
+      {"in_lanes", "WIN_LANES", &WinogradTiles::in_lanes, {0, 8, 16}},
   };
   return s;
+}
+
+int Conv2dWinograd::input_lanes(const ocl::DeviceInfo& device, const WinogradTiles& tiles) {
+  // 8 lanes where registers hold 8 floats: on a Zen 3 (AVX2, 256x512, interleaved medians) the input
+  // transforms took 0.62x (2D) and 0.64x (3D) of the 16-lane form's time under PoCL, 0.67x and 0.74x
+  // under Intel's runtime (tiles/README.md). AVX-512 and GPUs keep 16 (their measured form).
+  if (tiles.in_lanes) return tiles.in_lanes;
+  return register_lanes(device) == 8 ? 8 : 16;
 }
 
 std::vector<WinogradTiles> Conv2dWinograd::gemm_candidates(const ocl::DeviceInfo& device, int cout,
@@ -188,6 +197,7 @@ Conv2dWinograd::Conv2dWinograd(ocl::Runtime& rt, const Conv2dSpec& spec, const s
   tiles_ = with_defaults(schema(), tiles, kDefault);
   if (std::string why = tile_problem(rt.info(), s, tiles_); !why.empty())
     invalid(spec_string(s) + ": bad GEMM tile " + tile_string(schema(), tiles_) + ": " + why);
+  tiles_.in_lanes = input_lanes(rt.info(), tiles_);
   const int co = tiles_.co;
   co_blocks_ = ceil_div(s.cout, co);
   const std::size_t u_floats = std::size_t(kPositions) * co_blocks_ * co * s.cin;

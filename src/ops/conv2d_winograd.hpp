@@ -35,9 +35,13 @@ void check_workspace(const std::string& label, const TensorView& workspace, std:
 // blocks x wg_y work-items along the co blocks, each looping over the co blocks wg_y apart, so one group
 // covers all co blocks and a block of V is read from memory once. 0 = the default (8, 3, 8, 4). The fields
 // and their -D options: Conv2dWinograd::schema().
+// in_lanes: the tiles per work-item of the input transform (conv2d_winograd.cl's wino_input, -DWIN_LANES),
+// 16 (float16 vectors) or 8 (float8, for CPUs with 8-float registers); 0 = the device's: 8 where
+// register_lanes is 8, else 16. It changes neither V's layout nor the GEMM.
 struct WinogradTiles {
   int co = 0, nt = 0;
   int wg_x = 0, wg_y = 0;
+  int in_lanes = 0;
 };
 
 // How the input and output transforms run (the GEMM between them is the same): Vectors, 16 tiles of a row
@@ -70,6 +74,8 @@ class Conv2dWinograd {
   const WinogradTiles& tiles() const { return tiles_; }
   static WinogradTiles default_tiles();
   static const TileSchema<WinogradTiles>& schema();
+  // tiles.in_lanes, 0 resolved for the device (this op's and Conv3dWinograd's input transform).
+  static int input_lanes(const ocl::DeviceInfo& device, const WinogradTiles& tiles);
   // What `tune` times for a GEMM (this op's or Conv3dWinograd's): def, then the schema's tries that fit.
   static std::vector<WinogradTiles> gemm_candidates(const ocl::DeviceInfo& device, int cout, const WinogradTiles& def);
   // "" when this op can run `tiles` (0 fields taken as the defaults) on the device, else why not.

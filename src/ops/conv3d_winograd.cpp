@@ -132,6 +132,7 @@ Conv3dWinograd::Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const s
   tiles_ = with_defaults(Conv2dWinograd::schema(), tiles, kDefault);
   if (std::string why = tile_problem(Conv2dWinograd::schema(), tiles_); !why.empty())
     invalid(spec_string(s) + ": bad GEMM tile " + tile_string(Conv2dWinograd::schema(), tiles_) + ": " + why);
+  tiles_.in_lanes = Conv2dWinograd::input_lanes(rt.info(), tiles_);
   const int co = tiles_.co, k = 3 * s.cin;
   co_blocks_ = ceil_div(s.cout, co);
   const std::size_t u_floats = std::size_t(kPositions) * co_blocks_ * co * k;

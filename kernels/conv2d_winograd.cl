@@ -72,14 +72,16 @@
 // lanes outside the row are masked; the load itself stays inside the input tensor [lo, hi) (it may read a
 // neighbouring row there), and only where even that is impossible (first/last row of the tensor) it goes
 // lane by lane, in a function of its own so that the rare path does not bloat the inlined common one.
-static __attribute__((noinline)) float16 load_px_lanes(const __global storage_t* in, int idx, int x0, int W) {
-  float t[16];
-  for (int i = 0; i < 16; ++i) t[i] = (x0 + i >= 0 && x0 + i < W) ? SLOAD(idx + i, in) : 0.0f;
-  return vload16(0, t);
+static __attribute__((noinline)) void load_lanes(const __global storage_t* in, int idx, int x0, int W, int n, float* t) {
+  for (int i = 0; i < n; ++i) t[i] = (x0 + i >= 0 && x0 + i < W) ? SLOAD(idx + i, in) : 0.0f;
 }
 static inline __attribute__((always_inline)) float16 load_px(const __global storage_t* in, int idx, int x0, int W, int lo,
                                                       int hi) {
-  if (idx < lo || idx + 16 > hi) return load_px_lanes(in, idx, x0, W);
+  if (idx < lo || idx + 16 > hi) {
+    float t[16];
+    load_lanes(in, idx, x0, W, 16, t);
+    return vload16(0, t);
+  }
   const int16 x = (int16)(x0) + (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
   return select((float16)(0.0f), SLOADN(16, 0, in + idx), (x >= 0) & (x < W));
 }
@@ -109,6 +111,32 @@ static inline float16 perm2(float16 a, int16 mask, float16 b) { return __builtin
   (dil == 1 ? DEI(S0, S1, S2, S3, TAP_D1_##c) : DEI(S0, S1, S2, S3, TAP_D2_##c))
 #endif
 
+// The six input rows yb, yb + dil, ... of a tile (row starts from ch, the channel's first element), and
+// which of them lie inside the input.
+static inline __attribute__((always_inline)) void tile_rows(int ch, int yb, int dil, int H, int W, int rows[6],
+                                                            bool inside[6]) {
+#pragma unroll
+  for (int r = 0; r < 6; ++r) {
+    const int y = yb + r * dil;
+    inside[r] = y >= 0 && y < H;
+    rows[r] = ch + y * W;
+  }
+}
+
+// Positions 6k .. 6k + 5 of V (vectors of type T at vp, positions PS floats apart): aligned vector stores
+// (the host keeps the workspace 64-byte aligned; vstore16 is split into three narrower stores by PoCL's LLVM).
+#define STORE6(T, vp, k, PS, u0, u1, u2, u3, u4, u5)                        \
+  {                                                                         \
+    __global T* vq_ = (__global T*)(vp) + (k) * 6 * ((PS) / vec_step(T));  \
+    const int st_ = (PS) / vec_step(T);                                     \
+    vq_[0] = u0;                                                            \
+    vq_[st_] = u1;                                                          \
+    vq_[2 * st_] = u2;                                                      \
+    vq_[3 * st_] = u3;                                                      \
+    vq_[4 * st_] = u4;                                                      \
+    vq_[5 * st_] = u5;                                                      \
+  }
+
 // The transform of tile group g of tile row ty, input channel ci, stored at vp: position p's 16 tiles at
 // vp + p * VPS (VPS a multiple of 16, vp 64-byte aligned). Tile row 0 starts at input row y0 - pad (a chunk
 // of tile rows: ops::Conv2dWinograd bounds its workspace that way).
@@ -127,12 +155,7 @@ static inline __attribute__((always_inline)) void input_tile(__global const stor
   // ran this kernel 10-30% faster on wide rows but took PoCL ~1.8 instead of ~0.6 s CPU to compile.
   int rows[6];
   bool inside[6];
-#pragma unroll
-  for (int r = 0; r < 6; ++r) {
-    const int y = yb + r * dil;
-    inside[r] = y >= 0 && y < H;
-    rows[r] = in_off + ci * CS + y * W;
-  }
+  tile_rows(in_off + ci * CS, yb, dil, H, W, rows, inside);
   float16 t[6][8];
 #pragma unroll
   for (int s = 0; s < 8; ++s) {
@@ -158,15 +181,7 @@ static inline __attribute__((always_inline)) void input_tile(__global const stor
     const float16 c5 = TAP(t[k][4], t[k][5], t[k][6], t[k][7], 1);
     float16 u0, u1, u2, u3, u4, u5;
     BT6(c0, c1, c2, c3, c4, c5, u0, u1, u2, u3, u4, u5);
-    // Aligned vector stores (the host keeps the workspace 64-byte aligned): vstore16 is split into
-    // three narrower stores by PoCL's LLVM.
-    __global float16* vq = (__global float16*)vp + k * 6 * (VPS / 16);
-    vq[0] = u0;
-    vq[VPS / 16] = u1;
-    vq[2 * (VPS / 16)] = u2;
-    vq[3 * (VPS / 16)] = u3;
-    vq[4 * (VPS / 16)] = u4;
-    vq[5 * (VPS / 16)] = u5;
+    STORE6(float16, vp, k, VPS, u0, u1, u2, u3, u4, u5);
   }
 }
 
@@ -181,14 +196,14 @@ static inline __attribute__((always_inline)) void input_tile(__global const stor
 // after the column transform (which does not mix lanes, so this equals zeroing the pixels; a load inside
 // the tensor may read a neighbouring row's pixels, which the mask drops). The arithmetic per element is
 // input_tile's: the same V to the last bit.
-static __attribute__((noinline)) float8 load8_lanes(const __global storage_t* in, int idx, int x0, int W) {
-  float t[8];
-  for (int i = 0; i < 8; ++i) t[i] = (x0 + i >= 0 && x0 + i < W) ? SLOAD(idx + i, in) : 0.0f;
-  return vload8(0, t);
-}
+// 8 pixels from in[idx], unmasked; lane by lane (zero outside [0, W)) where the load would leave the tensor.
 static inline __attribute__((always_inline)) float8 load8(const __global storage_t* in, int idx, int x0, int W, int lo,
                                                           int hi) {
-  if (idx < lo || idx + 8 > hi) return load8_lanes(in, idx, x0, W);
+  if (idx < lo || idx + 8 > hi) {
+    float t[8];
+    load_lanes(in, idx, x0, W, 8, t);
+    return vload8(0, t);
+  }
   return SLOADN(8, 0, in + idx);
 }
 
@@ -200,12 +215,7 @@ static inline __attribute__((always_inline)) void input_tile8(__global const sto
   const int xb = g * 64 + h * 32 - pad;
   int rows[6];
   bool inside[6];
-#pragma unroll
-  for (int r = 0; r < 6; ++r) {
-    const int y = yb + r * dil;
-    inside[r] = y >= 0 && y < H;
-    rows[r] = in_off + ci * CS + y * W;
-  }
+  tile_rows(in_off + ci * CS, yb, dil, H, W, rows, inside);
   const bool all_rows = inside[0] && inside[5];  // rows yb .. yb + 5 * dil
   const int8 lane = (int8)(0, 1, 2, 3, 4, 5, 6, 7);
   float8 tt[6][5];
@@ -250,13 +260,7 @@ static inline __attribute__((always_inline)) void input_tile8(__global const sto
     }
     float8 u0, u1, u2, u3, u4, u5;
     BT6T(float8, c0, c1, c2, c3, c4, c5, u0, u1, u2, u3, u4, u5);
-    __global float8* vq = (__global float8*)vp + k * 6 * (VPS / 8);
-    vq[0] = u0;
-    vq[VPS / 8] = u1;
-    vq[2 * (VPS / 8)] = u2;
-    vq[3 * (VPS / 8)] = u3;
-    vq[4 * (VPS / 8)] = u4;
-    vq[5 * (VPS / 8)] = u5;
+    STORE6(float8, vp, k, VPS, u0, u1, u2, u3, u4, u5);
   }
 }
 #endif

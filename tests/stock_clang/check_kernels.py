@@ -13,7 +13,7 @@ nor emitted, e.g. a plain C99 `inline` definition) fails the check, as does any 
 
 For each GPU-class variant the private memory per work-item is printed: the .local depot of the nvptx
 -O2 build (what a CUDA-class GPU spills to off-chip memory), per kernel; --private-budget B fails a
-kernel above B bytes.
+kernel above B bytes, except the kernels the GPU class never runs (CPU_CLASS_ONLY).
 
   check_kernels.py --kernels DIR --variants FILE [--gpu-variants FILE] [--clang clang-14]
                    [--jobs N] [--private-budget BYTES]
@@ -48,6 +48,13 @@ TARGETS = [
     ("x86_64-haswell", ["-target", "x86_64-unknown-linux-gnu", "-march=haswell"], ["-O2"]),
     ("x86_64-skylake-avx512", ["-target", "x86_64-unknown-linux-gnu", "-march=skylake-avx512"], ["-O2"]),
 ]
+
+
+# Kernels that a GPU-class program holds but the GPU class never runs (their op kind's runs_on is the CPU
+# class only): their private memory is printed, not held to the budget.
+CPU_CLASS_ONLY = {
+    "wino3d_gemm_output": "Conv3dWinograd runs in the CPU class only; its file holds the 2D GEMM the GPU class runs",
+}
 
 
 def read_variants(path):
@@ -99,6 +106,8 @@ def nvptx_private_bytes(args, tmp, program, options):
             if m:
                 current = m.group(1)
                 sizes[current] = 0
+            elif re.match(r"\s*\.(?:visible\s+|weak\s+)?\.func\b", line):
+                current = None  # a (noinline) function's depot is its own, not the kernel's above it
             m = re.search(r"\.local\s+\.align\s+\d+\s+\.b8\s+__local_depot\d+\[(\d+)\]", line)
             if m and current:
                 sizes[current] = int(m.group(1))
@@ -142,7 +151,9 @@ def main():
                 continue  # the failure is reported above
             for kernel, b in sorted(s.items()):
                 flag = ""
-                if args.private_budget and b > args.private_budget:
+                if kernel in CPU_CLASS_ONLY:
+                    flag = "  (not budgeted: %s)" % CPU_CLASS_ONLY[kernel]
+                elif args.private_budget and b > args.private_budget:
                     over += 1
                     flag = "  OVER the %d-byte budget" % args.private_budget
                 print("gpu-class private memory: %s.cl %s '%s': %d bytes per work-item%s" %

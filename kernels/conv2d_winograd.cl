@@ -186,16 +186,6 @@ static inline __attribute__((always_inline)) void input_tile(__global const stor
 }
 
 #if WIN_LANES == 8
-// The same transform for 8 tiles (half h of group g: its tiles 8h..8h+7, pixels 32h.. of the group) in
-// float8 vectors, for CPUs whose registers hold 8 floats (AVX2: 16 of them), where input_tile's 6 x 8
-// float16 column transforms (96 registers) went through the stack on every use (perf: ~60% of its samples
-// on spill loads and stores). Here 5 pixel vectors (40 pixels: the 8 tiles' 6 x 6 windows for either
-// dilation) take the column transform (30 float8), then each row k is deinterleaved into the 6 tile
-// columns and row-transformed into positions 6k..6k+5. A slot inside the row with all six rows inside the
-// input loads plain vectors; the others take the checked loads and have their lanes outside [0, W) zeroed
-// after the column transform (which does not mix lanes, so this equals zeroing the pixels; a load inside
-// the tensor may read a neighbouring row's pixels, which the mask drops). The arithmetic per element is
-// input_tile's: the same V to the last bit.
 // 8 pixels from in[idx], unmasked; lane by lane (zero outside [0, W)) where the load would leave the tensor.
 static inline __attribute__((always_inline)) float8 load8(const __global storage_t* in, int idx, int x0, int W, int lo,
                                                           int hi) {
@@ -207,6 +197,16 @@ static inline __attribute__((always_inline)) float8 load8(const __global storage
   return SLOADN(8, 0, in + idx);
 }
 
+// The same transform for 8 tiles (half h of group g: its tiles 8h..8h+7, pixels 32h.. of the group) in
+// float8 vectors, for CPUs whose registers hold 8 floats (AVX2: 16 of them), where input_tile's 6 x 8
+// float16 column transforms (96 registers) went through the stack on every use (perf: ~60% of its samples
+// on spill loads and stores). Here 5 pixel vectors (40 pixels: the 8 tiles' 6 x 6 windows for either
+// dilation) take the column transform (30 float8), then each row k is deinterleaved into the 6 tile
+// columns and row-transformed into positions 6k..6k+5. A slot inside the row with all six rows inside the
+// input loads plain vectors; the others take the checked loads and have their lanes outside [0, W) zeroed
+// after the column transform (which does not mix lanes, so this equals zeroing the pixels; a load inside
+// the tensor may read a neighbouring row's pixels, which the mask drops). The arithmetic per element is
+// input_tile's: the same V to the last bit.
 static inline __attribute__((always_inline)) void input_tile8(__global const storage_t* in, int in_off, __global float* vp,
                                                               int cin, int H, int W, int pad, int dil, int g, int h,
                                                               int ty, int y0, int ci, int VPS, int CS) {
@@ -222,16 +222,14 @@ static inline __attribute__((always_inline)) void input_tile8(__global const sto
 #pragma unroll
   for (int s = 0; s < 5; ++s) {
     const int x = xb + s * 8;
+    // Plain vector loads where all six rows are inside the input and the slot inside the row.
+    const bool plain = all_rows && x >= 0 && x + 8 <= W;
     float8 d[6];
-    if (all_rows && x >= 0 && x + 8 <= W) {
-      // All six rows inside the input and the slot inside the row: plain vector loads.
 #pragma unroll
-      for (int r = 0; r < 6; ++r) d[r] = SLOADN(8, 0, in + rows[r] + x);
-      BT6T(float8, d[0], d[1], d[2], d[3], d[4], d[5], tt[0][s], tt[1][s], tt[2][s], tt[3][s], tt[4][s], tt[5][s]);
-    } else {
-#pragma unroll
-      for (int r = 0; r < 6; ++r) d[r] = inside[r] ? load8(in, rows[r] + x, x, W, lo, hi) : (float8)(0.0f);
-      BT6T(float8, d[0], d[1], d[2], d[3], d[4], d[5], tt[0][s], tt[1][s], tt[2][s], tt[3][s], tt[4][s], tt[5][s]);
+    for (int r = 0; r < 6; ++r)
+      d[r] = plain ? SLOADN(8, 0, in + rows[r] + x) : inside[r] ? load8(in, rows[r] + x, x, W, lo, hi) : (float8)(0.0f);
+    BT6T(float8, d[0], d[1], d[2], d[3], d[4], d[5], tt[0][s], tt[1][s], tt[2][s], tt[3][s], tt[4][s], tt[5][s]);
+    if (!plain) {
       const int8 xs = (int8)(x) + lane;
       const int8 keep = (xs >= 0) & (xs < W);
 #pragma unroll

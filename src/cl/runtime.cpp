@@ -318,15 +318,15 @@ cl::Kernel Runtime::kernel(const std::string& program, const std::string& kernel
       if (log.find_first_not_of(" \n\r\t") != std::string::npos)
         std::fprintf(stderr, "build log of %s.cl '%s':\n%s\n", program.c_str(), opts.c_str(), log.c_str());
     }
-    if (!program_log_.empty()) {  // tests/stock_clang: every variant built, to compile again with stock clang
-      std::ofstream log(program_log_, std::ios::app);
-      log << program << '\t' << options << '\n';
-    }
     it = programs_.emplace(key, prog).first;
   }
   cl_int err = CL_SUCCESS;
   cl::Kernel k(it->second, kernel_name.c_str(), &err);
   check(err, "clCreateKernel(" + kernel_name + ")");
+  if (!program_log_.empty()) {  // tests/stock_clang: every variant and kernel, to compile again with stock clang
+    std::ofstream log(program_log_, std::ios::app);
+    log << program << '\t' << options << '\t' << kernel_name << '\n';
+  }
   return k;
 }
 

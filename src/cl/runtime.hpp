@@ -157,7 +157,7 @@ class Runtime {
   int inject_from_ = 1, inject_count_ = 0;  // fail from the inject_from_-th launch of that label on
   std::function<void()> cold_build_hook_;
   bool trace_ = false;  // PSMNET_TRACE_BUILDS: time each program build and each first enqueue on stderr
-  std::string program_log_;  // PSMNET_PROGRAM_LOG: a file that gets "program<TAB>options" per program built
+  std::string program_log_;  // PSMNET_PROGRAM_LOG: a file that gets "program<TAB>options<TAB>kernel" per kernel made
   std::set<std::string> traced_;
   CompileShare share_;
   std::map<cl_program, std::string> program_keys_;  // "program.cl options" of each program built here

@@ -13,12 +13,13 @@ nor emitted, e.g. a plain C99 `inline` definition) fails the check, as does any 
 
 For each GPU-class variant the private memory per work-item is printed: the .local depot of the nvptx
 -O2 build (what a CUDA-class GPU spills to off-chip memory), per kernel; --private-budget B fails a
-kernel above B bytes, except the kernels the GPU class never runs (CPU_CLASS_ONLY).
+kernel above B bytes. Only the kernels the GPU class makes count: a program may hold others (the CPU-class
+form Conv3dWinograd's wino3d_gemm_output shares conv2d_winograd.cl with the 2D GEMM).
 
   check_kernels.py --kernels DIR --variants FILE [--gpu-variants FILE] [--clang clang-14]
                    [--jobs N] [--private-budget BYTES]
 
-FILE: one "program<TAB>options" line per variant (PSMNET_PROGRAM_LOG); duplicates are ignored.
+FILE: one "program<TAB>options<TAB>kernel" line per kernel made (PSMNET_PROGRAM_LOG); duplicates are ignored.
 Exit 0 when every compile passes, 1 when any fails (each failure printed with its command and output),
 2 on bad arguments.
 """
@@ -50,24 +51,20 @@ TARGETS = [
 ]
 
 
-# Kernels that a GPU-class program holds but the GPU class never runs (their op kind's runs_on is the CPU
-# class only): their private memory is printed, not held to the budget.
-CPU_CLASS_ONLY = {
-    "wino3d_gemm_output": "Conv3dWinograd runs in the CPU class only; its file holds the 2D GEMM the GPU class runs",
-}
-
-
 def read_variants(path):
-    out = []
+    """[(program, options)] in first-seen order, and {(program, options): {kernels made from it}}."""
+    out, kernels = [], {}
     with open(path, encoding="utf-8") as f:
         for line in f:
             line = line.rstrip("\n")
             if not line:
                 continue
-            program, _, options = line.partition("\t")
-            if (program, options) not in out:
+            program, options, kernel = line.split("\t")
+            if (program, options) not in kernels:
                 out.append((program, options))
-    return out
+                kernels[(program, options)] = set()
+            kernels[(program, options)].add(kernel)
+    return out, kernels
 
 
 def compile_one(args, tmp, program, options, target, opt):
@@ -128,8 +125,8 @@ def main():
         if subprocess.run(["sh", "-c", "command -v " + shlex.quote(tool)], capture_output=True).returncode != 0:
             print("SKIPPED: %s not found (scripts/install-deps.sh installs clang-14)" % tool)
             return 77
-    variants = read_variants(args.variants)
-    gpu = read_variants(args.gpu_variants) if args.gpu_variants else []
+    variants, _ = read_variants(args.variants)
+    gpu, gpu_kernels = read_variants(args.gpu_variants) if args.gpu_variants else ([], {})
     every = variants + [v for v in gpu if v not in variants]
     if not every:
         print("check_kernels: no variants in %s" % args.variants, file=sys.stderr)
@@ -150,10 +147,10 @@ def main():
             if s is None:
                 continue  # the failure is reported above
             for kernel, b in sorted(s.items()):
+                if kernel not in gpu_kernels[(program, options)]:
+                    continue  # in the program but never made in the GPU class (e.g. a CPU-class form's kernel)
                 flag = ""
-                if kernel in CPU_CLASS_ONLY:
-                    flag = "  (not budgeted: %s)" % CPU_CLASS_ONLY[kernel]
-                elif args.private_budget and b > args.private_budget:
+                if args.private_budget and b > args.private_budget:
                     over += 1
                     flag = "  OVER the %d-byte budget" % args.private_budget
                 print("gpu-class private memory: %s.cl %s '%s': %d bytes per work-item%s" %

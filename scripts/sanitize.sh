@@ -26,5 +26,6 @@ start=$(date +%s)
 "$B/tests/psmnet_tests" "$TAGS" --durations no
 echo "sanitize: $TAGS clean under ASan+UBSan+LSan in $(( $(date +%s) - start )) s"
 start=$(date +%s)
-ctest --test-dir "$B" -L oclgrind --output-on-failure
+# The two Oclgrind runs (CPU and GPU class) at once: each is one single-threaded process.
+ctest --test-dir "$B" -L oclgrind --output-on-failure -j2
 echo "sanitize: the oclgrind label in $(( $(date +%s) - start )) s"

@@ -134,3 +134,9 @@ add_test(NAME stock_clang.kernels
          COMMAND sh ${CMAKE_CURRENT_SOURCE_DIR}/stock_clang/run.sh $<TARGET_FILE:psmnet-cl>
                  ${PROJECT_SOURCE_DIR}/kernels ${CMAKE_CURRENT_SOURCE_DIR}/data)
 set_tests_properties(stock_clang.kernels PROPERTIES LABELS stock_clang TIMEOUT 1200 SKIP_RETURN_CODE 77)
+
+# COST (seconds of a cold run on a 2-core CI machine, measured): a fresh clone has no CTest cost data, so
+# without it `ctest -j2` would start these long single tests last, after the ~280 short ones, and leave one
+# core idle at the end; with it they start first and the short tests fill in around them.
+set_tests_properties(stock_clang.kernels intel.kernel gpu_class.conformance PROPERTIES COST 150)
+set_tests_properties(gpu_class.golden intel.golden PROPERTIES COST 40)

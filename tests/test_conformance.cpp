@@ -1,5 +1,6 @@
 // One conformance test per op with weights, over every form of the op that runs on this device and every
-// tile `tune` would try for it (model::form_candidates): each made through its ops::OpKind as the loader
+// tile `tune` would try for it (model::form_candidates; a case's fp16 and in-place repeats, and a second
+// runtime, take a covering subset of them: Tiles below): each made through its ops::OpKind as the loader
 // makes it, validated and enqueued on one node of a small graph, against the op's host reference (the one
 // selftest uses, src/selftest/references). A new form, or a new tile of a form, is covered here without a
 // test of its own. The output is a channel slice of a bigger tensor each time; cases add a residual, the
@@ -8,7 +9,9 @@
 // sizes Oclgrind checks in seconds (races, out-of-bounds accesses).
 #include <catch2/catch.hpp>
 
+#include <cstdlib>
 #include <map>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -137,11 +140,31 @@ LayerSpec layer_of_forms(const Case& c) {
   return spec;
 }
 
-enum class Tiles { Every, DefaultOnly };
+// Every: each candidate tile. Covering: the default and then each candidate that gives some field a value no
+// earlier one gave it, so every value of every field runs at least once (about a fifth of the candidates):
+// a case's fp16 and in-place repeats, and every case on a second runtime (PSMNET_TEST_DEVICE, the CTest
+// label "intel"), where the tiles' code has run in full on PoCL already and each program is a compile of
+// about 2 s, most of the CI time. DefaultOnly: the default tile (Oclgrind).
+enum class Tiles { Every, Covering, DefaultOnly };
+
+std::vector<nlohmann::json> covering(const std::vector<nlohmann::json>& all) {
+  std::set<std::pair<std::string, std::string>> given;
+  std::vector<nlohmann::json> out;
+  for (const nlohmann::json& t : all) {
+    bool adds = out.empty();
+    for (auto f = t.begin(); f != t.end(); ++f) adds = given.insert({f.key(), f.value().dump()}).second || adds;
+    if (adds) out.push_back(t);
+  }
+  return out;
+}
+
+// The variant cases of an op (another storage, in place): the covering tiles; on a second runtime, all cases.
+Tiles variant() { return Tiles::Covering; }
+Tiles first() { return std::getenv("PSMNET_TEST_DEVICE") ? Tiles::Covering : Tiles::Every; }
 
 // Every form of the case's op that a layer like it may run on this device, each with every candidate tile
 // (or its default only), then the shapes each form must refuse.
-void check_every_form(const Case& c, Tiles which = Tiles::Every) {
+void check_every_form(const Case& c, Tiles which) {
   auto& rt = test::runtime();
   const LayerSpec spec = layer_of_forms(c);
   std::size_t nw = 1;
@@ -184,6 +207,7 @@ void check_every_form(const Case& c, Tiles which = Tiles::Every) {
     const double tol = form == spec.type ? 2e-5 : 1e-4;
     std::vector<nlohmann::json> candidates = model::form_candidates(rt.info(), spec, form);
     if (which == Tiles::DefaultOnly) candidates.resize(1);
+    if (which == Tiles::Covering) candidates = covering(candidates);
     for (const nlohmann::json& tiles : candidates) {
       if (kind.choice_field() && !tiles.value(kind.choice_field(), true)) continue;  // the first form: above
       const nlohmann::json fields = model::without_choice(kind, tiles);
@@ -227,52 +251,52 @@ void check_every_form(const Case& c, Tiles which = Tiles::Every) {
       CHECK_THROWS_AS(op->validate(ops::NodeIo{g, n, bad}), Error);
     }
   }
-  CHECK(ran >= (which == Tiles::Every ? 2 : 1));  // the default tile and, tuned, another of some form
+  CHECK(ran >= (which == Tiles::DefaultOnly ? 1 : 2));  // the default tile and, tuned, another of some form
 }
 
 }  // namespace
 
 TEST_CASE("conformance: conv2d in every form and tile equals the reference", "[conformance][conv2d][kernel]") {
   // 64 input channels: the 3x3 stride-1 convs also run as Winograd (dilation 1 and 2).
-  check_every_form({layer(OpType::Conv2d, 64, 24, 3, 1, 1, true), 1, 11, 19, true});
-  check_every_form({layer(OpType::Conv2d, 64, 16, 3, 1, 2, false), 1, 10, 21});
-  check_every_form({layer(OpType::Conv2d, 5, 12, 3, 2, 1, true), 1, 13, 17});
-  check_every_form({layer(OpType::Conv2d, 32, 8, 1, 1, 1, false), 1, 7, 9, true});
-  check_every_form(in_place({layer(OpType::Conv2d, 64, 32, 3, 1, 1, true), 1, 9, 13}));
+  check_every_form({layer(OpType::Conv2d, 64, 24, 3, 1, 1, true), 1, 11, 19, true}, first());
+  check_every_form({layer(OpType::Conv2d, 64, 16, 3, 1, 2, false), 1, 10, 21}, first());
+  check_every_form({layer(OpType::Conv2d, 5, 12, 3, 2, 1, true), 1, 13, 17}, first());
+  check_every_form({layer(OpType::Conv2d, 32, 8, 1, 1, 1, false), 1, 7, 9, true}, first());
+  check_every_form(in_place({layer(OpType::Conv2d, 64, 32, 3, 1, 1, true), 1, 9, 13}), variant());
 }
 
 TEST_CASE("conformance: conv3d in every form and tile equals the reference", "[conformance][conv3d][kernel]") {
   // 32 -> 32 stride 1: also the 3D Winograd on a CPU-class device.
-  check_every_form({layer(OpType::Conv3d, 32, 32, 3, 1, 1, true), 5, 6, 10, true});
-  check_every_form({layer(OpType::Conv3d, 16, 24, 3, 2, 1, true), 6, 7, 9});
-  check_every_form({layer(OpType::Conv3d, 32, 1, 3, 1, 1, false), 4, 6, 8});  // a head
+  check_every_form({layer(OpType::Conv3d, 32, 32, 3, 1, 1, true), 5, 6, 10, true}, first());
+  check_every_form({layer(OpType::Conv3d, 16, 24, 3, 2, 1, true), 6, 7, 9}, first());
+  check_every_form({layer(OpType::Conv3d, 32, 1, 3, 1, 1, false), 4, 6, 8}, first());  // a head
 }
 
 TEST_CASE("conformance: conv3d in place and in fp16 storage equals the reference", "[conformance][conv3d][fp16][kernel]") {
   const Case hourglass{layer(OpType::Conv3d, 32, 32, 3, 1, 1, true), 4, 5, 9, true};
-  check_every_form(stored(hourglass, Storage::Half, Storage::Half));
-  check_every_form(in_place(stored(hourglass, Storage::Half, Storage::Half)));
-  check_every_form(stored({layer(OpType::Conv3d, 16, 32, 3, 2, 1, true), 6, 5, 8}, Storage::Half, Storage::Half));
+  check_every_form(stored(hourglass, Storage::Half, Storage::Half), variant());
+  check_every_form(in_place(stored(hourglass, Storage::Half, Storage::Half)), variant());
+  check_every_form(stored({layer(OpType::Conv3d, 16, 32, 3, 2, 1, true), 6, 5, 8}, Storage::Half, Storage::Half), variant());
   // The classifiers' last conv with fp16 storage: half input, float cost added in place (the graph's plan).
   const Case head{layer(OpType::Conv3d, 32, 1, 3, 1, 1, false), 4, 6, 8};
-  check_every_form(in_place(stored(head, Storage::Half, Storage::Float)));
-  check_every_form(in_place(head));
+  check_every_form(in_place(stored(head, Storage::Half, Storage::Float)), variant());
+  check_every_form(in_place(head), variant());
 }
 
 TEST_CASE("conformance: the cost-volume conv in every form and tile equals the reference",
           "[conformance][cost_volume_split][kernel]") {
   Case c{layer(OpType::CostVolumeConv3d, 16, 8, 3, 1, 1, true), 1, 6, 20};
   c.disparities = 5;
-  check_every_form(c);
-  check_every_form(stored(c, Storage::Float, Storage::Half));  // the graph's, with fp16 storage
-  check_every_form(stored(c, Storage::Half, Storage::Half));   // half features: the direct conv only
+  check_every_form(c, first());
+  check_every_form(stored(c, Storage::Float, Storage::Half), variant());  // the graph's, with fp16 storage
+  check_every_form(stored(c, Storage::Half, Storage::Half), variant());   // half features: the direct conv only
 }
 
 TEST_CASE("conformance: deconv3d in every tile equals the reference", "[conformance][deconv3d][kernel]") {
-  check_every_form({layer(OpType::Deconv3d, 16, 8, 3, 2, 1, true), 3, 4, 5, true});
-  check_every_form({layer(OpType::Deconv3d, 8, 16, 3, 2, 1, false), 2, 3, 7});
-  check_every_form(stored({layer(OpType::Deconv3d, 16, 8, 3, 2, 1, true), 3, 4, 5, true}, Storage::Half, Storage::Half));
-  check_every_form(in_place({layer(OpType::Deconv3d, 16, 16, 3, 2, 1, true), 2, 3, 4}));
+  check_every_form({layer(OpType::Deconv3d, 16, 8, 3, 2, 1, true), 3, 4, 5, true}, first());
+  check_every_form({layer(OpType::Deconv3d, 8, 16, 3, 2, 1, false), 2, 3, 7}, first());
+  check_every_form(stored({layer(OpType::Deconv3d, 16, 8, 3, 2, 1, true), 3, 4, 5, true}, Storage::Half, Storage::Half), variant());
+  check_every_form(in_place({layer(OpType::Deconv3d, 16, 16, 3, 2, 1, true), 2, 3, 4}), variant());
 }
 
 TEST_CASE("conformance: every form's default tile at Oclgrind's sizes", "[conformance][oclgrind]") {

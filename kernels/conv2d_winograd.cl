@@ -185,6 +185,75 @@ static inline __attribute__((always_inline)) void input_tile(__global const stor
   }
 }
 
+#if defined(__AVX512F__) && WIN_LANES == 16
+// 16 pixels from in[idx], unmasked; lane by lane (zero outside [0, W)) where the load would leave the tensor.
+static inline __attribute__((always_inline)) float16 load16(const __global storage_t* in, int idx, int x0, int W, int lo,
+                                                            int hi) {
+  if (idx < lo || idx + 16 > hi) {
+    float t[16];
+    load_lanes(in, idx, x0, W, 16, t);
+    return vload16(0, t);
+  }
+  return SLOADN(16, 0, in + idx);
+}
+
+// input_tile on AVX-512 (32 zmm registers), where its 6 x 8 float16 column transforms (48) went through
+// the stack: the column transform on 5 pixel vectors only (80 pixels hold the 16 tiles' windows for either
+// dilation; 30 registers), the border lanes masked after it as in input_tile8. Tile columns 4 and 5 are
+// columns 0 and 1 of the tile dil further on (tile l's pixel 4 * dil is tile l + dil's first, for either
+// lattice), so each is column 0 or 1 moved down by dil lanes with the last dil lanes from the fifth vector:
+// one two-source permute. Three fewer slots of loads and column transforms per group; the same V to the
+// last bit (the arithmetic per element is input_tile's).
+static inline __attribute__((always_inline)) void input_tile16(__global const storage_t* in, int in_off,
+                                                               __global float* vp, int cin, int H, int W, int pad,
+                                                               int dil, int g, int ty, int y0, int ci, int VPS,
+                                                               int CS) {
+  const int lo = in_off, hi = in_off + (cin - 1) * CS + H * W;
+  const int yb = y0 + (ty / dil) * 4 * dil + ty % dil - pad;
+  const int xb = g * 64 - pad;
+  int rows[6];
+  bool inside[6];
+  tile_rows(in_off + ci * CS, yb, dil, H, W, rows, inside);
+  const bool all_rows = inside[0] && inside[5];
+  const int16 lane = (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  float16 tt[6][5];
+#pragma unroll
+  for (int s = 0; s < 5; ++s) {
+    const int x = xb + s * 16;
+    const bool plain = all_rows && x >= 0 && x + 16 <= W;
+    float16 d[6];
+#pragma unroll
+    for (int r = 0; r < 6; ++r)
+      d[r] = plain ? SLOADN(16, 0, in + rows[r] + x) : inside[r] ? load16(in, rows[r] + x, x, W, lo, hi) : (float16)(0.0f);
+    BT6(d[0], d[1], d[2], d[3], d[4], d[5], tt[0][s], tt[1][s], tt[2][s], tt[3][s], tt[4][s], tt[5][s]);
+    if (!plain) {
+      const int16 xs = (int16)(x) + lane;
+      const int16 keep = (xs >= 0) & (xs < W);
+#pragma unroll
+      for (int k = 0; k < 6; ++k) tt[k][s] = select((float16)(0.0f), tt[k][s], keep);
+    }
+  }
+  const int16 tap_mask = dil == 1 ? (int16)(0, 4, 8, 12, 16, 20, 24, 28, 0, 4, 8, 12, 16, 20, 24, 28)
+                                  : (int16)(0, 1, 8, 9, 16, 17, 24, 25, 0, 1, 8, 9, 16, 17, 24, 25);
+  // Lane i: lane i + dil of the column, the last dil lanes from the fifth vector (its pixels 64.. for
+  // column 4, 64 + dil.. for column 5).
+  const int16 next4 = lane + dil, next5 = next4 + select((int16)(0), (int16)(dil), lane >= 16 - dil);
+#pragma unroll
+  for (int k = 0; k < 6; ++k) {
+    const float16* t = tt[k];
+    const float16 c0 = TAP(t[0], t[1], t[2], t[3], 0);
+    const float16 c1 = TAP(t[0], t[1], t[2], t[3], 1);
+    const float16 c2 = TAP(t[0], t[1], t[2], t[3], 2);
+    const float16 c3 = TAP(t[0], t[1], t[2], t[3], 3);
+    const float16 c4 = perm2(c0, next4, t[4]);
+    const float16 c5 = perm2(c1, next5, t[4]);
+    float16 u0, u1, u2, u3, u4, u5;
+    BT6(c0, c1, c2, c3, c4, c5, u0, u1, u2, u3, u4, u5);
+    STORE6(float16, vp, k, VPS, u0, u1, u2, u3, u4, u5);
+  }
+}
+#endif
+
 #if WIN_LANES == 8
 // 8 pixels from in[idx], unmasked; lane by lane (zero outside [0, W)) where the load would leave the tensor.
 static inline __attribute__((always_inline)) float8 load8(const __global storage_t* in, int idx, int x0, int W, int lo,
@@ -282,6 +351,8 @@ __kernel void wino_input(__global const storage_t* restrict in, int in_off, __gl
   // Both halves in one work-item, so that its 64-byte lines of V are written by one core.
 #pragma nounroll
   for (int h = 0; h < 2; ++h) input_tile8(in, in_off, vp + h * 8, cin, H, W, pad, dil, g, h, ty, y0, ci, PS, CS);
+#elif defined(__AVX512F__)
+  input_tile16(in, in_off, vp, cin, H, W, pad, dil, g, ty, y0, ci, PS, CS);
 #else
   input_tile(in, in_off, vp, cin, H, W, pad, dil, g, ty, y0, ci, PS, CS);
 #endif

@@ -19,7 +19,8 @@
 // out of 64 contiguous pixels is a stride-4 deinterleave (dilation 1) or a pairwise one (2): permutes
 // with a mask chosen by the dilation (TAP, IL). The tile dimension is padded per tile row to TWP = 16 * TWG.
 // With -DWIN_LANES=8 (CPUs with 8-float registers) wino_input takes each group as two halves of 8 tiles in
-// float8 vectors (input_tile8): the same V, bit for bit.
+// float8 vectors (input_tile8); on AVX-512 the 16-lane form is input_tile16 (5 pixel vectors): the same V,
+// bit for bit.
 //
 // Workspace layout (floats): V = [36][cin][RS], M = [36][COUTP][RS], rows of TP = TH * TWP tiles (a
 // multiple of 16) padded to RS floats; the p planes are VPS (MPS) floats apart. The host pads RS, VPS and

@@ -87,6 +87,21 @@ static inline __attribute__((always_inline)) float16 load_px(const __global stor
   return select((float16)(0.0f), SLOADN(16, 0, in + idx), (x >= 0) & (x < W));
 }
 
+// load8, load16: N pixels from in[idx], unmasked (the 5-vector forms mask after their column transform);
+// lane by lane (zero outside [0, W)) where the load would leave the tensor.
+#define DEFINE_LOAD(N)                                                                                   \
+  static inline __attribute__((always_inline)) float##N load##N(const __global storage_t* in, int idx, int x0, \
+                                                                int W, int lo, int hi) {                 \
+    if (idx < lo || idx + N > hi) {                                                                      \
+      float t[N];                                                                                        \
+      load_lanes(in, idx, x0, W, N, t);                                                                  \
+      return vload##N(0, t);                                                                             \
+    }                                                                                                    \
+    return SLOADN(N, 0, in + idx);                                                                       \
+  }
+DEFINE_LOAD(8)
+DEFINE_LOAD(16)
+
 // Tap c (0..3) of 16 tiles from the pixel vectors S0..S3 (64 consecutive pixels): tile l = 4j + m starts
 // at pixel 16j + f(m), f(m) = (m / dil) * 4 * dil + m % dil (the dilated lattice within 16 pixels), so lane
 // l is S_j[f(m) + c * dil]: a stride-4 deinterleave for dilation 1, a pairwise one for 2. On AVX-512 two
@@ -187,17 +202,6 @@ static inline __attribute__((always_inline)) void input_tile(__global const stor
 }
 
 #if defined(__AVX512F__) && WIN_LANES == 16
-// 16 pixels from in[idx], unmasked; lane by lane (zero outside [0, W)) where the load would leave the tensor.
-static inline __attribute__((always_inline)) float16 load16(const __global storage_t* in, int idx, int x0, int W, int lo,
-                                                            int hi) {
-  if (idx < lo || idx + 16 > hi) {
-    float t[16];
-    load_lanes(in, idx, x0, W, 16, t);
-    return vload16(0, t);
-  }
-  return SLOADN(16, 0, in + idx);
-}
-
 // input_tile on AVX-512 (32 zmm registers), where its 6 x 8 float16 column transforms (48) went through
 // the stack: the column transform on 5 pixel vectors only (80 pixels hold the 16 tiles' windows for either
 // dilation; 30 registers), the border lanes masked after it as in input_tile8. Tile columns 4 and 5 are
@@ -256,17 +260,6 @@ static inline __attribute__((always_inline)) void input_tile16(__global const st
 #endif
 
 #if WIN_LANES == 8
-// 8 pixels from in[idx], unmasked; lane by lane (zero outside [0, W)) where the load would leave the tensor.
-static inline __attribute__((always_inline)) float8 load8(const __global storage_t* in, int idx, int x0, int W, int lo,
-                                                          int hi) {
-  if (idx < lo || idx + 8 > hi) {
-    float t[8];
-    load_lanes(in, idx, x0, W, 8, t);
-    return vload8(0, t);
-  }
-  return SLOADN(8, 0, in + idx);
-}
-
 // The same transform for 8 tiles (half h of group g: its tiles 8h..8h+7, pixels 32h.. of the group) in
 // float8 vectors, for CPUs whose registers hold 8 floats (AVX2: 16 of them), where input_tile's 6 x 8
 // float16 column transforms (96 registers) went through the stack on every use (perf: ~60% of its samples

@@ -1,9 +1,11 @@
 // End to end against the PyTorch reference (../shared/fixtures, copied to tests/data for the small
 // cases): disparity, the 1/4-resolution features of both images, and the final cost before upsampling.
 #include <catch2/catch.hpp>
+
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <map>
 #include <opencv2/imgcodecs.hpp>
 
 #include <nlohmann/json.hpp>
@@ -166,8 +168,9 @@ TEST_CASE("sh_full fp16-storage: the whole Middlebury pair within 2e-2 px mean a
 }
 
 // Every tile set on every machine: each CPU entry of the shipped database (`pocl-avx2`, which an AVX2 CPU
-// under PoCL gets by default, and `intel-cpu-avx2`, Intel's runtime's on AVX2) and the built-in defaults
-// (which an AVX-512 CPU gets), whatever this host matches.
+// under PoCL gets by default, `intel-cpu-avx2`, Intel's runtime's on AVX2, and `pocl-avx512-amd`, an AMD
+// AVX-512 CPU's under PoCL for the classes it holds) and the built-in defaults (which other AVX-512 CPUs
+// get), whatever this host matches.
 TEST_CASE("sh_small: the shipped CPU tiles and the built-in tiles all equal the reference", "[golden][tiles]") {
   const Case c{"sh_small", "psmnet_stackhourglass_seed1.tar", "crop_left.png", "crop_right.png", 64, false};
   test::TempDir t;
@@ -182,10 +185,16 @@ TEST_CASE("sh_small: the shipped CPU tiles and the built-in tiles all equal the 
                       Catch::Contains("pocl-avx2") && Catch::Contains("private-memory budget"));
   } else {
     std::vector<std::string> cpu_entries;
+    std::map<std::string, std::size_t> classes;  // by entry: its layer classes
     const nlohmann::json database = nlohmann::json::parse(model::tile_database_text());
     for (const auto& e : database.at("entries"))
-      if (e.at("match").value("device_class", "") == "cpu") cpu_entries.push_back(e.at("name"));
-    CHECK(cpu_entries == std::vector<std::string>{"pocl-avx2", "intel-cpu-avx2"});
+      if (e.at("match").value("device_class", "") == "cpu") {
+        cpu_entries.push_back(e.at("name"));
+        classes[e.at("name")] = e.at("tiles").size();
+      }
+    CHECK(cpu_entries == std::vector<std::string>{"pocl-avx2", "intel-cpu-avx2", "pocl-avx512-amd"});
+    CHECK(classes["pocl-avx2"] == 22);  // every layer class of the stacked hourglass
+    CHECK(classes["intel-cpu-avx2"] == 22);
     for (const std::string& name : cpu_entries) {
       INFO("entry " << name);
       test::ScopedEnv db("PSMNET_TILE_DATABASE", name);
@@ -193,7 +202,7 @@ TEST_CASE("sh_small: the shipped CPU tiles and the built-in tiles all equal the 
       mo.device = test::device_selector();
       Model model(std::string(PSMNET_TEST_DATA) + "/" + c.checkpoint, mo);
       CHECK(model.tile_database_entry() == name);
-      CHECK(model.database_layer_classes() == 22);  // every layer class of the stacked hourglass
+      CHECK(model.database_layer_classes() == classes[name]);  // each class of the entry, applied
       CHECK(model.tuned_layer_classes() == 0);
       run_case(PSMNET_TEST_DATA, PSMNET_TEST_DATA, c);
     }

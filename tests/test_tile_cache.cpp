@@ -476,6 +476,16 @@ TEST_CASE("tile database: the entry is chosen from the device's properties, or b
   CHECK(e->tiles.at("conv3d 32->64 s2").at("chunk") == 4);
   CHECK(e->tiles.at("conv3d 32->32 s1").at("co") == 8);  // one ymm a vector, 4 x 3 voxels: 12 registers
   CHECK_FALSE(model::match_tile_database(shipped, avx512));  // the built-in defaults were tuned there
+  // An AMD AVX-512 CPU under PoCL (Zen 4, Zen 5): tune's picks for the direct 3D convs and one deconv.
+  ocl::DeviceInfo zen5 = avx512;
+  zen5.name = "pthread-skylake-avx512-AMD EPYC";
+  const auto z = model::match_tile_database(shipped, zen5);
+  REQUIRE(z);
+  CHECK(z->name == "pocl-avx512-amd");
+  CHECK(z->tiles.size() == 4);
+  CHECK(z->tiles.at("conv3d 64->64 s2") == z->tiles.at("conv3d 32->64 s2"));  // one program, one compile
+  zen5.native_float_width = 8;  // an AMD CPU without AVX-512 keeps pocl-avx2
+  CHECK(model::match_tile_database(shipped, zen5)->name == "pocl-avx2");
   CHECK_FALSE(model::match_tile_database(shipped, gpu));
   // Intel's CPU runtime on AVX2 (native float width 8) has its own; on AVX-512 it has none.
   const auto i = model::match_tile_database(shipped, intel);
@@ -495,7 +505,7 @@ TEST_CASE("tile database: the entry is chosen from the device's properties, or b
   for (const auto& [k, spec] : model::architecture_layers(Architecture::StackHourglass, false))
     for (const std::string& key : model::layer_tile_keys(spec)) keys.insert(key);
   keys.insert("regression");
-  for (const auto* entry : {&*e, &*i})
+  for (const auto* entry : {&*e, &*i, &*z})
     for (const auto& [k, tiles] : entry->tiles) {
       INFO(entry->name << ": " << k);
       CHECK(keys.count(k) == 1);

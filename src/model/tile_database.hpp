@@ -2,7 +2,7 @@
 // `psmnet-cl tune` chose on a machine of that family, so a user who never tunes gets tiles that fit the
 // CPU at hand. The loader takes a layer class's tiles from the user's tile cache first, then from the
 // first database entry that matches the device, then the op's built-in default (which was tuned on
-// AVX-512 under PoCL: that family needs no entry).
+// AVX-512 under PoCL; AMD's AVX-512 CPUs have an entry for a few classes).
 //
 // File: {"version": 1, "entries": [{"name": "pocl-avx2", "source": "how it was measured",
 //         "match": {"platform": "<substring>", "device": "<substring>", "device_class": "cpu"|"gpu",

@@ -76,6 +76,7 @@
 static __attribute__((noinline)) void load_lanes(const __global storage_t* in, int idx, int x0, int W, int n, float* t) {
   for (int i = 0; i < n; ++i) t[i] = (x0 + i >= 0 && x0 + i < W) ? SLOAD(idx + i, in) : 0.0f;
 }
+#if !defined(__AVX512F__)  // input_tile's; AVX-512 takes input_tile16
 static inline __attribute__((always_inline)) float16 load_px(const __global storage_t* in, int idx, int x0, int W, int lo,
                                                       int hi) {
   if (idx < lo || idx + 16 > hi) {
@@ -86,6 +87,7 @@ static inline __attribute__((always_inline)) float16 load_px(const __global stor
   const int16 x = (int16)(x0) + (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
   return select((float16)(0.0f), SLOADN(16, 0, in + idx), (x >= 0) & (x < W));
 }
+#endif
 
 // load8, load16: N pixels from in[idx], unmasked (the 5-vector forms mask after their column transform);
 // lane by lane (zero outside [0, W)) where the load would leave the tensor.
@@ -157,6 +159,8 @@ static inline __attribute__((always_inline)) void tile_rows(int ch, int yb, int 
 // vp + p * VPS (VPS a multiple of 16, vp 64-byte aligned). Tile row 0 starts at input row y0 - pad (a chunk
 // of tile rows: ops::Conv2dWinograd bounds its workspace that way).
 // No restrict here: inlined, it becomes llvm.experimental.noalias.scope.decl, which Oclgrind cannot run.
+// Not on AVX-512, where input_tile16 is the 16-lane form.
+#if !defined(__AVX512F__)
 static inline __attribute__((always_inline)) void input_tile(__global const storage_t* in, int in_off, __global float* vp,
                                                       int cin, int H, int W, int pad,
                                                       int dil, int g, int ty, int y0, int ci, int VPS, int CS) {
@@ -183,10 +187,6 @@ static inline __attribute__((always_inline)) void input_tile(__global const stor
   }
 
   // Row transform on the deinterleaved tile columns, then store position k * 6 + j.
-#if defined(__AVX512F__)
-  const int16 tap_mask = dil == 1 ? (int16)(0, 4, 8, 12, 16, 20, 24, 28, 0, 4, 8, 12, 16, 20, 24, 28)
-                                  : (int16)(0, 1, 8, 9, 16, 17, 24, 25, 0, 1, 8, 9, 16, 17, 24, 25);
-#endif
 #pragma unroll
   for (int k = 0; k < 6; ++k) {
     const float16 c0 = TAP(t[k][0], t[k][1], t[k][2], t[k][3], 0);
@@ -200,6 +200,7 @@ static inline __attribute__((always_inline)) void input_tile(__global const stor
     STORE6(float16, vp, k, VPS, u0, u1, u2, u3, u4, u5);
   }
 }
+#endif
 
 #if defined(__AVX512F__) && WIN_LANES == 16
 // input_tile on AVX-512 (32 zmm registers), where its 6 x 8 float16 column transforms (48) went through

@@ -162,9 +162,9 @@ struct Conv3dWinogradBench : Bench {
   Tensor in, out;
   cl::Buffer ws_buffer;
   TensorView ws;
-  Conv3dWinogradBench(ocl::Runtime& rt, int cin, int cout, bool relu, int d, int h, int w, int chunk,
+  Conv3dWinogradBench(ocl::Runtime& rt, int cin, int cout, bool relu, int d, int h, int w, int ranges,
                       ops::WinogradTiles tiles = {})
-      : conv(rt, {cin, cout, 1, relu}, conv3d_weights(cout, cin, 1), random_vector(cout, 2), chunk, tiles),
+      : conv(rt, {cin, cout, 1, relu}, conv3d_weights(cout, cin, 1), random_vector(cout, 2), ranges, tiles),
         in(rt, cin, d, h, w, 3),
         out(rt, cout, d, h, w, 0) {
     const std::size_t n = conv.workspace_floats(h, w);
@@ -172,7 +172,7 @@ struct Conv3dWinogradBench : Bench {
     ws = TensorView{&ws_buffer, 0, int(n), 1, 1, 1};
     flops = conv.flops(d, h, w);
     bytes = in.bytes() + out.bytes() + weight_bytes(double(cout) * cin * 27, cout);
-    label = "F(4x4,3x3) depth chunk " + std::to_string(conv.depth_chunk(h, w)) + " co" + std::to_string(conv.tiles().co) +
+    label = "F(4x4,3x3) depth ranges " + std::to_string(conv.depth_ranges(h, w)) + " co" + std::to_string(conv.tiles().co) +
             " nt" + std::to_string(conv.tiles().nt);
   }
   void enqueue(ocl::Runtime& rt) override { conv.run(rt, in.view, out.view, nullptr, ws, "conv3d_winograd"); }
@@ -427,18 +427,18 @@ void register_all() {
     add<Conv3dBench>("conv3d/" + chans(c.cin, c.cout) + "/s" + std::to_string(c.stride) + "/" + dims(c.d, c.h, c.w),
                      c.cin, c.cout, c.stride, c.relu, c.d, c.h, c.w);
 
-  // conv3d_winograd: the stride-1 layers above as Winograd, name conv3d_winograd/<cin>x<cout>/c<depth
-  // chunk>/<input DxHxW> (c0: the default chunk the network uses).
+  // conv3d_winograd: the stride-1 layers above as Winograd, name conv3d_winograd/<cin>x<cout>/r<depth
+  // ranges>/<input DxHxW> (r0: the ranges the network uses, by size).
   for (const C3& c : c3)
     if (c.stride == 1 && c.cout > 1)
-      for (int chunk : {0, 1, 2, 8, 16})
-        add<Conv3dWinogradBench>("conv3d_winograd/" + chans(c.cin, c.cout) + "/c" + std::to_string(chunk) + "/" +
+      for (int ranges : {0, 1, 2, 4, 8, 16})
+        add<Conv3dWinogradBench>("conv3d_winograd/" + chans(c.cin, c.cout) + "/r" + std::to_string(ranges) + "/" +
                                      dims(c.d, c.h, c.w),
-                                 c.cin, c.cout, c.relu, c.d, c.h, c.w, chunk);
+                                 c.cin, c.cout, c.relu, c.d, c.h, c.w, ranges);
   // The 32-channel layers at 384x1248 (96 x 312 slices), where the workspace's bytes weigh most.
   add<Conv3dBench>("conv3d/32x32/s1/" + dims(kD4, 96, 312), 32, 32, 1, true, kD4, 96, 312);
-  add<Conv3dWinogradBench>("conv3d_winograd/32x32/c0/" + dims(kD4, 96, 312), 32, 32, true, kD4, 96, 312, 0);
-  // Direct vs Winograd (default chunk) at the other sizes Conv3dWinograd::preferred decides for, name
+  add<Conv3dWinogradBench>("conv3d_winograd/32x32/r0/" + dims(kD4, 96, 312), 32, 32, true, kD4, 96, 312, 0);
+  // Direct vs Winograd (ranges by size) at the other sizes Conv3dWinograd::preferred decides for, name
   // conv3d_size/<cin>x<cout>/<direct | winograd>/<input DxHxW>: 384x1248 and 300x250 (D = 64), both stride-1
   // layer shapes. Compare them with --benchmark_repetitions and --benchmark_enable_random_interleaving.
   struct Sized {
@@ -452,7 +452,7 @@ void register_all() {
   }
   // GEMM register tiles other than the default co8 nt2 (each one more build of the program).
   for (ops::WinogradTiles t : {ops::WinogradTiles{8, 3}, ops::WinogradTiles{16, 2}, ops::WinogradTiles{16, 1}})
-    add<Conv3dWinogradBench>("conv3d_winograd/32x32/c0/co" + std::to_string(t.co) + "nt" + std::to_string(t.nt) + "/" +
+    add<Conv3dWinogradBench>("conv3d_winograd/32x32/r0/co" + std::to_string(t.co) + "nt" + std::to_string(t.nt) + "/" +
                                  dims(kD4, kH4, kW4),
                              32, 32, true, kD4, kH4, kW4, 0, t);
 

@@ -2,8 +2,7 @@
 // padding, cross-correlation):  out = act(conv(in) + bias [+ residual]), ReLU after the residual add.
 // Lavin & Gray 2016: Y = A^T [ (G g G^T) (.) (B^T d B) ] A, with the points 0, +-1, +-2, inf.
 //
-// ops::Conv3dWinograd runs wino_input and wino3d_gemm_output (at the end of this file) on depth slices.
-// Three kernels over a workspace the host (and the memory planner) provides:
+// Three kernels over a workspace the host (and the memory planner) provides (ops::Conv2dWinograd):
 //   wino_input : V[p][ci][t] = (B^T d B)[p] of the 6x6 input tile of tile t           (p = 0..35)
 //   wino_gemm  : M[p][co][t] = sum_ci U[p][co][ci] V[p][ci][t]   (U = G g G^T, transformed on the host)
 //   wino_output: out tile (4x4) = A^T M A + bias [+ residual], ReLU; written into NCHW
@@ -26,14 +25,16 @@
 // multiple of 16) padded to RS floats; the p planes are VPS (MPS) floats apart. The host pads RS, VPS and
 // MPS to an odd number of 64-byte lines: with power-of-two strides the 36 planes a work-item touches (and
 // the rows of a GEMM block) would all map to the same few L1 sets and evict each other.
-// Channel strides are arguments (CS, CSO), so that ops::Conv3dWinograd runs the same kernels on one depth
-// slice of a C x D x H x W tensor (channel stride D * H * W); the 2D op passes H * W. wino_input with H = 0
-// has every row outside the input and writes the transform of a zero slice (the 3D op's depth border).
+// ops::Conv3dWinograd runs wino3d_fused (at the end of this file): the same input and output transforms
+// on depth slices of a C x D x H x W tensor (channel strides CS, CSO of D * H * W; the 2D op passes H * W)
+// around its GEMM, in one kernel. A transform with H = 0 has every row outside the input and writes the
+// transform of a zero slice (the 3D op's depth border).
+// The input, output and residual are storage.cl tensors (half with -DSTORAGE_HALF=1; the output and
+// residual otherwise with -DOUT_FLOAT=1 or -DOUT_HALF=1, wino3d_fused only); the workspace (V, M) and the
+// weights stay float either way.
 // Build options (-D): WCO (output channels per GEMM work-item), WNT (16-tile vectors per
 // GEMM work-item), WIN_LANES (8 or 16: the input transform's vectors). All index arithmetic is int; the
 // host checks every buffer fits in int range.
-// The input, output and residual are storage.cl tensors (half with -DSTORAGE_HALF=1); the workspace
-// (V, M) and the weights stay float either way.
 #include "common.cl"
 
 #include "storage.cl"
@@ -327,21 +328,12 @@ static inline __attribute__((always_inline)) void input_tile8(__global const sto
 }
 #endif
 
-// Global (TWG, TH, cin) rounded up to the work-group size; each work-item: 16 tiles x 1 input channel of
-// 16-tile vector vi = ty * TWG + g, stored at V + (vi / NB) * BS + ci * CSTR + (vi % NB) * 16, positions PS
-// floats apart. The TH tile rows start at output row y0 (a multiple of 4 * dil).
-//   Conv2dWinograd: V[p][ci][tiles] (NB = TH * TWG, BS = 0, CSTR = RS, PS = VPS).
-//   Conv3dWinograd (pad 1, dilation 1, y0 = 0): V blocked by the GEMM's tile blocks of NB = WNT vectors,
-//   V[block][p][slot][ci][WNT * 16] (BS the block stride, CSTR = WNT * 16, v_off the ring slot), so that
-//   wino3d_gemm_output reads each block's rows contiguously.
-// One kernel for both: PoCL compiles its work-group function once.
-__kernel void wino_input(__global const storage_t* restrict in, int in_off, __global float* restrict V, int v_off,
-                         int cin, int H, int W, int pad, int dil, int TH, int TWG, int NB, int BS, int CSTR, int PS,
-                         int CS, int y0) {
-  const int g = get_global_id(0), ty = get_global_id(1), ci = get_global_id(2);
-  if (g >= TWG || ty >= TH || ci >= cin) return;
-  const int vi = ty * TWG + g;
-  __global float* vp = V + v_off + (vi / NB) * BS + ci * CSTR + (vi % NB) * 16;
+// The transform of 16-tile vector (g, ty), input channel ci, into vp (positions PS floats apart), in the
+// form for this device's vectors: what wino_input and wino3d_fused run per work-item step.
+static inline __attribute__((always_inline)) void transform_vector(__global const storage_t* in, int in_off,
+                                                                   __global float* vp, int cin, int H, int W, int pad,
+                                                                   int dil, int g, int ty, int y0, int ci, int PS,
+                                                                   int CS) {
 #if WIN_LANES == 8
   // Both halves in one work-item, so that its 64-byte lines of V are written by one core.
 #pragma nounroll
@@ -351,6 +343,20 @@ __kernel void wino_input(__global const storage_t* restrict in, int in_off, __gl
 #else
   input_tile(in, in_off, vp, cin, H, W, pad, dil, g, ty, y0, ci, PS, CS);
 #endif
+}
+
+// Global (TWG, TH, cin) rounded up to the work-group size; each work-item: 16 tiles x 1 input channel of
+// 16-tile vector vi = ty * TWG + g, stored at V + (vi / NB) * BS + ci * CSTR + (vi % NB) * 16, positions PS
+// floats apart. The TH tile rows start at output row y0 (a multiple of 4 * dil).
+// Conv2dWinograd's V is [p][ci][tiles] (NB = TH * TWG, BS = 0, CSTR = RS, PS = VPS).
+__kernel void wino_input(__global const storage_t* restrict in, int in_off, __global float* restrict V, int v_off,
+                         int cin, int H, int W, int pad, int dil, int TH, int TWG, int NB, int BS, int CSTR, int PS,
+                         int CS, int y0) {
+  const int g = get_global_id(0), ty = get_global_id(1), ci = get_global_id(2);
+  if (g >= TWG || ty >= TH || ci >= cin) return;
+  const int vi = ty * TWG + g;
+  transform_vector(in, in_off, V + v_off + (vi / NB) * BS + ci * CSTR + (vi % NB) * 16, cin, H, W, pad, dil, g, ty,
+                   y0, ci, PS, CS);
 }
 
 // Global (ceil(TP / (16 * WNT)) rounded up, wg_y, 36), local (wg_x, wg_y, 1): a work-group holds every co
@@ -440,28 +446,28 @@ __kernel void wino_gemm(__global const float* restrict V, int v_off, __global co
 #endif
 
 // Bias, residual, ReLU and the store of 16 pixels of one output row starting at column x.
-static inline __attribute__((always_inline)) void store_px(float16 r, __global storage_t* out, int idx, __global const storage_t* res, int ridx, int has_res,
+static inline __attribute__((always_inline)) void store_px(float16 r, __global out_storage_t* out, int idx, __global const out_storage_t* res, int ridx, int has_res,
                      int relu, int x, int Wo) {
   if (x + 16 <= Wo) {
-    if (has_res) r += SLOADN(16, 0, res + ridx);
+    if (has_res) r += OLOADN(16, 0, res + ridx);
     if (relu) r = select(r, (float16)(0.0f), r < (float16)(0.0f));  // keeps NaN, like torch.relu
-    SSTOREN(16, r, 0, out + idx);
+    OSTOREN(16, r, 0, out + idx);
     return;
   }
   float t[16];
   vstore16(r, 0, t);
   for (int i = 0; i < 16 && x + i < Wo; ++i) {
     float v = t[i];
-    if (has_res) v += SLOAD(ridx + i, res);
+    if (has_res) v += OLOAD(ridx + i, res);
     if (relu) v = v < 0.0f ? 0.0f : v;
-    SSTORE(v, idx + i, out);
+    OSTORE(v, idx + i, out);
   }
 }
 
 // Tile (g, ty) of output channel co after the column transform z (z[i][b] = sum_a A^T[i][a] m[a][b]): the
 // row transform, bias, residual, ReLU and the store of its up to 4 rows x 64 pixels.
-static inline __attribute__((always_inline)) void store_tile(float16 z[4][6], float bv, __global storage_t* out, int out_off,
-                                                      __global const storage_t* res, int res_off, int has_res, int relu,
+static inline __attribute__((always_inline)) void store_tile(float16 z[4][6], float bv, __global out_storage_t* out, int out_off,
+                                                      __global const out_storage_t* res, int res_off, int has_res, int relu,
                                                       int co, int Ho, int Wo, int dil, int ty, int g, int CSO) {
   const int x0 = g * 64;
   const int yb = (ty / dil) * 4 * dil + ty % dil;
@@ -496,7 +502,7 @@ static inline __attribute__((always_inline)) void store_tile(float16 z[4][6], fl
 // Global (TWG, TH, cout) rounded up; each work-item: 16 tiles x 1 output channel. The residual may be
 // the output itself: every element is read by the work-item that then writes it.
 __kernel void wino_output(__global const float* restrict M, int m_off, __global const float* restrict bias,
-                          __global storage_t* out, int out_off, __global const storage_t* res, int res_off, int has_res,
+                          __global out_storage_t* out, int out_off, __global const out_storage_t* res, int res_off, int has_res,
                           int cout, int Ho, int Wo, int dil, int TH, int TWG, int RS, int MPS, int relu,
                           int CSO) {
   const int g = get_global_id(0), ty = get_global_id(1), co = get_global_id(2);
@@ -517,30 +523,49 @@ __kernel void wino_output(__global const float* restrict M, int m_off, __global 
   store_tile(z, bias[co], out, out_off, res, res_off, has_res, relu, co, Ho, Wo, dil, ty, g, CSO);
 }
 
-// ops::Conv3dWinograd's GEMM and output transform in one kernel, over the `slices` output slices of one
-// depth chunk, so that M never goes to memory. A work-item takes one tile block (WNT vectors of 16 tiles),
-// WCO output channels (the register tile of wino_gemm) and `per_item` consecutive output slices; per slice
-// j it runs the GEMM for the 36 tile positions one after another (K = 3 * cin over the depth taps: the V
-// ring slots of input slices d0 + j - 1 .. d0 + j + 1, `first` that of d0 - 1; each slot's rows of a
-// block contiguous in the blocked V wino_input writes for it), keeps the 36 register tiles in a private block
-// (stack, L1) and transforms them out. Global (ceil(slices / per_item) * co blocks, tile blocks), local
-// (co blocks, 1) where the device allows it, else (1, 1): a work-group is the co blocks of one tile block
-// and slice range, in step over the 36 positions (a barrier after each), so position p's V rows (3 * cin
-// x WNT * 16 floats, 12 KB at cin 64) come from L2 for its first work-item and from L1 for the others,
-// where each work-item streaming all 36 positions' V (442 KB) from L2 bound the GEMM at ~60% of the FMA
-// peak. Measured against the three-kernel path: sharing the 36 positions' GEMMs of a block through local
-// memory was ~6-9x slower, and this kernel on the slice-wide rows of wino_input's V (a work-item's 36 x 3 *
-// cin short rows pages apart) 1.4-1.9x slower.
-__kernel void wino3d_gemm_output(__global const float* restrict V, int v_off, int slot, int ring, int first,
-                                 int slices, int per_item, __global const float* restrict U,
-                                 __global const float* restrict bias, __global storage_t* out, int out_off,
-                                 __global const storage_t* res, int res_off, int has_res, int cin, int cout,
-                                 int co_blocks, int Ho, int Wo, int TH, int TWG, int PS, int BS, int relu, int CSO) {
-  const int cob = get_global_id(0) % co_blocks, j0 = get_global_id(0) / co_blocks * per_item;
-  const int tb = get_global_id(1);
-  const int nvec = TH * TWG;  // 16-tile vectors of a slice
-  if (tb * WNT >= nvec) return;
-  for (int j = j0; j < min(j0 + per_item, slices); ++j) {
+// ops::Conv3dWinograd in one kernel: the input transform, the GEMM and the output transform, so that V
+// stays in the cache of the core that made it and M never goes to memory. A work-group is the co blocks
+// (local size co_blocks; a work-item: WCO output channels x WNT 16-tile vectors, wino_gemm's register tile)
+// of one tile block and one depth range [d0, d0 + chunk); global (co_blocks, tile blocks, depth ranges).
+// It keeps its own ring of the three V slots its GEMM reads (output slice z reads input slices z - 1, z,
+// z + 1; slice s sits in slot (s + 1) % 3, zero slices outside [0, D)) at V + v_off + (range * blocks +
+// block) * 3 * 36 * PS, laid out [slot][p][ci][WNT * 16], positions PS floats apart. Per output slice:
+//   1. the work-items transform the new input slice's (channel, vector) pairs of the block between them
+//      (at the range's start also the two before it), then a barrier;
+//   2. the 36 positions' GEMMs (K = 3 * cin: U is [36][co_blocks][3 * cin][WCO], zero past cout), in step
+//      over p with a barrier after each, so that position p's V rows (3 * cin x WNT * 16 floats, 12 KB at
+//      cin 32) come from L1 for all but the first work-item; the 36 register tiles wait in a private
+//      block (stack, L1);
+//   3. each work-item's output transform, bias, residual and ReLU.
+// Measured before this kernel (Zen 5, PoCL): wino_input writing every slice's V to memory for a separate
+// GEMM + output kernel took 1.2x this kernel's time at 256x512 and 384x1248; earlier, each work-item
+// streaming all 36 positions' V from L2 bound the GEMM at ~60% of the FMA peak, and sharing the 36
+// positions' GEMMs of a block through local memory was ~6-9x slower.
+__kernel void wino3d_fused(__global const storage_t* restrict in, int in_off, __global float* restrict V, int v_off,
+                           __global const float* restrict U, __global const float* restrict bias,
+                           __global out_storage_t* out, int out_off, __global const out_storage_t* res, int res_off,
+                           int has_res, int cin, int cout, int D, int H, int W, int TH, int TWG, int chunk, int PS,
+                           int relu) {
+  const int cob = get_local_id(0), co_blocks = get_local_size(0);
+  const int tb = get_global_id(1), blocks = get_global_size(1), range = get_global_id(2);
+  const int nvec = TH * TWG, HW = H * W, CS = D * HW, SLOT = 36 * PS;
+  const int d0 = range * chunk, d1 = min(D, d0 + chunk);
+  if (tb * WNT >= nvec || d0 >= D) return;  // the whole work-group alike
+  __global float* ring = V + v_off + (range * blocks + tb) * 3 * SLOT;
+  for (int j = d0; j < d1; ++j) {
+    // The slices this output slice reads that are not in the ring yet: z = j + 1, and at the range's
+    // start z = j - 1 and z = j as well.
+    for (int z = j == d0 ? j - 1 : j + 1; z <= j + 1; ++z) {
+      const bool inside = z >= 0 && z < D;  // H = 0: the transform of a zero slice
+      __global float* slot = ring + ((z + 1) % 3) * SLOT;
+      for (int q = cob; q < cin * WNT; q += co_blocks) {
+        const int ci = q / WNT, n = q - ci * WNT, vi = tb * WNT + n;
+        if (vi >= nvec) continue;  // past the last tile row: padding, never stored
+        transform_vector(in, in_off + (inside ? z : 0) * HW, slot + ci * (WNT * 16) + n * 16, cin, inside ? H : 0, W,
+                         1, 1, vi % TWG, vi / TWG, 0, ci, PS, CS);
+      }
+    }
+    barrier(CLK_GLOBAL_MEM_FENCE);  // the slot is whole before any work-item's GEMM reads it
     float16 m[36][WCO][WNT];
     for (int p = 0; p < 36; ++p) {
       const __global float* up = U + (p * co_blocks + cob) * 3 * cin * WCO;
@@ -549,8 +574,8 @@ __kernel void wino3d_gemm_output(__global const float* restrict V, int v_off, in
       for (int c = 0; c < WCO; ++c)
 #pragma unroll
         for (int n = 0; n < WNT; ++n) acc[c][n] = (float16)(0.0f);
-      for (int kd = 0; kd < 3; ++kd) {  // depth tap: input slice d0 + j - 1 + kd
-        const __global float* vp = V + v_off + tb * BS + p * PS + ((first + j + kd) % ring) * slot;
+      for (int kd = 0; kd < 3; ++kd) {  // depth tap: input slice j - 1 + kd, in slot (j + kd) % 3
+        const __global float* vp = ring + ((j + kd) % 3) * SLOT + p * PS;
         for (int ci = 0; ci < cin; ++ci) {
           float16 v[WNT];
 #pragma unroll
@@ -569,22 +594,24 @@ __kernel void wino3d_gemm_output(__global const float* restrict V, int v_off, in
       for (int c = 0; c < WCO; ++c)
 #pragma unroll
         for (int n = 0; n < WNT; ++n) m[p][c][n] = acc[c][n];
-      barrier(CLK_GLOBAL_MEM_FENCE);  // the work-group's co blocks in step over p (above)
+      // In step over p, so that position p's V rows come from L1 for all but the first work-item; after the
+      // last p, every work-item is done with slot (j % 3), which the next slice's transform overwrites.
+      barrier(CLK_GLOBAL_MEM_FENCE);
     }
-    const int slice = j * Ho * Wo;  // output slice d0 + j
+    const int slice = j * HW;
     for (int c = 0; c < WCO; ++c) {
       const int co = cob * WCO + c;
       if (co >= cout) break;
       for (int n = 0; n < WNT; ++n) {
         const int vi = tb * WNT + n;
-        if (vi >= nvec) break;  // past the last tile row: padding, never stored
+        if (vi >= nvec) break;
         float16 z[4][6];
 #pragma unroll
         for (int b = 0; b < 6; ++b)
           AT6(m[b][c][n], m[6 + b][c][n], m[12 + b][c][n], m[18 + b][c][n], m[24 + b][c][n], m[30 + b][c][n],
               z[0][b], z[1][b], z[2][b], z[3][b]);
-        store_tile(z, bias[co], out, out_off + slice, res, res_off + slice, has_res, relu, co, Ho, Wo, 1, vi / TWG,
-                   vi % TWG, CSO);
+        store_tile(z, bias[co], out, out_off + slice, res, res_off + slice, has_res, relu, co, H, W, 1, vi / TWG,
+                   vi % TWG, CS);
       }
     }
   }

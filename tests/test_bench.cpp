@@ -110,8 +110,8 @@ TEST_CASE("profile: one entry per graph node with the graph's FLOPs and bytes", 
       CHECK(names == std::set<std::string>{"wino_input", "wino_gemm", "wino_output"});
       CHECK(prof[i].performed_kernel == "wino_gemm");
     } else if (t == graph::OpType::Conv3dWinograd) {
-      CHECK(names == std::set<std::string>{"wino_input", "wino3d_gemm_output"});
-      CHECK(prof[i].performed_kernel == "wino3d_gemm_output");
+      CHECK(names == std::set<std::string>{"wino3d_fused"});
+      CHECK(prof[i].performed_kernel == "wino3d_fused");
     } else if (t == graph::OpType::CostVolumeSplit) {
       CHECK(names == std::set<std::string>{"conv2d", "cvs_edges", "cvs_combine"});
       CHECK(prof[i].performed_kernel == "conv2d");

@@ -1,6 +1,7 @@
 // Conv3dWinograd (F(4x4, 3x3) over H x W, direct sum over the depth taps) against a naive double-precision
-// 3x3x3 convolution on random data: depth borders and depth chunks that do and do not divide D (the V ring
-// wrapping), tile blocks that end in padding, H and W
+// 3x3x3 convolution on random data: depth borders and depth ranges that do and do not divide D (each
+// work-group's V ring wrapping, the slices a range transforms at its start), tile blocks that end in
+// padding, H and W
 // that are not multiples of the 4x4 tile or of the 64-pixel vector groups, odd channel counts, every GEMM
 // register tile path, residual (also in place) and ReLU, NaN around the input and in the workspace (the
 // masking and the zero border slices must never let it in), and bad input.
@@ -58,7 +59,7 @@ std::vector<float> naive_conv3d(const std::vector<float>& in, int cin, int D, in
 struct Case {
   int cin, cout, d, h, w;
   bool relu, residual;
-  int chunk = 0;
+  int ranges = 0;  // depth ranges (0: by size)
   WinogradTiles tiles{};
 };
 
@@ -72,7 +73,7 @@ std::vector<float> check_case(const Case& c, std::uint32_t seed) {
   const std::size_t n_out = std::size_t(c.cout) * c.d * c.h * c.w;
   std::vector<float> r;
   if (c.residual) r = test::random_vector(n_out, seed + 3);
-  Conv3dWinograd conv(rt, s, w, b, c.chunk, c.tiles);
+  Conv3dWinograd conv(rt, s, w, b, c.ranges, c.tiles);
 
   const int guard = 100;
   std::vector<float> in_buf(x.size() + 2 * guard, std::nanf(""));
@@ -89,7 +90,7 @@ std::vector<float> check_case(const Case& c, std::uint32_t seed) {
   std::vector<float> got = test::from_device(out.view);
   auto d = test::compare(got, naive_conv3d(x, c.cin, c.d, c.h, c.w, w, b, c.cout, c.residual ? &r : nullptr, c.relu));
   INFO(c.cin << "->" << c.cout << " at " << c.d << "x" << c.h << "x" << c.w << (c.relu ? " relu" : "")
-             << (c.residual ? " +res" : "") << " chunk " << conv.depth_chunk(c.h, c.w) << " tile co" << c.tiles.co << " nt"
+             << (c.residual ? " +res" : "") << " depth ranges " << conv.depth_ranges(c.h, c.w) << " tile co" << c.tiles.co << " nt"
              << c.tiles.nt << " input lanes " << c.tiles.in_lanes << ": max err " << d.max_abs << " = "
              << d.max_abs / (1.0 + d.max_ref) << " x (1 + max|ref|), max |ref| " << d.max_ref);
   CHECK(d.max_abs <= kRelTol * (1.0 + d.max_ref));
@@ -114,7 +115,7 @@ void check_case_storage(const Case& c, std::uint32_t seed, Storage in_storage, S
   auto put = [](const std::vector<float>& v, Storage st, int ch, int d, int h, int wd) {
     return st == Storage::Half ? test::to_device_half(v, ch, d, h, wd) : test::to_device(v, ch, d, h, wd);
   };
-  Conv3dWinograd conv(rt, s, w, b, c.chunk, c.tiles);
+  Conv3dWinograd conv(rt, s, w, b, c.ranges, c.tiles);
   auto in = put(x, in_storage, c.cin, c.d, c.h, c.w);
   auto out = put(std::vector<float>(n_out, std::nanf("")), out_storage, c.cout, c.d, c.h, c.w);
   test::DeviceTensor res;
@@ -173,33 +174,37 @@ TEST_CASE("conv3d_winograd: supports only stride-1 convs", "[conv3d_winograd]") 
   CHECK_FALSE(Conv3dWinograd::considered({32, 1, 1, false}));  // the heads' last conv
 }
 
-TEST_CASE("conv3d_winograd is preferred where a depth chunk of 3 fits the workspace budget", "[conv3d_winograd]") {
+TEST_CASE("conv3d_winograd is preferred where its workspace fits the budget", "[conv3d_winograd]") {
   const ops::Conv3dSpec c32{32, 32, 1, true}, c64{64, 64, 1, true};
-  CHECK(Conv3dWinograd::preferred(c32, 64, 128));        // 256x512: dres0.2, dres1, classif*.0
-  CHECK(Conv3dWinograd::preferred(c64, 32, 64));         // 256x512: conv2
-  CHECK(Conv3dWinograd::preferred(c32, 64, 76));         // 300x250
-  CHECK(Conv3dWinograd::preferred(c32, 96, 312));        // 384x1248: chunk 3, 0.85x the direct time
-  CHECK_FALSE(Conv3dWinograd::preferred(c32, 200, 600));  // 800x2400: chunk 1, not measured
-  CHECK(Conv3dWinograd::preferred(c64, 48, 156));        // 384x1248: conv2
-  CHECK(Conv3dWinograd::preferred(c64, 24, 78));         // 384x1248: conv4
+  CHECK(Conv3dWinograd::preferred(c32, 64, 128));         // 256x512: dres0.2, dres1, classif*.0
+  CHECK(Conv3dWinograd::preferred(c64, 32, 64));          // 256x512: conv2
+  CHECK(Conv3dWinograd::preferred(c32, 64, 76));          // 300x250
+  CHECK(Conv3dWinograd::preferred(c32, 96, 312));         // 384x1248: ~27 MB
+  CHECK_FALSE(Conv3dWinograd::preferred(c32, 200, 600));  // 800x2400: ~114 MB, not measured
+  CHECK(Conv3dWinograd::preferred(c64, 48, 156));         // 384x1248: conv2
+  CHECK(Conv3dWinograd::preferred(c64, 24, 78));          // 384x1248: conv4
   CHECK_FALSE(Conv3dWinograd::preferred({32, 1, 1, false}, 64, 128));
   CHECK_FALSE(Conv3dWinograd::preferred({32, 64, 2, true}, 64, 128));
 }
 
-TEST_CASE("conv3d_winograd keeps its default workspace within the budget by shrinking the depth chunk", "[conv3d_winograd]") {
-  const Conv3dSpec s{32, 32, 1, true};
-  CHECK(Conv3dWinograd::default_depth_chunk(s, 64, 128) == Conv3dWinograd::kMaxDepthChunk);  // 256x512
-  CHECK(Conv3dWinograd::default_depth_chunk(s, 96, 312) == 3);                               // 384x1248
-  CHECK(Conv3dWinograd::default_depth_chunk(s, 1000, 1000) == 1);  // never below one slice
-  for (const auto& [h, w] : {std::pair{64, 128}, std::pair{96, 312}})
-    CHECK(Conv3dWinograd::workspace_floats(s, h, w) * sizeof(float) <= Conv3dWinograd::kWorkspaceBudget);
-  // The chunk's V slices: 36 tile positions x (chunk + 2) slices of 32 x tiles floats.
-  CHECK(Conv3dWinograd::workspace_floats(s, 96, 312) >= std::size_t(36) * 5 * 32 * 24 * 78);
+TEST_CASE("conv3d_winograd splits the depth where there are few tile blocks, and its workspace is 3 V slices per range",
+          "[conv3d_winograd]") {
+  const Conv3dSpec c32{32, 32, 1, true}, c64{64, 64, 1, true};
+  CHECK(Conv3dWinograd::default_depth_ranges(c32, 2, 64, 128) == 1);  // 256x512: 16 blocks of 2 vectors
+  CHECK(Conv3dWinograd::default_depth_ranges(c64, 2, 32, 64) == 4);   // 4 blocks
+  CHECK(Conv3dWinograd::default_depth_ranges(c64, 2, 16, 32) == 8);   // 2 blocks
+  CHECK(Conv3dWinograd::default_depth_ranges(c32, 1, 1, 1) == 16);    // 1 block
+  // One range: three slices of V (36 positions x 32 channels x the tiles, padded), within the budget.
+  const std::size_t three_slices = std::size_t(3) * 36 * 32 * 24 * 78;
+  CHECK(Conv3dWinograd::workspace_floats(c32, 96, 312) >= three_slices);
+  CHECK(Conv3dWinograd::workspace_floats(c32, 96, 312) <= three_slices * 5 / 4);
+  CHECK(Conv3dWinograd::workspace_floats(c32, 96, 312) * sizeof(float) <= Conv3dWinograd::kWorkspaceBudget);
 }
 
-TEST_CASE("conv3d_winograd matches the naive 3D conv at the depth borders and chunk edges", "[conv3d_winograd][kernel]") {
+TEST_CASE("conv3d_winograd matches the naive 3D conv at the depth borders and depth range edges", "[conv3d_winograd][kernel]") {
   std::uint32_t seed = 100;
-  // D = 1 (both borders in one slice), D = 2, and chunks that divide D or leave a short last chunk.
+  // D = 1 (both borders in one slice), D = 2 with more ranges than slices, and ranges that divide D or
+  // leave a short last one (5 in 2: 3 + 2; 7 in 3: 3 + 3 + 1), one slice each (5 in 5), by size (0).
   for (const Case& c : {Case{4, 8, 1, 6, 9, true, false, 1}, Case{4, 8, 2, 6, 9, false, true, 4},
                         Case{8, 8, 5, 7, 13, true, true, 2}, Case{8, 8, 5, 7, 13, true, false, 5},
                         Case{8, 16, 7, 4, 4, false, true, 3}, Case{5, 3, 6, 5, 11, true, true, 0}})
@@ -269,7 +274,7 @@ TEST_CASE("conv3d_winograd rejects bad specs, shapes and workspaces with Invalid
   test::expect_invalid([&] { Conv3dWinograd(rt, s, std::vector<float>(10), b); }, "weights");
   test::expect_invalid([&] { Conv3dWinograd(rt, s, w, std::vector<float>(5)); }, "biases");
   test::expect_invalid([&] { Conv3dWinograd(rt, {4, 6, 2, false}, w, b); }, "stride 1");
-  test::expect_invalid([&] { Conv3dWinograd(rt, s, w, b, 65); }, "depth chunk");
+  test::expect_invalid([&] { Conv3dWinograd(rt, s, w, b, 65); }, "depth ranges");
   test::expect_invalid([&] { Conv3dWinograd(rt, s, w, b, 0, WinogradTiles{64, 1}); }, "GEMM tile");
 
   Conv3dWinograd conv(rt, s, w, b);

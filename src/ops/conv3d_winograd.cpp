@@ -34,10 +34,10 @@ std::string spec_string(const Conv3dSpec& s) {
 
 int ceil_div(int a, int b) { return (a + b - 1) / b; }
 
-// wino3d_gemm_output runs one slice per work-item below this many tile x co blocks, the whole chunk above.
-// Measured (CPU time and device time, interleaved): 64 channels at 24x32x64 (32 blocks) and 12x16x32 (16)
-// ran 1.1-2x faster split, 32 channels at 64x128 (64) and 96x312 (240) as fast or faster unsplit.
-constexpr int kSplitBelow = 64;
+// Depth ranges until the work-groups (tile blocks x ranges) reach this many: few tile blocks (the
+// hourglasses' 64-channel layers: 4 and 2 blocks at 256x512) would otherwise leave a core idle.
+constexpr int kMinGroups = 16;
+constexpr int kMaxRanges = 64;
 
 }  // namespace
 
@@ -50,49 +50,59 @@ bool Conv3dWinograd::supports(const Conv3dSpec& s) { return s.cin >= 1 && s.cout
 // stay direct.
 bool Conv3dWinograd::considered(const Conv3dSpec& s) { return supports(s) && s.cin >= 32 && s.cout >= 32; }
 
-// Winograd where a depth chunk of at least 3 output slices fits the workspace budget. Measured with the
-// fused kernels (wino_input + wino3d_gemm_output), psmnet-kernel-bench conv3d_size/..., 3 randomly
-// interleaved repetitions, medians, quiet 2-core Xeon (AVX-512), PoCL 3.1, Winograd / direct time:
-//   384x1248 D=192: 32->32 at 48x96x312 0.85 (chunk 3: 259 vs 303 ms), 64->64 at 24x48x156 0.74 (chunk 4).
-// Before the fusion (shared host, 5 repetitions): 256x512 32->32 at 48x64x128 0.45, 64->64 at 24x32x64 0.39,
-// at 12x16x32 0.68; 300x250 D=64 32->32 at 16x64x76 0.79, 64->64 at 8x32x38 0.44 (all chunk 4); and at
-// 384x1248 the unfused op lost at chunk 2 (1.14), which is why smaller chunks (larger images) stay direct
-// until measured.
+// Winograd where its default workspace fits the budget. Measured with the earlier split kernels (wino_input
+// into a V ring of depth chunk + 2 slices, then the GEMM; psmnet-kernel-bench conv3d_size/..., 3 randomly
+// interleaved repetitions, medians, quiet 2-core Xeon (AVX-512), PoCL 3.1, Winograd / direct time):
+//   384x1248 D=192: 32->32 at 48x96x312 0.85 (chunk 3: 259 vs 303 ms), 64->64 at 24x48x156 0.74 (chunk 4);
+//   256x512: 32->32 at 48x64x128 0.45, 64->64 at 24x32x64 0.39, at 12x16x32 0.68; 300x250 D=64: 32->32 at
+//   16x64x76 0.79, 64->64 at 8x32x38 0.44.
+// The fused kernel then took 0.83x the split kernels' time at 256x512 and 0.82x at 384x1248 (Zen 5, bench,
+// interleaved), in a smaller workspace (3 V slices instead of chunk + 2). Sizes past the budget (e.g.
+// 800x2400's 32-channel layers, ~110 MB) stay direct, unmeasured.
 bool Conv3dWinograd::preferred(const Conv3dSpec& s, int h, int w) {
-  return considered(s) && default_depth_chunk(s, h, w) >= 3;
+  return considered(s) && workspace_floats(s, h, w) * sizeof(float) <= kWorkspaceBudget;
 }
 
-Conv3dWinograd::Layout Conv3dWinograd::layout(const Conv3dSpec& s, int nt, int chunk, int h, int w) {
+// Blocks of nt vectors (the last may end in padding vectors); each position's rows, cin x nt * 16 floats,
+// padded to an odd number of 64-byte lines so that a transform's 36 stores (and a GEMM's rows) do not all
+// map to the same few L1 sets.
+Conv3dWinograd::Layout Conv3dWinograd::layout(const Conv3dSpec& s, int nt, int h, int w) {
   Layout l;
   l.th = ceil_div(h, 4);
   l.twg = ceil_div(ceil_div(w, 4), kGroup);
-  l.blocks = ceil_div(l.th * l.twg, nt);  // the last block may end in padding vectors
-  l.slot = std::size_t(s.cin) * nt * kGroup;
-  l.ps = std::size_t(chunk + 2) * l.slot;
-  l.bs = kPositions * l.ps;
-  l.v_floats = std::size_t(l.blocks) * l.bs;
-  if (l.v_floats > std::size_t(INT_MAX))
-    invalid(spec_string(s) + ": " + std::to_string(h) + "x" + std::to_string(w) +
-            " slices need a workspace too large for int indexing");
+  l.blocks = ceil_div(l.th * l.twg, nt);
+  const std::size_t lines = std::size_t(s.cin) * nt;  // 16 floats = one line
+  l.ps = (lines % 2 ? lines : lines + 1) * kGroup;
+  l.ring = 3 * kPositions * l.ps;
   return l;
 }
 
-// At 384x1248 (32 channels, 96 x 312 slices) one V slice is 8.9 MB: chunk 4 would add 53 MB to the
-// arena's peak, chunk 3 adds 45 MB and keeps arena + weights under 0.8 GB.
-int Conv3dWinograd::default_depth_chunk(const Conv3dSpec& spec, int h, int w) {
-  int chunk = kMaxDepthChunk;
-  while (chunk > 1 && planned_v_floats(spec, chunk, h, w) * sizeof(float) > kWorkspaceBudget) --chunk;
-  return chunk;
+int Conv3dWinograd::default_depth_ranges(const Conv3dSpec& s, int nt, int h, int w) {
+  return std::min(kMaxRanges, ceil_div(kMinGroups, layout(s, nt, h, w).blocks));
 }
 
-// V's size depends on the GEMM tile's nt (blocks of nt vectors, the last padded): the graph plans the
-// largest over every nt the schema allows, so a tuned tile always fits the planned workspace.
-std::size_t Conv3dWinograd::planned_v_floats(const Conv3dSpec& spec, int chunk, int h, int w) {
+std::size_t Conv3dWinograd::workspace_floats(const Conv3dSpec& s, int nt, int ranges, int h, int w) {
+  const Layout l = layout(s, nt, h, w);
+  const std::size_t n = std::size_t(ranges) * l.blocks * l.ring;
+  if (n > std::size_t(INT_MAX))
+    invalid(spec_string(s) + ": " + std::to_string(h) + "x" + std::to_string(w) +
+            " slices need a workspace too large for int indexing");
+  return n;
+}
+
+// V's size depends on the GEMM tile's nt: the graph plans the largest over every nt the schema allows, so
+// a tuned tile always fits the planned workspace.
+std::size_t Conv3dWinograd::workspace_floats(const Conv3dSpec& spec, int h, int w) {
   std::size_t most = 0;
   for (const auto& f : Conv2dWinograd::schema())
     if (f.member == &WinogradTiles::nt)
-      for (int nt : f.allowed) most = std::max(most, layout(spec, nt, chunk, h, w).v_floats);
+      for (int nt : f.allowed)
+        most = std::max(most, workspace_floats(spec, nt, default_depth_ranges(spec, nt, h, w), h, w));
   return most;
+}
+
+std::size_t Conv3dWinograd::workspace_floats(int h, int w) const {
+  return workspace_floats(spec_, tiles_.nt, depth_ranges(h, w), h, w);
 }
 
 double Conv3dWinograd::gemm_flops(const Conv3dSpec& s, int d, int h, int w) {
@@ -100,15 +110,7 @@ double Conv3dWinograd::gemm_flops(const Conv3dSpec& s, int d, int h, int w) {
   return 2.0 * kPositions * tiles * 3.0 * s.cin * s.cout;
 }
 
-std::size_t Conv3dWinograd::workspace_floats(const Conv3dSpec& spec, int h, int w) {
-  return planned_v_floats(spec, default_depth_chunk(spec, h, w), h, w);
-}
-
 WinogradTiles Conv3dWinograd::default_tiles() { return kDefault; }
-
-std::size_t Conv3dWinograd::workspace_floats(int h, int w) const {
-  return layout(spec_, tiles_.nt, depth_chunk(h, w), h, w).v_floats;
-}
 
 std::size_t Conv3dWinograd::weight_bytes(const Conv3dSpec& s) {
   const std::size_t co_blocks = std::size_t(ceil_div(s.cout, kDefault.co));
@@ -116,7 +118,7 @@ std::size_t Conv3dWinograd::weight_bytes(const Conv3dSpec& s) {
 }
 
 Conv3dWinograd::Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float>& weights,
-                               const std::vector<float>& bias, int depth_chunk, const WinogradTiles& tiles)
+                               const std::vector<float>& bias, int depth_ranges, const WinogradTiles& tiles)
     : spec_(spec) {
   const Conv3dSpec& s = spec_;
   if (!supports(s)) invalid(spec_string(s) + ": needs cin, cout >= 1 and stride 1");
@@ -126,9 +128,10 @@ Conv3dWinograd::Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const s
             std::to_string(weights.size()));
   if (bias.size() != std::size_t(s.cout))
     invalid(spec_string(s) + ": expected " + std::to_string(s.cout) + " biases, got " + std::to_string(bias.size()));
-  if (depth_chunk < 0 || depth_chunk > 64)
-    invalid(spec_string(s) + ": depth chunk must be 1..64 (0: default), got " + std::to_string(depth_chunk));
-  depth_chunk_ = depth_chunk;
+  if (depth_ranges < 0 || depth_ranges > kMaxRanges)
+    invalid(spec_string(s) + ": depth ranges must be 1.." + std::to_string(kMaxRanges) + " (0: by size), got " +
+            std::to_string(depth_ranges));
+  depth_ranges_ = depth_ranges;
   tiles_ = with_defaults(Conv2dWinograd::schema(), tiles, kDefault);
   if (std::string why = tile_problem(Conv2dWinograd::schema(), tiles_); !why.empty())
     invalid(spec_string(s) + ": bad GEMM tile " + tile_string(Conv2dWinograd::schema(), tiles_) + ": " + why);
@@ -154,12 +157,14 @@ Conv3dWinograd::Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const s
   bias_ = rt.upload(bias);
   weight_bytes_ = (u.size() + bias.size()) * sizeof(float);
 
-  const std::string opts = tile_defines(Conv2dWinograd::schema(), tiles_);  // as Conv2dWinograd: one build
-  // Float: the 2D op's program. Half (fp16 storage): its half variant (half tensors; U, V float). The
-  // input transform reads the input, the fused kernel writes the output and reads the residual: each
-  // takes the program of its tensors' storage, so a mix needs no new one.
-  input_ = rt.kernel("conv2d_winograd", "wino_input", opts + storage_define(s.storage));
-  gemm_output_ = rt.kernel("conv2d_winograd", "wino3d_gemm_output", opts + storage_define(s.out_storage));
+  // As Conv2dWinograd: the 2D op's program (one build per GEMM tile), its half variant for fp16 storage
+  // (half tensors; U, V float), and OUT_FLOAT / OUT_HALF where the output is stored otherwise than the input.
+  const std::string opts = tile_defines(Conv2dWinograd::schema(), tiles_) + storage_define(s.storage) +
+                           (s.out_storage == s.storage ? "" : s.out_storage == Storage::Float ? " -DOUT_FLOAT=1" : " -DOUT_HALF=1");
+  kernel_ = rt.kernel("conv2d_winograd", "wino3d_fused", opts);
+  if (std::size_t(co_blocks_) > rt.info().max_work_group_size)  // a work-group is the co blocks of a tile block
+    invalid(spec_string(s) + ": " + std::to_string(co_blocks_) + " co blocks of " + std::to_string(co) +
+            " exceed the device's work-group size " + std::to_string(rt.info().max_work_group_size));
 }
 
 void Conv3dWinograd::validate(const TensorView& in, const TensorView& out, const TensorView* residual,
@@ -180,48 +185,22 @@ void Conv3dWinograd::validate(const TensorView& in, const TensorView& out, const
   check_disjoint(label, "input", in, "output", out);
   check_storage(label, "output", out, s.out_storage);
   check_storage(label, "workspace", workspace, Storage::Float);  // V stays float with half tensors
-  const Layout l = layout(s, tiles_.nt, depth_chunk(H, W), H, W);
-  winograd::check_workspace(label, workspace, l.v_floats, in, out, residual);
+  winograd::check_workspace(label, workspace, workspace_floats(H, W), in, out, residual);
 }
 
 void Conv3dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
                          const TensorView& workspace, const std::string& label) {
   const Conv3dSpec& s = spec_;
   const int D = in.d, H = in.h, W = in.w;
-  const int chunk = depth_chunk(H, W);
-  const Layout l = layout(s, tiles_.nt, chunk, H, W);
-  const int HW = H * W;
-  const cl_int cs_in = cl_int(std::size_t(D) * HW), slot = cl_int(l.slot), ps = cl_int(l.ps), bs = cl_int(l.bs);
-  const cl_int v_off = workspace.offset;
+  const Layout l = layout(s, tiles_.nt, H, W);
+  const int chunk = ceil_div(D, depth_ranges(H, W)), ranges = ceil_div(D, chunk);
   const TensorView& res = residual ? *residual : out;  // unused (has_res = 0) without a residual
-  const cl::NDRange local(1, 1, 32);  // as Conv2dWinograd: one local size, one PoCL work-group function
-  // V is a ring of chunk + 2 slots: input slice z (-1..D, zero slices at both ends) in slot (z + 1) % ring,
-  // so each slice is transformed once; a chunk's output slices d0..d0+n-1 read slices d0-1..d0+n.
-  const int ring = chunk + 2;
-  for (int d0 = 0; d0 < D; d0 += chunk) {
-    const int n = std::min(chunk, D - d0);
-    for (int z = d0 == 0 ? -1 : d0 + 1; z <= d0 + n; ++z) {
-      const bool inside = z >= 0 && z < D;  // H = 0: the transform of a zero slice
-      ocl::set_args(input_, "wino_input " + label, *in.buffer, cl_int(in.offset + (inside ? z : 0) * HW),
-                    *workspace.buffer, cl_int(v_off + (z + 1) % ring * slot), cl_int(s.cin), cl_int(inside ? H : 0),
-                    cl_int(W), cl_int(1), cl_int(1), cl_int(l.th), cl_int(l.twg), cl_int(tiles_.nt), bs,
-                    cl_int(tiles_.nt * kGroup), ps, cs_in, cl_int(0));
-      rt.enqueue(input_, cl::NDRange(l.twg, l.th, ocl::round_up(s.cin, 32)), local, label);
-    }
-    // Few tile and co blocks (the hourglasses' 64-channel layers): one slice per work-item, so that both
-    // cores stay busy; else the whole chunk (the V block then serves its slices from one work-item's cache).
-    const int blocks = co_blocks_ * l.blocks, per_item = blocks < kSplitBelow ? 1 : n;
-    ocl::set_args(gemm_output_, "wino3d_gemm_output " + label, *workspace.buffer, v_off, slot, cl_int(ring),
-                  cl_int(d0 % ring), cl_int(n), cl_int(per_item), u_, bias_, *out.buffer, cl_int(out.offset + d0 * HW), *res.buffer,
-                  cl_int(res.offset + d0 * HW), cl_int(residual ? 1 : 0), cl_int(s.cin), cl_int(s.cout),
-                  cl_int(co_blocks_), cl_int(H), cl_int(W), cl_int(l.th), cl_int(l.twg), ps, bs,
-                  cl_int(s.relu ? 1 : 0), cs_in);
-    // One work-item per co block, tile block and per_item slices; a work-group holds the co blocks of one
-    // tile block, in step so that they share its V in L1 (kernels/conv2d_winograd.cl).
-    const std::size_t items = std::size_t(ceil_div(n, per_item)) * co_blocks_;
-    const std::size_t group = std::size_t(co_blocks_) <= rt.info().max_work_group_size ? co_blocks_ : 1;
-    rt.enqueue(gemm_output_, cl::NDRange(items, std::size_t(l.blocks)), cl::NDRange(group, 1), label);
-  }
+  ocl::set_args(kernel_, "wino3d_fused " + label, *in.buffer, cl_int(in.offset), *workspace.buffer,
+                cl_int(workspace.offset), u_, bias_, *out.buffer, cl_int(out.offset), *res.buffer, cl_int(res.offset),
+                cl_int(residual ? 1 : 0), cl_int(s.cin), cl_int(s.cout), cl_int(D), cl_int(H), cl_int(W), cl_int(l.th),
+                cl_int(l.twg), cl_int(chunk), cl_int(l.ps), cl_int(s.relu ? 1 : 0));
+  // A work-group: the co blocks of one tile block and depth range, in step so that they share its V in L1.
+  rt.enqueue(kernel_, cl::NDRange(co_blocks_, l.blocks, ranges), cl::NDRange(co_blocks_, 1, 1), label);
 }
 
 // --- its op kind ---------------------------------------------------------------------------------------
@@ -282,7 +261,7 @@ struct Conv3dWinogradKind : OpKind {
     const graph::TensorInfo& o = g.tensors[n.output];
     return Conv3dWinograd::gemm_flops(conv3d_spec(g.layers.at(n.layer)), o.d, o.h, o.w);
   }
-  const char* performed_kernel() const override { return "wino3d_gemm_output"; }  // the GEMM, fused with A^T . A
+  const char* performed_kernel() const override { return "wino3d_fused"; }  // the GEMM, with both transforms
 };
 
 }  // namespace

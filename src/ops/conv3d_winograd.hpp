@@ -2,16 +2,15 @@
 // depth taps, with the semantics of Conv3d::run (folded BatchNorm bias, optional residual add, ReLU after
 // the add, residual possibly the output itself). out[d] = sum_kd conv2d(in[d + kd - 1], W[:, :, kd]).
 //
-// Two kernels of kernels/conv2d_winograd.cl (the 2D op's program, built with nt 2 for the default tile):
-// wino_input (the 2D op's input transform, with strides for this layout, so its work-group function is
-// compiled once for both) transforms one input slice into V, laid out [tile block][36][slot][cin][16 * nt]
-// so that a GEMM tile block's rows are contiguous; wino3d_gemm_output runs, per chunk of output slices, the GEMM
-// with K = 3 * cin (the slots of slices d - 1, d, d + 1; U = G g G^T, transformed on the host in double,
-// is [36][cout][3 * cin]) and the output transform with bias, residual and ReLU in one work-item, so the
-// GEMM output M never goes to memory. V is a ring of depth_chunk + 2 slots (zero slices past the depth
-// borders): every input slice is transformed once, and the workspace stays a few slices instead of 2.25x
-// the input tensor (the 3D part is the arena's peak). By default the chunk is kMaxDepthChunk, smaller
-// where that workspace would pass kWorkspaceBudget bytes (large images).
+// One kernel, wino3d_fused (kernels/conv2d_winograd.cl, the 2D op's program, built with nt 2 for the
+// default tile): a work-group takes one GEMM tile block (nt vectors of 16 tiles) over a range of output
+// slices. Per slice it transforms the new input slice's part of the block (the 2D op's input transform)
+// into its own ring of three V slots, runs the GEMM with K = 3 * cin (the slots of slices d - 1, d, d + 1;
+// U = G g G^T, transformed on the host in double, is [36][cout][3 * cin]) and the output transform with
+// bias, residual and ReLU. So V never leaves the core's cache and M never goes to memory; every input slice
+// is transformed once per depth range (the ranges, which keep both cores busy where there are few tile
+// blocks, transform the two slices at their start again). The workspace is the rings: 3 V slices' worth
+// per depth range.
 #pragma once
 #include <cstddef>
 #include <string>
@@ -27,30 +26,33 @@ namespace psmnet::ops {
 class Conv3dWinograd {
  public:
   // weights [cout][cin][3][3][3] (PyTorch order, BatchNorm folded), bias [cout]; spec.stride must be 1.
-  // depth_chunk: output slices per chunk (1..64; 0: default_depth_chunk). tiles: the GEMM register tile, co
-  // and nt (0: co 8, nt 2); wg_x and wg_y are not used. Throws psmnet::Error(InvalidArgument).
+  // depth_ranges: depth ranges (work-groups along D) per tile block (1..64; 0: by size, default_depth_ranges).
+  // tiles: the GEMM register tile, co and nt (0: co 8, nt 2); wg_x and wg_y are not used. Throws
+  // psmnet::Error(InvalidArgument).
   Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float>& weights,
-                 const std::vector<float>& bias, int depth_chunk = 0, const WinogradTiles& tiles = {});
+                 const std::vector<float>& bias, int depth_ranges = 0, const WinogradTiles& tiles = {});
 
-  static constexpr int kMaxDepthChunk = 4;
   static constexpr std::size_t kWorkspaceBudget = std::size_t(48) << 20;
-  // kMaxDepthChunk, or less (at least 1) until the default workspace fits kWorkspaceBudget bytes.
-  static int default_depth_chunk(const Conv3dSpec& spec, int h, int w);
+  // Enough depth ranges that the tile blocks x ranges make at least 16 work-groups (1 where the blocks do).
+  static int default_depth_ranges(const Conv3dSpec& spec, int nt, int h, int w);
 
   static bool supports(const Conv3dSpec& spec);
   // Whether PSMNet may run this layer with Winograd (32+ channels, stride 1): the network gives such a layer
   // both forms, and each graph picks one (preferred at its size, or what `tune` chose for the class).
   static bool considered(const Conv3dSpec& spec);
-  // Whether Winograd beats the direct Conv3d for a layer of h x w slices, any depth (measured; see .cpp).
+  // Whether Winograd beats the direct Conv3d for a layer of h x w slices, any depth: where its default
+  // workspace fits kWorkspaceBudget (measured; see .cpp).
   static bool preferred(const Conv3dSpec& spec, int h, int w);
 
   const Conv3dSpec& spec() const { return spec_; }
   const WinogradTiles& tiles() const { return tiles_; }
-  // The chunk run() uses for h x w slices.
-  int depth_chunk(int h, int w) const { return depth_chunk_ > 0 ? depth_chunk_ : default_depth_chunk(spec_, h, w); }
+  // The depth ranges run() uses for h x w slices.
+  int depth_ranges(int h, int w) const {
+    return depth_ranges_ > 0 ? depth_ranges_ : default_depth_ranges(spec_, tiles_.nt, h, w);
+  }
 
-  // Floats of workspace run() needs for h x w slices (any depth); the static form is for the default
-  // chunk and tiles, what the graph builder reserves.
+  // Floats of workspace run() needs for h x w slices (any depth); the static form is the most over every
+  // nt the schema allows with the default ranges, what the graph builder reserves.
   std::size_t workspace_floats(int h, int w) const;
   static std::size_t workspace_floats(const Conv3dSpec& spec, int h, int w);
   // The fused GEMM's FLOPs for a d x h x w output (multiply-add = 2): 36 positions x 3 cin (the depth taps)
@@ -60,8 +62,7 @@ class Conv3dWinograd {
   static WinogradTiles default_tiles();
 
   // As Conv3d::validate and run; workspace: at least workspace_floats(in.h, in.w) floats, 64-byte aligned, disjoint
-  // from in, out and residual. Enqueues per chunk: the input transforms of its new slices, then one
-  // fused GEMM + output transform, all under `label`.
+  // from in, out and residual. Enqueues one kernel under `label`.
   // validate() is called once per plan; run() enqueues on views it accepted.
   void validate(const TensorView& in, const TensorView& out, const TensorView* residual, const TensorView& workspace,
                 const std::string& label) const;
@@ -75,19 +76,19 @@ class Conv3dWinograd {
  private:
   struct Layout {
     int th = 0, twg = 0, blocks = 0;  // tile rows, 16-tile groups per row, GEMM tile blocks per slice
-    std::size_t slot = 0, ps = 0, bs = 0;  // floats of one slice's rows, of a position plane, of a block
-    std::size_t v_floats = 0;
+    std::size_t ps = 0;               // floats of one position's rows in a V slot (cin x nt * 16, padded)
+    std::size_t ring = 0;             // floats of a work-group's ring: 3 slots x 36 positions
   };
-  static std::size_t planned_v_floats(const Conv3dSpec& s, int chunk, int h, int w);
-  static Layout layout(const Conv3dSpec& s, int nt, int chunk, int h, int w);
+  static Layout layout(const Conv3dSpec& s, int nt, int h, int w);
+  static std::size_t workspace_floats(const Conv3dSpec& s, int nt, int ranges, int h, int w);
 
   Conv3dSpec spec_;
-  int depth_chunk_ = 0;  // 0: by size
+  int depth_ranges_ = 0;  // 0: by size
   WinogradTiles tiles_;
   int co_blocks_ = 0;
   cl::Buffer u_, bias_;
   std::size_t weight_bytes_ = 0;
-  cl::Kernel input_, gemm_output_;
+  cl::Kernel kernel_;
 };
 
 }  // namespace psmnet::ops

@@ -14,7 +14,7 @@ nor emitted, e.g. a plain C99 `inline` definition) fails the check, as does any 
 For each GPU-class variant the private memory per work-item is printed: the .local depot of the nvptx
 -O2 build (what a CUDA-class GPU spills to off-chip memory), per kernel; --private-budget B fails a
 kernel above B bytes. Only the kernels the GPU class makes count: a program may hold others (the CPU-class
-form Conv3dWinograd's wino3d_gemm_output shares conv2d_winograd.cl with the 2D GEMM).
+form Conv3dWinograd's wino3d_fused shares conv2d_winograd.cl with the 2D GEMM).
 
   check_kernels.py --kernels DIR --variants FILE [--gpu-variants FILE] [--clang clang-14]
                    [--jobs N] [--private-budget BYTES]

@@ -85,6 +85,7 @@ TEST_CASE("profile: one entry per graph node with the graph's FLOPs and bytes", 
   const auto prof = model.last_profile();
   model::GraphOptions go;
   go.height = left.rows, go.width = left.cols, go.max_disparity = 64;
+  go.compute_units = test::runtime().info().compute_units;  // the model's device: its workspaces' bytes
   const graph::Graph g = model::build_graph(psmnet::Architecture::StackHourglass, go);
   REQUIRE(prof.size() == g.nodes.size());
   double flops = 0;

@@ -194,7 +194,7 @@ void check_every_form(const Case& c, Tiles which) {
     const test::SentinelSlice result(out.c + 5, 2, out.c, out.h, out.w, out.d, out.storage);
     test::DeviceTensor work;
     if (kind.needs_workspace()) {
-      const std::size_t ws = kind.workspace_floats(spec, out.h, out.w);
+      const std::size_t ws = kind.workspace_floats(spec, out.h, out.w, test::runtime().info().compute_units);
       g.tensors.push_back({"workspace", int(ws), 1, 1, 1});
       n.workspace = int(g.tensors.size()) - 1;
       work = test::device_zeros(int(ws), 1, 1, 1);

@@ -190,15 +190,26 @@ TEST_CASE("conv3d_winograd is preferred where its workspace fits the budget", "[
 TEST_CASE("conv3d_winograd splits the depth where there are few tile blocks, and its workspace is 3 V slices per range",
           "[conv3d_winograd]") {
   const Conv3dSpec c32{32, 32, 1, true}, c64{64, 64, 1, true};
-  CHECK(Conv3dWinograd::default_depth_ranges(c32, 2, 64, 128) == 1);  // 256x512: 16 blocks of 2 vectors
-  CHECK(Conv3dWinograd::default_depth_ranges(c64, 2, 32, 64) == 4);   // 4 blocks
-  CHECK(Conv3dWinograd::default_depth_ranges(c64, 2, 16, 32) == 8);   // 2 blocks
-  CHECK(Conv3dWinograd::default_depth_ranges(c32, 1, 1, 1) == 16);    // 1 block
+  // 2 work-groups per compute unit: on 2 units, 256x512's 16 blocks of 2 vectors, 4 and 2 blocks.
+  CHECK(Conv3dWinograd::default_depth_ranges(c32, 2, 64, 128, 2) == 1);
+  CHECK(Conv3dWinograd::default_depth_ranges(c64, 2, 32, 64, 2) == 1);
+  CHECK(Conv3dWinograd::default_depth_ranges(c64, 2, 16, 32, 2) == 2);
+  CHECK(Conv3dWinograd::default_depth_ranges(c64, 2, 16, 32, 0) == 1);   // unknown: as 1 unit
+  CHECK(Conv3dWinograd::default_depth_ranges(c64, 2, 16, 32, 8) == 8);    // 16 groups for 8 units
+  // 64 groups for 32 units would be 16 ranges of 4 blocks, 57 MB: 14 (48 MB) fit the budget.
+  CHECK(Conv3dWinograd::default_depth_ranges(c64, 2, 32, 64, 32) == 14);
+  CHECK(Conv3dWinograd::default_depth_ranges(c32, 1, 1, 1, 1000) == 64);  // at most 64
+  // Never past the budget by ranges: 384x1248's 32-channel layers (~27 MB a range) on 64 units keep one.
+  CHECK(Conv3dWinograd::default_depth_ranges(c32, 2, 96, 312, 64) == 1);
+  CHECK(Conv3dWinograd::workspace_floats(c32, 96, 312, 64) * sizeof(float) <= Conv3dWinograd::kWorkspaceBudget);
   // One range: three slices of V (36 positions x 32 channels x the tiles, padded), within the budget.
   const std::size_t three_slices = std::size_t(3) * 36 * 32 * 24 * 78;
-  CHECK(Conv3dWinograd::workspace_floats(c32, 96, 312) >= three_slices);
-  CHECK(Conv3dWinograd::workspace_floats(c32, 96, 312) <= three_slices * 5 / 4);
-  CHECK(Conv3dWinograd::workspace_floats(c32, 96, 312) * sizeof(float) <= Conv3dWinograd::kWorkspaceBudget);
+  CHECK(Conv3dWinograd::workspace_floats(c32, 96, 312, 2) >= three_slices);
+  CHECK(Conv3dWinograd::workspace_floats(c32, 96, 312, 2) <= three_slices * 5 / 4);
+  // Each range its own ring: 4 ranges take 4x one range's.
+  auto& rt = test::runtime();
+  const auto w = test::random_vector(64 * 64 * 27, 80), b = test::random_vector(64, 81);
+  CHECK(Conv3dWinograd(rt, c64, w, b, 4).workspace_floats(16, 32) == 4 * Conv3dWinograd(rt, c64, w, b, 1).workspace_floats(16, 32));
 }
 
 TEST_CASE("conv3d_winograd matches the naive 3D conv at the depth borders and depth range edges", "[conv3d_winograd][kernel]") {

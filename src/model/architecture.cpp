@@ -388,7 +388,7 @@ graph::Graph instantiate(const Network& n, const GraphOptions& o) {
     }
     if (node.workspace >= 0) {
       // Scratch for the node's output size (the op's workspace, counted as written once and read once).
-      const std::size_t ws = op_kind(node.type).workspace_floats(*spec, out.h, out.w);
+      const std::size_t ws = op_kind(node.type).workspace_floats(*spec, out.h, out.w, o.compute_units);
       if (ws > std::size_t(INT_MAX)) throw Error(ErrorCode::InvalidArgument, node.label + ": workspace too large");
       g.tensors[node.workspace].c = int(ws);
       node.bytes += 2 * ws * sizeof(float);

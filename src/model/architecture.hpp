@@ -38,6 +38,9 @@ struct GraphOptions {
   // The device is GPU class (ocl::DeviceInfo::is_cpu false): forms that do not run there (OpKind::runs_on)
   // are never chosen.
   bool gpu_class = false;
+  // The device's compute units (ocl::DeviceInfo::compute_units; 0: unknown, taken as 1): ops that split
+  // their work by them plan their workspaces by them (OpKind::workspace_floats).
+  unsigned compute_units = 0;
   NetworkPart part = NetworkPart::Whole;
   // By layer label, the form a layer of several forms runs (above the size rules and tuned_forms): a band's
   // graph takes the whole image's choices, so that its rows are computed as the whole image's.

@@ -20,6 +20,7 @@ LoadedModel load_model(ocl::Runtime& rt, const std::string& path, const Architec
   LoadedModel m;
   m.arch = check_checkpoint(ckpt, path, requested);
   m.gpu_class = !rt.info().is_cpu;
+  m.compute_units = rt.info().compute_units;
   const std::string cache_path = tile_cache == "none" ? "" : tile_cache.empty() ? default_tile_cache_path() : tile_cache;
   const TileCache tiles = TileCache::load(cache_path, rt.info());
   if (!tiles.empty()) m.tile_cache_path = cache_path, m.tile_cache_note = tiles.note();

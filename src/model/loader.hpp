@@ -21,6 +21,7 @@ struct LoadedModel {
   // The per-size forms' classes whose choice the tile cache fixes (GraphOptions::tuned_forms).
   std::map<std::string, bool> tuned_forms;
   bool gpu_class = false;  // loaded for a GPU-class device (GraphOptions::gpu_class)
+  unsigned compute_units = 0;  // the device's (GraphOptions::compute_units)
   std::size_t weights_bytes = 0;                          // device bytes of every layer's weights
   std::string tile_cache_path;                            // "" when no tile cache applied
   std::string tile_cache_note;                            // "" or TileCache::note()

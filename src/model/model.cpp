@@ -38,6 +38,7 @@ model::GraphOptions graph_options(int h, int w, const InferOptions& o, Precision
   go.height = h, go.width = w, go.max_disparity = o.max_disparity, go.align_corners = o.align_corners;
   go.half_storage = precision == Precision::Fp16Storage;
   go.gpu_class = loaded.gpu_class;
+  go.compute_units = loaded.compute_units;
   return go;
 }
 
@@ -128,6 +129,7 @@ MemoryReport plan_memory(Architecture architecture, int height, int width, int m
   info.is_cpu = true;
   if (rt) info = rt->info();
   o.gpu_class = !info.is_cpu;
+  o.compute_units = info.compute_units;
   MemoryReport r;
   // The weights do not depend on the input size: counted on a 256x256 graph, which always builds.
   model::GraphOptions small = o;
@@ -271,6 +273,7 @@ TuneReport tune(const TuneOptions& o, const std::function<void(const TunedLayerC
   model::GraphOptions go;
   go.height = o.height, go.width = o.width, go.max_disparity = o.max_disparity;
   go.gpu_class = !rt.info().is_cpu;
+  go.compute_units = rt.info().compute_units;
   const Architecture arch = o.architecture == Architecture::Auto ? Architecture::StackHourglass : o.architecture;
   TuneReport report;
   report.device_name = rt.info().name;

@@ -333,7 +333,7 @@ struct Conv2dWinogradKind : OpKind {
     return tiles_as_json(Conv2dWinograd::schema(), Conv2dWinograd::gemm_candidates(d, l.cout, Conv2dWinograd::default_tiles()));
   }
   bool needs_workspace() const override { return true; }
-  std::size_t workspace_floats(const graph::LayerSpec& l, int oh, int ow) const override {
+  std::size_t workspace_floats(const graph::LayerSpec& l, int oh, int ow, unsigned) const override {
     return Conv2dWinograd::workspace_floats(conv2d_spec(l), oh, ow);
   }
   double performed_flops(const graph::Graph& g, const graph::Node& n) const override {

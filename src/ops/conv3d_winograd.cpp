@@ -34,9 +34,12 @@ std::string spec_string(const Conv3dSpec& s) {
 
 int ceil_div(int a, int b) { return (a + b - 1) / b; }
 
-// Depth ranges until the work-groups (tile blocks x ranges) reach this many: few tile blocks (the
-// hourglasses' 64-channel layers: 4 and 2 blocks at 256x512) would otherwise leave a core idle.
-constexpr int kMinGroups = 16;
+// Depth ranges until the work-groups (tile blocks x ranges) reach this many per compute unit: few tile
+// blocks (the hourglasses' 64-channel layers: 4 and 2 blocks at 256x512) would otherwise leave cores idle,
+// and each range transforms the two slices before its first again. Measured (Zen 5, 2 cores, PoCL,
+// kernel bench, medians of 3 interleaved), 64->64 at 24x32x64 (4 blocks) with 1, 2, 4, 8 ranges: 12.8,
+// 13.8, 14.4, 15.7 ms; at 12x16x32 (2 blocks) 3.9, 3.1, 5.1 (4), 5.5 ms (8): 2 groups per unit.
+constexpr int kGroupsPerUnit = 2;
 constexpr int kMaxRanges = 64;
 
 }  // namespace
@@ -50,7 +53,7 @@ bool Conv3dWinograd::supports(const Conv3dSpec& s) { return s.cin >= 1 && s.cout
 // stay direct.
 bool Conv3dWinograd::considered(const Conv3dSpec& s) { return supports(s) && s.cin >= 32 && s.cout >= 32; }
 
-// Winograd where its default workspace fits the budget. Measured with the earlier split kernels (wino_input
+// Winograd where one depth range's workspace fits the budget. Measured with the earlier split kernels (wino_input
 // into a V ring of depth chunk + 2 slices, then the GEMM; psmnet-kernel-bench conv3d_size/..., 3 randomly
 // interleaved repetitions, medians, quiet 2-core Xeon (AVX-512), PoCL 3.1, Winograd / direct time):
 //   384x1248 D=192: 32->32 at 48x96x312 0.85 (chunk 3: 259 vs 303 ms), 64->64 at 24x48x156 0.74 (chunk 4);
@@ -60,7 +63,7 @@ bool Conv3dWinograd::considered(const Conv3dSpec& s) { return supports(s) && s.c
 // interleaved), in a smaller workspace (3 V slices instead of chunk + 2). Sizes past the budget (e.g.
 // 800x2400's 32-channel layers, ~110 MB) stay direct, unmeasured.
 bool Conv3dWinograd::preferred(const Conv3dSpec& s, int h, int w) {
-  return considered(s) && workspace_floats(s, h, w) * sizeof(float) <= kWorkspaceBudget;
+  return considered(s) && workspace_floats(s, h, w, 1) * sizeof(float) <= kWorkspaceBudget;
 }
 
 // Blocks of nt vectors (the last may end in padding vectors); each position's rows, cin x nt * 16 floats,
@@ -77,8 +80,13 @@ Conv3dWinograd::Layout Conv3dWinograd::layout(const Conv3dSpec& s, int nt, int h
   return l;
 }
 
-int Conv3dWinograd::default_depth_ranges(const Conv3dSpec& s, int nt, int h, int w) {
-  return std::min(kMaxRanges, ceil_div(kMinGroups, layout(s, nt, h, w).blocks));
+// Within the workspace budget where more than one range would pass it.
+int Conv3dWinograd::default_depth_ranges(const Conv3dSpec& s, int nt, int h, int w, unsigned compute_units) {
+  const Layout l = layout(s, nt, h, w);
+  const int units = int(std::clamp(compute_units, 1u, 1024u));
+  int ranges = std::min(kMaxRanges, ceil_div(kGroupsPerUnit * units, l.blocks));
+  while (ranges > 1 && double(ranges) * l.blocks * l.ring * sizeof(float) > double(kWorkspaceBudget)) --ranges;
+  return ranges;
 }
 
 std::size_t Conv3dWinograd::workspace_floats(const Conv3dSpec& s, int nt, int ranges, int h, int w) {
@@ -92,12 +100,12 @@ std::size_t Conv3dWinograd::workspace_floats(const Conv3dSpec& s, int nt, int ra
 
 // V's size depends on the GEMM tile's nt: the graph plans the largest over every nt the schema allows, so
 // a tuned tile always fits the planned workspace.
-std::size_t Conv3dWinograd::workspace_floats(const Conv3dSpec& spec, int h, int w) {
+std::size_t Conv3dWinograd::workspace_floats(const Conv3dSpec& spec, int h, int w, unsigned compute_units) {
   std::size_t most = 0;
   for (const auto& f : Conv2dWinograd::schema())
     if (f.member == &WinogradTiles::nt)
       for (int nt : f.allowed)
-        most = std::max(most, workspace_floats(spec, nt, default_depth_ranges(spec, nt, h, w), h, w));
+        most = std::max(most, workspace_floats(spec, nt, default_depth_ranges(spec, nt, h, w, compute_units), h, w));
   return most;
 }
 
@@ -132,6 +140,7 @@ Conv3dWinograd::Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const s
     invalid(spec_string(s) + ": depth ranges must be 1.." + std::to_string(kMaxRanges) + " (0: by size), got " +
             std::to_string(depth_ranges));
   depth_ranges_ = depth_ranges;
+  compute_units_ = rt.info().compute_units;
   tiles_ = with_defaults(Conv2dWinograd::schema(), tiles, kDefault);
   if (std::string why = tile_problem(Conv2dWinograd::schema(), tiles_); !why.empty())
     invalid(spec_string(s) + ": bad GEMM tile " + tile_string(Conv2dWinograd::schema(), tiles_) + ": " + why);
@@ -254,8 +263,8 @@ struct Conv3dWinogradKind : OpKind {
     return tiles_as_json(Conv2dWinograd::schema(), Conv2dWinograd::gemm_candidates(d, l.cout, Conv3dWinograd::default_tiles()));
   }
   bool needs_workspace() const override { return true; }
-  std::size_t workspace_floats(const graph::LayerSpec& l, int oh, int ow) const override {
-    return Conv3dWinograd::workspace_floats(conv3d_spec(l), oh, ow);
+  std::size_t workspace_floats(const graph::LayerSpec& l, int oh, int ow, unsigned compute_units) const override {
+    return Conv3dWinograd::workspace_floats(conv3d_spec(l), oh, ow, compute_units);
   }
   double performed_flops(const graph::Graph& g, const graph::Node& n) const override {
     const graph::TensorInfo& o = g.tensors[n.output];

@@ -26,35 +26,37 @@ namespace psmnet::ops {
 class Conv3dWinograd {
  public:
   // weights [cout][cin][3][3][3] (PyTorch order, BatchNorm folded), bias [cout]; spec.stride must be 1.
-  // depth_ranges: depth ranges (work-groups along D) per tile block (1..64; 0: by size, default_depth_ranges).
+  // depth_ranges: depth ranges (work-groups along D) per tile block (1..64; 0: default_depth_ranges for the
+  // device's compute units).
   // tiles: the GEMM register tile, co and nt (0: co 8, nt 2); wg_x and wg_y are not used. Throws
   // psmnet::Error(InvalidArgument).
   Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float>& weights,
                  const std::vector<float>& bias, int depth_ranges = 0, const WinogradTiles& tiles = {});
 
   static constexpr std::size_t kWorkspaceBudget = std::size_t(48) << 20;
-  // Enough depth ranges that the tile blocks x ranges make at least 16 work-groups (1 where the blocks do).
-  static int default_depth_ranges(const Conv3dSpec& spec, int nt, int h, int w);
+  // Enough depth ranges that the tile blocks x ranges make 2 work-groups per compute unit (1 where the
+  // blocks do), as far as the workspace budget allows.
+  static int default_depth_ranges(const Conv3dSpec& spec, int nt, int h, int w, unsigned compute_units);
 
   static bool supports(const Conv3dSpec& spec);
   // Whether PSMNet may run this layer with Winograd (32+ channels, stride 1): the network gives such a layer
   // both forms, and each graph picks one (preferred at its size, or what `tune` chose for the class).
   static bool considered(const Conv3dSpec& spec);
-  // Whether Winograd beats the direct Conv3d for a layer of h x w slices, any depth: where its default
-  // workspace fits kWorkspaceBudget (measured; see .cpp).
+  // Whether Winograd beats the direct Conv3d for a layer of h x w slices, any depth: where one depth
+  // range's workspace fits kWorkspaceBudget (measured; see .cpp).
   static bool preferred(const Conv3dSpec& spec, int h, int w);
 
   const Conv3dSpec& spec() const { return spec_; }
   const WinogradTiles& tiles() const { return tiles_; }
   // The depth ranges run() uses for h x w slices.
   int depth_ranges(int h, int w) const {
-    return depth_ranges_ > 0 ? depth_ranges_ : default_depth_ranges(spec_, tiles_.nt, h, w);
+    return depth_ranges_ > 0 ? depth_ranges_ : default_depth_ranges(spec_, tiles_.nt, h, w, compute_units_);
   }
 
   // Floats of workspace run() needs for h x w slices (any depth); the static form is the most over every
-  // nt the schema allows with the default ranges, what the graph builder reserves.
+  // nt the schema allows with the default ranges on compute_units, what the graph builder reserves.
   std::size_t workspace_floats(int h, int w) const;
-  static std::size_t workspace_floats(const Conv3dSpec& spec, int h, int w);
+  static std::size_t workspace_floats(const Conv3dSpec& spec, int h, int w, unsigned compute_units);
   // The fused GEMM's FLOPs for a d x h x w output (multiply-add = 2): 36 positions x 3 cin (the depth taps)
   // x cout per 4x4 tile of each plane, a quarter of the direct conv's 27 x 16 per tile.
   static double gemm_flops(const Conv3dSpec& spec, int d, int h, int w);
@@ -84,6 +86,7 @@ class Conv3dWinograd {
 
   Conv3dSpec spec_;
   int depth_ranges_ = 0;  // 0: by size
+  unsigned compute_units_ = 0;  // the device's
   WinogradTiles tiles_;
   int co_blocks_ = 0;
   cl::Buffer u_, bias_;

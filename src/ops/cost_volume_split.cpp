@@ -211,7 +211,7 @@ struct CostVolumeSplitKind : OpKind {
     return tiles_as_json(Conv2d::schema(), Conv2d::candidates(d, CostVolumeSplit::conv2d_spec(conv3d_spec(l))));
   }
   bool needs_workspace() const override { return true; }
-  std::size_t workspace_floats(const graph::LayerSpec& l, int oh, int ow) const override {
+  std::size_t workspace_floats(const graph::LayerSpec& l, int oh, int ow, unsigned) const override {
     return CostVolumeSplit::workspace_floats(conv3d_spec(l), oh, ow);
   }
   // Its two 2D convs (one per feature map); the edge terms and the combine, adds over D shifts, are not

@@ -137,9 +137,13 @@ class OpKind {
   virtual std::vector<nlohmann::json> tile_candidates(const ocl::DeviceInfo&, const graph::LayerSpec&) const { return {}; }
 
   // --- per graph ---
-  // Whether a node of this op has a scratch tensor (alive during the node only), and its floats.
+  // Whether a node of this op has a scratch tensor (alive during the node only), and its floats on a
+  // device of compute_units (GraphOptions::compute_units: an op may split its work by them).
   virtual bool needs_workspace() const { return false; }
-  virtual std::size_t workspace_floats(const graph::LayerSpec&, int /*out_h*/, int /*out_w*/) const { return 0; }
+  virtual std::size_t workspace_floats(const graph::LayerSpec&, int /*out_h*/, int /*out_w*/,
+                                       unsigned /*compute_units*/) const {
+    return 0;
+  }
   // What a form computes is its op's, so by default a form answers these three as the op it is a form of
   // (form_of) does, and an op as having none.
   // The node's FLOPs in its graph (multiply-add = 2; every form is counted at its op's, the direct conv's).

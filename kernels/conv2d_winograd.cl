@@ -346,17 +346,13 @@ static inline __attribute__((always_inline)) void transform_vector(__global cons
 }
 
 // Global (TWG, TH, cin) rounded up to the work-group size; each work-item: 16 tiles x 1 input channel of
-// 16-tile vector vi = ty * TWG + g, stored at V + (vi / NB) * BS + ci * CSTR + (vi % NB) * 16, positions PS
+// 16-tile vector vi = ty * TWG + g, stored at V + ci * RS + vi * 16 (V = [p][ci][tiles]), positions PS
 // floats apart. The TH tile rows start at output row y0 (a multiple of 4 * dil).
-// Conv2dWinograd's V is [p][ci][tiles] (NB = TH * TWG, BS = 0, CSTR = RS, PS = VPS).
 __kernel void wino_input(__global const storage_t* restrict in, int in_off, __global float* restrict V, int v_off,
-                         int cin, int H, int W, int pad, int dil, int TH, int TWG, int NB, int BS, int CSTR, int PS,
-                         int CS, int y0) {
+                         int cin, int H, int W, int pad, int dil, int TH, int TWG, int RS, int PS, int CS, int y0) {
   const int g = get_global_id(0), ty = get_global_id(1), ci = get_global_id(2);
   if (g >= TWG || ty >= TH || ci >= cin) return;
-  const int vi = ty * TWG + g;
-  transform_vector(in, in_off, V + v_off + (vi / NB) * BS + ci * CSTR + (vi % NB) * 16, cin, H, W, pad, dil, g, ty,
-                   y0, ci, PS, CS);
+  transform_vector(in, in_off, V + v_off + ci * RS + (ty * TWG + g) * 16, cin, H, W, pad, dil, g, ty, y0, ci, PS, CS);
 }
 
 // Global (ceil(TP / (16 * WNT)) rounded up, wg_y, 36), local (wg_x, wg_y, 1): a work-group holds every co

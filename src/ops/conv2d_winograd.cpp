@@ -258,8 +258,7 @@ void Conv2dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
     } else {
       ocl::set_args(input_, "wino_input " + label, *in.buffer, cl_int(in.offset), *workspace.buffer, v_off,
                     cl_int(s.cin), cl_int(in.h), cl_int(in.w), cl_int(s.pad), cl_int(s.dilation), cl_int(rows),
-                    cl_int(l.twg), cl_int(rows * l.twg), cl_int(0), cl_int(l.rs), cl_int(l.vps), cl_int(in.h * in.w),
-                    cl_int(y0));
+                    cl_int(l.twg), cl_int(l.rs), cl_int(l.vps), cl_int(in.h * in.w), cl_int(y0));
       rt.enqueue(input_, cl::NDRange(l.twg, rows, ocl::round_up(s.cin, 32)), local, label);
     }
 

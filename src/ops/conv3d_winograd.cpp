@@ -147,6 +147,9 @@ Conv3dWinograd::Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const s
   tiles_.in_lanes = Conv2dWinograd::input_lanes(rt.info(), tiles_);
   const int co = tiles_.co, k = 3 * s.cin;
   co_blocks_ = ceil_div(s.cout, co);
+  if (std::size_t(co_blocks_) > rt.info().max_work_group_size)  // a work-group is the co blocks of a tile block
+    invalid(spec_string(s) + ": " + std::to_string(co_blocks_) + " co blocks of " + std::to_string(co) +
+            " exceed the device's work-group size " + std::to_string(rt.info().max_work_group_size));
   const std::size_t u_floats = std::size_t(kPositions) * co_blocks_ * co * k;
   if (u_floats > std::size_t(INT_MAX)) invalid(spec_string(s) + ": too many weights for int indexing");
 
@@ -171,9 +174,6 @@ Conv3dWinograd::Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const s
   const std::string opts = tile_defines(Conv2dWinograd::schema(), tiles_) + storage_define(s.storage) +
                            (s.out_storage == s.storage ? "" : s.out_storage == Storage::Float ? " -DOUT_FLOAT=1" : " -DOUT_HALF=1");
   kernel_ = rt.kernel("conv2d_winograd", "wino3d_fused", opts);
-  if (std::size_t(co_blocks_) > rt.info().max_work_group_size)  // a work-group is the co blocks of a tile block
-    invalid(spec_string(s) + ": " + std::to_string(co_blocks_) + " co blocks of " + std::to_string(co) +
-            " exceed the device's work-group size " + std::to_string(rt.info().max_work_group_size));
 }
 
 void Conv3dWinograd::validate(const TensorView& in, const TensorView& out, const TensorView* residual,

@@ -135,6 +135,22 @@ TEST_CASE("tune skips a candidate the device fails to run and keeps the default"
   CHECK(test::count_lines(all.err) == 1);
 }
 
+TEST_CASE("a runtime destroyed with launches queued waits for them", "[runtime]") {
+  // An error that unwinds past queued launches destroys the runtime with work in the driver's threads; the
+  // process may exit right after (an injected launch failure left one compiling at exit: a crash in LLVM).
+  std::vector<ocl::ProfiledKernel> queued;
+  {
+    ocl::Runtime rt("", /*profiling=*/true);
+    cl::Kernel k = rt.kernel("peak", "fma_peak", "-DNACC=3");
+    cl::Buffer out = rt.alloc(64 * sizeof(float));
+    ocl::set_args(k, "fma_peak", out, cl_int(200000), 0.5f, 0.5f);  // ~10 ms each on one core
+    for (int i = 0; i < 8; ++i) rt.enqueue(k, cl::NDRange(64), cl::NDRange(16), "probe");
+    queued = rt.take_profile();
+  }
+  REQUIRE(queued.size() == 8);
+  for (const auto& p : queued) CHECK(p.event.getInfo<CL_EVENT_COMMAND_EXECUTION_STATUS>() == CL_COMPLETE);
+}
+
 TEST_CASE("a compile share is asked before each program build and each first launch, and may skip a launch", "[runtime]") {
   // What psmnet-cl infer and its build helper coordinate through (psmnet::CompileShare): the keys name the
   // program, its options, the kernel and the work-group size; a launch the share refuses does not run.

@@ -288,6 +288,12 @@ Runtime::Runtime(const std::string& selector, bool profiling) : profiling_(profi
   if (ProgramCache::wanted_for(info_)) program_cache_ = ProgramCache(ProgramCache::default_dir());
 }
 
+Runtime::~Runtime() {
+  // What is queued finishes before the queue and context go: an error that unwinds past queued launches
+  // (or a process that exits right after) must not leave the driver's threads running them meanwhile.
+  if (queue_()) (void)queue_.finish();
+}
+
 cl::Kernel Runtime::kernel(const std::string& program, const std::string& kernel_name, const std::string& options) {
   auto key = std::make_pair(program, options);
   auto it = programs_.find(key);
@@ -409,11 +415,13 @@ void Runtime::enqueue(const cl::Kernel& kernel, const cl::NDRange& global, const
     }
     if (!it->second) return;  // the other process compiles it: this one never launches it
   }
+  // An injected failure queues nothing, as a real one: a launch left running while the error unwinds would
+  // still be compiling (PoCL's worker thread, in LLVM) when the process exits, and crash there.
+  if (!inject_.empty() && inject_ == label && ++inject_count_ >= inject_from_)
+    check(CL_OUT_OF_RESOURCES, "clEnqueueNDRangeKernel(" + label + ")" + kInjectedNote);
   cl::Event ev;
   cl_int err = queue_.enqueueNDRangeKernel(kernel, cl::NullRange, global, local, nullptr, profiling_ ? &ev : nullptr);
   if (err != CL_SUCCESS) check(err, "clEnqueueNDRangeKernel(" + label + ")");
-  if (!inject_.empty() && inject_ == label && ++inject_count_ >= inject_from_)
-    check(CL_OUT_OF_RESOURCES, "clEnqueueNDRangeKernel(" + label + ")" + kInjectedNote);
   if (profiling_) profile_.push_back({label, kernel.getInfo<CL_KERNEL_FUNCTION_NAME>().c_str(), ev});
   if (!share_key.empty()) {
     (void)queue_.finish();

@@ -85,6 +85,9 @@ class Runtime {
   // that index of list_devices();
   // otherwise a case-insensitive substring of "platform device" names. Unknown selectors throw Device.
   explicit Runtime(const std::string& selector = "", bool profiling = false);
+  ~Runtime();  // waits for what is queued
+  Runtime(Runtime&&) = default;  // the moved-from one holds no queue
+  Runtime& operator=(Runtime&&) = delete;
 
   const DeviceInfo& info() const { return info_; }
   const cl::Context& context() const { return context_; }

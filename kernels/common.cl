@@ -17,4 +17,19 @@
 // Token pasting after macro expansion: CAT(float, 16) is float16, CAT(vload, N) is vloadN.
 #define CAT_(a, b) a##b
 #define CAT(a, b) CAT_(a, b)
+
+// A hint that the bytes [p, p + bytes) are read soon: on a CPU target, a prefetch instruction per 64-byte
+// line (clang's __builtin_prefetch; OpenCL's prefetch() is empty in PoCL), elsewhere nothing. Where a
+// kernel walks many planes of a tensor too large for the cache (one stream per input channel, 1.5 MB
+// apart at 256x512), the hardware prefetchers miss them and each line costs a memory latency. The
+// address goes through an integer because the builtin takes a private pointer; a CPU's address spaces
+// are one.
+#if defined(__x86_64__) || defined(__aarch64__)
+static inline void prefetch_bytes(const __global void* p, int bytes) {
+  const ulong a = (ulong)p, end = a + (ulong)bytes;
+  for (ulong l = a & ~(ulong)63; l < end; l += 64) __builtin_prefetch((const void*)l, 0, 3);
+}
+#else
+static inline void prefetch_bytes(const __global void* p, int bytes) {}
+#endif
 #endif  // PSMNET_COMMON_CL

@@ -519,6 +519,17 @@ __kernel void wino_output(__global const float* restrict M, int m_off, __global 
   store_tile(z, bias[co], out, out_off, res, res_off, has_res, relu, co, Ho, Wo, dil, ty, g, CSO);
 }
 
+// prefetch_bytes for the six input rows of the 16-tile vector (g, ty) of channel ci (dilation 1, padding 1:
+// rows 4 ty - 1 ... 4 ty + 4, pixels 64 g - 1 ... 64 g + 66), as transform_vector will read them.
+static inline void prefetch_tile_rows(__global const storage_t* in, int off, int H, int W, int g, int ty, int ci,
+                                      int CS) {
+  const int x0 = max(0, g * 64 - 1), n = min(W, g * 64 + 67) - x0;
+  for (int r = 0; r < 6; ++r) {
+    const int y = ty * 4 - 1 + r;
+    if (y >= 0 && y < H) prefetch_bytes(in + off + ci * CS + y * W + x0, n * (int)sizeof(storage_t));
+  }
+}
+
 // ops::Conv3dWinograd in one kernel: the input transform, the GEMM and the output transform, so that V
 // stays in the cache of the core that made it and M never goes to memory. A work-group is the co blocks
 // (local size co_blocks; a work-item: WCO output channels x WNT 16-tile vectors, wino_gemm's register tile)
@@ -557,6 +568,11 @@ __kernel void wino3d_fused(__global const storage_t* restrict in, int in_off, __
       for (int q = cob; q < cin * WNT; q += co_blocks) {
         const int ci = q / WNT, n = q - ci * WNT, vi = tb * WNT + n;
         if (vi >= nvec) continue;  // past the last tile row: padding, never stored
+        // This work-item's pair after next, prefetched: each channel's rows are their own stream, 1.5 MB
+        // apart at 256x512, and the hardware prefetchers leave them to a memory latency each.
+        const int qa = q + 2 * co_blocks, cia = qa / WNT, via = tb * WNT + qa - cia * WNT;
+        if (inside && qa < cin * WNT && via < nvec)
+          prefetch_tile_rows(in, in_off + z * HW, H, W, via % TWG, via / TWG, cia, CS);
         transform_vector(in, in_off + (inside ? z : 0) * HW, slot + ci * (WNT * 16) + n * 16, cin, inside ? H : 0, W,
                          1, 1, vi % TWG, vi / TWG, 0, ci, PS, CS);
       }

@@ -53,6 +53,7 @@
 #define ROW_LOOP(CHECKED)                                                                \
   for (int ci = 0; ci < n; ++ci) {                                                       \
     __global const storage_t* s = src + ci * cstride + ix0;                              \
+    prefetch_bytes(s + IW, NIN * (int)sizeof(storage_t));                                \
     float row[NIN];                                                                      \
     _Pragma("unroll") for (int j = 0; j < NIN; ++j) row[j] =                             \
         (!(CHECKED) || (ix0 + j >= lo && ix0 + j < IW)) ? SLOAD(j, s) : 0.0f;            \
@@ -66,6 +67,10 @@
     w += 3 * GCO;                                                                        \
   }
 
+// Each channel's next row (the next ky's, IW further) is prefetched (prefetch_bytes): the channels are
+// streams of their own, which the hardware prefetchers miss. The stride-2 32 -> 64 convs took 0.64x the
+// time with it in kernel_bench and ~0.83x in the network at 256x512 (prefetching 4 channels ahead instead
+// gained nothing in the network). After the last ky the hint is a row no one reads, harmlessly.
 // All input channels of one source for one (kz, ky): the unchecked loop when the whole row segment is
 // inside [lo, IW), nothing when it is all below lo (cost volume: x < d), else the checked loop.
 #define ROWS(SRC, CSTRIDE, N, W, LO)                         \
@@ -222,11 +227,16 @@ static __attribute__((noinline)) void xrow_checked(__global const storage_t* s, 
     }                                                                                           \
   }
 
+// Each channel's next row (what the next r_in reads) is prefetched (prefetch_bytes): the channels are
+// streams of their own, 1.5 MB apart at 256x512, which the hardware prefetchers miss (the heads took 0.85x
+// the time with it, in the network at 256x512; prefetching 4 or 16 channels ahead instead was no faster
+// or slower). After the last row the hint is a row no one reads, harmlessly.
 // Over input channels for input row r_in (iy = oy0 - 1 + r_in) of plane kz: every output row r with
 // ky = r_in - r in [0, 3) gets the row's three taps.
 #define XROW_LOOP(MODE)                                                                         \
   for (int ci = 0; ci < cin; ++ci) {                                                            \
     __global const storage_t* s = src + ci * vol;                                               \
+    prefetch_bytes(s + W + ox0 - 1, (16 * NV + 2) * (int)sizeof(storage_t));                     \
     XROW(MODE)                                                                                  \
     _Pragma("unroll") for (int r = 0; r < TH; ++r) {                                            \
       const int ky = r_in - r;                                                                  \

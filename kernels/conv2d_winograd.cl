@@ -519,15 +519,16 @@ __kernel void wino_output(__global const float* restrict M, int m_off, __global 
   store_tile(z, bias[co], out, out_off, res, res_off, has_res, relu, co, Ho, Wo, dil, ty, g, CSO);
 }
 
-// prefetch_bytes for the six input rows of the 16-tile vector (g, ty) of channel ci (dilation 1, padding 1:
-// rows 4 ty - 1 ... 4 ty + 4, pixels 64 g - 1 ... 64 g + 66), as transform_vector will read them.
+// prefetch_bytes for the six input rows (tile_rows, as the transforms take them) of the 16-tile vector
+// (g, ty) of channel ci, dilation 1 and padding 1: pixels 64 g - 1 ... 64 g + 66 of each.
 static inline void prefetch_tile_rows(__global const storage_t* in, int off, int H, int W, int g, int ty, int ci,
                                       int CS) {
+  int rows[6];
+  bool inside[6];
+  tile_rows(off + ci * CS, ty * 4 - 1, 1, H, W, rows, inside);
   const int x0 = max(0, g * 64 - 1), n = min(W, g * 64 + 67) - x0;
-  for (int r = 0; r < 6; ++r) {
-    const int y = ty * 4 - 1 + r;
-    if (y >= 0 && y < H) prefetch_bytes(in + off + ci * CS + y * W + x0, n * (int)sizeof(storage_t));
-  }
+  for (int r = 0; r < 6; ++r)
+    if (inside[r]) prefetch_bytes(in + rows[r] + x0, n * (int)sizeof(storage_t));
 }
 
 // ops::Conv3dWinograd in one kernel: the input transform, the GEMM and the output transform, so that V

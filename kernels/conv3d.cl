@@ -229,8 +229,8 @@ static __attribute__((noinline)) void xrow_checked(__global const storage_t* s, 
 
 // Each channel's next row (what the next r_in reads) is prefetched (prefetch_bytes): the channels are
 // streams of their own, 1.5 MB apart at 256x512, which the hardware prefetchers miss (the heads took 0.85x
-// the time with it, in the network at 256x512; prefetching 4 or 16 channels ahead instead was no faster
-// or slower). After the last row the hint is a row no one reads, harmlessly.
+// the time with it, in the network at 256x512; prefetching 4 or 16 channels ahead instead was slower).
+// After the last row the hint is a row no one reads, harmlessly.
 // Over input channels for input row r_in (iy = oy0 - 1 + r_in) of plane kz: every output row r with
 // ky = r_in - r in [0, 3) gets the row's three taps.
 #define XROW_LOOP(MODE)                                                                         \

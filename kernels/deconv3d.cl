@@ -70,6 +70,14 @@ __kernel void deconv3d(__global const storage_t* restrict in, int in_off,
     for (int t = 0; t < 2 * TX; ++t) acc[v][t] = b;
   }
 
+  // The residual lines this work-item adds in its epilogue, prefetched now: one per output channel, each
+  // channel its own stream.
+  if (RESIDUAL) {
+    const int ovol_ = OD * OH * 2 * IW, o_ = res_off + (cog * GCO) * ovol_ + (oz * OH + oy) * 2 * IW + 2 * ix0;
+    const int nco_ = min(GCO, cout - cog * GCO), nt_ = min(2 * TX, 2 * IW - 2 * ix0);
+    for (int l = 0; l < nco_; ++l) prefetch_bytes(res + o_ + l * ovol_, nt_ * (int)sizeof(out_storage_t));
+  }
+
   // Taps per axis: parity 0 -> (k = 1, i = m); parity 1 -> (k = 0, i = m + 1), (k = 2, i = m).
   const int pz = oz & 1, mz = oz >> 1;
   const int py = oy & 1, my = oy >> 1;

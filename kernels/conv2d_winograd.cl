@@ -352,6 +352,19 @@ __kernel void wino_input(__global const storage_t* restrict in, int in_off, __gl
                          int cin, int H, int W, int pad, int dil, int TH, int TWG, int RS, int PS, int CS, int y0) {
   const int g = get_global_id(0), ty = get_global_id(1), ci = get_global_id(2);
   if (g >= TWG || ty >= TH || ci >= cin) return;
+  // The next work-group's vector of this channel (the next g, else the next tile row), prefetched: the
+  // group's 32 channels are 32 streams a map apart, which the hardware prefetchers do not follow.
+  {
+    const int gn = g + 1 < TWG ? g + 1 : 0, tn = g + 1 < TWG ? ty : ty + 1;
+    if (tn < TH) {
+      int rows[6];
+      bool inside[6];
+      tile_rows(in_off + ci * CS, y0 + (tn / dil) * 4 * dil + tn % dil - pad, dil, H, W, rows, inside);
+      const int x0 = max(0, gn * 64 - pad), n = min(W, gn * 64 - pad + 80) - x0;
+      for (int r = 0; r < 6; ++r)
+        if (inside[r] && n > 0) prefetch_bytes(in + rows[r] + x0, n * (int)sizeof(storage_t));
+    }
+  }
   transform_vector(in, in_off, V + v_off + ci * RS + (ty * TWG + g) * 16, cin, H, W, pad, dil, g, ty, y0, ci, PS, CS);
 }
 
@@ -506,6 +519,20 @@ __kernel void wino_output(__global const float* restrict M, int m_off, __global 
   const int TWP = TWG * 16;
   const __global float* mp = M + m_off + co * RS + ty * TWP + g * 16;
   const int step = MPS;
+  // The next work-group's 36 M lines of this channel (the next 16 tiles: the next g, else the next tile
+  // row) and its residual rows, prefetched: the group's 32 channels x 36 positions are that many streams.
+  {
+    const int gn = g + 1 < TWG ? g + 1 : 0, tn = g + 1 < TWG ? ty : ty + 1;
+    if (tn < TH) {
+#pragma unroll
+      for (int p = 0; p < 36; ++p) prefetch_bytes(mp + 16 + p * step, 64);
+      if (has_res) {
+        const int yb = (tn / dil) * 4 * dil + tn % dil, x0 = gn * 64, n = min(Wo, x0 + 64) - x0;
+        for (int i = 0; i < 4; ++i)
+          if (yb + i * dil < Ho) prefetch_bytes(res + res_off + co * CSO + (yb + i * dil) * Wo + x0, n * (int)sizeof(out_storage_t));
+      }
+    }
+  }
 
   // Columns first: z[i][b] = sum_a A^T[i][a] m[a][b]; then rows.
   float16 z[4][6];

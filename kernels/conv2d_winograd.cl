@@ -393,6 +393,9 @@ __kernel void wino_gemm(__global const float* restrict V, int v_off, __global co
 #pragma unroll
         for (int n = 0; n < WNT; ++n) acc[c][n] = (float16)(0.0f);
       for (int ci = 0; ci < cin; ++ci) {
+        // V's row 16 channels on, prefetched: the first co block reads V from L3 (wino_input just wrote
+        // it), one row per channel, RS floats apart; 16 rows (~200 cycles of FMAs) cover that latency.
+        if (ci + 16 < cin) prefetch_bytes(vp + 16 * RS, WNT * 16 * (int)sizeof(float));
         float16 v[WNT];
 #pragma unroll
         for (int n = 0; n < WNT; ++n) v[n] = vload16(n, vp);

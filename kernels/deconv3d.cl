@@ -70,13 +70,15 @@ __kernel void deconv3d(__global const storage_t* restrict in, int in_off,
     for (int t = 0; t < 2 * TX; ++t) acc[v][t] = b;
   }
 
-  // The residual lines this work-item adds in its epilogue, prefetched now: one per output channel, each
-  // channel its own stream.
-  if (RESIDUAL) {
-    const int ovol_ = OD * OH * 2 * IW, o_ = res_off + (cog * GCO) * ovol_ + (oz * OH + oy) * 2 * IW + 2 * ix0;
-    const int nco_ = min(GCO, cout - cog * GCO), nt_ = min(2 * TX, 2 * IW - 2 * ix0);
-    for (int l = 0; l < nco_; ++l) prefetch_bytes(res + o_ + l * ovol_, nt_ * (int)sizeof(out_storage_t));
-  }
+  // The output tile: channels cog * GCO ... + nco - 1, voxels obase ... + nt - 1 of each (ovol apart).
+  const int ovol = OD * OH * OW;
+  const int obase = (cog * GCO) * ovol + (oz * OH + oy) * OW + 2 * ix0;
+  const int nco = min(GCO, cout - cog * GCO);
+  const int nt = min(2 * TX, OW - 2 * ix0);
+  // The residual lines the epilogue adds, prefetched now: one per output channel, each channel its own
+  // stream, which the hardware prefetchers miss (perf: 17% of the kernel's samples on those loads).
+  if (RESIDUAL)
+    for (int l = 0; l < nco; ++l) prefetch_bytes(res + res_off + obase + l * ovol, nt * (int)sizeof(out_storage_t));
 
   // Taps per axis: parity 0 -> (k = 1, i = m); parity 1 -> (k = 0, i = m + 1), (k = 2, i = m).
   const int pz = oz & 1, mz = oz >> 1;
@@ -106,10 +108,6 @@ __kernel void deconv3d(__global const storage_t* restrict in, int in_off,
   // Epilogue: lane l of vector u is output channel co = cog * GCO + u * TCO + l, x = 2 * ix0 + t.
   // The tile goes through private memory so that each channel's voxels are stored consecutively:
   // storing lane by lane (channels interleaved) measured 1.7x slower here.
-  const int ovol = OD * OH * OW;
-  const int obase = (cog * GCO) * ovol + (oz * OH + oy) * OW + 2 * ix0;
-  const int nco = min(GCO, cout - cog * GCO);
-  const int nt = min(2 * TX, OW - 2 * ix0);
   float tile[2 * TX][GCO];
 #pragma unroll
   for (int t = 0; t < 2 * TX; ++t)

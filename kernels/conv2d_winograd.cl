@@ -142,6 +142,26 @@ static inline __attribute__((always_inline)) void tile_rows(int ch, int yb, int 
   }
 }
 
+// The first output row of tile row ty on the dilated lattice (see the top of this file).
+static inline int lattice_row(int ty, int dil) { return (ty / dil) * 4 * dil + ty % dil; }
+
+// The 16-tile vector after (g, ty) in a transform's work-item order: the next g, else the next tile row's
+// first (the next work-group's, for the transforms' groups along channels).
+static inline int2 next_vector(int g, int ty, int TWG) { return g + 1 < TWG ? (int2)(g + 1, ty) : (int2)(0, ty + 1); }
+
+// prefetch_bytes for the six input rows (tile_rows, as the transforms take them) of the 16-tile vector
+// (g, ty) of channel ci, tile rows from input row y0 - pad: pixels 64 g - pad ... 64 g - pad + 63 + 4 dil
+// of each, the span its 16 tiles' 6 x 6 windows cover.
+static inline void prefetch_tile_rows(__global const storage_t* in, int off, int H, int W, int pad, int dil, int g,
+                                      int ty, int y0, int ci, int CS) {
+  int rows[6];
+  bool inside[6];
+  tile_rows(off + ci * CS, y0 + lattice_row(ty, dil) - pad, dil, H, W, rows, inside);
+  const int x0 = max(0, g * 64 - pad), n = min(W, g * 64 - pad + 64 + 4 * dil) - x0;
+  for (int r = 0; r < 6; ++r)
+    if (inside[r] && n > 0) prefetch_bytes(in + rows[r] + x0, n * (int)sizeof(storage_t));
+}
+
 // Positions 6k .. 6k + 5 of V (vectors of type T at vp, positions PS floats apart): aligned vector stores
 // (the host keeps the workspace 64-byte aligned; vstore16 is split into three narrower stores by PoCL's LLVM).
 #define STORE6(T, vp, k, PS, u0, u1, u2, u3, u4, u5)                        \
@@ -166,7 +186,7 @@ static inline __attribute__((always_inline)) void input_tile(__global const stor
                                                       int cin, int H, int W, int pad,
                                                       int dil, int g, int ty, int y0, int ci, int VPS, int CS) {
   const int lo = in_off, hi = in_off + (cin - 1) * CS + H * W;
-  const int yb = y0 + (ty / dil) * 4 * dil + ty % dil - pad;
+  const int yb = y0 + lattice_row(ty, dil) - pad;
   const int xb = g * 64 - pad;
 
   // Column transform first, on whole pixel vectors, one slot s (16 pixels of the 6 rows) at a time:
@@ -216,7 +236,7 @@ static inline __attribute__((always_inline)) void input_tile16(__global const st
                                                                int dil, int g, int ty, int y0, int ci, int VPS,
                                                                int CS) {
   const int lo = in_off, hi = in_off + (cin - 1) * CS + H * W;
-  const int yb = y0 + (ty / dil) * 4 * dil + ty % dil - pad;
+  const int yb = y0 + lattice_row(ty, dil) - pad;
   const int xb = g * 64 - pad;
   int rows[6];
   bool inside[6];
@@ -276,7 +296,7 @@ static inline __attribute__((always_inline)) void input_tile8(__global const sto
                                                               int cin, int H, int W, int pad, int dil, int g, int h,
                                                               int ty, int y0, int ci, int VPS, int CS) {
   const int lo = in_off, hi = in_off + (cin - 1) * CS + H * W;
-  const int yb = y0 + (ty / dil) * 4 * dil + ty % dil - pad;
+  const int yb = y0 + lattice_row(ty, dil) - pad;
   const int xb = g * 64 + h * 32 - pad;
   int rows[6];
   bool inside[6];
@@ -352,19 +372,10 @@ __kernel void wino_input(__global const storage_t* restrict in, int in_off, __gl
                          int cin, int H, int W, int pad, int dil, int TH, int TWG, int RS, int PS, int CS, int y0) {
   const int g = get_global_id(0), ty = get_global_id(1), ci = get_global_id(2);
   if (g >= TWG || ty >= TH || ci >= cin) return;
-  // The next work-group's vector of this channel (the next g, else the next tile row), prefetched: the
-  // group's 32 channels are 32 streams a map apart, which the hardware prefetchers do not follow.
-  {
-    const int gn = g + 1 < TWG ? g + 1 : 0, tn = g + 1 < TWG ? ty : ty + 1;
-    if (tn < TH) {
-      int rows[6];
-      bool inside[6];
-      tile_rows(in_off + ci * CS, y0 + (tn / dil) * 4 * dil + tn % dil - pad, dil, H, W, rows, inside);
-      const int x0 = max(0, gn * 64 - pad), n = min(W, gn * 64 - pad + 80) - x0;
-      for (int r = 0; r < 6; ++r)
-        if (inside[r] && n > 0) prefetch_bytes(in + rows[r] + x0, n * (int)sizeof(storage_t));
-    }
-  }
+  // The next work-group's vector of this channel, prefetched: the group's 32 channels are 32 streams a
+  // map apart, which the hardware prefetchers do not follow.
+  const int2 next = next_vector(g, ty, TWG);
+  if (next.y < TH) prefetch_tile_rows(in, in_off, H, W, pad, dil, next.x, next.y, y0, ci, CS);
   transform_vector(in, in_off, V + v_off + ci * RS + (ty * TWG + g) * 16, cin, H, W, pad, dil, g, ty, y0, ci, PS, CS);
 }
 
@@ -482,7 +493,7 @@ static inline __attribute__((always_inline)) void store_tile(float16 z[4][6], fl
                                                       __global const out_storage_t* res, int res_off, int has_res, int relu,
                                                       int co, int Ho, int Wo, int dil, int ty, int g, int CSO) {
   const int x0 = g * 64;
-  const int yb = (ty / dil) * 4 * dil + ty % dil;
+  const int yb = lattice_row(ty, dil);
 #if defined(__AVX512F__)
   // lane i: tile (i / (4 * dil)) * dil + i % dil of the first four, from Y0/Y2 (even column) or Y1/Y3 (odd)
   const int16 il_mask = dil == 1 ? (int16)(0, 16, 0, 16, 1, 17, 1, 17, 2, 18, 2, 18, 3, 19, 3, 19)
@@ -524,16 +535,14 @@ __kernel void wino_output(__global const float* restrict M, int m_off, __global 
   const int step = MPS;
   // The next work-group's 36 M lines of this channel (the next 16 tiles: the next g, else the next tile
   // row) and its residual rows, prefetched: the group's 32 channels x 36 positions are that many streams.
-  {
-    const int gn = g + 1 < TWG ? g + 1 : 0, tn = g + 1 < TWG ? ty : ty + 1;
-    if (tn < TH) {
+  const int2 next = next_vector(g, ty, TWG);
+  if (next.y < TH) {
 #pragma unroll
-      for (int p = 0; p < 36; ++p) prefetch_bytes(mp + 16 + p * step, 64);
-      if (has_res) {
-        const int yb = (tn / dil) * 4 * dil + tn % dil, x0 = gn * 64, n = min(Wo, x0 + 64) - x0;
-        for (int i = 0; i < 4; ++i)
-          if (yb + i * dil < Ho) prefetch_bytes(res + res_off + co * CSO + (yb + i * dil) * Wo + x0, n * (int)sizeof(out_storage_t));
-      }
+    for (int p = 0; p < 36; ++p) prefetch_bytes(mp + 16 + p * step, 64);
+    if (has_res) {
+      const int yb = lattice_row(next.y, dil), x0 = next.x * 64, n = min(Wo, x0 + 64) - x0;
+      for (int i = 0; i < 4; ++i)
+        if (yb + i * dil < Ho) prefetch_bytes(res + res_off + co * CSO + (yb + i * dil) * Wo + x0, n * (int)sizeof(out_storage_t));
     }
   }
 
@@ -547,18 +556,6 @@ __kernel void wino_output(__global const float* restrict M, int m_off, __global 
     AT6(m0, m1, m2, m3, m4, m5, z[0][b], z[1][b], z[2][b], z[3][b]);
   }
   store_tile(z, bias[co], out, out_off, res, res_off, has_res, relu, co, Ho, Wo, dil, ty, g, CSO);
-}
-
-// prefetch_bytes for the six input rows (tile_rows, as the transforms take them) of the 16-tile vector
-// (g, ty) of channel ci, dilation 1 and padding 1: pixels 64 g - 1 ... 64 g + 66 of each.
-static inline void prefetch_tile_rows(__global const storage_t* in, int off, int H, int W, int g, int ty, int ci,
-                                      int CS) {
-  int rows[6];
-  bool inside[6];
-  tile_rows(off + ci * CS, ty * 4 - 1, 1, H, W, rows, inside);
-  const int x0 = max(0, g * 64 - 1), n = min(W, g * 64 + 67) - x0;
-  for (int r = 0; r < 6; ++r)
-    if (inside[r]) prefetch_bytes(in + rows[r] + x0, n * (int)sizeof(storage_t));
 }
 
 // ops::Conv3dWinograd in one kernel: the input transform, the GEMM and the output transform, so that V
@@ -603,7 +600,7 @@ __kernel void wino3d_fused(__global const storage_t* restrict in, int in_off, __
         // apart at 256x512, and the hardware prefetchers leave them to a memory latency each.
         const int qa = q + 2 * co_blocks, cia = qa / WNT, via = tb * WNT + qa - cia * WNT;
         if (inside && qa < cin * WNT && via < nvec)
-          prefetch_tile_rows(in, in_off + z * HW, H, W, via % TWG, via / TWG, cia, CS);
+          prefetch_tile_rows(in, in_off + z * HW, H, W, 1, 1, via % TWG, via / TWG, 0, cia, CS);
         transform_vector(in, in_off + (inside ? z : 0) * HW, slot + ci * (WNT * 16) + n * 16, cin, inside ? H : 0, W,
                          1, 1, vi % TWG, vi / TWG, 0, ci, PS, CS);
       }

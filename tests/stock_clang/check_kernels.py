@@ -3,9 +3,11 @@
 portable OpenCL C source must survive, as drivers other than PoCL and Oclgrind compile it (strict C99
 inline rules, no -Dinline=, no -fgnu89-inline):
 
-  spir64 at -O0 and -O2, nvptx64 and amdgcn (-nogpulib) at -O2: no warning, no undefined non-builtin function
+  spir64 at -O0 and -O2 (every variant), nvptx64 and amdgcn (-nogpulib) at -O2 (the GPU-class variants: a
+  GPU driver gets no other): no warning, no undefined non-builtin function
   x86_64 -march=haswell and -march=skylake-avx512 at -O2 (PoCL's targets on AVX2 and AVX-512 CPUs, so
-  -Wpsabi shows on any host): no warning, no undefined non-builtin function
+  -Wpsabi shows on any host; the CPU-class variants): no warning, no undefined non-builtin function
+Without --gpu-variants, every variant is compiled for every target.
 
 Builtins are declared by clang's default OpenCL header and stay undefined until the driver's library is
 linked: they are the mangled (_Z...) names. Any other undefined symbol (a helper that was neither inlined
@@ -38,16 +40,19 @@ NVPTX = ["-target", "nvptx64-nvidia-cuda", "-Xclang", "-cl-ext=+cl_khr_fp16"]
 TARGETS = [
     # name, clang target arguments, opt levels. Each compiles to LLVM IR, as PoCL's front end does (-Wpsabi
     # and the C99 inline rules are the front end's); the declarations left in it are the undefined symbols.
-    ("spir64", ["-target", "spir64"], ["-O0", "-O2"]),
+    ("spir64", ["-target", "spir64"], ["-O0", "-O2"], "any"),
     # clang 14 gives nvptx no cl_khr_fp16, and then declares no vload_half/vstore_half (core OpenCL C,
     # fp16 storage's loads and stores); NVIDIA's driver has both, so the extension is turned on here.
     # -O0 only for spir64: what -O0 shows (a helper left undefined because -O2 inlined it away elsewhere)
     # is the front end's C99 inline rule, the same for every target, so spir64 -O0 alone catches it; the
     # GPU targets' -O0 builds were 2 of every variant's 8 compiles, with CI near its time limit.
-    ("nvptx64", NVPTX, ["-O2"]),
-    ("amdgcn", ["-target", "amdgcn-amd-amdhsa", "-mcpu=gfx906", "-nogpulib"], ["-O2"]),
-    ("x86_64-haswell", ["-target", "x86_64-unknown-linux-gnu", "-march=haswell"], ["-O2"]),
-    ("x86_64-skylake-avx512", ["-target", "x86_64-unknown-linux-gnu", "-march=skylake-avx512"], ["-O2"]),
+    # The last field: the class whose variants a target's drivers build ("any": both). A device's class
+    # follows its type (a GPU gets the GPU class), so a CPU-class variant never meets nvptx or amdgcn, nor
+    # a GPU-class one PoCL's x86 back end outside this test's own PSMNET_DEVICE_CLASS runs.
+    ("nvptx64", NVPTX, ["-O2"], "gpu"),
+    ("amdgcn", ["-target", "amdgcn-amd-amdhsa", "-mcpu=gfx906", "-nogpulib"], ["-O2"], "gpu"),
+    ("x86_64-haswell", ["-target", "x86_64-unknown-linux-gnu", "-march=haswell"], ["-O2"], "cpu"),
+    ("x86_64-skylake-avx512", ["-target", "x86_64-unknown-linux-gnu", "-march=skylake-avx512"], ["-O2"], "cpu"),
 ]
 
 
@@ -68,7 +73,7 @@ def read_variants(path):
 
 
 def compile_one(args, tmp, program, options, target, opt):
-    name, targs, _ = target
+    name, targs = target[0], target[1]
     src = os.path.join(args.kernels, program + ".cl")
     out = os.path.join(tmp, "%s.%s%s.%d.ll" % (program, name, opt, abs(hash(options))))
     cmd = [args.clang, "-x", "cl", "-cl-std=CL1.2", "-Xclang", "-finclude-default-header", *targs, opt,
@@ -133,14 +138,22 @@ def main():
         return 2
     failures = 0
     with tempfile.TemporaryDirectory() as tmp, concurrent.futures.ThreadPoolExecutor(args.jobs) as pool:
+        classes = {}  # (program, options) -> the classes that build it
+        for v in variants:
+            classes.setdefault(v, set()).add("cpu" if args.gpu_variants else "any")
+        for v in gpu:
+            classes.setdefault(v, set()).add("gpu")
+        def builds(v, t):
+            return t[3] == "any" or "any" in classes[v] or t[3] in classes[v]
         jobs = [pool.submit(compile_one, args, tmp, prog, opts, t, opt)
-                for prog, opts in every for t in TARGETS for opt in t[2]]
+                for prog, opts in every for t in TARGETS if builds((prog, opts), t) for opt in t[2]]
         for j in jobs:
             program, options, name, opt, cmd, problems = j.result()
             if problems:
                 failures += 1
                 print("FAIL %s.cl '%s' %s %s\n  %s\n  %s" % (program, options, name, opt, cmd, "\n  ".join(problems)))
-        print("%d variants x %d target builds: %d failed" % (len(every), len(jobs) // max(1, len(every)), failures))
+        print("%d variants (%d CPU class, %d GPU class), %d target builds: %d failed" %
+              (len(every), len(variants), len(gpu), len(jobs), failures))
         over = 0
         sizes = list(pool.map(lambda v: nvptx_private_bytes(args, tmp, *v), gpu))
         for (program, options), s in zip(gpu, sizes):

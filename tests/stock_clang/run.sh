@@ -1,9 +1,10 @@
 #!/bin/sh
 # CTest stock_clang.kernels: every kernel program variant that the network, selftest and tune build, in
 # the CPU class and (PSMNET_DEVICE_CLASS=gpu) the GPU class, recorded by PSMNET_PROGRAM_LOG while they
-# run on the default device, then compiled again by Debian's clang for spir64, nvptx64, amdgcn and
-# x86_64 haswell / skylake-avx512 (check_kernels.py): no warning, no undefined non-builtin function; the
-# nvptx private memory per work-item of each GPU-class variant is printed. Skipped (77) without clang-14.
+# run on the default device, then compiled again by Debian's clang (check_kernels.py): every variant for
+# spir64, the CPU class's for x86_64 haswell / skylake-avx512, the GPU class's for nvptx64 and amdgcn; no
+# warning, no undefined non-builtin function; the nvptx private memory per work-item of each GPU-class
+# variant is printed. Skipped (77) without clang-14.
 #   run.sh PSMNET_CLI KERNEL_DIR TEST_DATA
 set -eu
 cli=$1 kernels=$2 data=$3

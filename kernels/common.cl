@@ -29,7 +29,11 @@ static inline void prefetch_bytes(const __global void* p, int bytes) {
   const ulong a = (ulong)p, end = a + (ulong)bytes;
   for (ulong l = a & ~(ulong)63; l < end; l += 64) __builtin_prefetch((const void*)l, 0, 3);
 }
+// The line holding p: one instruction, where prefetch_bytes' loop (its bounds, its branch) would cost as
+// much as the few FMAs between two prefetches in a GEMM's inner loop.
+static inline void prefetch_line(const __global void* p) { __builtin_prefetch((const void*)(ulong)p, 0, 3); }
 #else
 static inline void prefetch_bytes(const __global void* p, int bytes) {}
+static inline void prefetch_line(const __global void* p) {}
 #endif
 #endif  // PSMNET_COMMON_CL

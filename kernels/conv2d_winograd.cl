@@ -406,7 +406,10 @@ __kernel void wino_gemm(__global const float* restrict V, int v_off, __global co
       for (int ci = 0; ci < cin; ++ci) {
         // V's row 16 channels on, prefetched: the first co block reads V from L3 (wino_input just wrote
         // it), one row per channel, RS floats apart; 16 rows (~200 cycles of FMAs) cover that latency.
-        if (ci + 16 < cin) prefetch_bytes(vp + 16 * RS, WNT * 16 * (int)sizeof(float));
+        // The row is WNT whole lines (V, RS and t0 are multiples of 16 floats).
+        if (ci + 16 < cin)
+#pragma unroll
+          for (int n = 0; n < WNT; ++n) prefetch_line(vp + 16 * RS + 16 * n);
         float16 v[WNT];
 #pragma unroll
         for (int n = 0; n < WNT; ++n) v[n] = vload16(n, vp);
@@ -538,7 +541,7 @@ __kernel void wino_output(__global const float* restrict M, int m_off, __global 
   const int2 next = next_vector(g, ty, TWG);
   if (next.y < TH) {
 #pragma unroll
-    for (int p = 0; p < 36; ++p) prefetch_bytes(mp + 16 + p * step, 64);
+    for (int p = 0; p < 36; ++p) prefetch_line(mp + 16 + p * step);  // M's lines are aligned
     if (has_res) {
       const int yb = lattice_row(next.y, dil), x0 = next.x * 64, n = min(Wo, x0 + 64) - x0;
       for (int i = 0; i < 4; ++i)

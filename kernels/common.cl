@@ -26,11 +26,16 @@
 // are one.
 #if defined(__x86_64__) || defined(__aarch64__)
 static inline void prefetch_bytes(const __global void* p, int bytes) {
-  const ulong a = (ulong)p, end = a + (ulong)bytes;
-  for (ulong l = a & ~(ulong)63; l < end; l += 64) __builtin_prefetch((const void*)l, 0, 3);
+  // Every 64 bytes from p, then the last byte: each line of the span is hit (one twice, at most), and the
+  // count follows from bytes alone, so that a constant size unrolls into that many prefetches with no
+  // branch on the address (a loop over the lines takes 1 or 2 trips by the alignment, a branch that
+  // follows the address in conv3d's channel loop).
+  const ulong a = (ulong)p;
+  for (int k = 0; k < (bytes + 63) / 64; ++k) __builtin_prefetch((const void*)(a + 64 * (ulong)k), 0, 3);
+  __builtin_prefetch((const void*)(a + (ulong)bytes - 1), 0, 3);
 }
-// The line holding p: one instruction, where prefetch_bytes' loop (its bounds, its branch) would cost as
-// much as the few FMAs between two prefetches in a GEMM's inner loop.
+// The line holding p: one instruction, for spans known to be whole aligned lines (prefetch_bytes' extra
+// last-byte prefetch is one more instruction among a GEMM's few FMAs per channel).
 static inline void prefetch_line(const __global void* p) { __builtin_prefetch((const void*)(ulong)p, 0, 3); }
 #else
 static inline void prefetch_bytes(const __global void* p, int bytes) {}

@@ -29,7 +29,8 @@ typedef CAT(float, TCO) vec_t;
   }
 
 // The full-tile store of STORE_CHANNEL when N is 2, 4, 8 or 16 (a compile-time constant): channel l's
-// voxels gathered into one vector, then residual add, ReLU and the store as vector operations.
+// voxels gathered into one vector, then residual add, ReLU and the store as vector operations; 16 voxels
+// (a whole line) with STREAM set (the kernel defines it) bypass the caches, OSTORE16_STREAM.
 #define STORE_CHANNEL_VN(N)                                   \
   {                                                           \
     const int o = obase + l * ovol;                           \
@@ -38,5 +39,9 @@ typedef CAT(float, TCO) vec_t;
     CAT(float, N) r = CAT(vload, N)(0, col);                  \
     if (RESIDUAL) r += OLOADN(N, 0, res + res_off + o);       \
     if (RELU) r = fmax(r, (CAT(float, N))(0.0f));             \
-    OSTOREN(N, r, 0, out + out_off + o);                      \
+    STORE_N_##N(r, out + out_off + o);                        \
   }
+#define STORE_N_2(r, p) OSTOREN(2, r, 0, p)
+#define STORE_N_4(r, p) OSTOREN(4, r, 0, p)
+#define STORE_N_8(r, p) OSTOREN(8, r, 0, p)
+#define STORE_N_16(r, p) OSTORE16_STREAM(STREAM, r, p)

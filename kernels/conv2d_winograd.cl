@@ -471,13 +471,14 @@ __kernel void wino_gemm(__global const float* restrict V, int v_off, __global co
   (dil == 1 ? IL_(IL1, Y0, Y1, Y2, Y3, IL_##q) : IL_(IL2, Y0, Y1, Y2, Y3, IL_##q))
 #endif
 
-// Bias, residual, ReLU and the store of 16 pixels of one output row starting at column x.
+// Bias, residual, ReLU and the store of 16 pixels of one output row starting at column x (stream: may
+// bypass the caches, OSTORE16_STREAM).
 static inline __attribute__((always_inline)) void store_px(float16 r, __global out_storage_t* out, int idx, __global const out_storage_t* res, int ridx, int has_res,
-                     int relu, int x, int Wo) {
+                     int relu, int x, int Wo, int stream) {
   if (x + 16 <= Wo) {
     if (has_res) r += OLOADN(16, 0, res + ridx);
     if (relu) r = select(r, (float16)(0.0f), r < (float16)(0.0f));  // keeps NaN, like torch.relu
-    OSTOREN(16, r, 0, out + idx);
+    OSTORE16_STREAM(stream, r, out + idx);
     return;
   }
   float t[16];
@@ -494,7 +495,7 @@ static inline __attribute__((always_inline)) void store_px(float16 r, __global o
 // row transform, bias, residual, ReLU and the store of its up to 4 rows x 64 pixels.
 static inline __attribute__((always_inline)) void store_tile(float16 z[4][6], float bv, __global out_storage_t* out, int out_off,
                                                       __global const out_storage_t* res, int res_off, int has_res, int relu,
-                                                      int co, int Ho, int Wo, int dil, int ty, int g, int CSO) {
+                                                      int co, int Ho, int Wo, int dil, int ty, int g, int CSO, int stream) {
   const int x0 = g * 64;
   const int yb = lattice_row(ty, dil);
 #if defined(__AVX512F__)
@@ -512,16 +513,16 @@ static inline __attribute__((always_inline)) void store_tile(float16 z[4][6], fl
     AT6(z[i][0], z[i][1], z[i][2], z[i][3], z[i][4], z[i][5], y0, y1, y2, y3);
     y0 += bv, y1 += bv, y2 += bv, y3 += bv;
     const int base = co * CSO + y * Wo + x0;
-    store_px(IL(y0, y1, y2, y3, 0), out, out_off + base, res, res_off + base, has_res, relu, x0, Wo);
+    store_px(IL(y0, y1, y2, y3, 0), out, out_off + base, res, res_off + base, has_res, relu, x0, Wo, stream);
     if (x0 + 16 >= Wo) continue;
     store_px(IL(y0, y1, y2, y3, 1), out, out_off + base + 16, res, res_off + base + 16, has_res, relu,
-             x0 + 16, Wo);
+             x0 + 16, Wo, stream);
     if (x0 + 32 >= Wo) continue;
     store_px(IL(y0, y1, y2, y3, 2), out, out_off + base + 32, res, res_off + base + 32, has_res, relu,
-             x0 + 32, Wo);
+             x0 + 32, Wo, stream);
     if (x0 + 48 >= Wo) continue;
     store_px(IL(y0, y1, y2, y3, 3), out, out_off + base + 48, res, res_off + base + 48, has_res, relu,
-             x0 + 48, Wo);
+             x0 + 48, Wo, stream);
   }
 }
 
@@ -558,7 +559,7 @@ __kernel void wino_output(__global const float* restrict M, int m_off, __global 
     const float16 m4 = vload16(0, mp + (4 * 6 + b) * step), m5 = vload16(0, mp + (5 * 6 + b) * step);
     AT6(m0, m1, m2, m3, m4, m5, z[0][b], z[1][b], z[2][b], z[3][b]);
   }
-  store_tile(z, bias[co], out, out_off, res, res_off, has_res, relu, co, Ho, Wo, dil, ty, g, CSO);
+  store_tile(z, bias[co], out, out_off, res, res_off, has_res, relu, co, Ho, Wo, dil, ty, g, CSO, 0);
 }
 
 // ops::Conv3dWinograd in one kernel: the input transform, the GEMM and the output transform, so that V
@@ -574,7 +575,8 @@ __kernel void wino_output(__global const float* restrict M, int m_off, __global 
 //      over p with a barrier after each, so that position p's V rows (3 * cin x WNT * 16 floats, 12 KB at
 //      cin 32) come from L1 for all but the first work-item; the 36 register tiles wait in a private
 //      block (stack, L1);
-//   3. each work-item's output transform, bias, residual and ReLU.
+//   3. each work-item's output transform, bias, residual and ReLU; stream (an output larger than the
+//      last-level cache): stores that bypass the caches (OSTORE16_STREAM).
 // Measured before this kernel (Zen 5, PoCL): wino_input writing every slice's V to memory for a separate
 // GEMM + output kernel took 1.2x this kernel's time at 256x512 and 384x1248; earlier, each work-item
 // streaming all 36 positions' V from L2 bound the GEMM at ~60% of the FMA peak, and sharing the 36
@@ -583,7 +585,7 @@ __kernel void wino3d_fused(__global const storage_t* restrict in, int in_off, __
                            __global const float* restrict U, __global const float* restrict bias,
                            __global out_storage_t* out, int out_off, __global const out_storage_t* res, int res_off,
                            int has_res, int cin, int cout, int D, int H, int W, int TH, int TWG, int chunk, int PS,
-                           int relu) {
+                           int relu, int stream) {
   const int cob = get_local_id(0), co_blocks = get_local_size(0);
   const int tb = get_global_id(1), blocks = get_global_size(1), range = get_global_id(2);
   const int nvec = TH * TWG, HW = H * W, CS = D * HW, SLOT = 36 * PS;
@@ -654,7 +656,7 @@ __kernel void wino3d_fused(__global const storage_t* restrict in, int in_off, __
           AT6(m[b][c][n], m[6 + b][c][n], m[12 + b][c][n], m[18 + b][c][n], m[24 + b][c][n], m[30 + b][c][n],
               z[0][b], z[1][b], z[2][b], z[3][b]);
         store_tile(z, bias[co], out, out_off + slice, res, res_off + slice, has_res, relu, co, H, W, 1, vi / TWG,
-                   vi % TWG, CS);
+                   vi % TWG, CS, stream);
       }
     }
   }

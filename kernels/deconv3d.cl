@@ -18,7 +18,8 @@
 // Work-items beyond the tensor exit.
 //
 // Options (-D, all always given by the host, see ops::Deconv3d::schema): TCO in {1, 2, 4, 8, 16}, NV >= 1,
-// TX >= 1. ReLU and the residual add are the kernel arguments relu and residual (0/1), as in conv3d.cl.
+// TX >= 1. ReLU and the residual add are the kernel arguments relu and residual (0/1), as in conv3d.cl;
+// stream (0/1): an output larger than the last-level cache, stored past the caches (OSTORE16_STREAM).
 #include "common.cl"
 
 #define GCO (NV * TCO)
@@ -27,6 +28,7 @@
 
 #define RELU relu
 #define RESIDUAL residual
+#define STREAM stream
 
 // Over input channels ci < cin with rows at src + ci * vol (TX + 1 inputs ix0 ... ix0 + TX) and weights
 // at w + ci * 3 * GCO: even x = 2 * (ix0 + t) gets W[kx = 1] * in[ix0 + t], odd x = 2 * (ix0 + t) + 1 gets
@@ -52,7 +54,7 @@ __kernel void deconv3d(__global const storage_t* restrict in, int in_off,
                        __global const float* restrict wt, __global const float* restrict bias,
                        __global const out_storage_t* res, int res_off,
                        __global out_storage_t* out, int out_off,
-                       int cin, int cout, int ID, int IH, int IW, int relu, int residual) {
+                       int cin, int cout, int ID, int IH, int IW, int relu, int residual, int stream) {
   const int OD = 2 * ID, OH = 2 * IH, OW = 2 * IW;
   const int ix0 = (int)get_global_id(0) * TX;
   const int oy = (int)get_global_id(1);

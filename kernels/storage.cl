@@ -8,7 +8,8 @@
 //   SLOADN(N, i, p)        floatN from p + i * N (N = 2, 4, 8, 16), as vloadN
 //   SSTOREN(N, v, i, p)    floatN v to p + i * N, as vstoreN
 // OLOAD, OSTORE, OLOADN, OSTOREN (type out_storage_t): the same for an op's output and residual, which
-// -DOUT_FLOAT=1 keeps float while the inputs are half (conv3d writing the costs the regression reads).
+// -DOUT_FLOAT=1 keeps float while the inputs are half (conv3d writing the costs the regression reads);
+// OSTORE16_STREAM a 16-float output store that may bypass the caches (below).
 #include "common.cl"
 
 #ifndef PSMNET_STORAGE_CL
@@ -38,5 +39,21 @@
 #define OSTORE(v, i, p) ((p)[i] = (v))
 #define OLOADN(N, i, p) CAT(vload, N)((i), (p))
 #define OSTOREN(N, v, i, p) CAT(vstore, N)((v), (i), (p))
+#endif
+
+// OSTORE16_STREAM(stream, v, p): OSTOREN(16, v, 0, p), as a non-temporal store where stream is set, the
+// output float, the target x86 and p a whole 64-byte line. For an output larger than the last-level cache
+// (the host sets stream, ops/stream_store.hpp): its lines are evicted before the next op reads them anyway,
+// and a plain store first reads each line it writes (write-allocate), a third more memory traffic.
+#if defined(__x86_64__) && !((defined(STORAGE_HALF) && !defined(OUT_FLOAT)) || defined(OUT_HALF))
+#define OSTORE16_STREAM(stream, v, p)                                      \
+  do {                                                                    \
+    if ((stream) && ((ulong)(p) & 63) == 0)                               \
+      __builtin_nontemporal_store((v), (__global float16*)(p));           \
+    else                                                                  \
+      OSTOREN(16, (v), 0, (p));                                           \
+  } while (0)
+#else
+#define OSTORE16_STREAM(stream, v, p) OSTOREN(16, (v), 0, (p))
 #endif
 #endif  // PSMNET_STORAGE_CL

@@ -61,6 +61,7 @@ struct Case {
   bool relu, residual;
   int ranges = 0;  // depth ranges (0: by size)
   WinogradTiles tiles{};
+  bool stream = false;  // every output store past the caches where it can (else the device's rule: none this small)
 };
 
 std::vector<float> check_case(const Case& c, std::uint32_t seed) {
@@ -74,6 +75,7 @@ std::vector<float> check_case(const Case& c, std::uint32_t seed) {
   std::vector<float> r;
   if (c.residual) r = test::random_vector(n_out, seed + 3);
   Conv3dWinograd conv(rt, s, w, b, c.ranges, c.tiles);
+  if (c.stream) conv.set_stream_stores({0});
 
   const int guard = 100;
   std::vector<float> in_buf(x.size() + 2 * guard, std::nanf(""));
@@ -250,6 +252,19 @@ TEST_CASE("conv3d_winograd: the 8- and 16-lane input transforms match the naive 
     const std::vector<float> eight = check_case(c, seed += 10);
     c.tiles.in_lanes = 16;
     CHECK(check_case(c, seed) == eight);
+  }
+}
+
+TEST_CASE("conv3d_winograd's stores past the caches give the same outputs bit for bit", "[conv3d_winograd][kernel]") {
+  // The non-temporal path (an output larger than the last-level cache, forced here for small ones): W 64
+  // and 128 (every 16-pixel store a whole aligned line), W 70 (the partial groups take plain stores), a
+  // residual, and fp32 only (half outputs never stream).
+  std::uint32_t seed = 380;
+  for (Case c : {Case{8, 16, 3, 8, 64, true, true, 2}, Case{32, 32, 2, 4, 128, true, false, 0},
+                 Case{5, 9, 4, 7, 70, false, true, 0}}) {
+    const std::vector<float> plain = check_case(c, seed += 10);
+    c.stream = true;
+    CHECK(check_case(c, seed) == plain);
   }
 }
 

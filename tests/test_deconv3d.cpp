@@ -145,6 +145,43 @@ TEST_CASE("deconv3d writes a channel slice of a bigger buffer and leaves the res
   CHECK(untouched);
 }
 
+TEST_CASE("deconv3d's stores past the caches give the same outputs bit for bit", "[deconv3d][kernel]") {
+  // The non-temporal path (outputs larger than the last-level cache, forced here for small ones) on the
+  // 16-voxel stores of the default x 8 tile: whole aligned lines (output W 32), a row ending in a partial
+  // tile (W 38), and an output view 3 floats into its buffer (no line aligned: plain stores), in place.
+  auto& rt = test::runtime();
+  struct Case {
+    int cin, cout, d, h, w, offset;
+  };
+  for (const Case& k : {Case{8, 32, 2, 3, 16, 0}, Case{5, 20, 2, 3, 19, 0}, Case{8, 16, 2, 2, 16, 3}}) {
+    INFO("cin " << k.cin << " cout " << k.cout << " in " << k.d << "x" << k.h << "x" << k.w << " offset " << k.offset);
+    auto w = random_weights(k.cin, k.cout, 71 + k.cin);
+    auto b = test::random_vector(k.cout, 72);
+    auto in = test::random_vector(std::size_t(k.cin) * k.d * k.h * k.w, 73);
+    const int od = 2 * k.d, oh = 2 * k.h, ow = 2 * k.w;
+    const std::size_t n_out = std::size_t(k.cout) * od * oh * ow;
+    auto res = test::random_vector(n_out, 74);
+    auto want = naive_deconv3d(in, k.cin, k.d, k.h, k.w, w, b, k.cout, &res, true);
+    auto din = test::to_device(in, k.cin, k.d, k.h, k.w);
+    std::vector<float> results[2];
+    for (int stream = 0; stream < 2; ++stream) {
+      ops::Deconv3d deconv(rt, {k.cin, k.cout, true}, w, b);
+      if (stream) deconv.set_stream_stores({0});
+      std::vector<float> buf(n_out + k.offset, -7.25f);
+      std::copy(res.begin(), res.end(), buf.begin() + k.offset);
+      auto dbuf = test::to_device(buf, 1, 1, 1, int(buf.size()));
+      TensorView out_v{&dbuf.buffer, k.offset, k.cout, od, oh, ow};
+      deconv.run(rt, din.view, out_v, &out_v, "deconv3d stream test");
+      auto got = test::from_device(dbuf.view);
+      CHECK(std::all_of(got.begin(), got.begin() + k.offset, [](float v) { return v == -7.25f; }));
+      results[stream].assign(got.begin() + k.offset, got.end());
+    }
+    auto diff = test::compare(results[1], want);
+    CHECK(diff.max_abs <= kTol * (1 + diff.max_ref));
+    CHECK(results[1] == results[0]);
+  }
+}
+
 TEST_CASE("deconv3d rejects bad shapes, weights and tiles with InvalidArgument", "[deconv3d]") {
   auto& rt = test::runtime();
   auto is_invalid = [](const Error& e) { return e.code() == ErrorCode::InvalidArgument; };

@@ -32,6 +32,7 @@ struct DeviceInfo {
   std::size_t global_mem_bytes = 0;
   std::size_t max_alloc_bytes = 0;
   std::size_t base_addr_align_bytes = 0;
+  std::size_t global_mem_cache_bytes = 0;  // CL_DEVICE_GLOBAL_MEM_CACHE_SIZE (PoCL: the last-level cache)
   std::size_t max_work_group_size = 0;
   std::size_t local_mem_bytes = 0;      // CL_DEVICE_LOCAL_MEM_SIZE
   unsigned native_float_width = 0;      // CL_DEVICE_NATIVE_VECTOR_WIDTH_FLOAT: PoCL 8 on AVX2, 16 on AVX-512

@@ -127,7 +127,7 @@ std::size_t Conv3dWinograd::weight_bytes(const Conv3dSpec& s) {
 
 Conv3dWinograd::Conv3dWinograd(ocl::Runtime& rt, const Conv3dSpec& spec, const std::vector<float>& weights,
                                const std::vector<float>& bias, int depth_ranges, const WinogradTiles& tiles)
-    : spec_(spec) {
+    : spec_(spec), stream_(StreamStores::for_device(rt.info())) {
   const Conv3dSpec& s = spec_;
   if (!supports(s)) invalid(spec_string(s) + ": needs cin, cout >= 1 and stride 1");
   const std::size_t want_w = std::size_t(s.cout) * s.cin * 27;
@@ -207,7 +207,7 @@ void Conv3dWinograd::run(ocl::Runtime& rt, const TensorView& in, const TensorVie
   ocl::set_args(kernel_, "wino3d_fused " + label, *in.buffer, cl_int(in.offset), *workspace.buffer,
                 cl_int(workspace.offset), u_, bias_, *out.buffer, cl_int(out.offset), *res.buffer, cl_int(res.offset),
                 cl_int(residual ? 1 : 0), cl_int(s.cin), cl_int(s.cout), cl_int(D), cl_int(H), cl_int(W), cl_int(l.th),
-                cl_int(l.twg), cl_int(chunk), cl_int(l.ps), cl_int(s.relu ? 1 : 0));
+                cl_int(l.twg), cl_int(chunk), cl_int(l.ps), cl_int(s.relu ? 1 : 0), cl_int(stream_(out) ? 1 : 0));
   // A work-group: the co blocks of one tile block and depth range, in step so that they share its V in L1.
   rt.enqueue(kernel_, cl::NDRange(co_blocks_, l.blocks, ranges), cl::NDRange(co_blocks_, 1, 1), label);
 }

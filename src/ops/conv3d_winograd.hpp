@@ -19,6 +19,7 @@
 #include "cl/runtime.hpp"
 #include "ops/conv2d_winograd.hpp"
 #include "ops/conv3d.hpp"
+#include "ops/stream_store.hpp"
 #include "ops/tensor.hpp"
 
 namespace psmnet::ops {
@@ -71,6 +72,9 @@ class Conv3dWinograd {
   void run(ocl::Runtime& rt, const TensorView& in, const TensorView& out, const TensorView* residual,
            const TensorView& workspace, const std::string& label);
 
+  // Which outputs run stores past the caches (ops/stream_store.hpp; the device's rule unless set: tests).
+  void set_stream_stores(const StreamStores& s) { stream_ = s; }
+
   double flops(int d, int h, int w) const { return Conv3d::flops(spec_, d, h, w); }  // the direct conv's
   std::size_t weight_bytes() const { return weight_bytes_; }
   static std::size_t weight_bytes(const Conv3dSpec& spec);
@@ -88,6 +92,7 @@ class Conv3dWinograd {
   int depth_ranges_ = 0;  // 0: by size
   unsigned compute_units_ = 0;  // the device's
   WinogradTiles tiles_;
+  StreamStores stream_;
   int co_blocks_ = 0;
   cl::Buffer u_, bias_;
   std::size_t weight_bytes_ = 0;

@@ -10,7 +10,7 @@ namespace psmnet::ops {
 
 Deconv3d::Deconv3d(ocl::Runtime& rt, const Deconv3dSpec& spec, const std::vector<float>& weights,
                    const std::vector<float>& bias, const Deconv3dTiles* tiles)
-    : spec_(spec), weights_(weights), bias_(bias) {
+    : spec_(spec), weights_(weights), bias_(bias), stream_(StreamStores::for_device(rt.info())) {
   if (spec.cin <= 0 || spec.cout <= 0)
     throw Error(ErrorCode::InvalidArgument, "Deconv3d: bad spec cin " + std::to_string(spec.cin) + ", cout " +
                                                 std::to_string(spec.cout) + " (need cin, cout > 0)");
@@ -116,7 +116,7 @@ void Deconv3d::run(ocl::Runtime& rt, const TensorView& in, const TensorView& out
   ocl::set_args(k, "deconv3d " + label, *in.buffer, cl_int(in.offset), wt_buf_, bias_buf_,
                 residual ? *residual->buffer : *out.buffer, cl_int(residual ? residual->offset : 0), *out.buffer,
                 cl_int(out.offset), cl_int(spec_.cin), cl_int(spec_.cout), cl_int(in.d), cl_int(in.h), cl_int(in.w),
-                cl_int(spec_.relu ? 1 : 0), cl_int(residual ? 1 : 0));
+                cl_int(spec_.relu ? 1 : 0), cl_int(residual ? 1 : 0), cl_int(stream_(out) ? 1 : 0));
   const int g = tiles_.co * tiles_.vectors, groups = (spec_.cout + g - 1) / g;
   detail::enqueue_3d(rt, k, (in.w + tiles_.x - 1) / tiles_.x, out.h, std::size_t(out.d) * groups, tiles_.wg_x,
                      tiles_.wg_y, label);

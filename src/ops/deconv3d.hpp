@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "cl/runtime.hpp"
+#include "ops/stream_store.hpp"
 #include "ops/tensor.hpp"
 #include "ops/tile_schema.hpp"
 
@@ -65,6 +66,8 @@ class Deconv3d {
   static std::string tile_problem(const ocl::DeviceInfo& device, Deconv3dTiles tiles);
   void set_tiles(ocl::Runtime& rt, const Deconv3dTiles& tiles);
   const Deconv3dTiles& tiles() const { return tiles_; }
+  // Which outputs run stores past the caches (ops/stream_store.hpp; the device's rule unless set: tests).
+  void set_stream_stores(const StreamStores& s) { stream_ = s; }
   // Builds the program run enqueues for the spec's storage (a model's programs built when it is made).
   void prepare(ocl::Runtime& rt) { (void)kernel(rt, spec_.storage); }
 
@@ -75,6 +78,7 @@ class Deconv3d {
   std::vector<float> weights_;  // PyTorch order, kept so set_tiles can re-lay them out
   std::vector<float> bias_;
   Deconv3dTiles tiles_;
+  StreamStores stream_;
   cl::Buffer wt_buf_, bias_buf_;
   std::map<std::string, cl::Kernel> kernels_;  // by build options
 };

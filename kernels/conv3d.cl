@@ -199,13 +199,31 @@ static __attribute__((noinline)) void xrow_checked(__global const storage_t* s, 
   }
 }
 
+// 16 pixels of row s from x, zero outside [0, W): one load whose lanes outside the row are masked after it
+// (the load must stay inside the tensor: it may read a neighbouring row, never past the tensor's ends).
+static inline __attribute__((always_inline)) float16 masked_px16(__global const storage_t* s, int x, int W) {
+  const int16 xs = (int16)(x) + (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  return select((float16)(0.0f), SLOADN(16, 0, s + x), (xs >= (int16)(0)) & (xs < (int16)(W)));
+}
+
 // Loads the three shifted vectors xl[b][i] = x[x0 + i - 1], xc[b][i] = x[x0 + i], xr[b][i] = x[x0 + i + 1]
 // of row s for each block b (x0 = ox0 + 16 * b; zero outside [0, IW)). MODE 0: interior; 1: ox0 == 0 (left
-// edge); 2: ox0 + 16 * NV == IW (right edge); 3: anything else (checked scalar loads).
+// edge); 2: ox0 + 16 * NV == IW (right edge); 3: anything else (a ragged right edge, W = 312 at 384x1248:
+// masked vector loads where they stay inside the tensor [tlo, thi), else checked scalar loads; the scalar
+// form alone made those work-items several times slower than the rest).
 #define XROW(MODE)                                                                              \
   float16 xl[NV], xc[NV], xr[NV];                                                               \
   if ((MODE) == 3) {                                                                            \
-    xrow_checked(s, ox0, IW, xl, xc, xr);                                                       \
+    if (s + ox0 - 1 >= tlo && s + ox0 + 16 * NV + 1 <= thi) {                                   \
+      _Pragma("unroll") for (int b = 0; b < NV; ++b) {                                          \
+        const int x0 = ox0 + 16 * b;                                                            \
+        xl[b] = masked_px16(s, x0 - 1, IW);                                                     \
+        xc[b] = masked_px16(s, x0, IW);                                                         \
+        xr[b] = masked_px16(s, x0 + 1, IW);                                                     \
+      }                                                                                         \
+    } else {                                                                                    \
+      xrow_checked(s, ox0, IW, xl, xc, xr);                                                     \
+    }                                                                                           \
   } else {                                                                                      \
     _Pragma("unroll") for (int b = 0; b < NV; ++b) {                                            \
       const int x0 = ox0 + 16 * b;                                                              \
@@ -273,6 +291,8 @@ __kernel void conv3d_xvec(__global const storage_t* restrict in, int in_off,
 
   const int mode = ox0 + 16 * NV + 1 <= W ? (ox0 > 0 ? 0 : 1) : (ox0 + 16 * NV == W && ox0 > 0 ? 2 : 3);
   const int plane = H * W, vol = D * plane;
+  __global const storage_t* tlo = in + in_off;  // the input tensor, for XROW's mode 3
+  __global const storage_t* thi = tlo + cin * vol;
   // TZ consecutive output planes, one after the other: the input planes oz0 - 1 ... oz0 + TZ that they
   // share are read from memory once and then from cache (the 32 -> 1 heads are bound by memory traffic
   // when every plane is its own work-item).

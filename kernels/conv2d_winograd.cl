@@ -85,8 +85,7 @@ static inline __attribute__((always_inline)) float16 load_px(const __global stor
     load_lanes(in, idx, x0, W, 16, t);
     return vload16(0, t);
   }
-  const int16 x = (int16)(x0) + (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-  return select((float16)(0.0f), SLOADN(16, 0, in + idx), (x >= 0) & (x < W));
+  return sload16_masked(in + idx, x0, W);
 }
 #endif
 

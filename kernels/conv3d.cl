@@ -199,13 +199,6 @@ static __attribute__((noinline)) void xrow_checked(__global const storage_t* s, 
   }
 }
 
-// 16 pixels of row s from x, zero outside [0, W): one load whose lanes outside the row are masked after it
-// (the load must stay inside the tensor: it may read a neighbouring row, never past the tensor's ends).
-static inline __attribute__((always_inline)) float16 masked_px16(__global const storage_t* s, int x, int W) {
-  const int16 xs = (int16)(x) + (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-  return select((float16)(0.0f), SLOADN(16, 0, s + x), (xs >= (int16)(0)) & (xs < (int16)(W)));
-}
-
 // Loads the three shifted vectors xl[b][i] = x[x0 + i - 1], xc[b][i] = x[x0 + i], xr[b][i] = x[x0 + i + 1]
 // of row s for each block b (x0 = ox0 + 16 * b; zero outside [0, IW)). MODE 0: interior; 1: ox0 == 0 (left
 // edge); 2: ox0 + 16 * NV == IW (right edge); 3: anything else (a ragged right edge, W = 312 at 384x1248:
@@ -217,9 +210,9 @@ static inline __attribute__((always_inline)) float16 masked_px16(__global const 
     if (s + ox0 - 1 >= tlo && s + ox0 + 16 * NV + 1 <= thi) {                                   \
       _Pragma("unroll") for (int b = 0; b < NV; ++b) {                                          \
         const int x0 = ox0 + 16 * b;                                                            \
-        xl[b] = masked_px16(s, x0 - 1, IW);                                                     \
-        xc[b] = masked_px16(s, x0, IW);                                                         \
-        xr[b] = masked_px16(s, x0 + 1, IW);                                                     \
+        xl[b] = sload16_masked(s + x0 - 1, x0 - 1, IW);                                         \
+        xc[b] = sload16_masked(s + x0, x0, IW);                                                 \
+        xr[b] = sload16_masked(s + x0 + 1, x0 + 1, IW);                                         \
       }                                                                                         \
     } else {                                                                                    \
       xrow_checked(s, ox0, IW, xl, xc, xr);                                                     \

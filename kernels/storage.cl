@@ -9,7 +9,8 @@
 //   SSTOREN(N, v, i, p)    floatN v to p + i * N, as vstoreN
 // OLOAD, OSTORE, OLOADN, OSTOREN (type out_storage_t): the same for an op's output and residual, which
 // -DOUT_FLOAT=1 keeps float while the inputs are half (conv3d writing the costs the regression reads);
-// OSTORE16_STREAM a 16-float output store that may bypass the caches (below).
+// OSTORE16_STREAM a 16-float output store that may bypass the caches, sload16_masked a row's 16 elements
+// with those outside the row zeroed (below).
 #include "common.cl"
 
 #ifndef PSMNET_STORAGE_CL
@@ -40,6 +41,13 @@
 #define OLOADN(N, i, p) CAT(vload, N)((i), (p))
 #define OSTOREN(N, v, i, p) CAT(vstore, N)((v), (i), (p))
 #endif
+
+// 16 elements from p as float, lane i zero where x + i lies outside [0, W) (p holds column x of a row): one
+// load, masked after it. It may read a neighbouring row's elements; the caller keeps it inside the tensor.
+static inline __attribute__((always_inline)) float16 sload16_masked(__global const storage_t* p, int x, int W) {
+  const int16 xs = (int16)(x) + (int16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  return select((float16)(0.0f), SLOADN(16, 0, p), (xs >= (int16)(0)) & (xs < (int16)(W)));
+}
 
 // OSTORE16_STREAM(stream, v, p): OSTOREN(16, v, 0, p), as a non-temporal store where stream is set, the
 // output float, the target x86 and p a whole 64-byte line. For an output larger than the last-level cache
